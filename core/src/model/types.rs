@@ -1,0 +1,434 @@
+//! The validated model: what every later stage reads. Built from the YAML by `load`; every
+//! value that a later stage may complain about keeps the [`Loc`] of its YAML node.
+
+use crate::expr::Expr;
+use std::collections::BTreeMap;
+use std::fmt;
+
+/// A 1-based line and column in a model file.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Loc {
+    /// 1-based line.
+    pub line: u32,
+    /// 1-based column (characters).
+    pub column: u32,
+}
+
+impl fmt::Display for Loc {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}", self.line, self.column)
+    }
+}
+
+/// A value with the location of the YAML node it came from.
+#[derive(Clone, Debug)]
+pub struct Located<T> {
+    /// The value.
+    pub value: T,
+    /// Where it is in the model file.
+    pub loc: Loc,
+}
+
+impl<T: PartialEq> PartialEq for Located<T> {
+    /// Locations do not take part in equality (a round-tripped model moves its nodes).
+    fn eq(&self, o: &Self) -> bool {
+        self.value == o.value
+    }
+}
+
+/// An expression from the model with its location (the YAML string's first character).
+pub type LocExpr = Located<Expr>;
+
+/// A loaded, validated model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Model {
+    /// The file it was read from, as given (used in messages and provenance lines).
+    pub file: String,
+    /// `[a-z][a-z0-9_]*`, not a C or Rust keyword: the symbol prefix of generated code.
+    pub name: Located<String>,
+    /// Free text.
+    pub description: String,
+    /// Parameters by name (sorted).
+    pub parameters: BTreeMap<String, Parameter>,
+    /// Exactly one plant description.
+    pub plant: Plant,
+    /// delta_d of (6): a known bound on the lumped disturbance.
+    pub disturbance: Disturbance,
+    /// The controller design.
+    pub controller: ControllerSpec,
+    /// Named simulation set-ups (sorted by name).
+    pub scenarios: BTreeMap<String, Scenario>,
+}
+
+/// A parameter: known (a value) or an unknown constant (nominal and range).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Parameter {
+    /// Its name.
+    pub name: Located<String>,
+    /// Known or unknown.
+    pub kind: ParamKind,
+    /// Optional free-text unit.
+    pub unit: Option<String>,
+}
+
+/// Whether a parameter is known.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ParamKind {
+    /// `{ value: x }`
+    Known {
+        /// The value.
+        value: f64,
+    },
+    /// `{ nominal: x, range: [lo, hi] }` with lo <= nominal <= hi.
+    Unknown {
+        /// Nominal value.
+        nominal: f64,
+        /// Lower bound.
+        lo: f64,
+        /// Upper bound.
+        hi: f64,
+    },
+}
+
+impl Parameter {
+    /// The known value or the nominal value.
+    pub fn nominal(&self) -> f64 {
+        match self.kind {
+            ParamKind::Known { value } => value,
+            ParamKind::Unknown { nominal, .. } => nominal,
+        }
+    }
+    /// `[value, value]` or `[lo, hi]`.
+    pub fn range(&self) -> (f64, f64) {
+        match self.kind {
+            ParamKind::Known { value } => (value, value),
+            ParamKind::Unknown { lo, hi, .. } => (lo, hi),
+        }
+    }
+    /// Whether the parameter is known.
+    pub fn is_known(&self) -> bool {
+        matches!(self.kind, ParamKind::Known { .. })
+    }
+}
+
+/// The plant description.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Plant {
+    /// A gear train of bodies and couplings.
+    Train(Train),
+    /// Equations of motion given as text.
+    Equations(Equations),
+    /// The normal form (5) given directly.
+    NormalForm(NormalFormSpec),
+}
+
+/// `train:`
+#[derive(Clone, Debug, PartialEq)]
+pub struct Train {
+    /// Bodies in file order.
+    pub bodies: Vec<Body>,
+    /// Couplings in file order.
+    pub couplings: Vec<Coupling>,
+    /// The body the motor torque u acts on.
+    pub input: Located<String>,
+    /// The body whose angle is tracked.
+    pub output: Located<String>,
+}
+
+/// A rigid body (a wheel, a rotor, a load).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Body {
+    /// Identifier; also the name of its angle coordinate.
+    pub name: Located<String>,
+    /// Moment of inertia.
+    pub inertia: LocExpr,
+    /// Viscous damping to ground (optional).
+    pub damping: Option<LocExpr>,
+    /// Where the body's entry starts.
+    pub loc: Loc,
+}
+
+/// A coupling between two bodies.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Coupling {
+    /// The body on the input side.
+    pub from: Located<String>,
+    /// The body on the output side.
+    pub to: Located<String>,
+    /// What kind of coupling.
+    pub kind: CouplingKind,
+    /// Where the coupling's entry starts.
+    pub loc: Loc,
+}
+
+/// The kinds of coupling.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CouplingKind {
+    /// Elastic gear mesh: V = 1/2 k (r_from phi_from - r_to phi_to)^2.
+    Mesh {
+        /// `[r_from, r_to]`.
+        radii: [LocExpr; 2],
+        /// Mesh stiffness k.
+        stiffness: LocExpr,
+    },
+    /// Elastic shaft: V = 1/2 k (phi_from - phi_to)^2, D = 1/2 b (phi_from' - phi_to')^2.
+    Shaft {
+        /// Torsional stiffness k.
+        stiffness: LocExpr,
+        /// Torsional damping b (optional).
+        damping: Option<LocExpr>,
+    },
+    /// Rigid mesh: phi_to = phi_from / ratio (a holonomic constraint).
+    RigidMesh {
+        /// Gear ratio i = phi_from / phi_to.
+        ratio: LocExpr,
+    },
+}
+
+impl CouplingKind {
+    /// `mesh`, `shaft` or `rigid_mesh`.
+    pub fn keyword(&self) -> &'static str {
+        match self {
+            CouplingKind::Mesh { .. } => "mesh",
+            CouplingKind::Shaft { .. } => "shaft",
+            CouplingKind::RigidMesh { .. } => "rigid_mesh",
+        }
+    }
+}
+
+/// `equations:`
+#[derive(Clone, Debug, PartialEq)]
+pub struct Equations {
+    /// Coordinate names.
+    pub coordinates: Vec<Located<String>>,
+    /// The input symbol (usually `u`).
+    pub input: Located<String>,
+    /// The tracked coordinate.
+    pub output: Located<String>,
+    /// Each equation `lhs = rhs`, parsed.
+    pub equations: Vec<Equation>,
+}
+
+/// One equation of motion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Equation {
+    /// Left-hand side.
+    pub lhs: Expr,
+    /// Right-hand side.
+    pub rhs: Expr,
+    /// The equation's text as written.
+    pub text: String,
+    /// Location of the YAML string.
+    pub loc: Loc,
+}
+
+/// `normal_form:`
+#[derive(Clone, Debug, PartialEq)]
+pub struct NormalFormSpec {
+    /// Order n.
+    pub order: Located<usize>,
+    /// n expressions: the coefficients of x1..xn.
+    pub theta_f: Vec<LocExpr>,
+    /// The input gain.
+    pub theta_g: LocExpr,
+}
+
+/// `disturbance:`
+#[derive(Clone, Debug, PartialEq)]
+pub struct Disturbance {
+    /// delta_d >= 0.
+    pub bound: Located<f64>,
+}
+
+/// `controller:`
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerSpec {
+    /// The sliding surface.
+    pub surface: Located<Surface>,
+    /// The switching term.
+    pub switching: Switching,
+    /// The adaptive law.
+    pub adaptation: Adaptation,
+    /// Controller sample time Ts > 0 (s).
+    pub sample_time: Located<f64>,
+    /// Optional symmetric limit |u| <= limit.
+    pub actuator_limit: Option<Located<f64>>,
+    /// Where `controller:` is.
+    pub loc: Loc,
+}
+
+/// `surface:` either poles of p(lambda) or its coefficients a1..a(n-1).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Surface {
+    /// n-1 real poles (complex poles are given as coefficients).
+    Poles(Vec<f64>),
+    /// a1..a(n-1) (the leading coefficient is 1).
+    Coefficients(Vec<f64>),
+}
+
+/// `switching:`
+#[derive(Clone, Debug, PartialEq)]
+pub struct Switching {
+    /// beta.
+    pub gain: Located<f64>,
+    /// sign, saturation or tanh.
+    pub function: SwitchFunction,
+    /// Boundary-layer width phi (needed by saturation and tanh).
+    pub width: Option<Located<f64>>,
+}
+
+/// The switching function.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SwitchFunction {
+    /// sgn(s), as printed.
+    Sign,
+    /// sat(s / width).
+    Saturation,
+    /// tanh(s / width).
+    Tanh,
+}
+
+/// `adaptation:`
+#[derive(Clone, Debug, PartialEq)]
+pub struct Adaptation {
+    /// lumped (default) or per_coefficient.
+    pub structure: Structure,
+    /// F (per_coefficient) or the normalised gain Gamma (lumped).
+    pub gain: Located<Gain>,
+    /// gamma, the theta_g gain of per_coefficient (ignored by lumped).
+    pub gamma: Option<Located<f64>>,
+    /// Initial estimates by estimate name (default: nominal values).
+    pub initial: BTreeMap<String, Located<f64>>,
+    /// Projection onto the bounds from the parameter ranges.
+    pub projection: Projection,
+    /// Optional sigma-modification (0 or absent: none).
+    pub sigma: Option<Located<f64>>,
+}
+
+/// Adaptation structure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Structure {
+    /// One estimate per lumped unknown.
+    Lumped,
+    /// The paper's law: one estimate per unknown coefficient.
+    PerCoefficient,
+}
+
+/// Projection policy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Projection {
+    /// Project onto the box the parameter ranges give.
+    Auto,
+    /// No projection: the printed law.
+    None,
+}
+
+/// A gain: scalar, diagonal or full matrix (row-major).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Gain {
+    /// `50`: 50 I.
+    Scalar(f64),
+    /// `[1, 2, 3]`: diag(1, 2, 3).
+    Diagonal(Vec<f64>),
+    /// `[[..], [..]]`: a full matrix (checked symmetric positive definite at design).
+    Matrix(Vec<Vec<f64>>),
+}
+
+/// A named simulation set-up.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// Its name.
+    pub name: Located<String>,
+    /// Simulated time (s), > 0.
+    pub duration: Located<f64>,
+    /// Integration step (s); defaults to the sample time; must divide it.
+    pub step: Option<Located<f64>>,
+    /// The reference signal w(t).
+    pub reference: Located<Reference>,
+    /// Initial state: n values (normal_form plant) or 2 per body (angles then velocities).
+    pub initial_state: Vec<f64>,
+    /// Lumped disturbance d(t) injected into the plant.
+    pub noise: Option<Noise>,
+    /// Noise added to each measured state.
+    pub measurement_noise: Option<Noise>,
+    /// True values of parameters, numbers or expressions in t, overriding the nominal ones.
+    pub truth: BTreeMap<String, LocExpr>,
+    /// Which plant to integrate.
+    pub plant: PlantKind,
+    /// Overrides the controller's projection for this scenario.
+    pub projection: Option<Projection>,
+    /// Dead-zone backlash in couplings of the physical train: coupling index -> half width (rad).
+    pub backlash: Vec<Backlash>,
+    /// Coulomb friction on bodies of the physical train.
+    pub coulomb: Vec<Coulomb>,
+}
+
+/// Reference signals.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Reference {
+    /// `amplitude * sin(frequency * t)`, frequency in rad/s.
+    Sine {
+        /// Amplitude.
+        amplitude: f64,
+        /// Angular frequency (rad/s).
+        frequency: f64,
+    },
+    /// A smooth (C-infinity-like, 7th order polynomial) step of `amplitude` over `rise_time`
+    /// starting at `start`.
+    SmoothStep {
+        /// Final value.
+        amplitude: f64,
+        /// Start time.
+        start: f64,
+        /// Rise time, > 0.
+        rise_time: f64,
+    },
+    /// An expression in `t`.
+    Expression(Expr),
+}
+
+/// Bounded random noise.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Noise {
+    /// Only `uniform` for now: uniform on [-bound, bound].
+    pub kind: NoiseKind,
+    /// >= 0.
+    pub bound: f64,
+    /// Seed of the generator.
+    pub seed: u64,
+}
+
+/// Noise distributions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoiseKind {
+    /// Uniform on [-bound, bound].
+    Uniform,
+}
+
+/// Which plant a scenario integrates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlantKind {
+    /// The normal form (5) with true parameter values.
+    NormalForm,
+    /// The physical train in its own coordinates (train and equations models only).
+    Physical,
+}
+
+/// `backlash: [{ coupling: 0, width: 0.001 }]`: dead zone of half-width `width` (rad at the
+/// `from` side) in an elastic coupling.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Backlash {
+    /// Index of the coupling in `train.couplings`.
+    pub coupling: Located<usize>,
+    /// Half-width of the dead zone, >= 0.
+    pub width: f64,
+}
+
+/// `coulomb: [{ body: wheel1, torque: 0.01 }]`: Coulomb friction torque on a body.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Coulomb {
+    /// The body.
+    pub body: Located<String>,
+    /// Friction torque magnitude, >= 0.
+    pub torque: f64,
+}
