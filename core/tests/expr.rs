@@ -1,0 +1,273 @@
+//! The expression language: precedence, unary minus, powers, functions, primes, errors with
+//! columns, evaluation, differentiation, intervals, and print-then-parse identity.
+
+use gearforge_core::expr::{Expr, Interval};
+use proptest::prelude::*;
+
+#[test]
+fn precedence_table() {
+    let table = [
+        ("a + b*c", "(+ a (* b c))"),
+        ("a*b + c", "(+ (* a b) c)"),
+        ("a - b - c", "(- (- a b) c)"),
+        ("a / b / c", "(/ (/ a b) c)"),
+        ("a / b * c", "(* (/ a b) c)"),
+        ("a^b^c", "(^ a (^ b c))"),
+        ("-a^2", "(neg (^ a 2))"),
+        ("(-a)^2", "(^ (neg a) 2)"),
+        ("2^-1", "(^ 2 (neg 1))"),
+        ("a*-b", "(* a (neg b))"),
+        ("a - -b", "(- a (neg b))"),
+        ("--a", "(neg (neg a))"),
+        ("-a*b", "(* (neg a) b)"),
+        ("x''", "(d (d x))"),
+        ("x'^2", "(^ (d x) 2)"),
+        ("(x + y)'", "(d (+ x y))"),
+        ("cos(delta)^2", "(^ (cos delta) 2)"),
+        ("sin(0.5*t)", "(sin (* 0.5 t))"),
+        (
+            "sqrt(x)*exp(-x)/log(y)",
+            "(/ (* (sqrt x) (exp (neg x))) (log y))",
+        ),
+        ("tan ( x )", "(tan x)"),
+        ("1e-4*x", "(* 0.0001 x)"),
+        (
+            "c*r1^2*cos(delta)^2*(phi1 - r2/r1*phi2)",
+            "(* (* (* c (^ r1 2)) (^ (cos delta) 2)) (- phi1 (* (/ r2 r1) phi2)))",
+        ),
+    ];
+    for (text, sexp) in table {
+        let e = Expr::parse(text).unwrap_or_else(|err| panic!("{text}: {err}"));
+        assert_eq!(e.sexp(), sexp, "{text}");
+    }
+}
+
+#[test]
+fn printing_uses_fewest_parentheses() {
+    let table = [
+        ("((a)) + ((b*c))", "a + b*c"),
+        ("a - (b - c)", "a - (b - c)"),
+        ("(a - b) - c", "a - b - c"),
+        ("a/(b*c)", "a/(b*c)"),
+        ("(a^b)^c", "(a^b)^c"),
+        ("-(a*b)", "-(a*b)"),
+        ("J1*phi1'' + b1*phi1'", "J1*phi1'' + b1*phi1'"),
+        ("(x+y)''", "(x + y)''"),
+    ];
+    for (text, printed) in table {
+        assert_eq!(Expr::parse(text).unwrap().to_string(), printed, "{text}");
+    }
+}
+
+#[test]
+fn errors_name_the_column() {
+    let table = [
+        ("", 1, "expected an expression"),
+        ("a +", 4, "found the end"),
+        ("a + * b", 5, "operand before `*`"),
+        ("2 * (x + 1", 11, "unclosed `(` opened at column 5"),
+        ("x)", 2, "unmatched `)`"),
+        ("foo(x)", 1, "unknown function `foo`"),
+        ("cos x", 1, "needs an argument"),
+        ("a $ b", 3, "found `$`"),
+        ("2x", 2, "cannot follow the number"),
+        ("1.2.3", 1, "not a number"),
+        ("+a", 1, "unary `+`"),
+        ("a b", 3, "found `b`"),
+        ("()", 2, "before `)`"),
+        ("f(", 3, "found the end"),
+    ];
+    for (text, column, needle) in table {
+        let err = Expr::parse(text).expect_err(text);
+        assert_eq!(err.column, column, "{text}: {err}");
+        assert!(err.message.contains(needle), "{text}: {err}");
+    }
+}
+
+#[test]
+fn deep_nesting_is_refused_not_overflowed() {
+    let deep = format!("{}x{}", "(".repeat(100_000), ")".repeat(100_000));
+    let err = Expr::parse(&deep).unwrap_err();
+    assert!(err.message.contains("nested deeper"), "{err}");
+    let minus = format!("{}x", "-".repeat(100_000));
+    assert!(Expr::parse(&minus).is_err());
+    let powers = format!("x{}", "^x".repeat(100_000));
+    assert!(Expr::parse(&powers).is_err());
+}
+
+fn env(s: &str) -> Option<f64> {
+    match s {
+        "x" => Some(0.7),
+        "y" => Some(-1.3),
+        "t" => Some(2.0),
+        _ => None,
+    }
+}
+
+#[test]
+fn evaluation_matches_closed_forms() {
+    let (x, y, t) = (0.7f64, -1.3f64, 2.0f64);
+    let table: [(&str, f64); 8] = [
+        ("x + y*t", x + y * t),
+        ("-x^2", -(x * x)),
+        ("x^-2", 1.0 / (x * x)),
+        ("2^0.5", 2f64.sqrt()),
+        ("sin(x)*cos(y) - tan(x)", x.sin() * y.cos() - x.tan()),
+        ("exp(y)/log(t)", y.exp() / t.ln()),
+        ("sqrt(t)/(x - y)", t.sqrt() / (x - y)),
+        ("1 + 0.4*sin(0.5*t)", 1.0 + 0.4 * (0.5 * t).sin()),
+    ];
+    for (text, want) in table {
+        let got = Expr::parse(text).unwrap().eval(&env).unwrap();
+        assert!(
+            (got - want).abs() <= 1e-14 * want.abs().max(1.0),
+            "{text}: {got} vs {want}"
+        );
+    }
+    assert!(Expr::parse("z + 1").unwrap().eval(&env).is_err());
+    assert!(Expr::parse("x'").unwrap().eval(&env).is_err());
+}
+
+#[test]
+fn differentiation_matches_finite_differences() {
+    let cases = [
+        "x^3 - 2*x",
+        "sin(x)*cos(2*x)",
+        "x/(1 + x^2)",
+        "exp(-x)*sqrt(x)",
+        "log(x)^2",
+        "tan(x)",
+        "x^x",
+        "-(x*y)^2",
+    ];
+    for text in cases {
+        let e = Expr::parse(text).unwrap();
+        let d = e.diff("x");
+        let at = |x: f64| {
+            e.eval(&|s: &str| match s {
+                "x" => Some(x),
+                other => env(other),
+            })
+            .unwrap()
+        };
+        let x0 = 0.7;
+        let h = 1e-6;
+        let fd = (at(x0 + h) - at(x0 - h)) / (2.0 * h);
+        let sym = d.eval(&env).unwrap();
+        assert!(
+            (fd - sym).abs() < 1e-6 * fd.abs().max(1.0),
+            "{text}: d = {d}, {sym} vs {fd}"
+        );
+    }
+}
+
+#[test]
+fn time_derivative_of_a_reference() {
+    // w = sin(0.1 t): w'''' = 1e-4 sin(0.1 t)
+    let mut w = Expr::parse("sin(0.1*t)").unwrap();
+    for _ in 0..4 {
+        w = w.time_derivative(|_| false);
+    }
+    let t = 3.0f64;
+    let got = w.eval(&|s: &str| (s == "t").then_some(t)).unwrap();
+    assert!((got - 1e-4 * (0.1 * t).sin()).abs() < 1e-16, "{w}");
+    let d = Expr::parse("k*phi^2")
+        .unwrap()
+        .time_derivative(|s| s == "phi");
+    assert_eq!(d.to_string(), "k*(2*phi*phi')");
+}
+
+#[test]
+fn intervals_enclose_sampled_values() {
+    let cases = [
+        "c*cos(delta)^2",
+        "c*r1*r2*cos(delta)^2/(J1*J2)",
+        "sin(delta)*c - r1",
+        "-(b1/J1 + b2/J2)",
+        "sqrt(c)*exp(-delta)",
+        "tan(delta)^3 - c*delta",
+    ];
+    let ranges = [
+        ("c", 0.5, 2.0),
+        ("delta", -0.4, 1.5),
+        ("r1", 0.01, 0.03),
+        ("r2", 0.04, 0.05),
+        ("J1", 1.0, 1.5),
+        ("J2", 2.0, 3.0),
+        ("b1", 0.1, 0.2),
+        ("b2", 0.0, 0.3),
+    ];
+    let iv = |s: &str| {
+        ranges
+            .iter()
+            .find(|r| r.0 == s)
+            .map(|r| Interval::new(r.1, r.2))
+    };
+    for text in cases {
+        let e = Expr::parse(text).unwrap();
+        let bound = e.eval_interval(&iv).unwrap();
+        for k in 0..200usize {
+            let f = |i: usize| ((k * (i + 3) * 7919) % 1000) as f64 / 999.0;
+            let val = |s: &str| {
+                let i = ranges.iter().position(|r| r.0 == s)?;
+                let r = ranges[i];
+                Some(r.1 + (r.2 - r.1) * f(i))
+            };
+            let v = e.eval(&val).unwrap();
+            assert!(bound.contains(v), "{text}: {v} outside {bound:?}");
+        }
+    }
+    // Over [-0.4, 1.9], cos(delta)^2 reaches 0 (at pi/2): no sign can be proven.
+    let g = Expr::parse("c*cos(delta)^2").unwrap();
+    let wide = g.eval_interval(&|s: &str| match s {
+        "c" => Some(Interval::new(0.5, 2.0)),
+        "delta" => Some(Interval::new(-0.4, 1.9)),
+        _ => None,
+    });
+    assert_eq!(wide.unwrap().sign(), None);
+    let narrow = g.eval_interval(&|s: &str| match s {
+        "c" => Some(Interval::new(0.5, 2.0)),
+        "delta" => Some(Interval::new(0.3, 0.4)),
+        _ => None,
+    });
+    assert_eq!(narrow.unwrap().sign(), Some(1));
+}
+
+fn arb_expr() -> impl Strategy<Value = String> {
+    let leaf = prop_oneof![
+        "[a-z][a-z0-9_]{0,3}".prop_filter("not a function name", |s| {
+            !["sin", "cos", "tan", "exp", "log", "sqrt"].contains(&s.as_str())
+        }),
+        (0u32..1000, 0i32..4).prop_map(|(n, k)| {
+            let x = f64::from(n) / 10f64.powi(k);
+            format!("{x}")
+        }),
+    ];
+    leaf.prop_recursive(6, 64, 2, |inner| {
+        prop_oneof![
+            (inner.clone(), inner.clone(), 0usize..5)
+                .prop_map(|(a, b, op)| { format!("({a}){}({b})", ["+", "-", "*", "/", "^"][op]) }),
+            inner.clone().prop_map(|a| format!("-({a})")),
+            inner.clone().prop_map(|a| format!("({a})'")),
+            (inner, 0usize..6).prop_map(|(a, f)| {
+                format!("{}({a})", ["sin", "cos", "tan", "exp", "log", "sqrt"][f])
+            }),
+        ]
+    })
+}
+
+proptest! {
+    #[test]
+    fn print_then_parse_is_the_identity(text in arb_expr()) {
+        let e = Expr::parse(&text).unwrap();
+        let printed = e.to_string();
+        let back = Expr::parse(&printed).unwrap();
+        prop_assert_eq!(back.sexp(), e.sexp(), "{} printed as {}", text, printed);
+        prop_assert_eq!(back.to_string(), printed);
+    }
+
+    #[test]
+    fn parser_never_panics(text in "\\PC{0,40}") {
+        let _ = Expr::parse(&text);
+    }
+}
