@@ -1,3 +1,4 @@
+#![allow(clippy::unwrap_used)]
 //! The expression language: precedence, unary minus, powers, functions, primes, errors with
 //! columns, evaluation, differentiation, intervals, and print-then-parse identity.
 

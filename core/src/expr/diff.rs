@@ -156,11 +156,9 @@ fn derive(e: &Expr, seed: &Seed) -> Expr {
     }
     let root = der.last().copied().flatten();
     match root {
-        Some(r) => Expr::from_rec(RecExpr::from(
-            b.rec.as_ref()[..=usize::from(r)].to_vec(),
-        ))
-        .map(|e| e.subexpr(e.root()))
-        .unwrap_or_else(|| Expr::num(Number::zero())),
+        Some(r) => Expr::from_rec(RecExpr::from(b.rec.as_ref()[..=usize::from(r)].to_vec()))
+            .map(|e| e.subexpr(e.root()))
+            .unwrap_or_else(|| Expr::num(Number::zero())),
         None => Expr::num(Number::zero()),
     }
 }

@@ -66,10 +66,7 @@ impl Value for f64 {
 }
 
 /// Evaluates bottom-up (a [`egg::RecExpr`] lists children before parents: no recursion).
-pub(crate) fn fold<V: Value>(
-    e: &Expr,
-    env: &dyn Fn(&str) -> Option<V>,
-) -> Result<V, EvalError> {
+pub(crate) fn fold<V: Value>(e: &Expr, env: &dyn Fn(&str) -> Option<V>) -> Result<V, EvalError> {
     let nodes = e.rec().as_ref();
     let mut vals: Vec<V> = Vec::with_capacity(nodes.len());
     for node in nodes {

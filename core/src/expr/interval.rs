@@ -87,7 +87,10 @@ impl Interval {
             return Interval::point(1.0);
         }
         if k < 0 {
-            return Interval::point(1.0).div(&self.powi(-k));
+            return Interval::point(1.0) / self.powi(-k);
+        }
+        if k == 1 {
+            return *self;
         }
         let (a, b) = (self.lo.powi(k), self.hi.powi(k));
         if k % 2 == 1 || self.lo >= 0.0 {
@@ -105,7 +108,10 @@ impl Interval {
         if !(self.hi - self.lo).is_finite() || self.hi - self.lo >= 2.0 * PI {
             return Interval::new(-1.0, 1.0);
         }
-        let (mut lo, mut hi) = (self.lo.cos().min(self.hi.cos()), self.lo.cos().max(self.hi.cos()));
+        let (mut lo, mut hi) = (
+            self.lo.cos().min(self.hi.cos()),
+            self.lo.cos().max(self.hi.cos()),
+        );
         // Extrema of cos at k*pi: +1 for even k, -1 for odd k.
         let k0 = (self.lo / PI).ceil() as i64;
         let k1 = (self.hi / PI).floor() as i64;
@@ -130,12 +136,25 @@ impl Value for Interval {
         }
     }
     fn add(&self, o: &Self) -> Self {
+        if *o == Interval::point(0.0) {
+            return *self;
+        }
+        if *self == Interval::point(0.0) {
+            return *o;
+        }
         Interval::out(self.lo + o.lo, self.hi + o.hi)
     }
     fn sub(&self, o: &Self) -> Self {
         Interval::out(self.lo - o.hi, self.hi - o.lo)
     }
     fn mul(&self, o: &Self) -> Self {
+        // Exact cases: multiplying by the point 1 changes nothing.
+        if *o == Interval::point(1.0) {
+            return *self;
+        }
+        if *self == Interval::point(1.0) {
+            return *o;
+        }
         let c = [
             self.lo * o.lo,
             self.lo * o.hi,
@@ -157,10 +176,11 @@ impl Value for Interval {
         self.mul(&Interval::out(1.0 / o.hi, 1.0 / o.lo))
     }
     fn pow(&self, o: &Self, exponent: Option<&Number>) -> Self {
-        if let Some(k) = exponent.and_then(Number::to_integer) {
-            if let Ok(k) = i32::try_from(k) {
-                return self.powi(k);
-            }
+        if let Some(k) = exponent
+            .and_then(Number::to_integer)
+            .and_then(|k| i32::try_from(k).ok())
+        {
+            return self.powi(k);
         }
         if self.lo <= 0.0 {
             return Interval::undefined();
@@ -204,5 +224,27 @@ impl Value for Interval {
             }
             _ => Interval::undefined(),
         }
+    }
+}
+
+macro_rules! interval_op {
+    ($tr:ident, $f:ident, $via:ident) => {
+        impl std::ops::$tr for Interval {
+            type Output = Interval;
+            fn $f(self, o: Interval) -> Interval {
+                Value::$via(&self, &o)
+            }
+        }
+    };
+}
+interval_op!(Add, add, add);
+interval_op!(Sub, sub, sub);
+interval_op!(Mul, mul, mul);
+interval_op!(Div, div, div);
+
+impl std::ops::Neg for Interval {
+    type Output = Interval;
+    fn neg(self) -> Interval {
+        Value::neg(&self)
     }
 }

@@ -227,7 +227,11 @@ fn copy_into(dst: &mut RecExpr<Math>, src: &RecExpr<Math>, id: Id) -> Id {
     let mut last = Id::from(0usize);
     for i in 0..n {
         if reach[i] {
-            last = dst.add(src[Id::from(i)].clone().map_children(|c| map[usize::from(c)]));
+            last = dst.add(
+                src[Id::from(i)]
+                    .clone()
+                    .map_children(|c| map[usize::from(c)]),
+            );
             map[i] = last;
         }
     }

@@ -22,3 +22,4 @@ pub use interval::Interval;
 pub use language::{Expr, Math};
 pub use number::Number;
 pub use parse::ParseError;
+pub use print::latex_symbol;

@@ -80,7 +80,11 @@ impl Number {
         for _ in 0..e.unsigned_abs() {
             acc = acc.checked_mul(self)?;
         }
-        if e < 0 { Number::one().checked_div(&acc) } else { Some(acc) }
+        if e < 0 {
+            Number::one().checked_div(&acc)
+        } else {
+            Some(acc)
+        }
     }
     /// Whether the value has a finite decimal expansion (denominator 2^a 5^b).
     fn is_decimal(&self) -> bool {

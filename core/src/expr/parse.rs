@@ -262,10 +262,12 @@ impl Parser<'_> {
             }
         }
         let text: String = self.chars[start..self.pos].iter().collect();
-        let n: Number = text.parse().map_err(|e: super::number::NumberError| ParseError {
-            column: start + 1,
-            message: e.0,
-        })?;
+        let n: Number = text
+            .parse()
+            .map_err(|e: super::number::NumberError| ParseError {
+                column: start + 1,
+                message: e.0,
+            })?;
         if self
             .peek()
             .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')

@@ -42,12 +42,20 @@ fn infix(e: &Expr, id: Id, need: u8, out: &mut String) {
     match node {
         Math::Add([a, b]) | Math::Sub([a, b]) => {
             infix(e, *a, SUM, out);
-            out.push_str(if matches!(node, Math::Add(_)) { " + " } else { " - " });
+            out.push_str(if matches!(node, Math::Add(_)) {
+                " + "
+            } else {
+                " - "
+            });
             infix(e, *b, PRODUCT, out);
         }
         Math::Mul([a, b]) | Math::Div([a, b]) => {
             infix(e, *a, PRODUCT, out);
-            out.push(if matches!(node, Math::Mul(_)) { '*' } else { '/' });
+            out.push(if matches!(node, Math::Mul(_)) {
+                '*'
+            } else {
+                '/'
+            });
             infix(e, *b, UNARY, out);
         }
         Math::Neg([a]) => {
@@ -139,7 +147,11 @@ fn latex(e: &Expr, id: Id, need: u8, out: &mut String) {
     match node {
         Math::Add([a, b]) | Math::Sub([a, b]) => {
             latex(e, *a, SUM, out);
-            out.push_str(if matches!(node, Math::Add(_)) { " + " } else { " - " });
+            out.push_str(if matches!(node, Math::Add(_)) {
+                " + "
+            } else {
+                " - "
+            });
             latex(e, *b, PRODUCT, out);
         }
         Math::Mul([a, b]) => {

@@ -1,0 +1,338 @@
+//! Elimination along the chain, the way (3)-(4) do it for two bodies.
+//!
+//! With the coordinates ordered along the chain from the input (position 0) to the output
+//! (position m-1), each coordinate is written `q_j = A_j(s) y / d_j`. The equation of the body
+//! furthest from the input is solved for its neighbour, and so on towards the input:
+//!
+//! ```text
+//! A_{m-1} = 1, d_{m-1} = 1, c_k = P_{k,k-1} (must be free of s, provably non-zero)
+//! A_{k-1} = -(P_kk A_k + P_{k,k+1} c_{k+1} A_{k+1}),   d_{k-1} = c_k d_k
+//! input row:  (P_00 A_0 + P_01 c_1 A_1) y = b_0 d_0 u,   i.e. D(s) y = N u
+//! ```
+//!
+//! Everything is fraction-free polynomial algebra; the only division is the final one by the
+//! leading coefficient of D.
+
+use super::frac::Frac;
+use super::linear::{Origin, SPoly, System, trim};
+use super::poly::Poly;
+use super::structure::atom_interval;
+use super::{EliminationStep, ReduceError, located};
+use crate::model::{Model, ModelErrors};
+
+/// The result: D(s) y = N u along `path`.
+#[derive(Clone, Debug)]
+pub(crate) struct Elimination {
+    pub d: SPoly,
+    pub n: Poly,
+    pub steps: Vec<EliminationStep>,
+}
+
+fn sp_mul(a: &SPoly, b: &SPoly) -> Result<SPoly, ReduceError> {
+    if a.is_empty() || b.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut out = vec![Poly::zero(); a.len() + b.len() - 1];
+    for (i, x) in a.iter().enumerate() {
+        if x.is_zero() {
+            continue;
+        }
+        for (j, y) in b.iter().enumerate() {
+            out[i + j] = out[i + j].add(&x.mul(y)?)?;
+        }
+    }
+    trim(&mut out);
+    Ok(out)
+}
+
+fn sp_add(a: &SPoly, b: &SPoly) -> Result<SPoly, ReduceError> {
+    let mut out = vec![Poly::zero(); a.len().max(b.len())];
+    for (i, x) in a.iter().enumerate() {
+        out[i] = out[i].add(x)?;
+    }
+    for (i, y) in b.iter().enumerate() {
+        out[i] = out[i].add(y)?;
+    }
+    trim(&mut out);
+    Ok(out)
+}
+
+fn sp_scale(a: &SPoly, p: &Poly) -> Result<SPoly, ReduceError> {
+    let mut out = a.iter().map(|x| x.mul(p)).collect::<Result<SPoly, _>>()?;
+    trim(&mut out);
+    Ok(out)
+}
+
+fn sp_neg(a: &SPoly) -> Result<SPoly, ReduceError> {
+    a.iter().map(Poly::neg).collect()
+}
+
+/// Eliminates every coordinate but the output.
+pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, ModelErrors> {
+    let n = sys.coords.len();
+    let at = |o: &Origin, msg: String| located(model, o.loc, &o.key, msg);
+    let nz = |i: usize, k: usize| !sys.rows[i].p[k].is_empty();
+    for i in 0..n {
+        if !nz(i, i) {
+            return Err(at(
+                &sys.row_origin[i],
+                format!(
+                    "{} has no term in its own coordinate `{}`; each equation must be the equation of motion of its coordinate",
+                    sys.row_origin[i].label, sys.coords[i]
+                ),
+            ));
+        }
+    }
+    let inputs: Vec<usize> = (0..n).filter(|i| !sys.rows[*i].b.is_zero()).collect();
+    let input = match inputs.as_slice() {
+        [i] => *i,
+        [] => {
+            return Err(at(
+                &sys.row_origin[sys.output],
+                format!("the input `{}` appears in no equation", sys.input_symbol),
+            ));
+        }
+        [_, second, ..] => {
+            return Err(at(
+                &sys.row_origin[*second],
+                format!(
+                    "the input `{}` acts on more than one coordinate ({}); the normal form needs it to act on one end of the chain",
+                    sys.input_symbol,
+                    inputs
+                        .iter()
+                        .map(|i| sys.coords[*i].as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        }
+    };
+    let neighbours = |i: usize| -> Vec<usize> {
+        (0..n)
+            .filter(|k| *k != i && (nz(i, *k) || nz(*k, i)))
+            .collect()
+    };
+    // Reachability.
+    let mut seen = vec![false; n];
+    let mut stack = vec![input];
+    seen[input] = true;
+    while let Some(i) = stack.pop() {
+        for k in neighbours(i) {
+            if !seen[k] {
+                seen[k] = true;
+                stack.push(k);
+            }
+        }
+    }
+    let off_path_error = |names: Vec<&str>, o: &Origin, why: &str| {
+        at(
+            o,
+            format!(
+                "{why}: {} {} not on the path from the input `{}` to the output `{}`; such bodies add zeros to the transfer function (internal dynamics), so the relative degree is below the order and the normal form (5) does not exist. Put the output at the far end of a chain from the input",
+                names.join(", "),
+                if names.len() == 1 { "is" } else { "are" },
+                sys.coords[input],
+                sys.coords[sys.output]
+            ),
+        )
+    };
+    if !seen[sys.output] {
+        return Err(at(
+            &sys.row_origin[sys.output],
+            format!(
+                "the output `{}` is not reachable from the input `{}`: no coupling connects them",
+                sys.coords[sys.output], sys.coords[input]
+            ),
+        ));
+    }
+    // Walk the chain.
+    let mut path = vec![input];
+    let mut prev: Option<usize> = None;
+    let mut cur = input;
+    while cur != sys.output {
+        let next: Vec<usize> = neighbours(cur)
+            .into_iter()
+            .filter(|k| Some(*k) != prev)
+            .collect();
+        match next.as_slice() {
+            [k] if !path.contains(k) => {
+                prev = Some(cur);
+                cur = *k;
+                path.push(cur);
+            }
+            [k] => {
+                return Err(at(
+                    &sys.row_origin[*k],
+                    format!(
+                        "the couplings around `{}` form a loop; gearforge reduces chains",
+                        sys.coords[*k]
+                    ),
+                ));
+            }
+            _ => {
+                let off: Vec<&str> = next.iter().map(|k| sys.coords[*k].as_str()).collect();
+                return Err(off_path_error(
+                    off,
+                    &sys.row_origin[cur],
+                    &format!("`{}` branches", sys.coords[cur]),
+                ));
+            }
+        }
+    }
+    let beyond: Vec<&str> = neighbours(sys.output)
+        .into_iter()
+        .filter(|k| Some(*k) != prev)
+        .map(|k| sys.coords[k].as_str())
+        .collect();
+    if !beyond.is_empty() {
+        return Err(off_path_error(
+            beyond,
+            &sys.row_origin[sys.output],
+            "the output is not at the far end of the chain",
+        ));
+    }
+    let off: Vec<&str> = (0..n)
+        .filter(|i| !path.contains(i))
+        .map(|i| sys.coords[i].as_str())
+        .collect();
+    if !off.is_empty() {
+        return Err(off_path_error(
+            off,
+            &sys.row_origin[input],
+            "the train branches",
+        ));
+    }
+    for (a, &i) in path.iter().enumerate() {
+        for (b, &k) in path.iter().enumerate() {
+            if a.abs_diff(b) > 1 && nz(i, k) {
+                return Err(at(
+                    &sys.row_origin[i],
+                    format!(
+                        "`{}` is coupled to `{}`, which closes a loop; gearforge reduces chains",
+                        sys.coords[i], sys.coords[k]
+                    ),
+                ));
+            }
+        }
+    }
+
+    let m = path.len();
+    let p = |a: usize, b: usize| &sys.rows[path[a]].p[path[b]];
+    let iv = |poly: &Poly| poly.eval_interval(&|a| atom_interval(model, &sys.atoms, a));
+    let err = |o: &Origin, e: ReduceError| at(o, e.to_string());
+    // c_k = P_{k,k-1}: solving row k for q_{k-1} needs it free of s and non-zero.
+    let mut c: Vec<Poly> = vec![Poly::one(); m];
+    for k in 1..m {
+        let origin = sys
+            .link_origin
+            .get(&(path[k].min(path[k - 1]), path[k].max(path[k - 1])))
+            .unwrap_or(&sys.row_origin[path[k]]);
+        let ck = p(k, k - 1);
+        if ck.len() > 1 {
+            return Err(at(
+                origin,
+                format!(
+                    "{} couples `{}` to `{}` through a derivative (damping in the coupling): the equation of `{}` is then differential, not algebraic, in `{}`. The transfer function gains a zero and the relative degree drops below the order (internal dynamics), which the normal form (5) cannot express; model the damping to ground on the bodies instead",
+                    origin.label,
+                    sys.coords[path[k]],
+                    sys.coords[path[k - 1]],
+                    sys.coords[path[k]],
+                    sys.coords[path[k - 1]]
+                ),
+            ));
+        }
+        if iv(&ck[0]).sign().is_none() {
+            return Err(at(
+                origin,
+                format!(
+                    "the coupling term `{}` between `{}` and `{}` is not provably non-zero over the parameter ranges",
+                    ck[0].to_expr(&sys.atoms),
+                    sys.coords[path[k]],
+                    sys.coords[path[k - 1]]
+                ),
+            ));
+        }
+        c[k] = ck[0].clone();
+    }
+    let b0 = &sys.rows[input].b;
+    if iv(b0).sign().is_none() {
+        return Err(at(
+            &sys.row_origin[input],
+            format!(
+                "the input gain `{}` is not provably non-zero over the parameter ranges",
+                b0.to_expr(&sys.atoms)
+            ),
+        ));
+    }
+    // A_j and d_j.
+    let mut a_of: Vec<SPoly> = vec![Vec::new(); m];
+    let mut d_of: Vec<Poly> = vec![Poly::one(); m];
+    a_of[m - 1] = vec![Poly::one()];
+    let mut steps = Vec::new();
+    for k in (1..m).rev() {
+        let origin = &sys.row_origin[path[k]];
+        let go = || -> Result<(SPoly, Poly), ReduceError> {
+            let mut next = sp_mul(p(k, k), &a_of[k])?;
+            if k + 1 < m {
+                next = sp_add(
+                    &next,
+                    &sp_scale(&sp_mul(p(k, k + 1), &a_of[k + 1])?, &c[k + 1])?,
+                )?;
+            }
+            Ok((sp_neg(&next)?, c[k].mul(&d_of[k])?))
+        };
+        let (a, d) = go().map_err(|e| err(origin, e))?;
+        a_of[k - 1] = a;
+        d_of[k - 1] = d;
+        let terms = a_of[k - 1]
+            .iter()
+            .enumerate()
+            .filter(|(_, x)| !x.is_zero())
+            .map(|(i, x)| Ok((i, Frac::new(x.clone(), d_of[k - 1].clone())?)))
+            .collect::<Result<Vec<_>, ReduceError>>()
+            .map_err(|e| err(origin, e))?;
+        steps.push(EliminationStep {
+            coordinate: sys.coords[path[k - 1]].clone(),
+            from_equation_of: sys.coords[path[k]].clone(),
+            terms,
+        });
+    }
+    let origin = &sys.row_origin[input];
+    let go = || -> Result<(SPoly, Poly), ReduceError> {
+        let mut d = sp_mul(p(0, 0), &a_of[0])?;
+        if m > 1 {
+            d = sp_add(&d, &sp_scale(&sp_mul(p(0, 1), &a_of[1])?, &c[1])?)?;
+        }
+        Ok((d, b0.mul(&d_of[0])?))
+    };
+    let (d, nn) = go().map_err(|e| err(origin, e))?;
+    if d.len() < 2 {
+        return Err(at(
+            origin,
+            "the reduced equation has no derivative of the output: there is no dynamics to control"
+                .into(),
+        ));
+    }
+    let lead = &d[d.len() - 1];
+    if iv(lead).sign().is_none() {
+        // Name the body whose own highest coefficient is the culprit, if one is.
+        let culprit = path
+            .iter()
+            .find(|i| {
+                sys.rows[**i].p[**i]
+                    .last()
+                    .is_none_or(|l| iv(l).sign().is_none())
+            })
+            .copied()
+            .unwrap_or(input);
+        return Err(at(
+            &sys.row_origin[culprit],
+            format!(
+                "the coefficient of the highest derivative, `{}`, is not provably non-zero over the parameter ranges (check the inertia of {})",
+                lead.to_expr(&sys.atoms),
+                sys.row_origin[culprit].label
+            ),
+        ));
+    }
+    Ok(Elimination { d, n: nn, steps })
+}

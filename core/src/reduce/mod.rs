@@ -1,0 +1,171 @@
+//! Symbolic reduction: a model's train or equations -> Euler-Lagrange equations -> elimination of
+//! every coordinate but the output -> the uncertain normal form (5), with its unknown-parameter
+//! structure (known coefficients, lumped unknowns, nominal values, intervals, signs).
+//!
+//! The algebra is exact ([`poly`]: Laurent polynomials with rational coefficients over atoms);
+//! egg simplifies each coefficient for display and every simplified form is verified against
+//! the exact one ([`simplify`]).
+//!
+//! ```
+//! let m = gearforge_core::model::load_str(include_str!("../../../models/two_wheel.yaml"), "two_wheel.yaml").unwrap();
+//! let d = gearforge_core::reduce::derive(&m).unwrap();
+//! assert_eq!(d.normal_form.order, 4);
+//! assert_eq!(d.normal_form.lumped.len(), 1);
+//! assert!(d.normal_form.theta_f[0].is_zero());
+//! assert!(d.normal_form.theta_f[3].known);
+//! ```
+
+mod chain;
+mod frac;
+mod lagrange;
+mod linear;
+pub mod poly;
+mod report;
+pub mod simplify;
+mod structure;
+
+pub use frac::Frac;
+pub use report::{to_json, to_latex, to_text};
+pub use structure::{Coefficient, LumpedUnknown, NormalForm};
+
+use crate::model::{Loc, Model, ModelError, ModelErrors, Plant};
+use thiserror::Error;
+
+/// What went wrong in the algebra, before a model location is attached.
+#[derive(Clone, Debug, PartialEq, Eq, Error)]
+pub enum ReduceError {
+    /// Exact arithmetic left its range.
+    #[error("{0}")]
+    Arithmetic(String),
+    /// A polynomial grew beyond the term limit.
+    #[error("an intermediate expression grew beyond {0} terms")]
+    TooLarge(usize),
+    /// A symbol with no role.
+    #[error("`{0}` is not a parameter, a coordinate or the input")]
+    UnknownSymbol(String),
+    /// The equations are not linear in the coordinates and the input.
+    #[error("{0}")]
+    Nonlinear(String),
+}
+
+/// One Euler-Lagrange equation (or given equation) in operator form.
+#[derive(Clone, Debug)]
+pub struct MotionEquation {
+    /// The coordinate it belongs to.
+    pub coordinate: String,
+    /// The equation as text, `lhs = rhs`.
+    pub text: String,
+}
+
+/// One elimination step: a coordinate expressed through the output and its derivatives.
+#[derive(Clone, Debug)]
+pub struct EliminationStep {
+    /// The coordinate eliminated.
+    pub coordinate: String,
+    /// The equation (of this coordinate's neighbour) that was solved for it.
+    pub from_equation_of: String,
+    /// `coordinate = sum_k coefficient_k * y^(k)`: (derivative order, coefficient).
+    pub terms: Vec<(usize, Frac)>,
+}
+
+/// The physical train after rigid meshes are eliminated: numeric-ready expressions.
+#[derive(Clone, Debug)]
+pub struct ReducedTrain {
+    /// Coordinates (the representative body of each rigid group).
+    pub coordinates: Vec<String>,
+    /// Reflected inertia per coordinate.
+    pub inertia: Vec<crate::expr::Expr>,
+    /// Viscous damping to ground per coordinate (reflected).
+    pub damping: Vec<crate::expr::Expr>,
+    /// Elastic links between coordinates.
+    pub links: Vec<ReducedLink>,
+    /// Coordinate the input acts on, and the gain of u on it.
+    pub input: usize,
+    /// Gain of u on the input coordinate (1 unless the input body is geared to it).
+    pub input_gain: crate::expr::Expr,
+    /// The output coordinate.
+    pub output: usize,
+    /// For each body of the model: (coordinate, gain) with phi_body = gain * q_coordinate.
+    pub body_map: Vec<(String, usize, crate::expr::Expr)>,
+}
+
+/// An elastic link: relative displacement `ga*q[a] - gb*q[b]`.
+#[derive(Clone, Debug)]
+pub struct ReducedLink {
+    /// Index of the coupling in the model.
+    pub coupling: usize,
+    /// First coordinate.
+    pub a: usize,
+    /// Second coordinate.
+    pub b: usize,
+    /// Gain on `a`.
+    pub ga: crate::expr::Expr,
+    /// Gain on `b`.
+    pub gb: crate::expr::Expr,
+    /// Stiffness.
+    pub stiffness: crate::expr::Expr,
+    /// Damping (0 if none).
+    pub damping: crate::expr::Expr,
+}
+
+/// Everything the derivation found.
+#[derive(Clone, Debug)]
+pub struct Derivation {
+    /// Model name.
+    pub model: String,
+    /// Which plant description it started from: `train`, `equations` or `normal_form`.
+    pub source: &'static str,
+    /// The equations of motion (Euler-Lagrange, or as given).
+    pub equations: Vec<MotionEquation>,
+    /// The elimination, far end first.
+    pub steps: Vec<EliminationStep>,
+    /// The normal form (5).
+    pub normal_form: NormalForm,
+    /// The physical train (train models only).
+    pub train: Option<ReducedTrain>,
+}
+
+/// A located error for `model` at `loc`.
+pub(crate) fn located(
+    model: &Model,
+    loc: Loc,
+    key: &str,
+    message: impl Into<String>,
+) -> ModelErrors {
+    ModelErrors::from(ModelError::new(model.file.clone(), loc, key, message))
+}
+
+/// Derives the normal form of a model.
+///
+/// Errors carry the location of the body, coupling or equation they concern.
+pub fn derive(model: &Model) -> Result<Derivation, ModelErrors> {
+    let (source, system, train) = match &model.plant {
+        Plant::Train(t) => {
+            let (sys, reduced) = lagrange::from_train(model, t)?;
+            ("train", sys, Some(reduced))
+        }
+        Plant::Equations(eqs) => ("equations", linear::from_equations(model, eqs)?, None),
+        Plant::NormalForm(nf) => {
+            let normal_form = structure::from_spec(model, nf)?;
+            return Ok(Derivation {
+                model: model.name.value.clone(),
+                source: "normal_form",
+                equations: Vec::new(),
+                steps: Vec::new(),
+                normal_form,
+                train: None,
+            });
+        }
+    };
+    let equations = system.equations_text();
+    let elim = chain::eliminate(model, &system)?;
+    let normal_form = structure::build(model, &system, &elim)?;
+    Ok(Derivation {
+        model: model.name.value.clone(),
+        source,
+        equations,
+        steps: elim.steps,
+        normal_form,
+        train,
+    })
+}

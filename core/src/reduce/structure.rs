@@ -1,0 +1,318 @@
+//! The normal form (5) and its unknown-parameter structure.
+//!
+//! Every coefficient is classified known (only known parameters: computed, not adapted) or
+//! unknown, and written as an affine function of the fewest lumped unknowns, the distinct
+//! monomials in the unknown parameters: `theta = k_0 + sum_j k_j lambda_j` with every `k`
+//! known. Nominal values come from the nominal parameters; intervals enclose every value over
+//! the parameter ranges (the tighter of the exact and the simplified form's enclosures).
+
+use super::ReduceError;
+use super::chain::Elimination;
+use super::frac::Frac;
+use super::linear::System;
+use super::poly::{AtomId, AtomKind, Atoms, Mono, Poly, SymbolRole, from_expr};
+use super::simplify;
+use crate::expr::{Expr, Interval};
+use crate::model::{Model, ModelErrors, NormalFormSpec};
+
+/// One coefficient of the normal form.
+#[derive(Clone, Debug)]
+pub struct Coefficient {
+    /// Simplified expression in the parameters (verified equal to the exact form).
+    pub expr: Expr,
+    /// Whether it depends on known parameters only.
+    pub known: bool,
+    /// Value at the nominal parameters.
+    pub nominal: f64,
+    /// Encloses every value over the parameter ranges.
+    pub interval: Interval,
+    /// The sign, when the interval proves it.
+    pub sign: Option<i8>,
+    /// `k_0` (the known part): expression and value.
+    pub constant: (Expr, f64),
+    /// `(lumped index, k_j expression, k_j value)` for each lumped unknown it involves.
+    pub lumped: Vec<(usize, Expr, f64)>,
+    /// The exact form.
+    pub exact: Frac,
+}
+
+impl Coefficient {
+    /// Whether the coefficient is identically zero.
+    pub fn is_zero(&self) -> bool {
+        self.exact.is_zero()
+    }
+}
+
+/// A lumped unknown: a monomial in the unknown parameters.
+#[derive(Clone, Debug)]
+pub struct LumpedUnknown {
+    /// Identifier (`kappa`, or the parameter's name when it is a single parameter).
+    pub name: String,
+    /// The monomial.
+    pub expr: Expr,
+    /// Value at the nominal parameters.
+    pub nominal: f64,
+    /// Encloses every value over the parameter ranges.
+    pub interval: Interval,
+    /// The sign, when the interval proves it.
+    pub sign: Option<i8>,
+    /// The exact monomial.
+    pub mono: Mono,
+}
+
+/// The uncertain normal form (5): `x_k' = x_{k+1}`, `x_n' = sum_k theta_f[k] x_k + theta_g u + d`.
+#[derive(Clone, Debug)]
+pub struct NormalForm {
+    /// Model name.
+    pub model: String,
+    /// Order n.
+    pub order: usize,
+    /// The output (tracked) coordinate.
+    pub output: String,
+    /// The state names, `y, y', ..., y^(n-1)` written with the output's name.
+    pub states: Vec<String>,
+    /// Coefficients of x1..xn.
+    pub theta_f: Vec<Coefficient>,
+    /// Input gain.
+    pub theta_g: Coefficient,
+    /// Lumped unknowns, in order of first appearance (theta_f x1..xn, then theta_g).
+    pub lumped: Vec<LumpedUnknown>,
+    /// The atoms the exact forms are written over.
+    pub atoms: Atoms,
+}
+
+/// The value of an atom at the nominal parameters.
+pub(crate) fn atom_nominal(model: &Model, atoms: &Atoms, a: AtomId) -> f64 {
+    match atoms.kind(a) {
+        AtomKind::Param { .. } => model
+            .parameters
+            .get(atoms.name(a))
+            .map_or(f64::NAN, |p| p.nominal()),
+        AtomKind::Opaque { expr, .. } => expr
+            .eval(&|s: &str| model.parameters.get(s).map(|p| p.nominal()))
+            .unwrap_or(f64::NAN),
+        _ => f64::NAN,
+    }
+}
+
+/// The interval of an atom over the parameter ranges.
+pub(crate) fn atom_interval(model: &Model, atoms: &Atoms, a: AtomId) -> Interval {
+    let range = |s: &str| {
+        model.parameters.get(s).map(|p| {
+            let (lo, hi) = p.range();
+            Interval::new(lo, hi)
+        })
+    };
+    match atoms.kind(a) {
+        AtomKind::Param { .. } => range(atoms.name(a)).unwrap_or_else(Interval::entire),
+        AtomKind::Opaque { expr, .. } => expr
+            .eval_interval(&range)
+            .unwrap_or_else(|_| Interval::entire()),
+        _ => Interval::entire(),
+    }
+}
+
+/// Builds the normal form from D(s) y = N u.
+pub(crate) fn build(
+    model: &Model,
+    sys: &System,
+    elim: &Elimination,
+) -> Result<NormalForm, ModelErrors> {
+    let n = elim.d.len() - 1;
+    let lead = &elim.d[n];
+    let origin = &sys.row_origin[sys.output];
+    let err = |e: ReduceError| super::located(model, origin.loc, &origin.key, e.to_string());
+    let mut exact_f = Vec::with_capacity(n);
+    for k in 0..n {
+        exact_f.push(Frac::new(elim.d[k].neg().map_err(err)?, lead.clone()).map_err(err)?);
+    }
+    let exact_g = Frac::new(elim.n.clone(), lead.clone()).map_err(err)?;
+    let output = sys.coords[sys.output].clone();
+    finish(model, sys.atoms.clone(), &output, exact_f, exact_g).map_err(err)
+}
+
+/// Builds the normal form of a `normal_form:` model.
+pub(crate) fn from_spec(model: &Model, nf: &NormalFormSpec) -> Result<NormalForm, ModelErrors> {
+    let mut atoms = Atoms::default();
+    let role = |s: &str| {
+        model
+            .parameters
+            .get(s)
+            .map(|p| SymbolRole::Param(p.is_known()))
+    };
+    let mut fs = Vec::new();
+    for (k, e) in nf.theta_f.iter().enumerate() {
+        let p = from_expr(&e.value, &mut atoms, &[], &role).map_err(|er| {
+            super::located(
+                model,
+                e.loc,
+                &format!("normal_form.theta_f[{k}]"),
+                er.to_string(),
+            )
+        })?;
+        fs.push(Frac::poly(p));
+    }
+    let g = from_expr(&nf.theta_g.value, &mut atoms, &[], &role).map_err(|er| {
+        super::located(model, nf.theta_g.loc, "normal_form.theta_g", er.to_string())
+    })?;
+    let gi = Frac::poly(g.clone()).eval_interval(&|a| atom_interval(model, &atoms, a));
+    if gi.sign().is_none() {
+        return Err(super::located(
+            model,
+            nf.theta_g.loc,
+            "normal_form.theta_g",
+            format!(
+                "theta_g = `{}` is not provably non-zero over the parameter ranges (it lies in [{}, {}]); the controller divides by it",
+                nf.theta_g.value,
+                gi.lo(),
+                gi.hi()
+            ),
+        ));
+    }
+    finish(model, atoms, "y", fs, Frac::poly(g))
+        .map_err(|e| super::located(model, nf.order.loc, "normal_form", e.to_string()))
+}
+
+fn finish(
+    model: &Model,
+    mut atoms: Atoms,
+    output: &str,
+    exact_f: Vec<Frac>,
+    exact_g: Frac,
+) -> Result<NormalForm, ReduceError> {
+    let n = exact_f.len();
+    // Coefficients whose denominator involves unknowns become polynomials over a reciprocal atom.
+    let mut affine_src: Vec<Frac> = Vec::new();
+    for f in exact_f.iter().chain(std::iter::once(&exact_g)) {
+        let den_known = f.den.atoms().iter().all(|a| atoms.is_known(*a));
+        if den_known {
+            affine_src.push(f.clone());
+        } else {
+            let name = format!("1/({})", f.den.to_expr(&atoms));
+            let expr = Expr::num(crate::expr::Number::one()).div(&f.den.to_expr(&atoms));
+            let r = atoms.intern(&name, AtomKind::Opaque { expr, known: false });
+            affine_src.push(Frac::poly(f.num.mul(&Poly::atom(r))?));
+        }
+    }
+    // Lumped unknowns: distinct unknown monomials, in order of first appearance.
+    let mut monos: Vec<Mono> = Vec::new();
+    let split = |atoms: &Atoms, m: &Mono| m.split(|a| atoms.is_known(a));
+    for f in &affine_src {
+        for m in f.num.0.keys() {
+            let (_, unknown) = split(&atoms, m);
+            if unknown != Mono::one() && !monos.contains(&unknown) {
+                monos.push(unknown);
+            }
+        }
+    }
+    let params_named = |s: &str| model.parameters.contains_key(s);
+    let plural = monos.len() > 1;
+    let mut lumped = Vec::new();
+    for (j, m) in monos.iter().enumerate() {
+        let single = match m.0.as_slice() {
+            [(a, 1)] if matches!(atoms.kind(*a), AtomKind::Param { .. }) => {
+                Some(atoms.name(*a).to_owned())
+            }
+            _ => None,
+        };
+        let name = single.unwrap_or_else(|| {
+            let base = if plural {
+                format!("kappa{}", j + 1)
+            } else {
+                "kappa".to_owned()
+            };
+            if params_named(&base) {
+                format!("lumped{}", j + 1)
+            } else {
+                base
+            }
+        });
+        let p = Poly::monomial(m.clone(), crate::expr::Number::one());
+        let nominal = p.eval(&|a| atom_nominal(model, &atoms, a));
+        let interval = p.eval_interval(&|a| atom_interval(model, &atoms, a));
+        lumped.push(LumpedUnknown {
+            name,
+            expr: p.to_expr(&atoms),
+            nominal,
+            interval,
+            sign: interval.sign(),
+            mono: m.clone(),
+        });
+    }
+    let coefficient =
+        |atoms: &Atoms, exact: &Frac, src: &Frac| -> Result<Coefficient, ReduceError> {
+            let known = exact.atoms().iter().all(|a| atoms.is_known(*a));
+            let nom = |a| atom_nominal(model, atoms, a);
+            let ivf = |a| atom_interval(model, atoms, a);
+            let nominal = exact.eval(&nom);
+            let expr = simplify::simplify(exact, atoms)?;
+            // k_0 + sum k_j lambda_j, each k a known fraction over the same denominator.
+            let mut parts: Vec<(Option<usize>, Poly)> = Vec::new();
+            for (m, c) in &src.num.0 {
+                let (kn, unk) = split(atoms, m);
+                let idx = monos.iter().position(|x| *x == unk);
+                let term = Poly::monomial(kn, *c);
+                match parts.iter_mut().find(|(i, _)| *i == idx) {
+                    Some((_, p)) => *p = p.add(&term)?,
+                    None => parts.push((idx, term)),
+                }
+            }
+            let mut constant = (Expr::num(crate::expr::Number::zero()), 0.0);
+            let mut lumped_terms = Vec::new();
+            let mut affine_iv = Interval::point(0.0);
+            for (idx, p) in parts {
+                let k = Frac::new(p, src.den.clone())?;
+                let ke = simplify::simplify(&k, atoms)?;
+                let kv = k.eval(&nom);
+                match idx {
+                    None => {
+                        affine_iv = affine_iv + k.eval_interval(&ivf);
+                        constant = (ke, kv);
+                    }
+                    Some(j) => {
+                        affine_iv = affine_iv + k.eval_interval(&ivf) * lumped[j].interval;
+                        lumped_terms.push((j, ke, kv));
+                    }
+                }
+            }
+            lumped_terms.sort_by_key(|t| t.0);
+            let direct = exact.eval_interval(&ivf);
+            let simplified = expr
+                .eval_interval(&|s: &str| {
+                    model.parameters.get(s).map(|p| {
+                        let (lo, hi) = p.range();
+                        Interval::new(lo, hi)
+                    })
+                })
+                .unwrap_or_else(|_| Interval::entire());
+            let interval = direct.intersect(&affine_iv).intersect(&simplified);
+            Ok(Coefficient {
+                expr,
+                known,
+                nominal,
+                interval,
+                sign: interval.sign(),
+                constant,
+                lumped: lumped_terms,
+                exact: exact.clone(),
+            })
+        };
+    let mut theta_f = Vec::with_capacity(n);
+    for k in 0..n {
+        theta_f.push(coefficient(&atoms, &exact_f[k], &affine_src[k])?);
+    }
+    let theta_g = coefficient(&atoms, &exact_g, &affine_src[n])?;
+    let states = (0..n)
+        .map(|k| format!("{output}{}", "'".repeat(k)))
+        .collect();
+    Ok(NormalForm {
+        model: model.name.value.clone(),
+        order: n,
+        output: output.to_owned(),
+        states,
+        theta_f,
+        theta_g,
+        lumped,
+        atoms,
+    })
+}
