@@ -136,7 +136,7 @@ pub struct Train {
 }
 
 /// A rigid body (a wheel, a rotor, a load).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Body {
     /// Identifier; also the name of its angle coordinate.
     pub name: Located<String>,
@@ -149,7 +149,7 @@ pub struct Body {
 }
 
 /// A coupling between two bodies.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Coupling {
     /// The body on the input side.
     pub from: Located<String>,
@@ -210,7 +210,7 @@ pub struct Equations {
 }
 
 /// One equation of motion.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct Equation {
     /// Left-hand side.
     pub lhs: Expr,
@@ -241,7 +241,7 @@ pub struct Disturbance {
 }
 
 /// `controller:`
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct ControllerSpec {
     /// The sliding surface.
     pub surface: Located<Surface>,
@@ -346,6 +346,8 @@ pub struct Scenario {
     /// The reference signal w(t).
     pub reference: Located<Reference>,
     /// Initial state: n values (normal_form plant) or 2 per body (angles then velocities).
+    /// Empty when not given and n is only known after derivation (an `equations` model
+    /// simulated in normal form): zeros of the plant's dimension.
     pub initial_state: Vec<f64>,
     /// Lumped disturbance d(t) injected into the plant.
     pub noise: Option<Noise>,
@@ -431,4 +433,35 @@ pub struct Coulomb {
     pub body: Located<String>,
     /// Friction torque magnitude, >= 0.
     pub torque: f64,
+}
+
+// Entries with a `loc` of their own compare without it, like [`Located`]: a round-tripped model
+// moves its nodes.
+
+impl PartialEq for Body {
+    fn eq(&self, o: &Self) -> bool {
+        self.name == o.name && self.inertia == o.inertia && self.damping == o.damping
+    }
+}
+
+impl PartialEq for Coupling {
+    fn eq(&self, o: &Self) -> bool {
+        self.from == o.from && self.to == o.to && self.kind == o.kind
+    }
+}
+
+impl PartialEq for Equation {
+    fn eq(&self, o: &Self) -> bool {
+        self.lhs == o.lhs && self.rhs == o.rhs && self.text == o.text
+    }
+}
+
+impl PartialEq for ControllerSpec {
+    fn eq(&self, o: &Self) -> bool {
+        self.surface == o.surface
+            && self.switching == o.switching
+            && self.adaptation == o.adaptation
+            && self.sample_time == o.sample_time
+            && self.actuator_limit == o.actuator_limit
+    }
 }

@@ -1,0 +1,322 @@
+//! Serializing a [`Model`] back to the YAML language.
+
+use super::types::*;
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+/// A YAML double-quoted string (control characters and the YAML line breaks escaped).
+fn q(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            '\n' => out.push_str("\\n"),
+            '\t' => out.push_str("\\t"),
+            '\r' => out.push_str("\\r"),
+            c if c.is_control() || matches!(c, '\u{2028}' | '\u{2029}' | '\u{feff}' | '\u{85}') => {
+                let _ = write!(out, "\\u{:04x}", u32::from(c));
+            }
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+/// A float that reads back to the same value (`{:?}` round-trips; validated models are finite).
+fn f(x: f64) -> String {
+    format!("{x:?}")
+}
+
+fn fs(xs: &[f64]) -> String {
+    let v: Vec<String> = xs.iter().map(|x| f(*x)).collect();
+    format!("[{}]", v.join(", "))
+}
+
+fn e(x: &LocExpr) -> String {
+    q(&x.value.to_string())
+}
+
+/// Serializes `model` to the YAML language; [`super::load_str`] of the result equals `model`
+/// (locations aside).
+///
+/// ```
+/// use gearforge_core::model::{load_str, to_yaml};
+/// let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../models/vcm2012.yaml")).unwrap();
+/// let m = load_str(&text, "vcm2012.yaml").unwrap();
+/// assert_eq!(load_str(&to_yaml(&m), "vcm2012.yaml").unwrap(), m);
+/// ```
+pub fn to_yaml(model: &Model) -> String {
+    let mut o = String::new();
+    let w = &mut o;
+    let _ = writeln!(w, "name: {}", q(&model.name.value));
+    let _ = writeln!(w, "description: {}", q(&model.description));
+    if model.parameters.is_empty() {
+        let _ = writeln!(w, "parameters: {{}}");
+    } else {
+        let _ = writeln!(w, "parameters:");
+        for (name, p) in &model.parameters {
+            let body = match p.kind {
+                ParamKind::Known { value } => format!("value: {}", f(value)),
+                ParamKind::Unknown { nominal, lo, hi } => {
+                    format!("nominal: {}, range: [{}, {}]", f(nominal), f(lo), f(hi))
+                }
+            };
+            let unit = p
+                .unit
+                .as_ref()
+                .map(|u| format!(", unit: {}", q(u)))
+                .unwrap_or_default();
+            let _ = writeln!(w, "  {}: {{ {body}{unit} }}", q(name));
+        }
+    }
+    plant(w, &model.plant);
+    let _ = writeln!(
+        w,
+        "disturbance: {{ bound: {} }}",
+        f(model.disturbance.bound.value)
+    );
+    controller(w, &model.controller);
+    if model.scenarios.is_empty() {
+        let _ = writeln!(w, "scenarios: {{}}");
+    } else {
+        let _ = writeln!(w, "scenarios:");
+        for (name, s) in &model.scenarios {
+            scenario(w, name, s);
+        }
+    }
+    o
+}
+
+fn plant(w: &mut String, p: &Plant) {
+    match p {
+        Plant::Train(t) => {
+            let _ = writeln!(w, "train:");
+            let _ = writeln!(w, "  bodies:");
+            for b in &t.bodies {
+                let damping = b
+                    .damping
+                    .as_ref()
+                    .map(|d| format!(", damping: {}", e(d)))
+                    .unwrap_or_default();
+                let _ = writeln!(
+                    w,
+                    "    - {{ name: {}, inertia: {}{damping} }}",
+                    q(&b.name.value),
+                    e(&b.inertia)
+                );
+            }
+            if t.couplings.is_empty() {
+                let _ = writeln!(w, "  couplings: []");
+            } else {
+                let _ = writeln!(w, "  couplings:");
+            }
+            for c in &t.couplings {
+                let rest = match &c.kind {
+                    CouplingKind::Mesh { radii, stiffness } => format!(
+                        ", radii: [{}, {}], stiffness: {}",
+                        e(&radii[0]),
+                        e(&radii[1]),
+                        e(stiffness)
+                    ),
+                    CouplingKind::Shaft { stiffness, damping } => format!(
+                        ", stiffness: {}{}",
+                        e(stiffness),
+                        damping
+                            .as_ref()
+                            .map(|d| format!(", damping: {}", e(d)))
+                            .unwrap_or_default()
+                    ),
+                    CouplingKind::RigidMesh { ratio } => format!(", ratio: {}", e(ratio)),
+                };
+                let _ = writeln!(
+                    w,
+                    "    - {{ kind: {}, from: {}, to: {}{rest} }}",
+                    c.kind.keyword(),
+                    q(&c.from.value),
+                    q(&c.to.value)
+                );
+            }
+            let _ = writeln!(w, "  input: {}", q(&t.input.value));
+            let _ = writeln!(w, "  output: {}", q(&t.output.value));
+        }
+        Plant::Equations(eq) => {
+            let coords: Vec<String> = eq.coordinates.iter().map(|c| q(&c.value)).collect();
+            let _ = writeln!(w, "equations:");
+            let _ = writeln!(w, "  coordinates: [{}]", coords.join(", "));
+            let _ = writeln!(w, "  input: {}", q(&eq.input.value));
+            let _ = writeln!(w, "  output: {}", q(&eq.output.value));
+            let _ = writeln!(w, "  equations:");
+            for x in &eq.equations {
+                let _ = writeln!(w, "    - {}", q(&x.text));
+            }
+        }
+        Plant::NormalForm(n) => {
+            let tf: Vec<String> = n.theta_f.iter().map(e).collect();
+            let _ = writeln!(w, "normal_form:");
+            let _ = writeln!(w, "  order: {}", n.order.value);
+            let _ = writeln!(w, "  theta_f: [{}]", tf.join(", "));
+            let _ = writeln!(w, "  theta_g: {}", e(&n.theta_g));
+        }
+    }
+}
+
+fn projection(p: Projection) -> &'static str {
+    match p {
+        Projection::Auto => "auto",
+        Projection::None => "none",
+    }
+}
+
+fn controller(w: &mut String, c: &ControllerSpec) {
+    let _ = writeln!(w, "controller:");
+    let surface = match &c.surface.value {
+        Surface::Poles(p) => format!("poles: {}", fs(p)),
+        Surface::Coefficients(a) => format!("coefficients: {}", fs(a)),
+    };
+    let _ = writeln!(w, "  surface: {{ {surface} }}");
+    let function = match c.switching.function {
+        SwitchFunction::Sign => "sign",
+        SwitchFunction::Saturation => "saturation",
+        SwitchFunction::Tanh => "tanh",
+    };
+    let width = c
+        .switching
+        .width
+        .as_ref()
+        .map(|x| format!(", width: {}", f(x.value)))
+        .unwrap_or_default();
+    let _ = writeln!(
+        w,
+        "  switching: {{ gain: {}, function: {function}{width} }}",
+        f(c.switching.gain.value)
+    );
+    let a = &c.adaptation;
+    let _ = writeln!(w, "  adaptation:");
+    let structure = match a.structure {
+        Structure::Lumped => "lumped",
+        Structure::PerCoefficient => "per_coefficient",
+    };
+    let _ = writeln!(w, "    structure: {structure}");
+    let gain = match &a.gain.value {
+        Gain::Scalar(x) => f(*x),
+        Gain::Diagonal(d) => fs(d),
+        Gain::Matrix(m) => {
+            let rows: Vec<String> = m.iter().map(|r| fs(r)).collect();
+            format!("[{}]", rows.join(", "))
+        }
+    };
+    let _ = writeln!(w, "    gain: {gain}");
+    if let Some(g) = &a.gamma {
+        let _ = writeln!(w, "    gamma: {}", f(g.value));
+    }
+    if !a.initial.is_empty() {
+        let _ = writeln!(w, "    initial: {}", num_map(&a.initial));
+    }
+    let _ = writeln!(w, "    projection: {}", projection(a.projection));
+    if let Some(s) = &a.sigma {
+        let _ = writeln!(w, "    sigma: {}", f(s.value));
+    }
+    let _ = writeln!(w, "  sample_time: {}", f(c.sample_time.value));
+    if let Some(l) = &c.actuator_limit {
+        let _ = writeln!(w, "  actuator_limit: {}", f(l.value));
+    }
+}
+
+fn num_map(m: &BTreeMap<String, Located<f64>>) -> String {
+    let v: Vec<String> = m
+        .iter()
+        .map(|(k, x)| format!("{}: {}", q(k), f(x.value)))
+        .collect();
+    format!("{{ {} }}", v.join(", "))
+}
+
+fn noise(n: &Noise) -> String {
+    let kind = match n.kind {
+        NoiseKind::Uniform => "uniform",
+    };
+    format!(
+        "{{ kind: {kind}, bound: {}, seed: {} }}",
+        f(n.bound),
+        n.seed
+    )
+}
+
+fn scenario(w: &mut String, name: &str, s: &Scenario) {
+    let _ = writeln!(w, "  {}:", q(name));
+    let _ = writeln!(w, "    duration: {}", f(s.duration.value));
+    if let Some(h) = &s.step {
+        let _ = writeln!(w, "    step: {}", f(h.value));
+    }
+    let reference = match &s.reference.value {
+        Reference::Sine {
+            amplitude,
+            frequency,
+        } => format!(
+            "kind: sine, amplitude: {}, frequency: {}",
+            f(*amplitude),
+            f(*frequency)
+        ),
+        Reference::SmoothStep {
+            amplitude,
+            start,
+            rise_time,
+        } => format!(
+            "kind: smooth_step, amplitude: {}, start: {}, rise_time: {}",
+            f(*amplitude),
+            f(*start),
+            f(*rise_time)
+        ),
+        Reference::Expression(x) => format!("kind: expression, expr: {}", q(&x.to_string())),
+    };
+    let _ = writeln!(w, "    reference: {{ {reference} }}");
+    if !s.initial_state.is_empty() {
+        let _ = writeln!(w, "    initial_state: {}", fs(&s.initial_state));
+    }
+    if let Some(n) = &s.noise {
+        let _ = writeln!(w, "    noise: {}", noise(n));
+    }
+    if let Some(n) = &s.measurement_noise {
+        let _ = writeln!(w, "    measurement_noise: {}", noise(n));
+    }
+    if !s.truth.is_empty() {
+        let v: Vec<String> = s
+            .truth
+            .iter()
+            .map(|(k, x)| format!("{}: {}", q(k), e(x)))
+            .collect();
+        let _ = writeln!(w, "    truth: {{ {} }}", v.join(", "));
+    }
+    let plant = match s.plant {
+        PlantKind::NormalForm => "normal_form",
+        PlantKind::Physical => "physical",
+    };
+    let _ = writeln!(w, "    plant: {plant}");
+    if let Some(p) = s.projection {
+        let _ = writeln!(w, "    projection: {}", projection(p));
+    }
+    if !s.backlash.is_empty() {
+        let v: Vec<String> = s
+            .backlash
+            .iter()
+            .map(|b| {
+                format!(
+                    "{{ coupling: {}, width: {} }}",
+                    b.coupling.value,
+                    f(b.width)
+                )
+            })
+            .collect();
+        let _ = writeln!(w, "    backlash: [{}]", v.join(", "));
+    }
+    if !s.coulomb.is_empty() {
+        let v: Vec<String> = s
+            .coulomb
+            .iter()
+            .map(|c| format!("{{ body: {}, torque: {} }}", q(&c.body.value), f(c.torque)))
+            .collect();
+        let _ = writeln!(w, "    coulomb: [{}]", v.join(", "));
+    }
+}
