@@ -5,3 +5,5 @@
 
 pub use gearforge_codegen as codegen;
 pub use gearforge_core as core;
+
+pub mod plot;

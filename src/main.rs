@@ -35,6 +35,32 @@ enum Command {
         #[arg(long, value_enum, default_value_t = DeriveFormat::Text)]
         format: DeriveFormat,
     },
+    /// Simulate scenarios in closed loop with the reference controller.
+    Simulate {
+        /// The model file (YAML).
+        model: PathBuf,
+        /// The scenario to run (default: every scenario).
+        #[arg(long)]
+        scenario: Option<String>,
+        /// Write the trace as CSV (one scenario only).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Write SVG plots of error, reference and output, and estimates (one scenario only).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Keep every k-th sample in the CSV and plots (default: at most about 20000 rows).
+        #[arg(long)]
+        every: Option<usize>,
+        /// Metrics format.
+        #[arg(long, value_enum, default_value_t = SimFormat::Text)]
+        format: SimFormat,
+    },
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum SimFormat {
+    Text,
+    Json,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -147,8 +173,117 @@ fn check(path: &Path) -> Result<String, Failure> {
     Ok(out)
 }
 
+fn simulate_cmd(
+    path: &Path,
+    scenario: Option<String>,
+    csv: Option<PathBuf>,
+    plot: Option<PathBuf>,
+    every: Option<usize>,
+    format: SimFormat,
+) -> Result<String, Failure> {
+    let m = load(path)?;
+    let d = derive(&m)?;
+    let names: Vec<String> = match scenario {
+        Some(s) => vec![s],
+        None => m.scenarios.keys().cloned().collect(),
+    };
+    if names.len() != 1 && (csv.is_some() || plot.is_some()) {
+        return Err(Failure {
+            cause: "--csv and --plot need one scenario: pass --scenario NAME".into(),
+            details: vec![],
+        });
+    }
+    let mut report = Vec::new();
+    let mut text = String::new();
+    for name in &names {
+        let mut setup = gearforge::core::scenario::setup(&m, &d, name).map_err(|e| {
+            Failure::from_errors(&format!("scenario `{name}` cannot be set up"), &e)
+        })?;
+        let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
+        let every = every.unwrap_or_else(|| samples.div_ceil(20_000).max(1));
+        let trace = setup.run_reference(every).map_err(|e| Failure {
+            cause: format!("scenario `{name}` failed to run"),
+            details: vec![e],
+        })?;
+        if let Some(p) = &csv {
+            let mut buf = Vec::new();
+            trace.write_csv(&mut buf).map_err(|e| Failure {
+                cause: "cannot format the CSV".into(),
+                details: vec![e.to_string()],
+            })?;
+            write_atomic(p, &buf)?;
+        }
+        if let Some(p) = &plot {
+            let svg = gearforge::plot::svg(&trace, &format!("{} / {name}", m.name.value));
+            write_atomic(p, svg.as_bytes())?;
+        }
+        let mt = &trace.metrics;
+        text.push_str(&format!(
+            "scenario {name}: {} samples{}\n  max|e| {:.4e}, rms e {:.4e}, max|e| after {:.3} s {:.4e}\n  max|u| {:.4e}, rms u {:.4e}\n",
+            mt.samples,
+            trace
+                .diverged_at
+                .map(|t| format!(", DIVERGED at t = {t:.4} s"))
+                .unwrap_or_default(),
+            mt.max_abs_e,
+            mt.rms_e,
+            setup.cfg.settle_time,
+            mt.max_abs_e_after_settle,
+            mt.max_abs_u,
+            mt.rms_u,
+        ));
+        for (nm, (lo, hi)) in trace.estimate_names.iter().zip(&mt.estimate_ranges) {
+            text.push_str(&format!("  hat_{nm} in [{lo:.4e}, {hi:.4e}]\n"));
+        }
+        report.push(serde_json::json!({
+            "scenario": name,
+            "diverged_at": trace.diverged_at,
+            "metrics": mt,
+            "estimates": trace.estimate_names,
+        }));
+    }
+    Ok(match format {
+        SimFormat::Text => text,
+        SimFormat::Json => {
+            let mut s = serde_json::to_string_pretty(&report).unwrap_or_default();
+            s.push('\n');
+            s
+        }
+    })
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder, then renames it.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    let fail = |e: std::io::Error| Failure {
+        cause: format!("cannot write {}", path.display()),
+        details: vec![e.to_string()],
+    };
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.gearforge-tmp"));
+    std::fs::write(&tmp, bytes).map_err(fail)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        fail(e)
+    })
+}
+
 fn run(cli: Cli) -> Result<String, Failure> {
     match cli.command {
+        Command::Simulate {
+            model,
+            scenario,
+            csv,
+            plot,
+            every,
+            format,
+        } => simulate_cmd(&model, scenario, csv, plot, every, format),
         Command::Check { model } => check(&model),
         Command::Derive { model, format } => {
             let m = load(&model)?;

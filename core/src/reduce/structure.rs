@@ -316,3 +316,23 @@ fn finish(
         atoms,
     })
 }
+
+impl NormalForm {
+    /// The exact coefficients (theta_f, theta_g) at the parameter values `value` gives.
+    ///
+    /// ```
+    /// # let m = gearforge_core::model::load_str(include_str!("../../../models/vcm2012.yaml"), "vcm2012.yaml").unwrap();
+    /// # let d = gearforge_core::reduce::derive(&m).unwrap();
+    /// let (f, g) = d.normal_form.eval_at(&|s: &str| Some(if s == "tg" { 2.0 } else { 1.0 }));
+    /// assert_eq!(g, 2.0);
+    /// assert_eq!(f, vec![0.0, 1.0, 1.0, 1.0]);
+    /// ```
+    pub fn eval_at(&self, value: &dyn Fn(&str) -> Option<f64>) -> (Vec<f64>, f64) {
+        let atom = |a: AtomId| match self.atoms.kind(a) {
+            AtomKind::Opaque { expr, .. } => expr.eval(value).unwrap_or(f64::NAN),
+            _ => value(self.atoms.name(a)).unwrap_or(f64::NAN),
+        };
+        let f = self.theta_f.iter().map(|c| c.exact.eval(&atom)).collect();
+        (f, self.theta_g.exact.eval(&atom))
+    }
+}

@@ -1,0 +1,435 @@
+//! Controller design: the adaptive sliding-mode tracking law of PAPER.md section 3, in one
+//! regressor form shared by both adaptation structures, and the reference implementation.
+//!
+//! # The law
+//!
+//! With e = w - x1, the surface s = a1 e + ... + a(n-1) e^(n-2) + e^(n-1) and
+//! v = a1 e' + ... + a(n-1) e^(n-1) + w^(n) + beta psi(s), the controller applies
+//!
+//! ```text
+//! u = (v - c0.x - sum_j rho_j phi_j.x) / (g0 + sum_j rho_j gamma_j)
+//! ```
+//!
+//! where `c0`, `g0` are the known parts of theta_f and theta_g, and `rho` the estimates.
+//! Writing theta_f.x + theta_g u = c0.x + g0 u + sum_j rho_j (phi_j.x + gamma_j u), the error
+//! dynamics are s' = sum_j rhotilde_j Phi_j - beta psi(s) - d with the regressor
+//! Phi_j = phi_j.x + gamma_j u and rhotilde = rhohat - rho. With
+//! V = s^2/2 + rhotilde' Gamma^-1 rhotilde / 2 (Gamma symmetric positive definite), the law
+//!
+//! ```text
+//! rhohat' = -Gamma (Phi s + sigma (rhohat - rho_nominal))
+//! ```
+//!
+//! gives V' = -beta s psi(s) - s d <= -(beta - delta_d)|s| for psi = sgn and sigma = 0, the
+//! argument of PAPER.md section 3.
+//!
+//! - `per_coefficient` (the paper's (11) + (15)): one estimate per unknown coefficient. For
+//!   theta_f[i], phi = e_i and gamma = 0; for theta_g, phi = 0 and gamma = 1; Gamma is
+//!   blockdiag(F, gamma).
+//! - `lumped`: theta = k0 + sum_j k_j lambda_j from the derivation. The estimates are the
+//!   normalised lumped unknowns rho_j = lambda_j / lambda_j,nominal (1 at nominal), so that
+//!   phi_j = lambda_j,nominal k_j(theta_f) and gamma_j = lambda_j,nominal k_j(theta_g), and the
+//!   gains do not depend on physical scale. Known coefficients are used as they are.
+//!
+//! # Discrete time (the semantics every generated controller matches)
+//!
+//! Once per sample, from w (n+1 entries) and x (n entries): e, s, v, u as above; with
+//! projection, the denominator is clamped to the theta_g interval, so it never vanishes; with an
+//! actuator limit, u is clamped and the adaptation frozen while |u| > limit; then, unless
+//! frozen, rhohat += -Ts Gamma (Phi s + sigma (rhohat - rho_nominal)) and, with projection,
+//! each estimate is clamped to its box. A non-finite input returns the last good u (0 before
+//! the first), raises the fault flag and leaves the estimates untouched.
+
+mod reference;
+mod surface;
+
+pub use reference::{
+    FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED, ReferenceController,
+};
+pub use surface::{coefficients_from_poles, is_hurwitz, roots};
+
+use crate::model::{
+    Gain, Loc, Model, ModelError, ModelErrors, Projection, Structure, Surface, SwitchFunction,
+};
+use crate::reduce::NormalForm;
+use nalgebra::DMatrix;
+
+/// One adapted estimate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Estimate {
+    /// Name (`theta_f2`, `theta_g`, `kappa`, ...).
+    pub name: String,
+    /// Initial value.
+    pub initial: f64,
+    /// The value sigma-modification pulls towards (the nominal value).
+    pub nominal: f64,
+    /// Projection box lower bound.
+    pub lo: f64,
+    /// Projection box upper bound.
+    pub hi: f64,
+    /// Physical value of one unit of the estimate (lambda_nominal for lumped, 1 otherwise).
+    pub scale: f64,
+}
+
+/// A designed controller: numbers only, the contract between core and codegen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Design {
+    /// Model name (the symbol prefix of generated code).
+    pub model: String,
+    /// Order n.
+    pub order: usize,
+    /// a1..a(n-1).
+    pub surface: Vec<f64>,
+    /// beta.
+    pub beta: f64,
+    /// Switching function.
+    pub switching: SwitchFunction,
+    /// Boundary-layer width (1 for sign, unused).
+    pub width: f64,
+    /// Sample time Ts.
+    pub sample_time: f64,
+    /// Symmetric actuator limit.
+    pub actuator_limit: Option<f64>,
+    /// sigma-modification (0: none).
+    pub sigma: f64,
+    /// Whether estimates (and the theta_g denominator) are projected.
+    pub projection: bool,
+    /// Adaptation structure.
+    pub structure: Structure,
+    /// Known part c0 of theta_f (n entries).
+    pub known_f: Vec<f64>,
+    /// Known part g0 of theta_g.
+    pub known_g: f64,
+    /// The estimates.
+    pub estimates: Vec<Estimate>,
+    /// phi_j (m rows of n).
+    pub regressor: Vec<Vec<f64>>,
+    /// gamma_j (m entries).
+    pub input_regressor: Vec<f64>,
+    /// Gamma (m x m, symmetric positive definite).
+    pub gain: Vec<Vec<f64>>,
+    /// The interval of theta_g (its sign is proven); the denominator is kept inside it.
+    pub g_bounds: (f64, f64),
+}
+
+fn err(model: &Model, loc: Loc, key: &str, msg: impl Into<String>) -> ModelError {
+    ModelError::new(model.file.clone(), loc, key, msg)
+}
+
+/// Designs the controller of `model` from its normal form; `projection` overrides the model's.
+pub fn design(
+    model: &Model,
+    nf: &NormalForm,
+    projection: Option<Projection>,
+) -> Result<Design, ModelErrors> {
+    let spec = &model.controller;
+    let n = nf.order;
+    let mut errors = Vec::new();
+
+    // Surface.
+    let surface = match &spec.surface.value {
+        Surface::Poles(p) => {
+            if p.len() != n - 1 {
+                errors.push(err(
+                    model,
+                    spec.surface.loc,
+                    "controller.surface.poles",
+                    format!(
+                        "the order is {n}, so the surface needs {} poles, not {}",
+                        n - 1,
+                        p.len()
+                    ),
+                ));
+            }
+            if let Some(bad) = p.iter().find(|x| x.is_nan() || **x >= 0.0) {
+                errors.push(err(
+                    model,
+                    spec.surface.loc,
+                    "controller.surface.poles",
+                    format!("pole {bad} is not in the open left half-plane; every pole must be negative (give complex poles as coefficients)"),
+                ));
+            }
+            coefficients_from_poles(p)
+        }
+        Surface::Coefficients(a) => {
+            if a.len() != n - 1 {
+                errors.push(err(
+                    model,
+                    spec.surface.loc,
+                    "controller.surface.coefficients",
+                    format!(
+                        "the order is {n}, so the surface needs {} coefficients a1..a{}, not {}",
+                        n - 1,
+                        n - 1,
+                        a.len()
+                    ),
+                ));
+            } else if !is_hurwitz(a) {
+                let r: Vec<String> = roots(a)
+                    .iter()
+                    .map(|(re, im)| {
+                        if im.abs() < 1e-12 {
+                            format!("{re:.6}")
+                        } else {
+                            format!("{re:.6}{im:+.6}i")
+                        }
+                    })
+                    .collect();
+                errors.push(err(
+                    model,
+                    spec.surface.loc,
+                    "controller.surface.coefficients",
+                    format!("p(lambda) is not Hurwitz: its roots are {}; every root must have a negative real part", r.join(", ")),
+                ));
+            }
+            a.clone()
+        }
+    };
+
+    // Switching.
+    let beta = spec.switching.gain.value;
+    let bound = model.disturbance.bound.value;
+    if beta.is_nan() || beta <= bound {
+        errors.push(err(
+            model,
+            spec.switching.gain.loc,
+            "controller.switching.gain",
+            format!("beta = {beta} must exceed the disturbance bound delta_d = {bound} (disturbance.bound), or V' <= -(beta - delta_d)|s| fails"),
+        ));
+    }
+    let width = match spec.switching.function {
+        SwitchFunction::Sign => 1.0,
+        _ => spec.switching.width.as_ref().map_or(1.0, |w| w.value),
+    };
+
+    // Sample time.
+    let ts = spec.sample_time.value;
+    if !(ts > 0.0 && ts.is_finite()) {
+        errors.push(err(
+            model,
+            spec.sample_time.loc,
+            "controller.sample_time",
+            format!("the sample time must be positive, not {ts}"),
+        ));
+    }
+    let projection = projection.unwrap_or(spec.adaptation.projection) == Projection::Auto;
+
+    // theta_g must have a proven sign.
+    let g = &nf.theta_g;
+    let Some(g_sign) = g.sign else {
+        errors.push(err(
+            model,
+            spec.loc,
+            "controller",
+            format!(
+                "theta_g = {} is not provably non-zero over the parameter ranges (interval [{}, {}]); the control law divides by it",
+                g.expr,
+                g.interval.lo(),
+                g.interval.hi()
+            ),
+        ));
+        return Err(ModelErrors::new(errors));
+    };
+    let _ = g_sign;
+
+    // Estimates and regressors.
+    let ad = &spec.adaptation;
+    let mut known_f = vec![0.0; n];
+    let mut known_g = 0.0;
+    let mut estimates = Vec::new();
+    let mut regressor: Vec<Vec<f64>> = Vec::new();
+    let mut input_regressor = Vec::new();
+    let mut f_count = 0usize;
+    match ad.structure {
+        Structure::PerCoefficient => {
+            for (i, c) in nf.theta_f.iter().enumerate() {
+                if c.known {
+                    known_f[i] = c.nominal;
+                } else {
+                    estimates.push(Estimate {
+                        name: format!("theta_f{}", i + 1),
+                        initial: c.nominal,
+                        nominal: c.nominal,
+                        lo: c.interval.lo(),
+                        hi: c.interval.hi(),
+                        scale: 1.0,
+                    });
+                    let mut phi = vec![0.0; n];
+                    phi[i] = 1.0;
+                    regressor.push(phi);
+                    input_regressor.push(0.0);
+                    f_count += 1;
+                }
+            }
+            if g.known {
+                known_g = g.nominal;
+            } else {
+                estimates.push(Estimate {
+                    name: "theta_g".into(),
+                    initial: g.nominal,
+                    nominal: g.nominal,
+                    lo: g.interval.lo(),
+                    hi: g.interval.hi(),
+                    scale: 1.0,
+                });
+                regressor.push(vec![0.0; n]);
+                input_regressor.push(1.0);
+            }
+        }
+        Structure::Lumped => {
+            for (i, c) in nf.theta_f.iter().enumerate() {
+                known_f[i] = c.constant.1;
+            }
+            known_g = g.constant.1;
+            for (j, l) in nf.lumped.iter().enumerate() {
+                let scale = l.nominal;
+                if !(scale.is_finite() && scale != 0.0) {
+                    errors.push(err(
+                        model,
+                        spec.loc,
+                        "controller.adaptation",
+                        format!("the lumped unknown {} = {} is 0 at the nominal parameters, so it cannot be normalised; use structure: per_coefficient", l.name, l.expr),
+                    ));
+                    continue;
+                }
+                let (a, b) = (l.interval.lo() / scale, l.interval.hi() / scale);
+                estimates.push(Estimate {
+                    name: l.name.clone(),
+                    initial: 1.0,
+                    nominal: 1.0,
+                    lo: a.min(b),
+                    hi: a.max(b),
+                    scale,
+                });
+                let mut phi = vec![0.0; n];
+                for (i, c) in nf.theta_f.iter().enumerate() {
+                    for (jj, _, k) in &c.lumped {
+                        if *jj == j {
+                            phi[i] = scale * k;
+                        }
+                    }
+                }
+                regressor.push(phi);
+                let gk = g.lumped.iter().find(|t| t.0 == j).map_or(0.0, |t| t.2);
+                input_regressor.push(scale * gk);
+                f_count += 1;
+            }
+        }
+    }
+    let m = estimates.len();
+
+    // Initial estimates.
+    for (name, v) in &ad.initial {
+        match estimates.iter_mut().find(|e| e.name == *name) {
+            Some(e) => e.initial = v.value,
+            None => errors.push(err(
+                model,
+                v.loc,
+                &format!("controller.adaptation.initial.{name}"),
+                format!(
+                    "`{name}` is not an estimate of this design; the estimates are: {}",
+                    if m == 0 {
+                        "none".to_owned()
+                    } else {
+                        estimates
+                            .iter()
+                            .map(|e| e.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    }
+                ),
+            )),
+        }
+    }
+
+    // Gains.
+    let gain_key = "controller.adaptation.gain";
+    let gl = ad.gain.loc;
+    let fmat: Option<DMatrix<f64>> = match &ad.gain.value {
+        Gain::Scalar(x) => Some(DMatrix::identity(f_count, f_count) * *x),
+        Gain::Diagonal(d) if d.len() == f_count => Some(DMatrix::from_diagonal(
+            &nalgebra::DVector::from_vec(d.clone()),
+        )),
+        Gain::Matrix(rows) if rows.len() == f_count && rows.iter().all(|r| r.len() == f_count) => {
+            Some(DMatrix::from_fn(f_count, f_count, |i, j| rows[i][j]))
+        }
+        other => {
+            let got = match other {
+                Gain::Diagonal(d) => format!("{} diagonal entries", d.len()),
+                Gain::Matrix(r) => format!("a {}-row matrix", r.len()),
+                Gain::Scalar(_) => String::new(),
+            };
+            errors.push(err(
+                model,
+                gl,
+                gain_key,
+                format!("the gain must be a scalar, {f_count} diagonal entries or a {f_count}x{f_count} matrix (one per adapted coefficient), not {got}"),
+            ));
+            None
+        }
+    };
+    let mut gain = vec![vec![0.0; m]; m];
+    if let Some(f) = fmat {
+        let sym = (0..f_count).all(|i| {
+            (0..f_count).all(|j| (f[(i, j)] - f[(j, i)]).abs() <= 1e-12 * f[(i, j)].abs().max(1.0))
+        });
+        if !sym {
+            errors.push(err(model, gl, gain_key, "the gain matrix is not symmetric"));
+        } else if f_count > 0 && f.clone().cholesky().is_none() {
+            let ev = f.symmetric_eigenvalues();
+            errors.push(err(
+                model,
+                gl,
+                gain_key,
+                format!(
+                    "the gain matrix is not positive definite: its eigenvalues are {}",
+                    ev.iter()
+                        .map(|x| format!("{x:.6}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        }
+        for i in 0..f_count {
+            for j in 0..f_count {
+                gain[i][j] = f[(i, j)];
+            }
+        }
+    }
+    if ad.structure == Structure::PerCoefficient && !g.known {
+        match &ad.gamma {
+            Some(gm) if gm.value > 0.0 && gm.value.is_finite() => gain[m - 1][m - 1] = gm.value,
+            Some(gm) => errors.push(err(model, gm.loc, "controller.adaptation.gamma", format!("gamma must be positive, not {}", gm.value))),
+            None => errors.push(err(
+                model,
+                ad.gain.loc,
+                "controller.adaptation.gamma",
+                "per_coefficient adaptation of an unknown theta_g needs `gamma`, its adaptation gain",
+            )),
+        }
+    }
+    let sigma = ad.sigma.as_ref().map_or(0.0, |s| s.value);
+    if !errors.is_empty() {
+        return Err(ModelErrors::new(errors));
+    }
+    Ok(Design {
+        model: model.name.value.clone(),
+        order: n,
+        surface,
+        beta,
+        switching: spec.switching.function,
+        width,
+        sample_time: ts,
+        actuator_limit: spec.actuator_limit.as_ref().map(|l| l.value),
+        sigma,
+        projection,
+        structure: ad.structure,
+        known_f,
+        known_g,
+        estimates,
+        regressor,
+        input_regressor,
+        gain,
+        g_bounds: (g.interval.lo(), g.interval.hi()),
+    })
+}

@@ -1,0 +1,177 @@
+//! The reference controller: the discrete-time semantics of [`super::Design`].
+
+use super::Design;
+use crate::model::SwitchFunction;
+use crate::sim::Controller;
+
+/// Fault flag: a measurement or reference value was NaN or infinite (the last good u was
+/// returned and the estimates were left untouched).
+pub const FAULT_NONFINITE_INPUT: u32 = 1;
+/// Fault flag: the computed u was not finite (the last good u was returned).
+pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
+/// Status flag: u was clamped to the actuator limit (the adaptation was frozen).
+pub const FAULT_SATURATED: u32 = 4;
+
+/// The reference implementation of a design, in f64.
+///
+/// ```
+/// # let m = gearforge_core::model::load_str(include_str!("../../../models/vcm2012.yaml"), "vcm2012.yaml").unwrap();
+/// # let d = gearforge_core::reduce::derive(&m).unwrap();
+/// use gearforge_core::sim::Controller;
+/// let design = gearforge_core::control::design(&m, &d.normal_form, None).unwrap();
+/// let mut c = gearforge_core::control::ReferenceController::new(design);
+/// let u = c.step(&[0.0, 0.1, 0.0, -0.001, 0.0], &[0.2, 0.0, 0.0, 0.0]);
+/// assert!(u.is_finite());
+/// ```
+#[derive(Clone, Debug)]
+pub struct ReferenceController {
+    d: Design,
+    rho: Vec<f64>,
+    s: f64,
+    u_last: f64,
+    faults: u32,
+    // Scratch, so that a step does not allocate.
+    phi: Vec<f64>,
+}
+
+impl ReferenceController {
+    /// A controller at its initial state.
+    pub fn new(d: Design) -> Self {
+        let rho = d.estimates.iter().map(|e| e.initial).collect();
+        let m = d.estimates.len();
+        ReferenceController {
+            d,
+            rho,
+            s: 0.0,
+            u_last: 0.0,
+            faults: 0,
+            phi: vec![0.0; m],
+        }
+    }
+
+    /// The design it implements.
+    pub fn design(&self) -> &Design {
+        &self.d
+    }
+
+    /// Fault flags of the last step ([`FAULT_NONFINITE_INPUT`], ...).
+    pub fn faults(&self) -> u32 {
+        self.faults
+    }
+}
+
+/// The switching function psi(s).
+pub fn switch(f: SwitchFunction, s: f64, width: f64) -> f64 {
+    match f {
+        SwitchFunction::Sign => {
+            if s > 0.0 {
+                1.0
+            } else if s < 0.0 {
+                -1.0
+            } else {
+                0.0
+            }
+        }
+        SwitchFunction::Saturation => (s / width).clamp(-1.0, 1.0),
+        SwitchFunction::Tanh => (s / width).tanh(),
+    }
+}
+
+impl Controller for ReferenceController {
+    fn order(&self) -> usize {
+        self.d.order
+    }
+
+    fn estimate_names(&self) -> Vec<String> {
+        self.d.estimates.iter().map(|e| e.name.clone()).collect()
+    }
+
+    fn reset(&mut self) {
+        for (r, e) in self.rho.iter_mut().zip(&self.d.estimates) {
+            *r = e.initial;
+        }
+        self.s = 0.0;
+        self.u_last = 0.0;
+        self.faults = 0;
+    }
+
+    fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
+        let d = &self.d;
+        let n = d.order;
+        self.faults = 0;
+        if w.len() < n + 1 || x.len() < n || w[..=n].iter().chain(&x[..n]).any(|v| !v.is_finite()) {
+            self.faults |= FAULT_NONFINITE_INPUT;
+            return self.u_last;
+        }
+        // Surface and the known part of the law.
+        let mut s = w[n - 1] - x[n - 1];
+        let mut v = w[n];
+        for k in 0..n - 1 {
+            let ek = w[k] - x[k];
+            let ek1 = w[k + 1] - x[k + 1];
+            s += d.surface[k] * ek;
+            v += d.surface[k] * ek1;
+        }
+        v += d.beta * switch(d.switching, s, d.width);
+        let mut num = v;
+        for (c, xi) in d.known_f.iter().zip(x) {
+            num -= c * xi;
+        }
+        let mut den = d.known_g;
+        for (j, rho) in self.rho.iter().enumerate() {
+            let mut px = 0.0;
+            for (r, xi) in d.regressor[j].iter().zip(x) {
+                px += r * xi;
+            }
+            self.phi[j] = px;
+            num -= rho * px;
+            den += rho * d.input_regressor[j];
+        }
+        if d.projection {
+            den = den.clamp(d.g_bounds.0, d.g_bounds.1);
+        }
+        let mut u = num / den;
+        if !u.is_finite() {
+            self.faults |= FAULT_NONFINITE_OUTPUT;
+            return self.u_last;
+        }
+        let mut frozen = false;
+        if let Some(limit) = d.actuator_limit.filter(|l| u.abs() > *l) {
+            u = u.clamp(-limit, limit);
+            frozen = true;
+            self.faults |= FAULT_SATURATED;
+        }
+        self.s = s;
+        self.u_last = u;
+        if !frozen {
+            // rho_j -= Ts * sum_l Gamma_jl (Phi_l s + sigma (rho_l - nominal_l)), with
+            // Phi_l = phi_l.x + gamma_l u; the gradient is formed in the scratch first.
+            let m = self.rho.len();
+            for l in 0..m {
+                let regress = self.phi[l] + d.input_regressor[l] * u;
+                self.phi[l] = regress * s + d.sigma * (self.rho[l] - d.estimates[l].nominal);
+            }
+            for j in 0..m {
+                let mut acc = 0.0;
+                for l in 0..m {
+                    acc += d.gain[j][l] * self.phi[l];
+                }
+                let next = self.rho[j] - d.sample_time * acc;
+                self.rho[j] = if d.projection {
+                    next.clamp(d.estimates[j].lo, d.estimates[j].hi)
+                } else {
+                    next
+                };
+            }
+        }
+        u
+    }
+
+    fn surface(&self) -> f64 {
+        self.s
+    }
+
+    fn estimates(&self) -> &[f64] {
+        &self.rho
+    }
+}

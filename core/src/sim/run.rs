@@ -1,0 +1,406 @@
+//! The sampled-data loop: zero-order hold, RK4 between samples, traces and metrics.
+
+use super::controller::Controller;
+use super::error::{SimError, check_finite, check_nonneg, check_positive};
+use super::noise::Noise;
+use super::plant::Plant;
+use super::reference::Reference;
+use super::rk4::Rk4;
+use serde::{Deserialize, Serialize};
+use std::io;
+
+/// A run stops as diverged when |y| exceeds this bound.
+pub const DIVERGENCE_BOUND: f64 = 1e6;
+
+/// The largest number of samples (round(duration / sample_time)) and of integration substeps
+/// per sample a run accepts.
+pub const MAX_SAMPLES: usize = 1_000_000_000;
+
+/// The timing of a simulation run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimConfig {
+    /// Simulated time; the run has round(duration / sample_time) samples.
+    pub duration: f64,
+    /// Controller sample time Ts (0 < Ts <= duration).
+    pub sample_time: f64,
+    /// Integration step; must divide `sample_time`: substeps = round(Ts / step), which must be
+    /// an integer within 1e-9 relative. The RK4 step actually used is Ts / substeps.
+    pub step: f64,
+    /// Keep every k-th sample in the trace (k >= 1); the metrics use all samples.
+    pub record_every: usize,
+    /// Samples with t >= settle_time enter the `*_after_settle` metrics.
+    pub settle_time: f64,
+}
+
+impl SimConfig {
+    /// Validates the configuration and returns (number of samples, RK4 substeps per sample).
+    ///
+    /// ```
+    /// use gearforge_core::sim::SimConfig;
+    /// let cfg = SimConfig { duration: 70.0, sample_time: 1e-3, step: 2.5e-4, record_every: 10, settle_time: 10.0 };
+    /// assert_eq!(cfg.validate().unwrap(), (70_000, 4));
+    /// let bad = SimConfig { step: 3e-4, ..cfg };
+    /// assert!(bad.validate().is_err());
+    /// ```
+    pub fn validate(&self) -> Result<(usize, usize), SimError> {
+        check_positive("duration", self.duration)?;
+        check_positive("sample_time", self.sample_time)?;
+        check_positive("step", self.step)?;
+        check_nonneg("settle_time", self.settle_time)?;
+        if self.sample_time > self.duration {
+            return Err(SimError::invalid(
+                "sample_time",
+                format!(
+                    "{:?} exceeds the duration {:?}",
+                    self.sample_time, self.duration
+                ),
+            ));
+        }
+        if self.record_every == 0 {
+            return Err(SimError::invalid("record_every", "must be at least 1"));
+        }
+        let ratio = self.sample_time / self.step;
+        let substeps = ratio.round();
+        if !ratio.is_finite() || substeps < 1.0 || (ratio - substeps).abs() > 1e-9 * substeps {
+            return Err(SimError::StepNotDivisor {
+                sample_time: self.sample_time,
+                step: self.step,
+            });
+        }
+        let samples = (self.duration / self.sample_time).round();
+        for count in [samples, substeps] {
+            if !count.is_finite() || count > MAX_SAMPLES as f64 {
+                return Err(SimError::TooManySamples {
+                    samples: count,
+                    max: MAX_SAMPLES,
+                });
+            }
+        }
+        Ok((samples as usize, substeps as usize))
+    }
+}
+
+/// Summary statistics of a run, over ALL samples (not only the recorded ones).
+///
+/// Means and maxima over an empty set (no samples, or none after `settle_time`) are 0; the
+/// ranges are then (0, 0).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Metrics {
+    /// max |e| over all samples.
+    pub max_abs_e: f64,
+    /// sqrt(mean e^2) over all samples.
+    pub rms_e: f64,
+    /// max |e| over samples with t >= settle_time.
+    pub max_abs_e_after_settle: f64,
+    /// sqrt(mean e^2) over samples with t >= settle_time.
+    pub rms_e_after_settle: f64,
+    /// max |u| over all samples.
+    pub max_abs_u: f64,
+    /// sqrt(mean u^2) over all samples.
+    pub rms_u: f64,
+    /// (min, max) of each estimate over all samples, in the order of the estimate names.
+    pub estimate_ranges: Vec<(f64, f64)>,
+    /// The number of samples run (fewer than planned if the run diverged).
+    pub samples: usize,
+    /// The number of samples with t >= settle_time.
+    pub samples_after_settle: usize,
+}
+
+/// The recorded result of a run: one entry per recorded sample (every `record_every`-th,
+/// starting with the first), plus the metrics over all samples.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Trace {
+    /// Names of the controller's estimates (the columns of `estimates`).
+    pub estimate_names: Vec<String>,
+    /// Sample times k Ts.
+    pub t: Vec<f64>,
+    /// The reference w(t).
+    pub w: Vec<f64>,
+    /// The true (noise-free) plant output y.
+    pub y: Vec<f64>,
+    /// The tracking error e = w - y (true output).
+    pub e: Vec<f64>,
+    /// The controller's sliding surface s.
+    pub s: Vec<f64>,
+    /// The input u held over the following sample interval.
+    pub u: Vec<f64>,
+    /// One column per estimate, the values after each recorded step.
+    pub estimates: Vec<Vec<f64>>,
+    /// The metrics over all samples.
+    pub metrics: Metrics,
+    /// `Some(t)` if the run stopped because the state or u became non-finite or |y| exceeded
+    /// [`DIVERGENCE_BOUND`]; t is the sample time at which it was detected.
+    pub diverged_at: Option<f64>,
+}
+
+impl Trace {
+    /// The number of recorded samples.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// `true` if no sample was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Writes the recorded samples as CSV: header `t,w,y,e,s,u,hat_<name>...`, one line per
+    /// sample, floats printed with `{:?}` (shortest round-trip form; NaN and infinities as
+    /// `NaN`, `inf`, `-inf`), LF endings. The output depends only on the data. Pass a buffered
+    /// writer for large traces.
+    ///
+    /// ```
+    /// use gearforge_core::sim::{Metrics, Trace};
+    /// let trace = Trace {
+    ///     estimate_names: vec!["g".into()],
+    ///     t: vec![0.0], w: vec![1.0], y: vec![0.5], e: vec![0.5], s: vec![-0.25], u: vec![2.0],
+    ///     estimates: vec![vec![1.0]], metrics: Metrics::default(), diverged_at: None,
+    /// };
+    /// let mut out = Vec::new();
+    /// trace.write_csv(&mut out).unwrap();
+    /// assert_eq!(String::from_utf8(out).unwrap(), "t,w,y,e,s,u,hat_g\n0.0,1.0,0.5,0.5,-0.25,2.0,1.0\n");
+    /// ```
+    pub fn write_csv(&self, w: &mut impl io::Write) -> io::Result<()> {
+        w.write_all(b"t,w,y,e,s,u")?;
+        for name in &self.estimate_names {
+            write!(w, ",hat_{name}")?;
+        }
+        w.write_all(b"\n")?;
+        let cols = [&self.w, &self.y, &self.e, &self.s, &self.u];
+        for (i, t) in self.t.iter().enumerate() {
+            write!(w, "{t:?}")?;
+            for col in cols.iter().copied().chain(self.estimates.iter()) {
+                match col.get(i) {
+                    Some(v) => write!(w, ",{v:?}")?,
+                    None => w.write_all(b",")?,
+                }
+            }
+            w.write_all(b"\n")?;
+        }
+        Ok(())
+    }
+}
+
+/// Running sums for the metrics.
+struct Accumulator {
+    settle_time: f64,
+    samples: usize,
+    samples_after: usize,
+    max_e: f64,
+    sum_e2: f64,
+    max_e_after: f64,
+    sum_e2_after: f64,
+    max_u: f64,
+    sum_u2: f64,
+    ranges: Vec<(f64, f64)>,
+}
+
+impl Accumulator {
+    fn new(settle_time: f64, estimates: usize) -> Self {
+        Accumulator {
+            settle_time,
+            samples: 0,
+            samples_after: 0,
+            max_e: 0.0,
+            sum_e2: 0.0,
+            max_e_after: 0.0,
+            sum_e2_after: 0.0,
+            max_u: 0.0,
+            sum_u2: 0.0,
+            ranges: vec![(f64::INFINITY, f64::NEG_INFINITY); estimates],
+        }
+    }
+
+    #[inline]
+    fn add(&mut self, t: f64, e: f64, u: f64, estimates: &[f64]) {
+        self.samples += 1;
+        self.max_e = self.max_e.max(e.abs());
+        self.sum_e2 += e * e;
+        if t >= self.settle_time {
+            self.samples_after += 1;
+            self.max_e_after = self.max_e_after.max(e.abs());
+            self.sum_e2_after += e * e;
+        }
+        self.max_u = self.max_u.max(u.abs());
+        self.sum_u2 += u * u;
+        for (r, v) in self.ranges.iter_mut().zip(estimates) {
+            r.0 = r.0.min(*v);
+            r.1 = r.1.max(*v);
+        }
+    }
+
+    fn finish(self) -> Metrics {
+        let rms = |sum: f64, n: usize| if n == 0 { 0.0 } else { (sum / n as f64).sqrt() };
+        let empty = self.samples == 0;
+        Metrics {
+            max_abs_e: self.max_e,
+            rms_e: rms(self.sum_e2, self.samples),
+            max_abs_e_after_settle: self.max_e_after,
+            rms_e_after_settle: rms(self.sum_e2_after, self.samples_after),
+            max_abs_u: self.max_u,
+            rms_u: rms(self.sum_u2, self.samples),
+            estimate_ranges: self
+                .ranges
+                .into_iter()
+                .map(|r| if empty { (0.0, 0.0) } else { r })
+                .collect(),
+            samples: self.samples,
+            samples_after_settle: self.samples_after,
+        }
+    }
+}
+
+/// `true` if every entry is finite and |y| <= [`DIVERGENCE_BOUND`].
+fn healthy(x: &[f64], y: f64) -> bool {
+    x.iter().all(|v| v.is_finite()) && y.abs() <= DIVERGENCE_BOUND
+}
+
+/// Runs `ctrl` on `plant` in closed loop with zero-order hold and returns the trace.
+///
+/// The controller is [`reset`](Controller::reset) first. Then per sample k = 0..N-1,
+/// N = round(duration / Ts), t = k Ts:
+/// 1. measure x = `plant.normal_state(t, state)` and add one `measurement` noise draw to each
+///    entry (in order);
+/// 2. w = `reference.eval(t)` with n+1 entries;
+/// 3. u = `ctrl.step(w, x)`;
+/// 4. record t, w, y (true output), e = w - y, s = `ctrl.surface()`, u, `ctrl.estimates()`
+///    (metrics for every sample, the trace every `record_every`-th);
+/// 5. draw d from `disturbance` (0 without), hold u and d, and take Ts/step RK4 steps.
+///
+/// The run stops early, with [`Trace::diverged_at`] set (not an error), when at a sample time
+/// the state is non-finite or |y| > [`DIVERGENCE_BOUND`], or u is non-finite; the final state
+/// at t = N Ts is checked too. The loop does not allocate except to grow the trace.
+///
+/// Errors: an invalid `cfg` (see [`SimConfig::validate`]), controller order different from
+/// the plant order, `x0` not of length `plant.dim()` or not finite, a reference that cannot
+/// supply n+1 entries, or a controller whose estimates do not match its names.
+///
+/// ```
+/// use gearforge_core::sim::{simulate, Coef, LinearStateFeedback, NormalFormPlant, SimConfig, Sine};
+/// // x' = u, u = -5 x: x_{k+1} = (1 - 5 Ts) x_k exactly
+/// let plant = NormalFormPlant::new(vec![Coef::Const(0.0)], Coef::Const(1.0)).unwrap();
+/// let mut ctrl = LinearStateFeedback::new(vec![5.0], 0.0).unwrap();
+/// let zero = Sine { amplitude: 0.0, frequency: 0.0 };
+/// let cfg = SimConfig { duration: 1.0, sample_time: 0.1, step: 0.05, record_every: 1, settle_time: 0.0 };
+/// let trace = simulate(&plant, &mut ctrl, &zero, &[1.0], None, None, &cfg).unwrap();
+/// assert_eq!(&trace.y[..3], &[1.0, 0.5, 0.25]);
+/// ```
+pub fn simulate<P, C, R>(
+    plant: &P,
+    ctrl: &mut C,
+    reference: &R,
+    x0: &[f64],
+    mut disturbance: Option<&mut Noise>,
+    mut measurement: Option<&mut Noise>,
+    cfg: &SimConfig,
+) -> Result<Trace, SimError>
+where
+    P: Plant + ?Sized,
+    C: Controller + ?Sized,
+    R: Reference + ?Sized,
+{
+    let (samples, substeps) = cfg.validate()?;
+    let n = plant.order();
+    if n == 0 {
+        return Err(SimError::invalid("plant order", "must be at least 1"));
+    }
+    if ctrl.order() != n {
+        return Err(SimError::OrderMismatch {
+            plant: n,
+            controller: ctrl.order(),
+        });
+    }
+    let dim = plant.dim();
+    if x0.len() != dim {
+        return Err(SimError::dims("initial state", dim, x0.len()));
+    }
+    for (i, v) in x0.iter().enumerate() {
+        check_finite(&format!("initial state[{i}]"), *v)?;
+    }
+    if let Some(available) = reference.max_len()
+        && available < n + 1
+    {
+        return Err(SimError::ReferenceTooShort {
+            needed: n + 1,
+            available,
+        });
+    }
+
+    ctrl.reset();
+    let estimate_names = ctrl.estimate_names();
+    let ne = estimate_names.len();
+    let ts = cfg.sample_time;
+    let h = ts / substeps as f64;
+
+    let recorded = samples.div_ceil(cfg.record_every).min(1 << 20);
+    let column = || Vec::with_capacity(recorded);
+    let mut trace = Trace {
+        estimate_names,
+        t: column(),
+        w: column(),
+        y: column(),
+        e: column(),
+        s: column(),
+        u: column(),
+        estimates: (0..ne).map(|_| column()).collect(),
+        metrics: Metrics::default(),
+        diverged_at: None,
+    };
+    let mut acc = Accumulator::new(cfg.settle_time, ne);
+
+    let mut x = x0.to_vec();
+    let mut meas = vec![0.0; n];
+    let mut wbuf = vec![0.0; n + 1];
+    let mut rk = Rk4::new(dim);
+
+    for k in 0..samples {
+        let t = k as f64 * ts;
+        let y = plant.output(&x);
+        if !healthy(&x, y) {
+            trace.diverged_at = Some(t);
+            break;
+        }
+        plant.normal_state(t, &x, &mut meas);
+        if let Some(noise) = measurement.as_deref_mut() {
+            for m in meas.iter_mut() {
+                *m += noise.sample();
+            }
+        }
+        reference.eval(t, &mut wbuf);
+        let u = ctrl.step(&wbuf, &meas);
+        if !u.is_finite() {
+            trace.diverged_at = Some(t);
+            break;
+        }
+        let s = ctrl.surface();
+        let est = ctrl.estimates();
+        if est.len() != ne {
+            return Err(SimError::EstimateCount {
+                expected: ne,
+                found: est.len(),
+            });
+        }
+        let e = wbuf[0] - y;
+        acc.add(t, e, u, est);
+        if k % cfg.record_every == 0 {
+            trace.t.push(t);
+            trace.w.push(wbuf[0]);
+            trace.y.push(y);
+            trace.e.push(e);
+            trace.s.push(s);
+            trace.u.push(u);
+            for (col, v) in trace.estimates.iter_mut().zip(est) {
+                col.push(*v);
+            }
+        }
+        let d = disturbance.as_deref_mut().map_or(0.0, Noise::sample);
+        for j in 0..substeps {
+            rk.step_unchecked(plant, t + j as f64 * h, &mut x, u, d, h);
+        }
+    }
+    if trace.diverged_at.is_none() && !healthy(&x, plant.output(&x)) {
+        trace.diverged_at = Some(samples as f64 * ts);
+    }
+    trace.metrics = acc.finish();
+    Ok(trace)
+}

@@ -1,0 +1,116 @@
+//! SVG plots of a simulation trace, like the paper's figures: the tracking error, the reference
+//! and the output, and the estimates.
+
+use gearforge_core::sim::Trace;
+use plotters::prelude::*;
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn range(series: &[&[f64]]) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for s in series {
+        for v in s.iter().filter(|v| v.is_finite()) {
+            lo = lo.min(*v);
+            hi = hi.max(*v);
+        }
+    }
+    if !lo.is_finite() || !hi.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-12 * hi.abs().max(lo.abs()).max(1e-300));
+    (lo - pad, hi + pad)
+}
+
+type Panel<'a> = (&'a str, Vec<(&'a str, &'a [f64])>);
+
+fn draw(trace: &Trace, title: &str, panels: &[Panel<'_>], svg: &mut String) -> Result<(), String> {
+    let height = 260 * panels.len() as u32 + 40;
+    let root = SVGBackend::with_string(svg, (900, height)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let root = root
+        .titled(title, ("sans-serif", 20))
+        .map_err(|e| e.to_string())?;
+    let areas = root.split_evenly((panels.len(), 1));
+    let t0 = trace.t.first().copied().unwrap_or(0.0);
+    let t1 = trace.t.last().copied().unwrap_or(1.0).max(t0 + 1e-9);
+    for (area, (caption, series)) in areas.iter().zip(panels) {
+        let vals: Vec<&[f64]> = series.iter().map(|s| s.1).collect();
+        let (lo, hi) = range(&vals);
+        let mut chart = ChartBuilder::on(area)
+            .caption(*caption, ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(30)
+            .y_label_area_size(70)
+            .build_cartesian_2d(t0..t1, lo..hi)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (i, (name, ys)) in series.iter().enumerate() {
+            let color = COLORS[i % COLORS.len()];
+            let pts = trace
+                .t
+                .iter()
+                .zip(ys.iter())
+                .filter(|(_, y)| y.is_finite())
+                .map(|(t, y)| (*t, *y));
+            chart
+                .draw_series(LineSeries::new(pts, color.stroke_width(1)))
+                .map_err(|e| e.to_string())?
+                .label(*name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    root.present().map_err(|e| e.to_string())
+}
+
+/// The trace as one SVG document: error, reference and output, and (if any) the estimates.
+pub fn svg(trace: &Trace, title: &str) -> String {
+    let names: Vec<String> = trace
+        .estimate_names
+        .iter()
+        .map(|n| format!("hat {n}"))
+        .collect();
+    let mut panels: Vec<Panel<'_>> = vec![
+        ("tracking error e = w - y", vec![("e", &trace.e)]),
+        (
+            "reference w and output y",
+            vec![("w", &trace.w), ("y", &trace.y)],
+        ),
+    ];
+    if !trace.estimates.is_empty() {
+        panels.push((
+            "estimates",
+            names
+                .iter()
+                .zip(&trace.estimates)
+                .map(|(n, c)| (n.as_str(), c.as_slice()))
+                .collect(),
+        ));
+    }
+    let mut out = String::new();
+    if let Err(e) = draw(trace, title, &panels, &mut out) {
+        out = format!("<svg xmlns=\"http://www.w3.org/2000/svg\"><text>{e}</text></svg>");
+    }
+    if !out.ends_with('\n') {
+        out.push('\n');
+    }
+    out
+}
