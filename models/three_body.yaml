@@ -33,14 +33,14 @@ train:
   input: motor
   output: load
 
-disturbance: { bound: 1.0e4 }
+disturbance: { bound: 2.5e9 }        # theta_g ~ 6e11 times ~4e-3 N m of friction
 
 controller:
   surface: { poles: [-20, -20, -20, -20, -20] }
-  switching: { gain: 2.0e4, function: tanh, width: 0.1 }
+  switching: { gain: 5.0e9, function: tanh, width: 1.0e5 }   # s ~ a1 e with a1 = 20^5
   adaptation:
     structure: lumped
-    gain: 5
+    gain: 1.0e-15                           # Gamma on the normalised k_s (theta_g ~ 6e11)
     projection: auto
   sample_time: 1.0e-4
   actuator_limit: 10.0
@@ -54,3 +54,19 @@ scenarios:
     reference: { kind: sine, amplitude: 0.5, frequency: 1 }
     plant: physical
     initial_state: [0, 0, 0, 0, 0, 0]
+  # Backlash in the motor mesh and Coulomb friction on motor and load, tracking a smooth step.
+  rough_step:
+    duration: 3
+    step: 1.0e-5
+    reference: { kind: smooth_step, amplitude: 1, start: 0.1, rise_time: 1 }
+    plant: physical
+    backlash: [{ coupling: 0, width: 1.0e-5 }]
+    coulomb: [{ body: motor, torque: 0.002 }, { body: load, torque: 0.002 }]
+  # The same imperfections on a sine.
+  rough_sine:
+    duration: 5
+    step: 1.0e-5
+    reference: { kind: sine, amplitude: 0.5, frequency: 1 }
+    plant: physical
+    backlash: [{ coupling: 0, width: 1.0e-5 }]
+    coulomb: [{ body: motor, torque: 0.002 }]

@@ -38,7 +38,7 @@ controller:
   switching: { gain: 3.0e5, function: saturation, width: 0.05 }
   adaptation:
     structure: lumped
-    gain: 10
+    gain: 1.0e-9                            # Gamma on the normalised kappa (regressor ~1e7, s ~1e2)
     projection: auto
   sample_time: 1.0e-4
   actuator_limit: 5.0                       # N m, motor peak torque
@@ -57,8 +57,22 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
+  # The true mesh is 30 % softer and the pressure angle off nominal: kappa adapts.
+  soft_mesh:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+    truth: { c: 7.0e5, delta: 0.38 }
   # The derived normal form itself with nominal parameters.
   nominal:
     duration: 5
     reference: { kind: sine, amplitude: 1, frequency: 2 }
     plant: normal_form
+  # The sine with the same backlash and Coulomb friction.
+  rough_sine:
+    duration: 5
+    step: 1.0e-5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+    backlash: [{ coupling: 0, width: 1.0e-4 }]
+    coulomb: [{ body: wheel1, torque: 0.005 }]

@@ -35,7 +35,7 @@ controller:
   switching: { gain: 3.0e5, function: saturation, width: 0.05 }
   adaptation:
     structure: lumped
-    gain: 10
+    gain: 1.0e-9
     projection: auto
   sample_time: 1.0e-4
   actuator_limit: 5.0

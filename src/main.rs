@@ -114,6 +114,21 @@ fn derive(m: &Model) -> Result<reduce::Derivation, Failure> {
 fn check(path: &Path) -> Result<String, Failure> {
     let m = load(path)?;
     let d = derive(&m)?;
+    // Every later stage's checks: the design, and each scenario's set-up.
+    let design = gearforge::core::control::design(&m, &d.normal_form, None).map_err(|e| {
+        Failure::from_errors(
+            &format!(
+                "the controller of model `{}` cannot be designed",
+                m.name.value
+            ),
+            &e,
+        )
+    })?;
+    for name in m.scenarios.keys() {
+        gearforge::core::scenario::setup(&m, &d, name).map_err(|e| {
+            Failure::from_errors(&format!("scenario `{name}` cannot be set up"), &e)
+        })?;
+    }
     let (known, unknown): (Vec<_>, Vec<_>) = m.parameters.values().partition(|p| p.is_known());
     let names = |v: &[&model::Parameter]| {
         v.iter()
@@ -164,6 +179,18 @@ fn check(path: &Path) -> Result<String, Failure> {
             .map(|l| format!("{} = {}", l.name, l.expr))
             .collect::<Vec<_>>()
             .join(", ")
+    ));
+    out.push_str(&format!(
+        "  controller: {} estimate{} ({}), sample time {} s\n",
+        design.estimates.len(),
+        if design.estimates.len() == 1 { "" } else { "s" },
+        design
+            .estimates
+            .iter()
+            .map(|e| e.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        design.sample_time
     ));
     out.push_str(&format!(
         "  scenarios: {} ({})\n",

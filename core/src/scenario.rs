@@ -40,6 +40,8 @@ pub enum AnyPlant {
     NormalForm(NormalFormPlant),
     /// The physical train.
     Physical(PhysicalTrain),
+    /// The equations of motion of an `equations:` model, `M q'' + C q' + K q = b u + b d`.
+    Linear(LinearPlant),
 }
 
 impl AnyPlant {
@@ -48,7 +50,83 @@ impl AnyPlant {
         match self {
             AnyPlant::NormalForm(p) => p,
             AnyPlant::Physical(p) => p,
+            AnyPlant::Linear(p) => p,
         }
+    }
+}
+
+/// `z' = A z + b (u + d)` with z = (q, q'), from second-order matrices; it measures the output
+/// derivatives `y^(k) = C A^k z`, exact for a relative degree equal to the order.
+#[derive(Clone, Debug)]
+pub struct LinearPlant {
+    a: nalgebra::DMatrix<f64>,
+    b: nalgebra::DVector<f64>,
+    rows: nalgebra::DMatrix<f64>,
+    output: usize,
+}
+
+impl LinearPlant {
+    /// From numeric M, C, K, b (M must be invertible).
+    pub fn new(
+        mass: &[Vec<f64>],
+        damping: &[Vec<f64>],
+        stiffness: &[Vec<f64>],
+        input: &[f64],
+        output: usize,
+    ) -> Result<LinearPlant, String> {
+        use nalgebra::{DMatrix, DVector};
+        let m = mass.len();
+        let mat = |x: &[Vec<f64>]| DMatrix::from_fn(m, m, |i, j| x[i][j]);
+        let minv = mat(mass)
+            .try_inverse()
+            .ok_or("the mass matrix is singular at these parameter values")?;
+        let mc = -&minv * mat(damping);
+        let mk = -&minv * mat(stiffness);
+        let mb = &minv * DVector::from_column_slice(input);
+        let mut a = DMatrix::zeros(2 * m, 2 * m);
+        let mut b = DVector::zeros(2 * m);
+        for i in 0..m {
+            a[(i, m + i)] = 1.0;
+            for j in 0..m {
+                a[(m + i, j)] = mk[(i, j)];
+                a[(m + i, m + j)] = mc[(i, j)];
+            }
+            b[m + i] = mb[i];
+        }
+        let mut rows = DMatrix::zeros(2 * m, 2 * m);
+        let mut row = DMatrix::<f64>::zeros(1, 2 * m);
+        row[(0, output)] = 1.0;
+        for k in 0..2 * m {
+            rows.set_row(k, &row.row(0));
+            row = &row * &a;
+        }
+        Ok(LinearPlant { a, b, rows, output })
+    }
+}
+
+impl Plant for LinearPlant {
+    fn dim(&self) -> usize {
+        self.b.len()
+    }
+    fn derivative(&self, _t: f64, x: &[f64], u: f64, d: f64, dx: &mut [f64]) {
+        for (i, o) in dx.iter_mut().enumerate() {
+            let mut acc = self.b[i] * (u + d);
+            for (j, xj) in x.iter().enumerate() {
+                acc += self.a[(i, j)] * xj;
+            }
+            *o = acc;
+        }
+    }
+    fn output(&self, x: &[f64]) -> f64 {
+        x.get(self.output).copied().unwrap_or(f64::NAN)
+    }
+    fn normal_state(&self, _t: f64, x: &[f64], out: &mut [f64]) {
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = (0..x.len()).map(|j| self.rows[(k, j)] * x[j]).sum();
+        }
+    }
+    fn order(&self) -> usize {
+        self.b.len()
     }
 }
 
@@ -261,6 +339,70 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
                 ));
             }
             (AnyPlant::NormalForm(p), x0)
+        }
+        PlantKind::Physical if d.train.is_none() => {
+            let Some(lin) = &d.linear else {
+                return Err(err(
+                    model,
+                    sc,
+                    "plant",
+                    "`plant: physical` needs equations of at most second order in each coordinate",
+                ));
+            };
+            if truth.time_varying() {
+                return Err(err(
+                    model,
+                    sc,
+                    "truth",
+                    "the physical plant takes constant true parameter values; time functions need `plant: normal_form`",
+                ));
+            }
+            let value = |s: &str| truth.value(s, 0.0);
+            let ev = |e: &Expr| e.eval(&value).map_err(|x| x.to_string());
+            let ev_m = |rows: &Vec<Vec<Expr>>| -> Result<Vec<Vec<f64>>, String> {
+                rows.iter().map(|r| r.iter().map(ev).collect()).collect()
+            };
+            let build = || -> Result<LinearPlant, String> {
+                let b: Vec<f64> = lin.input.iter().map(ev).collect::<Result<_, _>>()?;
+                LinearPlant::new(
+                    &ev_m(&lin.mass)?,
+                    &ev_m(&lin.damping)?,
+                    &ev_m(&lin.stiffness)?,
+                    &b,
+                    lin.output,
+                )
+            };
+            let p = build().map_err(|e| err(model, sc, "plant", e))?;
+            let dim = 2 * lin.coordinates.len();
+            let x0 = if sc.initial_state.is_empty() {
+                vec![0.0; dim]
+            } else {
+                sc.initial_state.clone()
+            };
+            if x0.len() != dim {
+                return Err(err(
+                    model,
+                    sc,
+                    "initial_state",
+                    format!(
+                        "the equations have {} coordinates, so the initial state needs {dim} values (coordinates, then their rates), not {}",
+                        dim / 2,
+                        x0.len()
+                    ),
+                ));
+            }
+            if p.order() != n {
+                return Err(err(
+                    model,
+                    sc,
+                    "plant",
+                    format!(
+                        "the equations have order {} but the normal form has order {n}: the physical plant cannot be measured as the controller expects",
+                        p.order()
+                    ),
+                ));
+            }
+            (AnyPlant::Linear(p), x0)
         }
         PlantKind::Physical => {
             let Some(train) = &d.train else {

@@ -71,6 +71,35 @@ impl System {
             .collect()
     }
 
+    /// `M q'' + C q' + K q = b u`, if no operator entry has degree above 2.
+    pub fn matrices(&self) -> Option<super::LinearSystem> {
+        let n = self.coords.len();
+        let entry = |i: usize, k: usize, order: usize| -> Option<crate::expr::Expr> {
+            let sp = &self.rows[i].p[k];
+            if sp.len() > 3 {
+                return None;
+            }
+            Some(
+                sp.get(order)
+                    .map_or_else(Poly::zero, Clone::clone)
+                    .to_expr(&self.atoms),
+            )
+        };
+        let matrix = |order: usize| -> Option<Vec<Vec<crate::expr::Expr>>> {
+            (0..n)
+                .map(|i| (0..n).map(|k| entry(i, k, order)).collect())
+                .collect()
+        };
+        Some(super::LinearSystem {
+            coordinates: self.coords.clone(),
+            mass: matrix(2)?,
+            damping: matrix(1)?,
+            stiffness: matrix(0)?,
+            input: self.rows.iter().map(|r| r.b.to_expr(&self.atoms)).collect(),
+            output: self.output,
+        })
+    }
+
     /// The coordinate and its derivative order of an atom, if it is one.
     fn coord_of(&self, a: u32) -> Option<(usize, u32)> {
         match self.atoms.kind(a) {

@@ -108,6 +108,24 @@ pub struct ReducedLink {
     pub damping: crate::expr::Expr,
 }
 
+/// The equations of motion as second-order matrices, `M q'' + C q' + K q = b u` (when every
+/// operator entry has degree at most 2 in the time derivative).
+#[derive(Clone, Debug)]
+pub struct LinearSystem {
+    /// Coordinates.
+    pub coordinates: Vec<String>,
+    /// M (row = equation, column = coordinate).
+    pub mass: Vec<Vec<crate::expr::Expr>>,
+    /// C.
+    pub damping: Vec<Vec<crate::expr::Expr>>,
+    /// K.
+    pub stiffness: Vec<Vec<crate::expr::Expr>>,
+    /// b.
+    pub input: Vec<crate::expr::Expr>,
+    /// The output coordinate.
+    pub output: usize,
+}
+
 /// Everything the derivation found.
 #[derive(Clone, Debug)]
 pub struct Derivation {
@@ -123,6 +141,8 @@ pub struct Derivation {
     pub normal_form: NormalForm,
     /// The physical train (train models only).
     pub train: Option<ReducedTrain>,
+    /// The equations of motion as matrices (train and equations models, second order).
+    pub linear: Option<LinearSystem>,
 }
 
 /// A located error for `model` at `loc`.
@@ -154,10 +174,12 @@ pub fn derive(model: &Model) -> Result<Derivation, ModelErrors> {
                 steps: Vec::new(),
                 normal_form,
                 train: None,
+                linear: None,
             });
         }
     };
     let equations = system.equations_text();
+    let linear = system.matrices();
     let elim = chain::eliminate(model, &system)?;
     let normal_form = structure::build(model, &system, &elim)?;
     Ok(Derivation {
@@ -167,5 +189,6 @@ pub fn derive(model: &Model) -> Result<Derivation, ModelErrors> {
         steps: elim.steps,
         normal_form,
         train,
+        linear,
     })
 }

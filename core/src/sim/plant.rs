@@ -275,6 +275,8 @@ pub struct PhysicalTrain {
     params: TrainParams,
     /// Rows C A^k, k = 0..n-1, each of length 2m, row-major.
     rows: Vec<f64>,
+    /// Whether any backlash or Coulomb friction is present.
+    nonlinear: bool,
 }
 
 /// The dead-zone function of half-width `w`.
@@ -391,7 +393,63 @@ impl PhysicalTrain {
                 }
             }
         }
-        Ok(PhysicalTrain { params, rows })
+        let nonlinear = params.links.iter().any(|l| l.backlash > 0.0)
+            || params.coulomb.iter().any(|c| *c > 0.0);
+        Ok(PhysicalTrain {
+            params,
+            rows,
+            nonlinear,
+        })
+    }
+
+    /// The output derivatives along the true (nonlinear) flow with u = d = 0, which is exact
+    /// for y^(k), k < n, when the relative degree is n: y' and y'' come from the true vector
+    /// field f(z) (dead zone and Coulomb friction included), and the higher ones from the
+    /// local Jacobian J of the piecewise-affine part, w_1 = f(z), w_k = J w_(k-1). This is the
+    /// state a perfect observer of the true plant reports; Coulomb friction is taken as
+    /// locally constant in J (its smoothed slope near zero velocity is not physical).
+    fn local_derivatives(&self, t: f64, z: &[f64], out: &mut [f64]) {
+        let p = &self.params;
+        let m = p.inertia.len();
+        let dim = 2 * m;
+        let mut w = vec![0.0; dim];
+        self.derivative(t, z, 0.0, 0.0, &mut w);
+        // J = [[0, I], [-M^-1 K_loc, -M^-1 D]], with a link's stiffness off inside its dead zone.
+        let mut jac = vec![0.0; dim * dim];
+        for i in 0..m {
+            jac[i * dim + m + i] = 1.0;
+            jac[(m + i) * dim + m + i] -= p.damping[i] / p.inertia[i];
+        }
+        for l in &p.links {
+            let delta = l.ga * z[l.a] - l.gb * z[l.b];
+            let k = if delta.abs() > l.backlash {
+                l.stiffness
+            } else {
+                0.0
+            };
+            for (off, c) in [(0, k), (m, l.damping)] {
+                let (a, b) = (l.a, l.b);
+                jac[(m + a) * dim + off + a] -= c * l.ga * l.ga / p.inertia[a];
+                jac[(m + a) * dim + off + b] += c * l.ga * l.gb / p.inertia[a];
+                jac[(m + b) * dim + off + a] += c * l.ga * l.gb / p.inertia[b];
+                jac[(m + b) * dim + off + b] -= c * l.gb * l.gb / p.inertia[b];
+            }
+        }
+        out[0] = z[p.output];
+        let mut next = vec![0.0; dim];
+        for (k, o) in out.iter_mut().enumerate().skip(1) {
+            if k > 1 {
+                for (i, nx) in next.iter_mut().enumerate() {
+                    *nx = jac[i * dim..(i + 1) * dim]
+                        .iter()
+                        .zip(&w)
+                        .map(|(a, b)| a * b)
+                        .sum();
+                }
+                std::mem::swap(&mut w, &mut next);
+            }
+            *o = w[p.output];
+        }
     }
 
     /// The parameters.
@@ -460,10 +518,14 @@ impl Plant for PhysicalTrain {
         }
     }
 
-    fn normal_state(&self, _t: f64, z: &[f64], out: &mut [f64]) {
+    fn normal_state(&self, t: f64, z: &[f64], out: &mut [f64]) {
         let dim = self.dim();
         if z.len() != dim || out.len() != dim {
             out.fill(f64::NAN);
+            return;
+        }
+        if self.nonlinear {
+            self.local_derivatives(t, z, out);
             return;
         }
         for (o, row) in out.iter_mut().zip(self.rows.chunks_exact(dim)) {
