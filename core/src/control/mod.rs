@@ -376,7 +376,8 @@ pub fn design(
         if !sym {
             errors.push(err(model, gl, gain_key, "the gain matrix is not symmetric"));
         } else if f_count > 0 && f.clone().cholesky().is_none() {
-            let ev = f.symmetric_eigenvalues();
+            let mut ev: Vec<f64> = f.symmetric_eigenvalues().iter().copied().collect();
+            ev.sort_by(f64::total_cmp);
             errors.push(err(
                 model,
                 gl,
