@@ -246,7 +246,7 @@ fn simulate_cmd(
         }
         let mt = &trace.metrics;
         text.push_str(&format!(
-            "scenario {name}: {} samples{}\n  max|e| {:.4e}, rms e {:.4e}, max|e| after {:.3} s {:.4e}\n  max|u| {:.4e}, rms u {:.4e}\n",
+            "scenario {name}: {} samples{}\n  max|e| {:.4e}, rms e {:.4e}, max|e| after {:.3} s {}\n  max|u| {:.4e}, rms u {:.4e}\n",
             mt.samples,
             trace
                 .diverged_at
@@ -255,7 +255,11 @@ fn simulate_cmd(
             mt.max_abs_e,
             mt.rms_e,
             setup.cfg.settle_time,
-            mt.max_abs_e_after_settle,
+            if mt.samples_after_settle == 0 {
+                "n/a (not reached)".to_owned()
+            } else {
+                format!("{:.4e}", mt.max_abs_e_after_settle)
+            },
             mt.max_abs_u,
             mt.rms_u,
         ));

@@ -32,7 +32,7 @@ fn range(series: &[&[f64]]) -> (f64, f64) {
 type Panel<'a> = (&'a str, Vec<(&'a str, &'a [f64])>);
 
 fn draw(trace: &Trace, title: &str, panels: &[Panel<'_>], svg: &mut String) -> Result<(), String> {
-    let height = 260 * panels.len() as u32 + 40;
+    let height = 230 * panels.len() as u32 + 40;
     let root = SVGBackend::with_string(svg, (900, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let root = root
@@ -95,7 +95,13 @@ pub fn svg(trace: &Trace, title: &str) -> String {
             vec![("w", &trace.w), ("y", &trace.y)],
         ),
     ];
-    if !trace.estimates.is_empty() {
+    // One panel per estimate (their scales differ, as in the paper's Figs. 5 and 6), or one
+    // shared panel when there are many.
+    if trace.estimates.len() <= 4 {
+        for (n, c) in names.iter().zip(&trace.estimates) {
+            panels.push((n.as_str(), vec![(n.as_str(), c.as_slice())]));
+        }
+    } else {
         panels.push((
             "estimates",
             names
