@@ -7,3 +7,5 @@ pub use gearforge_codegen as codegen;
 pub use gearforge_core as core;
 
 pub mod plot;
+pub mod sil;
+pub mod verify;

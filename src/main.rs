@@ -55,6 +55,41 @@ enum Command {
         #[arg(long, value_enum, default_value_t = SimFormat::Text)]
         format: SimFormat,
     },
+    /// Generate controller source (C: <model>.h and <model>.c; Rust: <model>.rs) into a folder.
+    Generate {
+        /// The model file (YAML).
+        model: PathBuf,
+        /// The target language.
+        #[arg(long, value_enum)]
+        lang: LangArg,
+        /// The floating-point type of the generated code.
+        #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
+        precision: PrecisionArg,
+        /// The output folder (created if missing); nothing is written outside it.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Verify the generated C against the reference controller: replay of recorded inputs
+    /// (f64 and f32) and closed-loop runs in the simulator, for every scenario.
+    Verify {
+        /// The model file (YAML).
+        model: PathBuf,
+        /// The scenario to verify (default: every scenario).
+        #[arg(long)]
+        scenario: Option<String>,
+    },
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum LangArg {
+    C,
+    Rust,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum PrecisionArg {
+    F32,
+    F64,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -71,7 +106,7 @@ enum DeriveFormat {
 }
 
 /// A failure: the one-line cause, then the located details.
-struct Failure {
+pub(crate) struct Failure {
     cause: String,
     details: Vec<String>,
 }
@@ -305,8 +340,33 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
     })
 }
 
+mod generate_cmd;
+
 fn run(cli: Cli) -> Result<String, Failure> {
     match cli.command {
+        Command::Generate {
+            model,
+            lang,
+            precision,
+            out,
+        } => {
+            let lang = match lang {
+                LangArg::C => gearforge::codegen::Lang::C,
+                LangArg::Rust => gearforge::codegen::Lang::Rust,
+            };
+            let precision = match precision {
+                PrecisionArg::F32 => gearforge::codegen::Precision::F32,
+                PrecisionArg::F64 => gearforge::codegen::Precision::F64,
+            };
+            let m = load(&model)?;
+            let d = derive(&m)?;
+            generate_cmd::generate(&model, &m, &d, lang, precision, &out)
+        }
+        Command::Verify { model, scenario } => {
+            let m = load(&model)?;
+            let d = derive(&m)?;
+            generate_cmd::verify(&m, &d, scenario)
+        }
         Command::Simulate {
             model,
             scenario,

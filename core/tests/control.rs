@@ -11,7 +11,12 @@ use gearforge_core::sim::{Controller, Trace};
 use std::path::Path;
 
 fn model(name: &str) -> Model {
-    load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../models").join(name)).unwrap()
+    load(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../models")
+            .join(name),
+    )
+    .unwrap()
 }
 
 fn run(name: &str, scenario: &str) -> Trace {
@@ -42,51 +47,91 @@ fn paper_scenario_meets_the_published_figures() {
     assert_eq!(t.metrics.samples, 700_000);
     // Fig. 3: e starts at -0.2, stays within [-0.2, 0.15] and decays to 0.
     assert!((t.e[0] + 0.2).abs() < 1e-12, "e(0) = {}", t.e[0]);
-    assert!(min(&t.e) >= -0.2 - 1e-9 && max(&t.e) <= 0.15, "e in [{}, {}]", min(&t.e), max(&t.e));
-    assert!(max_abs_after(&t, 35.0) < 1e-3, "late error {}", max_abs_after(&t, 35.0));
+    assert!(
+        min(&t.e) >= -0.2 - 1e-9 && max(&t.e) <= 0.15,
+        "e in [{}, {}]",
+        min(&t.e),
+        max(&t.e)
+    );
+    assert!(
+        max_abs_after(&t, 35.0) < 1e-3,
+        "late error {}",
+        max_abs_after(&t, 35.0)
+    );
     // Fig. 4: the output converges onto sin(0.1 t).
     let last = t.y.len() - 1;
     assert!((t.y[last] - (0.1 * t.t[last]).sin()).abs() < 1e-3);
     // Fig. 5: thetahat_f within about [-80, 100], not converging to (1, 2, 3).
     for j in 0..3 {
         let (lo, hi) = (min(&t.estimates[j]), max(&t.estimates[j]));
-        assert!(lo >= -80.0 && hi <= 100.0, "thetahat_f{} in [{lo}, {hi}]", j + 2);
+        assert!(
+            lo >= -80.0 && hi <= 100.0,
+            "thetahat_f{} in [{lo}, {hi}]",
+            j + 2
+        );
     }
     let f2_end = *t.estimates[0].last().unwrap();
-    assert!((f2_end - 1.0).abs() > 1.0, "thetahat_f2 ends at {f2_end}: it should not converge");
+    assert!(
+        (f2_end - 1.0).abs() > 1.0,
+        "thetahat_f2 ends at {f2_end}: it should not converge"
+    );
     // Fig. 6: thetahat_g within about [0, 1.4] (we measure [0.42, 1.55]); it does not cross 0.
     let g = &t.estimates[3];
-    assert!(min(g) > 0.3 && max(g) < 1.6, "thetahat_g in [{}, {}]", min(g), max(g));
+    assert!(
+        min(g) > 0.3 && max(g) < 1.6,
+        "thetahat_g in [{}, {}]",
+        min(g),
+        max(g)
+    );
 }
 
 #[test]
 fn paper_time_varying_scenario_still_tracks() {
     let t = run("vcm2012.yaml", "paper_time_varying");
     assert!(t.diverged_at.is_none());
-    assert!(max_abs_after(&t, 50.0) < 1e-3, "{}", max_abs_after(&t, 50.0));
+    assert!(
+        max_abs_after(&t, 50.0) < 1e-3,
+        "{}",
+        max_abs_after(&t, 50.0)
+    );
     assert!(min(&t.e) >= -0.2 - 1e-9 && max(&t.e) <= 0.15);
 }
 
 #[test]
 fn printed_law_diverges_from_zero_start_and_projection_fixes_it() {
     let printed = run("vcm2012.yaml", "zero_start");
-    let at = printed.diverged_at.expect("the printed law diverges from x(0) = 0");
+    let at = printed
+        .diverged_at
+        .expect("the printed law diverges from x(0) = 0");
     assert!(at < 20.0, "diverged at {at}");
     // thetahat_g crossed zero on the way.
     assert!(min(&printed.estimates[3]) < 0.0);
 
     let projected = run("vcm2012.yaml", "zero_start_projected");
     assert!(projected.diverged_at.is_none());
-    assert!(projected.metrics.max_abs_e < 0.06, "{}", projected.metrics.max_abs_e);
+    assert!(
+        projected.metrics.max_abs_e < 0.06,
+        "{}",
+        projected.metrics.max_abs_e
+    );
     assert!(max_abs_after(&projected, 35.0) < 1e-4);
     let m = model("vcm2012.yaml");
     let d = derive(&m).unwrap();
     let dsg = design(&m, &d.normal_form, None).unwrap();
     for (j, e) in dsg.estimates.iter().enumerate() {
         let (lo, hi) = (min(&projected.estimates[j]), max(&projected.estimates[j]));
-        assert!(lo >= e.lo && hi <= e.hi, "{} in [{lo}, {hi}] outside [{}, {}]", e.name, e.lo, e.hi);
+        assert!(
+            lo >= e.lo && hi <= e.hi,
+            "{} in [{lo}, {hi}] outside [{}, {}]",
+            e.name,
+            e.lo,
+            e.hi
+        );
     }
-    assert!(min(&projected.estimates[3]) >= 0.2, "thetahat_g stays away from zero");
+    assert!(
+        min(&projected.estimates[3]) >= 0.2,
+        "thetahat_g stays away from zero"
+    );
 }
 
 /// Error bounds measured on the shipped physical scenarios, kept as invariants (the measured
@@ -95,14 +140,14 @@ fn printed_law_diverges_from_zero_start_and_projection_fixes_it() {
 fn physical_trains_track_with_backlash_and_coulomb_friction() {
     let table = [
         // (model, scenario, bound on |e| after the settling time (half the duration))
-        ("two_wheel.yaml", "sine", 1e-3),            // measured 2.4e-4
-        ("two_wheel.yaml", "smooth_step", 0.06),     // measured 4.3e-2 (backlash limit cycle)
-        ("two_wheel.yaml", "rough_sine", 0.15),      // measured 1.2e-1
-        ("two_wheel.yaml", "soft_mesh", 1e-3),       // measured 1.6e-4
-        ("three_body.yaml", "sine", 1e-3),           // measured 3.8e-4
-        ("three_body.yaml", "rough_step", 0.12),     // measured 9.0e-2
-        ("three_body.yaml", "rough_sine", 0.18),     // measured 1.4e-1
-        ("two_wheel_equations.yaml", "sine", 1e-3),  // measured 2.4e-4
+        ("two_wheel.yaml", "sine", 1e-3),        // measured 2.4e-4
+        ("two_wheel.yaml", "smooth_step", 0.06), // measured 4.3e-2 (backlash limit cycle)
+        ("two_wheel.yaml", "rough_sine", 0.15),  // measured 1.2e-1
+        ("two_wheel.yaml", "soft_mesh", 1e-3),   // measured 1.6e-4
+        ("three_body.yaml", "sine", 1e-3),       // measured 3.8e-4
+        ("three_body.yaml", "rough_step", 0.12), // measured 9.0e-2
+        ("three_body.yaml", "rough_sine", 0.18), // measured 1.4e-1
+        ("two_wheel_equations.yaml", "sine", 1e-3), // measured 2.4e-4
     ];
     for (name, scenario, bound) in table {
         let m = model(name);
@@ -111,11 +156,18 @@ fn physical_trains_track_with_backlash_and_coulomb_friction() {
         let t = s.run_reference(1).unwrap();
         assert!(t.diverged_at.is_none(), "{name}/{scenario}");
         let late = max_abs_after(&t, s.cfg.settle_time);
-        assert!(late <= bound, "{name}/{scenario}: |e| after settling {late:e} > {bound:e}");
+        assert!(
+            late <= bound,
+            "{name}/{scenario}: |e| after settling {late:e} > {bound:e}"
+        );
         // Estimates stay in their projection boxes, u within the actuator limit.
         for (j, e) in s.design.estimates.iter().enumerate() {
             let (lo, hi) = (min(&t.estimates[j]), max(&t.estimates[j]));
-            assert!(lo >= e.lo && hi <= e.hi, "{name}/{scenario}: {} in [{lo}, {hi}]", e.name);
+            assert!(
+                lo >= e.lo && hi <= e.hi,
+                "{name}/{scenario}: {} in [{lo}, {hi}]",
+                e.name
+            );
         }
         if let Some(l) = s.design.actuator_limit {
             assert!(t.metrics.max_abs_u <= l);
@@ -165,7 +217,12 @@ scenarios:
 fn one_step_of_the_law_by_hand() {
     let m = model("vcm2012.yaml");
     let d = derive(&m).unwrap();
-    let dsg = design(&m, &d.normal_form, Some(gearforge_core::model::Projection::None)).unwrap();
+    let dsg = design(
+        &m,
+        &d.normal_form,
+        Some(gearforge_core::model::Projection::None),
+    )
+    .unwrap();
     let mut c = ReferenceController::new(dsg);
     let w = [0.1, 0.2, 0.3, 0.4, 0.5];
     let x = [0.0, 0.1, -0.1, 0.2];
@@ -184,7 +241,10 @@ fn one_step_of_the_law_by_hand() {
     let before = c.estimates().to_vec();
     let u2 = c.step(&w, &[f64::NAN, 0.0, 0.0, 0.0]);
     assert_eq!(u2, u);
-    assert_eq!(c.faults() & gearforge_core::control::FAULT_NONFINITE_INPUT, 1);
+    assert_eq!(
+        c.faults() & gearforge_core::control::FAULT_NONFINITE_INPUT,
+        1
+    );
     assert_eq!(c.estimates(), &before[..]);
 }
 
@@ -259,12 +319,19 @@ fn bad_designs_are_refused_with_locations() {
         ),
     ];
     for (controller, disturbance, key, needle) in table {
-        let m = load_str(&bad(controller, disturbance), "bad.yaml").unwrap_or_else(|e| panic!("{e}"));
+        let m =
+            load_str(&bad(controller, disturbance), "bad.yaml").unwrap_or_else(|e| panic!("{e}"));
         let d = derive(&m).unwrap();
         let errs = design(&m, &d.normal_form, None).unwrap_err();
-        let e = errs.iter().find(|e| e.key == key).unwrap_or_else(|| panic!("no {key} in {errs}"));
+        let e = errs
+            .iter()
+            .find(|e| e.key == key)
+            .unwrap_or_else(|| panic!("no {key} in {errs}"));
         assert!(e.message.contains(needle), "{key}: {e}");
-        assert!(e.loc.line >= 10, "{e}: the location points into the controller block");
+        assert!(
+            e.loc.line >= 10,
+            "{e}: the location points into the controller block"
+        );
         assert!(e.to_string().starts_with("bad.yaml:"), "{e}");
     }
 }
@@ -285,7 +352,10 @@ fn bad_timing_and_surface_size_are_refused_at_load() {
     assert!(e.contains("scenarios.short.duration"), "{e}");
     let poles = ok.replace("poles: [-1, -2]", "poles: [-1, -2, -3]");
     let e = load_str(&poles, "bad.yaml").unwrap_err().to_string();
-    assert!(e.contains("bad.yaml:11:") && e.contains("needs 2 poles"), "{e}");
+    assert!(
+        e.contains("bad.yaml:11:") && e.contains("needs 2 poles"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -311,6 +381,9 @@ fn lumped_and_per_coefficient_agree_with_exact_estimates() {
     for k in 0..5 {
         let x = [0.01 * k as f64, 0.02, -0.01, 0.3];
         let (ua, ub) = (a.step(&w, &x), b.step(&w, &x));
-        assert!((ua - ub).abs() <= 1e-9 * ua.abs().max(1e-12), "{ua} vs {ub}");
+        assert!(
+            (ua - ub).abs() <= 1e-9 * ua.abs().max(1e-12),
+            "{ua} vs {ub}"
+        );
     }
 }

@@ -1,0 +1,125 @@
+//! The IR and printers: evaluation order, literals, op counts, prefix checks.
+
+use gearforge_codegen::{
+    BinOp, ControllerIr, Expr, Lang, Operand, Precision, Printer, check_prefix, literal,
+};
+
+fn vcm() -> gearforge_core::control::Design {
+    let m =
+        gearforge_core::model::load_str(include_str!("../../models/vcm2012.yaml"), "vcm2012.yaml")
+            .expect("load");
+    let d = gearforge_core::reduce::derive(&m).expect("derive");
+    gearforge_core::control::design(&m, &d.normal_form, None).expect("design")
+}
+
+#[test]
+fn literals_round_trip() {
+    for v in [
+        0.1,
+        1e-9,
+        3e7,
+        123456.789,
+        5e-324,
+        1.7976931348623157e308,
+        -2.5,
+        0.0,
+    ] {
+        let s = literal(v, Precision::F64, Lang::C);
+        assert_eq!(s.parse::<f64>().expect(&s).to_bits(), v.to_bits(), "{s}");
+        let s = literal(v, Precision::F32, Lang::Rust);
+        let t = s.trim_end_matches("_f32");
+        assert_eq!(t.parse::<f32>().expect(t), v as f32, "{s}");
+        let s = literal(v, Precision::F32, Lang::C);
+        assert!(s.ends_with('f'));
+    }
+    assert_eq!(literal(f64::INFINITY, Precision::F64, Lang::C), "HUGE_VAL");
+    assert_eq!(
+        literal(f64::NEG_INFINITY, Precision::F32, Lang::C),
+        "(-HUGE_VALF)"
+    );
+    assert_eq!(literal(f64::NAN, Precision::F64, Lang::Rust), "f64::NAN");
+}
+
+#[test]
+fn printing_keeps_the_tree_association() {
+    let p = Printer {
+        lang: Lang::C,
+        precision: Precision::F64,
+        prefix: "m".into(),
+    };
+    let v = |k| Expr::Op(Operand::X(k));
+    let b = |op, a, c| Expr::Bin(op, Box::new(a), Box::new(c));
+    // (x0 + x1) + x2  vs  x0 + (x1 + x2)
+    assert_eq!(
+        p.expr(&b(BinOp::Add, b(BinOp::Add, v(0), v(1)), v(2))),
+        "x[0] + x[1] + x[2]"
+    );
+    assert_eq!(
+        p.expr(&b(BinOp::Add, v(0), b(BinOp::Add, v(1), v(2)))),
+        "x[0] + (x[1] + x[2])"
+    );
+    assert_eq!(
+        p.expr(&b(BinOp::Sub, v(0), b(BinOp::Sub, v(1), v(2)))),
+        "x[0] - (x[1] - x[2])"
+    );
+    assert_eq!(
+        p.expr(&b(BinOp::Mul, b(BinOp::Add, v(0), v(1)), v(2))),
+        "(x[0] + x[1]) * x[2]"
+    );
+    assert_eq!(
+        p.expr(&b(BinOp::Div, v(0), b(BinOp::Mul, v(1), v(2)))),
+        "x[0] / (x[1] * x[2])"
+    );
+    assert_eq!(
+        p.expr(&Expr::Neg(Box::new(b(BinOp::Mul, v(0), v(1))))),
+        "-(x[0] * x[1])"
+    );
+}
+
+#[test]
+fn zero_terms_and_unit_factors_are_dropped() {
+    let ir = ControllerIr::new(&vcm(), Precision::F64).expect("ir");
+    assert_eq!((ir.n, ir.m), (4, 4));
+    let p = Printer {
+        lang: Lang::Rust,
+        precision: Precision::F64,
+        prefix: ir.prefix.clone(),
+    };
+    let text: Vec<String> = ir
+        .law
+        .iter()
+        .chain(&ir.adaptation)
+        .map(|a| p.stmt(a))
+        .collect();
+    let text = text.join("\n");
+    // theta_f1 is known 0: x[0] never multiplies; theta_g's regressor row is zero.
+    assert!(!text.contains("* x[0]"), "{text}");
+    for unit in [" 1.0 *", "(1.0 *", " 0.0 *", "(0.0 *"] {
+        assert!(!text.contains(unit), "{unit}: {text}");
+    }
+    assert!(text.contains("let den = self.rho[3];"), "{text}");
+    let c = ir.op_count();
+    assert!(c.flops() > 20 && c.flops() < 60, "{c:?}");
+    assert_eq!(c.tanh, 0);
+}
+
+#[test]
+fn prefixes() {
+    for ok in ["a", "two_wheel", "vcm2012", "a_1"] {
+        assert!(check_prefix(ok).is_ok(), "{ok}");
+    }
+    for bad in [
+        "",
+        "A",
+        "1a",
+        "_a",
+        "a-b",
+        "int",
+        "fn",
+        "self",
+        "a b",
+        &"a".repeat(65),
+    ] {
+        assert!(check_prefix(bad).is_err(), "{bad}");
+    }
+}

@@ -1,0 +1,358 @@
+//! Verification of generated controllers against the reference: record the reference
+//! controller's closed-loop inputs, replay them into another controller, compare outputs.
+//!
+//! Deviations are measured per signal relative to the signal's largest magnitude over the run:
+//! `max_k |a_k - b_k| / max_k |b_k|` (for the estimates, per estimate, then the largest), so
+//! that zero crossings do not blow the measure up.
+
+use crate::core::control::{Design, ReferenceController};
+use crate::core::model::SwitchFunction;
+use crate::core::scenario::Setup;
+use crate::core::sim::{Controller, Trace};
+
+/// The bound on the f64 replay deviation (the generated f64 code is bit-identical in practice).
+pub const F64_TOLERANCE: f64 = 1e-12;
+
+/// The bound on the f32 replay deviation of u relative to max |u|, for continuous switching
+/// functions (saturation, tanh). Measured on the shipped models: at most 1.4e-3.
+pub const F32_U_TOLERANCE: f64 = 1e-2;
+
+/// The bound on the f32 replay deviation of s relative to max |s|. Measured: at most 1.1e-6
+/// (f32 rounding of e = w - x).
+pub const F32_S_TOLERANCE: f64 = 1e-4;
+
+/// The bound on the f32 replay deviation of each estimate relative to its max magnitude.
+/// Measured: at most 3.9e-4 (vcm2012, 10^6 samples of integration).
+pub const F32_ESTIMATE_TOLERANCE: f64 = 1e-2;
+
+/// `x <= bound`, false for NaN.
+fn within(x: f64, bound: f64) -> bool {
+    x <= bound
+}
+
+/// The checks of an f64 replay: every deviation within [`F64_TOLERANCE`], identical fault
+/// flags. Returns what failed.
+pub fn check_f64(d: &Deviation) -> Vec<String> {
+    let mut f = Vec::new();
+    if !within(d.max(), F64_TOLERANCE) || d.fault_mismatches > 0 {
+        f.push(format!(
+            "C f64 replay deviates from the reference by {:.3e} (bound {F64_TOLERANCE:.0e}) with {} fault-flag mismatches",
+            d.max(),
+            d.fault_mismatches
+        ));
+    }
+    f
+}
+
+/// The checks of an f32 replay. s and the estimates must stay within [`F32_S_TOLERANCE`] and
+/// [`F32_ESTIMATE_TOLERANCE`]; u within [`F32_U_TOLERANCE`] unless the switching function is
+/// `sign`, whose u jumps by 2 beta / theta_g wherever f32 rounding flips the sign of a tiny s
+/// (measured up to 0.18 of max |u| on vcm2012; u is then reported, not checked). When the
+/// reference run diverged, the comparison is reported only: the blow-up amplifies rounding.
+pub fn check_f32(design: &Design, d: &Deviation, reference_diverged: bool) -> Vec<String> {
+    let mut f = Vec::new();
+    if reference_diverged {
+        return f;
+    }
+    if !within(d.s, F32_S_TOLERANCE) {
+        f.push(format!(
+            "C f32 replay deviates in s by {:.3e} of max|s| (bound {F32_S_TOLERANCE:.0e})",
+            d.s
+        ));
+    }
+    if !within(d.estimates, F32_ESTIMATE_TOLERANCE) {
+        f.push(format!(
+            "C f32 replay deviates in the estimates by {:.3e} (bound {F32_ESTIMATE_TOLERANCE:.0e})",
+            d.estimates
+        ));
+    }
+    if design.switching != SwitchFunction::Sign && !within(d.u, F32_U_TOLERANCE) {
+        f.push(format!(
+            "C f32 replay deviates in u by {:.3e} of max|u| (bound {F32_U_TOLERANCE:.0e})",
+            d.u
+        ));
+    }
+    f
+}
+
+/// Per-sample outputs of a controller.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Outputs {
+    /// Number of estimates per sample.
+    pub m: usize,
+    /// u.
+    pub u: Vec<f64>,
+    /// The surface after each step.
+    pub s: Vec<f64>,
+    /// The estimates after each step, m per sample.
+    pub estimates: Vec<f64>,
+    /// The fault flags of each step.
+    pub faults: Vec<u32>,
+}
+
+impl Outputs {
+    /// Empty outputs for `cap` samples of `m` estimates.
+    pub fn with_capacity(cap: usize, m: usize) -> Outputs {
+        Outputs {
+            m,
+            u: Vec::with_capacity(cap),
+            s: Vec::with_capacity(cap),
+            estimates: Vec::with_capacity(cap * m),
+            faults: Vec::with_capacity(cap),
+        }
+    }
+
+    /// Appends one sample.
+    pub fn push(&mut self, u: f64, s: f64, estimates: &[f64], faults: u32) {
+        self.u.push(u);
+        self.s.push(s);
+        self.estimates.extend_from_slice(&estimates[..self.m]);
+        self.faults.push(faults);
+    }
+
+    /// The number of samples.
+    pub fn len(&self) -> usize {
+        self.u.len()
+    }
+
+    /// `true` if there are none.
+    pub fn is_empty(&self) -> bool {
+        self.u.is_empty()
+    }
+
+    /// Keeps the first `k` samples.
+    pub fn truncate(&mut self, k: usize) {
+        self.u.truncate(k);
+        self.s.truncate(k);
+        self.estimates.truncate(k * self.m);
+        self.faults.truncate(k);
+    }
+}
+
+/// The reference controller's inputs and outputs at every sample of a closed-loop run.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Recording {
+    /// Order n.
+    pub n: usize,
+    /// Number of estimates.
+    pub m: usize,
+    /// w, n+1 per sample.
+    pub w: Vec<f64>,
+    /// x, n per sample.
+    pub x: Vec<f64>,
+    /// What the reference returned.
+    pub out: Outputs,
+}
+
+impl Recording {
+    /// The number of samples.
+    pub fn len(&self) -> usize {
+        self.out.len()
+    }
+
+    /// `true` if there are none.
+    pub fn is_empty(&self) -> bool {
+        self.out.is_empty()
+    }
+
+    /// w of sample k.
+    pub fn w(&self, k: usize) -> &[f64] {
+        &self.w[k * (self.n + 1)..(k + 1) * (self.n + 1)]
+    }
+
+    /// x of sample k.
+    pub fn x(&self, k: usize) -> &[f64] {
+        &self.x[k * self.n..(k + 1) * self.n]
+    }
+
+    /// Keeps the first `k` samples.
+    pub fn truncate(&mut self, k: usize) {
+        let k = k.min(self.len());
+        self.w.truncate(k * (self.n + 1));
+        self.x.truncate(k * self.n);
+        self.out.truncate(k);
+    }
+}
+
+/// The reference controller with a recording of everything it saw and returned.
+#[derive(Debug)]
+pub struct Recorder {
+    inner: ReferenceController,
+    /// The recording so far.
+    pub rec: Recording,
+}
+
+impl Recorder {
+    /// A recorder around the reference controller of `design`.
+    pub fn new(design: Design) -> Recorder {
+        let n = design.order;
+        let m = design.estimates.len();
+        Recorder {
+            inner: ReferenceController::new(design),
+            rec: Recording {
+                n,
+                m,
+                out: Outputs::with_capacity(0, m),
+                ..Recording::default()
+            },
+        }
+    }
+}
+
+impl Controller for Recorder {
+    fn order(&self) -> usize {
+        self.inner.order()
+    }
+    fn estimate_names(&self) -> Vec<String> {
+        self.inner.estimate_names()
+    }
+    fn reset(&mut self) {
+        self.inner.reset();
+        let (n, m) = (self.rec.n, self.rec.m);
+        self.rec = Recording {
+            n,
+            m,
+            out: Outputs::with_capacity(0, m),
+            ..Recording::default()
+        };
+    }
+    fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
+        let n = self.rec.n;
+        self.rec.w.extend_from_slice(&w[..=n]);
+        self.rec.x.extend_from_slice(&x[..n]);
+        let u = self.inner.step(w, x);
+        self.rec.out.push(
+            u,
+            self.inner.surface(),
+            self.inner.estimates(),
+            self.inner.faults(),
+        );
+        u
+    }
+    fn surface(&self) -> f64 {
+        self.inner.surface()
+    }
+    fn estimates(&self) -> &[f64] {
+        self.inner.estimates()
+    }
+}
+
+/// Shortens a set-up to at most `max_samples` samples (for fast tests).
+pub fn truncate(setup: &mut Setup, max_samples: usize) {
+    let ts = setup.cfg.sample_time;
+    let d = (max_samples as f64 * ts).max(ts);
+    if d < setup.cfg.duration {
+        setup.cfg.duration = d;
+        setup.cfg.settle_time = 0.5 * d;
+    }
+}
+
+/// Runs `setup` with the reference controller, recording every sample.
+pub fn record(setup: &mut Setup) -> Result<(Recording, Trace), String> {
+    let mut rec = Recorder::new(setup.design.clone());
+    let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
+    let trace = setup.run(&mut rec, samples.div_ceil(2000).max(1))?;
+    Ok((rec.rec, trace))
+}
+
+/// Replays the recorded inputs into `ctrl` (after a reset); `faults` reads the controller's
+/// fault flags after each step.
+pub fn replay<C: Controller + ?Sized>(
+    ctrl: &mut C,
+    rec: &Recording,
+    faults: &dyn Fn(&C) -> u32,
+) -> Outputs {
+    ctrl.reset();
+    let mut o = Outputs::with_capacity(rec.len(), rec.m);
+    for k in 0..rec.len() {
+        let u = ctrl.step(rec.w(k), rec.x(k));
+        o.push(u, ctrl.surface(), ctrl.estimates(), faults(ctrl));
+    }
+    o
+}
+
+/// How far one run's outputs are from the reference's.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Deviation {
+    /// Samples compared.
+    pub samples: usize,
+    /// max |du| / max |u_ref|.
+    pub u: f64,
+    /// max |ds| / max |s_ref|.
+    pub s: f64,
+    /// The largest of max |d rho_j| / max |rho_j,ref| over the estimates.
+    pub estimates: f64,
+    /// Samples whose fault flags differ.
+    pub fault_mismatches: usize,
+    /// Samples where u, s or an estimate differ in any bit (+0 and -0 count as equal).
+    pub bit_mismatches: usize,
+    /// The first sample with a bit mismatch.
+    pub first_mismatch: Option<usize>,
+}
+
+impl Deviation {
+    /// The largest of the three relative deviations.
+    pub fn max(&self) -> f64 {
+        self.u.max(self.s).max(self.estimates)
+    }
+}
+
+fn rel(a: &[f64], b: &[f64], stride: usize, col: usize) -> f64 {
+    let mut scale = 0.0f64;
+    let mut dev = 0.0f64;
+    for (x, y) in a
+        .iter()
+        .skip(col)
+        .step_by(stride)
+        .zip(b.iter().skip(col).step_by(stride))
+    {
+        if y.is_finite() {
+            scale = scale.max(y.abs());
+        }
+        let d = if x == y || (x.is_nan() && y.is_nan()) {
+            0.0
+        } else {
+            (x - y).abs()
+        };
+        dev = dev.max(if d.is_nan() { f64::INFINITY } else { d });
+    }
+    if dev == 0.0 {
+        0.0
+    } else {
+        dev / scale.max(f64::MIN_POSITIVE)
+    }
+}
+
+/// Compares `a` with the reference outputs `r` (same length and m).
+pub fn compare(a: &Outputs, r: &Outputs) -> Deviation {
+    let k = a.len().min(r.len());
+    let m = r.m;
+    let same = |x: f64, y: f64| x == y || x.to_bits() == y.to_bits();
+    let mut bit = 0;
+    let mut first = None;
+    let mut faults = 0;
+    for i in 0..k {
+        let ok = same(a.u[i], r.u[i])
+            && same(a.s[i], r.s[i])
+            && (0..m).all(|j| same(a.estimates[i * m + j], r.estimates[i * m + j]));
+        if !ok {
+            bit += 1;
+            first.get_or_insert(i);
+        }
+        if a.faults[i] != r.faults[i] {
+            faults += 1;
+        }
+    }
+    let est = (0..m)
+        .map(|j| rel(&a.estimates[..k * m], &r.estimates[..k * m], m, j))
+        .fold(0.0, f64::max);
+    Deviation {
+        samples: k,
+        u: rel(&a.u[..k], &r.u[..k], 1, 0),
+        s: rel(&a.s[..k], &r.s[..k], 1, 0),
+        estimates: est,
+        fault_mismatches: faults,
+        bit_mismatches: bit,
+        first_mismatch: first,
+    }
+}

@@ -1,0 +1,101 @@
+/* {{ v.provenance }} */
+/* Adaptive sliding-mode tracking controller for model `{{ v.prefix }}` ({{ v.real }}); see {{ v.prefix }}.h. */
+#include "{{ v.prefix }}.h"
+{%- if v.needs_math %}
+#include <math.h>
+{%- endif %}
+
+/* Nonzero iff v is neither NaN nor infinite (v - v is NaN exactly then). */
+static int {{ v.prefix }}_finite({{ v.real }} v)
+{
+    return (v - v) == {{ v.zero }};
+}
+{%- if v.needs_clamp %}
+
+/* v clamped to [lo, hi]; NaN passes through (the semantics of Rust's f64::clamp). */
+static {{ v.real }} {{ v.prefix }}_clamp({{ v.real }} v, {{ v.real }} lo, {{ v.real }} hi)
+{
+    if (v < lo) {
+        v = lo;
+    }
+    if (v > hi) {
+        v = hi;
+    }
+    return v;
+}
+{%- endif %}
+
+void {{ v.prefix }}_init({{ v.prefix }}_state *st)
+{
+{%- for e in v.estimates %}
+    st->rho[{{ e.index }}] = {{ e.initial }}; /* {{ e.name }} */
+{%- endfor %}
+{%- if v.m == 0 %}
+    st->rho[0] = {{ v.zero }}; /* unused: no estimates */
+{%- endif %}
+    st->s = {{ v.zero }};
+    st->u_last = {{ v.zero }};
+    st->faults = 0u;
+}
+
+{{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} x[{{ v.n }}])
+{
+    st->faults = 0u;
+    if (!({{ v.c_finite_inputs }})) {
+        st->faults |= {{ v.upper }}_FAULT_NONFINITE_INPUT;
+        return st->u_last;
+    }
+{%- for line in v.law %}
+    {{ line }}
+{%- endfor %}
+    {{ v.real }} u = num / den;
+    if (!{{ v.prefix }}_finite(u)) {
+        st->faults |= {{ v.upper }}_FAULT_NONFINITE_OUTPUT;
+        return st->u_last;
+    }
+{%- match v.limit %}
+{%- when Some(limit) %}
+{%- if v.has_adaptation %}
+    int frozen = 0;
+{%- endif %}
+    if (u > {{ limit }} || u < -{{ limit }}) {
+        u = u > {{ limit }} ? {{ limit }} : -{{ limit }};
+{%- if v.has_adaptation %}
+        frozen = 1;
+{%- endif %}
+        st->faults |= {{ v.upper }}_FAULT_SATURATED;
+    }
+{%- when None %}
+{%- endmatch %}
+    st->s = s;
+    st->u_last = u;
+{%- if v.has_adaptation %}
+{%- if v.limit.is_some() %}
+    if (!frozen) {
+{%- for line in v.adaptation %}
+        {{ line }}
+{%- endfor %}
+    }
+{%- else %}
+{%- for line in v.adaptation %}
+    {{ line }}
+{%- endfor %}
+{%- endif %}
+{%- endif %}
+    return u;
+}
+
+const {{ v.real }} *{{ v.prefix }}_estimates(const {{ v.prefix }}_state *st)
+{
+    return st->rho;
+}
+
+uint32_t {{ v.prefix }}_faults(const {{ v.prefix }}_state *st)
+{
+    return st->faults;
+}
+
+{{ v.real }} {{ v.prefix }}_surface(const {{ v.prefix }}_state *st)
+{
+    return st->s;
+}

@@ -1,0 +1,61 @@
+/* {{ v.provenance }} */
+/*
+ * Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
+ * Call {{ v.prefix }}_step once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }}))
+ * and the measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
+ * No heap, no recursion, no globals: all state is in {{ v.prefix }}_state.
+ * Compile without floating-point contraction (e.g. -ffp-contract=off; the default for -std=c99)
+ * to reproduce the reference controller bit for bit.
+ */
+#ifndef {{ v.upper }}_CONTROLLER_H
+#define {{ v.upper }}_CONTROLLER_H
+
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* The order n of the normal form: x has n entries, w has n + 1. */
+#define {{ v.upper }}_ORDER {{ v.n }}
+/* The number of adapted estimates. */
+#define {{ v.upper }}_ESTIMATES {{ v.m }}
+/* Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated. */
+#define {{ v.upper }}_FAULT_NONFINITE_INPUT 1u
+/* Fault flag: the computed u was not finite; the last good u was returned. */
+#define {{ v.upper }}_FAULT_NONFINITE_OUTPUT 2u
+/* Status flag: u was clamped to the actuator limit; the adaptation was frozen. */
+#define {{ v.upper }}_FAULT_SATURATED 4u
+
+/* The controller state; initialise it with {{ v.prefix }}_init. */
+typedef struct {{ v.prefix }}_state {
+    /* The estimates{{ v.estimate_list }}. */
+    {{ v.real }} rho[{{ v.m_alloc }}];
+    /* The sliding surface of the last good step. */
+    {{ v.real }} s;
+    /* The last good u (0 before the first). */
+    {{ v.real }} u_last;
+    /* The fault flags of the last step. */
+    uint32_t faults;
+} {{ v.prefix }}_state;
+
+/* Restores the initial state: initial estimates, s = 0, u_last = 0, no faults. */
+void {{ v.prefix }}_init({{ v.prefix }}_state *st);
+
+/* One sample: returns u. */
+{{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} x[{{ v.n }}]);
+
+/* The {{ v.m }} current estimate{{ v.plural }}. */
+const {{ v.real }} *{{ v.prefix }}_estimates(const {{ v.prefix }}_state *st);
+
+/* The fault flags of the last step ({{ v.upper }}_FAULT_*). */
+uint32_t {{ v.prefix }}_faults(const {{ v.prefix }}_state *st);
+
+/* The sliding surface s of the last good step. */
+{{ v.real }} {{ v.prefix }}_surface(const {{ v.prefix }}_state *st);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* {{ v.upper }}_CONTROLLER_H */

@@ -1,0 +1,120 @@
+// {{ v.provenance }}
+//
+// Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
+// Call `step` once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }})) and the
+// measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
+// `no_std`-compatible: uses only `core` (no allocation, no recursion, no floating-point library).
+
+/// Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated.
+pub const FAULT_NONFINITE_INPUT: u32 = 1;
+/// Fault flag: the computed u was not finite; the last good u was returned.
+pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
+/// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
+pub const FAULT_SATURATED: u32 = 4;
+/// The order n of the normal form: x has n entries, w has n + 1.
+pub const ORDER: usize = {{ v.n }};
+/// The number of adapted estimates.
+pub const ESTIMATES: usize = {{ v.m }};
+/// The names of the estimates, in the order of [`{{ v.struct_name }}::estimates`].
+pub const ESTIMATE_NAMES: [&str; {{ v.m }}] = [{{ v.estimate_names_quoted }}];
+/// The sample time Ts in seconds the controller was designed for.
+pub const SAMPLE_TIME: {{ v.real }} = {{ v.sample_time }};
+
+/// The controller state of model `{{ v.prefix }}`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct {{ v.struct_name }} {
+    rho: [{{ v.real }}; {{ v.m }}],
+    s: {{ v.real }},
+    u_last: {{ v.real }},
+    faults: u32,
+}
+
+impl Default for {{ v.struct_name }} {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl {{ v.struct_name }} {
+    /// The initial state: initial estimates, s = 0, u_last = 0, no faults.
+    pub const fn new() -> Self {
+        {{ v.struct_name }} {
+            rho: [{{ v.initial_list }}],
+            s: {{ v.zero }},
+            u_last: {{ v.zero }},
+            faults: 0,
+        }
+    }
+
+    /// Restores the initial state.
+    pub fn reset(&mut self) {
+        *self = Self::new();
+    }
+
+    /// The current estimates, in the order of [`ESTIMATE_NAMES`].
+    pub fn estimates(&self) -> &[{{ v.real }}; {{ v.m }}] {
+        &self.rho
+    }
+
+    /// The fault flags of the last step (`FAULT_*`).
+    pub fn faults(&self) -> u32 {
+        self.faults
+    }
+
+    /// The sliding surface s of the last good step.
+    pub fn surface(&self) -> {{ v.real }} {
+        self.s
+    }
+
+    /// One sample: returns u.
+    #[allow(clippy::approx_constant)]
+    pub fn step(&mut self, w: &[{{ v.real }}; {{ v.n_plus_1 }}], x: &[{{ v.real }}; {{ v.n }}]) -> {{ v.real }} {
+        self.faults = 0;
+        if w.iter().chain(x.iter()).any(|v| !v.is_finite()) {
+            self.faults |= FAULT_NONFINITE_INPUT;
+            return self.u_last;
+        }
+{%- for line in v.law %}
+        {{ line }}
+{%- endfor %}
+        let {% if v.limit.is_some() %}mut {% endif %}u = num / den;
+        if !u.is_finite() {
+            self.faults |= FAULT_NONFINITE_OUTPUT;
+            return self.u_last;
+        }
+{%- match v.limit %}
+{%- when Some(limit) %}
+        let frozen = u.abs() > {{ limit }};
+        if frozen {
+            u = u.clamp(-{{ limit }}, {{ limit }});
+            self.faults |= FAULT_SATURATED;
+        }
+{%- when None %}
+{%- endmatch %}
+        self.s = s;
+        self.u_last = u;
+{%- if v.has_adaptation %}
+{%- if v.limit.is_some() %}
+        if !frozen {
+{%- for line in v.adaptation %}
+            {{ line }}
+{%- endfor %}
+        }
+{%- else %}
+{%- for line in v.adaptation %}
+        {{ line }}
+{%- endfor %}
+{%- endif %}
+{%- endif %}
+        u
+    }
+}
+{%- if v.uses_tanh %}
+{%- if v.is_f32 %}
+
+{% include "rust/tanh_f32.rs" %}
+{%- else %}
+
+{% include "rust/tanh_f64.rs" %}
+{%- endif %}
+{%- endif %}

@@ -1,0 +1,270 @@
+//! The generated Rust controllers of every shipped model and precision, committed under
+//! tests/generated/ and compiled here with `#![deny(warnings)]` (and by `rustc` as a
+//! `#![no_std]` crate), checked to equal freshly generated output (so they cannot go stale;
+//! `GEARFORGE_BLESS=1 cargo test --test generated_rust` rewrites them), and checked against the
+//! reference controller step by step on recorded closed-loop inputs.
+#![deny(warnings)]
+
+mod common;
+
+use common::{Loaded, MAX_SAMPLES, models};
+use gearforge::codegen::{Lang, Precision};
+use gearforge::core::control::{FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED};
+use gearforge::core::scenario;
+use gearforge::verify::{self, Outputs, Recording};
+
+#[deny(warnings)]
+mod three_body_f32 {
+    include!("generated/three_body_f32.rs");
+}
+#[deny(warnings)]
+mod three_body_f64 {
+    include!("generated/three_body_f64.rs");
+}
+#[deny(warnings)]
+mod two_wheel_f32 {
+    include!("generated/two_wheel_f32.rs");
+}
+#[deny(warnings)]
+mod two_wheel_f64 {
+    include!("generated/two_wheel_f64.rs");
+}
+#[deny(warnings)]
+mod two_wheel_equations_f32 {
+    include!("generated/two_wheel_equations_f32.rs");
+}
+#[deny(warnings)]
+mod two_wheel_equations_f64 {
+    include!("generated/two_wheel_equations_f64.rs");
+}
+#[deny(warnings)]
+mod vcm2012_f32 {
+    include!("generated/vcm2012_f32.rs");
+}
+#[deny(warnings)]
+mod vcm2012_f64 {
+    include!("generated/vcm2012_f64.rs");
+}
+
+/// The module names above, `<model>_<precision>`.
+const MODULES: &[&str] = &[
+    "three_body_f32",
+    "three_body_f64",
+    "two_wheel_f32",
+    "two_wheel_f64",
+    "two_wheel_equations_f32",
+    "two_wheel_equations_f64",
+    "vcm2012_f32",
+    "vcm2012_f64",
+];
+
+/// Replays a recording through a generated controller (module `$m`, struct `$t`, real `$r`).
+macro_rules! replay_with {
+    ($m:ident, $t:ident, $r:ty, $rec:expr) => {{
+        use $m as g;
+        let rec: &Recording = $rec;
+        const N: usize = g::ORDER;
+        assert_eq!(g::ESTIMATES, rec.m);
+        assert_eq!(g::FAULT_NONFINITE_INPUT, FAULT_NONFINITE_INPUT);
+        assert_eq!(g::FAULT_NONFINITE_OUTPUT, FAULT_NONFINITE_OUTPUT);
+        assert_eq!(g::FAULT_SATURATED, FAULT_SATURATED);
+        assert!(g::SAMPLE_TIME > 0.0);
+        assert_eq!(g::ESTIMATE_NAMES.len(), g::ESTIMATES);
+        let mut c = g::$t::default();
+        c.step(&[0.5; N + 1], &[0.25; N]);
+        c.reset();
+        assert_eq!(c, g::$t::new());
+        let mut out = Outputs::with_capacity(rec.len(), rec.m);
+        let mut w = [0.0 as $r; N + 1];
+        let mut x = [0.0 as $r; N];
+        for k in 0..rec.len() {
+            for (d, s) in w.iter_mut().zip(rec.w(k)) {
+                *d = *s as $r;
+            }
+            for (d, s) in x.iter_mut().zip(rec.x(k)) {
+                *d = *s as $r;
+            }
+            let u = c.step(&w, &x);
+            let est: Vec<f64> = c.estimates().iter().map(|v| f64::from(*v)).collect();
+            out.push(f64::from(u), f64::from(c.surface()), &est, c.faults());
+        }
+        out
+    }};
+}
+
+fn replay_generated(module: &str, rec: &Recording) -> Outputs {
+    match module {
+        "three_body_f32" => replay_with!(three_body_f32, ThreeBodyController, f32, rec),
+        "three_body_f64" => replay_with!(three_body_f64, ThreeBodyController, f64, rec),
+        "two_wheel_f32" => replay_with!(two_wheel_f32, TwoWheelController, f32, rec),
+        "two_wheel_f64" => replay_with!(two_wheel_f64, TwoWheelController, f64, rec),
+        "two_wheel_equations_f32" => {
+            replay_with!(
+                two_wheel_equations_f32,
+                TwoWheelEquationsController,
+                f32,
+                rec
+            )
+        }
+        "two_wheel_equations_f64" => {
+            replay_with!(
+                two_wheel_equations_f64,
+                TwoWheelEquationsController,
+                f64,
+                rec
+            )
+        }
+        "vcm2012_f32" => replay_with!(vcm2012_f32, Vcm2012Controller, f32, rec),
+        "vcm2012_f64" => replay_with!(vcm2012_f64, Vcm2012Controller, f64, rec),
+        other => panic!("no generated module {other}: add it to tests/generated_rust.rs"),
+    }
+}
+
+fn committed_path(name: &str, p: Precision) -> std::path::PathBuf {
+    common::root()
+        .join("tests/generated")
+        .join(format!("{name}_{}.rs", p.name()))
+}
+
+#[test]
+fn committed_modules_equal_fresh_output() {
+    let bless = std::env::var_os("GEARFORGE_BLESS").is_some();
+    let mut stale = Vec::new();
+    for l in models() {
+        for p in common::PRECISIONS {
+            let fresh = l.generate(Lang::Rust, p).remove(0).contents;
+            let path = committed_path(l.name(), p);
+            let module = format!("{}_{}", l.name(), p.name());
+            assert!(
+                MODULES.contains(&module.as_str()),
+                "model {} has no module {module} in tests/generated_rust.rs",
+                l.name()
+            );
+            if std::fs::read_to_string(&path).ok().as_deref() != Some(fresh.as_str()) {
+                if bless {
+                    std::fs::write(&path, &fresh).expect("write tests/generated");
+                } else {
+                    stale.push(path.display().to_string());
+                }
+            }
+        }
+    }
+    assert!(
+        stale.is_empty(),
+        "stale generated modules (rerun with GEARFORGE_BLESS=1 and review): {stale:?}"
+    );
+}
+
+#[test]
+fn committed_modules_compile_as_no_std_with_rustc() {
+    // A real `#![no_std]` library crate holding every committed module, compiled by rustc with
+    // warnings denied: proves the modules need nothing beyond `core`.
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut src = String::from("#![no_std]\n#![deny(warnings)]\n");
+    for m in MODULES {
+        let path = common::root().join(format!("tests/generated/{m}.rs"));
+        src.push_str(&format!(
+            "pub mod {m} {{\n    include!({:?});\n}}\n",
+            path.display().to_string()
+        ));
+    }
+    let lib = dir.path().join("lib.rs");
+    std::fs::write(&lib, src).expect("write lib.rs");
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".to_owned());
+    let out = std::process::Command::new(rustc)
+        .args([
+            "--edition",
+            "2024",
+            "--crate-type",
+            "rlib",
+            "--emit",
+            "metadata",
+        ])
+        .arg("--crate-name")
+        .arg("gearforge_generated_no_std")
+        .arg("--out-dir")
+        .arg(dir.path())
+        .arg(&lib)
+        .output()
+        .expect("run rustc");
+    assert!(
+        out.status.success(),
+        "rustc failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn scenarios_of(l: &Loaded) -> Vec<String> {
+    l.model.scenarios.keys().cloned().collect()
+}
+
+#[test]
+fn generated_rust_matches_the_reference_step_by_step() {
+    let mut report = Vec::new();
+    for l in models() {
+        for name in scenarios_of(&l) {
+            let mut setup = scenario::setup(&l.model, &l.derivation, &name).expect("setup");
+            if setup.design != l.design {
+                // A scenario with its own projection setting has another controller; the
+                // committed modules are the model's design. (Verified through C in sil.rs.)
+                continue;
+            }
+            verify::truncate(&mut setup, MAX_SAMPLES);
+            let (rec, trace) = verify::record(&mut setup).expect("run");
+            for p in common::PRECISIONS {
+                let module = format!("{}_{}", l.name(), p.name());
+                let out = replay_generated(&module, &rec);
+                let d = verify::compare(&out, &rec.out);
+                report.push(format!(
+                    "{module}/{name}: u {:.2e} s {:.2e} est {:.2e}, {} bit mismatches",
+                    d.u, d.s, d.estimates, d.bit_mismatches
+                ));
+                let fails = match p {
+                    Precision::F64 => verify::check_f64(&d),
+                    Precision::F32 => {
+                        verify::check_f32(&setup.design, &d, trace.diverged_at.is_some())
+                    }
+                };
+                assert!(fails.is_empty(), "{module}/{name}: {fails:?}");
+                if p == Precision::F64
+                    && l.design.switching != gearforge::core::model::SwitchFunction::Tanh
+                {
+                    // Without tanh (whose core-only implementation may differ from libm's in
+                    // the last bit) the generated f64 code is bit-identical.
+                    assert_eq!(d.bit_mismatches, 0, "{module}/{name}: {d:?}");
+                }
+            }
+        }
+    }
+    println!("{}", report.join("\n"));
+}
+
+#[test]
+fn generated_rust_handles_non_finite_inputs_like_the_reference() {
+    for l in models() {
+        let name = scenarios_of(&l)[0].clone();
+        let mut setup = scenario::setup(&l.model, &l.derivation, &name).expect("setup");
+        setup.design = l.design.clone();
+        verify::truncate(&mut setup, 200);
+        let (mut rec, _) = verify::record(&mut setup).expect("run");
+        let n = rec.n;
+        rec.w[50 * (n + 1)] = f64::NAN;
+        rec.x[60 * n + n - 1] = f64::INFINITY;
+        rec.w[70 * (n + 1) + n] = f64::NEG_INFINITY;
+        let mut reference = gearforge::core::control::ReferenceController::new(l.design.clone());
+        let want = verify::replay(&mut reference, &rec, &|c| c.faults());
+        for p in common::PRECISIONS {
+            let module = format!("{}_{}", l.name(), p.name());
+            let got = replay_generated(&module, &rec);
+            for k in [50, 60, 70] {
+                assert_eq!(got.faults[k], FAULT_NONFINITE_INPUT, "{module} sample {k}");
+                assert_eq!(want.faults[k], FAULT_NONFINITE_INPUT);
+                assert_eq!(got.u[k], got.u[k - 1], "{module}: the last good u is held");
+            }
+            if p == Precision::F64 {
+                let d = verify::compare(&got, &want);
+                assert!(verify::check_f64(&d).is_empty(), "{module}: {d:?}");
+            }
+        }
+    }
+}

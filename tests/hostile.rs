@@ -1,0 +1,97 @@
+//! Names that could inject code are refused before generation (by the model loader), and the
+//! code generator refuses a bad symbol prefix on its own (defence in depth).
+
+mod common;
+
+use gearforge::codegen::{self, CodegenError, Lang, Precision, Provenance, check_prefix};
+use gearforge::core::model;
+
+fn vcm() -> String {
+    std::fs::read_to_string(common::root().join("models/vcm2012.yaml")).expect("vcm2012.yaml")
+}
+
+#[test]
+fn hostile_model_names_are_refused_by_the_loader() {
+    let text = vcm();
+    for bad in [
+        r#"name: "x; system(\"rm\")""#,
+        "name: int",
+        "name: fn",
+        "name: Two_Wheel",
+        "name: \"a b\"",
+        "name: \"x */ int y; /*\"",
+    ] {
+        let yaml = text.replacen("name: vcm2012", bad, 1);
+        assert_ne!(yaml, text);
+        let e = model::load_str(&yaml, "hostile.yaml").expect_err(bad);
+        let msg = e.to_string();
+        assert!(msg.contains("hostile.yaml:"), "{bad}: {msg}");
+    }
+}
+
+#[test]
+fn hostile_parameter_names_are_refused_by_the_loader() {
+    let text = vcm();
+    for bad in [r#""J1); //""#, "int", r#""tf2; x""#] {
+        let yaml = text.replacen("  tf2:", &format!("  {bad}:"), 1);
+        assert_ne!(yaml, text);
+        assert!(model::load_str(&yaml, "hostile.yaml").is_err(), "{bad}");
+    }
+}
+
+#[test]
+fn codegen_refuses_a_bad_prefix_even_in_a_valid_design() {
+    let l = common::load(&common::root().join("models/vcm2012.yaml"));
+    let prov = Provenance::new("0.1.0", "x.yaml", b"");
+    for bad in [
+        "x; system(\"rm\")",
+        "int",
+        "static",
+        "match",
+        "Upper",
+        "_x",
+        "9lives",
+        "",
+        "a-b",
+        "a\nb",
+    ] {
+        assert!(check_prefix(bad).is_err(), "{bad:?}");
+        let mut d = l.design.clone();
+        d.model = bad.to_owned();
+        for lang in [Lang::C, Lang::Rust] {
+            let e = codegen::generate(&d, lang, Precision::F64, &prov).expect_err(bad);
+            assert!(
+                matches!(e, CodegenError::BadIdentifier { .. }),
+                "{bad:?}: {e}"
+            );
+        }
+        assert!(codegen::rust_module(&d, Precision::F32, &prov).is_err());
+    }
+    let mut d = l.design.clone();
+    d.estimates[0].name = "x */".into();
+    assert!(codegen::generate(&d, Lang::C, Precision::F64, &prov).is_err());
+}
+
+#[test]
+fn codegen_refuses_non_finite_constants_and_bad_provenance() {
+    let l = common::load(&common::root().join("models/vcm2012.yaml"));
+    let prov = Provenance::new("0.1.0", "x.yaml", b"");
+    let mut d = l.design.clone();
+    d.beta = f64::NAN;
+    assert!(matches!(
+        codegen::generate(&d, Lang::C, Precision::F64, &prov),
+        Err(CodegenError::NonFinite { .. })
+    ));
+    let mut d = l.design.clone();
+    d.surface[0] = f64::INFINITY;
+    assert!(codegen::generate(&d, Lang::Rust, Precision::F64, &prov).is_err());
+    let mut d = l.design.clone();
+    d.g_bounds = (3.0, 1.0);
+    assert!(codegen::generate(&d, Lang::C, Precision::F64, &prov).is_err());
+    let mut bad = prov.clone();
+    bad.model_file = "a*/b.yaml".into();
+    assert!(matches!(
+        codegen::generate(&l.design, Lang::C, Precision::F64, &bad),
+        Err(CodegenError::BadProvenance(_))
+    ));
+}

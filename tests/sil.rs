@@ -1,0 +1,145 @@
+//! Software in the loop: the generated C of every model and scenario, compiled with
+//! `cc -std=c99 -O2 -fPIC -shared`, loaded with libloading and run as a `Controller`: step by
+//! step against the reference on recorded closed-loop inputs (f64 bit-identical; f32 within the
+//! documented bounds), in closed loop in the simulator, on non-finite inputs, and, built with
+//! `-fsanitize=address,undefined`, as a standalone replay driver (an ASan-instrumented shared
+//! library cannot be dlopen'ed into this uninstrumented test process).
+
+mod common;
+
+use common::{MAX_SAMPLES, models};
+use gearforge::codegen::Precision;
+use gearforge::core::control::{FAULT_NONFINITE_INPUT, ReferenceController};
+use gearforge::core::scenario;
+use gearforge::sil::{self, CController, CLibrary};
+use gearforge::verify;
+
+fn faults(c: &CController) -> u32 {
+    c.faults()
+}
+
+#[test]
+fn generated_c_matches_the_reference_for_every_model_and_scenario() {
+    let mut report = Vec::new();
+    for l in models() {
+        for name in l.model.scenarios.keys() {
+            let mut setup = scenario::setup(&l.model, &l.derivation, name).expect("setup");
+            verify::truncate(&mut setup, MAX_SAMPLES);
+            let (rec, trace) = verify::record(&mut setup).expect("run");
+            assert!(!rec.is_empty());
+            for p in common::PRECISIONS {
+                let lib = CLibrary::build(&setup.design, p, &[]).expect("build");
+                let mut c = lib.controller();
+                let out = verify::replay(&mut c, &rec, &faults);
+                let d = verify::compare(&out, &rec.out);
+                report.push(format!(
+                    "{}/{name} {}: u {:.2e} s {:.2e} est {:.2e}, {} bit mismatches",
+                    l.name(),
+                    p.name(),
+                    d.u,
+                    d.s,
+                    d.estimates,
+                    d.bit_mismatches
+                ));
+                match p {
+                    Precision::F64 => {
+                        assert!(
+                            verify::check_f64(&d).is_empty(),
+                            "{}/{name}: {d:?}",
+                            l.name()
+                        );
+                        // C's tanh is the same libm tanh the reference calls: bit-identical.
+                        assert_eq!(d.bit_mismatches, 0, "{}/{name}: {d:?}", l.name());
+                        // Closed loop: the same controller gives the same trace.
+                        let t = setup.run(&mut c, 1000).expect("run C");
+                        assert_eq!(t.metrics, trace.metrics, "{}/{name}", l.name());
+                        assert_eq!(t.diverged_at, trace.diverged_at);
+                    }
+                    Precision::F32 => {
+                        let fails =
+                            verify::check_f32(&setup.design, &d, trace.diverged_at.is_some());
+                        assert!(fails.is_empty(), "{}/{name}: {fails:?}", l.name());
+                    }
+                }
+            }
+        }
+    }
+    println!("{}", report.join("\n"));
+}
+
+#[test]
+fn generated_c_handles_non_finite_inputs_like_the_reference() {
+    for l in models() {
+        let name = l.model.scenarios.keys().next().expect("a scenario").clone();
+        let mut setup = scenario::setup(&l.model, &l.derivation, &name).expect("setup");
+        verify::truncate(&mut setup, 200);
+        let (mut rec, _) = verify::record(&mut setup).expect("run");
+        let n = rec.n;
+        rec.w[50 * (n + 1)] = f64::NAN;
+        rec.x[60 * n] = f64::INFINITY;
+        rec.x[70 * n + n - 1] = f64::NEG_INFINITY;
+        let mut reference = ReferenceController::new(setup.design.clone());
+        let want = verify::replay(&mut reference, &rec, &|c| c.faults());
+        for p in common::PRECISIONS {
+            let lib = CLibrary::build(&setup.design, p, &[]).expect("build");
+            let got = verify::replay(&mut lib.controller(), &rec, &faults);
+            for k in [50, 60, 70] {
+                assert_eq!(
+                    got.faults[k],
+                    FAULT_NONFINITE_INPUT,
+                    "{} sample {k}",
+                    l.name()
+                );
+                assert_eq!(want.faults[k], FAULT_NONFINITE_INPUT);
+                assert_eq!(got.u[k], got.u[k - 1]);
+            }
+            if p == Precision::F64 {
+                assert_eq!(
+                    verify::compare(&got, &want).bit_mismatches,
+                    0,
+                    "{}",
+                    l.name()
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn generated_c_is_clean_under_address_and_undefined_behaviour_sanitizers() {
+    // A standalone driver built with the sanitizers replays recorded inputs from a file; any
+    // sanitizer report (on stderr) or a non-zero exit fails the run.
+    for l in models() {
+        for name in l.model.scenarios.keys().take(2) {
+            let mut setup = scenario::setup(&l.model, &l.derivation, name).expect("setup");
+            verify::truncate(&mut setup, 5000);
+            let (mut rec, _) = verify::record(&mut setup).expect("run");
+            // Include the fault paths.
+            let n = rec.n;
+            rec.w[100 * (n + 1)] = f64::NAN;
+            let mut reference = ReferenceController::new(setup.design.clone());
+            rec.out = verify::replay(&mut reference, &rec, &|c| c.faults());
+            for p in common::PRECISIONS {
+                let out = sil::run_driver(
+                    &setup.design,
+                    p,
+                    &rec,
+                    &[
+                        "-fsanitize=address,undefined",
+                        "-fno-sanitize-recover=all",
+                        "-fno-omit-frame-pointer",
+                        "-g",
+                    ],
+                )
+                .unwrap_or_else(|e| panic!("{}/{name} {}: {e}", l.name(), p.name()));
+                let d = verify::compare(&out, &rec.out);
+                if p == Precision::F64 {
+                    assert_eq!(d.bit_mismatches, 0, "{}/{name}: {d:?}", l.name());
+                    assert_eq!(d.fault_mismatches, 0);
+                } else {
+                    assert_eq!(d.fault_mismatches, 0, "{}/{name}: {d:?}", l.name());
+                }
+            }
+        }
+    }
+}
