@@ -141,6 +141,34 @@ fn rel_diff(a: f64, b: f64) -> f64 {
 
 /// `gearforge verify`.
 pub(super) fn verify(m: &Model, d: &Derivation, only: Option<String>) -> Result<String, Failure> {
+    let (out, failures) = verify_report(m, d, only)?;
+    if failures.is_empty() {
+        Ok(out)
+    } else {
+        print!("{out}");
+        Err(verification_failed(m, failures))
+    }
+}
+
+/// The failure of a verification with the failed checks as details.
+pub(super) fn verification_failed(m: &Model, failures: Vec<String>) -> Failure {
+    Failure {
+        cause: format!(
+            "verification of model `{}` failed ({} check{})",
+            m.name.value,
+            failures.len(),
+            if failures.len() == 1 { "" } else { "s" }
+        ),
+        details: failures,
+    }
+}
+
+/// The verification report and the list of failed checks (empty: every check passed).
+pub(super) fn verify_report(
+    m: &Model,
+    d: &Derivation,
+    only: Option<String>,
+) -> Result<(String, Vec<String>), Failure> {
     let names: Vec<String> = match only {
         Some(s) => vec![s],
         None => m.scenarios.keys().cloned().collect(),
@@ -259,18 +287,5 @@ pub(super) fn verify(m: &Model, d: &Derivation, only: Option<String>) -> Result<
         }
     }
     out.push_str("generated Rust: not compiled here (it cannot be compiled at run time); it is verified step by step against the reference in gearforge's test suite (tests/generated_rust.rs)\n");
-    if failures.is_empty() {
-        Ok(out)
-    } else {
-        print!("{out}");
-        Err(Failure {
-            cause: format!(
-                "verification of model `{}` failed ({} check{})",
-                m.name.value,
-                failures.len(),
-                if failures.len() == 1 { "" } else { "s" }
-            ),
-            details: failures,
-        })
-    }
+    Ok((out, failures))
 }

@@ -35,6 +35,15 @@ enum Command {
         #[arg(long, value_enum, default_value_t = DeriveFormat::Text)]
         format: DeriveFormat,
     },
+    /// The main job, end to end: check, derivation report, design, C and Rust sources,
+    /// simulations with CSV and SVG for every scenario, SIL verification, a summary.
+    Run {
+        /// The model file (YAML).
+        model: PathBuf,
+        /// The output folder (replaced only when every stage succeeds).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Simulate scenarios in closed loop with the reference controller.
     Simulate {
         /// The model file (YAML).
@@ -341,6 +350,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
 }
 
 mod generate_cmd;
+mod run_cmd;
 
 fn run(cli: Cli) -> Result<String, Failure> {
     match cli.command {
@@ -376,6 +386,12 @@ fn run(cli: Cli) -> Result<String, Failure> {
             format,
         } => simulate_cmd(&model, scenario, csv, plot, every, format),
         Command::Check { model } => check(&model),
+        Command::Run { model, out } => {
+            let summary = check(&model)?;
+            let m = load(&model)?;
+            let d = derive(&m)?;
+            run_cmd::run(&model, &m, &d, summary, &out)
+        }
         Command::Derive { model, format } => {
             let m = load(&model)?;
             let d = derive(&m)?;
