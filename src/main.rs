@@ -44,6 +44,24 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Run one scenario many times, sampling the unknown parameters over their ranges, on all
+    /// cores; report the spread of the tracking error and the throughput.
+    Sweep {
+        /// The model file (YAML).
+        model: PathBuf,
+        /// The scenario.
+        #[arg(long)]
+        scenario: String,
+        /// Number of runs (run 0 is the scenario as written).
+        #[arg(long, default_value_t = 64)]
+        runs: usize,
+        /// Seed of the parameter samples.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t = SimFormat::Text)]
+        format: SimFormat,
+    },
     /// Simulate scenarios in closed loop with the reference controller.
     Simulate {
         /// The model file (YAML).
@@ -327,6 +345,85 @@ fn simulate_cmd(
     })
 }
 
+fn sweep_cmd(
+    path: &Path,
+    scenario: &str,
+    runs: usize,
+    seed: u64,
+    format: SimFormat,
+) -> Result<String, Failure> {
+    let m = load(path)?;
+    let d = derive(&m)?;
+    let bar = indicatif::ProgressBar::new(runs as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let progress = |k: usize| bar.set_position(k as u64);
+    let report =
+        gearforge::sweep::sweep(&m, &d, scenario, runs, seed, Some(&progress)).map_err(|e| {
+            Failure {
+                cause: format!("the sweep of scenario `{scenario}` failed"),
+                details: e.lines().map(str::to_owned).collect(),
+            }
+        })?;
+    bar.finish_and_clear();
+    if let SimFormat::Json = format {
+        let mut s = serde_json::to_string_pretty(&report).unwrap_or_default();
+        s.push('\n');
+        return Ok(s);
+    }
+    let mut late: Vec<f64> = report
+        .runs
+        .iter()
+        .filter(|r| r.diverged_at.is_none())
+        .map(|r| r.max_abs_e_after_settle)
+        .collect();
+    late.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        late.get(((late.len() as f64 - 1.0) * p).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    let diverged = report
+        .runs
+        .iter()
+        .filter(|r| r.diverged_at.is_some())
+        .count();
+    let mut out = format!(
+        "sweep of {}/{scenario}: {runs} runs on {} threads, {:.1} simulated s in {:.2} wall s ({:.0} simulated s per wall s)\n",
+        m.name.value,
+        report.threads,
+        report.simulated_seconds,
+        report.wall_seconds,
+        report.simulated_seconds / report.wall_seconds.max(1e-9)
+    );
+    out.push_str(&format!(
+        "  max|e| after settling: median {:.3e}, 95th percentile {:.3e}, max {:.3e}; diverged: {diverged}\n",
+        q(0.5),
+        q(0.95),
+        q(1.0)
+    ));
+    if let Some(worst) = report.runs.iter().max_by(|a, b| {
+        a.max_abs_e_after_settle
+            .total_cmp(&b.max_abs_e_after_settle)
+    }) {
+        out.push_str(&format!(
+            "  worst run {}: {}\n",
+            worst.index,
+            worst
+                .parameters
+                .iter()
+                .map(|(p, v)| format!("{p} = {v:.6e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    Ok(out)
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same folder, then renames it.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
     let fail = |e: std::io::Error| Failure {
@@ -385,6 +482,13 @@ fn run(cli: Cli) -> Result<String, Failure> {
             every,
             format,
         } => simulate_cmd(&model, scenario, csv, plot, every, format),
+        Command::Sweep {
+            model,
+            scenario,
+            runs,
+            seed,
+            format,
+        } => sweep_cmd(&model, &scenario, runs, seed, format),
         Command::Check { model } => check(&model),
         Command::Run { model, out } => {
             let summary = check(&model)?;

@@ -82,3 +82,35 @@ fn a_failing_run_writes_nothing() {
         .collect();
     assert_eq!(names.len(), 1, "only the model file: {names:?}");
 }
+
+#[test]
+fn sweep_samples_the_ranges_in_parallel_reproducibly() {
+    let m = gearforge::core::model::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel.yaml"),
+    )
+    .unwrap();
+    let d = gearforge::core::reduce::derive(&m).unwrap();
+    let a = gearforge::sweep::sweep(&m, &d, "nominal", 6, 9, None).unwrap();
+    let b = gearforge::sweep::sweep(&m, &d, "nominal", 6, 9, None).unwrap();
+    assert_eq!(a.runs.len(), 6);
+    assert!(
+        a.runs[0].parameters.is_empty(),
+        "run 0 is the scenario as written"
+    );
+    for (x, y) in a.runs.iter().zip(&b.runs) {
+        assert_eq!(x.max_abs_e_after_settle, y.max_abs_e_after_settle);
+        assert_eq!(x.parameters, y.parameters);
+        for (p, v) in &x.parameters {
+            let (lo, hi) = m.parameters[p].range();
+            assert!(*v >= lo && *v <= hi, "{p} = {v}");
+        }
+        assert!(x.diverged_at.is_none());
+        assert!(
+            x.max_abs_e_after_settle < 1e-3,
+            "run {}: {}",
+            x.index,
+            x.max_abs_e_after_settle
+        );
+    }
+    assert!((a.simulated_seconds - 6.0 * 5.0).abs() < 1e-6);
+}
