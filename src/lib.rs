@@ -8,4 +8,5 @@ pub use gearforge_core as core;
 
 pub mod plot;
 pub mod sil;
+pub mod sweep;
 pub mod verify;
