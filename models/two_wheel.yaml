@@ -76,3 +76,34 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
+
+  # Faults (README, "Faults in closed loop"). Run each with `--projection none` too.
+  # Sensor noise beyond what the design assumes, and a torque disturbance ~3x delta_d.
+  noisy_sensors:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+    noise: { kind: uniform, bound: 0.02, seed: 3 }
+    measurement_noise: { kind: uniform, bound: 1.0e-4, seed: 4 }
+  # A sudden 30 % loss of mesh stiffness at t = 2 s (a cracked tooth), on the normal form.
+  stiffness_loss:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    truth: { c: "1.0e6*(1 - 0.3/(1 + exp(-200*(t - 2))))" }
+  # Stiffness and pressure angle varying in time.
+  time_varying:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    truth: { c: "1.0e6*(1 + 0.3*sin(3*t))", delta: "0.35 + 0.04*sin(2*t)" }
+  # The actuator saturates: 0.15 N m where the sine needs about 0.7 N m at the start.
+  saturation:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+    actuator_limit: 0.15
+  # The controller's sample instants jitter by up to 20 % of the sample time.
+  jitter:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+    jitter: { kind: uniform, bound: 0.2, seed: 5 }

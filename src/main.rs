@@ -78,6 +78,9 @@ enum Command {
         /// Keep every k-th sample in the CSV and plots (default: at most about 20000 rows).
         #[arg(long)]
         every: Option<usize>,
+        /// Override the projection of every scenario (`none` is the printed law).
+        #[arg(long, value_enum)]
+        projection: Option<ProjectionArg>,
         /// Metrics format.
         #[arg(long, value_enum, default_value_t = SimFormat::Text)]
         format: SimFormat,
@@ -117,6 +120,12 @@ enum LangArg {
 enum PrecisionArg {
     F32,
     F64,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ProjectionArg {
+    Auto,
+    None,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -268,9 +277,19 @@ fn simulate_cmd(
     csv: Option<PathBuf>,
     plot: Option<PathBuf>,
     every: Option<usize>,
+    projection: Option<ProjectionArg>,
     format: SimFormat,
 ) -> Result<String, Failure> {
-    let m = load(path)?;
+    let mut m = load(path)?;
+    if let Some(p) = projection {
+        let p = match p {
+            ProjectionArg::Auto => model::Projection::Auto,
+            ProjectionArg::None => model::Projection::None,
+        };
+        for s in m.scenarios.values_mut() {
+            s.projection = Some(p);
+        }
+    }
     let d = derive(&m)?;
     let names: Vec<String> = match scenario {
         Some(s) => vec![s],
@@ -480,8 +499,9 @@ fn run(cli: Cli) -> Result<String, Failure> {
             csv,
             plot,
             every,
+            projection,
             format,
-        } => simulate_cmd(&model, scenario, csv, plot, every, format),
+        } => simulate_cmd(&model, scenario, csv, plot, every, projection, format),
         Command::Sweep {
             model,
             scenario,

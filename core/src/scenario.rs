@@ -7,7 +7,7 @@ use crate::model::{Model, ModelError, ModelErrors, PlantKind, Reference as RefSp
 use crate::reduce::{Derivation, NormalForm, ReducedTrain};
 use crate::sim::{
     Coef, Controller, FnReference, Link, Noise, NormalFormPlant, PhysicalTrain, Plant, Reference,
-    SimConfig, Sine, SmoothStep, Trace, TrainParams, simulate,
+    SimConfig, Sine, SmoothStep, Trace, TrainParams, simulate_jittered,
 };
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -29,6 +29,8 @@ pub struct Setup {
     pub noise: Option<Noise>,
     /// Measurement noise.
     pub measurement: Option<Noise>,
+    /// Sample-time jitter (a fraction of the sample time).
+    pub jitter: Option<Noise>,
     /// Timing.
     pub cfg: SimConfig,
 }
@@ -317,7 +319,10 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
     })?;
     let nf = &d.normal_form;
     let n = nf.order;
-    let design = design(model, nf, sc.projection)?;
+    let mut design = design(model, nf, sc.projection)?;
+    if let Some(l) = &sc.actuator_limit {
+        design.actuator_limit = Some(l.value);
+    }
     let truth = Truth::new(model, sc);
     let (plant, x0) = match sc.plant {
         PlantKind::NormalForm => {
@@ -489,6 +494,12 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         ),
         None => None,
     };
+    let jitter = match &sc.jitter {
+        Some(nz) => Some(
+            Noise::new(nz.seed, nz.bound).map_err(|e| err(model, sc, "jitter", e.to_string()))?,
+        ),
+        None => None,
+    };
     let duration = sc.duration.value;
     let cfg = SimConfig {
         duration,
@@ -507,6 +518,7 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         x0,
         noise,
         measurement,
+        jitter,
         cfg,
     })
 }
@@ -524,13 +536,17 @@ impl Setup {
         if let Some(n) = self.measurement.as_mut() {
             n.reset();
         }
-        simulate(
+        if let Some(n) = self.jitter.as_mut() {
+            n.reset();
+        }
+        simulate_jittered(
             self.plant.as_plant(),
             ctrl,
             self.reference.as_reference(),
             &self.x0,
             self.noise.as_mut(),
             self.measurement.as_mut(),
+            self.jitter.as_mut(),
             &cfg,
         )
         .map_err(|e| e.to_string())

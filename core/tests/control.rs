@@ -387,3 +387,43 @@ fn lumped_and_per_coefficient_agree_with_exact_estimates() {
         );
     }
 }
+
+/// The fault scenarios of two_wheel.yaml (README, "Faults in closed loop"): bounds measured
+/// with the projected law, and the printed law (no projection) on the rough plant.
+#[test]
+fn fault_scenarios_stay_within_their_measured_bounds() {
+    let m = model("two_wheel.yaml");
+    let d = derive(&m).unwrap();
+    let table = [
+        // (scenario, bound on |e| after settling, measured)
+        ("noisy_sensors", 2e-4),  // 7.8e-5
+        ("stiffness_loss", 5e-4), // 1.7e-4
+        ("time_varying", 6e-4),   // 3.0e-4
+        ("saturation", 6e-4),     // 3.0e-4
+        ("jitter", 1e-4),         // 2.3e-5
+    ];
+    for (scenario, bound) in table {
+        let mut s = setup(&m, &d, scenario).unwrap();
+        let t = s.run_reference(1).unwrap();
+        assert!(t.diverged_at.is_none(), "{scenario}");
+        let late = max_abs_after(&t, s.cfg.settle_time);
+        assert!(late <= bound, "{scenario}: {late:e} > {bound:e}");
+        let e = &s.design.estimates[0];
+        assert!(min(&t.estimates[0]) >= e.lo && max(&t.estimates[0]) <= e.hi);
+        if scenario == "saturation" {
+            assert_eq!(t.metrics.max_abs_u, 0.15, "the limit is reached and held");
+        }
+    }
+    // Without projection, backlash and friction drive kappa-hat negative and tracking is lost;
+    // with it, the error stays bounded (0.12 rad).
+    let mut printed = m.clone();
+    printed.scenarios.get_mut("rough_sine").unwrap().projection =
+        Some(gearforge_core::model::Projection::None);
+    let mut s = setup(&printed, &d, "rough_sine").unwrap();
+    let t = s.run_reference(1).unwrap();
+    assert!(
+        min(&t.estimates[0]) < 0.0,
+        "kappa-hat crosses zero without projection"
+    );
+    assert!(max_abs_after(&t, 2.5) > 1.0);
+}

@@ -154,7 +154,11 @@ impl Controller for ReferenceController {
             for j in 0..m {
                 let mut acc = 0.0;
                 for l in 0..m {
-                    acc += d.gain[j][l] * self.phi[l];
+                    // A zero gain entry contributes nothing (as in generated code, which omits
+                    // it): 0 * phi would be NaN when phi overflowed to infinity.
+                    if d.gain[j][l] != 0.0 {
+                        acc += d.gain[j][l] * self.phi[l];
+                    }
                 }
                 let next = self.rho[j] - d.sample_time * acc;
                 self.rho[j] = if d.projection {

@@ -263,6 +263,8 @@ pub(crate) struct RawScenario {
     pub backlash: Vec<S<RawBacklash>>,
     #[serde(default)]
     pub coulomb: Vec<S<RawCoulomb>>,
+    pub jitter: Option<S<RawNoise>>,
+    pub actuator_limit: Option<S<f64>>,
 }
 
 /// Every reference kind's fields; which ones are required or allowed depends on `kind`.

@@ -363,6 +363,11 @@ pub struct Scenario {
     pub backlash: Vec<Backlash>,
     /// Coulomb friction on bodies of the physical train.
     pub coulomb: Vec<Coulomb>,
+    /// Sample-time jitter: each sample interval lasts Ts (1 + j), j uniform in
+    /// [-bound, bound] (a fraction of the sample time, < 1); the controller still assumes Ts.
+    pub jitter: Option<Noise>,
+    /// Overrides the controller's actuator limit for this scenario.
+    pub actuator_limit: Option<Located<f64>>,
 }
 
 /// Reference signals.

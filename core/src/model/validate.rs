@@ -1642,6 +1642,28 @@ impl<'a> Ctx<'a> {
                 None => ok = false,
             }
         }
+        let jitter = self.noise(s.jitter.as_ref(), &format!("{key}.jitter"));
+        if let (Some(Some(j)), Some(raw)) = (&jitter, &s.jitter)
+            && j.bound >= 1.0
+        {
+            self.err(
+                loc_of(raw),
+                format!("{key}.jitter.bound"),
+                format!(
+                    "the jitter bound is a fraction of the sample time and must be below 1, not {}",
+                    show(j.bound)
+                ),
+            );
+            ok = false;
+        }
+        let actuator_limit = match &s.actuator_limit {
+            Some(l) => {
+                let v = self.num(l, &format!("{key}.actuator_limit"), Rule::Positive);
+                ok &= v.is_some();
+                v
+            }
+            None => None,
+        };
         if !ok {
             return None;
         }
@@ -1658,6 +1680,8 @@ impl<'a> Ctx<'a> {
             projection,
             backlash,
             coulomb,
+            jitter: jitter?,
+            actuator_limit,
         })
     }
 

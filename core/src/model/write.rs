@@ -297,6 +297,12 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
     if let Some(p) = s.projection {
         let _ = writeln!(w, "    projection: {}", projection(p));
     }
+    if let Some(j) = &s.jitter {
+        let _ = writeln!(w, "    jitter: {}", noise(j));
+    }
+    if let Some(l) = &s.actuator_limit {
+        let _ = writeln!(w, "    actuator_limit: {}", f(l.value));
+    }
     if !s.backlash.is_empty() {
         let v: Vec<String> = s
             .backlash

@@ -37,4 +37,6 @@ pub use noise::Noise;
 pub use plant::{COULOMB_V_EPS, Coef, Link, NormalFormPlant, PhysicalTrain, Plant, TrainParams};
 pub use reference::{FnReference, Reference, Sine, SmoothStep};
 pub use rk4::Rk4;
-pub use run::{DIVERGENCE_BOUND, MAX_SAMPLES, Metrics, SimConfig, Trace, simulate};
+pub use run::{
+    DIVERGENCE_BOUND, MAX_SAMPLES, Metrics, SimConfig, Trace, simulate, simulate_jittered,
+};

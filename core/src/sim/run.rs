@@ -290,8 +290,39 @@ pub fn simulate<P, C, R>(
     ctrl: &mut C,
     reference: &R,
     x0: &[f64],
+    disturbance: Option<&mut Noise>,
+    measurement: Option<&mut Noise>,
+    cfg: &SimConfig,
+) -> Result<Trace, SimError>
+where
+    P: Plant + ?Sized,
+    C: Controller + ?Sized,
+    R: Reference + ?Sized,
+{
+    simulate_jittered(
+        plant,
+        ctrl,
+        reference,
+        x0,
+        disturbance,
+        measurement,
+        None,
+        cfg,
+    )
+}
+
+/// [`simulate`] with sample-time jitter: the k-th sample interval lasts `Ts (1 + j_k)` with
+/// `j_k` drawn from `jitter` (a fraction of the sample time, |j_k| < 1), while the controller
+/// still assumes `Ts`. Used for the timing-fault scenarios.
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_jittered<P, C, R>(
+    plant: &P,
+    ctrl: &mut C,
+    reference: &R,
+    x0: &[f64],
     mut disturbance: Option<&mut Noise>,
     mut measurement: Option<&mut Noise>,
+    mut jitter: Option<&mut Noise>,
     cfg: &SimConfig,
 ) -> Result<Trace, SimError>
 where
@@ -353,8 +384,13 @@ where
     let mut wbuf = vec![0.0; n + 1];
     let mut rk = Rk4::new(dim);
 
+    let mut t_jittered = 0.0;
     for k in 0..samples {
-        let t = k as f64 * ts;
+        let t = if jitter.is_some() {
+            t_jittered
+        } else {
+            k as f64 * ts
+        };
         let y = plant.output(&x);
         if !healthy(&x, y) {
             trace.diverged_at = Some(t);
@@ -394,6 +430,14 @@ where
             }
         }
         let d = disturbance.as_deref_mut().map_or(0.0, Noise::sample);
+        let h = match jitter.as_deref_mut() {
+            Some(j) => {
+                let ts_k = ts * (1.0 + j.sample().clamp(-0.99, 0.99));
+                t_jittered += ts_k;
+                ts_k / substeps as f64
+            }
+            None => h,
+        };
         for j in 0..substeps {
             rk.step_unchecked(plant, t + j as f64 * h, &mut x, u, d, h);
         }
