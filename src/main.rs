@@ -200,6 +200,23 @@ fn check(path: &Path) -> Result<String, Failure> {
             Failure::from_errors(&format!("scenario `{name}` cannot be set up"), &e)
         })?;
     }
+    // Code generation's own checks (identifiers, constants), in memory.
+    let prov = gearforge::codegen::Provenance::new(
+        env!("CARGO_PKG_VERSION"),
+        &path.display().to_string(),
+        b"",
+    );
+    for lang in [gearforge::codegen::Lang::C, gearforge::codegen::Lang::Rust] {
+        for precision in [
+            gearforge::codegen::Precision::F64,
+            gearforge::codegen::Precision::F32,
+        ] {
+            gearforge::codegen::generate(&design, lang, precision, &prov).map_err(|e| Failure {
+                cause: format!("cannot generate code for model `{}`", m.name.value),
+                details: vec![e.to_string()],
+            })?;
+        }
+    }
     let (known, unknown): (Vec<_>, Vec<_>) = m.parameters.values().partition(|p| p.is_known());
     let names = |v: &[&model::Parameter]| {
         v.iter()

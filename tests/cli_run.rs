@@ -114,3 +114,51 @@ fn sweep_samples_the_ranges_in_parallel_reproducibly() {
     }
     assert!((a.simulated_seconds - 6.0 * 5.0).abs() < 1e-6);
 }
+
+#[test]
+fn failures_have_a_cause_line_and_located_details() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join("bad.yaml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel.yaml"),
+        )
+        .unwrap()
+        .replace("inertia: J1,", "inertia: J9,")
+        .replace("radii: [r1, r2]", "radii: [r1, r2 +]"),
+    )
+    .unwrap();
+    let o = gearforge(&["check", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(o.stdout.is_empty(), "no data on failure");
+    let err = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = err.lines().collect();
+    assert!(
+        lines[0].starts_with("error: ") && lines[0].contains("2 errors"),
+        "{err}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("bad.yaml:") && l.contains("train.bodies[0].inertia")),
+        "{err}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("train.couplings[0].radii[1]")),
+        "{err}"
+    );
+    // Usage errors exit 2; a missing file exits 1 with its cause.
+    assert_eq!(gearforge(&["derive"]).status.code(), Some(2));
+    assert_eq!(
+        gearforge(&["derive", "x.yaml", "--format", "pdf"])
+            .status
+            .code(),
+        Some(2)
+    );
+    let o = gearforge(&["derive", "no/such/model.yaml"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no/such/model.yaml"));
+}

@@ -1564,7 +1564,10 @@ impl<'a> Ctx<'a> {
         for (i, b) in s.backlash.iter().enumerate() {
             let bk = format!("{key}.backlash[{i}]");
             let Some(t) = physical_train else {
-                self.err(loc_of(b), &bk, format!("backlash {needs}"));
+                // An invalid plant has its own errors; do not cascade.
+                if plant.is_some() {
+                    self.err(loc_of(b), &bk, format!("backlash {needs}"));
+                }
                 ok = false;
                 continue;
             };
@@ -1616,7 +1619,9 @@ impl<'a> Ctx<'a> {
         for (i, c) in s.coulomb.iter().enumerate() {
             let ck = format!("{key}.coulomb[{i}]");
             let Some(t) = physical_train else {
-                self.err(loc_of(c), &ck, format!("coulomb friction {needs}"));
+                if plant.is_some() {
+                    self.err(loc_of(c), &ck, format!("coulomb friction {needs}"));
+                }
                 ok = false;
                 continue;
             };
