@@ -11,7 +11,8 @@ use gearforge::sil::{CController, CLibrary};
 use gearforge::verify::{self, Deviation, F64_TOLERANCE};
 use std::path::{Path, PathBuf};
 
-fn design(m: &Model, d: &Derivation) -> Result<control::Design, Failure> {
+/// The model's design, or the located failure.
+pub(super) fn design(m: &Model, d: &Derivation) -> Result<control::Design, Failure> {
     control::design(m, &d.normal_form, None).map_err(|e| {
         Failure::from_errors(
             &format!(

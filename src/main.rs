@@ -186,15 +186,7 @@ fn check(path: &Path) -> Result<String, Failure> {
     let m = load(path)?;
     let d = derive(&m)?;
     // Every later stage's checks: the design, and each scenario's set-up.
-    let design = gearforge::core::control::design(&m, &d.normal_form, None).map_err(|e| {
-        Failure::from_errors(
-            &format!(
-                "the controller of model `{}` cannot be designed",
-                m.name.value
-            ),
-            &e,
-        )
-    })?;
+    let design = generate_cmd::design(&m, &d)?;
     for name in m.scenarios.keys() {
         gearforge::core::scenario::setup(&m, &d, name).map_err(|e| {
             Failure::from_errors(&format!("scenario `{name}` cannot be set up"), &e)

@@ -5,7 +5,7 @@
 
 use super::Failure;
 use gearforge::codegen::{self, Lang, Precision, Provenance};
-use gearforge::core::control::{self, Design};
+use gearforge::core::control::Design;
 use gearforge::core::model::Model;
 use gearforge::core::reduce::{self, Derivation};
 use gearforge::core::scenario;
@@ -144,15 +144,7 @@ fn build(
     stage.write("derivation.txt", reduce::to_text(d).as_bytes())?;
     stage.write("derivation.json", reduce::to_json(d).as_bytes())?;
     stage.write("derivation.tex", reduce::to_latex(d).as_bytes())?;
-    let design = control::design(m, &d.normal_form, None).map_err(|e| {
-        Failure::from_errors(
-            &format!(
-                "the controller of model `{}` cannot be designed",
-                m.name.value
-            ),
-            &e,
-        )
-    })?;
+    let design = super::generate_cmd::design(m, d)?;
     let mut dj = serde_json::to_string_pretty(&design_json(&design)).unwrap_or_default();
     dj.push('\n');
     stage.write("design.json", dj.as_bytes())?;

@@ -299,6 +299,43 @@ fn reference(spec: &RefSpec, n: usize) -> Result<AnyReference, String> {
     })
 }
 
+/// The scenario's initial state (zeros when not given), which must have `dim` entries.
+fn initial_state(
+    model: &Model,
+    sc: &Scenario,
+    dim: usize,
+    what: &str,
+) -> Result<Vec<f64>, ModelErrors> {
+    if sc.initial_state.is_empty() {
+        return Ok(vec![0.0; dim]);
+    }
+    if sc.initial_state.len() != dim {
+        return Err(err(
+            model,
+            sc,
+            "initial_state",
+            format!(
+                "{what}, so the initial state needs {dim} values, not {}",
+                sc.initial_state.len()
+            ),
+        ));
+    }
+    Ok(sc.initial_state.clone())
+}
+
+/// A physical plant takes constant parameter values.
+fn constant_truth(model: &Model, sc: &Scenario, truth: &Truth) -> Result<(), ModelErrors> {
+    if truth.time_varying() {
+        return Err(err(
+            model,
+            sc,
+            "truth",
+            "the physical plant takes constant true parameter values; time functions need `plant: normal_form`",
+        ));
+    }
+    Ok(())
+}
+
 /// Builds the set-up of scenario `name`.
 pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelErrors> {
     let sc = model.scenarios.get(name).ok_or_else(|| {
@@ -327,22 +364,7 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
     let (plant, x0) = match sc.plant {
         PlantKind::NormalForm => {
             let p = normal_form_plant(nf, &truth).map_err(|e| err(model, sc, "truth", e))?;
-            let x0 = if sc.initial_state.is_empty() {
-                vec![0.0; n]
-            } else {
-                sc.initial_state.clone()
-            };
-            if x0.len() != n {
-                return Err(err(
-                    model,
-                    sc,
-                    "initial_state",
-                    format!(
-                        "the normal form has order {n}, so the initial state needs {n} values, not {}",
-                        x0.len()
-                    ),
-                ));
-            }
+            let x0 = initial_state(model, sc, n, &format!("the normal form has order {n}"))?;
             (AnyPlant::NormalForm(p), x0)
         }
         PlantKind::Physical if d.train.is_none() => {
@@ -354,14 +376,7 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
                     "`plant: physical` needs equations of at most second order in each coordinate",
                 ));
             };
-            if truth.time_varying() {
-                return Err(err(
-                    model,
-                    sc,
-                    "truth",
-                    "the physical plant takes constant true parameter values; time functions need `plant: normal_form`",
-                ));
-            }
+            constant_truth(model, sc, &truth)?;
             let value = |s: &str| truth.value(s, 0.0);
             let ev = |e: &Expr| e.eval(&value).map_err(|x| x.to_string());
             let ev_m = |rows: &Vec<Vec<Expr>>| -> Result<Vec<Vec<f64>>, String> {
@@ -379,23 +394,15 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
             };
             let p = build().map_err(|e| err(model, sc, "plant", e))?;
             let dim = 2 * lin.coordinates.len();
-            let x0 = if sc.initial_state.is_empty() {
-                vec![0.0; dim]
-            } else {
-                sc.initial_state.clone()
-            };
-            if x0.len() != dim {
-                return Err(err(
-                    model,
-                    sc,
-                    "initial_state",
-                    format!(
-                        "the equations have {} coordinates, so the initial state needs {dim} values (coordinates, then their rates), not {}",
-                        dim / 2,
-                        x0.len()
-                    ),
-                ));
-            }
+            let x0 = initial_state(
+                model,
+                sc,
+                dim,
+                &format!(
+                    "the equations have {} coordinates (coordinates, then their rates)",
+                    dim / 2
+                ),
+            )?;
             if p.order() != n {
                 return Err(err(
                     model,
@@ -418,14 +425,7 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
                     "`plant: physical` needs a train model",
                 ));
             };
-            if truth.time_varying() {
-                return Err(err(
-                    model,
-                    sc,
-                    "truth",
-                    "the physical plant takes constant true parameter values; time functions need `plant: normal_form`",
-                ));
-            }
+            constant_truth(model, sc, &truth)?;
             let mut params = train_params(train, &|s| truth.value(s, 0.0))
                 .map_err(|e| err(model, sc, "truth", e))?;
             for b in &sc.backlash {
@@ -457,23 +457,12 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
                 }
             }
             let m = train.coordinates.len();
-            let x0 = if sc.initial_state.is_empty() {
-                vec![0.0; 2 * m]
-            } else {
-                sc.initial_state.clone()
-            };
-            if x0.len() != 2 * m {
-                return Err(err(
-                    model,
-                    sc,
-                    "initial_state",
-                    format!(
-                        "the physical train has {m} coordinates, so the initial state needs {} values (angles, then velocities), not {}",
-                        2 * m,
-                        x0.len()
-                    ),
-                ));
-            }
+            let x0 = initial_state(
+                model,
+                sc,
+                2 * m,
+                &format!("the physical train has {m} coordinates (angles, then velocities)"),
+            )?;
             let p =
                 PhysicalTrain::new(params).map_err(|e| err(model, sc, "plant", e.to_string()))?;
             (AnyPlant::Physical(p), x0)
