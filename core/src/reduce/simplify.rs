@@ -204,7 +204,7 @@ pub fn simplify(f: &Frac, atoms: &Atoms) -> Result<Expr, ReduceError> {
     let pf = Frac::new(remap(&f.num), remap(&f.den))?;
     let start = pf.to_expr(&ph);
     let best = if f.num.0.len() + f.den.0.len() <= MAX_TERMS_FOR_EGG {
-        run_egg(&start).unwrap_or_else(|| start.clone())
+        sorted_products(&run_egg(&start).unwrap_or_else(|| start.clone()))
     } else {
         start.clone()
     };
@@ -222,6 +222,65 @@ pub fn simplify(f: &Frac, atoms: &Atoms) -> Result<Expr, ReduceError> {
         Some(atom_expr(atoms, orig))
     });
     Ok(out)
+}
+
+/// The same expression with the factors of every product in a canonical order (numbers first,
+/// sums last, otherwise by printed form, which for placeholders is the atoms' name order): egg's extraction
+/// picks among equally small forms arbitrarily, and `c*r1*r2` reads better than `r2*c*r1`.
+fn sorted_products(e: &Expr) -> Expr {
+    fn go(e: &Expr, id: Id) -> Expr {
+        match e.node(id) {
+            Math::Mul(_) => {
+                let mut factors = Vec::new();
+                let mut stack = vec![id];
+                while let Some(i) = stack.pop() {
+                    match e.node(i) {
+                        Math::Mul([a, b]) => {
+                            stack.push(*b);
+                            stack.push(*a);
+                        }
+                        _ => factors.push(go(e, i)),
+                    }
+                }
+                factors.sort_by_key(|f| {
+                    let rank = match f.node(f.root()) {
+                        Math::Num(_) => 0,
+                        Math::Add(_) | Math::Sub(_) => 2,
+                        _ => 1,
+                    };
+                    (rank, f.to_string())
+                });
+                let mut it = factors.into_iter();
+                let first = it.next().unwrap_or_else(|| Expr::num(Number::one()));
+                it.fold(first, |acc, f| acc.mul(&f))
+            }
+            node => {
+                use egg::Language;
+                let kids: Vec<Expr> = node.children().iter().map(|c| go(e, *c)).collect();
+                match (node, kids.as_slice()) {
+                    (Math::Add(_), [a, b]) => a.add(b),
+                    (Math::Sub(_), [a, b]) => a.sub(b),
+                    (Math::Div(_), [a, b]) => a.div(b),
+                    (Math::Pow(_), [a, b]) => a.pow(b),
+                    (Math::Neg(_), [a]) => a.neg(),
+                    (Math::Dt(_), [a]) => a.unary(Math::Dt),
+                    (f, [a]) => {
+                        let f = f.clone();
+                        a.unary(match f {
+                            Math::Sin(_) => Math::Sin,
+                            Math::Cos(_) => Math::Cos,
+                            Math::Tan(_) => Math::Tan,
+                            Math::Exp(_) => Math::Exp,
+                            Math::Log(_) => Math::Log,
+                            _ => Math::Sqrt,
+                        })
+                    }
+                    _ => e.subexpr(id),
+                }
+            }
+        }
+    }
+    go(e, e.root())
 }
 
 /// Reads an expression over placeholder atoms back into an exact fraction.
