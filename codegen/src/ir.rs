@@ -102,7 +102,7 @@ pub enum BinOp {
 pub enum Func {
     /// sgn: 1, -1 or 0 (NaN gives 0, as in the reference).
     Sign,
-    /// clamp(v, lo, hi) with the semantics of `f64::clamp` (NaN passes through).
+    /// clamp(v, lo, hi), a NaN going to lo (the semantics of `gearforge_core::control::project`).
     Clamp(f64, f64),
     /// tanh.
     Tanh,
@@ -200,7 +200,7 @@ pub struct OpCount {
     pub compare: usize,
     /// tanh calls.
     pub tanh: usize,
-    /// Finiteness checks (inputs and u).
+    /// Finiteness checks (inputs, u and s).
     pub finite_checks: usize,
 }
 
@@ -655,7 +655,7 @@ impl ControllerIr {
             a.expr.count(&mut c);
         }
         c.div += 1; // u = num / den
-        c.finite_checks = 2 * self.n + 2;
+        c.finite_checks = 2 * self.n + 3; // the inputs, u and s
         if self.actuator_limit.is_some() {
             c.compare += 2;
         }

@@ -2,7 +2,8 @@
 //!
 //! Parentheses follow the expression tree exactly (C and Rust share the precedence and left
 //! associativity of `+ - * /`): a right operand of equal precedence is always parenthesised, so
-//! `a + (b + c)` is never printed as `a + b + c`.
+//! `a + (b + c)` is never printed as `a + b + c`. In C, an operand that is a binary operation of
+//! another precedence is parenthesised as well (`a + (b * c)`, MISRA C 2012 rule 12.1).
 
 use crate::ir::{Assign, BinOp, Expr, Func, Operand, Place, Precision};
 
@@ -119,10 +120,14 @@ impl Printer {
                     BinOp::Mul => "*",
                     BinOp::Div => "/",
                 };
+                // C (MISRA C 2012 rule 12.1): an operand that is itself a binary operation of
+                // another precedence is parenthesised too, so that precedence is explicit.
+                let explicit =
+                    |x: &Expr| self.lang == Lang::C && matches!(x, Expr::Bin(..)) && prec(x) != p;
                 format!(
                     "{} {sym} {}",
-                    self.wrap(a, prec(a) < p),
-                    self.wrap(b, prec(b) <= p)
+                    self.wrap(a, prec(a) < p || explicit(a)),
+                    self.wrap(b, prec(b) <= p || explicit(b))
                 )
             }
             Expr::Neg(a) => format!("-{}", self.wrap(a, prec(a) < 3)),
@@ -136,7 +141,7 @@ impl Printer {
         match (f, self.lang) {
             (Func::Sign, Lang::C) => {
                 let x = self.wrap(a, prec(a) < 4);
-                format!("{x} > {zero} ? {one} : ({x} < {zero} ? -{one} : {zero})")
+                format!("({x} > {zero}) ? {one} : (({x} < {zero}) ? -{one} : {zero})")
             }
             (Func::Sign, Lang::Rust) => {
                 let x = self.wrap(a, prec(a) < 4);
@@ -150,12 +155,9 @@ impl Printer {
                 self.lit(*lo),
                 self.lit(*hi)
             ),
-            (Func::Clamp(lo, hi), Lang::Rust) => format!(
-                "{}.clamp({}, {})",
-                self.wrap(a, prec(a) < 4),
-                self.lit(*lo),
-                self.lit(*hi)
-            ),
+            (Func::Clamp(lo, hi), Lang::Rust) => {
+                format!("project({arg}, {}, {})", self.lit(*lo), self.lit(*hi))
+            }
             (Func::Tanh, Lang::C) => match self.precision {
                 Precision::F64 => format!("tanh({arg})"),
                 Precision::F32 => format!("tanhf({arg})"),

@@ -12,16 +12,17 @@ static int {{ v.prefix }}_finite({{ v.real }} v)
 }
 {%- if v.needs_clamp %}
 
-/* v clamped to [lo, hi]; NaN passes through (the semantics of Rust's f64::clamp). */
+/* v clamped to [lo, hi]; a NaN, which lies nowhere in the box, goes to lo. */
 static {{ v.real }} {{ v.prefix }}_clamp({{ v.real }} v, {{ v.real }} lo, {{ v.real }} hi)
 {
-    if (v < lo) {
-        v = lo;
+    {{ v.real }} r = v;
+    if (!(r >= lo)) {
+        r = lo;
     }
-    if (v > hi) {
-        v = hi;
+    if (r > hi) {
+        r = hi;
     }
-    return v;
+    return r;
 }
 {%- endif %}
 
@@ -49,7 +50,7 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
     {{ line }}
 {%- endfor %}
     {{ v.real }} u = num / den;
-    if (!{{ v.prefix }}_finite(u)) {
+    if (!({{ v.prefix }}_finite(u) && {{ v.prefix }}_finite(s))) {
         st->faults |= {{ v.upper }}_FAULT_NONFINITE_OUTPUT;
         return st->u_last;
     }
@@ -58,8 +59,8 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- if v.has_adaptation %}
     int frozen = 0;
 {%- endif %}
-    if (u > {{ limit }} || u < -{{ limit }}) {
-        u = u > {{ limit }} ? {{ limit }} : -{{ limit }};
+    if ((u > {{ limit }}) || (u < -{{ limit }})) {
+        u = (u > {{ limit }}) ? {{ limit }} : -{{ limit }};
 {%- if v.has_adaptation %}
         frozen = 1;
 {%- endif %}

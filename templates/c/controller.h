@@ -22,7 +22,7 @@ extern "C" {
 #define {{ v.upper }}_ESTIMATES {{ v.m }}
 /* Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated. */
 #define {{ v.upper }}_FAULT_NONFINITE_INPUT 1u
-/* Fault flag: the computed u was not finite; the last good u was returned. */
+/* Fault flag: the computed u or s was not finite; the last good u was returned, nothing updated. */
 #define {{ v.upper }}_FAULT_NONFINITE_OUTPUT 2u
 /* Status flag: u was clamped to the actuator limit; the adaptation was frozen. */
 #define {{ v.upper }}_FAULT_SATURATED 4u

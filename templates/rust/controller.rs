@@ -7,7 +7,7 @@
 
 /// Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u was not finite; the last good u was returned.
+/// Fault flag: the computed u or s was not finite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
@@ -78,7 +78,7 @@ impl {{ v.struct_name }} {
         {{ line }}
 {%- endfor %}
         let {% if v.limit.is_some() %}mut {% endif %}u = num / den;
-        if !u.is_finite() {
+        if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
             return self.u_last;
         }
@@ -109,6 +109,20 @@ impl {{ v.struct_name }} {
         u
     }
 }
+{%- if v.needs_clamp %}
+
+/// `v` clamped to [lo, hi]; a NaN, which lies nowhere in the box, goes to `lo`.
+#[inline]
+fn project(v: {{ v.real }}, lo: {{ v.real }}, hi: {{ v.real }}) -> {{ v.real }} {
+    if v.is_nan() || v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
+    }
+}
+{%- endif %}
 {%- if v.uses_tanh %}
 {%- if v.is_f32 %}
 

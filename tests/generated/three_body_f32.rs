@@ -7,7 +7,7 @@
 
 /// Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u was not finite; the last good u was returned.
+/// Fault flag: the computed u or s was not finite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
@@ -86,9 +86,9 @@ impl ThreeBodyController {
         let px0 = -(4200000000.0_f32 * x[1]) - 12300010000.0_f32 * x[2] - 63333.332_f32 * x[3] - 72500.0_f32 * x[4];
         let num = v + 54000.0_f32 * x[2] + 366000.03_f32 * x[3] + 480000.34_f32 * x[4] + 1.1166667_f32 * x[5] - self.rho[0] * px0;
         let den = 600000000000.0_f32 * self.rho[0];
-        let den = den.clamp(420000000000.0_f32, 780000000000.0_f32);
+        let den = project(den, 420000000000.0_f32, 780000000000.0_f32);
         let mut u = num / den;
-        if !u.is_finite() {
+        if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
             return self.u_last;
         }
@@ -101,9 +101,21 @@ impl ThreeBodyController {
         self.u_last = u;
         if !frozen {
             let g0 = (px0 + 600000000000.0_f32 * u) * s;
-            self.rho[0] = (self.rho[0] - 0.0001_f32 * (1e-15_f32 * g0)).clamp(0.7_f32, 1.3_f32);
+            self.rho[0] = project(self.rho[0] - 0.0001_f32 * (1e-15_f32 * g0), 0.7_f32, 1.3_f32);
         }
         u
+    }
+}
+
+/// `v` clamped to [lo, hi]; a NaN, which lies nowhere in the box, goes to `lo`.
+#[inline]
+fn project(v: f32, lo: f32, hi: f32) -> f32 {
+    if v.is_nan() || v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
     }
 }
 

@@ -7,7 +7,7 @@
 
 /// Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u was not finite; the last good u was returned.
+/// Fault flag: the computed u or s was not finite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
@@ -86,9 +86,9 @@ impl ThreeBodyController {
         let px0 = -(4200000000.0 * x[1]) - 12300010000.0 * x[2] - 63333.33333333333 * x[3] - 72500.0 * x[4];
         let num = v + 53999.99999999999 * x[2] + 366000.03333333327 * x[3] + 480000.35 * x[4] + 1.1166666666666667 * x[5] - self.rho[0] * px0;
         let den = 599999999999.9999 * self.rho[0];
-        let den = den.clamp(419999999999.99945, 780000000000.0007);
+        let den = project(den, 419999999999.99945, 780000000000.0006);
         let mut u = num / den;
-        if !u.is_finite() {
+        if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
             return self.u_last;
         }
@@ -101,9 +101,21 @@ impl ThreeBodyController {
         self.u_last = u;
         if !frozen {
             let g0 = (px0 + 599999999999.9999 * u) * s;
-            self.rho[0] = (self.rho[0] - 0.0001 * (1e-15 * g0)).clamp(0.7, 1.3);
+            self.rho[0] = project(self.rho[0] - 0.0001 * (1e-15 * g0), 0.7, 1.3);
         }
         u
+    }
+}
+
+/// `v` clamped to [lo, hi]; a NaN, which lies nowhere in the box, goes to `lo`.
+#[inline]
+fn project(v: f64, lo: f64, hi: f64) -> f64 {
+    if v.is_nan() || v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
     }
 }
 

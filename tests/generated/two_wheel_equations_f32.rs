@@ -7,7 +7,7 @@
 
 /// Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u was not finite; the last good u was returned.
+/// Fault flag: the computed u or s was not finite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
@@ -79,14 +79,14 @@ impl TwoWheelEquationsController {
         let e2 = w[2] - x[2];
         let e3 = w[3] - x[3];
         let s = e3 + 64000.0_f32 * e0 + 4800.0_f32 * e1 + 120.0_f32 * e2;
-        let psi = (s / 0.05_f32).clamp(-1.0_f32, 1.0_f32);
+        let psi = project(s / 0.05_f32, -1.0_f32, 1.0_f32);
         let v = w[4] + 64000.0_f32 * e1 + 4800.0_f32 * e2 + 120.0_f32 * e3 + 300000.0_f32 * psi;
         let px0 = -(132363.16_f32 * x[1]) - 325025.1_f32 * x[2];
         let num = v + 0.16666667_f32 * x[2] + 0.81666666_f32 * x[3] - self.rho[0] * px0;
         let den = 29414036.0_f32 * self.rho[0];
-        let den = den.clamp(16967068.0_f32, 42591164.0_f32);
+        let den = project(den, 16967068.0_f32, 42591164.0_f32);
         let mut u = num / den;
-        if !u.is_finite() {
+        if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
             return self.u_last;
         }
@@ -99,8 +99,20 @@ impl TwoWheelEquationsController {
         self.u_last = u;
         if !frozen {
             let g0 = (px0 + 29414036.0_f32 * u) * s;
-            self.rho[0] = (self.rho[0] - 0.0001_f32 * (1e-9_f32 * g0)).clamp(0.57683575_f32, 1.4479878_f32);
+            self.rho[0] = project(self.rho[0] - 0.0001_f32 * (1e-9_f32 * g0), 0.57683575_f32, 1.4479878_f32);
         }
         u
+    }
+}
+
+/// `v` clamped to [lo, hi]; a NaN, which lies nowhere in the box, goes to `lo`.
+#[inline]
+fn project(v: f32, lo: f32, hi: f32) -> f32 {
+    if v.is_nan() || v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
     }
 }

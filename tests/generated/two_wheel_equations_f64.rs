@@ -7,7 +7,7 @@
 
 /// Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u was not finite; the last good u was returned.
+/// Fault flag: the computed u or s was not finite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
@@ -79,14 +79,14 @@ impl TwoWheelEquationsController {
         let e2 = w[2] - x[2];
         let e3 = w[3] - x[3];
         let s = e3 + 64000.0 * e0 + 4800.0 * e1 + 120.0 * e2;
-        let psi = (s / 0.05).clamp(-1.0, 1.0);
+        let psi = project(s / 0.05, -1.0, 1.0);
         let v = w[4] + 64000.0 * e1 + 4800.0 * e2 + 120.0 * e3 + 300000.0 * psi;
         let px0 = -(132363.16404633666 * x[1]) - 325025.1028248934 * x[2];
         let num = v + 0.16666666666666669 * x[2] + 0.8166666666666667 * x[3] - self.rho[0] * px0;
         let den = 29414036.454741478 * self.rho[0];
-        let den = den.clamp(16967067.093471635, 42591164.347892545);
+        let den = project(den, 16967067.09347163, 42591164.347892545);
         let mut u = num / den;
-        if !u.is_finite() {
+        if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
             return self.u_last;
         }
@@ -99,8 +99,20 @@ impl TwoWheelEquationsController {
         self.u_last = u;
         if !frozen {
             let g0 = (px0 + 29414036.454741478 * u) * s;
-            self.rho[0] = (self.rho[0] - 0.0001 * (1e-9 * g0)).clamp(0.5768357266972991, 1.447987746035003);
+            self.rho[0] = project(self.rho[0] - 0.0001 * (1e-9 * g0), 0.5768357266972991, 1.447987746035003);
         }
         u
+    }
+}
+
+/// `v` clamped to [lo, hi]; a NaN, which lies nowhere in the box, goes to `lo`.
+#[inline]
+fn project(v: f64, lo: f64, hi: f64) -> f64 {
+    if v.is_nan() || v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
     }
 }

@@ -7,7 +7,7 @@
 
 /// Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u was not finite; the last good u was returned.
+/// Fault flag: the computed u or s was not finite; the last good u was returned, nothing updated.
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
@@ -83,9 +83,9 @@ impl Vcm2012Controller {
         let v = w[4] + 125.0_f32 * e1 + 75.0_f32 * e2 + 15.0_f32 * e3 + psi;
         let num = v - self.rho[0] * x[1] - self.rho[1] * x[2] - self.rho[2] * x[3];
         let den = self.rho[3];
-        let den = den.clamp(0.2_f32, 3.0_f32);
+        let den = project(den, 0.2_f32, 3.0_f32);
         let u = num / den;
-        if !u.is_finite() {
+        if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
             return self.u_last;
         }
@@ -95,10 +95,22 @@ impl Vcm2012Controller {
         let g1 = x[2] * s;
         let g2 = x[3] * s;
         let g3 = u * s;
-        self.rho[0] = (self.rho[0] - 0.0001_f32 * (50.0_f32 * g0)).clamp(0.0_f32, 4.0_f32);
-        self.rho[1] = (self.rho[1] - 0.0001_f32 * (50.0_f32 * g1)).clamp(0.0_f32, 5.0_f32);
-        self.rho[2] = (self.rho[2] - 0.0001_f32 * (50.0_f32 * g2)).clamp(0.0_f32, 6.0_f32);
-        self.rho[3] = (self.rho[3] - 0.0001_f32 * (0.1_f32 * g3)).clamp(0.2_f32, 3.0_f32);
+        self.rho[0] = project(self.rho[0] - 0.0001_f32 * (50.0_f32 * g0), 0.0_f32, 4.0_f32);
+        self.rho[1] = project(self.rho[1] - 0.0001_f32 * (50.0_f32 * g1), 0.0_f32, 5.0_f32);
+        self.rho[2] = project(self.rho[2] - 0.0001_f32 * (50.0_f32 * g2), 0.0_f32, 6.0_f32);
+        self.rho[3] = project(self.rho[3] - 0.0001_f32 * (0.1_f32 * g3), 0.2_f32, 3.0_f32);
         u
+    }
+}
+
+/// `v` clamped to [lo, hi]; a NaN, which lies nowhere in the box, goes to `lo`.
+#[inline]
+fn project(v: f32, lo: f32, hi: f32) -> f32 {
+    if v.is_nan() || v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
     }
 }

@@ -37,14 +37,17 @@
 //! projection, the denominator is clamped to the theta_g interval, so it never vanishes; with an
 //! actuator limit, u is clamped and the adaptation frozen while |u| > limit; then, unless
 //! frozen, rhohat += -Ts Gamma (Phi s + sigma (rhohat - rho_nominal)) and, with projection,
-//! each estimate is clamped to its box. A non-finite input returns the last good u (0 before
-//! the first), raises the fault flag and leaves the estimates untouched.
+//! each estimate is clamped to its box ([`project`]: a NaN goes to the lower bound, so no
+//! input sequence takes an estimate out of its box). A non-finite input, or a u or s that
+//! overflowed, returns the last good u (0 before the first), raises a fault flag and leaves
+//! the estimates untouched. Terms whose design constant is exactly 0 are skipped, as the
+//! generated code omits them.
 
 mod reference;
 mod surface;
 
 pub use reference::{
-    FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED, ReferenceController,
+    FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED, ReferenceController, project,
 };
 pub use surface::{coefficients_from_poles, is_hurwitz, roots};
 

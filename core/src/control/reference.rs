@@ -7,7 +7,8 @@ use crate::sim::Controller;
 /// Fault flag: a measurement or reference value was NaN or infinite (the last good u was
 /// returned and the estimates were left untouched).
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u was not finite (the last good u was returned).
+/// Fault flag: the computed u or s was not finite (the last good u was returned, nothing
+/// updated).
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit (the adaptation was frozen).
 pub const FAULT_SATURATED: u32 = 4;
@@ -57,6 +58,19 @@ impl ReferenceController {
     /// Fault flags of the last step ([`FAULT_NONFINITE_INPUT`], ...).
     pub fn faults(&self) -> u32 {
         self.faults
+    }
+}
+
+/// `v` clamped to [lo, hi], a NaN (which lies nowhere in the box) going to `lo`: the
+/// projection of the estimates and of the theta_g denominator, so that no input sequence can
+/// take them out of their boxes.
+pub fn project(v: f64, lo: f64, hi: f64) -> f64 {
+    if v.is_nan() || v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
     }
 }
 
@@ -128,10 +142,11 @@ impl Controller for ReferenceController {
             den += rho * d.input_regressor[j];
         }
         if d.projection {
-            den = den.clamp(d.g_bounds.0, d.g_bounds.1);
+            den = project(den, d.g_bounds.0, d.g_bounds.1);
         }
         let mut u = num / den;
-        if !u.is_finite() {
+        // An overflowed s (huge but finite inputs) would make the gradient NaN: a fault too.
+        if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
             return self.u_last;
         }
@@ -162,7 +177,7 @@ impl Controller for ReferenceController {
                 }
                 let next = self.rho[j] - d.sample_time * acc;
                 self.rho[j] = if d.projection {
-                    next.clamp(d.estimates[j].lo, d.estimates[j].hi)
+                    project(next, d.estimates[j].lo, d.estimates[j].hi)
                 } else {
                     next
                 };

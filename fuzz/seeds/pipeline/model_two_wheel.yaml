@@ -1,0 +1,78 @@
+# two_wheel.yaml: the paper's physical plant (1): a motor drives wheel 1 (radius r1), which
+# meshes with wheel 2 (radius r2) carrying the load; phi2 is tracked.
+#
+#   T = 1/2 J1 phi1'^2 + 1/2 J2 phi2'^2,   V = 1/2 c cos^2(delta) (r1 phi1 - r2 phi2)^2,
+#   D = 1/2 b1 phi1'^2 + 1/2 b2 phi2'^2,   generalised force u on phi1.
+#
+# SI units throughout. J1 is motor rotor plus pinion, J2 the wheel with its load. The tooth
+# stiffness c and the pressure angle delta are unknown constants in the ranges below; the
+# normal form has order 4 with the single lumped unknown kappa = c cos^2(delta).
+# The disturbance bound is in normal-form units (rad/s^4): theta_g ~ 3e7 /(N m s^4), so a
+# Coulomb torque of 5e-3 N m on the motor side enters as about 1.5e5.
+name: two_wheel
+description: "two wheels in mesh (paper eq. 1): motor + pinion drives a loaded wheel, i = 2.5"
+
+parameters:
+  J1:    { value: 2.5e-3, unit: "kg m^2" }         # motor rotor + pinion
+  J2:    { value: 1.2e-2, unit: "kg m^2" }         # wheel 2 + load
+  r1:    { value: 0.02, unit: "m" }                # pinion pitch radius
+  r2:    { value: 0.05, unit: "m" }                # wheel pitch radius
+  b1:    { value: 1.0e-3, unit: "N m s/rad" }      # viscous friction, motor side
+  b2:    { value: 5.0e-3, unit: "N m s/rad" }      # viscous friction, load side
+  c:     { nominal: 1.0e6, range: [6.0e5, 1.4e6], unit: "N/m" }   # mesh (tooth) stiffness
+  delta: { nominal: 0.35, range: [0.3, 0.4], unit: "rad" }        # pressure angle, ~20 deg
+
+train:
+  bodies:
+    - { name: wheel1, inertia: J1, damping: b1 }
+    - { name: wheel2, inertia: J2, damping: b2 }
+  couplings:
+    - { kind: mesh, from: wheel1, to: wheel2, radii: [r1, r2], stiffness: "c*cos(delta)^2" }
+  input: wheel1
+  output: wheel2
+
+disturbance: { bound: 2.0e5 }
+
+controller:
+  surface: { poles: [-40, -40, -40] }
+  switching: { gain: 3.0e5, function: saturation, width: 0.05 }
+  adaptation:
+    structure: lumped
+    gain: 1.0e-9                            # Gamma on the normalised kappa (regressor ~1e7, s ~1e2)
+    projection: auto
+  sample_time: 1.0e-4
+  actuator_limit: 5.0                       # N m, motor peak torque
+
+scenarios:
+  # Tracking a 2 rad/s sine on the physical train (mesh elasticity, viscous friction only).
+  sine:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+  # A smooth 1 rad step with tooth backlash in the mesh and Coulomb friction on the motor.
+  smooth_step:
+    duration: 3
+    step: 1.0e-5
+    reference: { kind: smooth_step, amplitude: 1, start: 0.1, rise_time: 0.5 }
+    plant: physical
+    backlash: [{ coupling: 0, width: 1.0e-4 }]
+    coulomb: [{ body: wheel1, torque: 0.005 }]
+  # The true mesh is 30 % softer and the pressure angle off nominal: kappa adapts.
+  soft_mesh:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+    truth: { c: 7.0e5, delta: 0.38 }
+  # The derived normal form itself with nominal parameters.
+  nominal:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: normal_form
+  # The sine with the same backlash and Coulomb friction.
+  rough_sine:
+    duration: 5
+    step: 1.0e-5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+    backlash: [{ coupling: 0, width: 1.0e-4 }]
+    coulomb: [{ body: wheel1, torque: 0.005 }]
