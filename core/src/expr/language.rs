@@ -156,6 +156,26 @@ impl Expr {
         self.unary(Math::Neg)
     }
 
+    /// `t0 ± t1 ± t2 ...` (left-nested), built into one expression in linear time; `negate[0]`
+    /// makes the first term `-t0`. Empty: 0.
+    pub fn signed_sum(terms: &[(bool, Expr)]) -> Expr {
+        let mut rec = RecExpr::default();
+        let mut acc: Option<Id> = None;
+        for (neg, t) in terms {
+            let id = append(&mut rec, t);
+            acc = Some(match acc {
+                None if *neg => rec.add(Math::Neg([id])),
+                None => id,
+                Some(a) if *neg => rec.add(Math::Sub([a, id])),
+                Some(a) => rec.add(Math::Add([a, id])),
+            });
+        }
+        match acc {
+            Some(_) => Expr(rec),
+            None => Expr::num(Number::zero()),
+        }
+    }
+
     /// Every symbol that occurs, sorted (a symbol under a derivative counts).
     pub fn symbols(&self) -> BTreeSet<String> {
         self.0

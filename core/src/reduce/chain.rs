@@ -38,7 +38,7 @@ fn sp_mul(a: &SPoly, b: &SPoly) -> Result<SPoly, ReduceError> {
             continue;
         }
         for (j, y) in b.iter().enumerate() {
-            out[i + j] = out[i + j].add(&x.mul(y)?)?;
+            out[i + j].add_assign(&x.mul(y)?)?;
         }
     }
     trim(&mut out);
@@ -48,10 +48,10 @@ fn sp_mul(a: &SPoly, b: &SPoly) -> Result<SPoly, ReduceError> {
 fn sp_add(a: &SPoly, b: &SPoly) -> Result<SPoly, ReduceError> {
     let mut out = vec![Poly::zero(); a.len().max(b.len())];
     for (i, x) in a.iter().enumerate() {
-        out[i] = out[i].add(x)?;
+        out[i].add_assign(x)?;
     }
     for (i, y) in b.iter().enumerate() {
-        out[i] = out[i].add(y)?;
+        out[i].add_assign(y)?;
     }
     trim(&mut out);
     Ok(out)

@@ -259,6 +259,13 @@ impl Poly {
         }
         Ok(())
     }
+    /// `self += o`, in place.
+    pub fn add_assign(&mut self, o: &Poly) -> Result<(), ReduceError> {
+        for (m, n) in &o.0 {
+            self.add_term(m.clone(), *n)?;
+        }
+        Ok(())
+    }
     /// `self + o`.
     pub fn add(&self, o: &Poly) -> Result<Poly, ReduceError> {
         let mut out = self.clone();
@@ -425,19 +432,15 @@ impl Poly {
                 ka.cmp(&kb)
             })
         });
-        let mut acc: Option<Expr> = None;
-        for (factors, c) in terms {
-            let neg = c.is_negative();
-            let mag = if neg { c.checked_neg().unwrap_or(c) } else { c };
-            let term = monomial_expr(atoms, &factors, mag);
-            acc = Some(match acc {
-                None if neg => term.neg(),
-                None => term,
-                Some(a) if neg => a.sub(&term),
-                Some(a) => a.add(&term),
-            });
-        }
-        acc.unwrap_or_else(|| Expr::num(Number::zero()))
+        let signed: Vec<(bool, Expr)> = terms
+            .into_iter()
+            .map(|(factors, c)| {
+                let neg = c.is_negative();
+                let mag = if neg { c.checked_neg().unwrap_or(c) } else { c };
+                (neg, monomial_expr(atoms, &factors, mag))
+            })
+            .collect();
+        Expr::signed_sum(&signed)
     }
 }
 

@@ -204,17 +204,19 @@ pub fn simplify(f: &Frac, atoms: &Atoms) -> Result<Expr, ReduceError> {
     let pf = Frac::new(remap(&f.num), remap(&f.den))?;
     let start = pf.to_expr(&ph);
     let best = if f.num.0.len() + f.den.0.len() <= MAX_TERMS_FOR_EGG {
-        sorted_products(&run_egg(&start).unwrap_or_else(|| start.clone()))
+        let best = sorted_products(&run_egg(&start).unwrap_or_else(|| start.clone()));
+        // Verify: the extracted form, read back exactly, equals the input.
+        let back = frac_from_expr(&best, &ph)?;
+        if !back.same_as(&pf)? {
+            return Err(ReduceError::Arithmetic(format!(
+                "the simplified form `{best}` of `{start}` could not be verified equal to it"
+            )));
+        }
+        best
     } else {
-        start.clone()
+        // Too long for egg: the exact form, factored by its monomial content, as it is.
+        start
     };
-    // Verify: the extracted form, read back exactly, equals the input.
-    let back = frac_from_expr(&best, &ph)?;
-    if !back.same_as(&pf)? {
-        return Err(ReduceError::Arithmetic(format!(
-            "the simplified form `{best}` of `{start}` could not be verified equal to it"
-        )));
-    }
     // Put the atoms back.
     let out = best.substitute(&|s: &str| {
         let id = ph.get(s)?;
