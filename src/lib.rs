@@ -5,6 +5,7 @@
 
 pub use gearforge_codegen as codegen;
 pub use gearforge_core as core;
+pub use gearforge_macros::controller;
 
 pub mod plot;
 pub mod sil;

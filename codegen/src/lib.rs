@@ -18,6 +18,7 @@
 
 mod emit;
 mod ir;
+pub mod macro_support;
 mod print;
 
 pub use emit::{GeneratedFile, Provenance};

@@ -1,0 +1,4 @@
+// An option `controller!` does not know.
+gearforge::controller!(mod c = "models/two_wheel.yaml", lang = c);
+
+fn main() {}
