@@ -1,6 +1,7 @@
 //! The sampled-data loop does not allocate per sample: the number of allocations of a run
 //! does not grow with its length (the trace is pre-sized here, so pushes do not reallocate).
-//! One test per binary: the counting allocator is global.
+//! Only the allocations of the thread that runs the simulation are counted (the test harness's
+//! own threads allocate at moments that depend on the machine's load).
 
 // A counting wrapper around the system allocator needs `unsafe impl GlobalAlloc`.
 #![allow(unsafe_code)]
@@ -9,15 +10,27 @@ use gearforge_core::sim::{
     Coef, LinearStateFeedback, Noise, NormalFormPlant, SimConfig, Sine, simulate,
 };
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Const-initialised and without a destructor: using it inside the allocator cannot
+    // allocate or recurse.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -26,7 +39,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -60,7 +73,7 @@ fn allocations_for(duration: f64) -> usize {
         record_every: 7,
         settle_time: 0.0,
     };
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     let trace = simulate(
         &plant,
         &mut ctrl,
@@ -71,7 +84,7 @@ fn allocations_for(duration: f64) -> usize {
         &cfg,
     )
     .expect("run");
-    let count = ALLOCATIONS.load(Ordering::Relaxed) - before;
+    let count = allocations() - before;
     assert!(trace.diverged_at.is_none());
     count
 }
