@@ -16,12 +16,35 @@ use std::time::Instant;
 const STEPS: usize = 10_000_000;
 const TABLE: usize = 1000;
 
+/// "median ns (min, max over the runs)".
+fn spread(v: &[f64]) -> String {
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    format!(
+        "{:.2} ns/step (min {lo:.2}, max {hi:.2} over {} runs)",
+        median(v.to_vec()),
+        v.len()
+    )
+}
+
+/// The clock in GHz, from /proc/cpuinfo where it is available.
+fn clock_ghz() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("cpu MHz"))?;
+    line.split(':')
+        .nth(1)?
+        .trim()
+        .parse::<f64>()
+        .ok()
+        .map(|mhz| mhz / 1000.0)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 
-fn c_bench(design: &control::Design, p: Precision, rec: &verify::Recording) -> f64 {
+fn c_bench(design: &control::Design, p: Precision, rec: &verify::Recording) -> Vec<f64> {
     let prefix = &design.model;
     let real = if p == Precision::F64 {
         "double"
@@ -109,10 +132,10 @@ int main(void)
         .lines()
         .filter_map(|l| l.trim().parse().ok())
         .collect();
-    median(runs)
+    runs
 }
 
-fn reference_bench(design: &control::Design, rec: &verify::Recording) -> f64 {
+fn reference_bench(design: &control::Design, rec: &verify::Recording) -> Vec<f64> {
     let mut runs = Vec::new();
     for _ in 0..5 {
         let mut c = ReferenceController::new(design.clone());
@@ -128,7 +151,7 @@ fn reference_bench(design: &control::Design, rec: &verify::Recording) -> f64 {
         std::hint::black_box(sink);
         runs.push(t.elapsed().as_nanos() as f64 / STEPS as f64);
     }
-    median(runs)
+    runs
 }
 
 fn main() {
@@ -157,17 +180,24 @@ fn main() {
             ops.tanh,
             ops.finite_checks
         );
+        let total = ops.flops() + ops.neg + ops.compare + ops.tanh + ops.finite_checks;
+        if let Some(ghz) = clock_ghz() {
+            println!(
+                "  floor: {total} operations at one per cycle at {ghz:.2} GHz = {:.2} ns/step",
+                total as f64 / ghz
+            );
+        }
         println!(
-            "  C f64 (gcc -O2): {:.2} ns/step",
-            c_bench(&design, Precision::F64, &rec)
+            "  C f64 (gcc -O2): {}",
+            spread(&c_bench(&design, Precision::F64, &rec))
         );
         println!(
-            "  C f32 (gcc -O2): {:.2} ns/step",
-            c_bench(&design, Precision::F32, &rec)
+            "  C f32 (gcc -O2): {}",
+            spread(&c_bench(&design, Precision::F32, &rec))
         );
         println!(
-            "  reference (Rust, release): {:.2} ns/step",
-            reference_bench(&design, &rec)
+            "  reference (Rust, release): {}",
+            spread(&reference_bench(&design, &rec))
         );
     }
 }
