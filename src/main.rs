@@ -227,7 +227,7 @@ fn check(path: &Path) -> Result<String, Failure> {
     match &m.plant {
         model::Plant::Train(t) => {
             out.push_str(&format!(
-                "  train: {} bodies ({}), {} couplings, input {}, output {}\n",
+                "  train: {} bodies ({}), {} coupling{}, input {}, output {}\n",
                 t.bodies.len(),
                 t.bodies
                     .iter()
@@ -235,6 +235,7 @@ fn check(path: &Path) -> Result<String, Failure> {
                     .collect::<Vec<_>>()
                     .join(", "),
                 t.couplings.len(),
+                if t.couplings.len() == 1 { "" } else { "s" },
                 t.input.value,
                 t.output.value
             ));
