@@ -625,7 +625,8 @@ impl FirstChild for Math {
     }
 }
 
-fn fn_ctor(f: &Math) -> fn([Id; 1]) -> Math {
+/// The constructor of a function node (`sin`, ..., `sqrt`), from any node of that kind.
+pub(crate) fn fn_ctor(f: &Math) -> fn([Id; 1]) -> Math {
     match f {
         Math::Sin(_) => Math::Sin,
         Math::Cos(_) => Math::Cos,

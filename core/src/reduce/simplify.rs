@@ -266,17 +266,7 @@ fn sorted_products(e: &Expr) -> Expr {
                     (Math::Pow(_), [a, b]) => a.pow(b),
                     (Math::Neg(_), [a]) => a.neg(),
                     (Math::Dt(_), [a]) => a.unary(Math::Dt),
-                    (f, [a]) => {
-                        let f = f.clone();
-                        a.unary(match f {
-                            Math::Sin(_) => Math::Sin,
-                            Math::Cos(_) => Math::Cos,
-                            Math::Tan(_) => Math::Tan,
-                            Math::Exp(_) => Math::Exp,
-                            Math::Log(_) => Math::Log,
-                            _ => Math::Sqrt,
-                        })
-                    }
+                    (f, [a]) => a.unary(super::poly::fn_ctor(f)),
                     _ => e.subexpr(id),
                 }
             }
