@@ -183,6 +183,12 @@ fn derive(m: &Model) -> Result<reduce::Derivation, Failure> {
 }
 
 fn check(path: &Path) -> Result<String, Failure> {
+    check_model(path).map(|(_, _, summary)| summary)
+}
+
+/// Loads, derives and runs every later stage's checks; the model, its derivation and the
+/// summary `check` prints.
+fn check_model(path: &Path) -> Result<(Model, reduce::Derivation, String), Failure> {
     let m = load(path)?;
     let d = derive(&m)?;
     // Every later stage's checks: the design, and each scenario's set-up.
@@ -278,7 +284,7 @@ fn check(path: &Path) -> Result<String, Failure> {
         m.scenarios.len(),
         m.scenarios.keys().cloned().collect::<Vec<_>>().join(", ")
     ));
-    Ok(out)
+    Ok((m, d, out))
 }
 
 fn simulate_cmd(
@@ -314,22 +320,9 @@ fn simulate_cmd(
     let mut report = Vec::new();
     let mut text = String::new();
     for name in &names {
-        let mut setup = gearforge::core::scenario::setup(&m, &d, name).map_err(|e| {
-            Failure::from_errors(&format!("scenario `{name}` cannot be set up"), &e)
-        })?;
-        let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
-        let every = every.unwrap_or_else(|| samples.div_ceil(20_000).max(1));
-        let trace = setup.run_reference(every).map_err(|e| Failure {
-            cause: format!("scenario `{name}` failed to run"),
-            details: vec![e],
-        })?;
+        let (setup, trace) = run_scenario(&m, &d, name, every)?;
         if let Some(p) = &csv {
-            let mut buf = Vec::new();
-            trace.write_csv(&mut buf).map_err(|e| Failure {
-                cause: "cannot format the CSV".into(),
-                details: vec![e.to_string()],
-            })?;
-            write_atomic(p, &buf)?;
+            write_atomic(p, &csv_bytes(&trace)?)?;
         }
         if let Some(p) = &plot {
             let svg = gearforge::plot::svg(&trace, &format!("{} / {name}", m.name.value));
@@ -453,6 +446,41 @@ fn sweep_cmd(
     Ok(out)
 }
 
+/// Runs scenario `name` with the reference controller, keeping every `every`-th sample in the
+/// trace (default: at most about 20,000 rows).
+pub(crate) fn run_scenario(
+    m: &Model,
+    d: &reduce::Derivation,
+    name: &str,
+    every: Option<usize>,
+) -> Result<
+    (
+        gearforge::core::scenario::Setup,
+        gearforge::core::sim::Trace,
+    ),
+    Failure,
+> {
+    let mut setup = gearforge::core::scenario::setup(m, d, name)
+        .map_err(|e| Failure::from_errors(&format!("scenario `{name}` cannot be set up"), &e))?;
+    let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
+    let every = every.unwrap_or_else(|| samples.div_ceil(20_000).max(1));
+    let trace = setup.run_reference(every).map_err(|e| Failure {
+        cause: format!("scenario `{name}` failed to run"),
+        details: vec![e],
+    })?;
+    Ok((setup, trace))
+}
+
+/// The trace as CSV bytes.
+pub(crate) fn csv_bytes(trace: &gearforge::core::sim::Trace) -> Result<Vec<u8>, Failure> {
+    let mut buf = Vec::new();
+    trace.write_csv(&mut buf).map_err(|e| Failure {
+        cause: "cannot format the CSV".into(),
+        details: vec![e.to_string()],
+    })?;
+    Ok(buf)
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same folder, then renames it.
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
     let fail = |e: std::io::Error| Failure {
@@ -521,9 +549,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
         } => sweep_cmd(&model, &scenario, runs, seed, format),
         Command::Check { model } => check(&model),
         Command::Run { model, out } => {
-            let summary = check(&model)?;
-            let m = load(&model)?;
-            let d = derive(&m)?;
+            let (m, d, summary) = check_model(&model)?;
             run_cmd::run(&model, &m, &d, summary, &out)
         }
         Command::Derive { model, format } => {

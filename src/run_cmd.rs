@@ -8,7 +8,6 @@ use gearforge::codegen::{self, Lang, Precision, Provenance};
 use gearforge::core::control::Design;
 use gearforge::core::model::Model;
 use gearforge::core::reduce::{self, Derivation};
-use gearforge::core::scenario;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -172,19 +171,8 @@ fn build(
 
     let mut scenarios = Vec::new();
     for name in m.scenarios.keys() {
-        let mut setup = scenario::setup(m, d, name).map_err(|e| {
-            Failure::from_errors(&format!("scenario `{name}` cannot be set up"), &e)
-        })?;
-        let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
-        let every = samples.div_ceil(20_000).max(1);
-        let trace = setup.run_reference(every).map_err(|e| Failure {
-            cause: format!("scenario `{name}` failed to run"),
-            details: vec![e],
-        })?;
-        let mut csv = Vec::new();
-        trace
-            .write_csv(&mut csv)
-            .map_err(io_fail("cannot format the CSV".into()))?;
+        let (_, trace) = super::run_scenario(m, d, name, None)?;
+        let csv = super::csv_bytes(&trace)?;
         stage.write(&format!("scenarios/{name}.csv"), &csv)?;
         let svg = gearforge::plot::svg(&trace, &format!("{} / {name}", m.name.value));
         stage.write(&format!("scenarios/{name}.svg"), svg.as_bytes())?;

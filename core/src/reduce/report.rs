@@ -60,9 +60,7 @@ fn coefficient(nf: &NormalForm, c: &Coefficient) -> Value {
 }
 
 fn frac_text(f: &Frac, d: &Derivation) -> String {
-    simplify::simplify(f, &d.normal_form.atoms)
-        .map(|e| e.to_string())
-        .unwrap_or_else(|_| f.to_expr(&d.normal_form.atoms).to_string())
+    frac_expr(f, d).to_string()
 }
 
 fn frac_expr(f: &Frac, d: &Derivation) -> Expr {
