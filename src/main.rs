@@ -4,8 +4,11 @@
 //! diagnostics to stderr.
 
 use clap::{Parser, Subcommand, ValueEnum};
-use gearforge::core::model::{self, Model, ModelErrors};
+use gearforge::Project;
+use gearforge::codegen::{GeneratedFile, Precision};
+use gearforge::core::model::Projection;
 use gearforge::core::reduce;
+use gearforge::job;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -142,149 +145,23 @@ enum DeriveFormat {
 }
 
 /// A failure: the one-line cause, then the located details.
-pub(crate) struct Failure {
+struct Failure {
     cause: String,
     details: Vec<String>,
 }
 
-impl Failure {
-    fn from_errors(cause: &str, errors: &ModelErrors) -> Failure {
+impl<E: Into<gearforge::Error>> From<E> for Failure {
+    fn from(e: E) -> Failure {
+        let e: gearforge::Error = e.into();
         Failure {
-            cause: cause.to_owned(),
-            details: errors.iter().map(|e| e.to_string()).collect(),
+            cause: e.cause(),
+            details: e.details(),
         }
     }
 }
 
-fn load(path: &Path) -> Result<Model, Failure> {
-    model::load(path).map_err(|e| {
-        let n = e.len();
-        Failure::from_errors(
-            &format!(
-                "{} is not a valid model ({n} error{})",
-                path.display(),
-                if n == 1 { "" } else { "s" }
-            ),
-            &e,
-        )
-    })
-}
-
-fn derive(m: &Model) -> Result<reduce::Derivation, Failure> {
-    reduce::derive(m).map_err(|e| {
-        Failure::from_errors(
-            &format!(
-                "the normal form of model `{}` cannot be derived",
-                m.name.value
-            ),
-            &e,
-        )
-    })
-}
-
-fn check(path: &Path) -> Result<String, Failure> {
-    check_model(path).map(|(_, _, summary)| summary)
-}
-
-/// Loads, derives and runs every later stage's checks; the model, its derivation and the
-/// summary `check` prints.
-fn check_model(path: &Path) -> Result<(Model, reduce::Derivation, String), Failure> {
-    let m = load(path)?;
-    let d = derive(&m)?;
-    // Every later stage's checks: the design, and each scenario's set-up.
-    let design = generate_cmd::design(&m, &d)?;
-    for name in m.scenarios.keys() {
-        gearforge::core::scenario::setup(&m, &d, name).map_err(|e| {
-            Failure::from_errors(&format!("scenario `{name}` cannot be set up"), &e)
-        })?;
-    }
-    // Code generation's own checks (identifiers, constants), in memory.
-    let prov = gearforge::codegen::Provenance::new(
-        env!("CARGO_PKG_VERSION"),
-        &path.display().to_string(),
-        b"",
-    );
-    for lang in [gearforge::codegen::Lang::C, gearforge::codegen::Lang::Rust] {
-        for precision in [
-            gearforge::codegen::Precision::F64,
-            gearforge::codegen::Precision::F32,
-        ] {
-            gearforge::codegen::generate(&design, lang, precision, &prov).map_err(|e| Failure {
-                cause: format!("cannot generate code for model `{}`", m.name.value),
-                details: vec![e.to_string()],
-            })?;
-        }
-    }
-    let (known, unknown): (Vec<_>, Vec<_>) = m.parameters.values().partition(|p| p.is_known());
-    let names = |v: &[&model::Parameter]| {
-        v.iter()
-            .map(|p| p.name.value.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let mut out = format!("model {} ({}): ok\n", m.name.value, path.display());
-    out.push_str(&format!(
-        "  parameters: {} known ({}), {} unknown ({})\n",
-        known.len(),
-        names(&known),
-        unknown.len(),
-        names(&unknown)
-    ));
-    match &m.plant {
-        model::Plant::Train(t) => {
-            out.push_str(&format!(
-                "  train: {} bodies ({}), {} coupling{}, input {}, output {}\n",
-                t.bodies.len(),
-                t.bodies
-                    .iter()
-                    .map(|b| b.name.value.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                t.couplings.len(),
-                if t.couplings.len() == 1 { "" } else { "s" },
-                t.input.value,
-                t.output.value
-            ));
-        }
-        model::Plant::Equations(e) => {
-            out.push_str(&format!(
-                "  equations: {} coordinates, output {}\n",
-                e.coordinates.len(),
-                e.output.value
-            ));
-        }
-        model::Plant::NormalForm(_) => out.push_str("  normal form given directly\n"),
-    }
-    let nf = &d.normal_form;
-    out.push_str(&format!(
-        "  normal form: order {}, {} lumped unknown{} ({})\n",
-        nf.order,
-        nf.lumped.len(),
-        if nf.lumped.len() == 1 { "" } else { "s" },
-        nf.lumped
-            .iter()
-            .map(|l| format!("{} = {}", l.name, l.expr))
-            .collect::<Vec<_>>()
-            .join(", ")
-    ));
-    out.push_str(&format!(
-        "  controller: {} estimate{} ({}), sample time {} s\n",
-        design.estimates.len(),
-        if design.estimates.len() == 1 { "" } else { "s" },
-        design
-            .estimates
-            .iter()
-            .map(|e| e.name.as_str())
-            .collect::<Vec<_>>()
-            .join(", "),
-        design.sample_time
-    ));
-    out.push_str(&format!(
-        "  scenarios: {} ({})\n",
-        m.scenarios.len(),
-        m.scenarios.keys().cloned().collect::<Vec<_>>().join(", ")
-    ));
-    Ok((m, d, out))
+fn load(path: &Path) -> Result<Project, Failure> {
+    Ok(Project::from_path(path)?)
 }
 
 fn simulate_cmd(
@@ -296,21 +173,15 @@ fn simulate_cmd(
     projection: Option<ProjectionArg>,
     format: SimFormat,
 ) -> Result<String, Failure> {
-    let mut m = load(path)?;
+    let mut project = load(path)?;
     if let Some(p) = projection {
-        let p = match p {
-            ProjectionArg::Auto => model::Projection::Auto,
-            ProjectionArg::None => model::Projection::None,
-        };
-        for s in m.scenarios.values_mut() {
-            s.projection = Some(p);
-        }
+        project.set_projection(match p {
+            ProjectionArg::Auto => Projection::Auto,
+            ProjectionArg::None => Projection::None,
+        });
     }
-    let d = derive(&m)?;
-    let names: Vec<String> = match scenario {
-        Some(s) => vec![s],
-        None => m.scenarios.keys().cloned().collect(),
-    };
+    project.derivation()?;
+    let names = project.select(scenario.as_deref())?;
     if names.len() != 1 && (csv.is_some() || plot.is_some()) {
         return Err(Failure {
             cause: "--csv and --plot need one scenario: pass --scenario NAME".into(),
@@ -320,51 +191,31 @@ fn simulate_cmd(
     let mut report = Vec::new();
     let mut text = String::new();
     for name in &names {
-        let (setup, trace) = run_scenario(&m, &d, name, every)?;
+        let (setup, trace) = job::run_scenario(&project, name, every)?;
         if let Some(p) = &csv {
-            write_atomic(p, &csv_bytes(&trace)?)?;
+            write_one(p, job::csv(&trace))?;
         }
         if let Some(p) = &plot {
-            let svg = gearforge::plot::svg(&trace, &format!("{} / {name}", m.name.value));
-            write_atomic(p, svg.as_bytes())?;
+            write_one(p, job::svg(&project, name, &trace))?;
         }
-        let mt = &trace.metrics;
-        text.push_str(&format!(
-            "scenario {name}: {} samples{}\n  max|e| {:.4e}, rms e {:.4e}, max|e| after {:.3} s {}\n  max|u| {:.4e}, rms u {:.4e}\n",
-            mt.samples,
-            trace
-                .diverged_at
-                .map(|t| format!(", DIVERGED at t = {t:.4} s"))
-                .unwrap_or_default(),
-            mt.max_abs_e,
-            mt.rms_e,
-            setup.cfg.settle_time,
-            if mt.samples_after_settle == 0 {
-                "n/a (not reached)".to_owned()
-            } else {
-                format!("{:.4e}", mt.max_abs_e_after_settle)
-            },
-            mt.max_abs_u,
-            mt.rms_u,
-        ));
-        for (nm, (lo, hi)) in trace.estimate_names.iter().zip(&mt.estimate_ranges) {
-            text.push_str(&format!("  hat_{nm} in [{lo:.4e}, {hi:.4e}]\n"));
-        }
+        text.push_str(&job::simulation_text(name, &setup, &trace));
         report.push(serde_json::json!({
             "scenario": name,
             "diverged_at": trace.diverged_at,
-            "metrics": mt,
+            "metrics": trace.metrics,
             "estimates": trace.estimate_names,
         }));
     }
     Ok(match format {
         SimFormat::Text => text,
-        SimFormat::Json => {
-            let mut s = serde_json::to_string_pretty(&report).unwrap_or_default();
-            s.push('\n');
-            s
-        }
+        SimFormat::Json => json_text(&report),
     })
+}
+
+fn json_text(v: &impl serde::Serialize) -> String {
+    let mut s = serde_json::to_string_pretty(v).unwrap_or_default();
+    s.push('\n');
+    s
 }
 
 fn sweep_cmd(
@@ -374,8 +225,8 @@ fn sweep_cmd(
     seed: u64,
     format: SimFormat,
 ) -> Result<String, Failure> {
-    let m = load(path)?;
-    let d = derive(&m)?;
+    let project = load(path)?;
+    let (m, d) = (project.model(), project.derivation()?);
     let bar = indicatif::ProgressBar::new(runs as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -385,7 +236,7 @@ fn sweep_cmd(
     );
     let progress = |k: usize| bar.set_position(k as u64);
     let report =
-        gearforge::sweep::sweep(&m, &d, scenario, runs, seed, Some(&progress)).map_err(|e| {
+        gearforge::sweep::sweep(m, d, scenario, runs, seed, Some(&progress)).map_err(|e| {
             Failure {
                 cause: format!("the sweep of scenario `{scenario}` failed"),
                 details: e.lines().map(str::to_owned).collect(),
@@ -393,9 +244,7 @@ fn sweep_cmd(
         })?;
     bar.finish_and_clear();
     if let SimFormat::Json = format {
-        let mut s = serde_json::to_string_pretty(&report).unwrap_or_default();
-        s.push('\n');
-        return Ok(s);
+        return Ok(json_text(&report));
     }
     let mut late: Vec<f64> = report
         .runs
@@ -446,47 +295,8 @@ fn sweep_cmd(
     Ok(out)
 }
 
-/// Runs scenario `name` with the reference controller, keeping every `every`-th sample in the
-/// trace (default: at most about 20,000 rows).
-pub(crate) fn run_scenario(
-    m: &Model,
-    d: &reduce::Derivation,
-    name: &str,
-    every: Option<usize>,
-) -> Result<
-    (
-        gearforge::core::scenario::Setup,
-        gearforge::core::sim::Trace,
-    ),
-    Failure,
-> {
-    let mut setup = gearforge::core::scenario::setup(m, d, name)
-        .map_err(|e| Failure::from_errors(&format!("scenario `{name}` cannot be set up"), &e))?;
-    let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
-    let every = every.unwrap_or_else(|| samples.div_ceil(20_000).max(1));
-    let trace = setup.run_reference(every).map_err(|e| Failure {
-        cause: format!("scenario `{name}` failed to run"),
-        details: vec![e],
-    })?;
-    Ok((setup, trace))
-}
-
-/// The trace as CSV bytes.
-pub(crate) fn csv_bytes(trace: &gearforge::core::sim::Trace) -> Result<Vec<u8>, Failure> {
-    let mut buf = Vec::new();
-    trace.write_csv(&mut buf).map_err(|e| Failure {
-        cause: "cannot format the CSV".into(),
-        details: vec![e.to_string()],
-    })?;
-    Ok(buf)
-}
-
-/// Writes `bytes` to `path` through a temporary file in the same folder, then renames it.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
-    let fail = |e: std::io::Error| Failure {
-        cause: format!("cannot write {}", path.display()),
-        details: vec![e.to_string()],
-    };
+/// Writes one file (its folder must exist) through the library's writer.
+fn write_one(path: &Path, contents: String) -> Result<(), Failure> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -495,16 +305,15 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.gearforge-tmp"));
-    std::fs::write(&tmp, bytes).map_err(fail)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        fail(e)
-    })
+    write::write_files(dir, &[GeneratedFile { name, contents }])
+        .map(|_| ())
+        .map_err(|e| Failure {
+            cause: format!("cannot write {}", path.display()),
+            details: vec![e],
+        })
 }
 
-mod generate_cmd;
-mod run_cmd;
+mod write;
 
 fn run(cli: Cli) -> Result<String, Failure> {
     match cli.command {
@@ -519,17 +328,24 @@ fn run(cli: Cli) -> Result<String, Failure> {
                 LangArg::Rust => gearforge::codegen::Lang::Rust,
             };
             let precision = match precision {
-                PrecisionArg::F32 => gearforge::codegen::Precision::F32,
-                PrecisionArg::F64 => gearforge::codegen::Precision::F64,
+                PrecisionArg::F32 => Precision::F32,
+                PrecisionArg::F64 => Precision::F64,
             };
-            let m = load(&model)?;
-            let d = derive(&m)?;
-            generate_cmd::generate(&model, &m, &d, lang, precision, &out)
+            let files = gearforge::generate(&load(&model)?, lang, precision)?;
+            write::write_files(&out, &files).map_err(|e| Failure {
+                cause: format!("cannot write into {}", out.display()),
+                details: vec![e],
+            })
         }
         Command::Verify { model, scenario } => {
-            let m = load(&model)?;
-            let d = derive(&m)?;
-            generate_cmd::verify(&m, &d, scenario)
+            let project = load(&model)?;
+            let v = gearforge::verify::verify(&project, scenario.as_deref())?;
+            if v.passed() {
+                Ok(v.to_string())
+            } else {
+                print!("{v}");
+                Err(verification_failed(&v))
+            }
         }
         Command::Simulate {
             model,
@@ -547,21 +363,45 @@ fn run(cli: Cli) -> Result<String, Failure> {
             seed,
             format,
         } => sweep_cmd(&model, &scenario, runs, seed, format),
-        Command::Check { model } => check(&model),
+        Command::Check { model } => Ok(gearforge::check(&load(&model)?)?.to_string()),
         Command::Run { model, out } => {
-            let (m, d, summary) = check_model(&model)?;
-            run_cmd::run(&model, &m, &d, summary, &out)
+            let job = job::run(&load(&model)?)?;
+            if !job.verification.passed() {
+                eprint!("{}", job.verification);
+                return Err(verification_failed(&job.verification));
+            }
+            let written = write::replace_dir(&out, &job.files).map_err(|e| Failure {
+                cause: format!("cannot write {}", out.display()),
+                details: vec![e],
+            })?;
+            let mut report = job.summary;
+            report.push_str(&format!(
+                "\nwrote {} files into {}\n",
+                written.len(),
+                out.display()
+            ));
+            for f in &written {
+                report.push_str(&format!("  {}\n", out.join(f).display()));
+            }
+            Ok(report)
         }
         Command::Derive { model, format } => {
-            let m = load(&model)?;
-            let d = derive(&m)?;
+            let project = load(&model)?;
+            let d = project.derivation()?;
             Ok(match format {
-                DeriveFormat::Text => reduce::to_text(&d),
-                DeriveFormat::Json => reduce::to_json(&d),
-                DeriveFormat::Latex => reduce::to_latex(&d),
+                DeriveFormat::Text => reduce::to_text(d),
+                DeriveFormat::Json => reduce::to_json(d),
+                DeriveFormat::Latex => reduce::to_latex(d),
             })
         }
     }
+}
+
+fn verification_failed(v: &gearforge::verify::Verification) -> Failure {
+    Failure::from(gearforge::Error::Failed {
+        model: v.model.clone(),
+        failures: v.failures(),
+    })
 }
 
 fn main() -> ExitCode {

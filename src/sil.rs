@@ -15,7 +15,7 @@
 // controller).
 #![allow(unsafe_code)]
 
-use crate::codegen::{self, GeneratedFile, Lang, Precision, Provenance};
+use crate::codegen::{self, CodegenError, GeneratedFile, Lang, Precision, Provenance};
 use crate::core::control::Design;
 use crate::core::sim::Controller;
 use crate::verify::{Outputs, Recording};
@@ -41,31 +41,79 @@ pub fn compiler() -> String {
         .unwrap_or_else(|| "cc".to_owned())
 }
 
-fn write_files(dir: &Path, files: &[GeneratedFile]) -> Result<(), String> {
+/// Why generated C could not be built, loaded or run.
+#[derive(Debug, thiserror::Error)]
+pub enum SilError {
+    /// Code generation refused the design.
+    #[error("cannot generate the C: {0}")]
+    Generate(#[from] CodegenError),
+    /// A file or folder could not be written or read.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was being done.
+        what: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The C compiler could not be started.
+    #[error("cannot run the C compiler `{compiler}`: {source}")]
+    NoCompiler {
+        /// The compiler.
+        compiler: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The C compiler rejected the code; `output` is its diagnostics.
+    #[error("`{command}` failed:\n{output}")]
+    Compile {
+        /// The command line.
+        command: String,
+        /// What the compiler printed.
+        output: String,
+    },
+    /// The compiled library could not be loaded, or lacks a symbol.
+    #[error("{0}")]
+    Load(String),
+    /// The replay driver failed or printed diagnostics (sanitizer reports).
+    #[error("{0}")]
+    Driver(String),
+}
+
+fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> SilError {
+    let what = what.into();
+    move |source| SilError::Io { what, source }
+}
+
+fn write_files(dir: &Path, files: &[GeneratedFile]) -> Result<(), SilError> {
     for f in files {
         std::fs::write(dir.join(&f.name), &f.contents)
-            .map_err(|e| format!("cannot write {}: {e}", f.name))?;
+            .map_err(io(format!("cannot write {}", f.name)))?;
     }
     Ok(())
 }
 
 /// Runs the C compiler with `args` in `dir`; the error carries its diagnostics.
-pub fn run_cc(dir: &Path, args: &[String]) -> Result<(), String> {
+pub fn run_cc(dir: &Path, args: &[String]) -> Result<(), SilError> {
     let cc = compiler();
     let out = Command::new(&cc)
         .args(args)
         .current_dir(dir)
         .output()
-        .map_err(|e| format!("cannot run the C compiler `{cc}`: {e}"))?;
+        .map_err(|source| SilError::NoCompiler {
+            compiler: cc.clone(),
+            source,
+        })?;
     if out.status.success() {
         Ok(())
     } else {
-        Err(format!(
-            "`{cc} {}` failed:\n{}{}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        ))
+        Err(SilError::Compile {
+            command: format!("{cc} {}", args.join(" ")),
+            output: format!(
+                "{}{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            ),
+        })
     }
 }
 
@@ -106,18 +154,16 @@ impl CLibrary {
         design: &Design,
         precision: Precision,
         extra: &[&str],
-    ) -> Result<CLibrary, String> {
-        let files = codegen::generate(design, Lang::C, precision, &sil_provenance())
-            .map_err(|e| e.to_string())?;
+    ) -> Result<CLibrary, SilError> {
+        let files = codegen::generate(design, Lang::C, precision, &sil_provenance())?;
         let prefix = &design.model;
-        let dir =
-            tempfile::tempdir().map_err(|e| format!("cannot make a temporary folder: {e}"))?;
+        let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
         write_files(dir.path(), &files)?;
         let shim = format!(
             "#include <stddef.h>\n#include \"{prefix}.h\"\nsize_t gearforge_sil_state_size(void);\nsize_t gearforge_sil_state_size(void) {{ return sizeof({prefix}_state); }}\n"
         );
         std::fs::write(dir.path().join("gearforge_sil_shim.c"), shim)
-            .map_err(|e| format!("cannot write the shim: {e}"))?;
+            .map_err(io("cannot write the shim"))?;
         let so = dir.path().join(format!("lib{prefix}.so"));
         let mut args: Vec<String> = BASE_CFLAGS.iter().map(|s| s.to_string()).collect();
         args.extend(["-fPIC", "-shared"].map(String::from));
@@ -138,18 +184,18 @@ impl CLibrary {
         dir: tempfile::TempDir,
         design: &Design,
         precision: Precision,
-    ) -> Result<CLibrary, String> {
+    ) -> Result<CLibrary, SilError> {
         let prefix = &design.model;
         // SAFETY: the library is the one just compiled from generated code; its initialisers
         // are those of a plain C99 translation unit (none).
         let lib = unsafe { Library::new(so) }
-            .map_err(|e| format!("cannot load {}: {e}", so.display()))?;
-        fn sym<T: Copy>(lib: &Library, name: &str) -> Result<T, String> {
+            .map_err(|e| SilError::Load(format!("cannot load {}: {e}", so.display())))?;
+        fn sym<T: Copy>(lib: &Library, name: &str) -> Result<T, SilError> {
             // SAFETY: every `T` this module asks for is the exact signature of the generated
             // function `name` (see the module comment).
             unsafe { lib.get::<T>(name.as_bytes()) }
                 .map(|s| *s)
-                .map_err(|e| format!("symbol {name} missing: {e}"))
+                .map_err(|e| SilError::Load(format!("symbol {name} missing: {e}")))
         }
         let api = match precision {
             Precision::F64 => Api::F64(
@@ -362,18 +408,17 @@ pub fn run_driver(
     precision: Precision,
     rec: &Recording,
     extra: &[&str],
-) -> Result<Outputs, String> {
-    let files = codegen::generate(design, Lang::C, precision, &sil_provenance())
-        .map_err(|e| e.to_string())?;
+) -> Result<Outputs, SilError> {
+    let files = codegen::generate(design, Lang::C, precision, &sil_provenance())?;
     let prefix = &design.model;
     let (n, m) = (rec.n, rec.m);
-    let dir = tempfile::tempdir().map_err(|e| format!("cannot make a temporary folder: {e}"))?;
+    let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
     write_files(dir.path(), &files)?;
     std::fs::write(
         dir.path().join("driver.c"),
         driver_source(prefix, precision, n, m),
     )
-    .map_err(|e| e.to_string())?;
+    .map_err(io("cannot write the driver"))?;
     let exe: PathBuf = dir.path().join("driver");
     let mut args: Vec<String> = BASE_CFLAGS.iter().map(|s| s.to_string()).collect();
     args.extend(extra.iter().map(|s| s.to_string()));
@@ -392,22 +437,22 @@ pub fn run_driver(
         }
     }
     let (fin, fout) = (dir.path().join("in.bin"), dir.path().join("out.bin"));
-    std::fs::write(&fin, input).map_err(|e| e.to_string())?;
+    std::fs::write(&fin, input).map_err(io("cannot write the replay input"))?;
     let out = Command::new(&exe)
         .arg(&fin)
         .arg(&fout)
         .env("ASAN_OPTIONS", "detect_leaks=1:abort_on_error=0")
         .env("UBSAN_OPTIONS", "print_stacktrace=1:halt_on_error=1")
         .output()
-        .map_err(|e| format!("cannot run the driver: {e}"))?;
+        .map_err(io("cannot run the driver"))?;
     if !out.status.success() || !out.stderr.is_empty() {
-        return Err(format!(
+        return Err(SilError::Driver(format!(
             "the replay driver failed ({}):\n{}",
             out.status,
             String::from_utf8_lossy(&out.stderr)
-        ));
+        )));
     }
-    let bytes = std::fs::read(&fout).map_err(|e| e.to_string())?;
+    let bytes = std::fs::read(&fout).map_err(io("cannot read the replay output"))?;
     let vals: Vec<f64> = bytes
         .chunks_exact(8)
         .map(|c| f64::from_ne_bytes(c.try_into().unwrap_or([0; 8])))
@@ -417,11 +462,11 @@ pub fn run_driver(
         o.push(row[0], row[1], &row[2..2 + m], row[2 + m] as u32);
     }
     if o.len() != rec.len() {
-        return Err(format!(
+        return Err(SilError::Driver(format!(
             "the driver replayed {} of {} samples",
             o.len(),
             rec.len()
-        ));
+        )));
     }
     Ok(o)
 }

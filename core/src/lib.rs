@@ -4,6 +4,9 @@
 pub mod control;
 pub mod expr;
 pub mod model;
+mod project;
 pub mod reduce;
 pub mod scenario;
 pub mod sim;
+
+pub use project::{CheckReport, PlantSummary, Project, Stage, StageError};

@@ -5,6 +5,10 @@
 //! `max_k |a_k - b_k| / max_k |b_k|` (for the estimates, per estimate, then the largest), so
 //! that zero crossings do not blow the measure up.
 
+mod verdict;
+
+pub use verdict::{RunResult, ScenarioVerdict, Verification, VerifyError, verify, verify_scenario};
+
 use crate::core::control::{Design, ReferenceController};
 use crate::core::model::SwitchFunction;
 use crate::core::scenario::Setup;

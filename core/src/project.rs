@@ -1,0 +1,366 @@
+//! The pipeline as one type: a model file and every stage computed from it, each at most once.
+//!
+//! `YAML --load--> Model --derive--> Derivation --design--> Design`, then one
+//! [`Setup`](crate::scenario::Setup) per scenario. [`Project`] is what the command line, the
+//! `controller!` macro, the tests, the fuzz target and the benches all use; a stage's failure is
+//! a [`StageError`] that names the stage and carries the located errors.
+//!
+//! ```
+//! use gearforge_core::Project;
+//! let p = Project::from_path("../models/vcm2012.yaml").unwrap();
+//! assert_eq!(p.derivation().unwrap().normal_form.order, 4);
+//! let report = p.check().unwrap();
+//! assert!(report.to_string().starts_with("model vcm2012 (../models/vcm2012.yaml): ok\n"));
+//! let mut setup = p.scenario(&report.scenarios[0]).unwrap();
+//! assert_eq!(setup.design.order, 4);
+//! ```
+
+use crate::control::{self, Design};
+use crate::model::{self, Model, ModelError, ModelErrors, Plant, Projection};
+use crate::reduce::{self, Derivation};
+use crate::scenario::{self, Setup};
+use std::fmt;
+use std::path::Path;
+use std::sync::OnceLock;
+
+/// A pipeline stage, for messages.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// Reading and validating the YAML.
+    Load,
+    /// Deriving the normal form.
+    Derive,
+    /// Designing the controller.
+    Design,
+    /// Setting up the named scenario.
+    Scenario(String),
+}
+
+/// A stage failed: which stage, of which model, and every located error it found.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{}", self.cause())]
+pub struct StageError {
+    /// The stage that failed.
+    pub stage: Stage,
+    /// The model file as given (for [`Stage::Load`]) or the model's name.
+    pub subject: String,
+    /// The located errors (at least one).
+    pub errors: ModelErrors,
+}
+
+impl StageError {
+    /// The one-line cause, e.g. "the normal form of model `x` cannot be derived".
+    pub fn cause(&self) -> String {
+        let s = &self.subject;
+        match &self.stage {
+            Stage::Load => {
+                let n = self.errors.len();
+                let plural = if n == 1 { "" } else { "s" };
+                format!("{s} is not a valid model ({n} error{plural})")
+            }
+            Stage::Derive => format!("the normal form of model `{s}` cannot be derived"),
+            Stage::Design => format!("the controller of model `{s}` cannot be designed"),
+            Stage::Scenario(name) => format!("scenario `{name}` cannot be set up"),
+        }
+    }
+
+    /// The located errors, one line each (`file:line:col: key: message`).
+    pub fn details(&self) -> Vec<String> {
+        self.errors.iter().map(ModelError::to_string).collect()
+    }
+}
+
+/// A model and its pipeline. Stages are computed on first use and cached.
+#[derive(Debug)]
+pub struct Project {
+    file: String,
+    source: Vec<u8>,
+    model: Model,
+    derivation: OnceLock<Result<Derivation, StageError>>,
+    design: OnceLock<Result<Design, StageError>>,
+}
+
+impl Project {
+    /// Reads and validates the model file at `path` (named in messages as given).
+    pub fn from_path(path: impl AsRef<Path>) -> Result<Project, StageError> {
+        let path = path.as_ref();
+        let file = path.display().to_string();
+        match std::fs::read(path) {
+            Ok(bytes) => Project::from_bytes(&bytes, &file),
+            Err(e) => Err(load_error(
+                &file,
+                format!("cannot read the model file: {e}"),
+            )),
+        }
+    }
+
+    /// Validates model text; `file` names it in messages and in the provenance of generated code.
+    pub fn from_bytes(bytes: &[u8], file: &str) -> Result<Project, StageError> {
+        let text = std::str::from_utf8(bytes).map_err(|_| {
+            load_error(
+                file,
+                "cannot read the model file: stream did not contain valid UTF-8",
+            )
+        })?;
+        let model = model::load_str(text, file).map_err(|errors| StageError {
+            stage: Stage::Load,
+            subject: file.to_owned(),
+            errors,
+        })?;
+        Ok(Project {
+            file: file.to_owned(),
+            source: bytes.to_vec(),
+            model,
+            derivation: OnceLock::new(),
+            design: OnceLock::new(),
+        })
+    }
+
+    /// The model file as given.
+    pub fn file(&self) -> &str {
+        &self.file
+    }
+
+    /// The YAML bytes the model was read from (hashed into generated code's provenance).
+    pub fn source(&self) -> &[u8] {
+        &self.source
+    }
+
+    /// The validated model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The model's name (the symbol prefix of generated code).
+    pub fn name(&self) -> &str {
+        &self.model.name.value
+    }
+
+    /// The scenario names, sorted.
+    pub fn scenario_names(&self) -> Vec<String> {
+        self.model.scenarios.keys().cloned().collect()
+    }
+
+    /// Overrides the projection of every scenario (`Projection::None` is the printed law).
+    pub fn set_projection(&mut self, projection: Projection) {
+        for s in self.model.scenarios.values_mut() {
+            s.projection = Some(projection);
+        }
+    }
+
+    /// The derivation of the normal form.
+    pub fn derivation(&self) -> Result<&Derivation, StageError> {
+        self.derivation
+            .get_or_init(|| {
+                reduce::derive(&self.model).map_err(|e| self.stage_error(Stage::Derive, e))
+            })
+            .as_ref()
+            .map_err(Clone::clone)
+    }
+
+    /// The controller design (the model's own projection setting).
+    pub fn design(&self) -> Result<&Design, StageError> {
+        let d = self.derivation()?;
+        self.design
+            .get_or_init(|| {
+                control::design(&self.model, &d.normal_form, None)
+                    .map_err(|e| self.stage_error(Stage::Design, e))
+            })
+            .as_ref()
+            .map_err(Clone::clone)
+    }
+
+    /// The set-up of scenario `name` (a fresh one on every call: a set-up is mutable state).
+    pub fn scenario(&self, name: &str) -> Result<Setup, StageError> {
+        let d = self.derivation()?;
+        self.design()?;
+        scenario::setup(&self.model, d, name)
+            .map_err(|e| self.stage_error(Stage::Scenario(name.to_owned()), e))
+    }
+
+    /// The names of the scenarios `only` selects: every scenario for `None`; an unknown name
+    /// is refused with the list of scenarios.
+    pub fn select(&self, only: Option<&str>) -> Result<Vec<String>, StageError> {
+        match only {
+            None => Ok(self.scenario_names()),
+            Some(n) if self.model.scenarios.contains_key(n) => Ok(vec![n.to_owned()]),
+            // The set-up reports the unknown name with the list of scenarios.
+            Some(n) => self.scenario(n).map(|_| vec![n.to_owned()]),
+        }
+    }
+
+    /// Runs every stage of the core (derivation, design, each scenario's set-up) and
+    /// summarises the model.
+    pub fn check(&self) -> Result<CheckReport, StageError> {
+        let d = self.derivation()?;
+        let design = self.design()?;
+        for name in self.model.scenarios.keys() {
+            self.scenario(name)?;
+        }
+        let m = &self.model;
+        let (known, unknown): (Vec<_>, Vec<_>) = m.parameters.values().partition(|p| p.is_known());
+        let names = |v: &[&model::Parameter]| v.iter().map(|p| p.name.value.clone()).collect();
+        let plant = match &m.plant {
+            Plant::Train(t) => PlantSummary::Train {
+                bodies: t.bodies.iter().map(|b| b.name.value.clone()).collect(),
+                couplings: t.couplings.len(),
+                input: t.input.value.clone(),
+                output: t.output.value.clone(),
+            },
+            Plant::Equations(e) => PlantSummary::Equations {
+                coordinates: e.coordinates.len(),
+                output: e.output.value.clone(),
+            },
+            Plant::NormalForm(_) => PlantSummary::NormalForm,
+        };
+        let nf = &d.normal_form;
+        Ok(CheckReport {
+            model: m.name.value.clone(),
+            file: self.file.clone(),
+            known: names(&known),
+            unknown: names(&unknown),
+            plant,
+            order: nf.order,
+            lumped: nf
+                .lumped
+                .iter()
+                .map(|l| (l.name.clone(), l.expr.to_string()))
+                .collect(),
+            estimates: design.estimates.iter().map(|e| e.name.clone()).collect(),
+            sample_time: design.sample_time,
+            scenarios: self.scenario_names(),
+        })
+    }
+
+    fn stage_error(&self, stage: Stage, errors: ModelErrors) -> StageError {
+        StageError {
+            stage,
+            subject: self.model.name.value.clone(),
+            errors,
+        }
+    }
+}
+
+/// A load failure with one unlocated message about the file itself.
+fn load_error(file: &str, message: impl Into<String>) -> StageError {
+    StageError {
+        stage: Stage::Load,
+        subject: file.to_owned(),
+        errors: ModelErrors::from(ModelError::new(file, model::Loc::default(), "", message)),
+    }
+}
+
+/// What kind of plant a model describes, for the summary.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum PlantSummary {
+    /// A gear train.
+    Train {
+        /// The bodies, in order.
+        bodies: Vec<String>,
+        /// The number of couplings.
+        couplings: usize,
+        /// The input body.
+        input: String,
+        /// The output body.
+        output: String,
+    },
+    /// Equations of motion.
+    Equations {
+        /// The number of coordinates.
+        coordinates: usize,
+        /// The output coordinate.
+        output: String,
+    },
+    /// A normal form given directly.
+    NormalForm,
+}
+
+/// What `check` found: a model that passed every stage, summarised.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CheckReport {
+    /// The model's name.
+    pub model: String,
+    /// The model file as given.
+    pub file: String,
+    /// The known parameters.
+    pub known: Vec<String>,
+    /// The unknown parameters.
+    pub unknown: Vec<String>,
+    /// The plant.
+    pub plant: PlantSummary,
+    /// The order n of the normal form.
+    pub order: usize,
+    /// The lumped unknowns: name and expression.
+    pub lumped: Vec<(String, String)>,
+    /// The adapted estimates.
+    pub estimates: Vec<String>,
+    /// The sample time, s.
+    pub sample_time: f64,
+    /// The scenarios.
+    pub scenarios: Vec<String>,
+}
+
+fn plural(n: usize) -> &'static str {
+    if n == 1 { "" } else { "s" }
+}
+
+impl fmt::Display for CheckReport {
+    /// The summary `gearforge check` prints.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "model {} ({}): ok", self.model, self.file)?;
+        writeln!(
+            f,
+            "  parameters: {} known ({}), {} unknown ({})",
+            self.known.len(),
+            self.known.join(", "),
+            self.unknown.len(),
+            self.unknown.join(", ")
+        )?;
+        match &self.plant {
+            PlantSummary::Train {
+                bodies,
+                couplings,
+                input,
+                output,
+            } => writeln!(
+                f,
+                "  train: {} bodies ({}), {couplings} coupling{}, input {input}, output {output}",
+                bodies.len(),
+                bodies.join(", "),
+                plural(*couplings),
+            )?,
+            PlantSummary::Equations {
+                coordinates,
+                output,
+            } => writeln!(f, "  equations: {coordinates} coordinates, output {output}")?,
+            PlantSummary::NormalForm => writeln!(f, "  normal form given directly")?,
+        }
+        let lumped: Vec<String> = self
+            .lumped
+            .iter()
+            .map(|(n, e)| format!("{n} = {e}"))
+            .collect();
+        writeln!(
+            f,
+            "  normal form: order {}, {} lumped unknown{} ({})",
+            self.order,
+            self.lumped.len(),
+            plural(self.lumped.len()),
+            lumped.join(", ")
+        )?;
+        writeln!(
+            f,
+            "  controller: {} estimate{} ({}), sample time {} s",
+            self.estimates.len(),
+            plural(self.estimates.len()),
+            self.estimates.join(", "),
+            self.sample_time
+        )?;
+        writeln!(
+            f,
+            "  scenarios: {} ({})",
+            self.scenarios.len(),
+            self.scenarios.join(", ")
+        )
+    }
+}

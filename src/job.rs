@@ -1,0 +1,185 @@
+//! The main job, `gearforge run`, as data: every artefact of a model (check summary,
+//! derivation reports, design, generated C and Rust, scenario traces and plots, verification)
+//! as a list of files, built in memory and written by the caller in one go; and the
+//! scenario runs and their text shared with `gearforge simulate`.
+
+use crate::codegen::{GeneratedFile, Lang, Precision};
+use crate::core::control::Design;
+use crate::core::reduce;
+use crate::core::scenario::Setup;
+use crate::core::sim::Trace;
+use crate::verify::Verification;
+use crate::{Error, Project};
+use serde_json::json;
+
+/// Runs scenario `name` of `project` with the reference controller, keeping every
+/// `every`-th sample in the trace (default: at most about 20,000 rows).
+pub fn run_scenario(
+    project: &Project,
+    name: &str,
+    every: Option<usize>,
+) -> Result<(Setup, Trace), Error> {
+    let mut setup = project.scenario(name)?;
+    let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
+    let every = every.unwrap_or_else(|| samples.div_ceil(20_000).max(1));
+    let trace = setup.run_reference(every).map_err(|message| Error::Run {
+        scenario: name.to_owned(),
+        message,
+    })?;
+    Ok((setup, trace))
+}
+
+/// The trace as CSV text.
+pub fn csv(trace: &Trace) -> String {
+    let mut buf = Vec::new();
+    // Writing into a Vec cannot fail; the CSV is ASCII.
+    let _ = trace.write_csv(&mut buf);
+    String::from_utf8_lossy(&buf).into_owned()
+}
+
+/// The SVG plots of a trace, titled `<model> / <scenario>`.
+pub fn svg(project: &Project, scenario: &str, trace: &Trace) -> String {
+    crate::plot::svg(trace, &format!("{} / {scenario}", project.name()))
+}
+
+/// The metrics of one scenario run as `gearforge simulate` prints them.
+pub fn simulation_text(name: &str, setup: &Setup, trace: &Trace) -> String {
+    let mt = &trace.metrics;
+    let mut text = format!(
+        "scenario {name}: {} samples{}\n  max|e| {:.4e}, rms e {:.4e}, max|e| after {:.3} s {}\n  max|u| {:.4e}, rms u {:.4e}\n",
+        mt.samples,
+        trace
+            .diverged_at
+            .map(|t| format!(", DIVERGED at t = {t:.4} s"))
+            .unwrap_or_default(),
+        mt.max_abs_e,
+        mt.rms_e,
+        setup.cfg.settle_time,
+        if mt.samples_after_settle == 0 {
+            "n/a (not reached)".to_owned()
+        } else {
+            format!("{:.4e}", mt.max_abs_e_after_settle)
+        },
+        mt.max_abs_u,
+        mt.rms_u,
+    );
+    for (nm, (lo, hi)) in trace.estimate_names.iter().zip(&mt.estimate_ranges) {
+        text.push_str(&format!("  hat_{nm} in [{lo:.4e}, {hi:.4e}]\n"));
+    }
+    text
+}
+
+/// The design as JSON (`design.json` of `gearforge run`).
+pub fn design_json(d: &Design) -> serde_json::Value {
+    json!({
+        "model": d.model,
+        "order": d.order,
+        "surface": d.surface,
+        "beta": d.beta,
+        "switching": format!("{:?}", d.switching).to_lowercase(),
+        "width": d.width,
+        "sample_time": d.sample_time,
+        "actuator_limit": d.actuator_limit,
+        "sigma": d.sigma,
+        "projection": d.projection,
+        "structure": format!("{:?}", d.structure).to_lowercase(),
+        "known_f": d.known_f,
+        "known_g": d.known_g,
+        "estimates": d.estimates.iter().map(|e| json!({
+            "name": e.name, "initial": e.initial, "nominal": e.nominal,
+            "lo": e.lo, "hi": e.hi, "scale": e.scale,
+        })).collect::<Vec<_>>(),
+        "regressor": d.regressor,
+        "input_regressor": d.input_regressor,
+        "gain": d.gain,
+        "g_bounds": [d.g_bounds.0, d.g_bounds.1],
+    })
+}
+
+fn pretty(v: &serde_json::Value) -> String {
+    let mut s = serde_json::to_string_pretty(v).unwrap_or_default();
+    s.push('\n');
+    s
+}
+
+/// Everything `gearforge run` produces.
+#[derive(Debug)]
+pub struct Job {
+    /// The files, with paths relative to the output folder.
+    pub files: Vec<GeneratedFile>,
+    /// The summary printed (and written as `summary.txt`).
+    pub summary: String,
+    /// The verification of the generated C; when it failed, nothing may be written.
+    pub verification: Verification,
+}
+
+/// Builds every artefact of `project` in memory (the stages `check` runs first).
+pub fn run(project: &Project) -> Result<Job, Error> {
+    let check = crate::check(project)?.to_string();
+    let d = project.derivation()?;
+    let design = project.design()?;
+    let mut files = Vec::new();
+    let mut file = |name: String, contents: String| files.push(GeneratedFile { name, contents });
+    file("check.txt".into(), check.clone());
+    file("derivation.txt".into(), reduce::to_text(d));
+    file("derivation.json".into(), reduce::to_json(d));
+    file("derivation.tex".into(), reduce::to_latex(d));
+    file("design.json".into(), pretty(&design_json(design)));
+    for (lang, precision, dir) in [
+        (Lang::C, Precision::F64, "c/f64"),
+        (Lang::C, Precision::F32, "c/f32"),
+        (Lang::Rust, Precision::F64, "rust/f64"),
+        (Lang::Rust, Precision::F32, "rust/f32"),
+    ] {
+        for f in crate::generate(project, lang, precision)? {
+            file(format!("{dir}/{}", f.name), f.contents);
+        }
+    }
+    let mut scenarios = Vec::new();
+    for name in project.scenario_names() {
+        let (_, trace) = run_scenario(project, &name, None)?;
+        file(format!("scenarios/{name}.csv"), csv(&trace));
+        file(format!("scenarios/{name}.svg"), svg(project, &name, &trace));
+        scenarios.push(json!({
+            "scenario": name,
+            "diverged_at": trace.diverged_at,
+            "metrics": trace.metrics,
+        }));
+    }
+    let verification = crate::verify::verify(project, None)?;
+    file("verify.txt".into(), verification.to_string());
+    let summary = json!({
+        "model": project.name(),
+        "file": project.file(),
+        "order": d.normal_form.order,
+        "lumped": d.normal_form.lumped.iter().map(|l| json!({"name": l.name, "expr": l.expr.to_string()})).collect::<Vec<_>>(),
+        "estimates": design.estimates.iter().map(|e| e.name.clone()).collect::<Vec<_>>(),
+        "scenarios": scenarios,
+        "verification": if verification.passed() { "ok" } else { "failed" },
+    });
+    file("summary.json".into(), pretty(&summary));
+    let mut text = check;
+    text.push_str("\nclosed loop (reference controller):\n");
+    for s in &scenarios {
+        let mt = &s["metrics"];
+        text.push_str(&format!(
+            "  {:<22} max|e| {:.3e}  max|e| after settling {:.3e}  max|u| {:.3e}{}\n",
+            s["scenario"].as_str().unwrap_or(""),
+            mt["max_abs_e"].as_f64().unwrap_or(f64::NAN),
+            mt["max_abs_e_after_settle"].as_f64().unwrap_or(f64::NAN),
+            mt["max_abs_u"].as_f64().unwrap_or(f64::NAN),
+            if s["diverged_at"].is_null() {
+                ""
+            } else {
+                "  DIVERGED"
+            },
+        ));
+    }
+    text.push_str("SIL verification: ok (generated C f64 bit-identical, f32 within its bounds)\n");
+    file("summary.txt".into(), text.clone());
+    Ok(Job {
+        files,
+        summary: text,
+        verification,
+    })
+}

@@ -1,0 +1,96 @@
+//! The stages above the core: code generation for a [`Project`] and the full `check` (every
+//! core stage, then code generation's own checks for every backend and precision).
+
+use crate::codegen::{self, CodegenError, GeneratedFile, Lang, Precision, Provenance};
+use crate::core::{CheckReport, Project, StageError};
+use crate::verify::VerifyError;
+
+/// Why a command of the pipeline failed: a one-line [`cause`](Error::cause) and located
+/// [`details`](Error::details).
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A core stage failed (load, derive, design, scenario set-up).
+    #[error(transparent)]
+    Stage(#[from] StageError),
+    /// Code generation refused the design.
+    #[error("cannot generate code for model `{model}`")]
+    Codegen {
+        /// The model.
+        model: String,
+        /// Why.
+        error: CodegenError,
+    },
+    /// The verification could not be carried out.
+    #[error(transparent)]
+    Verify(#[from] VerifyError),
+    /// The verification was carried out and failed.
+    #[error("verification of model `{model}` failed ({} check{})", failures.len(), if failures.len() == 1 { "" } else { "s" })]
+    Failed {
+        /// The model.
+        model: String,
+        /// The failed checks.
+        failures: Vec<String>,
+    },
+    /// A scenario could not be run.
+    #[error("scenario `{scenario}` failed to run")]
+    Run {
+        /// The scenario.
+        scenario: String,
+        /// Why.
+        message: String,
+    },
+    /// Writing output failed.
+    #[error("{0}")]
+    Write(String),
+}
+
+impl Error {
+    /// The one-line cause.
+    pub fn cause(&self) -> String {
+        self.to_string()
+    }
+
+    /// The details under the cause, one per line.
+    pub fn details(&self) -> Vec<String> {
+        match self {
+            Error::Stage(e) => e.details(),
+            Error::Codegen { error, .. } => vec![error.to_string()],
+            Error::Verify(e) => e.details(),
+            Error::Failed { failures, .. } => failures.clone(),
+            Error::Run { message, .. } => vec![message.clone()],
+            Error::Write(_) => Vec::new(),
+        }
+    }
+}
+
+/// The provenance of code generated from `project` by this version of gearforge.
+pub fn provenance(project: &Project) -> Provenance {
+    Provenance::new(env!("CARGO_PKG_VERSION"), project.file(), project.source())
+}
+
+/// The generated controller of `project` for `backend` in `precision`.
+pub fn generate(
+    project: &Project,
+    backend: Lang,
+    precision: Precision,
+) -> Result<Vec<GeneratedFile>, Error> {
+    let design = project.design()?;
+    codegen::generate(design, backend, precision, &provenance(project)).map_err(|error| {
+        Error::Codegen {
+            model: project.name().to_owned(),
+            error,
+        }
+    })
+}
+
+/// Every validation the later stages run: the core's (derivation, design, scenario set-ups)
+/// and code generation's (identifiers, constants) for every backend and precision.
+pub fn check(project: &Project) -> Result<CheckReport, Error> {
+    let report = project.check()?;
+    for backend in [Lang::C, Lang::Rust] {
+        for precision in [Precision::F64, Precision::F32] {
+            generate(project, backend, precision)?;
+        }
+    }
+    Ok(report)
+}

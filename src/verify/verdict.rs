@@ -1,0 +1,320 @@
+//! The closed-loop verdict on generated C: for each scenario, record the reference controller,
+//! replay the recorded inputs into the generated C (f64 and f32), run both in closed loop, and
+//! decide. The result is a typed [`Verification`]; its `Display` is what `gearforge verify`
+//! prints.
+
+use super::{Deviation, F64_TOLERANCE, check_f32, check_f64, compare, record, replay};
+use crate::codegen::Precision;
+use crate::core::control::FAULT_NONFINITE_INPUT;
+use crate::core::scenario::Setup;
+use crate::core::sim::{Metrics, Trace};
+use crate::core::{Project, StageError};
+use crate::sil::{CController, CLibrary, SilError};
+use std::fmt;
+
+/// Why a verification could not be carried out (as opposed to carried out and failed).
+#[derive(Debug, thiserror::Error)]
+pub enum VerifyError {
+    /// A pipeline stage failed.
+    #[error(transparent)]
+    Stage(#[from] StageError),
+    /// The generated C could not be built or loaded.
+    #[error("cannot build the generated C ({}) of scenario `{scenario}`", precision.name())]
+    Build {
+        /// The scenario.
+        scenario: String,
+        /// The precision.
+        precision: Precision,
+        /// What went wrong.
+        #[source]
+        error: SilError,
+    },
+    /// A closed-loop run failed to start.
+    #[error("scenario `{scenario}` failed to run")]
+    Run {
+        /// The scenario.
+        scenario: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+impl VerifyError {
+    /// The located details under the one-line cause.
+    pub fn details(&self) -> Vec<String> {
+        match self {
+            VerifyError::Stage(e) => e.details(),
+            VerifyError::Build { error, .. } => {
+                error.to_string().lines().map(str::to_owned).collect()
+            }
+            VerifyError::Run { message, .. } => vec![message.clone()],
+        }
+    }
+}
+
+/// The closed-loop result of one controller on one scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunResult {
+    /// The metrics of the run.
+    pub metrics: Metrics,
+    /// When the run diverged, if it did.
+    pub diverged_at: Option<f64>,
+}
+
+impl From<&Trace> for RunResult {
+    fn from(t: &Trace) -> RunResult {
+        RunResult {
+            metrics: t.metrics.clone(),
+            diverged_at: t.diverged_at,
+        }
+    }
+}
+
+/// The verdict on one scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScenarioVerdict {
+    /// The scenario.
+    pub scenario: String,
+    /// Recorded samples.
+    pub samples: usize,
+    /// Number of estimates.
+    pub estimates: usize,
+    /// The replay of the recorded inputs into the C f64 controller.
+    pub replay_f64: Deviation,
+    /// The replay into the C f32 controller.
+    pub replay_f32: Deviation,
+    /// Samples whose inputs were not finite (the controller's fault path).
+    pub nonfinite_inputs: usize,
+    /// The closed loop with the reference controller.
+    pub reference: RunResult,
+    /// The closed loop with the C f64 controller.
+    pub c_f64: RunResult,
+    /// The closed loop with the C f32 controller.
+    pub c_f32: RunResult,
+    /// The checks that failed (empty: the scenario passed).
+    pub failures: Vec<String>,
+}
+
+impl ScenarioVerdict {
+    /// Every check passed.
+    pub fn passed(&self) -> bool {
+        self.failures.is_empty()
+    }
+}
+
+/// The verdict on a model: one [`ScenarioVerdict`] per scenario verified.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Verification {
+    /// The model's name.
+    pub model: String,
+    /// The scenarios, in order.
+    pub scenarios: Vec<ScenarioVerdict>,
+}
+
+impl Verification {
+    /// Every check of every scenario passed.
+    pub fn passed(&self) -> bool {
+        self.scenarios.iter().all(ScenarioVerdict::passed)
+    }
+
+    /// The failed checks, each prefixed with its scenario.
+    pub fn failures(&self) -> Vec<String> {
+        self.scenarios
+            .iter()
+            .flat_map(|s| {
+                s.failures
+                    .iter()
+                    .map(move |f| format!("scenario {}: {f}", s.scenario))
+            })
+            .collect()
+    }
+}
+
+/// Verifies the generated C of `project` on the scenarios `only` selects (all for `None`).
+pub fn verify(project: &Project, only: Option<&str>) -> Result<Verification, VerifyError> {
+    let mut scenarios = Vec::new();
+    for name in project.select(only)? {
+        scenarios.push(verify_scenario(project.scenario(&name)?)?);
+    }
+    Ok(Verification {
+        model: project.name().to_owned(),
+        scenarios,
+    })
+}
+
+fn rel_diff(a: f64, b: f64) -> f64 {
+    if a == b {
+        0.0
+    } else {
+        (a - b).abs() / a.abs().max(b.abs())
+    }
+}
+
+/// Verifies the generated C on one set-up.
+pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError> {
+    let name = setup.name.clone();
+    let build = |p: Precision| {
+        CLibrary::build(&setup.design, p, &[]).map_err(|error| VerifyError::Build {
+            scenario: name.clone(),
+            precision: p,
+            error,
+        })
+    };
+    let (lib64, lib32) = (build(Precision::F64)?, build(Precision::F32)?);
+    let run_fail = |message: String| VerifyError::Run {
+        scenario: name.clone(),
+        message,
+    };
+    let (rec, ref_trace) = record(&mut setup).map_err(run_fail)?;
+    let faults = |c: &CController| c.faults();
+    let mut c64 = lib64.controller();
+    let mut c32 = lib32.controller();
+    let d64 = compare(&replay(&mut c64, &rec, &faults), &rec.out);
+    let d32 = compare(&replay(&mut c32, &rec, &faults), &rec.out);
+    let every = (rec.len() / ref_trace.t.len().max(1)).max(1);
+    let t64 = setup.run(&mut c64, every).map_err(run_fail)?;
+    let t32 = setup.run(&mut c32, every).map_err(run_fail)?;
+    let nonfinite_inputs = rec
+        .out
+        .faults
+        .iter()
+        .filter(|f| **f & FAULT_NONFINITE_INPUT != 0)
+        .count();
+
+    let mut failures = check_f64(&d64);
+    failures.extend(check_f32(
+        &setup.design,
+        &d32,
+        ref_trace.diverged_at.is_some(),
+    ));
+    let (rm, cm) = (&ref_trace.metrics, &t64.metrics);
+    let closed = [
+        rel_diff(rm.max_abs_e, cm.max_abs_e),
+        rel_diff(rm.rms_e, cm.rms_e),
+        rel_diff(rm.max_abs_u, cm.max_abs_u),
+        rel_diff(rm.rms_u, cm.rms_u),
+    ]
+    .into_iter()
+    .fold(0.0, f64::max);
+    if closed > F64_TOLERANCE || ref_trace.diverged_at != t64.diverged_at {
+        failures.push(format!(
+            "the C f64 closed loop differs from the reference's (metrics by {closed:.3e})"
+        ));
+    }
+    if ref_trace.diverged_at.is_none() && t32.diverged_at.is_some() {
+        failures.push("the C f32 closed loop diverged where the reference did not".to_owned());
+    }
+    Ok(ScenarioVerdict {
+        scenario: name,
+        samples: rec.len(),
+        estimates: rec.m,
+        replay_f64: d64,
+        replay_f32: d32,
+        nonfinite_inputs,
+        reference: RunResult::from(&ref_trace),
+        c_f64: RunResult::from(&t64),
+        c_f32: RunResult::from(&t32),
+        failures,
+    })
+}
+
+fn dev_line(f: &mut fmt::Formatter<'_>, label: &str, d: &Deviation) -> fmt::Result {
+    let bits = if d.bit_mismatches == 0 {
+        "bit-identical".to_owned()
+    } else {
+        format!(
+            "{} samples differ in some bit (first at {})",
+            d.bit_mismatches,
+            d.first_mismatch.unwrap_or(0)
+        )
+    };
+    writeln!(
+        f,
+        "  replay {label}: {} samples, max rel. deviation u {:.3e}, s {:.3e}, estimates {:.3e}; {} fault-flag mismatch{}; {bits}",
+        d.samples,
+        d.u,
+        d.s,
+        d.estimates,
+        d.fault_mismatches,
+        if d.fault_mismatches == 1 { "" } else { "es" },
+    )
+}
+
+impl fmt::Display for ScenarioVerdict {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "scenario {}: {} samples, {} estimate{}",
+            self.scenario,
+            self.samples,
+            self.estimates,
+            if self.estimates == 1 { "" } else { "s" }
+        )?;
+        dev_line(f, "C f64", &self.replay_f64)?;
+        dev_line(f, "C f32", &self.replay_f32)?;
+        if self.reference.diverged_at.is_some() {
+            writeln!(
+                f,
+                "  note: the reference run diverged; the f32 comparison is for information only"
+            )?;
+        }
+        if self.nonfinite_inputs > 0 {
+            writeln!(
+                f,
+                "  note: {} samples had non-finite inputs",
+                self.nonfinite_inputs
+            )?;
+        }
+        let runs = [&self.reference, &self.c_f64, &self.c_f32];
+        writeln!(
+            f,
+            "  closed loop {:<12}{:>14}{:>14}{:>14}",
+            "", "reference", "C f64", "C f32"
+        )?;
+        type Row = (&'static str, fn(&Metrics) -> f64);
+        let rows: [Row; 5] = [
+            ("max|e|", |m| m.max_abs_e),
+            ("rms e", |m| m.rms_e),
+            ("max|e| after settle", |m| m.max_abs_e_after_settle),
+            ("max|u|", |m| m.max_abs_u),
+            ("rms u", |m| m.rms_u),
+        ];
+        for (label, get) in rows {
+            write!(f, "    {label:<22}")?;
+            for r in runs {
+                write!(f, "{:>14.4e}", get(&r.metrics))?;
+            }
+            writeln!(f)?;
+        }
+        write!(f, "    {:<22}", "diverged")?;
+        for r in runs {
+            let d = r
+                .diverged_at
+                .map_or("no".to_owned(), |x| format!("at {x:.4} s"));
+            write!(f, "{d:>14}")?;
+        }
+        writeln!(f)?;
+        if self.passed() {
+            writeln!(f, "  verdict: ok")
+        } else {
+            writeln!(f, "  verdict: FAILED")?;
+            for x in &self.failures {
+                writeln!(f, "    - {x}")?;
+            }
+            Ok(())
+        }
+    }
+}
+
+impl fmt::Display for Verification {
+    /// The report `gearforge verify` prints.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for s in &self.scenarios {
+            write!(f, "{s}")?;
+        }
+        writeln!(
+            f,
+            "generated Rust: not compiled here (it cannot be compiled at run time); it is verified step by step against the reference in gearforge's test suite (tests/generated_rust.rs)"
+        )
+    }
+}
