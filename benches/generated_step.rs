@@ -22,11 +22,8 @@ fn reference(file: &str) -> ReferenceController {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("models")
         .join(file);
-    let m = gearforge::core::model::load(&path).expect("model");
-    let d = gearforge::core::reduce::derive(&m).expect("derive");
-    ReferenceController::new(
-        gearforge::core::control::design(&m, &d.normal_form, None).expect("design"),
-    )
+    let project = gearforge::Project::from_path(&path).expect("model");
+    ReferenceController::new(project.design().expect("design").clone())
 }
 
 /// Inputs that keep every branch of the law busy: a slowly varying reference and state.

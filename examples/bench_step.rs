@@ -7,9 +7,9 @@
 //! 5 runs.
 
 use gearforge::codegen::{self, ControllerIr, Lang, Precision, Provenance};
-use gearforge::core::control::ReferenceController;
+use gearforge::core::control::{self, ReferenceController};
 use gearforge::core::sim::Controller;
-use gearforge::core::{control, model, reduce, scenario};
+
 use gearforge::verify;
 use std::time::Instant;
 
@@ -157,11 +157,10 @@ fn reference_bench(design: &control::Design, rec: &verify::Recording) -> Vec<f64
 fn main() {
     for file in ["models/two_wheel.yaml", "models/vcm2012.yaml"] {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
-        let m = model::load(&path).expect("load");
-        let d = reduce::derive(&m).expect("derive");
-        let design = control::design(&m, &d.normal_form, None).expect("design");
-        let name = m.scenarios.keys().next().expect("scenario").clone();
-        let mut setup = scenario::setup(&m, &d, &name).expect("setup");
+        let project = gearforge::Project::from_path(&path).expect("load");
+        let design = project.design().expect("design").clone();
+        let name = project.scenario_names()[0].clone();
+        let mut setup = project.scenario(&name).expect("setup");
         setup.design = design.clone();
         verify::truncate(&mut setup, TABLE);
         let (rec, _) = verify::record(&mut setup).expect("run");
@@ -170,7 +169,7 @@ fn main() {
             .op_count();
         println!(
             "{} (scenario {name}): ops/step {} flops (add {}, mul {}, div {}), neg {}, compare {}, tanh {}, finite checks {}",
-            m.name.value,
+            project.name(),
             ops.flops(),
             ops.add,
             ops.mul,

@@ -6,7 +6,6 @@
 //! broken model is a compile error on the path literal, with the CLI's located message.
 
 use gearforge::core::sim::Controller;
-use gearforge::core::{model, reduce, scenario};
 
 gearforge::controller!(
     /// The controller of models/two_wheel.yaml, in f64 (the default; `precision = f32` too).
@@ -48,8 +47,7 @@ impl Controller for Generated {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel.yaml");
-    let m = model::load(&path)?;
-    let d = reduce::derive(&m)?;
+    let project = gearforge::Project::from_path(&path)?;
     println!(
         "two_wheel: order {}, estimates {:?}, Ts = {} s",
         two_wheel::ORDER,
@@ -61,7 +59,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "scenario", "max|e| macro", "max|e| ref", "max|u| macro", "rms u macro"
     );
     for name in ["sine", "rough_sine", "soft_mesh"] {
-        let mut setup = scenario::setup(&m, &d, name)?;
+        let mut setup = project.scenario(name)?;
         let mut generated = Generated::default();
         let ours = setup.run(&mut generated, 10)?;
         let reference = setup.run_reference(10)?;

@@ -85,13 +85,13 @@ fn a_failing_run_writes_nothing() {
 
 #[test]
 fn sweep_samples_the_ranges_in_parallel_reproducibly() {
-    let m = gearforge::core::model::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel.yaml"),
+    let p = gearforge::Project::from_path(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel.yaml"),
     )
     .unwrap();
-    let d = gearforge::core::reduce::derive(&m).unwrap();
-    let a = gearforge::sweep::sweep(&m, &d, "nominal", 6, 9, None).unwrap();
-    let b = gearforge::sweep::sweep(&m, &d, "nominal", 6, 9, None).unwrap();
+    let (m, d) = (p.model(), p.derivation().unwrap());
+    let a = gearforge::sweep::sweep(m, d, "nominal", 6, 9, None).unwrap();
+    let b = gearforge::sweep::sweep(m, d, "nominal", 6, 9, None).unwrap();
     assert_eq!(a.runs.len(), 6);
     assert!(
         a.runs[0].parameters.is_empty(),

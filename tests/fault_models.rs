@@ -8,13 +8,11 @@
 
 mod common;
 
-use gearforge::codegen::{self, Lang, Precision, Provenance};
-use gearforge::core::control;
-use gearforge::core::model::{self, Model, ModelErrors};
-use gearforge::core::reduce;
-use gearforge::core::scenario;
+use gearforge::codegen::{Lang, Precision};
+use gearforge::core::model::ModelErrors;
 use gearforge::sil::CLibrary;
 use gearforge::verify;
+use gearforge::{Project, Stage, StageError};
 use proptest::prelude::*;
 use proptest::test_runner::TestCaseError;
 
@@ -498,24 +496,19 @@ fn located(stage: &str, text: &str, errs: &ModelErrors) -> Result<(), TestCaseEr
 
 /// Generates every language and precision, then compiles the C f64 and replays the closed
 /// loop of every scenario that sets up against the reference: bit-identical.
-fn sil_check(m: &Model, d: &reduce::Derivation, text: &str) -> Result<usize, TestCaseError> {
-    let design = match control::design(m, &d.normal_form, None) {
-        Ok(x) => x,
-        Err(e) => return Err(TestCaseError::Reject(format!("{e}").into())),
-    };
-    let prov = Provenance::new("0.1.0", FILE, text.as_bytes());
+fn sil_check(project: &Project, text: &str) -> Result<usize, TestCaseError> {
     for lang in [Lang::C, Lang::Rust] {
         for p in common::PRECISIONS {
-            let files = codegen::generate(&design, lang, p, &prov);
+            let files = gearforge::generate(project, lang, p);
             prop_assert!(files.is_ok(), "{lang:?} {p:?}: {:?}\n{text}", files.err());
         }
     }
     let mut checked = 0;
-    for name in m.scenarios.keys() {
-        let mut setup = match scenario::setup(m, d, name) {
+    for name in project.scenario_names() {
+        let mut setup = match project.scenario(&name) {
             Ok(s) => s,
             Err(e) => {
-                located("scenario", text, &e)?;
+                located("scenario", text, &e.errors)?;
                 continue;
             }
         };
@@ -557,34 +550,26 @@ fn sil_check(m: &Model, d: &reduce::Derivation, text: &str) -> Result<usize, Tes
 }
 
 fn pipeline(text: &str) -> Result<Outcome, TestCaseError> {
-    let m = match model::load_str(text, FILE) {
-        Ok(m) => m,
-        Err(e) => {
-            located("load", text, &e)?;
-            if std::env::var_os("FAULT_MODELS_VERBOSE").is_some() {
-                println!("load: {}", e.errors[0]);
-            }
-            return Ok(Outcome::LoadError);
-        }
-    };
-    let d = match reduce::derive(&m) {
-        Ok(d) => d,
-        Err(e) => {
-            located("derive", text, &e)?;
-            if std::env::var_os("FAULT_MODELS_VERBOSE").is_some() {
-                println!("derive: {}", e.errors[0]);
-            }
-            return Ok(Outcome::DeriveError);
-        }
-    };
-    if let Err(e) = control::design(&m, &d.normal_form, None) {
-        located("design", text, &e)?;
+    let failed = |e: StageError| -> Result<Outcome, TestCaseError> {
+        let (stage, outcome) = match e.stage {
+            Stage::Load => ("load", Outcome::LoadError),
+            Stage::Derive => ("derive", Outcome::DeriveError),
+            Stage::Design | Stage::Scenario(_) => ("design", Outcome::DesignError),
+        };
+        located(stage, text, &e.errors)?;
         if std::env::var_os("FAULT_MODELS_VERBOSE").is_some() {
-            println!("design: {}", e.errors[0]);
+            println!("{stage}: {}", e.errors.errors[0]);
         }
-        return Ok(Outcome::DesignError);
+        Ok(outcome)
+    };
+    let project = match Project::from_bytes(text.as_bytes(), FILE) {
+        Ok(p) => p,
+        Err(e) => return failed(e),
+    };
+    if let Err(e) = project.design() {
+        return failed(e);
     }
-    Ok(Outcome::Generated(sil_check(&m, &d, text)?))
+    Ok(Outcome::Generated(sil_check(&project, text)?))
 }
 
 fn shipped() -> Vec<String> {
@@ -735,9 +720,8 @@ fn a_full_gain_keeps_the_estimates_in_their_boxes_when_the_gradients_overflow() 
                 b: { nominal: 1, range: [0, 2] }\nnormal_form: { order: 2, theta_f: [a, b], theta_g: 1 }\n\
                 disturbance: { bound: 0.1 }\ncontroller: { surface: { coefficients: [1] }, switching: { gain: 1 }, \
                 adaptation: { structure: per_coefficient, gain: [[1, 0.5], [0.5, 1]] }, sample_time: 0.001 }\n";
-    let m = model::load_str(yaml, FILE).expect("loads");
-    let d = reduce::derive(&m).expect("derives");
-    let design = control::design(&m, &d.normal_form, None).expect("designs");
+    let project = Project::from_bytes(yaml.as_bytes(), FILE).expect("loads");
+    let design = project.design().expect("designs").clone();
     assert!(design.projection);
     let lib = CLibrary::build(&design, Precision::F64, &[]).expect("build");
     let mut c = lib.controller();

@@ -10,7 +10,7 @@
 
 use crate::{Precision, Provenance, rust_module};
 use gearforge_core::model::{self, ModelError, ModelErrors};
-use gearforge_core::{control, reduce};
+use gearforge_core::{Project, StageError};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -89,7 +89,8 @@ impl MacroOptions {
 /// in the macro call).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct MacroError {
-    /// Which stage failed, lower case: `the model file cannot be read`, `the model is invalid`, ...
+    /// Which stage failed, lower case: `the model file cannot be read`, or a
+    /// [`StageError::cause`] such as `the normal form of model `x` cannot be derived`.
     pub stage: String,
     /// The located errors (at least one).
     pub errors: Vec<ModelError>,
@@ -182,34 +183,12 @@ pub fn expand(
             ));
         }
     };
-    let Ok(text) = std::str::from_utf8(&yaml) else {
-        return Err(MacroError::single(
-            "the model file cannot be read",
-            file,
-            "cannot read the model file: stream did not contain valid UTF-8".to_owned(),
-        ));
-    };
-    let m = model::load_str(text, file).map_err(|e| MacroError::new("the model is invalid", e))?;
-    let d = reduce::derive(&m).map_err(|e| {
-        MacroError::new(
-            &format!(
-                "the normal form of model `{}` cannot be derived",
-                m.name.value
-            ),
-            e,
-        )
-    })?;
-    let design = control::design(&m, &d.normal_form, None).map_err(|e| {
-        MacroError::new(
-            &format!(
-                "the controller of model `{}` cannot be designed",
-                m.name.value
-            ),
-            e,
-        )
-    })?;
+    let stage = |e: StageError| MacroError::new(&e.cause(), e.errors);
+    let project = Project::from_bytes(&yaml, file).map_err(stage)?;
+    let design = project.design().map_err(stage)?;
+    let m = project.model();
     let prov = Provenance::new(env!("CARGO_PKG_VERSION"), file, &yaml);
-    let module = rust_module(&design, options.precision, &prov).map_err(|e| {
+    let module = rust_module(design, options.precision, &prov).map_err(|e| {
         MacroError::single(
             &format!("cannot generate code for model `{}`", m.name.value),
             file,
@@ -234,6 +213,7 @@ pub fn expand(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use gearforge_core::{control, reduce};
 
     fn root() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -360,8 +340,12 @@ controller:
                 "missing.yaml: cannot read the model file: ",
                 "read",
             ),
-            ("bad.yaml", "bad.yaml:", "invalid"),
-            ("invalid.yaml", "invalid.yaml:1:7: name: ", "invalid"),
+            ("bad.yaml", "bad.yaml:", "not a valid model"),
+            (
+                "invalid.yaml",
+                "invalid.yaml:1:7: name: ",
+                "not a valid model",
+            ),
             (
                 "beta.yaml",
                 "beta.yaml:10:22: controller.switching.gain: beta = 0.05 must exceed",

@@ -10,9 +10,8 @@
 
 use gearforge_codegen::{Lang, Precision, Provenance, generate};
 use gearforge_core::control::{self, Design, ReferenceController};
-use gearforge_core::model::{self, ModelErrors, Projection};
-use gearforge_core::reduce;
-use gearforge_core::scenario;
+use gearforge_core::Project;
+use gearforge_core::model::{ModelErrors, Projection};
 use gearforge_core::sim::Controller;
 use libfuzzer_sys::fuzz_target;
 
@@ -93,23 +92,24 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    let m = match model::load_str(text, FILE) {
-        Ok(m) => m,
+    let project = match Project::from_bytes(text.as_bytes(), FILE) {
+        Ok(p) => p,
         Err(e) => {
-            check_located("load", &e);
+            check_located("load", &e.errors);
             return;
         }
     };
-    let d = match reduce::derive(&m) {
-        Ok(d) => d,
+    let (m, d) = match project.derivation() {
+        Ok(d) => (project.model(), d),
         Err(e) => {
-            check_located("derive", &e);
+            check_located("derive", &e.errors);
             return;
         }
     };
     let prov = Provenance::new("0.0.0", FILE, data);
+    // The model's own design (what the pipeline uses), then both projection overrides.
     for proj in [None, Some(Projection::Auto), Some(Projection::None)] {
-        match control::design(&m, &d.normal_form, proj) {
+        match control::design(m, &d.normal_form, proj) {
             Ok(design) => {
                 emit(&design, &prov);
                 step_reference(&design);
@@ -117,8 +117,8 @@ fuzz_target!(|data: &[u8]| {
             Err(e) => check_located("design", &e),
         }
     }
-    for name in m.scenarios.keys() {
-        match scenario::setup(&m, &d, name) {
+    for name in project.scenario_names() {
+        match project.scenario(&name) {
             Ok(mut s) => {
                 // At most 20 samples, at most 64 RK4 substeps each.
                 let ts = s.cfg.sample_time;
@@ -128,7 +128,7 @@ fuzz_target!(|data: &[u8]| {
                     let _ = s.run_reference(1);
                 }
             }
-            Err(e) => check_located("scenario", &e),
+            Err(e) => check_located("scenario", &e.errors),
         }
     }
 });

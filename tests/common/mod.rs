@@ -1,10 +1,12 @@
 //! Helpers shared by the end-to-end tests: the shipped models, their designs and generated code.
 #![allow(dead_code)]
 
+use gearforge::Project;
 use gearforge::codegen::{self, GeneratedFile, Lang, Precision, Provenance};
-use gearforge::core::control::{self, Design};
-use gearforge::core::model::{self, Model};
-use gearforge::core::reduce::{self, Derivation};
+use gearforge::core::control::Design;
+use gearforge::core::model::Model;
+use gearforge::core::reduce::Derivation;
+use gearforge::core::scenario::Setup;
 use std::path::{Path, PathBuf};
 
 /// The workspace root.
@@ -24,9 +26,10 @@ pub fn model_files() -> Vec<PathBuf> {
     v
 }
 
-/// A loaded, derived and designed model.
+/// A loaded, derived and designed model (the project's stages, copied out for brevity).
 pub struct Loaded {
     pub path: PathBuf,
+    pub project: Project,
     pub model: Model,
     pub derivation: Derivation,
     pub design: Design,
@@ -39,6 +42,13 @@ impl Loaded {
         &self.model.name.value
     }
 
+    /// A fresh set-up of scenario `name`.
+    pub fn setup(&self, name: &str) -> Setup {
+        self.project
+            .scenario(name)
+            .unwrap_or_else(|e| panic!("{}: {e}: {:?}", self.path.display(), e.details()))
+    }
+
     /// Generated files with the provenance `gearforge generate models/<file>` prints.
     pub fn generate(&self, lang: Lang, precision: Precision) -> Vec<GeneratedFile> {
         codegen::generate(&self.design, lang, precision, &self.provenance)
@@ -48,22 +58,19 @@ impl Loaded {
 
 /// Loads one model file.
 pub fn load(path: &Path) -> Loaded {
-    let model = model::load(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let derivation = reduce::derive(&model).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let design = control::design(&model, &derivation.normal_form, None)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let yaml = std::fs::read(path).expect("model readable");
-    let provenance = Provenance::new(
-        env!("CARGO_PKG_VERSION"),
-        &path.display().to_string(),
-        &yaml,
-    );
+    fn fail<T>(path: &Path) -> impl Fn(gearforge::StageError) -> T {
+        move |e| panic!("{}: {e}: {:?}", path.display(), e.details())
+    }
+    let project = Project::from_path(path).unwrap_or_else(fail(path));
+    let derivation = project.derivation().unwrap_or_else(fail(path)).clone();
+    let design = project.design().unwrap_or_else(fail(path)).clone();
     Loaded {
         path: path.to_owned(),
-        model,
+        provenance: gearforge::provenance(&project),
+        model: project.model().clone(),
         derivation,
         design,
-        provenance,
+        project,
     }
 }
 
