@@ -1,0 +1,221 @@
+//! Conversion between expressions and polynomials: [`from_expr`] reads an expression as a
+//! polynomial over atoms, [`atom_expr`] and the printing of monomials go back.
+
+use super::*;
+
+/// `mag * prod(atom^e)` with negative exponents as a denominator.
+pub(super) fn monomial_expr(atoms: &Atoms, factors: &[(AtomId, i32)], mag: Number) -> Expr {
+    let product = |fs: &mut dyn Iterator<Item = (AtomId, i32)>| -> Option<Expr> {
+        let mut acc: Option<Expr> = None;
+        for (a, e) in fs {
+            let base = atom_expr(atoms, a);
+            let f = if e == 1 {
+                base
+            } else {
+                base.pow(&Expr::num(Number::int(i128::from(e))))
+            };
+            acc = Some(match acc {
+                None => f,
+                Some(x) => x.mul(&f),
+            });
+        }
+        acc
+    };
+    let num = product(&mut factors.iter().filter(|x| x.1 > 0).copied());
+    let den = product(&mut factors.iter().filter(|x| x.1 < 0).map(|(a, e)| (*a, -e)));
+    // Integer coefficient in front; a fractional one p/q puts p in front and q below.
+    let (p, q) = (Number::int(*mag.0.numer()), Number::int(*mag.0.denom()));
+    let num = match num {
+        None => Expr::num(p),
+        Some(n) if p.is_one() => n,
+        Some(n) => Expr::num(p).mul(&n),
+    };
+    let den = match (den, q.is_one()) {
+        (None, true) => None,
+        (None, false) => Some(Expr::num(q)),
+        (Some(d), true) => Some(d),
+        (Some(d), false) => Some(Expr::num(q).mul(&d)),
+    };
+    match den {
+        None => num,
+        Some(d) => num.div(&d),
+    }
+}
+
+/// An atom as an expression: a symbol, a derivative, or the opaque expression itself.
+pub fn atom_expr(atoms: &Atoms, a: AtomId) -> Expr {
+    match atoms.kind(a) {
+        AtomKind::Opaque { expr, .. } => expr.clone(),
+        AtomKind::Coord { order, .. } => {
+            let base = atoms.name(a).trim_end_matches('\'');
+            let mut e = Expr::sym(base);
+            for _ in 0..*order {
+                e = e.unary(Math::Dt);
+            }
+            e
+        }
+        _ => Expr::sym(atoms.name(a)),
+    }
+}
+
+/// How a symbol of an expression is read when converting to a polynomial.
+#[derive(Debug)]
+pub enum SymbolRole {
+    /// A parameter (known or not).
+    Param(bool),
+    /// Coordinate with this index.
+    Coord(usize),
+    /// The input.
+    Input,
+}
+
+/// Converts an expression into a polynomial over atoms.
+///
+/// Non-polynomial parts of parameters (functions, non-integer powers, division by a sum)
+/// become opaque atoms; the same parts of coordinates are a [`ReduceError::Nonlinear`].
+pub fn from_expr(
+    e: &Expr,
+    atoms: &mut Atoms,
+    coord_names: &[String],
+    role: &dyn Fn(&str) -> Option<SymbolRole>,
+) -> Result<Poly, ReduceError> {
+    let nodes = e.rec().as_ref();
+    let mut vals: Vec<Poly> = Vec::with_capacity(nodes.len());
+    for (i, node) in nodes.iter().enumerate() {
+        let v = |id: &Id| &vals[usize::from(*id)];
+        let p = match node {
+            Math::Num(n) => Poly::constant(*n),
+            Math::Symbol(s) => match role(s.as_str()) {
+                Some(SymbolRole::Param(known)) => {
+                    Poly::atom(atoms.intern(s.as_str(), AtomKind::Param { known }))
+                }
+                Some(SymbolRole::Coord(c)) => Poly::atom(atoms.coord(&coord_names[c], c, 0)),
+                Some(SymbolRole::Input) => Poly::atom(atoms.intern(s.as_str(), AtomKind::Input)),
+                None => return Err(ReduceError::UnknownSymbol(s.as_str().to_owned())),
+            },
+            Math::Add([a, b]) => v(a).add(v(b))?,
+            Math::Sub([a, b]) => v(a).sub(v(b))?,
+            Math::Mul([a, b]) => v(a).mul(v(b))?,
+            Math::Neg([a]) => v(a).neg()?,
+            Math::Div([a, b]) => {
+                let den = v(b);
+                if den.is_zero() {
+                    return Err(ReduceError::Arithmetic("division by zero".into()));
+                }
+                match den.as_monomial() {
+                    Some((m, c)) => {
+                        let inv = Number::one().checked_div(c).ok_or_else(overflow)?;
+                        v(a).mul_monomial(&m.inv(), &inv)?
+                    }
+                    None => {
+                        let r = opaque(
+                            atoms,
+                            &Expr::num(Number::one()).div(&den.to_expr(atoms)),
+                            den,
+                        )?;
+                        v(a).mul(&Poly::atom(r))?
+                    }
+                }
+            }
+            Math::Pow([a, b]) => {
+                let base = v(a);
+                match v(b).as_constant().and_then(|n| n.to_integer()) {
+                    Some(k) if (0..=64).contains(&k) => base.powi(k as u32)?,
+                    Some(k) if (-64..0).contains(&k) => match base.as_monomial() {
+                        Some((m, c)) => {
+                            let inv = Number::one().checked_div(c).ok_or_else(overflow)?;
+                            let one = Poly::monomial(m.inv(), inv);
+                            one.powi(k.unsigned_abs() as u32)?
+                        }
+                        None => {
+                            let r = opaque(
+                                atoms,
+                                &Expr::num(Number::one()).div(&base.to_expr(atoms)),
+                                base,
+                            )?;
+                            Poly::atom(r).powi(k.unsigned_abs() as u32)?
+                        }
+                    },
+                    _ => {
+                        let whole = base.to_expr(atoms).pow(&v(b).to_expr(atoms));
+                        let both = base.add(v(b))?;
+                        Poly::atom(opaque(atoms, &whole, &both)?)
+                    }
+                }
+            }
+            Math::Dt([a]) => {
+                let inner = v(a);
+                match inner.as_monomial() {
+                    Some((m, c)) if c.is_one() && m.0.len() == 1 && m.0[0].1 == 1 => {
+                        match *atoms.kind(m.0[0].0) {
+                            AtomKind::Coord { coord, order } => {
+                                Poly::atom(atoms.coord(&coord_names[coord], coord, order + 1))
+                            }
+                            _ => {
+                                return Err(ReduceError::Nonlinear(format!(
+                                    "`{}` is differentiated, but only coordinates have derivatives",
+                                    e.subexpr(Id::from(i))
+                                )));
+                            }
+                        }
+                    }
+                    _ => inner.time_derivative(atoms, coord_names)?,
+                }
+            }
+            f => {
+                let arg = v(&f.children_first());
+                let call = arg.to_expr(atoms).unary(fn_ctor(f));
+                Poly::atom(opaque(atoms, &call, arg)?)
+            }
+        };
+        vals.push(p);
+    }
+    vals.pop()
+        .ok_or_else(|| ReduceError::Arithmetic("empty expression".into()))
+}
+
+trait FirstChild {
+    fn children_first(&self) -> Id;
+}
+impl FirstChild for Math {
+    fn children_first(&self) -> Id {
+        use egg::Language;
+        self.children()[0]
+    }
+}
+
+/// The constructor of a function node (`sin`, ..., `sqrt`), from any node of that kind.
+pub(crate) fn fn_ctor(f: &Math) -> fn([Id; 1]) -> Math {
+    match f {
+        Math::Sin(_) => Math::Sin,
+        Math::Cos(_) => Math::Cos,
+        Math::Tan(_) => Math::Tan,
+        Math::Exp(_) => Math::Exp,
+        Math::Log(_) => Math::Log,
+        _ => Math::Sqrt,
+    }
+}
+
+/// An opaque atom for `expr`, whose polynomial content `inside` must be free of coordinates.
+fn opaque(atoms: &mut Atoms, expr: &Expr, inside: &Poly) -> Result<AtomId, ReduceError> {
+    let mut known = true;
+    for a in inside.atoms() {
+        match atoms.kind(a) {
+            AtomKind::Coord { .. } | AtomKind::Input => {
+                return Err(ReduceError::Nonlinear(format!(
+                    "`{expr}` depends nonlinearly on `{}`; the normal form needs equations linear in the coordinates and the input",
+                    atoms.name(a)
+                )));
+            }
+            _ => known &= atoms.is_known(a),
+        }
+    }
+    let name = expr.to_string();
+    Ok(atoms.intern(
+        &name,
+        AtomKind::Opaque {
+            expr: expr.clone(),
+            known,
+        },
+    ))
+}
