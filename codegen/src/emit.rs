@@ -1,9 +1,10 @@
-//! The askama emitters: an IR rendered into the C header, the C source and the Rust module.
+//! From the IR to files: the language-neutral [`View`] the templates print, rendered by a
+//! [`Backend`].
 
 use crate::CodegenError;
+use crate::backend::Backend;
 use crate::ir::{ControllerIr, Func, Precision};
-use crate::print::{Lang, Printer};
-use askama::Template;
+use crate::print::Printer;
 use sha2::{Digest, Sha256};
 
 /// Where generated code came from: the provenance line every generated file starts with.
@@ -73,49 +74,90 @@ impl Provenance {
 /// One generated file.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct GeneratedFile {
-    /// The file name (no folders): `<prefix>.h`, `<prefix>.c` or `<prefix>.rs`.
+    /// The file's relative path: `<prefix>.h`, `<prefix>.c` or `<prefix>.rs` as the backends
+    /// give it, or with folders (`c/f64/<prefix>.h`) when a caller files them so;
+    /// [`write_files`](crate::write_files) refuses absolute paths and `..`.
     pub name: String,
     /// Its contents: LF line endings, a final newline.
     pub contents: String,
 }
 
-/// One estimate as the templates see it.
-#[derive(Debug)]
-struct EstView {
-    index: usize,
-    name: String,
-    initial: String,
+impl GeneratedFile {
+    /// A file called `name` holding `contents`.
+    ///
+    /// ```
+    /// let f = gearforge_codegen::GeneratedFile::new("c/f64/m.h", "/* m */\n");
+    /// assert_eq!((f.name.as_str(), f.contents.len()), ("c/f64/m.h", 8));
+    /// ```
+    pub fn new(name: impl Into<String>, contents: impl Into<String>) -> GeneratedFile {
+        GeneratedFile {
+            name: name.into(),
+            contents: contents.into(),
+        }
+    }
 }
 
-/// Everything the templates print, as text.
-#[derive(Debug)]
-struct View {
-    provenance: String,
-    prefix: String,
-    upper: String,
-    struct_name: String,
-    real: &'static str,
-    is_f32: bool,
-    n: usize,
-    n_plus_1: usize,
-    n_minus_1: usize,
-    m: usize,
-    m_alloc: usize,
-    plural: &'static str,
-    estimate_list: String,
-    estimate_names_quoted: String,
-    initial_list: String,
-    estimates: Vec<EstView>,
-    sample_time: String,
-    zero: String,
-    law: Vec<String>,
-    adaptation: Vec<String>,
-    has_adaptation: bool,
-    limit: Option<String>,
-    c_finite_inputs: String,
-    needs_clamp: bool,
-    needs_math: bool,
-    uses_tanh: bool,
+/// One estimate as the templates see it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EstimateView {
+    /// Its index in `rho`.
+    pub index: usize,
+    /// Its name (a validated identifier).
+    pub name: String,
+    /// Its initial value, as a literal.
+    pub initial: String,
+}
+
+/// Everything the templates print, as text in the backend's syntax: what a [`Backend`]
+/// renders its files from. Backend-specific text beyond this is computed by the backend.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct View {
+    /// The provenance line ([`Provenance::line`]).
+    pub provenance: String,
+    /// The symbol prefix (the model name).
+    pub prefix: String,
+    /// The prefix in upper case (for macros and constants).
+    pub upper: String,
+    /// The controller type's name, `<CamelPrefix>Controller`.
+    pub struct_name: String,
+    /// The type name of a real.
+    pub real: &'static str,
+    /// Whether the precision is f32.
+    pub is_f32: bool,
+    /// The order n.
+    pub n: usize,
+    /// n + 1 (the length of w).
+    pub n_plus_1: usize,
+    /// n - 1 (the highest derivative in x).
+    pub n_minus_1: usize,
+    /// The number of estimates m.
+    pub m: usize,
+    /// `""` for one estimate, else `"s"`.
+    pub plural: &'static str,
+    /// ` (a, b)`: the estimate names in parentheses after a space, or empty.
+    pub estimate_list: String,
+    /// The initial values, comma-separated literals.
+    pub initial_list: String,
+    /// The estimates.
+    pub estimates: Vec<EstimateView>,
+    /// The sample time, a literal.
+    pub sample_time: String,
+    /// Zero, a literal.
+    pub zero: String,
+    /// The control law's statements, in order, without indentation.
+    pub law: Vec<String>,
+    /// The adaptation's statements, in order, without indentation.
+    pub adaptation: Vec<String>,
+    /// Whether there is an adaptation at all.
+    pub has_adaptation: bool,
+    /// The symmetric actuator limit, a literal.
+    pub limit: Option<String>,
+    /// Whether a clamp (projection or saturation switching) is called.
+    pub needs_clamp: bool,
+    /// Whether the code needs the maths library (tanh or an infinite constant).
+    pub needs_math: bool,
+    /// Whether tanh is called.
+    pub uses_tanh: bool,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -134,19 +176,10 @@ fn camel(prefix: &str) -> String {
 }
 
 impl View {
-    fn new(ir: &ControllerIr, lang: Lang, prov: &Provenance) -> View {
-        let p = Printer {
-            lang,
-            precision: ir.precision,
-            prefix: ir.prefix.clone(),
-        };
+    /// The view of `ir` printed by `backend`, with the provenance line of `prov`.
+    pub fn new(ir: &ControllerIr, backend: &dyn Backend, prov: &Provenance) -> View {
+        let p = Printer::new(backend, ir.precision, &ir.prefix);
         let names: Vec<&str> = ir.estimates.iter().map(|e| e.name.as_str()).collect();
-        let c_finite_inputs = (0..=ir.n)
-            .map(|k| format!("{}_finite(w[{k}])", ir.prefix))
-            .chain((0..ir.n).map(|k| format!("{}_finite(x[{k}])", ir.prefix)))
-            .collect::<Vec<_>>()
-            .join("\n          && ");
-        let needs_clamp = ir.uses(|f| matches!(f, Func::Clamp(..)));
         View {
             provenance: prov.line(),
             prefix: ir.prefix.clone(),
@@ -158,18 +191,12 @@ impl View {
             n_plus_1: ir.n + 1,
             n_minus_1: ir.n - 1,
             m: ir.m,
-            m_alloc: ir.m.max(1),
             plural: if ir.m == 1 { "" } else { "s" },
             estimate_list: if names.is_empty() {
                 String::new()
             } else {
                 format!(" ({})", names.join(", "))
             },
-            estimate_names_quoted: names
-                .iter()
-                .map(|n| format!("\"{n}\""))
-                .collect::<Vec<_>>()
-                .join(", "),
             initial_list: ir
                 .estimates
                 .iter()
@@ -180,7 +207,7 @@ impl View {
                 .estimates
                 .iter()
                 .enumerate()
-                .map(|(index, e)| EstView {
+                .map(|(index, e)| EstimateView {
                     index,
                     name: e.name.clone(),
                     initial: p.lit(e.initial),
@@ -192,64 +219,19 @@ impl View {
             adaptation: ir.adaptation.iter().map(|a| p.stmt(a)).collect(),
             has_adaptation: !ir.adaptation.is_empty(),
             limit: ir.actuator_limit.map(|l| p.lit(l)),
-            c_finite_inputs,
-            needs_clamp,
+            needs_clamp: ir.uses(|f| matches!(f, Func::Clamp(..))),
             needs_math: ir.uses_tanh() || ir.has_infinite_constant(),
             uses_tanh: ir.uses_tanh(),
         }
     }
 }
 
-#[derive(Template)]
-#[template(path = "c/controller.h")]
-struct CHeader<'a> {
-    v: &'a View,
-}
-
-#[derive(Template)]
-#[template(path = "c/controller.c")]
-struct CSource<'a> {
-    v: &'a View,
-}
-
-#[derive(Template)]
-#[template(path = "rust/controller.rs")]
-struct RustModule<'a> {
-    v: &'a View,
-}
-
-/// askama drops a template's final newline: add exactly one.
-fn finish(r: Result<String, askama::Error>) -> Result<String, CodegenError> {
-    let mut s = r.map_err(|e| CodegenError::Template(e.to_string()))?;
-    while s.ends_with('\n') {
-        s.pop();
-    }
-    s.push('\n');
-    Ok(s)
-}
-
-/// Renders the IR in `lang`.
-pub fn emit(
+/// Renders the IR with `backend`, after checking the provenance.
+pub(crate) fn emit(
     ir: &ControllerIr,
-    lang: Lang,
+    backend: &dyn Backend,
     prov: &Provenance,
 ) -> Result<Vec<GeneratedFile>, CodegenError> {
     prov.check()?;
-    let v = View::new(ir, lang, prov);
-    Ok(match lang {
-        Lang::C => vec![
-            GeneratedFile {
-                name: format!("{}.h", ir.prefix),
-                contents: finish(CHeader { v: &v }.render())?,
-            },
-            GeneratedFile {
-                name: format!("{}.c", ir.prefix),
-                contents: finish(CSource { v: &v }.render())?,
-            },
-        ],
-        Lang::Rust => vec![GeneratedFile {
-            name: format!("{}.rs", ir.prefix),
-            contents: finish(RustModule { v: &v }.render())?,
-        }],
-    })
+    backend.render(&View::new(ir, backend, prov))
 }

@@ -1,32 +1,37 @@
-//! Code generation for gearforge: the controller IR and its C and Rust emitters.
+//! Code generation for gearforge: the controller IR, its backends (C, Rust) and the writer of
+//! generated files.
 //!
 //! Built on the contracts of `gearforge-core` (`NormalForm`, `Design`); it never reads YAML.
-//! The pipeline is [`Design`] -> [`ControllerIr`] -> askama templates (`templates/c/*`,
-//! `templates/rust/*`) -> [`GeneratedFile`]s.
+//! The pipeline is [`Design`] -> [`ControllerIr`] -> [`View`] (printed by a [`Backend`]) ->
+//! askama templates (`templates/c/*`, `templates/rust/*`) -> [`GeneratedFile`]s ->
+//! [`write_files`] or [`replace_dir`].
 //!
 //! ```
 //! # let yaml = include_str!("../../models/vcm2012.yaml");
 //! # let m = gearforge_core::model::load_str(yaml, "vcm2012.yaml").unwrap();
 //! # let d = gearforge_core::reduce::derive(&m).unwrap();
-//! use gearforge_codegen::{Lang, Precision, Provenance, generate};
+//! use gearforge_codegen::{Precision, Provenance, backend, generate};
 //! let design = gearforge_core::control::design(&m, &d.normal_form, None).unwrap();
 //! let prov = Provenance::new("0.1.0", "models/vcm2012.yaml", yaml.as_bytes());
-//! let files = generate(&design, Lang::C, Precision::F64, &prov).unwrap();
+//! let c = backend("c").unwrap();
+//! let files = generate(&design, c, Precision::F64, &prov).unwrap();
 //! assert_eq!(files[0].name, "vcm2012.h");
 //! assert!(files[1].contents.contains("double vcm2012_step(vcm2012_state *st"));
 //! ```
 
+pub mod backend;
 mod emit;
 mod ir;
 pub mod macro_support;
 mod print;
 
-pub use emit::{GeneratedFile, Provenance};
+pub use backend::{Backend, Lang, backend, backends};
+pub use emit::{EstimateView, GeneratedFile, Provenance, View};
 pub use ir::{
     Assign, BinOp, ControllerIr, EstimateIr, Expr, Func, Local, OpCount, Operand, Place, Precision,
     check_prefix,
 };
-pub use print::{Lang, Printer, literal};
+pub use print::{Printer, literal};
 
 use gearforge_core::control::Design;
 
@@ -60,16 +65,19 @@ pub enum CodegenError {
     Template(String),
 }
 
-/// Generates the controller of `design` in `lang` and `precision`: `<prefix>.h` and
-/// `<prefix>.c` for C, `<prefix>.rs` for Rust.
-pub fn generate(
+/// Generates the controller of `design` with `backend` in `precision`: `<prefix>.h` and
+/// `<prefix>.c` for C, `<prefix>.rs` for Rust, in that order.
+///
+/// `backend` is a `&dyn Backend` (from [`backend`] or [`backends`]; an item of the latter as
+/// a `for` loop gives it works too) or a [`Lang`].
+pub fn generate<'b>(
     design: &Design,
-    lang: Lang,
+    backend: impl Into<&'b dyn Backend>,
     precision: Precision,
     provenance: &Provenance,
 ) -> Result<Vec<GeneratedFile>, CodegenError> {
     let ir = ControllerIr::new(design, precision)?;
-    emit::emit(&ir, lang, provenance)
+    emit::emit(&ir, backend.into(), provenance)
 }
 
 /// The Rust module of `design` as one string (what the `controller!` macro expands to).
@@ -78,6 +86,11 @@ pub fn rust_module(
     precision: Precision,
     provenance: &Provenance,
 ) -> Result<String, CodegenError> {
-    let mut files = generate(design, Lang::Rust, precision, provenance)?;
-    Ok(files.remove(0).contents)
+    let ir = ControllerIr::new(design, precision)?;
+    let files = emit::emit(&ir, &backend::Rust, provenance)?;
+    files
+        .into_iter()
+        .next()
+        .map(|f| f.contents)
+        .ok_or_else(|| CodegenError::Template("the rust backend rendered no file".to_owned()))
 }

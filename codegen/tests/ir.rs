@@ -42,11 +42,7 @@ fn literals_round_trip() {
 
 #[test]
 fn printing_keeps_the_tree_association() {
-    let p = Printer {
-        lang: Lang::C,
-        precision: Precision::F64,
-        prefix: "m".into(),
-    };
+    let p = Printer::new(Lang::C.backend(), Precision::F64, "m");
     let v = |k| Expr::Op(Operand::X(k));
     let b = |op, a, c| Expr::Bin(op, Box::new(a), Box::new(c));
     // (x0 + x1) + x2  vs  x0 + (x1 + x2)
@@ -80,11 +76,8 @@ fn printing_keeps_the_tree_association() {
 fn zero_terms_and_unit_factors_are_dropped() {
     let ir = ControllerIr::new(&vcm(), Precision::F64).expect("ir");
     assert_eq!((ir.n, ir.m), (4, 4));
-    let p = Printer {
-        lang: Lang::Rust,
-        precision: Precision::F64,
-        prefix: ir.prefix.clone(),
-    };
+    let rust = gearforge_codegen::backend("rust").expect("registered");
+    let p = Printer::new(rust, Precision::F64, &ir.prefix);
     let text: Vec<String> = ir
         .law
         .iter()

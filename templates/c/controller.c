@@ -42,7 +42,7 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} x[{{ v.n }}])
 {
     st->faults = 0u;
-    if (!({{ v.c_finite_inputs }})) {
+    if (!({{ finite_inputs }})) {
         st->faults |= {{ v.upper }}_FAULT_NONFINITE_INPUT;
         return st->u_last;
     }

@@ -30,7 +30,7 @@ extern "C" {
 /* The controller state; initialise it with {{ v.prefix }}_init. */
 typedef struct {{ v.prefix }}_state {
     /* The estimates{{ v.estimate_list }}. */
-    {{ v.real }} rho[{{ v.m_alloc }}];
+    {{ v.real }} rho[{{ m_alloc }}];
     /* The sliding surface of the last good step. */
     {{ v.real }} s;
     /* The last good u (0 before the first). */

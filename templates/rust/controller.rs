@@ -16,7 +16,7 @@ pub const ORDER: usize = {{ v.n }};
 /// The number of adapted estimates.
 pub const ESTIMATES: usize = {{ v.m }};
 /// The names of the estimates, in the order of [`{{ v.struct_name }}::estimates`].
-pub const ESTIMATE_NAMES: [&str; {{ v.m }}] = [{{ v.estimate_names_quoted }}];
+pub const ESTIMATE_NAMES: [&str; {{ v.m }}] = [{{ estimate_names_quoted }}];
 /// The sample time Ts in seconds the controller was designed for.
 pub const SAMPLE_TIME: {{ v.real }} = {{ v.sample_time }};
 

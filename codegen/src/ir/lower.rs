@@ -1,0 +1,360 @@
+//! Lowering a [`Design`] to the IR: [`ControllerIr::new`] and the sum chains it builds.
+
+use super::{
+    Assign, BinOp, ControllerIr, EstimateIr, Expr, Func, Local, Operand, Place, Precision,
+    check_name, check_prefix,
+};
+use crate::CodegenError;
+use gearforge_core::control::Design;
+use gearforge_core::model::SwitchFunction;
+
+/// A sum under construction: a left-associated chain `start ± t1 ± t2 ...`.
+struct Chain(Option<Expr>);
+
+impl Chain {
+    fn new() -> Chain {
+        Chain(None)
+    }
+    fn from(e: Expr) -> Chain {
+        Chain(Some(e))
+    }
+    /// The chain starting at the constant `c` (0 gives an empty chain: 0 + t = t).
+    fn constant(c: f64) -> Chain {
+        if c == 0.0 {
+            Chain(None)
+        } else {
+            Chain(Some(Expr::op(Operand::Const(c))))
+        }
+    }
+    /// acc + c * t (sub: acc - c * t), skipping c == 0, dropping c == 1, folding the sign of c.
+    fn add_scaled(&mut self, c: f64, t: Expr, sub: bool) {
+        if c == 0.0 {
+            return;
+        }
+        let neg = (c < 0.0) != sub;
+        let mag = c.abs();
+        let term = if mag == 1.0 {
+            t
+        } else {
+            Expr::bin(BinOp::Mul, Expr::op(Operand::Const(mag)), t)
+        };
+        self.push(term, neg);
+    }
+    /// acc + t (or acc - t).
+    fn push(&mut self, term: Expr, neg: bool) {
+        self.0 = Some(match self.0.take() {
+            None if neg => Expr::Neg(Box::new(term)),
+            None => term,
+            Some(acc) => Expr::bin(if neg { BinOp::Sub } else { BinOp::Add }, acc, term),
+        });
+    }
+    fn finish(self) -> Option<Expr> {
+        self.0
+    }
+}
+
+fn finite(what: &str, v: f64) -> Result<f64, CodegenError> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(CodegenError::NonFinite {
+            what: what.to_owned(),
+            value: v,
+        })
+    }
+}
+
+/// Rounds a design constant to the target precision (f32 values are stored as the f64 of the
+/// nearest f32, which is what the emitters print).
+fn round(p: Precision, v: f64) -> f64 {
+    match p {
+        Precision::F64 => v,
+        Precision::F32 => f64::from(v as f32),
+    }
+}
+
+/// Removes locals that are never read (s is kept: the state stores it), so that generated code
+/// has no unused variables whatever the design's zeros.
+fn prune(law: &mut Vec<Assign>, adaptation: &mut Vec<Assign>) {
+    fn reads(e: &Expr, out: &mut Vec<Local>) {
+        match e {
+            Expr::Op(Operand::Local(l)) => out.push(*l),
+            Expr::Op(_) => {}
+            Expr::Bin(_, a, b) => {
+                reads(a, out);
+                reads(b, out);
+            }
+            Expr::Neg(a) | Expr::Call(_, a) => reads(a, out),
+        }
+    }
+    loop {
+        let mut used = vec![Local::S, Local::Num, Local::Den];
+        for a in law.iter().chain(adaptation.iter()) {
+            reads(&a.expr, &mut used);
+        }
+        let keep = |a: &Assign| match a.dst {
+            Place::Local(l) => used.contains(&l),
+            _ => true,
+        };
+        let before = law.len() + adaptation.len();
+        law.retain(keep);
+        adaptation.retain(keep);
+        if law.len() + adaptation.len() == before {
+            return;
+        }
+    }
+}
+
+impl ControllerIr {
+    /// Builds the IR of `design` in `precision`.
+    ///
+    /// Refuses a prefix that is not a valid symbol prefix ([`check_prefix`]), NaN or infinite
+    /// constants (NaN or reversed projection bounds; infinite bounds are allowed), mismatched
+    /// dimensions, and an order below 1.
+    pub fn new(design: &Design, precision: Precision) -> Result<ControllerIr, CodegenError> {
+        let d = design;
+        check_prefix(&d.model)?;
+        let n = d.order;
+        let m = d.estimates.len();
+        let dim = |what: &str, ok: bool| {
+            if ok {
+                Ok(())
+            } else {
+                Err(CodegenError::Dimension(what.to_owned()))
+            }
+        };
+        dim("order must be at least 1", n >= 1)?;
+        dim("surface needs n-1 coefficients", d.surface.len() + 1 == n)?;
+        dim("known_f needs n entries", d.known_f.len() == n)?;
+        dim(
+            "regressor needs m rows of n",
+            d.regressor.len() == m && d.regressor.iter().all(|r| r.len() == n),
+        )?;
+        dim(
+            "input_regressor needs m entries",
+            d.input_regressor.len() == m,
+        )?;
+        dim(
+            "gain needs m rows of m",
+            d.gain.len() == m && d.gain.iter().all(|r| r.len() == m),
+        )?;
+        let r = |v: f64| round(precision, v);
+        let c = |what: &str, v: f64| finite(what, v).map(r);
+        let interval = |what: &str, lo: f64, hi: f64| -> Result<(f64, f64), CodegenError> {
+            if lo.is_nan() || hi.is_nan() || lo > hi {
+                return Err(CodegenError::NonFinite {
+                    what: format!("{what} [{lo}, {hi}]"),
+                    value: f64::NAN,
+                });
+            }
+            Ok((r(lo), r(hi)))
+        };
+
+        let mut law = Vec::new();
+        let let_ = |l: Local, e: Expr| Assign {
+            dst: Place::Local(l),
+            expr: e,
+        };
+        // e_k = w_k - x_k (shared by s and v).
+        for k in 0..n {
+            law.push(let_(
+                Local::E(k),
+                Expr::bin(BinOp::Sub, Expr::op(Operand::W(k)), Expr::op(Operand::X(k))),
+            ));
+        }
+        let e = |k: usize| Expr::op(Operand::Local(Local::E(k)));
+        // s = e_(n-1) + sum_k a_k e_k.
+        let mut s = Chain::from(e(n - 1));
+        for (k, a) in d.surface.iter().enumerate() {
+            s.add_scaled(c("surface coefficient", *a)?, e(k), false);
+        }
+        law.push(let_(
+            Local::S,
+            s.finish().unwrap_or(Expr::op(Operand::Const(0.0))),
+        ));
+        // psi = switch(s).
+        let sv = Expr::op(Operand::Local(Local::S));
+        let width = c("switching width", d.width)?;
+        let psi = match d.switching {
+            SwitchFunction::Sign => Expr::Call(Func::Sign, Box::new(sv)),
+            SwitchFunction::Saturation => Expr::Call(
+                Func::Clamp(-1.0, 1.0),
+                Box::new(Expr::bin(BinOp::Div, sv, Expr::op(Operand::Const(width)))),
+            ),
+            SwitchFunction::Tanh => Expr::Call(
+                Func::Tanh,
+                Box::new(Expr::bin(BinOp::Div, sv, Expr::op(Operand::Const(width)))),
+            ),
+        };
+        law.push(let_(Local::Psi, psi));
+        // v = w_n + sum_k a_k e_(k+1) + beta psi.
+        let mut v = Chain::from(Expr::op(Operand::W(n)));
+        for (k, a) in d.surface.iter().enumerate() {
+            v.add_scaled(c("surface coefficient", *a)?, e(k + 1), false);
+        }
+        v.add_scaled(
+            c("switching gain", d.beta)?,
+            Expr::op(Operand::Local(Local::Psi)),
+            false,
+        );
+        law.push(let_(
+            Local::V,
+            v.finish().unwrap_or(Expr::op(Operand::Const(0.0))),
+        ));
+        // px_j = phi_j . x (a bare x_i is used directly, without a local).
+        let mut px: Vec<Option<Expr>> = Vec::new();
+        for (j, row) in d.regressor.iter().enumerate() {
+            let mut ch = Chain::new();
+            for (i, rv) in row.iter().enumerate() {
+                ch.add_scaled(c("regressor entry", *rv)?, Expr::op(Operand::X(i)), false);
+            }
+            px.push(match ch.finish() {
+                None => None,
+                Some(e @ Expr::Op(_)) => Some(e),
+                Some(e) => {
+                    law.push(let_(Local::Px(j), e));
+                    Some(Expr::op(Operand::Local(Local::Px(j))))
+                }
+            });
+        }
+        // num = v - c0.x - sum_j rho_j px_j;  den = g0 + sum_j rho_j gamma_j.
+        let mut num = Chain::from(Expr::op(Operand::Local(Local::V)));
+        for (i, kf) in d.known_f.iter().enumerate() {
+            num.add_scaled(c("known theta_f", *kf)?, Expr::op(Operand::X(i)), true);
+        }
+        let mut den = Chain::constant(c("known theta_g", d.known_g)?);
+        for (j, pxj) in px.iter().enumerate() {
+            if let Some(p) = pxj {
+                num.push(
+                    Expr::bin(BinOp::Mul, Expr::op(Operand::Rho(j)), p.clone()),
+                    true,
+                );
+            }
+            den.add_scaled(
+                c("input regressor entry", d.input_regressor[j])?,
+                Expr::op(Operand::Rho(j)),
+                false,
+            );
+        }
+        law.push(let_(
+            Local::Num,
+            num.finish().unwrap_or(Expr::op(Operand::Const(0.0))),
+        ));
+        law.push(let_(
+            Local::Den,
+            den.finish().unwrap_or(Expr::op(Operand::Const(0.0))),
+        ));
+        if d.projection {
+            let (lo, hi) = interval("theta_g bounds", d.g_bounds.0, d.g_bounds.1)?;
+            law.push(Assign {
+                dst: Place::Reassign(Local::Den),
+                expr: Expr::Call(
+                    Func::Clamp(lo, hi),
+                    Box::new(Expr::op(Operand::Local(Local::Den))),
+                ),
+            });
+        }
+
+        let actuator_limit = match d.actuator_limit {
+            Some(l) if l.is_nan() || l < 0.0 => {
+                return Err(CodegenError::NonFinite {
+                    what: "actuator limit (must be >= 0)".into(),
+                    value: l,
+                });
+            }
+            Some(l) => Some(r(l)),
+            None => None,
+        };
+
+        // Adaptation: g_l = (px_l + gamma_l u) s + sigma (rho_l - nominal_l), then
+        // rho_j = clamp(rho_j - Ts sum_l Gamma_jl g_l).
+        let mut adaptation = Vec::new();
+        let sigma = c("sigma", d.sigma)?;
+        let mut g: Vec<bool> = Vec::new();
+        for (l, pxl) in px.iter().enumerate() {
+            let mut regress = match pxl {
+                Some(p) => Chain::from(p.clone()),
+                None => Chain::new(),
+            };
+            regress.add_scaled(
+                c("input regressor entry", d.input_regressor[l])?,
+                Expr::op(Operand::U),
+                false,
+            );
+            let mut gl = Chain::new();
+            if let Some(reg) = regress.finish() {
+                gl.push(
+                    Expr::bin(BinOp::Mul, reg, Expr::op(Operand::Local(Local::S))),
+                    false,
+                );
+            }
+            if sigma != 0.0 {
+                let nominal = c("nominal estimate", d.estimates[l].nominal)?;
+                let mut diff = Chain::from(Expr::op(Operand::Rho(l)));
+                if nominal != 0.0 {
+                    // rho - c, or rho + |c| for c < 0 (identical in IEEE 754).
+                    diff.push(Expr::op(Operand::Const(nominal.abs())), nominal > 0.0);
+                }
+                let diff = diff.finish().unwrap_or(Expr::op(Operand::Const(0.0)));
+                gl.add_scaled(sigma, diff, false);
+            }
+            match gl.finish() {
+                Some(e) => {
+                    adaptation.push(let_(Local::G(l), e));
+                    g.push(true);
+                }
+                None => g.push(false),
+            }
+        }
+        let ts = c("sample time", d.sample_time)?;
+        let mut estimates = Vec::new();
+        for j in 0..m {
+            let est = &d.estimates[j];
+            check_name(&est.name)?;
+            estimates.push(EstimateIr {
+                name: est.name.clone(),
+                initial: c("initial estimate", est.initial)?,
+            });
+            let mut acc = Chain::new();
+            for (l, gl) in g.iter().enumerate() {
+                if *gl {
+                    acc.add_scaled(
+                        c("adaptation gain", d.gain[j][l])?,
+                        Expr::op(Operand::Local(Local::G(l))),
+                        false,
+                    );
+                }
+            }
+            let mut next = Chain::from(Expr::op(Operand::Rho(j)));
+            if let Some(a) = acc.finish() {
+                next.add_scaled(ts, a, true);
+            }
+            let next = next.finish().unwrap_or(Expr::op(Operand::Rho(j)));
+            let expr = if d.projection {
+                let (lo, hi) = interval(&format!("bounds of {}", est.name), est.lo, est.hi)?;
+                Expr::Call(Func::Clamp(lo, hi), Box::new(next))
+            } else {
+                next
+            };
+            if expr != Expr::op(Operand::Rho(j)) {
+                adaptation.push(Assign {
+                    dst: Place::Rho(j),
+                    expr,
+                });
+            }
+        }
+        prune(&mut law, &mut adaptation);
+        Ok(ControllerIr {
+            prefix: d.model.clone(),
+            precision,
+            n,
+            m,
+            estimates,
+            sample_time: ts,
+            law,
+            actuator_limit,
+            adaptation,
+            switching: d.switching,
+        })
+    }
+}
