@@ -24,6 +24,7 @@ mod emit;
 mod ir;
 pub mod macro_support;
 mod print;
+mod write;
 
 pub use backend::{Backend, Lang, backend, backends};
 pub use emit::{EstimateView, GeneratedFile, Provenance, View};
@@ -32,6 +33,7 @@ pub use ir::{
     check_prefix,
 };
 pub use print::{Printer, literal};
+pub use write::{WriteError, WriteReport, replace_dir, write_files};
 
 use gearforge_core::control::Design;
 

@@ -1,0 +1,651 @@
+//! Writing generated files: [`write_files`] updates files in a folder all or nothing,
+//! [`replace_dir`] replaces a whole folder all or nothing.
+//!
+//! A file's name is a relative path with `/` between folders (`c/f64/two_wheel.h`); names that
+//! could reach outside the folder or hide a file are refused before anything is written:
+//! absolute paths, `..`, empty components, components starting with `.`, backslashes and
+//! control characters, the same name twice, and a name that is also another name's folder.
+
+use crate::GeneratedFile;
+use std::fmt;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// What [`write_files`] or [`replace_dir`] did, path by path (each `dir` joined with the
+/// file's name), in the order of the files given.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct WriteReport {
+    /// The files written (created or replaced).
+    pub written: Vec<PathBuf>,
+    /// The files whose bytes were already the same, left untouched.
+    pub unchanged: Vec<PathBuf>,
+}
+
+impl fmt::Display for WriteReport {
+    /// `unchanged <path>` lines, then `wrote <path>` lines, each ending in a newline.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for p in &self.unchanged {
+            writeln!(f, "unchanged {}", p.display())?;
+        }
+        for p in &self.written {
+            writeln!(f, "wrote {}", p.display())?;
+        }
+        Ok(())
+    }
+}
+
+/// Why files could not be written. Every message names the offending path; on any error
+/// nothing partial is left behind (see [`write_files`] and [`replace_dir`]).
+#[derive(Debug, thiserror::Error)]
+pub enum WriteError {
+    /// A file name that is not a safe relative path.
+    #[error("refusing to write `{name}`: {why}")]
+    BadName {
+        /// The name as given (escaped for the message).
+        name: String,
+        /// What is wrong with it.
+        why: &'static str,
+    },
+    /// The target of [`replace_dir`] has no folder name of its own (`.`, `..`, `/`, empty).
+    #[error("refusing to replace `{}`: it must name a folder", .path.display())]
+    BadDir {
+        /// The folder given.
+        path: PathBuf,
+    },
+    /// Something other than a file is where a file goes, or other than a folder where a
+    /// folder goes.
+    #[error("cannot write {}: {what}", .path.display())]
+    InTheWay {
+        /// The path.
+        path: PathBuf,
+        /// What is in the way, e.g. `it is a folder`.
+        what: &'static str,
+    },
+    /// A folder could not be created.
+    #[error("cannot create {}: {source}", .path.display())]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// The system's error.
+        source: std::io::Error,
+    },
+    /// A file (or its temporary) could not be written or moved into place.
+    #[error("cannot write {}: {source}", .path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The system's error.
+        source: std::io::Error,
+    },
+    /// The folder of [`replace_dir`] could not be swapped for the new one.
+    #[error("cannot replace {}: {source}", .path.display())]
+    Replace {
+        /// The folder.
+        path: PathBuf,
+        /// The system's error.
+        source: std::io::Error,
+    },
+}
+
+/// Checks one name: `Some(why)` when it is refused.
+fn name_problem(name: &str) -> Option<&'static str> {
+    if name.is_empty() {
+        return Some("the name is empty");
+    }
+    if name.starts_with('/') || Path::new(name).has_root() || Path::new(name).is_absolute() {
+        return Some("an absolute path");
+    }
+    if name.contains('\\') {
+        return Some("a backslash (folders are separated by `/`)");
+    }
+    if name.chars().any(char::is_control) {
+        return Some("a control character");
+    }
+    for c in name.split('/') {
+        if c.is_empty() {
+            return Some("an empty path component");
+        }
+        if c == ".." {
+            return Some("a `..` component");
+        }
+        if c.starts_with('.') {
+            return Some("a component starting with `.`");
+        }
+        if c.contains(':') {
+            return Some("a `:` (a drive or stream on some systems)");
+        }
+    }
+    None
+}
+
+/// Refuses unsafe names, duplicates, and a name that is another name's folder.
+fn check_names(files: &[GeneratedFile]) -> Result<(), WriteError> {
+    let bad = |name: &str, why| WriteError::BadName {
+        name: name.escape_debug().to_string(),
+        why,
+    };
+    for (i, f) in files.iter().enumerate() {
+        if let Some(why) = name_problem(&f.name) {
+            return Err(bad(&f.name, why));
+        }
+        for g in &files[..i] {
+            if g.name == f.name {
+                return Err(bad(&f.name, "the name is given twice"));
+            }
+            let (long, short) = if g.name.len() > f.name.len() {
+                (&g.name, &f.name)
+            } else {
+                (&f.name, &g.name)
+            };
+            if long
+                .strip_prefix(short.as_str())
+                .is_some_and(|r| r.starts_with('/'))
+            {
+                return Err(bad(short, "the name is also the folder of another file"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Creates `dir` and its missing ancestors, recording the folders it created (outermost
+/// first) so that they can be removed again.
+fn create_dirs(dir: &Path, created: &mut Vec<PathBuf>) -> Result<(), WriteError> {
+    let mut missing = Vec::new();
+    let mut p = Some(dir);
+    while let Some(d) = p.filter(|d| !d.as_os_str().is_empty()) {
+        match std::fs::symlink_metadata(d) {
+            Ok(m) if m.is_dir() => break,
+            // A symbolic link to a folder is followed, as the system does.
+            Ok(_) if d.is_dir() => break,
+            Ok(_) => {
+                return Err(WriteError::InTheWay {
+                    path: d.to_owned(),
+                    what: "it is not a folder",
+                });
+            }
+            Err(_) => missing.push(d.to_owned()),
+        }
+        p = d.parent();
+    }
+    for d in missing.into_iter().rev() {
+        std::fs::create_dir(&d).map_err(|source| WriteError::CreateDir {
+            path: d.clone(),
+            source,
+        })?;
+        created.push(d);
+    }
+    Ok(())
+}
+
+/// Removes the folders `create_dirs` created (innermost first) if they are empty.
+fn remove_created(created: &[PathBuf]) {
+    for d in created.iter().rev() {
+        let _ = std::fs::remove_dir(d);
+    }
+}
+
+/// `contents` in a new temporary file in `folder` (deleted again when dropped).
+fn temporary(
+    folder: &Path,
+    target: &Path,
+    contents: &str,
+) -> Result<tempfile::TempPath, WriteError> {
+    let fail = |source| WriteError::Write {
+        path: target.to_owned(),
+        source,
+    };
+    let mut file = tempfile::Builder::new()
+        .prefix(".gearforge-")
+        .suffix(".tmp")
+        .tempfile_in(folder)
+        .map_err(fail)?;
+    file.write_all(contents.as_bytes()).map_err(fail)?;
+    file.as_file().sync_all().map_err(fail)?;
+    Ok(file.into_temp_path())
+}
+
+/// Writes `files` into `dir` (created if missing) all or nothing: every changed file goes to
+/// a temporary in its target folder first, then all are renamed into place. A file whose
+/// bytes are unchanged is not rewritten (its modification time stays). Names are relative
+/// paths that may contain folders (`c/f64/two_wheel.h`); see the [module](self) for what is
+/// refused.
+///
+/// On an error before the renames, nothing is changed: no temporary is left and the folders
+/// created for the files are removed again. A rename can fail only if the system fails
+/// (targets that are folders are refused beforehand); the files renamed before it are then
+/// complete new files, the others untouched.
+///
+/// ```
+/// use gearforge_codegen::{GeneratedFile, write_files};
+/// let dir = tempfile::tempdir()?;
+/// let files = [GeneratedFile::new("c/f64/m.h", "/* m */\n")];
+/// let first = write_files(dir.path(), &files)?;
+/// assert_eq!(first.written, [dir.path().join("c/f64/m.h")]);
+/// let again = write_files(dir.path(), &files)?;
+/// assert!(again.written.is_empty() && again.unchanged.len() == 1);
+/// assert!(write_files(dir.path(), &[GeneratedFile::new("../m.h", "")]).is_err());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn write_files(dir: &Path, files: &[GeneratedFile]) -> Result<WriteReport, WriteError> {
+    check_names(files)?;
+    let mut report = WriteReport::default();
+    let mut changed = Vec::new();
+    for f in files {
+        let target = dir.join(&f.name);
+        match std::fs::symlink_metadata(&target) {
+            Ok(m) if m.is_dir() => {
+                return Err(WriteError::InTheWay {
+                    path: target,
+                    what: "it is a folder",
+                });
+            }
+            Ok(_) if std::fs::read(&target).is_ok_and(|b| b == f.contents.as_bytes()) => {
+                report.unchanged.push(target);
+            }
+            _ => changed.push((f, target)),
+        }
+    }
+    let mut created = Vec::new();
+    let mut pending = Vec::new();
+    for (f, target) in changed {
+        let folder = target.parent().unwrap_or(dir);
+        let staged = create_dirs(folder, &mut created)
+            .and_then(|()| temporary(folder, &target, &f.contents));
+        match staged {
+            Ok(tmp) => pending.push((tmp, target)),
+            Err(e) => {
+                drop(pending);
+                remove_created(&created);
+                return Err(e);
+            }
+        }
+    }
+    for (tmp, target) in pending {
+        // On failure the remaining temporaries are deleted as they are dropped.
+        tmp.persist(&target).map_err(|e| WriteError::Write {
+            path: target.clone(),
+            source: e.error,
+        })?;
+        report.written.push(target);
+    }
+    Ok(report)
+}
+
+/// Replaces the folder `dir` by one holding exactly `files`, all or nothing: the new folder
+/// is built in a staging folder beside `dir` (a hidden `.<name>.*` sibling), then swapped into
+/// place; the old folder is deleted only after the swap. On any error `dir` is as it was
+/// (absent if it was absent) and no staging folder is left. Its parent is created if missing.
+/// Every file is reported as written.
+///
+/// ```
+/// use gearforge_codegen::{GeneratedFile, replace_dir};
+/// let root = tempfile::tempdir()?;
+/// let out = root.path().join("out");
+/// replace_dir(&out, &[GeneratedFile::new("old.txt", "old\n")])?;
+/// let r = replace_dir(&out, &[GeneratedFile::new("c/m.h", "/* m */\n")])?;
+/// assert_eq!(r.written, [out.join("c/m.h")]);
+/// assert!(!out.join("old.txt").exists());
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+pub fn replace_dir(dir: &Path, files: &[GeneratedFile]) -> Result<WriteReport, WriteError> {
+    check_names(files)?;
+    let name = match dir.file_name() {
+        Some(n) => n.to_string_lossy().into_owned(),
+        _ => {
+            return Err(WriteError::BadDir {
+                path: dir.to_owned(),
+            });
+        }
+    };
+    let parent = dir
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let exists = match std::fs::symlink_metadata(dir) {
+        Ok(m) if m.is_dir() => true,
+        Ok(_) => {
+            return Err(WriteError::InTheWay {
+                path: dir.to_owned(),
+                what: "it is not a folder",
+            });
+        }
+        Err(_) => false,
+    };
+    let mut created = Vec::new();
+    create_dirs(parent, &mut created)?;
+    let hidden = |what: &str| {
+        tempfile::Builder::new()
+            .prefix(&format!(".{name}.gearforge-{what}-"))
+            .tempdir_in(parent)
+            .map_err(|source| WriteError::CreateDir {
+                path: parent.join(format!(".{name}.gearforge-{what}-*")),
+                source,
+            })
+    };
+    let built = hidden("stage").and_then(|stage| {
+        let mut report = WriteReport::default();
+        for f in files {
+            let path = stage.path().join(&f.name);
+            if let Some(folder) = path.parent() {
+                std::fs::create_dir_all(folder).map_err(|source| WriteError::CreateDir {
+                    path: dir.join(&f.name).parent().unwrap_or(dir).to_owned(),
+                    source,
+                })?;
+            }
+            std::fs::write(&path, &f.contents).map_err(|source| WriteError::Write {
+                path: dir.join(&f.name),
+                source,
+            })?;
+            report.written.push(dir.join(&f.name));
+        }
+        Ok((stage, report))
+    });
+    let (stage, report) = match built {
+        Ok(b) => b,
+        Err(e) => {
+            remove_created(&created);
+            return Err(e);
+        }
+    };
+    let replace = |source| WriteError::Replace {
+        path: dir.to_owned(),
+        source,
+    };
+    if !exists {
+        std::fs::rename(stage.path(), dir).map_err(replace)?;
+        let _ = stage.keep();
+        return Ok(report);
+    }
+    // The old folder moves into a hidden holder (deleted with it at the end) so that it can
+    // be moved back if the new one cannot take its place.
+    let holder = hidden("old")?;
+    let old = holder.path().join(&name);
+    std::fs::rename(dir, &old).map_err(replace)?;
+    if let Err(e) = std::fs::rename(stage.path(), dir) {
+        let _ = std::fs::rename(&old, dir);
+        return Err(replace(e));
+    }
+    let _ = stage.keep();
+    drop(holder);
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file(name: &str, contents: &str) -> GeneratedFile {
+        GeneratedFile::new(name, contents)
+    }
+
+    /// Every path under `dir`, relative, sorted, folders with a trailing `/`.
+    fn tree(dir: &Path) -> Vec<String> {
+        fn walk(root: &Path, d: &Path, out: &mut Vec<String>) {
+            for e in std::fs::read_dir(d).expect("readable") {
+                let p = e.expect("entry").path();
+                let rel = p
+                    .strip_prefix(root)
+                    .expect("under root")
+                    .display()
+                    .to_string();
+                if p.is_dir() {
+                    out.push(format!("{rel}/"));
+                    walk(root, &p, out);
+                } else {
+                    out.push(rel);
+                }
+            }
+        }
+        let mut v = Vec::new();
+        walk(dir, dir, &mut v);
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn refused_names_table() {
+        let rows: &[(&[&str], &str)] = &[
+            (&[""], "the name is empty"),
+            (&["/etc/passwd"], "an absolute path"),
+            (&["../x.h"], "a `..` component"),
+            (&["c/../../x.h"], "a `..` component"),
+            (&["c//x.h"], "an empty path component"),
+            (&["c/"], "an empty path component"),
+            (&["./x.h"], "a component starting with `.`"),
+            (&[".hidden"], "a component starting with `.`"),
+            (&["c/.x.h"], "a component starting with `.`"),
+            (&["c\\x.h"], "a backslash"),
+            (&["x\n.h"], "a control character"),
+            (&["c:x.h"], "a `:`"),
+            (&["x.h", "x.h"], "the name is given twice"),
+            (
+                &["c", "c/x.h"],
+                "the name is also the folder of another file",
+            ),
+            (
+                &["c/x.h", "c"],
+                "the name is also the folder of another file",
+            ),
+        ];
+        for (names, why) in rows {
+            let files: Vec<GeneratedFile> = names.iter().map(|n| file(n, "x\n")).collect();
+            for replace in [false, true] {
+                let root = tempfile::tempdir().expect("temp dir");
+                let out = root.path().join("out");
+                let e = if replace {
+                    replace_dir(&out, &files)
+                } else {
+                    write_files(&out, &files)
+                }
+                .expect_err(&format!("{names:?}"));
+                let msg = e.to_string();
+                assert!(msg.starts_with("refusing to write `"), "{msg}");
+                assert!(msg.contains(why), "{names:?}: {msg}");
+                assert!(
+                    tree(root.path()).is_empty(),
+                    "{names:?}: {:?}",
+                    tree(root.path())
+                );
+            }
+        }
+        // Allowed: folders, dots inside names, a file beside a folder of similar name.
+        let ok = [
+            file("c/f64/m.h", "a\n"),
+            file("c/f64.txt", "b\n"),
+            file("m.tar.gz", ""),
+        ];
+        assert!(check_names(&ok).is_ok());
+    }
+
+    #[test]
+    fn subfolders_are_created_and_reported_in_order() {
+        let root = tempfile::tempdir().expect("temp dir");
+        let out = root.path().join("out");
+        let files = [
+            file("c/f64/m.h", "h\n"),
+            file("c/f64/m.c", "c\n"),
+            file("rust/f32/m.rs", "rs\n"),
+            file("top.txt", "t\n"),
+        ];
+        let r = write_files(&out, &files).expect("written");
+        let want: Vec<PathBuf> = files.iter().map(|f| out.join(&f.name)).collect();
+        assert_eq!(r.written, want);
+        assert!(r.unchanged.is_empty());
+        assert_eq!(
+            tree(&out),
+            [
+                "c/",
+                "c/f64/",
+                "c/f64/m.c",
+                "c/f64/m.h",
+                "rust/",
+                "rust/f32/",
+                "rust/f32/m.rs",
+                "top.txt"
+            ]
+        );
+        for f in &files {
+            assert_eq!(
+                std::fs::read_to_string(out.join(&f.name)).expect("read"),
+                f.contents
+            );
+        }
+        assert_eq!(
+            r.to_string(),
+            want.iter()
+                .map(|p| format!("wrote {}\n", p.display()))
+                .collect::<String>()
+        );
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn unchanged_files_are_not_rewritten() {
+        use std::os::unix::fs::MetadataExt;
+        let root = tempfile::tempdir().expect("temp dir");
+        let dir = root.path();
+        let files = [file("a/same.h", "same\n"), file("changed.c", "old\n")];
+        write_files(dir, &files).expect("first");
+        let meta = |n: &str| std::fs::metadata(dir.join(n)).expect("exists");
+        let (same_ino, same_mtime) = (meta("a/same.h").ino(), meta("a/same.h").mtime_nsec());
+        let changed_ino = meta("changed.c").ino();
+        let files = [file("a/same.h", "same\n"), file("changed.c", "new\n")];
+        let r = write_files(dir, &files).expect("second");
+        assert_eq!(r.unchanged, [dir.join("a/same.h")]);
+        assert_eq!(r.written, [dir.join("changed.c")]);
+        assert_eq!(meta("a/same.h").ino(), same_ino);
+        assert_eq!(meta("a/same.h").mtime_nsec(), same_mtime);
+        assert_ne!(meta("changed.c").ino(), changed_ino, "replaced by a rename");
+        assert_eq!(
+            std::fs::read_to_string(dir.join("changed.c")).expect("read"),
+            "new\n"
+        );
+        assert_eq!(
+            r.to_string(),
+            format!(
+                "unchanged {}\nwrote {}\n",
+                dir.join("a/same.h").display(),
+                dir.join("changed.c").display()
+            )
+        );
+        assert_eq!(tree(dir), ["a/", "a/same.h", "changed.c"]);
+    }
+
+    #[test]
+    fn failures_leave_nothing_behind() {
+        // (files already there, files to write, what the message names)
+        let rows: &[(&[&str], &[&str], &str)] = &[
+            // The target of the second file is a folder.
+            (
+                &["b.h/inner.txt"],
+                &["new/a.h", "b.h"],
+                "b.h: it is a folder",
+            ),
+            // A file stands where a folder must be created.
+            (&["c"], &["a.h", "c/f64/m.h"], "c: it is not a folder"),
+        ];
+        for (existing, names, why) in rows {
+            let root = tempfile::tempdir().expect("temp dir");
+            let dir = root.path();
+            for e in *existing {
+                let p = dir.join(e);
+                std::fs::create_dir_all(p.parent().expect("parent")).expect("mkdir");
+                std::fs::write(&p, "keep\n").expect("write");
+            }
+            let before = tree(dir);
+            let files: Vec<GeneratedFile> = names.iter().map(|n| file(n, "x\n")).collect();
+            let e = write_files(dir, &files).expect_err(why);
+            assert!(e.to_string().ends_with(why), "{e}");
+            assert!(e.to_string().contains(&dir.display().to_string()), "{e}");
+            assert_eq!(tree(dir), before, "{why}");
+        }
+    }
+
+    #[test]
+    fn a_failed_write_leaves_no_temporary_and_no_new_folder() {
+        let root = tempfile::tempdir().expect("temp dir");
+        let dir = root.path();
+        std::fs::write(dir.join("keep.txt"), "keep\n").expect("write");
+        // The second file's folder name is too long for the file system: its folder cannot be
+        // created after the first file's folders and temporary were.
+        let long = format!("{}/b.h", "x".repeat(300));
+        let files = [
+            file("new/sub/a.h", "a\n"),
+            file("keep.txt", "new\n"),
+            file(&long, "b\n"),
+        ];
+        let e = write_files(dir, &files).expect_err("name too long");
+        assert!(e.to_string().starts_with("cannot create "), "{e}");
+        assert!(e.to_string().contains(&"x".repeat(300)), "{e}");
+        assert_eq!(tree(dir), ["keep.txt"]);
+        assert_eq!(
+            std::fs::read_to_string(dir.join("keep.txt")).expect("read"),
+            "keep\n"
+        );
+    }
+
+    #[test]
+    fn replace_dir_swaps_the_whole_folder() {
+        let root = tempfile::tempdir().expect("temp dir");
+        let out = root.path().join("deep/out");
+        let r =
+            replace_dir(&out, &[file("old.txt", "old\n"), file("c/x.h", "x\n")]).expect("first");
+        assert_eq!(r.written, [out.join("old.txt"), out.join("c/x.h")]);
+        assert_eq!(tree(&out), ["c/", "c/x.h", "old.txt"]);
+        let r = replace_dir(&out, &[file("c/f64/m.h", "m\n")]).expect("second");
+        assert_eq!(r.written, [out.join("c/f64/m.h")]);
+        assert_eq!(tree(&out), ["c/", "c/f64/", "c/f64/m.h"]);
+        // Nothing but the folder itself beside it.
+        assert_eq!(
+            tree(&root.path().join("deep")),
+            ["out/", "out/c/", "out/c/f64/", "out/c/f64/m.h"]
+        );
+    }
+
+    #[test]
+    fn replace_dir_keeps_the_old_folder_on_failure() {
+        let root = tempfile::tempdir().expect("temp dir");
+        let out = root.path().join("out");
+        replace_dir(&out, &[file("keep.txt", "keep\n")]).expect("first");
+        let rows: &[(&[&str], &str)] = &[
+            (&["a.h", "../b.h"], "refusing to write `../b.h`"),
+            (&["a", "a/b.h"], "refusing to write `a`"),
+        ];
+        for (names, want) in rows {
+            let files: Vec<GeneratedFile> = names.iter().map(|n| file(n, "x\n")).collect();
+            let e = replace_dir(&out, &files).expect_err(want);
+            assert!(e.to_string().starts_with(want), "{e}");
+            assert_eq!(tree(root.path()), ["out/", "out/keep.txt"]);
+        }
+        // A file where the folder should be, and folder names that are not folders.
+        std::fs::write(root.path().join("plain"), "p\n").expect("write");
+        let e = replace_dir(&root.path().join("plain"), &[file("a", "")]).expect_err("file");
+        assert!(e.to_string().ends_with("plain: it is not a folder"), "{e}");
+        for bad in ["..", "/", ""] {
+            let e = replace_dir(Path::new(bad), &[]).expect_err(bad);
+            assert!(e.to_string().starts_with("refusing to replace `"), "{e}");
+        }
+        assert_eq!(tree(root.path()), ["out/", "out/keep.txt", "plain"]);
+    }
+
+    #[test]
+    fn replace_dir_failure_while_staging_keeps_the_old_folder() {
+        let root = tempfile::tempdir().expect("temp dir");
+        let out = root.path().join("out");
+        replace_dir(&out, &[file("keep.txt", "keep\n")]).expect("first");
+        // A name too long for the file system fails in the staging folder.
+        let long = "x".repeat(300);
+        let e = replace_dir(&out, &[file("a.h", "a\n"), file(&long, "b\n")]).expect_err("long");
+        assert!(
+            e.to_string()
+                .starts_with(&format!("cannot write {}", out.display())),
+            "{e}"
+        );
+        assert_eq!(tree(root.path()), ["out/", "out/keep.txt"]);
+        // And into a folder that did not exist: it still does not.
+        let fresh = root.path().join("fresh");
+        assert!(replace_dir(&fresh, &[file(&long, "b\n")]).is_err());
+        assert_eq!(tree(root.path()), ["out/", "out/keep.txt"]);
+    }
+}
