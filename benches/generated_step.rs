@@ -1,4 +1,4 @@
-//! One step of the generated Rust controllers (the committed modules under tests/generated/),
+//! One step of the generated Rust controllers (through `gearforge::controller!`),
 //! next to the reference controller in core, on the same inputs.
 //!
 //! `cargo bench --bench generated_step`
@@ -9,14 +9,14 @@ use gearforge::core::sim::Controller;
 use std::hint::black_box;
 use std::path::Path;
 
-#[allow(dead_code, clippy::all)]
-mod two_wheel_f64 {
-    include!("../tests/generated/two_wheel_f64.rs");
-}
-#[allow(dead_code, clippy::all)]
-mod vcm2012_f64 {
-    include!("../tests/generated/vcm2012_f64.rs");
-}
+gearforge::controller!(
+    #[allow(dead_code, clippy::all)]
+    mod two_wheel_f64 = "models/two_wheel.yaml"
+);
+gearforge::controller!(
+    #[allow(dead_code, clippy::all)]
+    mod vcm2012_f64 = "models/vcm2012.yaml"
+);
 
 fn reference(file: &str) -> ReferenceController {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))

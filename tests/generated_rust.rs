@@ -1,50 +1,33 @@
-//! The generated Rust controllers of every shipped model and precision, committed under
-//! tests/generated/ and compiled here with `#![deny(warnings)]` (and by `rustc` as a
-//! `#![no_std]` crate), checked to equal freshly generated output (so they cannot go stale;
-//! `GEARFORGE_BLESS=1 cargo test --test generated_rust` rewrites them), and checked against the
-//! reference controller step by step on recorded closed-loop inputs.
+//! The generated Rust controllers of every shipped model and precision, compiled here through
+//! `gearforge::controller!` (whose expansion is, text for text, what `gearforge generate --lang
+//! rust` writes and what tests/snapshots/*_rs.snap hold: checked below), compiled by `rustc` as
+//! a `#![no_std]` crate with warnings denied, and checked against the reference controller step
+//! by step on recorded closed-loop inputs.
 #![deny(warnings)]
 
 mod common;
 
 use common::{Loaded, MAX_SAMPLES, models};
+use gearforge::codegen::macro_support::{MacroOptions, expand};
 use gearforge::codegen::{Lang, Precision};
 use gearforge::core::control::{FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED};
 use gearforge::core::scenario;
 use gearforge::verify::{self, Outputs, Recording};
 
-#[deny(warnings)]
-mod three_body_f32 {
-    include!("generated/three_body_f32.rs");
-}
-#[deny(warnings)]
-mod three_body_f64 {
-    include!("generated/three_body_f64.rs");
-}
-#[deny(warnings)]
-mod two_wheel_f32 {
-    include!("generated/two_wheel_f32.rs");
-}
-#[deny(warnings)]
-mod two_wheel_f64 {
-    include!("generated/two_wheel_f64.rs");
-}
-#[deny(warnings)]
-mod two_wheel_equations_f32 {
-    include!("generated/two_wheel_equations_f32.rs");
-}
-#[deny(warnings)]
-mod two_wheel_equations_f64 {
-    include!("generated/two_wheel_equations_f64.rs");
-}
-#[deny(warnings)]
-mod vcm2012_f32 {
-    include!("generated/vcm2012_f32.rs");
-}
-#[deny(warnings)]
-mod vcm2012_f64 {
-    include!("generated/vcm2012_f64.rs");
-}
+// Each module is what `gearforge generate --lang rust` writes for the model and precision
+// (every_module_is_the_generated_file); generated_modules_compile_as_no_std_with_rustc lints the
+// same text as plain source.
+gearforge::controller!(mod three_body_f32 = "models/three_body.yaml", precision = f32);
+gearforge::controller!(mod three_body_f64 = "models/three_body.yaml");
+gearforge::controller!(mod two_wheel_f32 = "models/two_wheel.yaml", precision = f32);
+gearforge::controller!(mod two_wheel_f64 = "models/two_wheel.yaml");
+gearforge::controller!(
+    mod two_wheel_equations_f32 = "models/two_wheel_equations.yaml",
+    precision = f32
+);
+gearforge::controller!(mod two_wheel_equations_f64 = "models/two_wheel_equations.yaml");
+gearforge::controller!(mod vcm2012_f32 = "models/vcm2012.yaml", precision = f32);
+gearforge::controller!(mod vcm2012_f64 = "models/vcm2012.yaml");
 
 /// The module names above, `<model>_<precision>`.
 const MODULES: &[&str] = &[
@@ -120,53 +103,60 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
     }
 }
 
-fn committed_path(name: &str, p: Precision) -> std::path::PathBuf {
-    common::root()
-        .join("tests/generated")
-        .join(format!("{name}_{}.rs", p.name()))
+/// The model file of a loaded model, relative to the workspace root (as the macro calls say it).
+fn model_file(l: &Loaded) -> String {
+    format!(
+        "models/{}",
+        l.path.file_name().unwrap_or_default().to_string_lossy()
+    )
 }
 
 #[test]
-fn committed_modules_equal_fresh_output() {
-    let bless = std::env::var_os("GEARFORGE_BLESS").is_some();
-    let mut stale = Vec::new();
+fn every_module_is_the_generated_file() {
+    let root = common::root();
+    let mut seen = Vec::new();
     for l in models() {
         for p in common::PRECISIONS {
-            let fresh = l.generate(Lang::Rust, p).remove(0).contents;
-            let path = committed_path(l.name(), p);
             let module = format!("{}_{}", l.name(), p.name());
             assert!(
                 MODULES.contains(&module.as_str()),
                 "model {} has no module {module} in tests/generated_rust.rs",
                 l.name()
             );
-            if std::fs::read_to_string(&path).ok().as_deref() != Some(fresh.as_str()) {
-                if bless {
-                    std::fs::write(&path, &fresh).expect("write tests/generated");
-                } else {
-                    stale.push(path.display().to_string());
-                }
-            }
+            seen.push(module.clone());
+            // What the module's `controller!` call expands to, minus its include_bytes! line,
+            // is what `gearforge generate --lang rust` writes.
+            let opts = MacroOptions::default().with_precision(p);
+            let e = expand(&model_file(&l), &root, &opts).unwrap_or_else(|e| panic!("{e}"));
+            let (_, items) = e.source.split_once('\n').unwrap_or_default();
+            let file = l.generate(Lang::Rust, p).remove(0).contents;
+            assert_eq!(items, file, "{module}");
         }
     }
-    assert!(
-        stale.is_empty(),
-        "stale generated modules (rerun with GEARFORGE_BLESS=1 and review): {stale:?}"
-    );
+    seen.sort();
+    let mut listed = MODULES.to_vec();
+    listed.sort_unstable();
+    assert_eq!(seen, listed, "MODULES lists a module of no shipped model");
 }
 
 #[test]
-fn committed_modules_compile_as_no_std_with_rustc() {
-    // A real `#![no_std]` library crate holding every committed module, compiled by rustc with
-    // warnings denied: proves the modules need nothing beyond `core`.
+fn generated_modules_compile_as_no_std_with_rustc() {
+    // A real `#![no_std]` library crate holding the generated module of every model and
+    // precision, compiled by rustc with warnings denied: proves the modules need nothing beyond
+    // `core`, and lints them as plain source (not as a macro expansion).
     let dir = tempfile::tempdir().expect("temp dir");
     let mut src = String::from("#![no_std]\n#![deny(warnings)]\n");
-    for m in MODULES {
-        let path = common::root().join(format!("tests/generated/{m}.rs"));
-        src.push_str(&format!(
-            "pub mod {m} {{\n    include!({:?});\n}}\n",
-            path.display().to_string()
-        ));
+    for l in models() {
+        for p in common::PRECISIONS {
+            let m = format!("{}_{}", l.name(), p.name());
+            let path = dir.path().join(format!("{m}.rs"));
+            std::fs::write(&path, l.generate(Lang::Rust, p).remove(0).contents)
+                .expect("write module");
+            src.push_str(&format!(
+                "pub mod {m} {{\n    include!({:?});\n}}\n",
+                path.display().to_string()
+            ));
+        }
     }
     let lib = dir.path().join("lib.rs");
     std::fs::write(&lib, src).expect("write lib.rs");
@@ -206,7 +196,7 @@ fn generated_rust_matches_the_reference_step_by_step() {
             let mut setup = scenario::setup(&l.model, &l.derivation, &name).expect("setup");
             if setup.design != l.design {
                 // A scenario with its own projection setting has another controller; the
-                // committed modules are the model's design. (Verified through C in sil.rs.)
+                // modules above are the model's design. (Verified through C in sil.rs.)
                 continue;
             }
             verify::truncate(&mut setup, MAX_SAMPLES);

@@ -1,12 +1,14 @@
-//! `gearforge::controller!` on a shipped model, run in closed loop in the simulator: its every
-//! step equals, bit for bit, the controller of the committed generated file
-//! (tests/generated/two_wheel_f64.rs, what `gearforge generate --lang rust` writes) on the same
-//! inputs, and its f32 form equals the committed f32 file.
+//! `gearforge::controller!` on a shipped model, run in closed loop in the simulator: its
+//! expansion is the file `gearforge generate --lang rust` writes (text for text, in both
+//! precisions), its every step equals, bit for bit, the reference controller's on the same
+//! inputs, and replaying the logged inputs gives the same steps again.
 #![deny(warnings)]
 
 mod common;
 
 use common::MAX_SAMPLES;
+use gearforge::codegen::macro_support::{MacroOptions, expand};
+use gearforge::codegen::{Lang, Precision};
 use gearforge::core::sim::Controller;
 use gearforge::core::{control, scenario};
 use gearforge::verify;
@@ -16,13 +18,6 @@ gearforge::controller!(
     pub mod from_macro = "models/two_wheel.yaml"
 );
 gearforge::controller!(pub mod from_macro_f32 = "models/two_wheel.yaml", precision = f32);
-
-pub mod from_file {
-    include!("generated/two_wheel_f64.rs");
-}
-pub mod from_file_f32 {
-    include!("generated/two_wheel_f32.rs");
-}
 
 /// One step as the simulator saw it: w, x, and what the controller returned, as bits.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -89,9 +84,7 @@ macro_rules! sim_controller {
 }
 
 sim_controller!(MacroF64, from_macro, TwoWheelController, f64);
-sim_controller!(FileF64, from_file, TwoWheelController, f64);
 sim_controller!(MacroF32, from_macro_f32, TwoWheelController, f32);
-sim_controller!(FileF32, from_file_f32, TwoWheelController, f32);
 
 /// Replays logged inputs into `c` (after a reset) and returns its log.
 fn replay<C: Controller>(c: &mut C, log: &[Step]) {
@@ -108,7 +101,28 @@ fn first_difference(a: &[Step], b: &[Step]) -> Option<usize> {
 }
 
 #[test]
-fn macro_controller_equals_the_generated_file_bit_for_bit_in_closed_loop() {
+fn macro_expansion_is_the_generated_file_in_both_precisions() {
+    let l = common::load(&common::root().join("models/two_wheel.yaml"));
+    for p in [Precision::F64, Precision::F32] {
+        let opts = MacroOptions::default().with_precision(p);
+        let e = expand("models/two_wheel.yaml", &common::root(), &opts).expect("expands");
+        let (include, items) = e.source.split_once('\n').unwrap_or_default();
+        assert!(
+            include.starts_with("const _: &[u8] = include_bytes!("),
+            "{include}"
+        );
+        assert_eq!(
+            items,
+            l.generate(Lang::Rust, p).remove(0).contents,
+            "{}: the macro's module is the generated file",
+            p.name()
+        );
+        assert_eq!(e.struct_name, "TwoWheelController");
+    }
+}
+
+#[test]
+fn macro_controller_equals_the_reference_bit_for_bit_in_closed_loop() {
     let l = common::load(&common::root().join("models/two_wheel.yaml"));
     // Rough sine: backlash and Coulomb friction, so the loop switches and saturates.
     for name in ["sine", "rough_sine", "soft_mesh"] {
@@ -117,37 +131,34 @@ fn macro_controller_equals_the_generated_file_bit_for_bit_in_closed_loop() {
         verify::truncate(&mut setup, MAX_SAMPLES);
 
         let mut m64 = MacroF64::default();
-        let mut f64c = FileF64::default();
         let tm = setup.run(&mut m64, 1).expect("macro run");
-        let tf = setup.run(&mut f64c, 1).expect("file run");
         assert!(
             m64.log.len() >= MAX_SAMPLES / 2,
             "{name}: {}",
             m64.log.len()
         );
-        assert_eq!(m64.log.len(), f64c.log.len(), "{name}");
-        assert_eq!(
-            first_difference(&m64.log, &f64c.log),
-            None,
-            "{name}: closed-loop steps differ"
-        );
-        assert_eq!(tm.u.len(), tf.u.len());
-        for (a, b) in tm.u.iter().zip(&tf.u).chain(tm.y.iter().zip(&tf.y)) {
-            assert_eq!(a.to_bits(), b.to_bits(), "{name}: traces differ");
-        }
         assert!(tm.diverged_at.is_none(), "{name}: diverged");
 
-        // The same inputs, replayed into the file's controller: the same outputs.
-        let mut again = FileF64::default();
+        // The same inputs, replayed into a fresh controller: the same outputs.
+        let mut again = MacroF64::default();
         replay(&mut again, &m64.log);
         assert_eq!(
             first_difference(&again.log, &m64.log),
             None,
             "{name}: replay"
         );
+        // A second closed-loop run: the same steps and the same traces.
+        let mut twice = MacroF64::default();
+        let t2 = setup.run(&mut twice, 1).expect("second run");
+        assert_eq!(twice.log.len(), m64.log.len(), "{name}");
+        assert_eq!(tm.u.len(), t2.u.len());
+        assert_eq!(first_difference(&twice.log, &m64.log), None, "{name}");
+        for (a, b) in tm.u.iter().zip(&t2.u).chain(tm.y.iter().zip(&t2.y)) {
+            assert_eq!(a.to_bits(), b.to_bits(), "{name}: traces differ");
+        }
 
         // And against the reference controller (same discrete-time semantics), as the
-        // generated-file tests do.
+        // generated-module tests do.
         let mut reference = control::ReferenceController::new(l.design.clone());
         reference.reset();
         for (k, s) in m64.log.iter().enumerate() {
@@ -161,31 +172,44 @@ fn macro_controller_equals_the_generated_file_bit_for_bit_in_closed_loop() {
             );
         }
 
-        // f32: the macro's f32 controller equals the committed f32 file bit for bit.
+        // f32: the macro's f32 controller runs the loop, and replaying its inputs gives its
+        // steps again.
         let mut m32 = MacroF32::default();
-        let mut f32c = FileF32::default();
         setup.run(&mut m32, 1).expect("macro f32 run");
-        setup.run(&mut f32c, 1).expect("file f32 run");
-        assert_eq!(m32.log.len(), f32c.log.len(), "{name}");
-        assert_eq!(first_difference(&m32.log, &f32c.log), None, "{name}: f32");
+        assert_eq!(m32.log.len(), m64.log.len(), "{name}");
+        let mut again32 = MacroF32::default();
+        replay(&mut again32, &m32.log);
+        assert_eq!(
+            first_difference(&again32.log, &m32.log),
+            None,
+            "{name}: f32"
+        );
     }
 }
 
 #[test]
-fn macro_module_has_the_generated_constants() {
-    assert_eq!(from_macro::ORDER, from_file::ORDER);
-    assert_eq!(from_macro::ESTIMATES, from_file::ESTIMATES);
-    assert_eq!(from_macro::ESTIMATE_NAMES, from_file::ESTIMATE_NAMES);
-    assert_eq!(
-        from_macro::SAMPLE_TIME.to_bits(),
-        from_file::SAMPLE_TIME.to_bits()
-    );
+fn macro_module_has_the_designed_constants() {
+    let l = common::load(&common::root().join("models/two_wheel.yaml"));
+    let d = &l.design;
+    let names: Vec<&str> = d.estimates.iter().map(|e| e.name.as_str()).collect();
+    assert_eq!(from_macro::ORDER, d.order);
+    assert_eq!(from_macro_f32::ORDER, d.order);
+    assert_eq!(from_macro::ESTIMATES, d.estimates.len());
+    assert_eq!(from_macro::ESTIMATE_NAMES, names.as_slice());
+    assert_eq!(from_macro_f32::ESTIMATE_NAMES, from_macro::ESTIMATE_NAMES);
+    assert_eq!(from_macro::SAMPLE_TIME.to_bits(), d.sample_time.to_bits());
     assert_eq!(
         from_macro_f32::SAMPLE_TIME.to_bits(),
-        from_file_f32::SAMPLE_TIME.to_bits()
+        (d.sample_time as f32).to_bits()
     );
+    let initial: Vec<f64> = d.estimates.iter().map(|e| e.initial).collect();
     assert_eq!(
         from_macro::TwoWheelController::new().estimates(),
-        from_file::TwoWheelController::new().estimates()
+        initial.as_slice()
+    );
+    let initial32: Vec<f32> = initial.iter().map(|v| *v as f32).collect();
+    assert_eq!(
+        from_macro_f32::TwoWheelController::new().estimates(),
+        initial32.as_slice()
     );
 }
