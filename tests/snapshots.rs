@@ -1,11 +1,17 @@
-//! Snapshot tests of the generated C (.h and .c, f32 and f64) and Rust (f32 and f64) of every
-//! model in models/, and determinism of the output. Under CI=true insta fails on a new or
-//! changed snapshot: review changes with `cargo insta review` (or `INSTA_UPDATE=always`).
+//! Snapshot tests of the generated code of every backend (C: .h and .c; Rust: .rs), precision
+//! and model in models/, and determinism of the output. Under CI=true insta fails on a new or
+//! changed snapshot: review changes with `cargo insta review` (or `INSTA_UPDATE=always`); this
+//! is the only way generated code is blessed.
 
 mod common;
 
-use common::{PRECISIONS, models};
-use gearforge::codegen::Lang;
+use common::{Loaded, PRECISIONS, models};
+use gearforge::codegen::{self, Backend, GeneratedFile, Precision, backends};
+
+fn generate(l: &Loaded, b: &dyn Backend, p: Precision) -> Vec<GeneratedFile> {
+    codegen::generate(&l.design, b, p, &l.provenance)
+        .unwrap_or_else(|e| panic!("{} {}: {e}", l.name(), b.name()))
+}
 
 #[test]
 fn generated_code_snapshots() {
@@ -13,13 +19,18 @@ fn generated_code_snapshots() {
     settings.set_prepend_module_to_snapshot(false);
     settings.set_omit_expression(true);
     settings.bind(|| {
+        let mut names = Vec::new();
         for l in models() {
-            for lang in [Lang::C, Lang::Rust] {
+            for b in backends() {
                 for p in PRECISIONS {
-                    for f in l.generate(lang, p) {
+                    for f in generate(&l, *b, p) {
+                        // `<model>_<precision>_<extension>`: the extensions of the backends'
+                        // files are distinct.
                         let ext = f.name.rsplit('.').next().unwrap_or("");
                         let name = format!("{}_{}_{ext}", l.name(), p.name());
-                        insta::assert_snapshot!(name, f.contents);
+                        assert!(!names.contains(&name), "two files snapshot as {name}");
+                        insta::assert_snapshot!(name.clone(), f.contents);
+                        names.push(name);
                     }
                 }
             }
@@ -30,13 +41,13 @@ fn generated_code_snapshots() {
 #[test]
 fn output_is_deterministic_and_well_formed() {
     for l in models() {
-        for lang in [Lang::C, Lang::Rust] {
+        for &backend in backends() {
             for p in PRECISIONS {
-                let a = l.generate(lang, p);
-                let b = l.generate(lang, p);
-                assert_eq!(a, b, "{} {lang:?} {p:?}", l.name());
+                let a = generate(&l, backend, p);
+                let b = generate(&l, backend, p);
+                assert_eq!(a, b, "{} {} {p:?}", l.name(), backend.name());
                 // A fresh load and design gives the same bytes too.
-                let again = common::load(&l.path).generate(lang, p);
+                let again = generate(&common::load(&l.path), backend, p);
                 assert_eq!(a, again);
                 for f in &a {
                     let first = f.contents.lines().next().unwrap_or("");
