@@ -99,6 +99,7 @@ impl GeneratedFile {
 
 /// One estimate as the templates see it.
 #[derive(Clone, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub struct EstimateView {
     /// Its index in `rho`.
     pub index: usize,
@@ -111,6 +112,7 @@ pub struct EstimateView {
 /// Everything the templates print, as text in the backend's syntax: what a [`Backend`]
 /// renders its files from. Backend-specific text beyond this is computed by the backend.
 #[derive(Clone, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub struct View {
     /// The provenance line ([`Provenance::line`]).
     pub provenance: String,

@@ -72,11 +72,11 @@ impl Local {
 /// A leaf of an expression.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Operand {
-    /// w[k] (the reference and its derivatives).
+    /// `w[k]` (the reference and its derivatives).
     W(usize),
-    /// x[k] (the measured state).
+    /// `x[k]` (the measured state).
     X(usize),
-    /// The current estimate rho[j].
+    /// The current estimate `rho[j]`.
     Rho(usize),
     /// The control input u (after saturation).
     U,
@@ -165,7 +165,7 @@ pub enum Place {
     Local(Local),
     /// A local assigned again (C: plain assignment; Rust: shadowing `let`).
     Reassign(Local),
-    /// The estimate rho[j] in the state.
+    /// The estimate `rho[j]` in the state.
     Rho(usize),
 }
 

@@ -70,7 +70,7 @@ pub enum CodegenError {
 /// Generates the controller of `design` with `backend` in `precision`: `<prefix>.h` and
 /// `<prefix>.c` for C, `<prefix>.rs` for Rust, in that order.
 ///
-/// `backend` is a `&dyn Backend` (from [`backend`] or [`backends`]; an item of the latter as
+/// `backend` is a `&dyn Backend` (from [`backend()`] or [`backends`]; an item of the latter as
 /// a `for` loop gives it works too) or a [`Lang`].
 pub fn generate<'b>(
     design: &Design,

@@ -37,6 +37,7 @@ impl fmt::Display for WriteReport {
 /// Why files could not be written. Every message names the offending path; on any error
 /// nothing partial is left behind (see [`write_files`] and [`replace_dir`]).
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum WriteError {
     /// A file name that is not a safe relative path.
     #[error("refusing to write `{name}`: {why}")]
@@ -93,26 +94,26 @@ fn name_problem(name: &str) -> Option<&'static str> {
         return Some("the name is empty");
     }
     if name.starts_with('/') || Path::new(name).has_root() || Path::new(name).is_absolute() {
-        return Some("an absolute path");
+        return Some("it is an absolute path");
     }
     if name.contains('\\') {
-        return Some("a backslash (folders are separated by `/`)");
+        return Some("it contains a backslash (folders are separated by `/`)");
     }
     if name.chars().any(char::is_control) {
-        return Some("a control character");
+        return Some("it contains a control character");
     }
     for c in name.split('/') {
         if c.is_empty() {
-            return Some("an empty path component");
+            return Some("it has an empty path component");
         }
         if c == ".." {
-            return Some("a `..` component");
+            return Some("it has a `..` component");
         }
         if c.starts_with('.') {
-            return Some("a component starting with `.`");
+            return Some("it has a component starting with `.`");
         }
         if c.contains(':') {
-            return Some("a `:` (a drive or stream on some systems)");
+            return Some("it contains a `:` (a drive or stream on some systems)");
         }
     }
     None
@@ -208,8 +209,8 @@ fn temporary(
 /// Writes `files` into `dir` (created if missing) all or nothing: every changed file goes to
 /// a temporary in its target folder first, then all are renamed into place. A file whose
 /// bytes are unchanged is not rewritten (its modification time stays). Names are relative
-/// paths that may contain folders (`c/f64/two_wheel.h`); see the [module](self) for what is
-/// refused.
+/// paths that may contain folders (`c/f64/two_wheel.h`); names that could reach outside
+/// `dir` are refused ([`WriteError::BadName`]).
 ///
 /// On an error before the renames, nothing is changed: no temporary is left and the folders
 /// created for the files are removed again. A rename can fail only if the system fails
