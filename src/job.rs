@@ -3,7 +3,7 @@
 //! as a list of files, built in memory and written by the caller in one go; and the
 //! scenario runs and their text shared with `gearforge simulate`.
 
-use crate::codegen::{GeneratedFile, Lang, Precision};
+use crate::codegen::{self, GeneratedFile, Precision};
 use crate::core::control::Design;
 use crate::core::reduce;
 use crate::core::scenario::Setup;
@@ -125,14 +125,12 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     file("derivation.json".into(), reduce::to_json(d));
     file("derivation.tex".into(), reduce::to_latex(d));
     file("design.json".into(), pretty(&design_json(design)));
-    for (lang, precision, dir) in [
-        (Lang::C, Precision::F64, "c/f64"),
-        (Lang::C, Precision::F32, "c/f32"),
-        (Lang::Rust, Precision::F64, "rust/f64"),
-        (Lang::Rust, Precision::F32, "rust/f32"),
-    ] {
-        for f in crate::generate(project, lang, precision)? {
-            file(format!("{dir}/{}", f.name), f.contents);
+    for backend in codegen::backends() {
+        for precision in [Precision::F64, Precision::F32] {
+            for f in crate::generate(project, *backend, precision)? {
+                let dir = format!("{}/{}", backend.name(), precision.name());
+                file(format!("{dir}/{}", f.name), f.contents);
+            }
         }
     }
     let mut scenarios = Vec::new();

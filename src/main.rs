@@ -5,7 +5,7 @@
 
 use clap::{Parser, Subcommand, ValueEnum};
 use gearforge::Project;
-use gearforge::codegen::{GeneratedFile, Precision};
+use gearforge::codegen::{self, Backend, GeneratedFile, Precision};
 use gearforge::core::model::Projection;
 use gearforge::core::reduce;
 use gearforge::job;
@@ -92,9 +92,9 @@ enum Command {
     Generate {
         /// The model file (YAML).
         model: PathBuf,
-        /// The target language.
-        #[arg(long, value_enum)]
-        lang: LangArg,
+        /// The target language (a code generation backend).
+        #[arg(long, value_parser = backend_names())]
+        lang: String,
         /// The floating-point type of the generated code.
         #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
         precision: PrecisionArg,
@@ -113,10 +113,13 @@ enum Command {
     },
 }
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum LangArg {
-    C,
-    Rust,
+/// The `--lang` values: the names of the code generation backends.
+fn backend_names() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(
+        codegen::backends()
+            .iter()
+            .map(|b| clap::builder::PossibleValue::new(b.name()).help(b.description())),
+    )
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -305,15 +308,9 @@ fn write_one(path: &Path, contents: String) -> Result<(), Failure> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    write::write_files(dir, &[GeneratedFile { name, contents }])
-        .map(|_| ())
-        .map_err(|e| Failure {
-            cause: format!("cannot write {}", path.display()),
-            details: vec![e],
-        })
+    codegen::write_files(dir, &[GeneratedFile::new(name, contents)])?;
+    Ok(())
 }
-
-mod write;
 
 fn run(cli: Cli) -> Result<String, Failure> {
     match cli.command {
@@ -323,19 +320,16 @@ fn run(cli: Cli) -> Result<String, Failure> {
             precision,
             out,
         } => {
-            let lang = match lang {
-                LangArg::C => gearforge::codegen::Lang::C,
-                LangArg::Rust => gearforge::codegen::Lang::Rust,
-            };
             let precision = match precision {
                 PrecisionArg::F32 => Precision::F32,
                 PrecisionArg::F64 => Precision::F64,
             };
-            let files = gearforge::generate(&load(&model)?, lang, precision)?;
-            write::write_files(&out, &files).map_err(|e| Failure {
-                cause: format!("cannot write into {}", out.display()),
-                details: vec![e],
-            })
+            let backend: &dyn Backend = codegen::backend(&lang).ok_or_else(|| Failure {
+                cause: format!("no backend `{lang}`"),
+                details: vec![],
+            })?;
+            let files = gearforge::generate(&load(&model)?, backend, precision)?;
+            Ok(codegen::write_files(&out, &files)?.to_string())
         }
         Command::Verify { model, scenario } => {
             let project = load(&model)?;
@@ -370,10 +364,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
                 eprint!("{}", job.verification);
                 return Err(verification_failed(&job.verification));
             }
-            let written = write::replace_dir(&out, &job.files).map_err(|e| Failure {
-                cause: format!("cannot write {}", out.display()),
-                details: vec![e],
-            })?;
+            let written = codegen::replace_dir(&out, &job.files)?.written;
             let mut report = job.summary;
             report.push_str(&format!(
                 "\nwrote {} files into {}\n",
@@ -381,7 +372,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
                 out.display()
             ));
             for f in &written {
-                report.push_str(&format!("  {}\n", out.join(f).display()));
+                report.push_str(&format!("  {}\n", f.display()));
             }
             Ok(report)
         }

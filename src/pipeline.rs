@@ -1,7 +1,9 @@
 //! The stages above the core: code generation for a [`Project`] and the full `check` (every
 //! core stage, then code generation's own checks for every backend and precision).
 
-use crate::codegen::{self, CodegenError, GeneratedFile, Lang, Precision, Provenance};
+use crate::codegen::{
+    self, Backend, CodegenError, GeneratedFile, Precision, Provenance, WriteError,
+};
 use crate::core::{CheckReport, Project, StageError};
 use crate::verify::VerifyError;
 
@@ -40,8 +42,8 @@ pub enum Error {
         message: String,
     },
     /// Writing output failed.
-    #[error("{0}")]
-    Write(String),
+    #[error(transparent)]
+    Write(#[from] WriteError),
 }
 
 impl Error {
@@ -71,7 +73,7 @@ pub fn provenance(project: &Project) -> Provenance {
 /// The generated controller of `project` for `backend` in `precision`.
 pub fn generate(
     project: &Project,
-    backend: Lang,
+    backend: &dyn Backend,
     precision: Precision,
 ) -> Result<Vec<GeneratedFile>, Error> {
     let design = project.design()?;
@@ -87,9 +89,9 @@ pub fn generate(
 /// and code generation's (identifiers, constants) for every backend and precision.
 pub fn check(project: &Project) -> Result<CheckReport, Error> {
     let report = project.check()?;
-    for backend in [Lang::C, Lang::Rust] {
+    for backend in codegen::backends() {
         for precision in [Precision::F64, Precision::F32] {
-            generate(project, backend, precision)?;
+            generate(project, *backend, precision)?;
         }
     }
     Ok(report)

@@ -15,7 +15,7 @@
 // controller).
 #![allow(unsafe_code)]
 
-use crate::codegen::{self, CodegenError, GeneratedFile, Lang, Precision, Provenance};
+use crate::codegen::{self, CodegenError, Lang, Precision, Provenance, WriteError};
 use crate::core::control::Design;
 use crate::core::sim::Controller;
 use crate::verify::{Outputs, Recording};
@@ -55,6 +55,9 @@ pub enum SilError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The generated files could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
     /// The C compiler could not be started.
     #[error("cannot run the C compiler `{compiler}`: {source}")]
     NoCompiler {
@@ -82,14 +85,6 @@ pub enum SilError {
 fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> SilError {
     let what = what.into();
     move |source| SilError::Io { what, source }
-}
-
-fn write_files(dir: &Path, files: &[GeneratedFile]) -> Result<(), SilError> {
-    for f in files {
-        std::fs::write(dir.join(&f.name), &f.contents)
-            .map_err(io(format!("cannot write {}", f.name)))?;
-    }
-    Ok(())
 }
 
 /// Runs the C compiler with `args` in `dir`; the error carries its diagnostics.
@@ -158,7 +153,7 @@ impl CLibrary {
         let files = codegen::generate(design, Lang::C, precision, &sil_provenance())?;
         let prefix = &design.model;
         let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
-        write_files(dir.path(), &files)?;
+        codegen::write_files(dir.path(), &files)?;
         let shim = format!(
             "#include <stddef.h>\n#include \"{prefix}.h\"\nsize_t gearforge_sil_state_size(void);\nsize_t gearforge_sil_state_size(void) {{ return sizeof({prefix}_state); }}\n"
         );
@@ -413,7 +408,7 @@ pub fn run_driver(
     let prefix = &design.model;
     let (n, m) = (rec.n, rec.m);
     let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
-    write_files(dir.path(), &files)?;
+    codegen::write_files(dir.path(), &files)?;
     std::fs::write(
         dir.path().join("driver.c"),
         driver_source(prefix, precision, n, m),

@@ -8,7 +8,7 @@
 
 mod common;
 
-use gearforge::codegen::{Lang, Precision};
+use gearforge::codegen::Precision;
 use gearforge::core::model::ModelErrors;
 use gearforge::sil::CLibrary;
 use gearforge::verify;
@@ -497,10 +497,14 @@ fn located(stage: &str, text: &str, errs: &ModelErrors) -> Result<(), TestCaseEr
 /// Generates every language and precision, then compiles the C f64 and replays the closed
 /// loop of every scenario that sets up against the reference: bit-identical.
 fn sil_check(project: &Project, text: &str) -> Result<usize, TestCaseError> {
-    for lang in [Lang::C, Lang::Rust] {
+    for backend in gearforge::codegen::backends() {
         for p in common::PRECISIONS {
-            let files = gearforge::generate(project, lang, p);
-            prop_assert!(files.is_ok(), "{lang:?} {p:?}: {:?}\n{text}", files.err());
+            let files = gearforge::generate(project, *backend, p);
+            prop_assert!(
+                files.is_ok(),
+                "{backend:?} {p:?}: {:?}\n{text}",
+                files.err()
+            );
         }
     }
     let mut checked = 0;
