@@ -1,5 +1,5 @@
 # vcm2012.yaml: the numerical example of section 4 of Ha, Chinh & Phuoc, "Robust and adaptive
-# tracking control of two-wheel-gearing transmission systems", VCM 2012 (see PAPER.md).
+# tracking control of two-wheel-gearing transmission systems", VCM 2012 (see docs/method.md).
 #
 # The plant is given directly in the uncertain input-output normal form (5):
 #   x_k' = x_{k+1} (k = 1..3),   x4' = theta_f^T x + theta_g u + d(t),   |d| <= 0.5,
@@ -53,7 +53,7 @@ scenarios:
       tf3: "1 + 0.2*sin(0.5*t)"
       tf4: "1 + 0.2*sin(0.5*t)"
     projection: none
-  # x(0) = 0 with the printed law: thetahat_g crosses zero and u diverges (PAPER.md section 5).
+  # x(0) = 0 with the printed law: thetahat_g crosses zero and u diverges (docs/method.md, section 4).
   zero_start:
     duration: 70
     reference: { kind: sine, amplitude: 1, frequency: 0.1 }
