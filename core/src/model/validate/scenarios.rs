@@ -1,0 +1,447 @@
+//! `scenarios:`: simulation set-ups, their references and noise.
+
+use super::{Ctx, Rule, list, loc_of, located, show};
+use crate::model::raw::*;
+use crate::model::types::*;
+use std::collections::{BTreeMap, BTreeSet};
+
+impl Ctx<'_> {
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn scenario(
+        &mut self,
+        name: &S<String>,
+        raw: &S<RawScenario>,
+        key: &str,
+        plant: Option<&Plant>,
+        order: Option<usize>,
+        controller: Option<&ControllerSpec>,
+    ) -> Option<Scenario> {
+        let s = &raw.value;
+        let mut ok = true;
+        let ts = controller.map(|c| c.sample_time.value);
+        let duration = self.num(&s.duration, &format!("{key}.duration"), Rule::Positive);
+        if let (Some(d), Some(ts)) = (&duration, ts)
+            && d.value < ts
+        {
+            self.err(
+                d.loc,
+                format!("{key}.duration"),
+                format!(
+                    "the duration {} is shorter than one controller sample time {}",
+                    show(d.value),
+                    show(ts)
+                ),
+            );
+            ok = false;
+        }
+        let step = match &s.step {
+            Some(st) => {
+                let st = self.num(st, &format!("{key}.step"), Rule::Positive);
+                if let (Some(h), Some(ts)) = (&st, ts) {
+                    let k = ts / h.value;
+                    if h.value > ts {
+                        self.err(
+                            h.loc,
+                            format!("{key}.step"),
+                            format!(
+                                "the integration step {} exceeds the sample time {}; it must be \
+                                 <= the sample time and divide it",
+                                show(h.value),
+                                show(ts)
+                            ),
+                        );
+                        ok = false;
+                    } else if (k - k.round()).abs() > 1e-9 * k {
+                        self.err(
+                            h.loc,
+                            format!("{key}.step"),
+                            format!(
+                                "the integration step {} does not divide the sample time {}; \
+                                 use the sample time divided by a whole number",
+                                show(h.value),
+                                show(ts)
+                            ),
+                        );
+                        ok = false;
+                    }
+                }
+                ok &= st.is_some();
+                st
+            }
+            None => None,
+        };
+        let reference = self.reference(&s.reference, &format!("{key}.reference"));
+        let plant_kind = self.choice(
+            s.plant.as_ref(),
+            &format!("{key}.plant"),
+            &[
+                ("normal_form", PlantKind::NormalForm),
+                ("physical", PlantKind::Physical),
+            ],
+            PlantKind::NormalForm,
+        );
+        if let (Some(PlantKind::Physical), Some(Plant::NormalForm(_)), Some(p)) =
+            (plant_kind, plant, &s.plant)
+        {
+            self.err(
+                loc_of(p),
+                format!("{key}.plant"),
+                "`plant: physical` needs a `train` or `equations` description; this model gives \
+                 the normal form directly, so use `plant: normal_form`",
+            );
+            ok = false;
+        }
+        let dim = match (plant_kind, plant) {
+            (Some(PlantKind::Physical), Some(Plant::Train(t))) => Some(2 * t.bodies.len()),
+            (Some(PlantKind::Physical), Some(Plant::Equations(e))) => Some(2 * e.coordinates.len()),
+            (Some(PlantKind::NormalForm), _) => order,
+            _ => None,
+        };
+        let initial_state = match &s.initial_state {
+            Some(x0) => {
+                let k = format!("{key}.initial_state");
+                let v = self.nums(&x0.value, &k, Rule::Any);
+                if let Some(n) = dim
+                    && x0.value.len() != n
+                {
+                    let what = match plant_kind {
+                        Some(PlantKind::Physical) => "angles then velocities of the physical plant",
+                        _ => "states x1..xn of the normal form",
+                    };
+                    self.err(
+                        loc_of(x0),
+                        &k,
+                        format!(
+                            "the initial state needs {n} numbers ({what}), found {}",
+                            x0.value.len()
+                        ),
+                    );
+                    ok = false;
+                }
+                v
+            }
+            None => Some(vec![0.0; dim.unwrap_or(0)]),
+        };
+        let noise = self.noise(s.noise.as_ref(), &format!("{key}.noise"));
+        let measurement_noise = self.noise(
+            s.measurement_noise.as_ref(),
+            &format!("{key}.measurement_noise"),
+        );
+        let mut truth = BTreeMap::new();
+        for (k, v) in &s.truth.0 {
+            let tk = format!("{key}.truth.{}", k.value);
+            if !self.param_names.contains(&k.value) {
+                self.err(
+                    loc_of(k),
+                    &tk,
+                    format!(
+                        "`{}` is not a declared parameter; truth overrides parameters ({})",
+                        k.value,
+                        list(&self.param_names)
+                    ),
+                );
+                ok = false;
+            }
+            match self.time_expr(v, &tk, true) {
+                Some(e) => {
+                    truth.insert(k.value.clone(), e);
+                }
+                None => ok = false,
+            }
+        }
+        let projection = match &s.projection {
+            Some(p) => {
+                let p = self.projection(Some(p), &format!("{key}.projection"));
+                ok &= p.is_some();
+                p
+            }
+            None => None,
+        };
+        let physical_train = match (plant_kind, plant) {
+            (Some(PlantKind::Physical), Some(Plant::Train(t))) => Some(t),
+            _ => None,
+        };
+        let needs = "is simulated only in the physical train: use it in a model with `train` and \
+                     set `plant: physical`";
+        let mut backlash = Vec::new();
+        for (i, b) in s.backlash.iter().enumerate() {
+            let bk = format!("{key}.backlash[{i}]");
+            let Some(t) = physical_train else {
+                // An invalid plant has its own errors; do not cascade.
+                if plant.is_some() {
+                    self.err(loc_of(b), &bk, format!("backlash {needs}"));
+                }
+                ok = false;
+                continue;
+            };
+            let width = self.num(&b.value.width, &format!("{bk}.width"), Rule::NonNegative);
+            let idx = &b.value.coupling;
+            let coupling = usize::try_from(idx.value)
+                .ok()
+                .filter(|i| *i < t.couplings.len());
+            match coupling.map(|i| &t.couplings[i].kind) {
+                None => {
+                    self.err(
+                        loc_of(idx),
+                        format!("{bk}.coupling"),
+                        format!(
+                            "no coupling {}; the index must be in 0..{} (train.couplings)",
+                            idx.value,
+                            t.couplings.len()
+                        ),
+                    );
+                    ok = false;
+                }
+                Some(CouplingKind::RigidMesh { .. }) => {
+                    self.err(
+                        loc_of(idx),
+                        format!("{bk}.coupling"),
+                        format!(
+                            "coupling {} is a rigid_mesh; backlash needs an elastic coupling \
+                             (mesh or shaft)",
+                            idx.value
+                        ),
+                    );
+                    ok = false;
+                }
+                Some(_) => {}
+            }
+            if let (Some(c), Some(w)) = (coupling, width) {
+                backlash.push(Backlash {
+                    coupling: Located {
+                        value: c,
+                        loc: loc_of(idx),
+                    },
+                    width: w.value,
+                });
+            } else {
+                ok = false;
+            }
+        }
+        let mut coulomb = Vec::new();
+        for (i, c) in s.coulomb.iter().enumerate() {
+            let ck = format!("{key}.coulomb[{i}]");
+            let Some(t) = physical_train else {
+                if plant.is_some() {
+                    self.err(loc_of(c), &ck, format!("coulomb friction {needs}"));
+                }
+                ok = false;
+                continue;
+            };
+            let torque = self.num(&c.value.torque, &format!("{ck}.torque"), Rule::NonNegative);
+            let body = &c.value.body;
+            if !t.bodies.iter().any(|b| b.name.value == body.value) {
+                self.err(
+                    loc_of(body),
+                    format!("{ck}.body"),
+                    format!(
+                        "no body `{}`; the bodies are {}",
+                        body.value,
+                        list(t.bodies.iter().map(|b| &b.name.value))
+                    ),
+                );
+                ok = false;
+            }
+            match torque {
+                Some(tq) => coulomb.push(Coulomb {
+                    body: located(body),
+                    torque: tq.value,
+                }),
+                None => ok = false,
+            }
+        }
+        let jitter = self.noise(s.jitter.as_ref(), &format!("{key}.jitter"));
+        if let (Some(Some(j)), Some(raw)) = (&jitter, &s.jitter)
+            && j.bound >= 1.0
+        {
+            self.err(
+                loc_of(raw),
+                format!("{key}.jitter.bound"),
+                format!(
+                    "the jitter bound is a fraction of the sample time and must be below 1, not {}",
+                    show(j.bound)
+                ),
+            );
+            ok = false;
+        }
+        let actuator_limit = match &s.actuator_limit {
+            Some(l) => {
+                let v = self.num(l, &format!("{key}.actuator_limit"), Rule::Positive);
+                ok &= v.is_some();
+                v
+            }
+            None => None,
+        };
+        if !ok {
+            return None;
+        }
+        Some(Scenario {
+            name: located(name),
+            duration: duration?,
+            step,
+            reference: reference?,
+            initial_state: initial_state?,
+            noise: noise?,
+            measurement_noise: measurement_noise?,
+            truth,
+            plant: plant_kind?,
+            projection,
+            backlash,
+            coulomb,
+            jitter: jitter?,
+            actuator_limit,
+        })
+    }
+
+    /// An expression in `t` (and, when `params`, parameters: their declared values).
+    fn time_expr(&mut self, v: &ExprText, key: &str, params: bool) -> Option<LocExpr> {
+        let e = self.parse_expr(v, key)?;
+        if e.value.has_derivative() {
+            self.err(
+                e.loc,
+                key,
+                "a time derivative (') is not allowed here; give an expression in `t`",
+            );
+            return None;
+        }
+        let names: BTreeSet<String> = if params {
+            self.param_names.clone()
+        } else {
+            BTreeSet::new()
+        };
+        let what = if params {
+            format!(
+                "only `t` and declared parameters ({}) may appear here",
+                list(&names)
+            )
+        } else {
+            "only the time `t` may appear in a reference expression".to_owned()
+        };
+        self.check_symbols(
+            &e.value,
+            &v.value,
+            e.loc,
+            key,
+            &|s| s == "t" || names.contains(s),
+            &what,
+        )
+        .then_some(e)
+    }
+
+    fn reference(&mut self, r: &S<RawReference>, key: &str) -> Option<Located<Reference>> {
+        let raw = &r.value;
+        const KINDS: [&str; 3] = ["sine", "smooth_step", "expression"];
+        let kind = raw.kind.value.as_str();
+        if !KINDS.contains(&kind) {
+            self.err(
+                loc_of(&raw.kind),
+                format!("{key}.kind"),
+                format!(
+                    "unknown reference kind `{kind}`; expected one of {}",
+                    list(KINDS)
+                ),
+            );
+            return None;
+        }
+        let fields: [(&str, Option<Loc>); 5] = [
+            ("amplitude", raw.amplitude.as_ref().map(loc_of)),
+            ("frequency", raw.frequency.as_ref().map(loc_of)),
+            ("start", raw.start.as_ref().map(loc_of)),
+            ("rise_time", raw.rise_time.as_ref().map(loc_of)),
+            ("expr", raw.expr.as_ref().map(loc_of)),
+        ];
+        let (allowed, required, describe): (&[&str], &[&str], &str) = match kind {
+            "sine" => (
+                &["amplitude", "frequency"],
+                &["amplitude", "frequency"],
+                "`amplitude` and `frequency` (rad/s)",
+            ),
+            "smooth_step" => (
+                &["amplitude", "start", "rise_time"],
+                &["amplitude", "rise_time"],
+                "`amplitude`, `rise_time` > 0 and optional `start`",
+            ),
+            _ => (&["expr"], &["expr"], "`expr`, an expression in `t`"),
+        };
+        let mut ok = true;
+        for (f, l) in fields {
+            match (l, allowed.contains(&f)) {
+                (Some(l), false) => {
+                    self.err(
+                        l,
+                        format!("{key}.{f}"),
+                        format!("a `{kind}` reference has no `{f}`; it takes {describe}"),
+                    );
+                    ok = false;
+                }
+                (None, _) if required.contains(&f) => {
+                    self.err(
+                        loc_of(r),
+                        format!("{key}.{f}"),
+                        format!("a `{kind}` reference needs `{f}`; it takes {describe}"),
+                    );
+                    ok = false;
+                }
+                _ => {}
+            }
+        }
+        if !ok {
+            return None;
+        }
+        let num = |ctx: &mut Self, v: &Option<S<f64>>, f: &str, rule: Rule| {
+            v.as_ref()
+                .and_then(|v| ctx.num(v, &format!("{key}.{f}"), rule))
+                .map(|x| x.value)
+        };
+        let value = match kind {
+            "sine" => {
+                let a = num(self, &raw.amplitude, "amplitude", Rule::Any);
+                let f = num(self, &raw.frequency, "frequency", Rule::Any);
+                Reference::Sine {
+                    amplitude: a?,
+                    frequency: f?,
+                }
+            }
+            "smooth_step" => {
+                let a = num(self, &raw.amplitude, "amplitude", Rule::Any);
+                let start = match &raw.start {
+                    Some(_) => num(self, &raw.start, "start", Rule::Any),
+                    None => Some(0.0),
+                };
+                let rise = num(self, &raw.rise_time, "rise_time", Rule::Positive);
+                Reference::SmoothStep {
+                    amplitude: a?,
+                    start: start?,
+                    rise_time: rise?,
+                }
+            }
+            _ => {
+                let e = self.time_expr(raw.expr.as_ref()?, &format!("{key}.expr"), false)?;
+                Reference::Expression(e.value)
+            }
+        };
+        Some(Located {
+            value,
+            loc: loc_of(r),
+        })
+    }
+
+    /// `None` on error; `Some(None)` when absent.
+    fn noise(&mut self, n: Option<&S<RawNoise>>, key: &str) -> Option<Option<Noise>> {
+        let Some(n) = n else {
+            return Some(None);
+        };
+        let kind = self.choice(
+            n.value.kind.as_ref(),
+            &format!("{key}.kind"),
+            &[("uniform", NoiseKind::Uniform)],
+            NoiseKind::Uniform,
+        );
+        let bound = self.num(&n.value.bound, &format!("{key}.bound"), Rule::NonNegative);
+        Some(Some(Noise {
+            kind: kind?,
+            bound: bound?.value,
+            seed: n.value.seed,
+        }))
+    }
+}

@@ -1,0 +1,328 @@
+//! `train:`: bodies, couplings, input and output.
+
+use super::{Ctx, list, loc_of, located, show};
+use crate::expr::Interval;
+use crate::model::raw::*;
+use crate::model::types::*;
+
+impl Ctx<'_> {
+    pub(super) fn train(&mut self, raw: &S<RawTrain>) -> Option<Train> {
+        let t = &raw.value;
+        let mut ok = true;
+        if t.bodies.value.is_empty() {
+            self.err(
+                loc_of(&t.bodies),
+                "train.bodies",
+                "a train needs at least two bodies (the input and the output)",
+            );
+            ok = false;
+        }
+        let mut bodies = Vec::new();
+        for (i, b) in t.bodies.value.iter().enumerate() {
+            let key = format!("train.bodies[{i}]");
+            ok &= self.symbol_name(&b.value.name, &format!("{key}.name"), "body");
+            let inertia = self.param_expr(&b.value.inertia, &format!("{key}.inertia"));
+            if let Some(e) = &inertia {
+                self.check_sign(e, &format!("{key}.inertia"), "the inertia", true);
+            }
+            let damping = match &b.value.damping {
+                Some(d) => {
+                    let e = self.param_expr(d, &format!("{key}.damping"));
+                    if let Some(e) = &e {
+                        self.check_sign(e, &format!("{key}.damping"), "the damping", false);
+                    }
+                    ok &= e.is_some();
+                    e
+                }
+                None => None,
+            };
+            match inertia {
+                Some(inertia) => bodies.push(Body {
+                    name: located(&b.value.name),
+                    inertia,
+                    damping,
+                    loc: loc_of(b),
+                }),
+                None => ok = false,
+            }
+        }
+        let names: Vec<String> = t
+            .bodies
+            .value
+            .iter()
+            .map(|b| b.value.name.value.clone())
+            .collect();
+        let exists = |n: &str| names.iter().any(|b| b == n);
+        let body_list = list(&names);
+        let mut couplings = Vec::new();
+        let mut edges: Vec<(usize, usize)> = Vec::new();
+        let mut ends_ok = true;
+        for (i, c) in t.couplings.iter().enumerate() {
+            let key = format!("train.couplings[{i}]");
+            let mut ends = Vec::new();
+            for (end, v) in [("from", &c.value.from), ("to", &c.value.to)] {
+                if exists(&v.value) {
+                    ends.push(names.iter().position(|b| *b == v.value));
+                } else {
+                    self.err(
+                        loc_of(v),
+                        format!("{key}.{end}"),
+                        format!("no body `{}`; the bodies are {body_list}", v.value),
+                    );
+                    ok = false;
+                    ends_ok = false;
+                }
+            }
+            if c.value.from.value == c.value.to.value {
+                self.err(
+                    loc_of(&c.value.to),
+                    format!("{key}.to"),
+                    format!(
+                        "a coupling connects two different bodies, but both ends are `{}`",
+                        c.value.from.value
+                    ),
+                );
+                ok = false;
+                ends_ok = false;
+            }
+            if let [Some(Some(a)), Some(Some(b))] = [ends.first(), ends.get(1)] {
+                edges.push((*a, *b));
+            }
+            match self.coupling_kind(c, &key) {
+                Some(kind) => couplings.push(Coupling {
+                    from: located(&c.value.from),
+                    to: located(&c.value.to),
+                    kind,
+                    loc: loc_of(c),
+                }),
+                None => ok = false,
+            }
+        }
+        let rigid = couplings
+            .iter()
+            .filter(|c| matches!(c.kind, CouplingKind::RigidMesh { .. }))
+            .count();
+        if !t.bodies.value.is_empty() && rigid >= t.bodies.value.len() {
+            self.err(
+                loc_of(raw),
+                "train.couplings",
+                format!(
+                    "{rigid} rigid meshes between {} bodies leave no degree of freedom; a train \
+                     needs fewer rigid meshes than bodies",
+                    t.bodies.value.len()
+                ),
+            );
+            ok = false;
+        }
+        for (end, v) in [("input", &t.input), ("output", &t.output)] {
+            if !exists(&v.value) {
+                self.err(
+                    loc_of(v),
+                    format!("train.{end}"),
+                    format!("no body `{}`; the bodies are {body_list}", v.value),
+                );
+                ok = false;
+            }
+        }
+        if t.input.value == t.output.value && exists(&t.input.value) {
+            self.err(
+                loc_of(&t.output),
+                "train.output",
+                format!(
+                    "the output is the input body `{}`: there is nothing to derive; track another \
+                     body",
+                    t.input.value
+                ),
+            );
+            ok = false;
+        }
+        let start = names.iter().position(|b| *b == t.input.value);
+        if let (Some(start), true) = (start, ends_ok) {
+            let mut seen = vec![false; names.len()];
+            seen[start] = true;
+            let mut stack = vec![start];
+            while let Some(n) = stack.pop() {
+                for &(a, b) in &edges {
+                    for (x, y) in [(a, b), (b, a)] {
+                        if x == n && !seen[y] {
+                            seen[y] = true;
+                            stack.push(y);
+                        }
+                    }
+                }
+            }
+            let unreachable: Vec<usize> = (0..names.len()).filter(|i| !seen[*i]).collect();
+            if let Some(&first) = unreachable.first() {
+                self.err(
+                    loc_of(&t.bodies.value[first].value.name),
+                    format!("train.bodies[{first}]"),
+                    format!(
+                        "not connected to the input `{}` through couplings: {}; every body must \
+                         be reachable from the input",
+                        t.input.value,
+                        list(unreachable.iter().map(|i| &names[*i]))
+                    ),
+                );
+                ok = false;
+            }
+        }
+        if !ok {
+            return None;
+        }
+        Some(Train {
+            bodies,
+            couplings,
+            input: located(&t.input),
+            output: located(&t.output),
+        })
+    }
+
+    fn coupling_kind(&mut self, c: &S<RawCoupling>, key: &str) -> Option<CouplingKind> {
+        let r = &c.value;
+        const KINDS: [&str; 3] = ["mesh", "shaft", "rigid_mesh"];
+        let kind = r.kind.value.as_str();
+        if !KINDS.contains(&kind) {
+            self.err(
+                loc_of(&r.kind),
+                format!("{key}.kind"),
+                format!(
+                    "unknown coupling kind `{kind}`; expected one of {}",
+                    list(KINDS)
+                ),
+            );
+            return None;
+        }
+        let fields: [(&str, Option<Loc>); 4] = [
+            ("radii", r.radii.as_ref().map(loc_of)),
+            ("stiffness", r.stiffness.as_ref().map(loc_of)),
+            ("damping", r.damping.as_ref().map(loc_of)),
+            ("ratio", r.ratio.as_ref().map(loc_of)),
+        ];
+        let (allowed, describe): (&[&str], &str) = match kind {
+            "mesh" => (
+                &["radii", "stiffness"],
+                "`radii: [r_from, r_to]` and `stiffness`",
+            ),
+            "shaft" => (
+                &["stiffness", "damping"],
+                "`stiffness` and optional `damping`",
+            ),
+            _ => (&["ratio"], "`ratio`"),
+        };
+        let mut ok = true;
+        for (f, l) in fields {
+            if let (Some(l), false) = (l, allowed.contains(&f)) {
+                self.err(
+                    l,
+                    format!("{key}.{f}"),
+                    format!("a `{kind}` coupling has no `{f}`; it takes {describe}"),
+                );
+                ok = false;
+            }
+        }
+        let mut required = |ctx: &mut Self, f: &str, present: bool| {
+            if !present {
+                ctx.err(
+                    loc_of(c),
+                    format!("{key}.{f}"),
+                    format!("a `{kind}` coupling needs `{f}`; it takes {describe}"),
+                );
+                ok = false;
+            }
+        };
+        match kind {
+            "mesh" => {
+                required(self, "radii", r.radii.is_some());
+                required(self, "stiffness", r.stiffness.is_some());
+            }
+            "shaft" => required(self, "stiffness", r.stiffness.is_some()),
+            _ => required(self, "ratio", r.ratio.is_some()),
+        }
+        if !ok {
+            return None;
+        }
+        let stiffness = |ctx: &mut Self| -> Option<LocExpr> {
+            let s = r.stiffness.as_ref()?;
+            let k = format!("{key}.stiffness");
+            let e = ctx.param_expr(s, &k)?;
+            ctx.check_sign(&e, &k, "the stiffness", true);
+            Some(e)
+        };
+        match kind {
+            "mesh" => {
+                let radii = r.radii.as_ref()?;
+                let rkey = format!("{key}.radii");
+                if radii.value.len() != 2 {
+                    self.err(
+                        loc_of(radii),
+                        &rkey,
+                        format!(
+                            "a mesh has two radii `[r_from, r_to]`, found {}",
+                            radii.value.len()
+                        ),
+                    );
+                    let _ = stiffness(self);
+                    return None;
+                }
+                let mut rs = Vec::new();
+                for (i, v) in radii.value.iter().enumerate() {
+                    let k = format!("{rkey}[{i}]");
+                    if let Some(e) = self.param_expr(v, &k) {
+                        self.check_sign(&e, &k, "the radius", true);
+                        rs.push(e);
+                    }
+                }
+                let k = stiffness(self);
+                let [a, b]: [LocExpr; 2] = rs.try_into().ok()?;
+                Some(CouplingKind::Mesh {
+                    radii: [a, b],
+                    stiffness: k?,
+                })
+            }
+            "shaft" => {
+                let k = stiffness(self);
+                let damping = match &r.damping {
+                    Some(d) => {
+                        let dk = format!("{key}.damping");
+                        let e = self.param_expr(d, &dk)?;
+                        self.check_sign(&e, &dk, "the damping", false);
+                        Some(e)
+                    }
+                    None => None,
+                };
+                Some(CouplingKind::Shaft {
+                    stiffness: k?,
+                    damping,
+                })
+            }
+            _ => {
+                let rk = format!("{key}.ratio");
+                let e = self.param_expr(r.ratio.as_ref()?, &rk)?;
+                let params = &self.params;
+                let iv = e.value.eval_interval(&|s: &str| {
+                    params.get(s).map(|p| {
+                        let (lo, hi) = p.range();
+                        Interval::new(lo, hi)
+                    })
+                });
+                if let Ok(iv) = iv
+                    && iv.sign().is_none()
+                {
+                    self.err(
+                        e.loc,
+                        &rk,
+                        format!(
+                            "the gear ratio `{}` must not be zero, but over the parameter ranges \
+                             it lies in [{}, {}]",
+                            e.value,
+                            show(iv.lo()),
+                            show(iv.hi())
+                        ),
+                    );
+                    return None;
+                }
+                Some(CouplingKind::RigidMesh { ratio: e })
+            }
+        }
+    }
+}
