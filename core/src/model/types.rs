@@ -39,6 +39,46 @@ impl<T: PartialEq> PartialEq for Located<T> {
 /// An expression from the model with its location (the YAML string's first character).
 pub type LocExpr = Located<Expr>;
 
+/// A closed set of YAML keywords (the values of `kind:`, `function:`, `structure:` ...): an
+/// enum that owns its keyword table.
+pub trait KeywordSet: Copy + 'static {
+    /// Every value, in the order the keywords are listed in messages.
+    const ALL: &'static [Self];
+    /// The keyword as written in a model file.
+    fn keyword(self) -> &'static str;
+    /// The value written as `keyword`, if any.
+    fn from_keyword(keyword: &str) -> Option<Self> {
+        Self::ALL.iter().copied().find(|k| k.keyword() == keyword)
+    }
+}
+
+/// Implements [`KeywordSet`] (and the same inherent items) for a plain enum from one table of
+/// `Variant => "keyword"`; a variant missing from the table does not compile.
+macro_rules! keywords {
+    ($ty:ident { $($variant:ident => $kw:literal),+ $(,)? }) => {
+        impl $ty {
+            /// Every value, in the order the keywords are listed in messages.
+            pub const ALL: &'static [$ty] = &[$($ty::$variant),+];
+            /// The keyword as written in a model file.
+            pub fn keyword(self) -> &'static str {
+                match self {
+                    $($ty::$variant => $kw),+
+                }
+            }
+            /// The value written as `keyword`, if any.
+            pub fn from_keyword(keyword: &str) -> Option<Self> {
+                <Self as KeywordSet>::from_keyword(keyword)
+            }
+        }
+        impl KeywordSet for $ty {
+            const ALL: &'static [$ty] = $ty::ALL;
+            fn keyword(self) -> &'static str {
+                $ty::keyword(self)
+            }
+        }
+    };
+}
+
 /// A loaded, validated model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Model {
@@ -135,6 +175,61 @@ pub struct Train {
     pub output: Located<String>,
 }
 
+impl Plant {
+    /// The state dimension of the physical plant a `plant: physical` scenario integrates:
+    /// [`Train::physical_state_dimension`] for a train, 2 per coordinate for equations, `None`
+    /// for a normal form (which has no physical plant).
+    pub fn physical_state_dimension(&self) -> Option<usize> {
+        match self {
+            Plant::Train(t) => Some(t.physical_state_dimension()),
+            Plant::Equations(e) => Some(2 * e.coordinates.len()),
+            Plant::NormalForm(_) => None,
+        }
+    }
+}
+
+impl Train {
+    /// The number of independent coordinates: one per group of bodies joined by rigid meshes
+    /// (for a train without loops of rigid meshes, bodies - rigid meshes). This is the number
+    /// of coordinates the reduction keeps (`ReducedTrain::coordinates`).
+    pub fn coordinate_count(&self) -> usize {
+        let n = self.bodies.len();
+        let index = |name: &str| self.bodies.iter().position(|b| b.name.value == name);
+        // Union-find over the bodies, joined by rigid meshes.
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let mut groups = n;
+        for c in &self.couplings {
+            match c.kind.kind() {
+                CouplingKeyword::RigidMesh => {}
+                CouplingKeyword::Mesh | CouplingKeyword::Shaft => continue,
+            }
+            let (Some(a), Some(b)) = (index(&c.from.value), index(&c.to.value)) else {
+                continue;
+            };
+            let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+            if ra != rb {
+                parent[ra] = rb;
+                groups -= 1;
+            }
+        }
+        groups
+    }
+
+    /// The state dimension of the physical train: an angle and a velocity per independent
+    /// coordinate, 2 * [`Train::coordinate_count`]. A `plant: physical` scenario's
+    /// `initial_state` has this many numbers; it is also the order of the normal form.
+    pub fn physical_state_dimension(&self) -> usize {
+        2 * self.coordinate_count()
+    }
+}
+
 /// A rigid body (a wheel, a rotor, a load).
 #[derive(Clone, Debug)]
 pub struct Body {
@@ -188,13 +283,35 @@ pub enum CouplingKind {
 impl CouplingKind {
     /// `mesh`, `shaft` or `rigid_mesh`.
     pub fn keyword(&self) -> &'static str {
+        self.kind().keyword()
+    }
+
+    /// Which kind of coupling this is, without its data.
+    pub fn kind(&self) -> CouplingKeyword {
         match self {
-            CouplingKind::Mesh { .. } => "mesh",
-            CouplingKind::Shaft { .. } => "shaft",
-            CouplingKind::RigidMesh { .. } => "rigid_mesh",
+            CouplingKind::Mesh { .. } => CouplingKeyword::Mesh,
+            CouplingKind::Shaft { .. } => CouplingKeyword::Shaft,
+            CouplingKind::RigidMesh { .. } => CouplingKeyword::RigidMesh,
         }
     }
 }
+
+/// The `kind:` of a coupling, as a keyword (see [`CouplingKind`] for the data of each kind).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CouplingKeyword {
+    /// `mesh`: an elastic gear mesh.
+    Mesh,
+    /// `shaft`: an elastic shaft.
+    Shaft,
+    /// `rigid_mesh`: a rigid gear mesh (a holonomic constraint).
+    RigidMesh,
+}
+
+keywords!(CouplingKeyword {
+    Mesh => "mesh",
+    Shaft => "shaft",
+    RigidMesh => "rigid_mesh",
+});
 
 /// `equations:`
 #[derive(Clone, Debug, PartialEq)]
@@ -288,6 +405,22 @@ pub enum SwitchFunction {
     Tanh,
 }
 
+impl SwitchFunction {
+    /// Whether the function needs a boundary-layer `width` (saturation and tanh do).
+    pub fn needs_width(self) -> bool {
+        match self {
+            SwitchFunction::Sign => false,
+            SwitchFunction::Saturation | SwitchFunction::Tanh => true,
+        }
+    }
+}
+
+keywords!(SwitchFunction {
+    Sign => "sign",
+    Saturation => "saturation",
+    Tanh => "tanh",
+});
+
 /// `adaptation:`
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adaptation {
@@ -314,6 +447,11 @@ pub enum Structure {
     PerCoefficient,
 }
 
+keywords!(Structure {
+    Lumped => "lumped",
+    PerCoefficient => "per_coefficient",
+});
+
 /// Projection policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Projection {
@@ -322,6 +460,11 @@ pub enum Projection {
     /// No projection: the printed law.
     None,
 }
+
+keywords!(Projection {
+    Auto => "auto",
+    None => "none",
+});
 
 /// A gain: scalar, diagonal or full matrix (row-major).
 #[derive(Clone, Debug, PartialEq)]
@@ -345,7 +488,8 @@ pub struct Scenario {
     pub step: Option<Located<f64>>,
     /// The reference signal w(t).
     pub reference: Located<Reference>,
-    /// Initial state: n values (normal_form plant) or 2 per body (angles then velocities).
+    /// Initial state: n values (normal_form plant) or 2 per independent coordinate (angles then
+    /// velocities; [`Train::physical_state_dimension`]).
     /// Empty when not given and n is only known after derivation (an `equations` model
     /// simulated in normal form): zeros of the plant's dimension.
     pub initial_state: Vec<f64>,
@@ -394,6 +538,34 @@ pub enum Reference {
     Expression(Expr),
 }
 
+impl Reference {
+    /// Which kind of reference this is, without its data.
+    pub fn kind(&self) -> ReferenceKeyword {
+        match self {
+            Reference::Sine { .. } => ReferenceKeyword::Sine,
+            Reference::SmoothStep { .. } => ReferenceKeyword::SmoothStep,
+            Reference::Expression(_) => ReferenceKeyword::Expression,
+        }
+    }
+}
+
+/// The `kind:` of a reference, as a keyword (see [`Reference`] for the data of each kind).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReferenceKeyword {
+    /// `sine`: `amplitude * sin(frequency * t)`.
+    Sine,
+    /// `smooth_step`: a smooth step of `amplitude` over `rise_time`.
+    SmoothStep,
+    /// `expression`: an expression in `t`.
+    Expression,
+}
+
+keywords!(ReferenceKeyword {
+    Sine => "sine",
+    SmoothStep => "smooth_step",
+    Expression => "expression",
+});
+
 /// Bounded random noise.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Noise {
@@ -412,6 +584,10 @@ pub enum NoiseKind {
     Uniform,
 }
 
+keywords!(NoiseKind {
+    Uniform => "uniform",
+});
+
 /// Which plant a scenario integrates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PlantKind {
@@ -420,6 +596,11 @@ pub enum PlantKind {
     /// The physical train in its own coordinates (train and equations models only).
     Physical,
 }
+
+keywords!(PlantKind {
+    NormalForm => "normal_form",
+    Physical => "physical",
+});
 
 /// `backlash: [{ coupling: 0, width: 0.001 }]`: dead zone of half-width `width` (rad at the
 /// `from` side) in an elastic coupling.

@@ -134,7 +134,7 @@ fn plant(w: &mut String, p: &Plant) {
                 let _ = writeln!(
                     w,
                     "    - {{ kind: {}, from: {}, to: {}{rest} }}",
-                    c.kind.keyword(),
+                    c.kind.kind().keyword(),
                     q(&c.from.value),
                     q(&c.to.value)
                 );
@@ -163,13 +163,6 @@ fn plant(w: &mut String, p: &Plant) {
     }
 }
 
-fn projection(p: Projection) -> &'static str {
-    match p {
-        Projection::Auto => "auto",
-        Projection::None => "none",
-    }
-}
-
 fn controller(w: &mut String, c: &ControllerSpec) {
     let _ = writeln!(w, "controller:");
     let surface = match &c.surface.value {
@@ -177,11 +170,7 @@ fn controller(w: &mut String, c: &ControllerSpec) {
         Surface::Coefficients(a) => format!("coefficients: {}", fs(a)),
     };
     let _ = writeln!(w, "  surface: {{ {surface} }}");
-    let function = match c.switching.function {
-        SwitchFunction::Sign => "sign",
-        SwitchFunction::Saturation => "saturation",
-        SwitchFunction::Tanh => "tanh",
-    };
+    let function = c.switching.function.keyword();
     let width = c
         .switching
         .width
@@ -195,10 +184,7 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     );
     let a = &c.adaptation;
     let _ = writeln!(w, "  adaptation:");
-    let structure = match a.structure {
-        Structure::Lumped => "lumped",
-        Structure::PerCoefficient => "per_coefficient",
-    };
+    let structure = a.structure.keyword();
     let _ = writeln!(w, "    structure: {structure}");
     let gain = match &a.gain.value {
         Gain::Scalar(x) => f(*x),
@@ -215,7 +201,7 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     if !a.initial.is_empty() {
         let _ = writeln!(w, "    initial: {}", num_map(&a.initial));
     }
-    let _ = writeln!(w, "    projection: {}", projection(a.projection));
+    let _ = writeln!(w, "    projection: {}", a.projection.keyword());
     if let Some(s) = &a.sigma {
         let _ = writeln!(w, "    sigma: {}", f(s.value));
     }
@@ -234,9 +220,7 @@ fn num_map(m: &BTreeMap<String, Located<f64>>) -> String {
 }
 
 fn noise(n: &Noise) -> String {
-    let kind = match n.kind {
-        NoiseKind::Uniform => "uniform",
-    };
+    let kind = n.kind.keyword();
     format!(
         "{{ kind: {kind}, bound: {}, seed: {} }}",
         f(n.bound),
@@ -250,28 +234,25 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
     if let Some(h) = &s.step {
         let _ = writeln!(w, "    step: {}", f(h.value));
     }
-    let reference = match &s.reference.value {
+    let fields = match &s.reference.value {
         Reference::Sine {
             amplitude,
             frequency,
-        } => format!(
-            "kind: sine, amplitude: {}, frequency: {}",
-            f(*amplitude),
-            f(*frequency)
-        ),
+        } => format!("amplitude: {}, frequency: {}", f(*amplitude), f(*frequency)),
         Reference::SmoothStep {
             amplitude,
             start,
             rise_time,
         } => format!(
-            "kind: smooth_step, amplitude: {}, start: {}, rise_time: {}",
+            "amplitude: {}, start: {}, rise_time: {}",
             f(*amplitude),
             f(*start),
             f(*rise_time)
         ),
-        Reference::Expression(x) => format!("kind: expression, expr: {}", q(&x.to_string())),
+        Reference::Expression(x) => format!("expr: {}", q(&x.to_string())),
     };
-    let _ = writeln!(w, "    reference: {{ {reference} }}");
+    let kind = s.reference.value.kind().keyword();
+    let _ = writeln!(w, "    reference: {{ kind: {kind}, {fields} }}");
     if !s.initial_state.is_empty() {
         let _ = writeln!(w, "    initial_state: {}", fs(&s.initial_state));
     }
@@ -289,13 +270,10 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
             .collect();
         let _ = writeln!(w, "    truth: {{ {} }}", v.join(", "));
     }
-    let plant = match s.plant {
-        PlantKind::NormalForm => "normal_form",
-        PlantKind::Physical => "physical",
-    };
+    let plant = s.plant.keyword();
     let _ = writeln!(w, "    plant: {plant}");
     if let Some(p) = s.projection {
-        let _ = writeln!(w, "    projection: {}", projection(p));
+        let _ = writeln!(w, "    projection: {}", p.keyword());
     }
     if let Some(j) = &s.jitter {
         let _ = writeln!(w, "    jitter: {}", noise(j));

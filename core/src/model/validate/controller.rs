@@ -19,11 +19,6 @@ impl Ctx<'_> {
         let function = self.choice(
             sw.function.as_ref(),
             "controller.switching.function",
-            &[
-                ("sign", SwitchFunction::Sign),
-                ("saturation", SwitchFunction::Saturation),
-                ("tanh", SwitchFunction::Tanh),
-            ],
             SwitchFunction::Sign,
         );
         let mut width_ok = true;
@@ -35,14 +30,11 @@ impl Ctx<'_> {
             }
             None => None,
         };
-        if let Some(f @ (SwitchFunction::Saturation | SwitchFunction::Tanh)) = function
+        if let Some(f) = function
+            && f.needs_width()
             && sw.width.is_none()
         {
-            let name = if f == SwitchFunction::Tanh {
-                "tanh"
-            } else {
-                "saturation"
-            };
+            let name = f.keyword();
             self.err(
                 loc_of(&c.switching),
                 "controller.switching.width",
@@ -132,10 +124,6 @@ impl Ctx<'_> {
         let structure = self.choice(
             a.structure.as_ref(),
             &format!("{key}.structure"),
-            &[
-                ("lumped", Structure::Lumped),
-                ("per_coefficient", Structure::PerCoefficient),
-            ],
             Structure::Lumped,
         );
         let gain = self.gain(&a.gain, &format!("{key}.gain"));
@@ -192,12 +180,7 @@ impl Ctx<'_> {
     }
 
     pub(super) fn projection(&mut self, v: Option<&S<String>>, key: &str) -> Option<Projection> {
-        self.choice(
-            v,
-            key,
-            &[("auto", Projection::Auto), ("none", Projection::None)],
-            Projection::Auto,
-        )
+        self.choice(v, key, Projection::Auto)
     }
 
     fn gain(&mut self, g: &S<RawGain>, key: &str) -> Option<Located<Gain>> {

@@ -68,6 +68,11 @@ fn list(names: impl IntoIterator<Item = impl AsRef<str>>) -> String {
     }
 }
 
+/// The keywords of a keyword table, for messages: `` `a`, `b` ``.
+fn keyword_list<T: KeywordSet>() -> String {
+    list(T::ALL.iter().map(|k| k.keyword()))
+}
+
 fn show(x: f64) -> String {
     if x.is_nan() {
         ".nan".to_owned()
@@ -141,18 +146,14 @@ impl<'a> Ctx<'a> {
         out
     }
 
-    fn choice<T: Copy>(
-        &mut self,
-        v: Option<&S<String>>,
-        key: &str,
-        options: &[(&str, T)],
-        default: T,
-    ) -> Option<T> {
+    /// An optional keyword field: `default` when absent, the value of its keyword table
+    /// otherwise (an unknown keyword is reported with the table's keywords).
+    fn choice<T: KeywordSet>(&mut self, v: Option<&S<String>>, key: &str, default: T) -> Option<T> {
         let Some(v) = v else {
             return Some(default);
         };
-        if let Some((_, t)) = options.iter().find(|(n, _)| *n == v.value) {
-            return Some(*t);
+        if let Some(t) = T::from_keyword(&v.value) {
+            return Some(t);
         }
         self.err(
             loc_of(v),
@@ -160,7 +161,7 @@ impl<'a> Ctx<'a> {
             format!(
                 "unknown value `{}`; expected one of {}",
                 v.value,
-                list(options.iter().map(|(n, _)| n))
+                keyword_list::<T>()
             ),
         );
         None
@@ -505,19 +506,12 @@ fn spanned_like<T>(s: &S<T>, x: f64) -> S<f64> {
 }
 
 /// The order n of the normal form when the model tells it before derivation: `normal_form`:
-/// `order`; `train`: two states per elastically connected body, 2 * (bodies - rigid meshes);
-/// `equations`: unknown until derivation.
+/// `order`; `train`: two states per independent coordinate
+/// ([`Train::physical_state_dimension`]); `equations`: unknown until derivation.
 pub fn order_hint(plant: &Plant) -> Option<usize> {
     match plant {
         Plant::NormalForm(n) => Some(n.order.value),
-        Plant::Train(t) => {
-            let rigid = t
-                .couplings
-                .iter()
-                .filter(|c| matches!(c.kind, CouplingKind::RigidMesh { .. }))
-                .count();
-            Some(2 * t.bodies.len().saturating_sub(rigid))
-        }
+        Plant::Train(t) => Some(t.physical_state_dimension()),
         Plant::Equations(_) => None,
     }
 }

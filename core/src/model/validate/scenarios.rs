@@ -1,6 +1,6 @@
 //! `scenarios:`: simulation set-ups, their references and noise.
 
-use super::{Ctx, Rule, list, loc_of, located, show};
+use super::{Ctx, Rule, keyword_list, list, loc_of, located, show};
 use crate::model::raw::*;
 use crate::model::types::*;
 use std::collections::{BTreeMap, BTreeSet};
@@ -74,10 +74,6 @@ impl Ctx<'_> {
         let plant_kind = self.choice(
             s.plant.as_ref(),
             &format!("{key}.plant"),
-            &[
-                ("normal_form", PlantKind::NormalForm),
-                ("physical", PlantKind::Physical),
-            ],
             PlantKind::NormalForm,
         );
         if let (Some(PlantKind::Physical), Some(Plant::NormalForm(_)), Some(p)) =
@@ -91,11 +87,10 @@ impl Ctx<'_> {
             );
             ok = false;
         }
-        let dim = match (plant_kind, plant) {
-            (Some(PlantKind::Physical), Some(Plant::Train(t))) => Some(2 * t.bodies.len()),
-            (Some(PlantKind::Physical), Some(Plant::Equations(e))) => Some(2 * e.coordinates.len()),
-            (Some(PlantKind::NormalForm), _) => order,
-            _ => None,
+        let dim = match plant_kind {
+            Some(PlantKind::Physical) => plant.and_then(Plant::physical_state_dimension),
+            Some(PlantKind::NormalForm) => order,
+            None => None,
         };
         let initial_state = match &s.initial_state {
             Some(x0) => {
@@ -106,7 +101,7 @@ impl Ctx<'_> {
                 {
                     let what = match plant_kind {
                         Some(PlantKind::Physical) => "angles then velocities of the physical plant",
-                        _ => "states x1..xn of the normal form",
+                        Some(PlantKind::NormalForm) | None => "states x1..xn of the normal form",
                     };
                     self.err(
                         loc_of(x0),
@@ -179,7 +174,7 @@ impl Ctx<'_> {
             let coupling = usize::try_from(idx.value)
                 .ok()
                 .filter(|i| *i < t.couplings.len());
-            match coupling.map(|i| &t.couplings[i].kind) {
+            match coupling.map(|i| t.couplings[i].kind.kind()) {
                 None => {
                     self.err(
                         loc_of(idx),
@@ -192,7 +187,7 @@ impl Ctx<'_> {
                     );
                     ok = false;
                 }
-                Some(CouplingKind::RigidMesh { .. }) => {
+                Some(CouplingKeyword::RigidMesh) => {
                     self.err(
                         loc_of(idx),
                         format!("{bk}.coupling"),
@@ -204,7 +199,7 @@ impl Ctx<'_> {
                     );
                     ok = false;
                 }
-                Some(_) => {}
+                Some(CouplingKeyword::Mesh | CouplingKeyword::Shaft) => {}
             }
             if let (Some(c), Some(w)) = (coupling, width) {
                 backlash.push(Backlash {
@@ -330,19 +325,19 @@ impl Ctx<'_> {
 
     fn reference(&mut self, r: &S<RawReference>, key: &str) -> Option<Located<Reference>> {
         let raw = &r.value;
-        const KINDS: [&str; 3] = ["sine", "smooth_step", "expression"];
-        let kind = raw.kind.value.as_str();
-        if !KINDS.contains(&kind) {
+        let Some(which) = ReferenceKeyword::from_keyword(&raw.kind.value) else {
             self.err(
                 loc_of(&raw.kind),
                 format!("{key}.kind"),
                 format!(
-                    "unknown reference kind `{kind}`; expected one of {}",
-                    list(KINDS)
+                    "unknown reference kind `{}`; expected one of {}",
+                    raw.kind.value,
+                    keyword_list::<ReferenceKeyword>()
                 ),
             );
             return None;
-        }
+        };
+        let kind = which.keyword();
         let fields: [(&str, Option<Loc>); 5] = [
             ("amplitude", raw.amplitude.as_ref().map(loc_of)),
             ("frequency", raw.frequency.as_ref().map(loc_of)),
@@ -350,18 +345,18 @@ impl Ctx<'_> {
             ("rise_time", raw.rise_time.as_ref().map(loc_of)),
             ("expr", raw.expr.as_ref().map(loc_of)),
         ];
-        let (allowed, required, describe): (&[&str], &[&str], &str) = match kind {
-            "sine" => (
+        let (allowed, required, describe): (&[&str], &[&str], &str) = match which {
+            ReferenceKeyword::Sine => (
                 &["amplitude", "frequency"],
                 &["amplitude", "frequency"],
                 "`amplitude` and `frequency` (rad/s)",
             ),
-            "smooth_step" => (
+            ReferenceKeyword::SmoothStep => (
                 &["amplitude", "start", "rise_time"],
                 &["amplitude", "rise_time"],
                 "`amplitude`, `rise_time` > 0 and optional `start`",
             ),
-            _ => (&["expr"], &["expr"], "`expr`, an expression in `t`"),
+            ReferenceKeyword::Expression => (&["expr"], &["expr"], "`expr`, an expression in `t`"),
         };
         let mut ok = true;
         for (f, l) in fields {
@@ -393,8 +388,8 @@ impl Ctx<'_> {
                 .and_then(|v| ctx.num(v, &format!("{key}.{f}"), rule))
                 .map(|x| x.value)
         };
-        let value = match kind {
-            "sine" => {
+        let value = match which {
+            ReferenceKeyword::Sine => {
                 let a = num(self, &raw.amplitude, "amplitude", Rule::Any);
                 let f = num(self, &raw.frequency, "frequency", Rule::Any);
                 Reference::Sine {
@@ -402,7 +397,7 @@ impl Ctx<'_> {
                     frequency: f?,
                 }
             }
-            "smooth_step" => {
+            ReferenceKeyword::SmoothStep => {
                 let a = num(self, &raw.amplitude, "amplitude", Rule::Any);
                 let start = match &raw.start {
                     Some(_) => num(self, &raw.start, "start", Rule::Any),
@@ -415,7 +410,7 @@ impl Ctx<'_> {
                     rise_time: rise?,
                 }
             }
-            _ => {
+            ReferenceKeyword::Expression => {
                 let e = self.time_expr(raw.expr.as_ref()?, &format!("{key}.expr"), false)?;
                 Reference::Expression(e.value)
             }
@@ -434,7 +429,6 @@ impl Ctx<'_> {
         let kind = self.choice(
             n.value.kind.as_ref(),
             &format!("{key}.kind"),
-            &[("uniform", NoiseKind::Uniform)],
             NoiseKind::Uniform,
         );
         let bound = self.num(&n.value.bound, &format!("{key}.bound"), Rule::NonNegative);

@@ -1,6 +1,6 @@
 //! `train:`: bodies, couplings, input and output.
 
-use super::{Ctx, list, loc_of, located, show};
+use super::{Ctx, keyword_list, list, loc_of, located, show};
 use crate::expr::Interval;
 use crate::model::raw::*;
 use crate::model::types::*;
@@ -100,7 +100,7 @@ impl Ctx<'_> {
         }
         let rigid = couplings
             .iter()
-            .filter(|c| matches!(c.kind, CouplingKind::RigidMesh { .. }))
+            .filter(|c| c.kind.kind() == CouplingKeyword::RigidMesh)
             .count();
         if !t.bodies.value.is_empty() && rigid >= t.bodies.value.len() {
             self.err(
@@ -179,35 +179,35 @@ impl Ctx<'_> {
 
     fn coupling_kind(&mut self, c: &S<RawCoupling>, key: &str) -> Option<CouplingKind> {
         let r = &c.value;
-        const KINDS: [&str; 3] = ["mesh", "shaft", "rigid_mesh"];
-        let kind = r.kind.value.as_str();
-        if !KINDS.contains(&kind) {
+        let Some(which) = CouplingKeyword::from_keyword(&r.kind.value) else {
             self.err(
                 loc_of(&r.kind),
                 format!("{key}.kind"),
                 format!(
-                    "unknown coupling kind `{kind}`; expected one of {}",
-                    list(KINDS)
+                    "unknown coupling kind `{}`; expected one of {}",
+                    r.kind.value,
+                    keyword_list::<CouplingKeyword>()
                 ),
             );
             return None;
-        }
+        };
+        let kind = which.keyword();
         let fields: [(&str, Option<Loc>); 4] = [
             ("radii", r.radii.as_ref().map(loc_of)),
             ("stiffness", r.stiffness.as_ref().map(loc_of)),
             ("damping", r.damping.as_ref().map(loc_of)),
             ("ratio", r.ratio.as_ref().map(loc_of)),
         ];
-        let (allowed, describe): (&[&str], &str) = match kind {
-            "mesh" => (
+        let (allowed, describe): (&[&str], &str) = match which {
+            CouplingKeyword::Mesh => (
                 &["radii", "stiffness"],
                 "`radii: [r_from, r_to]` and `stiffness`",
             ),
-            "shaft" => (
+            CouplingKeyword::Shaft => (
                 &["stiffness", "damping"],
                 "`stiffness` and optional `damping`",
             ),
-            _ => (&["ratio"], "`ratio`"),
+            CouplingKeyword::RigidMesh => (&["ratio"], "`ratio`"),
         };
         let mut ok = true;
         for (f, l) in fields {
@@ -230,13 +230,13 @@ impl Ctx<'_> {
                 ok = false;
             }
         };
-        match kind {
-            "mesh" => {
+        match which {
+            CouplingKeyword::Mesh => {
                 required(self, "radii", r.radii.is_some());
                 required(self, "stiffness", r.stiffness.is_some());
             }
-            "shaft" => required(self, "stiffness", r.stiffness.is_some()),
-            _ => required(self, "ratio", r.ratio.is_some()),
+            CouplingKeyword::Shaft => required(self, "stiffness", r.stiffness.is_some()),
+            CouplingKeyword::RigidMesh => required(self, "ratio", r.ratio.is_some()),
         }
         if !ok {
             return None;
@@ -248,8 +248,8 @@ impl Ctx<'_> {
             ctx.check_sign(&e, &k, "the stiffness", true);
             Some(e)
         };
-        match kind {
-            "mesh" => {
+        match which {
+            CouplingKeyword::Mesh => {
                 let radii = r.radii.as_ref()?;
                 let rkey = format!("{key}.radii");
                 if radii.value.len() != 2 {
@@ -279,7 +279,7 @@ impl Ctx<'_> {
                     stiffness: k?,
                 })
             }
-            "shaft" => {
+            CouplingKeyword::Shaft => {
                 let k = stiffness(self);
                 let damping = match &r.damping {
                     Some(d) => {
@@ -295,7 +295,7 @@ impl Ctx<'_> {
                     damping,
                 })
             }
-            _ => {
+            CouplingKeyword::RigidMesh => {
                 let rk = format!("{key}.ratio");
                 let e = self.param_expr(r.ratio.as_ref()?, &rk)?;
                 let params = &self.params;
