@@ -238,65 +238,37 @@ pub struct ControllerIr {
 }
 
 /// Checks that `name` is a symbol prefix the generated code may use: `[a-z][a-z0-9_]*`, at
-/// most 64 characters, not a C or Rust keyword.
+/// most 64 characters, not a C or Rust keyword nor a name the generated code itself uses (the
+/// model-name rule of [`gearforge_core::model::prefix_problem`]).
 ///
 /// ```
 /// use gearforge_codegen::check_prefix;
 /// assert!(check_prefix("two_wheel").is_ok());
 /// assert!(check_prefix("x; system(\"rm\")").is_err());
 /// assert!(check_prefix("int").is_err());
+/// assert!(check_prefix("core").is_err());
 /// ```
 pub fn check_prefix(name: &str) -> Result<(), CodegenError> {
-    let bad = |why: &str| {
-        Err(CodegenError::BadIdentifier {
+    match gearforge_core::model::prefix_problem(name) {
+        Some(why) => Err(CodegenError::BadIdentifier {
             name: name.to_owned(),
-            why: why.to_owned(),
-        })
-    };
-    let mut chars = name.chars();
-    match chars.next() {
-        Some('a'..='z') => {}
-        _ => return bad("a symbol prefix must start with a lower-case letter a-z"),
+            why,
+        }),
+        None => Ok(()),
     }
-    if !chars.all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_') {
-        return bad("a symbol prefix may contain only a-z, 0-9 and _");
-    }
-    if name.len() > 64 {
-        return bad("a symbol prefix may have at most 64 characters");
-    }
-    if KEYWORDS.contains(&name) {
-        return bad("a symbol prefix must not be a C or Rust keyword");
-    }
-    Ok(())
 }
 
-/// Checks a name that reaches comments and string literals: `[A-Za-z][A-Za-z0-9_]*`.
+/// Checks a name that reaches comments and string literals: `[A-Za-z][A-Za-z0-9_]*`, at most
+/// 64 characters, not a keyword ([`gearforge_core::model::symbol_problem`]).
 fn check_name(name: &str) -> Result<(), CodegenError> {
-    let mut chars = name.chars();
-    let ok = chars.next().is_some_and(|c| c.is_ascii_alphabetic())
-        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
-        && name.len() <= 64;
-    if ok {
-        Ok(())
-    } else {
-        Err(CodegenError::BadIdentifier {
+    match gearforge_core::model::symbol_problem(name) {
+        Some(why) => Err(CodegenError::BadIdentifier {
             name: name.to_owned(),
-            why: "an estimate name must match [A-Za-z][A-Za-z0-9_]*".to_owned(),
-        })
+            why,
+        }),
+        None => Ok(()),
     }
 }
-
-/// C99 and Rust (2024, strict and reserved) keywords, plus names the generated code itself uses.
-const KEYWORDS: &[&str] = &[
-    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
-    "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
-    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
-    "union", "unsigned", "void", "volatile", "while", "as", "async", "await", "crate", "dyn",
-    "false", "fn", "gen", "impl", "in", "let", "loop", "match", "mod", "move", "mut", "pub", "ref",
-    "self", "super", "trait", "true", "type", "unsafe", "use", "where", "abstract", "become",
-    "box", "final", "macro", "override", "priv", "try", "typeof", "unsized", "virtual", "yield",
-    "core", "std",
-];
 
 /// A sum under construction: a left-associated chain `start ± t1 ± t2 ...`.
 struct Chain(Option<Expr>);

@@ -51,7 +51,10 @@ mod validate;
 mod write;
 
 pub use error::{ModelError, ModelErrors};
-pub use names::{C_KEYWORDS, RUST_KEYWORDS, is_keyword};
+pub use names::{
+    C_KEYWORDS, MAX_NAME_LEN, RESERVED_PREFIXES, RUST_KEYWORDS, is_keyword, prefix_problem,
+    symbol_problem,
+};
 pub use types::*;
 pub use validate::order_hint;
 pub use write::to_yaml;

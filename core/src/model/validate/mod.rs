@@ -2,7 +2,7 @@
 //! key path and an explanation of what would be valid.
 
 use super::error::ModelError;
-use super::names::{is_ident, model_name_problem, symbol_name_problem};
+use super::names::{is_ident, prefix_problem, symbol_name_problem};
 use super::raw::*;
 use super::types::*;
 use crate::expr::{Expr, Interval};
@@ -391,7 +391,7 @@ impl<'a> Ctx<'a> {
     /// Validates a parsed file. `None` when there were errors (they are in `self`).
     pub(crate) fn model(&mut self, root: &S<RawModel>) -> Option<Model> {
         let raw = &root.value;
-        let name = match model_name_problem(&raw.name.value) {
+        let name = match prefix_problem(&raw.name.value) {
             Some(p) => {
                 self.err(loc_of(&raw.name), "name", p);
                 None
