@@ -1,6 +1,7 @@
 //! The validated model: what every later stage reads. Built from the YAML by `load`; every
 //! value that a later stage may complain about keeps the [`Loc`] of its YAML node.
 
+use super::keywords::CouplingKeyword;
 use crate::expr::Expr;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -38,46 +39,6 @@ impl<T: PartialEq> PartialEq for Located<T> {
 
 /// An expression from the model with its location (the YAML string's first character).
 pub type LocExpr = Located<Expr>;
-
-/// A closed set of YAML keywords (the values of `kind:`, `function:`, `structure:` ...): an
-/// enum that owns its keyword table.
-pub trait KeywordSet: Copy + 'static {
-    /// Every value, in the order the keywords are listed in messages.
-    const ALL: &'static [Self];
-    /// The keyword as written in a model file.
-    fn keyword(self) -> &'static str;
-    /// The value written as `keyword`, if any.
-    fn from_keyword(keyword: &str) -> Option<Self> {
-        Self::ALL.iter().copied().find(|k| k.keyword() == keyword)
-    }
-}
-
-/// Implements [`KeywordSet`] (and the same inherent items) for a plain enum from one table of
-/// `Variant => "keyword"`; a variant missing from the table does not compile.
-macro_rules! keywords {
-    ($ty:ident { $($variant:ident => $kw:literal),+ $(,)? }) => {
-        impl $ty {
-            /// Every value, in the order the keywords are listed in messages.
-            pub const ALL: &'static [$ty] = &[$($ty::$variant),+];
-            /// The keyword as written in a model file.
-            pub fn keyword(self) -> &'static str {
-                match self {
-                    $($ty::$variant => $kw),+
-                }
-            }
-            /// The value written as `keyword`, if any.
-            pub fn from_keyword(keyword: &str) -> Option<Self> {
-                <Self as KeywordSet>::from_keyword(keyword)
-            }
-        }
-        impl KeywordSet for $ty {
-            const ALL: &'static [$ty] = $ty::ALL;
-            fn keyword(self) -> &'static str {
-                $ty::keyword(self)
-            }
-        }
-    };
-}
 
 /// A loaded, validated model.
 #[derive(Clone, Debug, PartialEq)]
@@ -280,39 +241,6 @@ pub enum CouplingKind {
     },
 }
 
-impl CouplingKind {
-    /// `mesh`, `shaft` or `rigid_mesh`.
-    pub fn keyword(&self) -> &'static str {
-        self.kind().keyword()
-    }
-
-    /// Which kind of coupling this is, without its data.
-    pub fn kind(&self) -> CouplingKeyword {
-        match self {
-            CouplingKind::Mesh { .. } => CouplingKeyword::Mesh,
-            CouplingKind::Shaft { .. } => CouplingKeyword::Shaft,
-            CouplingKind::RigidMesh { .. } => CouplingKeyword::RigidMesh,
-        }
-    }
-}
-
-/// The `kind:` of a coupling, as a keyword (see [`CouplingKind`] for the data of each kind).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CouplingKeyword {
-    /// `mesh`: an elastic gear mesh.
-    Mesh,
-    /// `shaft`: an elastic shaft.
-    Shaft,
-    /// `rigid_mesh`: a rigid gear mesh (a holonomic constraint).
-    RigidMesh,
-}
-
-keywords!(CouplingKeyword {
-    Mesh => "mesh",
-    Shaft => "shaft",
-    RigidMesh => "rigid_mesh",
-});
-
 /// `equations:`
 #[derive(Clone, Debug, PartialEq)]
 pub struct Equations {
@@ -415,12 +343,6 @@ impl SwitchFunction {
     }
 }
 
-keywords!(SwitchFunction {
-    Sign => "sign",
-    Saturation => "saturation",
-    Tanh => "tanh",
-});
-
 /// `adaptation:`
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adaptation {
@@ -447,11 +369,6 @@ pub enum Structure {
     PerCoefficient,
 }
 
-keywords!(Structure {
-    Lumped => "lumped",
-    PerCoefficient => "per_coefficient",
-});
-
 /// Projection policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Projection {
@@ -460,11 +377,6 @@ pub enum Projection {
     /// No projection: the printed law.
     None,
 }
-
-keywords!(Projection {
-    Auto => "auto",
-    None => "none",
-});
 
 /// A gain: scalar, diagonal or full matrix (row-major).
 #[derive(Clone, Debug, PartialEq)]
@@ -538,34 +450,6 @@ pub enum Reference {
     Expression(Expr),
 }
 
-impl Reference {
-    /// Which kind of reference this is, without its data.
-    pub fn kind(&self) -> ReferenceKeyword {
-        match self {
-            Reference::Sine { .. } => ReferenceKeyword::Sine,
-            Reference::SmoothStep { .. } => ReferenceKeyword::SmoothStep,
-            Reference::Expression(_) => ReferenceKeyword::Expression,
-        }
-    }
-}
-
-/// The `kind:` of a reference, as a keyword (see [`Reference`] for the data of each kind).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ReferenceKeyword {
-    /// `sine`: `amplitude * sin(frequency * t)`.
-    Sine,
-    /// `smooth_step`: a smooth step of `amplitude` over `rise_time`.
-    SmoothStep,
-    /// `expression`: an expression in `t`.
-    Expression,
-}
-
-keywords!(ReferenceKeyword {
-    Sine => "sine",
-    SmoothStep => "smooth_step",
-    Expression => "expression",
-});
-
 /// Bounded random noise.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Noise {
@@ -584,10 +468,6 @@ pub enum NoiseKind {
     Uniform,
 }
 
-keywords!(NoiseKind {
-    Uniform => "uniform",
-});
-
 /// Which plant a scenario integrates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PlantKind {
@@ -596,11 +476,6 @@ pub enum PlantKind {
     /// The physical train in its own coordinates (train and equations models only).
     Physical,
 }
-
-keywords!(PlantKind {
-    NormalForm => "normal_form",
-    Physical => "physical",
-});
 
 /// `backlash: [{ coupling: 0, width: 0.001 }]`: dead zone of half-width `width` (rad at the
 /// `from` side) in an elastic coupling.

@@ -2,6 +2,7 @@
 //! key path and an explanation of what would be valid.
 
 use super::error::ModelError;
+use super::keywords::KeywordSet;
 use super::names::{is_ident, prefix_problem, symbol_name_problem};
 use super::raw::*;
 use super::types::*;

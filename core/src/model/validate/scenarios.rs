@@ -1,6 +1,7 @@
 //! `scenarios:`: simulation set-ups, their references and noise.
 
 use super::{Ctx, Rule, keyword_list, list, loc_of, located, show};
+use crate::model::keywords::*;
 use crate::model::raw::*;
 use crate::model::types::*;
 use std::collections::{BTreeMap, BTreeSet};
@@ -154,7 +155,11 @@ impl Ctx<'_> {
         };
         let physical_train = match (plant_kind, plant) {
             (Some(PlantKind::Physical), Some(Plant::Train(t))) => Some(t),
-            _ => None,
+            (
+                Some(PlantKind::Physical),
+                Some(Plant::Equations(_) | Plant::NormalForm(_)) | None,
+            )
+            | (Some(PlantKind::NormalForm) | None, _) => None,
         };
         let needs = "is simulated only in the physical train: use it in a model with `train` and \
                      set `plant: physical`";
