@@ -45,7 +45,8 @@ pub type LocExpr = Located<Expr>;
 pub struct Model {
     /// The file it was read from, as given (used in messages and provenance lines).
     pub file: String,
-    /// `[a-z][a-z0-9_]*`, not a C or Rust keyword: the symbol prefix of generated code.
+    /// The symbol prefix of generated code: `[a-z][a-z0-9_]*`, at most 64 characters, not a C
+    /// or Rust keyword nor `core` or `std` ([`super::prefix_problem`]).
     pub name: Located<String>,
     /// Free text.
     pub description: String,

@@ -1,5 +1,10 @@
 //! Semantic validation: raw YAML types to a [`Model`], collecting every error with its location,
 //! key path and an explanation of what would be valid.
+//!
+//! This module holds the validation context [`Ctx`], the helpers every section shares (numbers,
+//! keyword choices, names, expressions, signs) and the top level (the model and its plant);
+//! each section of the file has its own module: `parameters`, `train`, `equations` (with
+//! `normal_form`), `controller` and `scenarios` (with references and noise).
 
 use super::error::ModelError;
 use super::keywords::KeywordSet;
