@@ -1,6 +1,7 @@
 //! The validated model: what every later stage reads. Built from the YAML by `load`; every
 //! value that a later stage may complain about keeps the [`Loc`] of its YAML node.
 
+use super::keywords::CouplingKeyword;
 use crate::expr::Expr;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -44,7 +45,8 @@ pub type LocExpr = Located<Expr>;
 pub struct Model {
     /// The file it was read from, as given (used in messages and provenance lines).
     pub file: String,
-    /// `[a-z][a-z0-9_]*`, not a C or Rust keyword: the symbol prefix of generated code.
+    /// The symbol prefix of generated code: `[a-z][a-z0-9_]*`, at most 64 characters, not a C
+    /// or Rust keyword nor `core` or `std` ([`super::prefix_problem`]).
     pub name: Located<String>,
     /// Free text.
     pub description: String,
@@ -135,6 +137,61 @@ pub struct Train {
     pub output: Located<String>,
 }
 
+impl Plant {
+    /// The state dimension of the physical plant a `plant: physical` scenario integrates:
+    /// [`Train::physical_state_dimension`] for a train, 2 per coordinate for equations, `None`
+    /// for a normal form (which has no physical plant).
+    pub fn physical_state_dimension(&self) -> Option<usize> {
+        match self {
+            Plant::Train(t) => Some(t.physical_state_dimension()),
+            Plant::Equations(e) => Some(2 * e.coordinates.len()),
+            Plant::NormalForm(_) => None,
+        }
+    }
+}
+
+impl Train {
+    /// The number of independent coordinates: one per group of bodies joined by rigid meshes
+    /// (for a train without loops of rigid meshes, bodies - rigid meshes). This is the number
+    /// of coordinates the reduction keeps (`ReducedTrain::coordinates`).
+    pub fn coordinate_count(&self) -> usize {
+        let n = self.bodies.len();
+        let index = |name: &str| self.bodies.iter().position(|b| b.name.value == name);
+        // Union-find over the bodies, joined by rigid meshes.
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let mut groups = n;
+        for c in &self.couplings {
+            match c.kind.kind() {
+                CouplingKeyword::RigidMesh => {}
+                CouplingKeyword::Mesh | CouplingKeyword::Shaft => continue,
+            }
+            let (Some(a), Some(b)) = (index(&c.from.value), index(&c.to.value)) else {
+                continue;
+            };
+            let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+            if ra != rb {
+                parent[ra] = rb;
+                groups -= 1;
+            }
+        }
+        groups
+    }
+
+    /// The state dimension of the physical train: an angle and a velocity per independent
+    /// coordinate, 2 * [`Train::coordinate_count`]. A `plant: physical` scenario's
+    /// `initial_state` has this many numbers; it is also the order of the normal form.
+    pub fn physical_state_dimension(&self) -> usize {
+        2 * self.coordinate_count()
+    }
+}
+
 /// A rigid body (a wheel, a rotor, a load).
 #[derive(Clone, Debug)]
 pub struct Body {
@@ -183,17 +240,6 @@ pub enum CouplingKind {
         /// Gear ratio i = phi_from / phi_to.
         ratio: LocExpr,
     },
-}
-
-impl CouplingKind {
-    /// `mesh`, `shaft` or `rigid_mesh`.
-    pub fn keyword(&self) -> &'static str {
-        match self {
-            CouplingKind::Mesh { .. } => "mesh",
-            CouplingKind::Shaft { .. } => "shaft",
-            CouplingKind::RigidMesh { .. } => "rigid_mesh",
-        }
-    }
 }
 
 /// `equations:`
@@ -288,6 +334,16 @@ pub enum SwitchFunction {
     Tanh,
 }
 
+impl SwitchFunction {
+    /// Whether the function needs a boundary-layer `width` (saturation and tanh do).
+    pub fn needs_width(self) -> bool {
+        match self {
+            SwitchFunction::Sign => false,
+            SwitchFunction::Saturation | SwitchFunction::Tanh => true,
+        }
+    }
+}
+
 /// `adaptation:`
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adaptation {
@@ -345,7 +401,8 @@ pub struct Scenario {
     pub step: Option<Located<f64>>,
     /// The reference signal w(t).
     pub reference: Located<Reference>,
-    /// Initial state: n values (normal_form plant) or 2 per body (angles then velocities).
+    /// Initial state: n values (normal_form plant) or 2 per independent coordinate (angles then
+    /// velocities; [`Train::physical_state_dimension`]).
     /// Empty when not given and n is only known after derivation (an `equations` model
     /// simulated in normal form): zeros of the plant's dimension.
     pub initial_state: Vec<f64>,
