@@ -10,7 +10,6 @@ mod verdict;
 pub use verdict::{RunResult, ScenarioVerdict, Verification, VerifyError, verify, verify_scenario};
 
 use crate::core::control::{Design, ReferenceController};
-use crate::core::model::SwitchFunction;
 use crate::core::scenario::Setup;
 use crate::core::sim::{Controller, Trace};
 
@@ -70,7 +69,9 @@ pub fn check_f32(design: &Design, d: &Deviation, reference_diverged: bool) -> Ve
             d.estimates
         ));
     }
-    if design.switching != SwitchFunction::Sign && !within(d.u, F32_U_TOLERANCE) {
+    // A discontinuous switching function (no boundary layer) makes u jump where f32 rounding
+    // flips the sign of a tiny s: u is then reported, not checked.
+    if design.switching.needs_width() && !within(d.u, F32_U_TOLERANCE) {
         f.push(format!(
             "C f32 replay deviates in u by {:.3e} of max|u| (bound {F32_U_TOLERANCE:.0e})",
             d.u

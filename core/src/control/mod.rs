@@ -200,9 +200,10 @@ pub fn design(
             format!("beta = {beta} must exceed the disturbance bound delta_d = {bound} (disturbance.bound), or V' <= -(beta - delta_d)|s| fails"),
         ));
     }
-    let width = match spec.switching.function {
-        SwitchFunction::Sign => 1.0,
-        _ => spec.switching.width.as_ref().map_or(1.0, |w| w.value),
+    let width = if spec.switching.function.needs_width() {
+        spec.switching.width.as_ref().map_or(1.0, |w| w.value)
+    } else {
+        1.0
     };
 
     // Sample time.

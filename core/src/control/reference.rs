@@ -1,7 +1,6 @@
 //! The reference controller: the discrete-time semantics of [`super::Design`].
 
 use super::Design;
-use crate::model::SwitchFunction;
 use crate::sim::Controller;
 
 /// Fault flag: a measurement or reference value was NaN or infinite (the last good u was
@@ -74,23 +73,6 @@ pub fn project(v: f64, lo: f64, hi: f64) -> f64 {
     }
 }
 
-/// The switching function psi(s).
-pub fn switch(f: SwitchFunction, s: f64, width: f64) -> f64 {
-    match f {
-        SwitchFunction::Sign => {
-            if s > 0.0 {
-                1.0
-            } else if s < 0.0 {
-                -1.0
-            } else {
-                0.0
-            }
-        }
-        SwitchFunction::Saturation => (s / width).clamp(-1.0, 1.0),
-        SwitchFunction::Tanh => (s / width).tanh(),
-    }
-}
-
 impl Controller for ReferenceController {
     fn order(&self) -> usize {
         self.d.order
@@ -126,7 +108,7 @@ impl Controller for ReferenceController {
             s += d.surface[k] * ek;
             v += d.surface[k] * ek1;
         }
-        v += d.beta * switch(d.switching, s, d.width);
+        v += d.beta * d.switching.eval(s, d.width);
         let mut num = v;
         for (c, xi) in d.known_f.iter().zip(x) {
             num -= c * xi;

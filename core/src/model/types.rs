@@ -334,12 +334,41 @@ pub enum SwitchFunction {
     Tanh,
 }
 
+/// The one owner of the switching functions: the keyword (in `keywords.rs`), whether a
+/// boundary layer is needed, and the evaluation the reference controller uses. Generated code
+/// lowers each variant in `gearforge-codegen`'s `ir/lower.rs` to the same arithmetic.
 impl SwitchFunction {
-    /// Whether the function needs a boundary-layer `width` (saturation and tanh do).
+    /// Whether the function is continuous with a boundary-layer `width` (saturation and tanh
+    /// are; sign is discontinuous and has no width).
     pub fn needs_width(self) -> bool {
         match self {
             SwitchFunction::Sign => false,
             SwitchFunction::Saturation | SwitchFunction::Tanh => true,
+        }
+    }
+
+    /// psi(s) for boundary-layer width `width` (ignored by sign; sign(0) = 0).
+    ///
+    /// ```
+    /// use gearforge_core::model::SwitchFunction;
+    /// assert_eq!(SwitchFunction::Sign.eval(-3.0, 1.0), -1.0);
+    /// assert_eq!(SwitchFunction::Saturation.eval(0.5, 2.0), 0.25);
+    /// assert_eq!(SwitchFunction::Saturation.eval(5.0, 2.0), 1.0);
+    /// assert_eq!(SwitchFunction::Tanh.eval(0.0, 2.0), 0.0);
+    /// ```
+    pub fn eval(self, s: f64, width: f64) -> f64 {
+        match self {
+            SwitchFunction::Sign => {
+                if s > 0.0 {
+                    1.0
+                } else if s < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                }
+            }
+            SwitchFunction::Saturation => (s / width).clamp(-1.0, 1.0),
+            SwitchFunction::Tanh => (s / width).tanh(),
         }
     }
 }
