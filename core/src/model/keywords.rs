@@ -44,39 +44,6 @@ macro_rules! keywords {
     };
 }
 
-impl CouplingKind {
-    /// `mesh`, `shaft` or `rigid_mesh`.
-    pub fn keyword(&self) -> &'static str {
-        self.kind().keyword()
-    }
-
-    /// Which kind of coupling this is, without its data.
-    pub fn kind(&self) -> CouplingKeyword {
-        match self {
-            CouplingKind::Mesh { .. } => CouplingKeyword::Mesh,
-            CouplingKind::Shaft { .. } => CouplingKeyword::Shaft,
-            CouplingKind::RigidMesh { .. } => CouplingKeyword::RigidMesh,
-        }
-    }
-}
-
-/// The `kind:` of a coupling, as a keyword (see [`CouplingKind`] for the data of each kind).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CouplingKeyword {
-    /// `mesh`: an elastic gear mesh.
-    Mesh,
-    /// `shaft`: an elastic shaft.
-    Shaft,
-    /// `rigid_mesh`: a rigid gear mesh (a holonomic constraint).
-    RigidMesh,
-}
-
-keywords!(CouplingKeyword {
-    Mesh => "mesh",
-    Shaft => "shaft",
-    RigidMesh => "rigid_mesh",
-});
-
 keywords!(SwitchFunction {
     Sign => "sign",
     Saturation => "saturation",

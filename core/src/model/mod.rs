@@ -44,6 +44,7 @@
 //! YAML document per file.
 
 mod error;
+#[macro_use]
 mod keywords;
 mod names;
 mod raw;
@@ -52,7 +53,7 @@ mod validate;
 mod write;
 
 pub use error::{ModelError, ModelErrors};
-pub use keywords::{CouplingKeyword, KeywordSet, ReferenceKeyword};
+pub use keywords::{KeywordSet, ReferenceKeyword};
 pub use names::{
     C_KEYWORDS, MAX_NAME_LEN, RESERVED_PREFIXES, RUST_KEYWORDS, is_keyword, prefix_problem,
     symbol_problem,

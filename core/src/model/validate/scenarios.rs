@@ -192,19 +192,25 @@ impl Ctx<'_> {
                     );
                     ok = false;
                 }
-                Some(CouplingKeyword::RigidMesh) => {
+                Some(k) if k.is_rigid() => {
                     self.err(
                         loc_of(idx),
                         format!("{bk}.coupling"),
                         format!(
-                            "coupling {} is a rigid_mesh; backlash needs an elastic coupling \
-                             (mesh or shaft)",
-                            idx.value
+                            "coupling {} is a {}; backlash needs an elastic coupling ({})",
+                            idx.value,
+                            k.keyword(),
+                            CouplingKeyword::ALL
+                                .iter()
+                                .filter(|k| !k.is_rigid())
+                                .map(|k| k.keyword())
+                                .collect::<Vec<_>>()
+                                .join(" or ")
                         ),
                     );
                     ok = false;
                 }
-                Some(CouplingKeyword::Mesh | CouplingKeyword::Shaft) => {}
+                Some(_) => {}
             }
             if let (Some(c), Some(w)) = (coupling, width) {
                 backlash.push(Backlash {

@@ -2,7 +2,6 @@
 
 use super::{Ctx, keyword_list, list, loc_of, located, show};
 use crate::expr::Interval;
-use crate::model::keywords::*;
 use crate::model::raw::*;
 use crate::model::types::*;
 

@@ -1,10 +1,13 @@
 //! The validated model: what every later stage reads. Built from the YAML by `load`; every
 //! value that a later stage may complain about keeps the [`Loc`] of its YAML node.
 
-use super::keywords::CouplingKeyword;
+use super::keywords::KeywordSet;
 use crate::expr::Expr;
 use std::collections::BTreeMap;
 use std::fmt;
+
+mod scenario;
+pub use scenario::*;
 
 /// A 1-based line and column in a model file.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -168,9 +171,8 @@ impl Train {
         }
         let mut groups = n;
         for c in &self.couplings {
-            match c.kind.kind() {
-                CouplingKeyword::RigidMesh => {}
-                CouplingKeyword::Mesh | CouplingKeyword::Shaft => continue,
+            if !c.kind.kind().is_rigid() {
+                continue;
             }
             let (Some(a), Some(b)) = (index(&c.from.value), index(&c.to.value)) else {
                 continue;
@@ -241,6 +243,51 @@ pub enum CouplingKind {
         ratio: LocExpr,
     },
 }
+
+impl CouplingKind {
+    /// `mesh`, `shaft` or `rigid_mesh`.
+    pub fn keyword(&self) -> &'static str {
+        self.kind().keyword()
+    }
+
+    /// Which kind of coupling this is, without its data.
+    pub fn kind(&self) -> CouplingKeyword {
+        match self {
+            CouplingKind::Mesh { .. } => CouplingKeyword::Mesh,
+            CouplingKind::Shaft { .. } => CouplingKeyword::Shaft,
+            CouplingKind::RigidMesh { .. } => CouplingKeyword::RigidMesh,
+        }
+    }
+}
+
+/// The `kind:` of a coupling, as a keyword (see [`CouplingKind`] for the data of each kind).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CouplingKeyword {
+    /// `mesh`: an elastic gear mesh.
+    Mesh,
+    /// `shaft`: an elastic shaft.
+    Shaft,
+    /// `rigid_mesh`: a rigid gear mesh (a holonomic constraint).
+    RigidMesh,
+}
+
+impl CouplingKeyword {
+    /// Whether the coupling is rigid (a holonomic constraint that merges two bodies into one
+    /// coordinate) rather than elastic (a spring, with or without damping, between two
+    /// coordinates).
+    pub fn is_rigid(self) -> bool {
+        match self {
+            CouplingKeyword::RigidMesh => true,
+            CouplingKeyword::Mesh | CouplingKeyword::Shaft => false,
+        }
+    }
+}
+
+keywords!(CouplingKeyword {
+    Mesh => "mesh",
+    Shaft => "shaft",
+    RigidMesh => "rigid_mesh",
+});
 
 /// `equations:`
 #[derive(Clone, Debug, PartialEq)]
@@ -418,116 +465,6 @@ pub enum Gain {
     /// `[[..], [..]]`: a full matrix (checked symmetric positive definite at design).
     Matrix(Vec<Vec<f64>>),
 }
-
-/// A named simulation set-up.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Scenario {
-    /// Its name.
-    pub name: Located<String>,
-    /// Simulated time (s), > 0.
-    pub duration: Located<f64>,
-    /// Integration step (s); defaults to the sample time; must divide it.
-    pub step: Option<Located<f64>>,
-    /// The reference signal w(t).
-    pub reference: Located<Reference>,
-    /// Initial state: n values (normal_form plant) or 2 per independent coordinate (angles then
-    /// velocities; [`Train::physical_state_dimension`]).
-    /// Empty when not given and n is only known after derivation (an `equations` model
-    /// simulated in normal form): zeros of the plant's dimension.
-    pub initial_state: Vec<f64>,
-    /// Lumped disturbance d(t) injected into the plant.
-    pub noise: Option<Noise>,
-    /// Noise added to each measured state.
-    pub measurement_noise: Option<Noise>,
-    /// True values of parameters, numbers or expressions in t, overriding the nominal ones.
-    pub truth: BTreeMap<String, LocExpr>,
-    /// Which plant to integrate.
-    pub plant: PlantKind,
-    /// Overrides the controller's projection for this scenario.
-    pub projection: Option<Projection>,
-    /// Dead-zone backlash in couplings of the physical train: coupling index -> half width (rad).
-    pub backlash: Vec<Backlash>,
-    /// Coulomb friction on bodies of the physical train.
-    pub coulomb: Vec<Coulomb>,
-    /// Sample-time jitter: each sample interval lasts Ts (1 + j), j uniform in
-    /// [-bound, bound] (a fraction of the sample time, < 1); the controller still assumes Ts.
-    pub jitter: Option<Noise>,
-    /// Overrides the controller's actuator limit for this scenario.
-    pub actuator_limit: Option<Located<f64>>,
-}
-
-/// Reference signals.
-#[derive(Clone, Debug, PartialEq)]
-pub enum Reference {
-    /// `amplitude * sin(frequency * t)`, frequency in rad/s.
-    Sine {
-        /// Amplitude.
-        amplitude: f64,
-        /// Angular frequency (rad/s).
-        frequency: f64,
-    },
-    /// A smooth (C-infinity-like, 7th order polynomial) step of `amplitude` over `rise_time`
-    /// starting at `start`.
-    SmoothStep {
-        /// Final value.
-        amplitude: f64,
-        /// Start time.
-        start: f64,
-        /// Rise time, > 0.
-        rise_time: f64,
-    },
-    /// An expression in `t`.
-    Expression(Expr),
-}
-
-/// Bounded random noise.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Noise {
-    /// Only `uniform` for now: uniform on [-bound, bound].
-    pub kind: NoiseKind,
-    /// >= 0.
-    pub bound: f64,
-    /// Seed of the generator.
-    pub seed: u64,
-}
-
-/// Noise distributions.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum NoiseKind {
-    /// Uniform on [-bound, bound].
-    Uniform,
-}
-
-/// Which plant a scenario integrates.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PlantKind {
-    /// The normal form (5) with true parameter values.
-    NormalForm,
-    /// The physical train in its own coordinates (train and equations models only).
-    Physical,
-}
-
-/// `backlash: [{ coupling: 0, width: 0.001 }]`: dead zone of half-width `width` (rad at the
-/// `from` side) in an elastic coupling.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Backlash {
-    /// Index of the coupling in `train.couplings`.
-    pub coupling: Located<usize>,
-    /// Half-width of the dead zone, >= 0.
-    pub width: f64,
-}
-
-/// `coulomb: [{ body: wheel1, torque: 0.01 }]`: Coulomb friction torque on a body.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Coulomb {
-    /// The body.
-    pub body: Located<String>,
-    /// Friction torque magnitude, >= 0.
-    pub torque: f64,
-}
-
-// Entries with a `loc` of their own compare without it, like [`Located`]: a round-tripped model
-// moves its nodes.
 
 impl PartialEq for Body {
     fn eq(&self, o: &Self) -> bool {

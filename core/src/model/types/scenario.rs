@@ -1,0 +1,113 @@
+//! The validated `scenarios:` section.
+
+use super::*;
+
+/// A named simulation set-up.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// Its name.
+    pub name: Located<String>,
+    /// Simulated time (s), > 0.
+    pub duration: Located<f64>,
+    /// Integration step (s); defaults to the sample time; must divide it.
+    pub step: Option<Located<f64>>,
+    /// The reference signal w(t).
+    pub reference: Located<Reference>,
+    /// Initial state: n values (normal_form plant) or 2 per independent coordinate (angles then
+    /// velocities; [`Train::physical_state_dimension`]).
+    /// Empty when not given and n is only known after derivation (an `equations` model
+    /// simulated in normal form): zeros of the plant's dimension.
+    pub initial_state: Vec<f64>,
+    /// Lumped disturbance d(t) injected into the plant.
+    pub noise: Option<Noise>,
+    /// Noise added to each measured state.
+    pub measurement_noise: Option<Noise>,
+    /// True values of parameters, numbers or expressions in t, overriding the nominal ones.
+    pub truth: BTreeMap<String, LocExpr>,
+    /// Which plant to integrate.
+    pub plant: PlantKind,
+    /// Overrides the controller's projection for this scenario.
+    pub projection: Option<Projection>,
+    /// Dead-zone backlash in couplings of the physical train: coupling index -> half width (rad).
+    pub backlash: Vec<Backlash>,
+    /// Coulomb friction on bodies of the physical train.
+    pub coulomb: Vec<Coulomb>,
+    /// Sample-time jitter: each sample interval lasts Ts (1 + j), j uniform in
+    /// [-bound, bound] (a fraction of the sample time, < 1); the controller still assumes Ts.
+    pub jitter: Option<Noise>,
+    /// Overrides the controller's actuator limit for this scenario.
+    pub actuator_limit: Option<Located<f64>>,
+}
+
+/// Reference signals.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Reference {
+    /// `amplitude * sin(frequency * t)`, frequency in rad/s.
+    Sine {
+        /// Amplitude.
+        amplitude: f64,
+        /// Angular frequency (rad/s).
+        frequency: f64,
+    },
+    /// A smooth (C-infinity-like, 7th order polynomial) step of `amplitude` over `rise_time`
+    /// starting at `start`.
+    SmoothStep {
+        /// Final value.
+        amplitude: f64,
+        /// Start time.
+        start: f64,
+        /// Rise time, > 0.
+        rise_time: f64,
+    },
+    /// An expression in `t`.
+    Expression(Expr),
+}
+
+/// Bounded random noise.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Noise {
+    /// Only `uniform` for now: uniform on [-bound, bound].
+    pub kind: NoiseKind,
+    /// >= 0.
+    pub bound: f64,
+    /// Seed of the generator.
+    pub seed: u64,
+}
+
+/// Noise distributions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NoiseKind {
+    /// Uniform on [-bound, bound].
+    Uniform,
+}
+
+/// Which plant a scenario integrates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlantKind {
+    /// The normal form (5) with true parameter values.
+    NormalForm,
+    /// The physical train in its own coordinates (train and equations models only).
+    Physical,
+}
+
+/// `backlash: [{ coupling: 0, width: 0.001 }]`: dead zone of half-width `width` (rad at the
+/// `from` side) in an elastic coupling.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Backlash {
+    /// Index of the coupling in `train.couplings`.
+    pub coupling: Located<usize>,
+    /// Half-width of the dead zone, >= 0.
+    pub width: f64,
+}
+
+/// `coulomb: [{ body: wheel1, torque: 0.01 }]`: Coulomb friction torque on a body.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Coulomb {
+    /// The body.
+    pub body: Located<String>,
+    /// Friction torque magnitude, >= 0.
+    pub torque: f64,
+}
+
+// Entries with a `loc` of their own compare without it, like [`Located`]: a round-tripped model
+// moves its nodes.
