@@ -2,8 +2,6 @@
 //! an enum that owns its table, so that validation parses a keyword once, matches the enum
 //! exhaustively and lists the valid keywords in messages from the same table.
 
-use super::types::*;
-
 /// A closed set of YAML keywords (the values of `kind:`, `function:`, `structure:` ...): an
 /// enum that owns its keyword table.
 pub trait KeywordSet: Copy + 'static {
@@ -44,62 +42,10 @@ macro_rules! keywords {
     };
 }
 
-keywords!(SwitchFunction {
-    Sign => "sign",
-    Saturation => "saturation",
-    Tanh => "tanh",
-});
-
-keywords!(Structure {
-    Lumped => "lumped",
-    PerCoefficient => "per_coefficient",
-});
-
-keywords!(Projection {
-    Auto => "auto",
-    None => "none",
-});
-
-keywords!(NoiseKind {
-    Uniform => "uniform",
-});
-
-keywords!(PlantKind {
-    NormalForm => "normal_form",
-    Physical => "physical",
-});
-
-impl Reference {
-    /// Which kind of reference this is, without its data.
-    pub fn kind(&self) -> ReferenceKeyword {
-        match self {
-            Reference::Sine { .. } => ReferenceKeyword::Sine,
-            Reference::SmoothStep { .. } => ReferenceKeyword::SmoothStep,
-            Reference::Expression(_) => ReferenceKeyword::Expression,
-        }
-    }
-}
-
-/// The `kind:` of a reference, as a keyword (see [`Reference`] for the data of each kind).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ReferenceKeyword {
-    /// `sine`: `amplitude * sin(frequency * t)`.
-    Sine,
-    /// `smooth_step`: a smooth step of `amplitude` over `rise_time`.
-    SmoothStep,
-    /// `expression`: an expression in `t`.
-    Expression,
-}
-
-keywords!(ReferenceKeyword {
-    Sine => "sine",
-    SmoothStep => "smooth_step",
-    Expression => "expression",
-});
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::types::*;
 
     fn round_trip<T: KeywordSet + PartialEq + std::fmt::Debug>() {
         for (i, k) in T::ALL.iter().enumerate() {

@@ -53,7 +53,7 @@ mod validate;
 mod write;
 
 pub use error::{ModelError, ModelErrors};
-pub use keywords::{KeywordSet, ReferenceKeyword};
+pub use keywords::KeywordSet;
 pub use names::{
     C_KEYWORDS, MAX_NAME_LEN, RESERVED_PREFIXES, RUST_KEYWORDS, is_keyword, prefix_problem,
     symbol_problem,

@@ -381,6 +381,12 @@ pub enum SwitchFunction {
     Tanh,
 }
 
+keywords!(SwitchFunction {
+    Sign => "sign",
+    Saturation => "saturation",
+    Tanh => "tanh",
+});
+
 /// The one owner of the switching functions: the keyword (in `keywords.rs`), whether a
 /// boundary layer is needed, and the evaluation the reference controller uses. Generated code
 /// lowers each variant in `gearforge-codegen`'s `ir/lower.rs` to the same arithmetic.
@@ -446,6 +452,11 @@ pub enum Structure {
     PerCoefficient,
 }
 
+keywords!(Structure {
+    Lumped => "lumped",
+    PerCoefficient => "per_coefficient",
+});
+
 /// Projection policy.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Projection {
@@ -454,6 +465,11 @@ pub enum Projection {
     /// No projection: the printed law.
     None,
 }
+
+keywords!(Projection {
+    Auto => "auto",
+    None => "none",
+});
 
 /// A gain: scalar, diagonal or full matrix (row-major).
 #[derive(Clone, Debug, PartialEq)]

@@ -63,6 +63,34 @@ pub enum Reference {
     Expression(Expr),
 }
 
+impl Reference {
+    /// Which kind of reference this is, without its data.
+    pub fn kind(&self) -> ReferenceKeyword {
+        match self {
+            Reference::Sine { .. } => ReferenceKeyword::Sine,
+            Reference::SmoothStep { .. } => ReferenceKeyword::SmoothStep,
+            Reference::Expression(_) => ReferenceKeyword::Expression,
+        }
+    }
+}
+
+/// The `kind:` of a reference, as a keyword (see [`Reference`] for the data of each kind).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReferenceKeyword {
+    /// `sine`: `amplitude * sin(frequency * t)`.
+    Sine,
+    /// `smooth_step`: a smooth step of `amplitude` over `rise_time`.
+    SmoothStep,
+    /// `expression`: an expression in `t`.
+    Expression,
+}
+
+keywords!(ReferenceKeyword {
+    Sine => "sine",
+    SmoothStep => "smooth_step",
+    Expression => "expression",
+});
+
 /// Bounded random noise.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Noise {
@@ -81,6 +109,10 @@ pub enum NoiseKind {
     Uniform,
 }
 
+keywords!(NoiseKind {
+    Uniform => "uniform",
+});
+
 /// Which plant a scenario integrates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PlantKind {
@@ -89,6 +121,11 @@ pub enum PlantKind {
     /// The physical train in its own coordinates (train and equations models only).
     Physical,
 }
+
+keywords!(PlantKind {
+    NormalForm => "normal_form",
+    Physical => "physical",
+});
 
 /// `backlash: [{ coupling: 0, width: 0.001 }]`: dead zone of half-width `width` (rad at the
 /// `from` side) in an elastic coupling.

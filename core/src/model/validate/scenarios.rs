@@ -1,7 +1,6 @@
 //! `scenarios:`: simulation set-ups, their references and noise.
 
 use super::{Ctx, Rule, keyword_list, list, loc_of, located, show};
-use crate::model::keywords::*;
 use crate::model::raw::*;
 use crate::model::types::*;
 use std::collections::{BTreeMap, BTreeSet};
