@@ -8,11 +8,11 @@
 //! assert_eq!(report.runs.len(), 64);
 //! ```
 
-use gearforge_core::expr::{Expr, Number};
-use gearforge_core::model::{Located, Model};
+use gearforge_core::model::Model;
 use gearforge_core::reduce::Derivation;
 use gearforge_core::scenario;
 use rayon::prelude::*;
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 /// One run of a sweep.
@@ -59,12 +59,6 @@ fn unit(seed: u64, index: u64, k: u64) -> f64 {
     (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
-fn exact(x: f64) -> Option<Expr> {
-    // Parameter samples become exact decimal literals of their shortest representation.
-    let n: Number = format!("{x:e}").parse().ok()?;
-    Some(Expr::num(n))
-}
-
 /// Runs scenario `name` `runs` times with the unknown parameters drawn uniformly over their
 /// ranges (run 0 uses the scenario as written) and the noise seeds offset by the run index.
 /// `progress` is called after each finished run with the number finished so far.
@@ -76,8 +70,14 @@ pub fn sweep(
     seed: u64,
     progress: Option<&(dyn Fn(usize) + Sync)>,
 ) -> Result<SweepReport, String> {
-    // Fail early, with the scenario's own error, before starting threads.
-    scenario::setup(m, d, name).map_err(|e| e.to_string())?;
+    // The design is computed once, here (failing early with the scenario's own error); each
+    // run only rebuilds the plant at its true parameter values.
+    let base = scenario::setup(m, d, name).map_err(|e| e.to_string())?;
+    let written = &m
+        .scenarios
+        .get(name)
+        .ok_or_else(|| format!("no scenario `{name}`"))?
+        .truth;
     let unknown: Vec<(String, f64, f64)> = m
         .parameters
         .values()
@@ -92,36 +92,24 @@ pub fn sweep(
     let results: Vec<Result<(SweepRun, f64), String>> = (0..runs)
         .into_par_iter()
         .map(|i| {
-            let mut model = m.clone();
-            let sc = model
-                .scenarios
-                .get_mut(name)
-                .ok_or_else(|| format!("no scenario `{name}`"))?;
             let mut parameters = Vec::new();
-            if i > 0 {
+            let mut setup = if i == 0 {
+                base.clone()
+            } else {
+                let mut overrides = BTreeMap::new();
                 for (k, (p, lo, hi)) in unknown.iter().enumerate() {
-                    if sc.truth.contains_key(p) {
+                    // A parameter the scenario gives a true value keeps it (and its draw index).
+                    if written.contains_key(p) {
                         continue;
                     }
                     let x = lo + (hi - lo) * unit(seed, i as u64, k as u64);
-                    let e = exact(x).ok_or_else(|| format!("cannot represent {x}"))?;
-                    sc.truth.insert(
-                        p.clone(),
-                        Located {
-                            value: e,
-                            loc: Default::default(),
-                        },
-                    );
+                    overrides.insert(p.clone(), x);
                     parameters.push((p.clone(), x));
                 }
-                for n in [&mut sc.noise, &mut sc.measurement_noise]
-                    .into_iter()
-                    .flatten()
-                {
-                    n.seed = n.seed.wrapping_add(i as u64);
-                }
-            }
-            let mut setup = scenario::setup(&model, d, name).map_err(|e| e.to_string())?;
+                base.with_truth(&overrides)
+                    .map_err(|e| e.to_string())?
+                    .with_seed_offset(i as u64)
+            };
             let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
             let trace = setup.run_reference(samples.max(1))?;
             let simulated = trace.metrics.samples as f64 * setup.cfg.sample_time;

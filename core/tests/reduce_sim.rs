@@ -10,7 +10,7 @@ use gearforge_core::model::load_str;
 use gearforge_core::reduce::derive;
 use gearforge_core::scenario::train_params;
 use gearforge_core::sim::{
-    Coef, Controller, NormalFormPlant, PhysicalTrain, Plant, SimConfig, Sine, simulate,
+    Coef, Controller, NormalFormPlant, PhysicalTrain, Plant, SimConfig, Simulation, Sine,
 };
 use proptest::prelude::*;
 
@@ -143,8 +143,14 @@ fn compare(c: &Chain, z0: &[f64]) -> Result<(), TestCaseError> {
         amplitude: 1.0,
         frequency: 2.3,
     };
-    let a = simulate(&physical, &mut OpenLoop(n), &input, &z0, None, None, &cfg).unwrap();
-    let b = simulate(&nf, &mut OpenLoop(n), &input, &x0, None, None, &cfg).unwrap();
+    let a = Simulation::new(&physical, &input, &cfg)
+        .initial_state(&z0)
+        .run(&mut OpenLoop(n))
+        .unwrap();
+    let b = Simulation::new(&nf, &input, &cfg)
+        .initial_state(&x0)
+        .run(&mut OpenLoop(n))
+        .unwrap();
     let scale = a.y.iter().fold(1e-3f64, |s, y| s.max(y.abs()));
     let worst =
         a.y.iter()

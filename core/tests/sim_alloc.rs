@@ -7,7 +7,7 @@
 #![allow(unsafe_code)]
 
 use gearforge_core::sim::{
-    Coef, LinearStateFeedback, Noise, NormalFormPlant, SimConfig, Sine, simulate,
+    Coef, LinearStateFeedback, Noise, NormalFormPlant, SimConfig, Simulation, Sine,
 };
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -74,16 +74,12 @@ fn allocations_for(duration: f64) -> usize {
         settle_time: 0.0,
     };
     let before = allocations();
-    let trace = simulate(
-        &plant,
-        &mut ctrl,
-        &reference,
-        &[0.2, 0.0, 0.0, 0.0],
-        Some(&mut d),
-        Some(&mut n),
-        &cfg,
-    )
-    .expect("run");
+    let trace = Simulation::new(&plant, &reference, &cfg)
+        .initial_state(&[0.2, 0.0, 0.0, 0.0])
+        .disturbance(&mut d)
+        .measurement(&mut n)
+        .run(&mut ctrl)
+        .expect("run");
     let count = allocations() - before;
     assert!(trace.diverged_at.is_none());
     count

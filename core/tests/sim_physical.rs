@@ -2,7 +2,7 @@
 
 use gearforge_core::sim::{
     Coef, LinearStateFeedback, Link, NormalFormPlant, PhysicalTrain, Plant, Rk4, SimConfig,
-    SimError, Sine, TrainParams, simulate,
+    SimError, Simulation, Sine, TrainParams,
 };
 
 /// The paper's two-wheel train: motor on q[0] (radius r1), load q[1] (radius r2) is the output.
@@ -263,16 +263,10 @@ fn closed_loop_with_the_simulator() {
         amplitude: 0.0,
         frequency: 0.0,
     };
-    let trace = simulate(
-        &plant,
-        &mut ctrl,
-        &zero,
-        &[0.0, 0.0, 1.0, 0.5],
-        None,
-        None,
-        &cfg,
-    )
-    .expect("run");
+    let trace = Simulation::new(&plant, &zero, &cfg)
+        .initial_state(&[0.0, 0.0, 1.0, 0.5])
+        .run(&mut ctrl)
+        .expect("run");
     assert!(trace.diverged_at.is_none());
     assert_eq!(trace.metrics.samples, 1000);
     assert!(trace.y.iter().all(|y| y.is_finite()));

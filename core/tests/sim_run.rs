@@ -2,7 +2,7 @@
 
 use gearforge_core::sim::{
     Coef, Controller, FnReference, LinearStateFeedback, Metrics, Noise, NormalFormPlant, Plant,
-    SimConfig, SimError, Sine, Trace, simulate,
+    SimConfig, SimError, Simulation, Sine, Trace,
 };
 
 fn plant(theta_f: &[f64], theta_g: f64) -> NormalFormPlant {
@@ -34,7 +34,10 @@ fn first_order_zoh_closed_form() {
     let (k, ts, x0) = (3.0, 0.1, 1.0);
     let p = plant(&[0.0], 1.0);
     let mut c = LinearStateFeedback::new(vec![k], 0.0).expect("controller");
-    let trace = simulate(&p, &mut c, &ZERO, &[x0], None, None, &cfg(5.0, ts, 0.025)).expect("run");
+    let trace = Simulation::new(&p, &ZERO, &cfg(5.0, ts, 0.025))
+        .initial_state(&[x0])
+        .run(&mut c)
+        .expect("run");
     assert_eq!(trace.metrics.samples, 50);
     assert_eq!(trace.len(), 50);
     assert!(trace.diverged_at.is_none());
@@ -59,16 +62,10 @@ fn double_integrator_matches_exact_zoh_discretisation() {
     let p = plant(&[0.0, 0.0], 1.0);
     let mut c = LinearStateFeedback::new(vec![k1, k2], kr).expect("controller");
     let x0 = [0.5, -0.25];
-    let trace = simulate(
-        &p,
-        &mut c,
-        &reference,
-        &x0,
-        None,
-        None,
-        &cfg(10.0, ts, 0.01),
-    )
-    .expect("run");
+    let trace = Simulation::new(&p, &reference, &cfg(10.0, ts, 0.01))
+        .initial_state(&x0)
+        .run(&mut c)
+        .expect("run");
     assert_eq!(trace.metrics.samples, 200);
     let mut x = x0;
     let mut max_err: f64 = 0.0;
@@ -122,7 +119,7 @@ impl Controller for Counting {
 }
 
 fn counting(k: f64) -> Counting {
-    // Garbage initial estimates: simulate must reset them.
+    // Garbage initial estimates: Simulation must reset them.
     Counting {
         inner: LinearStateFeedback::new(vec![k], 0.0).expect("controller"),
         s: 9.0,
@@ -142,7 +139,10 @@ fn metrics_on_a_hand_computed_trace() {
         record_every: 3,
         settle_time: 1.0,
     };
-    let trace = simulate(&p, &mut c, &ZERO, &[1.0], None, None, &config).expect("run");
+    let trace = Simulation::new(&p, &ZERO, &config)
+        .initial_state(&[1.0])
+        .run(&mut c)
+        .expect("run");
     let rms_all = ((1.0 + 0.25 + 0.0625 + 0.015625) / 4.0f64).sqrt();
     let expected = Metrics {
         max_abs_e: 1.0,
@@ -178,7 +178,10 @@ fn metrics_on_a_hand_computed_trace() {
     );
 
     // Running again gives the same trace (the controller is reset).
-    let again = simulate(&p, &mut c, &ZERO, &[1.0], None, None, &config).expect("run");
+    let again = Simulation::new(&p, &ZERO, &config)
+        .initial_state(&[1.0])
+        .run(&mut c)
+        .expect("run");
     assert_eq!(again, trace);
 }
 
@@ -187,14 +190,19 @@ fn divergence_stops_the_run() {
     // x' = x without control: |y| passes 1e6 between t = 13.5 and t = 14.
     let p = plant(&[1.0], 1.0);
     let mut c = LinearStateFeedback::new(vec![0.0], 0.0).expect("controller");
-    let trace =
-        simulate(&p, &mut c, &ZERO, &[1.0], None, None, &cfg(100.0, 0.5, 0.1)).expect("run");
+    let trace = Simulation::new(&p, &ZERO, &cfg(100.0, 0.5, 0.1))
+        .initial_state(&[1.0])
+        .run(&mut c)
+        .expect("run");
     assert_eq!(trace.diverged_at, Some(14.0));
     assert_eq!(trace.metrics.samples, 28);
     assert_eq!(trace.len(), 28);
     assert!(trace.metrics.max_abs_e < 1e6);
     // Diverging within the last interval is detected at t = duration.
-    let trace = simulate(&p, &mut c, &ZERO, &[1.0], None, None, &cfg(14.0, 0.5, 0.1)).expect("run");
+    let trace = Simulation::new(&p, &ZERO, &cfg(14.0, 0.5, 0.1))
+        .initial_state(&[1.0])
+        .run(&mut c)
+        .expect("run");
     assert_eq!(trace.diverged_at, Some(14.0));
     assert_eq!(trace.metrics.samples, 28);
 }
@@ -224,16 +232,10 @@ impl Controller for NanController {
 #[test]
 fn non_finite_input_is_divergence_not_error() {
     let p = plant(&[0.0], 1.0);
-    let trace = simulate(
-        &p,
-        &mut NanController,
-        &ZERO,
-        &[0.0],
-        None,
-        None,
-        &cfg(1.0, 0.1, 0.1),
-    )
-    .expect("run");
+    let trace = Simulation::new(&p, &ZERO, &cfg(1.0, 0.1, 0.1))
+        .initial_state(&[0.0])
+        .run(&mut NanController)
+        .expect("run");
     assert_eq!(trace.diverged_at, Some(0.0));
     assert!(trace.is_empty());
     assert_eq!(trace.metrics.samples, 0);
@@ -251,16 +253,12 @@ fn disturbance_and_measurement_noise_semantics() {
     let mut d = Noise::new(1, 0.3).expect("noise");
     let mut n = Noise::new(2, 0.05).expect("noise");
     let config = cfg(3.0, ts, 0.05);
-    let trace = simulate(
-        &p,
-        &mut c,
-        &ZERO,
-        &[1.0],
-        Some(&mut d),
-        Some(&mut n),
-        &config,
-    )
-    .expect("run");
+    let trace = Simulation::new(&p, &ZERO, &config)
+        .initial_state(&[1.0])
+        .disturbance(&mut d)
+        .measurement(&mut n)
+        .run(&mut c)
+        .expect("run");
     let mut d_replay = Noise::new(1, 0.3).expect("noise");
     let mut n_replay = Noise::new(2, 0.05).expect("noise");
     let mut x = 1.0;
@@ -275,19 +273,19 @@ fn disturbance_and_measurement_noise_semantics() {
     // Same seeds, same trace; another seed, another trace.
     let mut d2 = Noise::new(1, 0.3).expect("noise");
     let mut n2 = Noise::new(2, 0.05).expect("noise");
-    let again = simulate(
-        &p,
-        &mut c,
-        &ZERO,
-        &[1.0],
-        Some(&mut d2),
-        Some(&mut n2),
-        &config,
-    )
-    .expect("run");
+    let again = Simulation::new(&p, &ZERO, &config)
+        .initial_state(&[1.0])
+        .disturbance(&mut d2)
+        .measurement(&mut n2)
+        .run(&mut c)
+        .expect("run");
     assert_eq!(again, trace);
     let mut d3 = Noise::new(3, 0.3).expect("noise");
-    let other = simulate(&p, &mut c, &ZERO, &[1.0], Some(&mut d3), None, &config).expect("run");
+    let other = Simulation::new(&p, &ZERO, &config)
+        .initial_state(&[1.0])
+        .disturbance(&mut d3)
+        .run(&mut c)
+        .expect("run");
     assert_ne!(other.y, trace.y);
 }
 
@@ -301,16 +299,10 @@ fn trait_objects_are_accepted() {
         Box::new(|_| 0.0),
         Box::new(|_| 0.0),
     ]);
-    let trace = simulate(
-        p.as_ref(),
-        c.as_mut(),
-        &r,
-        &[0.0, 0.0],
-        None,
-        None,
-        &cfg(20.0, 0.01, 0.01),
-    )
-    .expect("run");
+    let trace = Simulation::new(p.as_ref(), &r, &cfg(20.0, 0.01, 0.01))
+        .initial_state(&[0.0, 0.0])
+        .run(c.as_mut())
+        .expect("run");
     assert!((trace.y[trace.len() - 1] - 1.0).abs() < 1e-6);
 }
 
@@ -387,7 +379,9 @@ fn invalid_configurations_are_errors() {
     let p = plant(&[0.0], 1.0);
     for config in &bad {
         let mut c = LinearStateFeedback::new(vec![1.0], 0.0).expect("controller");
-        let result = simulate(&p, &mut c, &ZERO, &[0.0], None, None, config);
+        let result = Simulation::new(&p, &ZERO, config)
+            .initial_state(&[0.0])
+            .run(&mut c);
         assert!(result.is_err(), "{config:?} was accepted");
     }
     assert!(matches!(
@@ -407,7 +401,9 @@ fn mismatched_inputs_are_errors() {
     let config = cfg(1.0, 0.1, 0.1);
     let mut c1 = LinearStateFeedback::new(vec![1.0], 0.0).expect("controller");
     assert_eq!(
-        simulate(&p, &mut c1, &ZERO, &[0.0, 0.0], None, None, &config),
+        Simulation::new(&p, &ZERO, &config)
+            .initial_state(&[0.0, 0.0])
+            .run(&mut c1),
         Err(SimError::OrderMismatch {
             plant: 2,
             controller: 1
@@ -415,17 +411,26 @@ fn mismatched_inputs_are_errors() {
     );
     let mut c2 = LinearStateFeedback::new(vec![1.0, 1.0], 0.0).expect("controller");
     assert!(matches!(
-        simulate(&p, &mut c2, &ZERO, &[0.0], None, None, &config),
+        Simulation::new(&p, &ZERO, &config)
+            .initial_state(&[0.0])
+            .run(&mut c2),
         Err(SimError::DimensionMismatch {
             expected: 2,
             found: 1,
             ..
         })
     ));
-    assert!(simulate(&p, &mut c2, &ZERO, &[0.0, f64::NAN], None, None, &config).is_err());
+    assert!(
+        Simulation::new(&p, &ZERO, &config)
+            .initial_state(&[0.0, f64::NAN])
+            .run(&mut c2)
+            .is_err()
+    );
     let short = FnReference::new(vec![Box::new(|_| 0.0), Box::new(|_| 0.0)]);
     assert_eq!(
-        simulate(&p, &mut c2, &short, &[0.0, 0.0], None, None, &config),
+        Simulation::new(&p, &short, &config)
+            .initial_state(&[0.0, 0.0])
+            .run(&mut c2),
         Err(SimError::ReferenceTooShort {
             needed: 3,
             available: 2
@@ -458,15 +463,9 @@ impl Controller for WrongEstimates {
 #[test]
 fn estimate_count_mismatch_is_an_error() {
     let p = plant(&[0.0], 1.0);
-    let result = simulate(
-        &p,
-        &mut WrongEstimates,
-        &ZERO,
-        &[0.0],
-        None,
-        None,
-        &cfg(1.0, 0.1, 0.1),
-    );
+    let result = Simulation::new(&p, &ZERO, &cfg(1.0, 0.1, 0.1))
+        .initial_state(&[0.0])
+        .run(&mut WrongEstimates);
     assert_eq!(
         result,
         Err(SimError::EstimateCount {

@@ -2,7 +2,9 @@
 //! Not a timed test (figures belong in benchmarks): it prints the elapsed time; run with
 //! `cargo test --release -p gearforge-core --test sim_speed -- --nocapture`.
 
-use gearforge_core::sim::{Coef, LinearStateFeedback, NormalFormPlant, SimConfig, Sine, simulate};
+use gearforge_core::sim::{
+    Coef, LinearStateFeedback, NormalFormPlant, SimConfig, Simulation, Sine,
+};
 use std::time::Instant;
 
 #[test]
@@ -23,16 +25,10 @@ fn seven_hundred_thousand_samples() {
         settle_time: 100.0,
     };
     let start = Instant::now();
-    let trace = simulate(
-        &plant,
-        &mut ctrl,
-        &reference,
-        &[0.2, 0.0, 0.0, 0.0],
-        None,
-        None,
-        &cfg,
-    )
-    .expect("run");
+    let trace = Simulation::new(&plant, &reference, &cfg)
+        .initial_state(&[0.2, 0.0, 0.0, 0.0])
+        .run(&mut ctrl)
+        .expect("run");
     let elapsed = start.elapsed();
     eprintln!("700000 samples (1 RK4 step each, every sample recorded): {elapsed:?}");
     assert_eq!(trace.metrics.samples, 700_000);

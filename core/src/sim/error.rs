@@ -66,6 +66,9 @@ pub enum SimError {
         /// The number of values returned by `estimates()`.
         found: usize,
     },
+    /// The mass matrix of a linear plant has no inverse.
+    #[error("the mass matrix is singular at these parameter values")]
+    SingularMass,
     /// The run would take more samples than [`MAX_SAMPLES`](super::MAX_SAMPLES).
     #[error("{samples} samples requested, at most {max} are allowed")]
     TooManySamples {

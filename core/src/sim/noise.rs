@@ -41,6 +41,21 @@ impl Noise {
         self.seed
     }
 
+    /// A generator with the same bound and another seed, at the start of its sequence.
+    ///
+    /// ```
+    /// use gearforge_core::sim::Noise;
+    /// let a = Noise::new(1, 0.1).unwrap();
+    /// assert_eq!(a.reseeded(2), Noise::new(2, 0.1).unwrap());
+    /// ```
+    pub fn reseeded(&self, seed: u64) -> Noise {
+        Noise {
+            seed,
+            state: seed,
+            bound_bits: self.bound_bits,
+        }
+    }
+
     /// Restarts the sequence from the seed.
     pub fn reset(&mut self) {
         self.state = self.seed;

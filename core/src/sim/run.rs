@@ -7,6 +7,7 @@ use super::plant::Plant;
 use super::reference::Reference;
 use super::rk4::Rk4;
 use serde::{Deserialize, Serialize};
+use std::fmt;
 use std::io;
 
 /// A run stops as diverged when |y| exceeds this bound.
@@ -255,196 +256,313 @@ fn healthy(x: &[f64], y: f64) -> bool {
     x.iter().all(|v| v.is_finite()) && y.abs() <= DIVERGENCE_BOUND
 }
 
-/// Runs `ctrl` on `plant` in closed loop with zero-order hold and returns the trace.
+/// A closed-loop simulation run, built by value: a plant, a reference and a timing, then
+/// optionally an initial state and seeded noise on the disturbance, on the measurement and on
+/// the sample time; [`run`](Simulation::run) runs a controller and returns the [`Trace`].
 ///
-/// The controller is [`reset`](Controller::reset) first. Then per sample k = 0..N-1,
-/// N = round(duration / Ts), t = k Ts:
-/// 1. measure x = `plant.normal_state(t, state)` and add one `measurement` noise draw to each
+/// [`run`](Simulation::run) [`reset`](Controller::reset)s the controller first. Then per sample
+/// k = 0..N-1, N = round(duration / Ts), t = k Ts:
+/// 1. measure x = `plant.normal_state(t, state)` and add one measurement noise draw to each
 ///    entry (in order);
 /// 2. w = `reference.eval(t)` with n+1 entries;
 /// 3. u = `ctrl.step(w, x)`;
 /// 4. record t, w, y (true output), e = w - y, s = `ctrl.surface()`, u, `ctrl.estimates()`
 ///    (metrics for every sample, the trace every `record_every`-th);
-/// 5. draw d from `disturbance` (0 without), hold u and d, and take Ts/step RK4 steps.
+/// 5. draw d from the disturbance noise (0 without), hold u and d, and take Ts/step RK4 steps.
 ///
 /// The run stops early, with [`Trace::diverged_at`] set (not an error), when at a sample time
 /// the state is non-finite or |y| > [`DIVERGENCE_BOUND`], or u is non-finite; the final state
 /// at t = N Ts is checked too. The loop does not allocate except to grow the trace.
 ///
-/// Errors: an invalid `cfg` (see [`SimConfig::validate`]), controller order different from
-/// the plant order, `x0` not of length `plant.dim()` or not finite, a reference that cannot
-/// supply n+1 entries, or a controller whose estimates do not match its names.
-///
 /// ```
-/// use gearforge_core::sim::{simulate, Coef, LinearStateFeedback, NormalFormPlant, SimConfig, Sine};
+/// use gearforge_core::sim::{Coef, LinearStateFeedback, NormalFormPlant, SimConfig, Simulation, Sine};
 /// // x' = u, u = -5 x: x_{k+1} = (1 - 5 Ts) x_k exactly
 /// let plant = NormalFormPlant::new(vec![Coef::Const(0.0)], Coef::Const(1.0)).unwrap();
 /// let mut ctrl = LinearStateFeedback::new(vec![5.0], 0.0).unwrap();
 /// let zero = Sine { amplitude: 0.0, frequency: 0.0 };
 /// let cfg = SimConfig { duration: 1.0, sample_time: 0.1, step: 0.05, record_every: 1, settle_time: 0.0 };
-/// let trace = simulate(&plant, &mut ctrl, &zero, &[1.0], None, None, &cfg).unwrap();
+/// let trace = Simulation::new(&plant, &zero, &cfg)
+///     .initial_state(&[1.0])
+///     .run(&mut ctrl)
+///     .unwrap();
 /// assert_eq!(&trace.y[..3], &[1.0, 0.5, 0.25]);
 /// ```
-pub fn simulate<P, C, R>(
-    plant: &P,
-    ctrl: &mut C,
-    reference: &R,
-    x0: &[f64],
-    disturbance: Option<&mut Noise>,
-    measurement: Option<&mut Noise>,
-    cfg: &SimConfig,
-) -> Result<Trace, SimError>
-where
-    P: Plant + ?Sized,
-    C: Controller + ?Sized,
-    R: Reference + ?Sized,
-{
-    simulate_jittered(
-        plant,
-        ctrl,
-        reference,
-        x0,
-        disturbance,
-        measurement,
-        None,
-        cfg,
-    )
+#[must_use = "a simulation does nothing until it is run"]
+pub struct Simulation<'a, P: Plant + ?Sized, R: Reference + ?Sized> {
+    plant: &'a P,
+    reference: &'a R,
+    cfg: &'a SimConfig,
+    x0: Option<&'a [f64]>,
+    disturbance: Option<&'a mut Noise>,
+    measurement: Option<&'a mut Noise>,
+    jitter: Option<&'a mut Noise>,
 }
 
-/// [`simulate`] with sample-time jitter: the k-th sample interval lasts `Ts (1 + j_k)` with
-/// `j_k` drawn from `jitter` (a fraction of the sample time, |j_k| < 1), while the controller
-/// still assumes `Ts`. Used for the timing-fault scenarios.
-#[allow(clippy::too_many_arguments)]
-pub fn simulate_jittered<P, C, R>(
-    plant: &P,
-    ctrl: &mut C,
-    reference: &R,
-    x0: &[f64],
-    mut disturbance: Option<&mut Noise>,
-    mut measurement: Option<&mut Noise>,
-    mut jitter: Option<&mut Noise>,
-    cfg: &SimConfig,
-) -> Result<Trace, SimError>
-where
-    P: Plant + ?Sized,
-    C: Controller + ?Sized,
-    R: Reference + ?Sized,
-{
-    let (samples, substeps) = cfg.validate()?;
-    let n = plant.order();
-    if n == 0 {
-        return Err(SimError::invalid("plant order", "must be at least 1"));
+impl<P: Plant + ?Sized, R: Reference + ?Sized> fmt::Debug for Simulation<'_, P, R> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Simulation")
+            .field("cfg", self.cfg)
+            .field("x0", &self.x0)
+            .field("disturbance", &self.disturbance)
+            .field("measurement", &self.measurement)
+            .field("jitter", &self.jitter)
+            .finish_non_exhaustive()
     }
-    if ctrl.order() != n {
-        return Err(SimError::OrderMismatch {
-            plant: n,
-            controller: ctrl.order(),
-        });
-    }
-    let dim = plant.dim();
-    if x0.len() != dim {
-        return Err(SimError::dims("initial state", dim, x0.len()));
-    }
-    for (i, v) in x0.iter().enumerate() {
-        check_finite(&format!("initial state[{i}]"), *v)?;
-    }
-    if let Some(available) = reference.max_len()
-        && available < n + 1
-    {
-        return Err(SimError::ReferenceTooShort {
-            needed: n + 1,
-            available,
-        });
-    }
+}
 
-    ctrl.reset();
-    let estimate_names = ctrl.estimate_names();
-    let ne = estimate_names.len();
-    let ts = cfg.sample_time;
-    let h = ts / substeps as f64;
-
-    let recorded = samples.div_ceil(cfg.record_every).min(1 << 20);
-    let column = || Vec::with_capacity(recorded);
-    let mut trace = Trace {
-        estimate_names,
-        t: column(),
-        w: column(),
-        y: column(),
-        e: column(),
-        s: column(),
-        u: column(),
-        estimates: (0..ne).map(|_| column()).collect(),
-        metrics: Metrics::default(),
-        diverged_at: None,
-    };
-    let mut acc = Accumulator::new(cfg.settle_time, ne);
-
-    let mut x = x0.to_vec();
-    let mut meas = vec![0.0; n];
-    let mut wbuf = vec![0.0; n + 1];
-    let mut rk = Rk4::new(dim);
-
-    let mut t_jittered = 0.0;
-    for k in 0..samples {
-        let t = if jitter.is_some() {
-            t_jittered
-        } else {
-            k as f64 * ts
-        };
-        let y = plant.output(&x);
-        if !healthy(&x, y) {
-            trace.diverged_at = Some(t);
-            break;
+impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
+    /// A run of `plant` following `reference` with the timing `cfg`, from the zero state,
+    /// without noise.
+    ///
+    /// ```
+    /// use gearforge_core::sim::{Coef, LinearStateFeedback, NormalFormPlant, SimConfig, Simulation, Sine};
+    /// // x' = u with u = -2 x + 2 w, tracking w = sin(t).
+    /// let plant = NormalFormPlant::new(vec![Coef::Const(0.0)], Coef::Const(1.0)).unwrap();
+    /// let mut ctrl = LinearStateFeedback::new(vec![2.0], 2.0).unwrap();
+    /// let reference = Sine { amplitude: 1.0, frequency: 1.0 };
+    /// let cfg = SimConfig { duration: 10.0, sample_time: 0.01, step: 0.005, record_every: 10, settle_time: 5.0 };
+    /// let trace = Simulation::new(&plant, &reference, &cfg).run(&mut ctrl).unwrap();
+    /// assert_eq!(trace.metrics.samples, 1000);
+    /// assert_eq!(trace.y[0], 0.0);
+    /// ```
+    pub fn new(plant: &'a P, reference: &'a R, cfg: &'a SimConfig) -> Self {
+        Simulation {
+            plant,
+            reference,
+            cfg,
+            x0: None,
+            disturbance: None,
+            measurement: None,
+            jitter: None,
         }
-        plant.normal_state(t, &x, &mut meas);
-        if let Some(noise) = measurement.as_deref_mut() {
-            for m in meas.iter_mut() {
-                *m += noise.sample();
-            }
+    }
+
+    /// Starts from `x0` (`plant.dim()` finite entries, checked by [`run`](Simulation::run))
+    /// instead of the zero state.
+    ///
+    /// ```
+    /// use gearforge_core::sim::{Coef, LinearStateFeedback, NormalFormPlant, SimConfig, Simulation, Sine};
+    /// let plant = NormalFormPlant::new(vec![Coef::Const(0.0)], Coef::Const(1.0)).unwrap();
+    /// let zero = Sine { amplitude: 0.0, frequency: 0.0 };
+    /// let cfg = SimConfig { duration: 1.0, sample_time: 0.1, step: 0.1, record_every: 1, settle_time: 0.0 };
+    /// let mut hold = LinearStateFeedback::new(vec![0.0], 0.0).unwrap();
+    /// let trace = Simulation::new(&plant, &zero, &cfg).initial_state(&[2.0]).run(&mut hold).unwrap();
+    /// assert!(trace.y.iter().all(|&y| y == 2.0));
+    /// // The wrong length is an error of the run.
+    /// assert!(Simulation::new(&plant, &zero, &cfg).initial_state(&[1.0, 2.0]).run(&mut hold).is_err());
+    /// ```
+    pub fn initial_state(mut self, x0: &'a [f64]) -> Self {
+        self.x0 = Some(x0);
+        self
+    }
+
+    /// Draws the lumped disturbance d, held over each sample interval, from `noise` (one draw
+    /// per sample); `None` keeps d = 0. The generator is not reset: pass a fresh or
+    /// [`reset`](Noise::reset) one for a reproducible run.
+    ///
+    /// ```
+    /// use gearforge_core::sim::{Coef, LinearStateFeedback, Noise, NormalFormPlant, SimConfig, Simulation, Sine};
+    /// let plant = NormalFormPlant::new(vec![Coef::Const(0.0)], Coef::Const(1.0)).unwrap();
+    /// let zero = Sine { amplitude: 0.0, frequency: 0.0 };
+    /// let cfg = SimConfig { duration: 1.0, sample_time: 0.1, step: 0.1, record_every: 1, settle_time: 0.0 };
+    /// let mut open = LinearStateFeedback::new(vec![0.0], 0.0).unwrap();
+    /// let mut d = Noise::new(7, 0.5).unwrap();
+    /// let trace = Simulation::new(&plant, &zero, &cfg).disturbance(&mut d).run(&mut open).unwrap();
+    /// // x' = d: the state integrates the held draws.
+    /// let mut again = Noise::new(7, 0.5).unwrap();
+    /// assert!((trace.y[1] - 0.1 * again.sample()).abs() < 1e-15);
+    /// ```
+    pub fn disturbance(mut self, noise: impl Into<Option<&'a mut Noise>>) -> Self {
+        self.disturbance = noise.into();
+        self
+    }
+
+    /// Adds one draw of `noise` to each measured normal-form state, every sample (the trace's y
+    /// stays the true output); `None` measures exactly. The generator is not reset.
+    ///
+    /// ```
+    /// use gearforge_core::sim::{Coef, LinearStateFeedback, Noise, NormalFormPlant, SimConfig, Simulation, Sine};
+    /// let plant = NormalFormPlant::new(vec![Coef::Const(0.0)], Coef::Const(1.0)).unwrap();
+    /// let zero = Sine { amplitude: 0.0, frequency: 0.0 };
+    /// let cfg = SimConfig { duration: 1.0, sample_time: 0.1, step: 0.1, record_every: 1, settle_time: 0.0 };
+    /// let mut ctrl = LinearStateFeedback::new(vec![1.0], 0.0).unwrap();
+    /// let mut n = Noise::new(3, 0.01).unwrap();
+    /// let trace = Simulation::new(&plant, &zero, &cfg).measurement(&mut n).run(&mut ctrl).unwrap();
+    /// // u = -x_measured: the controller sees only the noise.
+    /// let mut again = Noise::new(3, 0.01).unwrap();
+    /// assert_eq!(trace.u[0], -again.sample());
+    /// assert_eq!(trace.y[0], 0.0);
+    /// ```
+    pub fn measurement(mut self, noise: impl Into<Option<&'a mut Noise>>) -> Self {
+        self.measurement = noise.into();
+        self
+    }
+
+    /// Sample-time jitter: the k-th sample interval lasts `Ts (1 + j_k)` with `j_k` drawn from
+    /// `noise` (a fraction of the sample time, clamped to [-0.99, 0.99]), while the controller
+    /// still assumes `Ts`; the trace's t are the jittered sample times. `None` keeps the
+    /// nominal grid k Ts. Used for the timing-fault scenarios.
+    ///
+    /// ```
+    /// use gearforge_core::sim::{Coef, LinearStateFeedback, Noise, NormalFormPlant, SimConfig, Simulation, Sine};
+    /// let plant = NormalFormPlant::new(vec![Coef::Const(0.0)], Coef::Const(1.0)).unwrap();
+    /// let zero = Sine { amplitude: 0.0, frequency: 0.0 };
+    /// let cfg = SimConfig { duration: 1.0, sample_time: 0.1, step: 0.1, record_every: 1, settle_time: 0.0 };
+    /// let mut ctrl = LinearStateFeedback::new(vec![1.0], 0.0).unwrap();
+    /// let mut j = Noise::new(5, 0.2).unwrap();
+    /// let trace = Simulation::new(&plant, &zero, &cfg).jitter(&mut j).run(&mut ctrl).unwrap();
+    /// let mut again = Noise::new(5, 0.2).unwrap();
+    /// assert_eq!(trace.t[1], 0.1 * (1.0 + again.sample()));
+    /// ```
+    pub fn jitter(mut self, noise: impl Into<Option<&'a mut Noise>>) -> Self {
+        self.jitter = noise.into();
+        self
+    }
+
+    /// Runs `ctrl` in closed loop and returns the trace (see [`Simulation`] for the loop).
+    ///
+    /// Errors: an invalid configuration (see [`SimConfig::validate`]), a controller order
+    /// different from the plant order, an initial state not of length `plant.dim()` or not
+    /// finite, a reference that cannot supply n+1 entries, or a controller whose estimates do
+    /// not match its names.
+    ///
+    /// ```
+    /// use gearforge_core::sim::{Coef, LinearStateFeedback, NormalFormPlant, SimConfig, SimError, Simulation, Sine};
+    /// let plant = NormalFormPlant::new(vec![Coef::Const(0.0), Coef::Const(0.0)], Coef::Const(1.0)).unwrap();
+    /// let zero = Sine { amplitude: 0.0, frequency: 0.0 };
+    /// let cfg = SimConfig { duration: 1.0, sample_time: 0.1, step: 0.1, record_every: 1, settle_time: 0.0 };
+    /// let mut first_order = LinearStateFeedback::new(vec![1.0], 0.0).unwrap();
+    /// let err = Simulation::new(&plant, &zero, &cfg).run(&mut first_order).unwrap_err();
+    /// assert_eq!(err, SimError::OrderMismatch { plant: 2, controller: 1 });
+    /// ```
+    pub fn run<C: Controller + ?Sized>(self, ctrl: &mut C) -> Result<Trace, SimError> {
+        let Simulation {
+            plant,
+            reference,
+            cfg,
+            x0,
+            mut disturbance,
+            mut measurement,
+            mut jitter,
+        } = self;
+        let (samples, substeps) = cfg.validate()?;
+        let n = plant.order();
+        if n == 0 {
+            return Err(SimError::invalid("plant order", "must be at least 1"));
         }
-        reference.eval(t, &mut wbuf);
-        let u = ctrl.step(&wbuf, &meas);
-        if !u.is_finite() {
-            trace.diverged_at = Some(t);
-            break;
-        }
-        let s = ctrl.surface();
-        let est = ctrl.estimates();
-        if est.len() != ne {
-            return Err(SimError::EstimateCount {
-                expected: ne,
-                found: est.len(),
+        if ctrl.order() != n {
+            return Err(SimError::OrderMismatch {
+                plant: n,
+                controller: ctrl.order(),
             });
         }
-        let e = wbuf[0] - y;
-        acc.add(t, e, u, est);
-        if k % cfg.record_every == 0 {
-            trace.t.push(t);
-            trace.w.push(wbuf[0]);
-            trace.y.push(y);
-            trace.e.push(e);
-            trace.s.push(s);
-            trace.u.push(u);
-            for (col, v) in trace.estimates.iter_mut().zip(est) {
-                col.push(*v);
+        let dim = plant.dim();
+        if let Some(x0) = x0 {
+            if x0.len() != dim {
+                return Err(SimError::dims("initial state", dim, x0.len()));
+            }
+            for (i, v) in x0.iter().enumerate() {
+                check_finite(&format!("initial state[{i}]"), *v)?;
             }
         }
-        let d = disturbance.as_deref_mut().map_or(0.0, Noise::sample);
-        let h = match jitter.as_deref_mut() {
-            Some(j) => {
-                let ts_k = ts * (1.0 + j.sample().clamp(-0.99, 0.99));
-                t_jittered += ts_k;
-                ts_k / substeps as f64
-            }
-            None => h,
+        if let Some(available) = reference.max_len()
+            && available < n + 1
+        {
+            return Err(SimError::ReferenceTooShort {
+                needed: n + 1,
+                available,
+            });
+        }
+
+        ctrl.reset();
+        let estimate_names = ctrl.estimate_names();
+        let ne = estimate_names.len();
+        let ts = cfg.sample_time;
+        let h = ts / substeps as f64;
+
+        let recorded = samples.div_ceil(cfg.record_every).min(1 << 20);
+        let column = || Vec::with_capacity(recorded);
+        let mut trace = Trace {
+            estimate_names,
+            t: column(),
+            w: column(),
+            y: column(),
+            e: column(),
+            s: column(),
+            u: column(),
+            estimates: (0..ne).map(|_| column()).collect(),
+            metrics: Metrics::default(),
+            diverged_at: None,
         };
-        for j in 0..substeps {
-            rk.step_unchecked(plant, t + j as f64 * h, &mut x, u, d, h);
+        let mut acc = Accumulator::new(cfg.settle_time, ne);
+
+        let mut x = x0.map_or_else(|| vec![0.0; dim], <[f64]>::to_vec);
+        let mut meas = vec![0.0; n];
+        let mut wbuf = vec![0.0; n + 1];
+        let mut rk = Rk4::new(dim);
+
+        let mut t_jittered = 0.0;
+        for k in 0..samples {
+            let t = if jitter.is_some() {
+                t_jittered
+            } else {
+                k as f64 * ts
+            };
+            let y = plant.output(&x);
+            if !healthy(&x, y) {
+                trace.diverged_at = Some(t);
+                break;
+            }
+            plant.normal_state(t, &x, &mut meas);
+            if let Some(noise) = measurement.as_deref_mut() {
+                for m in meas.iter_mut() {
+                    *m += noise.sample();
+                }
+            }
+            reference.eval(t, &mut wbuf);
+            let u = ctrl.step(&wbuf, &meas);
+            if !u.is_finite() {
+                trace.diverged_at = Some(t);
+                break;
+            }
+            let s = ctrl.surface();
+            let est = ctrl.estimates();
+            if est.len() != ne {
+                return Err(SimError::EstimateCount {
+                    expected: ne,
+                    found: est.len(),
+                });
+            }
+            let e = wbuf[0] - y;
+            acc.add(t, e, u, est);
+            if k % cfg.record_every == 0 {
+                trace.t.push(t);
+                trace.w.push(wbuf[0]);
+                trace.y.push(y);
+                trace.e.push(e);
+                trace.s.push(s);
+                trace.u.push(u);
+                for (col, v) in trace.estimates.iter_mut().zip(est) {
+                    col.push(*v);
+                }
+            }
+            let d = disturbance.as_deref_mut().map_or(0.0, Noise::sample);
+            let h = match jitter.as_deref_mut() {
+                Some(j) => {
+                    let ts_k = ts * (1.0 + j.sample().clamp(-0.99, 0.99));
+                    t_jittered += ts_k;
+                    ts_k / substeps as f64
+                }
+                None => h,
+            };
+            for j in 0..substeps {
+                rk.step_unchecked(plant, t + j as f64 * h, &mut x, u, d, h);
+            }
         }
+        if trace.diverged_at.is_none() && !healthy(&x, plant.output(&x)) {
+            trace.diverged_at = Some(samples as f64 * ts);
+        }
+        trace.metrics = acc.finish();
+        Ok(trace)
     }
-    if trace.diverged_at.is_none() && !healthy(&x, plant.output(&x)) {
-        trace.diverged_at = Some(samples as f64 * ts);
-    }
-    trace.metrics = acc.finish();
-    Ok(trace)
 }

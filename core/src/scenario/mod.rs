@@ -1,0 +1,419 @@
+//! Scenarios: a model's named simulation set-ups turned into a plant, a reference, noise and a
+//! timing, and run with a controller (`Design + Scenario --sim--> Trace`).
+//!
+//! [`setup`] designs the controller and builds the plant once; [`Setup::with_truth`] then
+//! derives runs with other true parameter values (a new plant, the same design), and
+//! [`Setup::with_seed_offset`] runs with other noise seeds, so a sweep needs neither the model
+//! nor a new design per run.
+//!
+//! ```
+//! use gearforge_core::scenario::setup;
+//! use std::collections::BTreeMap;
+//! # let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/two_wheel.yaml");
+//! let model = gearforge_core::model::load(&path).unwrap();
+//! let d = gearforge_core::reduce::derive(&model).unwrap();
+//! let mut base = setup(&model, &d, "nominal").unwrap();
+//! base.cfg.duration = 0.5;
+//! let mut stiff = base.with_truth(&BTreeMap::from([("c".to_owned(), 1.2e6)])).unwrap();
+//! let a = base.run_reference(100).unwrap();
+//! let b = stiff.run_reference(100).unwrap();
+//! assert_eq!(stiff.design, base.design);
+//! assert_ne!(a.y, b.y);
+//! ```
+
+mod plant;
+mod truth;
+
+pub use plant::train_params;
+
+use crate::control::{Design, ReferenceController, design};
+use crate::model::{Loc, Model, ModelError, ModelErrors, Reference as RefSpec, Scenario};
+use crate::reduce::Derivation;
+use crate::sim::{
+    Controller, FnReference, Noise, Plant, Reference, SimConfig, Simulation, Sine, SmoothStep,
+    Trace,
+};
+use plant::PlantRecipe;
+use std::collections::BTreeMap;
+use std::fmt;
+use std::sync::Arc;
+use truth::Truth;
+
+/// A reference shared by the set-ups of a sweep.
+type SharedReference = Arc<dyn Reference + Send + Sync>;
+
+/// Everything a scenario run needs. `Send + Sync` and cheap to clone (the plant and the
+/// reference are shared): the runs of a sweep are [`with_truth`](Setup::with_truth) and
+/// [`with_seed_offset`](Setup::with_seed_offset) of one set-up.
+#[derive(Clone)]
+pub struct Setup {
+    /// The scenario's name.
+    pub name: String,
+    /// The design for this scenario (its projection override applied).
+    pub design: Design,
+    /// The plant, with the true parameter values.
+    pub plant: Arc<dyn Plant + Send + Sync>,
+    /// The reference with derivatives up to order n.
+    pub reference: Arc<dyn Reference + Send + Sync>,
+    /// Initial state of the plant.
+    pub x0: Vec<f64>,
+    /// Disturbance noise.
+    pub noise: Option<Noise>,
+    /// Measurement noise.
+    pub measurement: Option<Noise>,
+    /// Sample-time jitter (a fraction of the sample time).
+    pub jitter: Option<Noise>,
+    /// Timing.
+    pub cfg: SimConfig,
+    /// The true parameter values the plant was built with.
+    truth: Truth,
+    /// How to rebuild the plant for other true values.
+    recipe: Arc<Recipe>,
+}
+
+/// What a set-up keeps of its model to rebuild its plant and to locate its errors.
+#[derive(Debug)]
+struct Recipe {
+    plant: PlantRecipe,
+    file: String,
+    loc: Loc,
+    scenario: String,
+}
+
+impl Recipe {
+    /// An error at key `scenarios.<name>.<key>` of the scenario.
+    fn err(&self, key: &str, msg: impl Into<String>) -> ModelError {
+        located(&self.file, self.loc, &self.scenario, key, msg)
+    }
+}
+
+// The sweep shares set-ups across threads.
+const _: fn() = || {
+    fn shared<T: Send + Sync>() {}
+    shared::<Setup>();
+};
+
+impl fmt::Debug for Setup {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Setup")
+            .field("name", &self.name)
+            .field("design", &self.design)
+            .field("plant", &self.recipe.plant)
+            .field("x0", &self.x0)
+            .field("noise", &self.noise)
+            .field("measurement", &self.measurement)
+            .field("jitter", &self.jitter)
+            .field("cfg", &self.cfg)
+            .field("truth", &self.truth)
+            .finish_non_exhaustive()
+    }
+}
+
+fn located(file: &str, loc: Loc, scenario: &str, key: &str, msg: impl Into<String>) -> ModelError {
+    ModelError::new(
+        file,
+        loc,
+        format!(
+            "scenarios.{scenario}{}{key}",
+            if key.is_empty() { "" } else { "." }
+        ),
+        msg,
+    )
+}
+
+fn err(model: &Model, sc: &Scenario, key: &str, msg: impl Into<String>) -> ModelErrors {
+    ModelErrors::from(located(&model.file, sc.name.loc, &sc.name.value, key, msg))
+}
+
+/// The reference of a scenario, with derivatives up to order n.
+fn reference(spec: &RefSpec, n: usize) -> Result<SharedReference, String> {
+    Ok(match spec {
+        RefSpec::Sine {
+            amplitude,
+            frequency,
+        } => Arc::new(Sine {
+            amplitude: *amplitude,
+            frequency: *frequency,
+        }),
+        RefSpec::SmoothStep {
+            amplitude,
+            start,
+            rise_time,
+        } => {
+            Arc::new(SmoothStep::new(*amplitude, *start, *rise_time, n).map_err(|e| e.to_string())?)
+        }
+        RefSpec::Expression(e) => {
+            let mut derivs: Vec<Box<dyn Fn(f64) -> f64 + Send + Sync>> = Vec::new();
+            let mut cur = e.clone();
+            for _ in 0..=n {
+                let this = cur.clone();
+                derivs.push(Box::new(move |t| {
+                    this.eval(&|s: &str| (s == "t").then_some(t))
+                        .unwrap_or(f64::NAN)
+                }));
+                cur = crate::reduce::simplify::simplify_expr(&cur.time_derivative(|_| false));
+            }
+            Arc::new(FnReference::new(derivs))
+        }
+    })
+}
+
+/// The scenario's initial state (zeros when not given), which must have `dim` entries.
+fn initial_state(
+    model: &Model,
+    sc: &Scenario,
+    dim: usize,
+    what: &str,
+) -> Result<Vec<f64>, ModelErrors> {
+    if sc.initial_state.is_empty() {
+        return Ok(vec![0.0; dim]);
+    }
+    if sc.initial_state.len() != dim {
+        return Err(err(
+            model,
+            sc,
+            "initial_state",
+            format!(
+                "{what}, so the initial state needs {dim} values, not {}",
+                sc.initial_state.len()
+            ),
+        ));
+    }
+    Ok(sc.initial_state.clone())
+}
+
+/// Builds the set-up of scenario `name`: the design (with the scenario's projection and
+/// actuator limit), the plant at the scenario's true parameter values, the reference, the
+/// noise and the timing (`record_every` 1, `settle_time` half the duration).
+pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelErrors> {
+    let sc = model.scenarios.get(name).ok_or_else(|| {
+        ModelErrors::from(ModelError::new(
+            model.file.clone(),
+            model.name.loc,
+            "scenarios",
+            format!(
+                "no scenario `{name}`; the scenarios are: {}",
+                model
+                    .scenarios
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ))
+    })?;
+    let nf = &d.normal_form;
+    let n = nf.order;
+    let mut design = design(model, nf, sc.projection)?;
+    if let Some(l) = &sc.actuator_limit {
+        design.actuator_limit = Some(l.value);
+    }
+    let truth = Truth::new(model, sc);
+    let recipe = PlantRecipe::new(sc, d).map_err(|(key, e)| err(model, sc, key, e))?;
+    let plant = recipe
+        .build(&truth)
+        .map_err(|(key, e)| err(model, sc, key, e))?;
+    let (dim, what) = recipe.state();
+    let x0 = initial_state(model, sc, dim, &what)?;
+    // The equations are measured as y, y', ...: their order must be the normal form's.
+    if matches!(recipe, PlantRecipe::Linear(_)) && plant.order() != n {
+        return Err(err(
+            model,
+            sc,
+            "plant",
+            format!(
+                "the equations have order {} but the normal form has order {n}: the physical plant cannot be measured as the controller expects",
+                plant.order()
+            ),
+        ));
+    }
+    let reference =
+        reference(&sc.reference.value, n).map_err(|e| err(model, sc, "reference", e))?;
+    let noise = |spec: &Option<crate::model::Noise>, key: &str| match spec {
+        Some(nz) => Noise::new(nz.seed, nz.bound)
+            .map(Some)
+            .map_err(|e| err(model, sc, key, e.to_string())),
+        None => Ok(None),
+    };
+    let disturbance = noise(&sc.noise, "noise")?;
+    let measurement = noise(&sc.measurement_noise, "measurement_noise")?;
+    let jitter = noise(&sc.jitter, "jitter")?;
+    let duration = sc.duration.value;
+    let cfg = SimConfig {
+        duration,
+        sample_time: design.sample_time,
+        step: sc.step.as_ref().map_or(design.sample_time, |s| s.value),
+        record_every: 1,
+        settle_time: 0.5 * duration,
+    };
+    cfg.validate()
+        .map_err(|e| err(model, sc, "", e.to_string()))?;
+    Ok(Setup {
+        name: name.to_owned(),
+        design,
+        plant,
+        reference,
+        x0,
+        noise: disturbance,
+        measurement,
+        jitter,
+        cfg,
+        truth,
+        recipe: Arc::new(Recipe {
+            plant: recipe,
+            file: model.file.clone(),
+            loc: sc.name.loc,
+            scenario: sc.name.value.clone(),
+        }),
+    })
+}
+
+impl Setup {
+    /// Runs the set-up with `ctrl`, keeping every `record_every`-th sample in the trace (0 is
+    /// taken as 1). The noise generators restart from their seeds, so a run is reproducible.
+    ///
+    /// ```
+    /// # let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/two_wheel.yaml");
+    /// # let model = gearforge_core::model::load(&path).unwrap();
+    /// # let d = gearforge_core::reduce::derive(&model).unwrap();
+    /// use gearforge_core::control::ReferenceController;
+    /// let mut s = gearforge_core::scenario::setup(&model, &d, "noisy_sensors").unwrap();
+    /// s.cfg.duration = 0.2;
+    /// let mut ctrl = ReferenceController::new(s.design.clone());
+    /// let a = s.run(&mut ctrl, 10).unwrap();
+    /// assert_eq!(a, s.run(&mut ctrl, 10).unwrap());
+    /// ```
+    pub fn run(&mut self, ctrl: &mut dyn Controller, record_every: usize) -> Result<Trace, String> {
+        let cfg = SimConfig {
+            record_every: record_every.max(1),
+            ..self.cfg.clone()
+        };
+        for n in [&mut self.noise, &mut self.measurement, &mut self.jitter]
+            .into_iter()
+            .flatten()
+        {
+            n.reset();
+        }
+        Simulation::new(&*self.plant, &*self.reference, &cfg)
+            .initial_state(&self.x0)
+            .disturbance(self.noise.as_mut())
+            .measurement(self.measurement.as_mut())
+            .jitter(self.jitter.as_mut())
+            .run(ctrl)
+            .map_err(|e| e.to_string())
+    }
+
+    /// Runs the set-up with the reference controller of its design.
+    ///
+    /// ```
+    /// # let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/two_wheel.yaml");
+    /// # let model = gearforge_core::model::load(&path).unwrap();
+    /// # let d = gearforge_core::reduce::derive(&model).unwrap();
+    /// let mut s = gearforge_core::scenario::setup(&model, &d, "nominal").unwrap();
+    /// s.cfg.duration = 0.2;
+    /// let trace = s.run_reference(1).unwrap();
+    /// assert_eq!(trace.len(), (0.2 / s.cfg.sample_time).round() as usize);
+    /// ```
+    pub fn run_reference(&mut self, record_every: usize) -> Result<Trace, String> {
+        let mut ctrl = ReferenceController::new(self.design.clone());
+        self.run(&mut ctrl, record_every)
+    }
+
+    /// The true value of parameter `name` at time `t` in this set-up: its override, else the
+    /// scenario's `truth:` entry, else its nominal value; `None` for a name that is not a
+    /// parameter (or a truth expression that cannot be evaluated).
+    ///
+    /// ```
+    /// # let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/two_wheel.yaml");
+    /// # let model = gearforge_core::model::load(&path).unwrap();
+    /// # let d = gearforge_core::reduce::derive(&model).unwrap();
+    /// let s = gearforge_core::scenario::setup(&model, &d, "soft_mesh").unwrap();
+    /// assert_eq!(s.true_value("c", 0.0), Some(7.0e5));
+    /// assert_eq!(s.true_value("no_such_parameter", 0.0), None);
+    /// ```
+    pub fn true_value(&self, name: &str, t: f64) -> Option<f64> {
+        self.truth.value(name, t)
+    }
+
+    /// This set-up with the true values of some parameters replaced by the constants
+    /// `overrides` (on top of the scenario's `truth:` and earlier overrides): the plant is
+    /// rebuilt, the design, reference, initial state, noise and timing are kept. Overriding
+    /// a parameter with the value it already has gives a bit-identical run.
+    ///
+    /// Errors: a name that is not a parameter of the model, a non-finite value, or values at
+    /// which the plant cannot be built (e.g. a singular mass matrix); each located at the
+    /// scenario's `truth` (or `plant`) key.
+    ///
+    /// ```
+    /// # let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/two_wheel.yaml");
+    /// # let model = gearforge_core::model::load(&path).unwrap();
+    /// # let d = gearforge_core::reduce::derive(&model).unwrap();
+    /// use std::collections::BTreeMap;
+    /// let s = gearforge_core::scenario::setup(&model, &d, "sine").unwrap();
+    /// let soft = s.with_truth(&BTreeMap::from([("c".to_owned(), 7.0e5)])).unwrap();
+    /// assert_eq!(soft.true_value("c", 0.0), Some(7.0e5));
+    /// let bad = s.with_truth(&BTreeMap::from([("q".to_owned(), 1.0)])).unwrap_err();
+    /// assert!(bad.to_string().contains("`q` is not a parameter"), "{bad}");
+    /// ```
+    pub fn with_truth(&self, overrides: &BTreeMap<String, f64>) -> Result<Setup, ModelErrors> {
+        let recipe = &self.recipe;
+        let truth = self.truth.with_values(overrides).map_err(|unknown| {
+            let known = self.truth.parameters().collect::<Vec<_>>().join(", ");
+            ModelErrors::new(
+                unknown
+                    .iter()
+                    .map(|p| {
+                        recipe.err(
+                            "truth",
+                            format!("`{p}` is not a parameter; the parameters are: {known}"),
+                        )
+                    })
+                    .collect(),
+            )
+        })?;
+        let infinite: Vec<ModelError> = overrides
+            .iter()
+            .filter(|(_, v)| !v.is_finite())
+            .map(|(p, v)| {
+                recipe.err(
+                    &format!("truth.{p}"),
+                    format!("the true value must be a finite number, not {v:?}"),
+                )
+            })
+            .collect();
+        if !infinite.is_empty() {
+            return Err(ModelErrors::new(infinite));
+        }
+        let plant = recipe
+            .plant
+            .build(&truth)
+            .map_err(|(key, e)| ModelErrors::from(recipe.err(key, e)))?;
+        Ok(Setup {
+            plant,
+            truth,
+            ..self.clone()
+        })
+    }
+
+    /// This set-up with the seeds of its disturbance and measurement noise advanced by
+    /// `offset` (wrapping); the jitter keeps its seed. Offset 0 changes nothing.
+    ///
+    /// ```
+    /// # let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/two_wheel.yaml");
+    /// # let model = gearforge_core::model::load(&path).unwrap();
+    /// # let d = gearforge_core::reduce::derive(&model).unwrap();
+    /// let s = gearforge_core::scenario::setup(&model, &d, "noisy_sensors").unwrap();
+    /// let seed = s.noise.as_ref().unwrap().seed();
+    /// let other = s.clone().with_seed_offset(5);
+    /// assert_eq!(other.noise.as_ref().unwrap().seed(), seed + 5);
+    /// ```
+    pub fn with_seed_offset(mut self, offset: u64) -> Setup {
+        for n in [&mut self.noise, &mut self.measurement]
+            .into_iter()
+            .flatten()
+        {
+            *n = n.reseeded(n.seed().wrapping_add(offset));
+        }
+        self
+    }
+}
