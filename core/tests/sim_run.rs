@@ -290,6 +290,73 @@ fn disturbance_and_measurement_noise_semantics() {
 }
 
 #[test]
+fn builder_defaults_and_optional_noise() {
+    // Without an initial state the run starts at zero; `None` noise is no noise.
+    let p = plant(&[-1.0, -2.0], 1.0);
+    let reference = Sine {
+        amplitude: 1.0,
+        frequency: 1.0,
+    };
+    let config = cfg(2.0, 0.01, 0.005);
+    let mut c = LinearStateFeedback::new(vec![3.0, 4.0], 3.0).expect("controller");
+    let zero = Simulation::new(&p, &reference, &config)
+        .run(&mut c)
+        .expect("run");
+    let explicit = Simulation::new(&p, &reference, &config)
+        .initial_state(&[0.0, 0.0])
+        .disturbance(None)
+        .measurement(None)
+        .jitter(None)
+        .run(&mut c)
+        .expect("run");
+    assert_eq!(zero, explicit);
+    // A jitter of bound 0 keeps the nominal grid up to rounding of the accumulated time.
+    let mut j = Noise::new(9, 0.0).expect("noise");
+    let jittered = Simulation::new(&p, &reference, &config)
+        .jitter(&mut j)
+        .run(&mut c)
+        .expect("run");
+    for (a, b) in jittered.t.iter().zip(&zero.t) {
+        assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+    }
+}
+
+/// w = 1 and all its derivatives.
+struct Constant;
+
+impl gearforge_core::sim::Reference for Constant {
+    fn eval(&self, _t: f64, out: &mut [f64]) {
+        out.fill(1.0);
+    }
+}
+
+#[test]
+fn jitter_stretches_the_sample_intervals() {
+    // x' = u with u = w = 1 held: y at each sample is the jittered sample time itself.
+    let p = plant(&[0.0], 1.0);
+    let mut c = LinearStateFeedback::new(vec![0.0], 1.0).expect("controller");
+    let mut j = Noise::new(4, 0.3).expect("noise");
+    let config = cfg(1.0, 0.1, 0.025);
+    let trace = Simulation::new(&p, &Constant, &config)
+        .jitter(&mut j)
+        .run(&mut c)
+        .expect("run");
+    assert_eq!(trace.len(), 10);
+    let mut replay = Noise::new(4, 0.3).expect("noise");
+    let mut t = 0.0;
+    for i in 0..trace.len() {
+        assert_eq!(trace.t[i], t, "sample {i}");
+        assert!((trace.y[i] - t).abs() <= 1e-12, "sample {i}");
+        t += 0.1 * (1.0 + replay.sample());
+    }
+    let plain = Simulation::new(&p, &Constant, &config)
+        .run(&mut c)
+        .expect("run");
+    assert_ne!(plain.t, trace.t);
+    assert_eq!(plain.t[3], 3.0 * 0.1);
+}
+
+#[test]
 fn trait_objects_are_accepted() {
     let p: Box<dyn Plant> = Box::new(plant(&[0.0, 0.0], 1.0));
     let mut c: Box<dyn Controller> =

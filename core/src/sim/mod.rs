@@ -1,13 +1,13 @@
 //! The embedded simulator: numeric, deterministic and fast.
 //!
 //! A plant is a trait ([`Plant`]): the normal form itself ([`NormalFormPlant`], with constant or
-//! time-varying coefficients) or the physical gear train in its own coordinates
-//! ([`PhysicalTrain`], with true dead-zone backlash and smoothed Coulomb friction) or the linear
-//! equations of motion of an `equations:` model ([`LinearPlant`]). One integrator
-//! per file ([`Rk4`]). A sampled-data loop ([`Simulation`]) runs a [`Controller`] at a fixed sample
-//! time with zero-order hold, against a [`Reference`] with derivatives, with optional seeded
-//! [`Noise`] on the disturbance and on the measurement, and returns plain data: a [`Trace`] with
-//! [`Metrics`].
+//! time-varying coefficients), the physical gear train in its own coordinates
+//! ([`PhysicalTrain`], with true dead-zone backlash and smoothed Coulomb friction), or the
+//! linear equations of motion of an `equations:` model ([`LinearPlant`]).
+//! One integrator per file ([`Rk4`]). A sampled-data loop, built as a [`Simulation`], runs a
+//! [`Controller`] at a fixed sample time with zero-order hold, against a [`Reference`] with
+//! derivatives, with optional seeded [`Noise`] on the disturbance, on the measurement and on the
+//! sample time, and returns plain data: a [`Trace`] with [`Metrics`].
 //!
 //! ```
 //! use gearforge_core::sim::{Coef, LinearStateFeedback, NormalFormPlant, SimConfig, Simulation, Sine};
