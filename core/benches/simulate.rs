@@ -1,5 +1,6 @@
 //! Simulation speed: the paper scenario end to end (700,000 controller samples), the physical
-//! trains, and one step of the reference controller.
+//! trains, one step of the reference controller, and what a sweep pays per run before it
+//! simulates (a full set-up with design against a set-up rebuilt with other true values).
 //!
 //! `cargo bench -p gearforge-core --bench simulate`
 
@@ -9,6 +10,7 @@ use gearforge_core::model::load;
 use gearforge_core::reduce::derive;
 use gearforge_core::scenario::setup;
 use gearforge_core::sim::Controller;
+use std::collections::BTreeMap;
 use std::hint::black_box;
 use std::path::Path;
 
@@ -59,5 +61,23 @@ fn reference_step(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, scenarios, reference_step);
+fn rebuild(c: &mut Criterion) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/two_wheel.yaml");
+    let Ok(m) = load(&path) else { return };
+    let Ok(d) = derive(&m) else { return };
+    let Ok(base) = setup(&m, &d, "sine") else {
+        return;
+    };
+    let overrides = BTreeMap::from([("c".to_owned(), 8.0e5), ("delta".to_owned(), 0.32)]);
+    let mut g = c.benchmark_group("rebuild");
+    g.bench_function("setup/two_wheel.yaml/sine", |b| {
+        b.iter(|| setup(black_box(&m), &d, "sine").map(|s| s.x0.len()))
+    });
+    g.bench_function("with_truth/two_wheel.yaml/sine", |b| {
+        b.iter(|| base.with_truth(black_box(&overrides)).map(|s| s.x0.len()))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, scenarios, reference_step, rebuild);
 criterion_main!(benches);

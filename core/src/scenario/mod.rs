@@ -215,17 +215,8 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         .map_err(|(key, e)| err(model, sc, key, e))?;
     let (dim, what) = recipe.state();
     let x0 = initial_state(model, sc, dim, &what)?;
-    // The equations are measured as y, y', ...: their order must be the normal form's.
-    if matches!(recipe, PlantRecipe::Linear(_)) && plant.order() != n {
-        return Err(err(
-            model,
-            sc,
-            "plant",
-            format!(
-                "the equations have order {} but the normal form has order {n}: the physical plant cannot be measured as the controller expects",
-                plant.order()
-            ),
-        ));
+    if let Some(e) = recipe.order_error(&*plant, n) {
+        return Err(err(model, sc, "plant", e));
     }
     let reference =
         reference(&sc.reference.value, n).map_err(|e| err(model, sc, "reference", e))?;

@@ -95,6 +95,17 @@ impl PlantRecipe {
         }
     }
 
+    /// Why `plant`, built from this recipe, cannot be measured by a controller of order `n`.
+    pub(crate) fn order_error(&self, plant: &dyn Plant, n: usize) -> Option<String> {
+        // The equations are measured as y, y', ...: their order must be the normal form's.
+        (matches!(self, PlantRecipe::Linear(_)) && plant.order() != n).then(|| {
+            format!(
+                "the equations have order {} but the normal form has order {n}: the physical plant cannot be measured as the controller expects",
+                plant.order()
+            )
+        })
+    }
+
     /// The plant at the true values `truth`.
     pub(crate) fn build(&self, truth: &Truth) -> Result<SharedPlant, PlantError> {
         match self {
