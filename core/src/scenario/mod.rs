@@ -159,12 +159,10 @@ fn reference(spec: &RefSpec, n: usize) -> Result<SharedReference, String> {
 }
 
 /// The scenario's initial state (zeros when not given), which must have `dim` entries.
-fn initial_state(
-    model: &Model,
-    sc: &Scenario,
-    dim: usize,
-    what: &str,
-) -> Result<Vec<f64>, ModelErrors> {
+/// The scenario's initial state for a plant of `dim` states: zeros when not given. Loading
+/// already checked the length against the model's rule (`Plant::physical_state_dimension`, the
+/// normal form's order); this check guards set-ups built from other models.
+fn initial_state(model: &Model, sc: &Scenario, dim: usize) -> Result<Vec<f64>, ModelErrors> {
     if sc.initial_state.is_empty() {
         return Ok(vec![0.0; dim]);
     }
@@ -174,7 +172,7 @@ fn initial_state(
             sc,
             "initial_state",
             format!(
-                "{what}, so the initial state needs {dim} values, not {}",
+                "the plant has {dim} states, so the initial state needs {dim} values, not {}",
                 sc.initial_state.len()
             ),
         ));
@@ -213,8 +211,7 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
     let plant = recipe
         .build(&truth)
         .map_err(|(key, e)| err(model, sc, key, e))?;
-    let (dim, what) = recipe.state();
-    let x0 = initial_state(model, sc, dim, &what)?;
+    let x0 = initial_state(model, sc, plant.dim())?;
     if let Some(e) = recipe.order_error(&*plant, n) {
         return Err(err(model, sc, "plant", e));
     }

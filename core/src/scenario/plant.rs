@@ -70,31 +70,6 @@ impl PlantRecipe {
         })
     }
 
-    /// The dimension of the plant's state and what it consists of (for the initial state's
-    /// error message).
-    pub(crate) fn state(&self) -> (usize, String) {
-        match self {
-            PlantRecipe::NormalForm { theta_f, .. } => {
-                let n = theta_f.len();
-                (n, format!("the normal form has order {n}"))
-            }
-            PlantRecipe::Linear(lin) => {
-                let m = lin.coordinates.len();
-                (
-                    2 * m,
-                    format!("the equations have {m} coordinates (coordinates, then their rates)"),
-                )
-            }
-            PlantRecipe::Physical { train, .. } => {
-                let m = train.coordinates.len();
-                (
-                    2 * m,
-                    format!("the physical train has {m} coordinates (angles, then velocities)"),
-                )
-            }
-        }
-    }
-
     /// Why `plant`, built from this recipe, cannot be measured by a controller of order `n`.
     pub(crate) fn order_error(&self, plant: &dyn Plant, n: usize) -> Option<String> {
         // The equations are measured as y, y', ...: their order must be the normal form's.
