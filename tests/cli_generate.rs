@@ -3,10 +3,22 @@
 mod common;
 
 use gearforge::codegen::{Lang, Precision};
-use std::process::Command;
+use std::path::Path;
+use std::process::{Command, Output};
 
 fn gearforge() -> Command {
     Command::new(env!("CARGO_BIN_EXE_gearforge"))
+}
+
+/// `gearforge generate MODEL --lang LANG --precision PREC --out OUT`.
+fn generate(model: &Path, lang: &str, prec: &str, out: &Path) -> Output {
+    gearforge()
+        .arg("generate")
+        .arg(model)
+        .args(["--lang", lang, "--precision", prec, "--out"])
+        .arg(out)
+        .output()
+        .expect("run gearforge")
 }
 
 #[test]
@@ -21,13 +33,7 @@ fn generate_writes_the_files_it_prints() {
         ("rust", "f64", Precision::F64),
     ] {
         let sub = out_dir.join(format!("{lang}_{prec}"));
-        let o = gearforge()
-            .arg("generate")
-            .arg(&model)
-            .args(["--lang", lang, "--precision", prec, "--out"])
-            .arg(&sub)
-            .output()
-            .expect("run gearforge");
+        let o = generate(&model, lang, prec, &sub);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let stdout = String::from_utf8_lossy(&o.stdout);
         let want = l.generate(if lang == "c" { Lang::C } else { Lang::Rust }, p);
@@ -46,13 +52,7 @@ fn generate_writes_the_files_it_prints() {
             assert_eq!(got, f.contents, "the CLI writes what the library generates");
         }
         // Again: unchanged files are not rewritten.
-        let o = gearforge()
-            .arg("generate")
-            .arg(&model)
-            .args(["--lang", lang, "--precision", prec, "--out"])
-            .arg(&sub)
-            .output()
-            .expect("run gearforge");
+        let o = generate(&model, lang, prec, &sub);
         assert!(o.status.success());
         assert!(String::from_utf8_lossy(&o.stdout).starts_with("unchanged "));
     }
@@ -67,26 +67,14 @@ fn generate_writes_nothing_on_error() {
         .replacen("gain: 1.0, function: sign", "gain: 0.1, function: sign", 1);
     std::fs::write(&bad, text).expect("write");
     let out_dir = dir.path().join("out");
-    let o = gearforge()
-        .arg("generate")
-        .arg(&bad)
-        .args(["--lang", "c", "--out"])
-        .arg(&out_dir)
-        .output()
-        .expect("run");
+    let o = generate(&bad, "c", "f64", &out_dir);
     assert_eq!(o.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(stderr.contains("bad.yaml:"), "located message: {stderr}");
     assert!(o.stdout.is_empty());
     assert!(!out_dir.exists(), "nothing written on error");
 
-    let o = gearforge()
-        .arg("generate")
-        .arg(dir.path().join("missing.yaml"))
-        .args(["--lang", "rust", "--out"])
-        .arg(&out_dir)
-        .output()
-        .expect("run");
+    let o = generate(&dir.path().join("missing.yaml"), "rust", "f64", &out_dir);
     assert_eq!(o.status.code(), Some(1));
     assert!(!out_dir.exists());
 

@@ -35,20 +35,10 @@ fn expansion_is_the_generated_rust_of_every_model_and_precision() {
     }
 }
 
-const MODEL: &str = "\
-name: edited
-description: a second-order plant
-parameters:
-  a: { nominal: 1.0, range: [0.5, 2.0] }
-  g: { nominal: 1.0, range: [0.5, 2.0] }
-normal_form: { order: 2, theta_f: [\"0\", a], theta_g: g }
-disturbance: { bound: 0.1 }
-controller:
-  surface: { poles: [-3] }
-  switching: { gain: 1.0 }
-  adaptation: { gain: 1 }
-  sample_time: 0.001
-";
+/// The fixture model, named `edited`.
+fn model() -> String {
+    include_str!("fixtures/second_order.yaml").replace("name: second_order", "name: edited")
+}
 
 #[test]
 fn editing_the_yaml_changes_the_expansion() {
@@ -56,7 +46,7 @@ fn editing_the_yaml_changes_the_expansion() {
     let path = dir.path().join("edited.yaml");
     let opts = MacroOptions::default();
 
-    std::fs::write(&path, MODEL).expect("write");
+    std::fs::write(&path, model()).expect("write");
     let a = expand("edited.yaml", dir.path(), &opts).expect("expands");
     // The YAML is a compile-time dependency of the expansion, by absolute path.
     let include = format!(
@@ -71,14 +61,14 @@ fn editing_the_yaml_changes_the_expansion() {
     assert_eq!(again, a);
 
     // A faster surface: other coefficients in the law; the include line is unchanged.
-    std::fs::write(&path, MODEL.replace("poles: [-3]", "poles: [-7]")).expect("write");
+    std::fs::write(&path, model().replace("poles: [-3]", "poles: [-7]")).expect("write");
     let b = expand("edited.yaml", dir.path(), &opts).expect("expands");
     assert_ne!(b.source, a.source);
     assert!(b.source.starts_with(&include));
     assert!(a.source.contains("3.0 * e0") && b.source.contains("7.0 * e0"));
 
     // A comment only: the tokens are the same, the provenance hash (a `//` comment) is not.
-    std::fs::write(&path, format!("# a comment\n{MODEL}")).expect("write");
+    std::fs::write(&path, format!("# a comment\n{}", model())).expect("write");
     let c = expand("edited.yaml", dir.path(), &opts).expect("expands");
     assert_ne!(c.source, a.source);
     let code = |s: &str| {
@@ -90,7 +80,7 @@ fn editing_the_yaml_changes_the_expansion() {
     assert_eq!(code(&c.source), code(&a.source));
 
     // An edit that breaks the design turns into the located error.
-    std::fs::write(&path, MODEL.replace("gain: 1.0 }", "gain: 0.01 }")).expect("write");
+    std::fs::write(&path, model().replace("gain: 1.0 }", "gain: 0.01 }")).expect("write");
     let err = expand("edited.yaml", dir.path(), &opts).expect_err("beta < delta_d");
     assert!(
         err.to_string()

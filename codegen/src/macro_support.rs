@@ -223,20 +223,11 @@ mod tests {
         std::fs::write(dir.join(name), text).expect("write temp model");
     }
 
-    const SMALL: &str = "\
-name: small
-description: a second-order plant
-parameters:
-  a: { nominal: 1.0, range: [0.5, 2.0] }
-  g: { nominal: 1.0, range: [0.5, 2.0] }
-normal_form: { order: 2, theta_f: [\"0\", a], theta_g: g }
-disturbance: { bound: 0.1 }
-controller:
-  surface: { poles: [-3] }
-  switching: { gain: 1.0 }
-  adaptation: { gain: 1 }
-  sample_time: 0.001
-";
+    /// The fixture model, named `small`.
+    fn small() -> String {
+        include_str!("../../tests/fixtures/second_order.yaml")
+            .replace("name: second_order", "name: small")
+    }
 
     /// A fresh folder under the system's temporary folder.
     fn temp_dir(test: &str) -> PathBuf {
@@ -307,10 +298,14 @@ controller:
     #[test]
     fn editing_the_yaml_changes_the_expansion() {
         let dir = temp_dir("edit");
-        write(&dir, "m.yaml", SMALL);
+        write(&dir, "m.yaml", &small());
         let opts = MacroOptions::default();
         let a = expand("m.yaml", &dir, &opts).expect("expands");
-        write(&dir, "m.yaml", &SMALL.replace("gain: 1.0 }", "gain: 1.5 }"));
+        write(
+            &dir,
+            "m.yaml",
+            &small().replace("gain: 1.0 }", "gain: 1.5 }"),
+        );
         let b = expand("m.yaml", &dir, &opts).expect("expands");
         assert_ne!(a.source, b.source);
         assert!(b.source.contains("1.5 * psi"), "{}", b.source);
@@ -326,12 +321,12 @@ controller:
         write(
             &dir,
             "beta.yaml",
-            &SMALL.replace("gain: 1.0 }", "gain: 0.05 }"),
+            &small().replace("gain: 1.0 }", "gain: 0.05 }"),
         );
         write(
             &dir,
             "invalid.yaml",
-            &SMALL.replace("name: small", "name: Small"),
+            &small().replace("name: small", "name: Small"),
         );
         let opts = MacroOptions::default();
         let rows: &[(&str, &str, &str)] = &[
