@@ -62,6 +62,8 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-5 }]
     coulomb: [{ body: motor, torque: 0.002 }, { body: load, torque: 0.002 }]
+    # Backlash and Coulomb friction leave a steady error of about 0.09 rad.
+    expect: { max_error: 0.2 }
   # The same imperfections on a sine.
   rough_sine:
     duration: 5
@@ -70,3 +72,5 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-5 }]
     coulomb: [{ body: motor, torque: 0.002 }]
+    # Backlash and Coulomb friction: |e| stays near 0.14 rad on this 0.5 rad sine.
+    expect: { max_error: 0.3 }

@@ -57,6 +57,8 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
+    # Backlash and Coulomb friction leave a steady error of about 0.04 rad (no integral action).
+    expect: { max_error: 0.1 }
   # The true mesh is 30 % softer and the pressure angle off nominal: kappa adapts.
   soft_mesh:
     duration: 5
@@ -76,6 +78,8 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
+    # Backlash and Coulomb friction: |e| stays near 0.12 rad on this 1 rad sine.
+    expect: { max_error: 0.2 }
 
   # Faults (README, "Faults in closed loop"). Run each with `--projection none` too.
   # Sensor noise beyond what the design assumes, and a torque disturbance ~3x delta_d.

@@ -60,6 +60,8 @@ scenarios:
     initial_state: [0, 0, 0, 0]
     noise: { kind: uniform, bound: 0.1, seed: 1 }
     projection: none
+    # The printed law is shown to fail here: the run must diverge.
+    expect: { diverges: true }
   # The same start with parameter projection: the estimates stay in their boxes.
   zero_start_projected:
     duration: 70

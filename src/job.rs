@@ -66,6 +66,7 @@ pub fn simulation_text(name: &str, setup: &Setup, trace: &Trace) -> String {
     for (nm, (lo, hi)) in trace.estimate_names.iter().zip(&mt.estimate_ranges) {
         text.push_str(&format!("  hat_{nm} in [{lo:.4e}, {hi:.4e}]\n"));
     }
+    text.push_str(&format!("  verdict: {}\n", setup.judge(trace)));
     text
 }
 
@@ -135,13 +136,16 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     }
     let mut scenarios = Vec::new();
     for name in project.scenario_names() {
-        let (_, trace) = run_scenario(project, &name, None)?;
+        let (setup, trace) = run_scenario(project, &name, None)?;
         file(format!("scenarios/{name}.csv"), csv(&trace));
         file(format!("scenarios/{name}.svg"), svg(project, &name, &trace));
+        let verdict = setup.judge(&trace);
         scenarios.push(json!({
             "scenario": name,
             "diverged_at": trace.diverged_at,
             "metrics": trace.metrics,
+            "passed": verdict.passed(),
+            "verdict": verdict.to_string(),
         }));
     }
     let verification = crate::verify::verify(project, None)?;
@@ -172,8 +176,22 @@ pub fn run(project: &Project) -> Result<Job, Error> {
                 "  DIVERGED"
             },
         ));
+        text.push_str(&format!(
+            "  {:<22} {}\n",
+            "",
+            s["verdict"].as_str().unwrap_or("")
+        ));
     }
-    text.push_str("SIL verification: ok (generated C f64 bit-identical, f32 within its bounds)\n");
+    if verification.passed() {
+        text.push_str(
+            "verification: ok (generated C f64 bit-identical, f32 within its bounds, every scenario meets its acceptance)\n",
+        );
+    } else {
+        text.push_str("verification: FAILED\n");
+        for f in verification.failures() {
+            text.push_str(&format!("  - {f}\n"));
+        }
+    }
     file("summary.txt".into(), text.clone());
     Ok(Job {
         files,

@@ -193,8 +193,13 @@ fn simulate_cmd(
     }
     let mut report = Vec::new();
     let mut text = String::new();
+    let mut lost = Vec::new();
     for name in &names {
         let (setup, trace) = job::run_scenario(&project, name, every)?;
+        let verdict = setup.judge(&trace);
+        if !verdict.passed() {
+            lost.push((format!("scenario {name}"), verdict.to_string()));
+        }
         if let Some(p) = &csv {
             write_one(p, job::csv(&trace))?;
         }
@@ -207,12 +212,23 @@ fn simulate_cmd(
             "diverged_at": trace.diverged_at,
             "metrics": trace.metrics,
             "estimates": trace.estimate_names,
+            "passed": verdict.passed(),
+            "verdict": verdict.to_string(),
         }));
     }
-    Ok(match format {
+    let out = match format {
         SimFormat::Text => text,
         SimFormat::Json => json_text(&report),
-    })
+    };
+    if lost.is_empty() {
+        Ok(out)
+    } else {
+        print!("{out}");
+        Err(Failure::from(gearforge::Error::TrackingLost {
+            model: project.name().to_owned(),
+            lost,
+        }))
+    }
 }
 
 fn json_text(v: &impl serde::Serialize) -> String {
@@ -246,8 +262,42 @@ fn sweep_cmd(
             }
         })?;
     bar.finish_and_clear();
+    let params = |r: &gearforge::sweep::SweepRun| {
+        r.parameters
+            .iter()
+            .map(|(p, v)| format!("{p} = {v:.6e}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let lost: Vec<(String, String)> = report
+        .runs
+        .iter()
+        .filter(|r| !r.passed)
+        .map(|r| {
+            let at = if r.parameters.is_empty() {
+                "as written".to_owned()
+            } else {
+                params(r)
+            };
+            (
+                format!("scenario {scenario}, run {} ({at})", r.index),
+                r.verdict.clone(),
+            )
+        })
+        .collect();
+    let done = |out: String| {
+        if lost.is_empty() {
+            Ok(out)
+        } else {
+            print!("{out}");
+            Err(Failure::from(gearforge::Error::TrackingLost {
+                model: m.name.value.clone(),
+                lost: lost.clone(),
+            }))
+        }
+    };
     if let SimFormat::Json = format {
-        return Ok(json_text(&report));
+        return done(json_text(&report));
     }
     let mut late: Vec<f64> = report
         .runs
@@ -275,27 +325,19 @@ fn sweep_cmd(
         report.simulated_seconds / report.wall_seconds.max(1e-9)
     );
     out.push_str(&format!(
-        "  max|e| after settling: median {:.3e}, 95th percentile {:.3e}, max {:.3e}; diverged: {diverged}\n",
+        "  max|e| after settling: median {:.3e}, 95th percentile {:.3e}, max {:.3e}; diverged: {diverged}; tracking lost: {}\n",
         q(0.5),
         q(0.95),
-        q(1.0)
+        q(1.0),
+        lost.len()
     ));
     if let Some(worst) = report.runs.iter().max_by(|a, b| {
         a.max_abs_e_after_settle
             .total_cmp(&b.max_abs_e_after_settle)
     }) {
-        out.push_str(&format!(
-            "  worst run {}: {}\n",
-            worst.index,
-            worst
-                .parameters
-                .iter()
-                .map(|(p, v)| format!("{p} = {v:.6e}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
+        out.push_str(&format!("  worst run {}: {}\n", worst.index, params(worst)));
     }
-    Ok(out)
+    done(out)
 }
 
 /// Writes one file (its folder must exist) through the library's writer.
@@ -360,10 +402,6 @@ fn run(cli: Cli) -> Result<String, Failure> {
         Command::Check { model } => Ok(gearforge::check(&load(&model)?)?.to_string()),
         Command::Run { model, out } => {
             let job = job::run(&load(&model)?)?;
-            if !job.verification.passed() {
-                eprint!("{}", job.verification);
-                return Err(verification_failed(&job.verification));
-            }
             let written = codegen::replace_dir(&out, &job.files)?.written;
             let mut report = job.summary;
             report.push_str(&format!(
@@ -374,7 +412,13 @@ fn run(cli: Cli) -> Result<String, Failure> {
             for f in &written {
                 report.push_str(&format!("  {}\n", f.display()));
             }
-            Ok(report)
+            if job.verification.passed() {
+                Ok(report)
+            } else {
+                // Everything is written, the failure included, for the user to look at.
+                print!("{report}");
+                Err(verification_failed(&job.verification))
+            }
         }
         Command::Derive { model, format } => {
             let project = load(&model)?;

@@ -33,6 +33,14 @@ pub enum Error {
         /// The failed checks.
         failures: Vec<String>,
     },
+    /// Closed-loop runs missed their scenarios' acceptance.
+    #[error("tracking lost in {} of model `{model}`: {}", plural_scenarios(lost.len()), lost.iter().map(|(s, _)| s.as_str()).collect::<Vec<_>>().join(", "))]
+    TrackingLost {
+        /// The model.
+        model: String,
+        /// Each failing scenario (or run) and why.
+        lost: Vec<(String, String)>,
+    },
     /// A scenario could not be run.
     #[error("scenario `{scenario}` failed to run")]
     Run {
@@ -60,8 +68,19 @@ impl Error {
             Error::Verify(e) => e.details(),
             Error::Failed { failures, .. } => failures.clone(),
             Error::Run { message, .. } => vec![message.clone()],
+            Error::TrackingLost { lost, .. } => {
+                lost.iter().map(|(s, why)| format!("{s}: {why}")).collect()
+            }
             Error::Write(_) => Vec::new(),
         }
+    }
+}
+
+fn plural_scenarios(n: usize) -> String {
+    if n == 1 {
+        "1 scenario".to_owned()
+    } else {
+        format!("{n} scenarios")
     }
 }
 

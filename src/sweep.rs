@@ -30,6 +30,10 @@ pub struct SweepRun {
     pub max_abs_u: f64,
     /// When the run diverged, if it did.
     pub diverged_at: Option<f64>,
+    /// Whether the run meets the scenario's acceptance.
+    pub passed: bool,
+    /// The verdict on the run, in words.
+    pub verdict: String,
 }
 
 /// The whole sweep.
@@ -113,6 +117,7 @@ pub fn sweep(
             let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
             let trace = setup.run_reference(samples.max(1))?;
             let simulated = trace.metrics.samples as f64 * setup.cfg.sample_time;
+            let verdict = setup.judge(&trace);
             let finished = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             if let Some(p) = progress {
                 p(finished);
@@ -125,6 +130,8 @@ pub fn sweep(
                     max_abs_e: trace.metrics.max_abs_e,
                     max_abs_u: trace.metrics.max_abs_u,
                     diverged_at: trace.diverged_at,
+                    passed: verdict.passed(),
+                    verdict: verdict.to_string(),
                 },
                 simulated,
             ))

@@ -154,6 +154,8 @@ fn metrics_on_a_hand_computed_trace() {
         estimate_ranges: vec![(1.0, 4.0), (-4.0, -1.0)],
         samples: 4,
         samples_after_settle: 2,
+        max_abs_w: 0.0,
+        initial_abs_e: 1.0,
     };
     assert_eq!(trace.metrics, expected);
     // Recorded: samples 0 and 3 only.

@@ -6,7 +6,7 @@
 use super::{Deviation, F64_TOLERANCE, check_f32, check_f64, compare, record, replay};
 use crate::codegen::Precision;
 use crate::core::control::FAULT_NONFINITE_INPUT;
-use crate::core::scenario::Setup;
+use crate::core::scenario::{Judgement, Setup};
 use crate::core::sim::{Metrics, Trace};
 use crate::core::{Project, StageError};
 use crate::sil::{CController, CLibrary, SilError};
@@ -91,6 +91,9 @@ pub struct ScenarioVerdict {
     pub c_f64: RunResult,
     /// The closed loop with the C f32 controller.
     pub c_f32: RunResult,
+    /// Whether the design meets the scenario's acceptance (the reference controller's run,
+    /// judged by `expect:`); separate from whether the generated code equals the reference.
+    pub tracking: Judgement,
     /// The checks that failed (empty: the scenario passed).
     pub failures: Vec<String>,
 }
@@ -204,6 +207,10 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
     if ref_trace.diverged_at.is_none() && t32.diverged_at.is_some() {
         failures.push("the C f32 closed loop diverged where the reference did not".to_owned());
     }
+    let tracking = setup.judge(&ref_trace);
+    if !tracking.passed() {
+        failures.push(format!("the design: {tracking}"));
+    }
     Ok(ScenarioVerdict {
         scenario: name,
         samples: rec.len(),
@@ -214,6 +221,7 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
         reference: RunResult::from(&ref_trace),
         c_f64: RunResult::from(&t64),
         c_f32: RunResult::from(&t32),
+        tracking,
         failures,
     })
 }
@@ -294,6 +302,7 @@ impl fmt::Display for ScenarioVerdict {
             write!(f, "{d:>14}")?;
         }
         writeln!(f)?;
+        writeln!(f, "  design: {}", self.tracking)?;
         if self.passed() {
             writeln!(f, "  verdict: ok")
         } else {

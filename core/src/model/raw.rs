@@ -265,6 +265,16 @@ pub(crate) struct RawScenario {
     pub coulomb: Vec<S<RawCoulomb>>,
     pub jitter: Option<S<RawNoise>>,
     pub actuator_limit: Option<S<f64>>,
+    pub expect: Option<S<RawExpect>>,
+}
+
+/// `expect: { max_error: 0.01, after: 2 }` or `expect: { diverges: true }`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawExpect {
+    pub max_error: Option<S<f64>>,
+    pub after: Option<S<f64>>,
+    pub diverges: Option<S<bool>>,
 }
 
 /// Every reference kind's fields; which ones are required or allowed depends on `kind`.

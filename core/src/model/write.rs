@@ -281,6 +281,23 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
     if let Some(l) = &s.actuator_limit {
         let _ = writeln!(w, "    actuator_limit: {}", f(l.value));
     }
+    match &s.expect {
+        Expect::Diverges(_) => {
+            let _ = writeln!(w, "    expect: {{ diverges: true }}");
+        }
+        Expect::Track { max_error, after } => {
+            let mut v = Vec::new();
+            if let Some(m) = max_error {
+                v.push(format!("max_error: {}", f(m.value)));
+            }
+            if let Some(a) = after {
+                v.push(format!("after: {}", f(a.value)));
+            }
+            if !v.is_empty() {
+                let _ = writeln!(w, "    expect: {{ {} }}", v.join(", "));
+            }
+        }
+    }
     if !s.backlash.is_empty() {
         let v: Vec<String> = s
             .backlash

@@ -21,13 +21,15 @@
 //! assert_ne!(a.y, b.y);
 //! ```
 
+mod acceptance;
 mod plant;
 mod truth;
 
+pub use acceptance::{DEFAULT_RELATIVE_ERROR, Judgement, RUNAWAY_FACTOR, judge};
 pub use plant::train_params;
 
 use crate::control::{Design, ReferenceController, design};
-use crate::model::{Loc, Model, ModelError, ModelErrors, Reference as RefSpec, Scenario};
+use crate::model::{Expect, Loc, Model, ModelError, ModelErrors, Reference as RefSpec, Scenario};
 use crate::reduce::Derivation;
 use crate::sim::{
     Controller, FnReference, Noise, Plant, Reference, SimConfig, Simulation, Sine, SmoothStep,
@@ -63,8 +65,10 @@ pub struct Setup {
     pub measurement: Option<Noise>,
     /// Sample-time jitter (a fraction of the sample time).
     pub jitter: Option<Noise>,
-    /// Timing.
+    /// Timing; `settle_time` is the acceptance's settling time.
     pub cfg: SimConfig,
+    /// What a run must show to pass ([`Setup::judge`]).
+    pub expect: Expect,
     /// The true parameter values the plant was built with.
     truth: Truth,
     /// How to rebuild the plant for other true values.
@@ -232,7 +236,10 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         sample_time: design.sample_time,
         step: sc.step.as_ref().map_or(design.sample_time, |s| s.value),
         record_every: 1,
-        settle_time: 0.5 * duration,
+        settle_time: match &sc.expect {
+            Expect::Track { after: Some(a), .. } => a.value,
+            _ => 0.5 * duration,
+        },
     };
     cfg.validate()
         .map_err(|e| err(model, sc, "", e.to_string()))?;
@@ -246,6 +253,7 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         measurement,
         jitter,
         cfg,
+        expect: sc.expect.clone(),
         truth,
         recipe: Arc::new(Recipe {
             plant: recipe,
@@ -257,6 +265,11 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
 }
 
 impl Setup {
+    /// Judges a run of this set-up against the scenario's acceptance.
+    pub fn judge(&self, trace: &Trace) -> Judgement {
+        judge(&self.expect, self.cfg.settle_time, trace)
+    }
+
     /// Runs the set-up with `ctrl`, keeping every `record_every`-th sample in the trace (0 is
     /// taken as 1). The noise generators restart from their seeds, so a run is reproducible.
     ///

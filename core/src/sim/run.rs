@@ -105,6 +105,10 @@ pub struct Metrics {
     pub samples: usize,
     /// The number of samples with t >= settle_time.
     pub samples_after_settle: usize,
+    /// max |w| over all samples (the reference's peak magnitude).
+    pub max_abs_w: f64,
+    /// |e| at the first sample.
+    pub initial_abs_e: f64,
 }
 
 /// The recorded result of a run: one entry per recorded sample (every `record_every`-th,
@@ -194,6 +198,8 @@ struct Accumulator {
     max_u: f64,
     sum_u2: f64,
     ranges: Vec<(f64, f64)>,
+    max_w: f64,
+    initial_e: f64,
 }
 
 impl Accumulator {
@@ -209,12 +215,18 @@ impl Accumulator {
             max_u: 0.0,
             sum_u2: 0.0,
             ranges: vec![(f64::INFINITY, f64::NEG_INFINITY); estimates],
+            max_w: 0.0,
+            initial_e: 0.0,
         }
     }
 
     #[inline]
-    fn add(&mut self, t: f64, e: f64, u: f64, estimates: &[f64]) {
+    fn add(&mut self, t: f64, w: f64, e: f64, u: f64, estimates: &[f64]) {
+        if self.samples == 0 {
+            self.initial_e = e.abs();
+        }
         self.samples += 1;
+        self.max_w = self.max_w.max(w.abs());
         self.max_e = self.max_e.max(e.abs());
         self.sum_e2 += e * e;
         if t >= self.settle_time {
@@ -247,6 +259,8 @@ impl Accumulator {
                 .collect(),
             samples: self.samples,
             samples_after_settle: self.samples_after,
+            max_abs_w: self.max_w,
+            initial_abs_e: self.initial_e,
         }
     }
 }
@@ -534,7 +548,7 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                 });
             }
             let e = wbuf[0] - y;
-            acc.add(t, e, u, est);
+            acc.add(t, wbuf[0], e, u, est);
             if k % cfg.record_every == 0 {
                 trace.t.push(t);
                 trace.w.push(wbuf[0]);

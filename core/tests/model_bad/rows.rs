@@ -431,6 +431,42 @@ pub(crate) fn rows_b() -> Vec<Row> {
             "unknown reference kind `square`; expected one of `sine`, `smooth_step`, `expression`",
         ),
         row(
+            "expect: diverges with an error bound",
+            sc(
+                "{ duration: 1, reference: { kind: sine, amplitude: 1, frequency: 1 }, expect: { diverges: true, max_error: 0.1 } }",
+            ),
+            (9, "true"),
+            "scenarios.s.expect.diverges",
+            "a scenario that is expected to diverge has no error bound",
+        ),
+        row(
+            "expect: settling time past the end",
+            sc(
+                "{ duration: 1, reference: { kind: sine, amplitude: 1, frequency: 1 }, expect: { after: 1.5 } }",
+            ),
+            (9, "1.5"),
+            "scenarios.s.expect.after",
+            "the settling time 1.5 must be shorter than the duration 1",
+        ),
+        row(
+            "expect: a negative error bound",
+            sc(
+                "{ duration: 1, reference: { kind: sine, amplitude: 1, frequency: 1 }, expect: { max_error: -0.1 } }",
+            ),
+            (9, "-0.1"),
+            "scenarios.s.expect.max_error",
+            "must be > 0, found -0.1",
+        ),
+        row(
+            "expect: an unknown key",
+            sc(
+                "{ duration: 1, reference: { kind: sine, amplitude: 1, frequency: 1 }, expect: { max_err: 0.1 } }",
+            ),
+            (9, "max_err"),
+            "scenarios.s.expect.max_err",
+            "unknown",
+        ),
+        row(
             "sine without frequency",
             sc("{ duration: 1, reference: { kind: sine, amplitude: 1 } }"),
             (9, "{ kind"),

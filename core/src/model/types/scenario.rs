@@ -37,6 +37,24 @@ pub struct Scenario {
     pub jitter: Option<Noise>,
     /// Overrides the controller's actuator limit for this scenario.
     pub actuator_limit: Option<Located<f64>>,
+    /// What the run must show to pass.
+    pub expect: Expect,
+}
+
+/// A scenario's acceptance: what its closed-loop run must show.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Expect {
+    /// Tracking: after `after` seconds (default: half the duration), |e| stays at most
+    /// `max_error` (default: 1 % of the reference's peak magnitude).
+    Track {
+        /// The bound on |e| after settling, in the output's unit (rad).
+        max_error: Option<Located<f64>>,
+        /// The settling time, s.
+        after: Option<Located<f64>>,
+    },
+    /// The run is meant to lose tracking (a design shown to fail, such as the printed law from
+    /// a zero start); it passes only if it does.
+    Diverges(Loc),
 }
 
 /// Reference signals.

@@ -277,6 +277,8 @@ impl Ctx<'_> {
             }
             None => None,
         };
+        let expect = self.expect(s.expect.as_ref(), key, duration.as_ref().map(|d| d.value));
+        ok &= expect.is_some();
         if !ok {
             return None;
         }
@@ -295,7 +297,65 @@ impl Ctx<'_> {
             coulomb,
             jitter: jitter?,
             actuator_limit,
+            expect: expect?,
         })
+    }
+
+    /// `expect:`, the scenario's acceptance (absent: tracking with the default bounds).
+    fn expect(
+        &mut self,
+        raw: Option<&S<RawExpect>>,
+        key: &str,
+        duration: Option<f64>,
+    ) -> Option<Expect> {
+        let Some(raw) = raw else {
+            return Some(Expect::Track {
+                max_error: None,
+                after: None,
+            });
+        };
+        let key = format!("{key}.expect");
+        let e = &raw.value;
+        if let Some(d) = &e.diverges {
+            if e.max_error.is_some() || e.after.is_some() {
+                self.err(
+                    loc_of(d),
+                    format!("{key}.diverges"),
+                    "a scenario that is expected to diverge has no error bound; give either \
+                     `diverges: true` or `max_error` (and `after`)",
+                );
+                return None;
+            }
+            if d.value {
+                return Some(Expect::Diverges(loc_of(d)));
+            }
+        }
+        let max_error = match &e.max_error {
+            Some(m) => Some(self.num(m, &format!("{key}.max_error"), Rule::Positive)?),
+            None => None,
+        };
+        let after = match &e.after {
+            Some(a) => {
+                let a = self.num(a, &format!("{key}.after"), Rule::NonNegative)?;
+                if let Some(d) = duration
+                    && a.value >= d
+                {
+                    self.err(
+                        a.loc,
+                        format!("{key}.after"),
+                        format!(
+                            "the settling time {} must be shorter than the duration {}",
+                            show(a.value),
+                            show(d)
+                        ),
+                    );
+                    return None;
+                }
+                Some(a)
+            }
+            None => None,
+        };
+        Some(Expect::Track { max_error, after })
     }
 
     /// An expression in `t` (and, when `params`, parameters: their declared values).

@@ -1,0 +1,135 @@
+//! A scenario's acceptance: whether a closed-loop run shows what the scenario expects
+//! (`expect:` in the model). A run tracks when it does not diverge, its error never runs away
+//! (|e| at most [`RUNAWAY_FACTOR`] times the larger of the reference's peak and the initial
+//! error), and after the settling time |e| stays within the bound: `max_error`, by default
+//! [`DEFAULT_RELATIVE_ERROR`] of that same scale.
+
+use crate::model::Expect;
+use crate::sim::Trace;
+use std::fmt;
+
+/// The default tracking bound after settling, relative to the larger of the reference's peak
+/// |w| and the initial |e|.
+pub const DEFAULT_RELATIVE_ERROR: f64 = 0.01;
+
+/// A run whose |e| ever exceeds this many times the reference's scale has run away.
+pub const RUNAWAY_FACTOR: f64 = 100.0;
+
+/// The verdict on one closed-loop run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Judgement {
+    /// The run tracks: max |e| after `after` seconds is `error`, within `bound` (`None`: the
+    /// reference and the initial error are zero, so only divergence is judged).
+    Tracks {
+        /// max |e| after settling.
+        error: f64,
+        /// The bound it met.
+        bound: Option<f64>,
+        /// The settling time, s.
+        after: f64,
+    },
+    /// The run lost tracking.
+    Lost {
+        /// Why, in words.
+        reason: String,
+    },
+    /// The run lost tracking, as the scenario expects (`expect: { diverges: true }`).
+    DivergedAsExpected {
+        /// How.
+        reason: String,
+    },
+    /// The scenario expects the run to lose tracking, but it tracked.
+    DidNotDiverge {
+        /// max |e| after settling.
+        error: f64,
+    },
+}
+
+impl Judgement {
+    /// Whether the run showed what the scenario expects.
+    pub fn passed(&self) -> bool {
+        matches!(
+            self,
+            Judgement::Tracks { .. } | Judgement::DivergedAsExpected { .. }
+        )
+    }
+}
+
+impl fmt::Display for Judgement {
+    /// One line: `tracks (...)`, `tracking lost: ...`, ...
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Judgement::Tracks {
+                error,
+                bound: Some(b),
+                after,
+            } => write!(
+                f,
+                "tracks (max|e| after {after:.3} s {error:.3e} <= {b:.3e})"
+            ),
+            Judgement::Tracks {
+                error,
+                bound: None,
+                after,
+            } => write!(
+                f,
+                "tracks (max|e| after {after:.3} s {error:.3e}; zero reference, only divergence judged)"
+            ),
+            Judgement::Lost { reason } => write!(f, "tracking lost: {reason}"),
+            Judgement::DivergedAsExpected { reason } => {
+                write!(f, "diverges, as expected ({reason})")
+            }
+            Judgement::DidNotDiverge { error } => write!(
+                f,
+                "expected to lose tracking, but tracked (max|e| after settling {error:.3e})"
+            ),
+        }
+    }
+}
+
+/// Judges `trace`, run with settling time `after`, against `expect`.
+pub fn judge(expect: &Expect, after: f64, trace: &Trace) -> Judgement {
+    let m = &trace.metrics;
+    let scale = m.max_abs_w.max(m.initial_abs_e);
+    let bound = match expect {
+        Expect::Track {
+            max_error: Some(b), ..
+        } => Some(b.value),
+        _ if scale > 0.0 => Some(DEFAULT_RELATIVE_ERROR * scale),
+        _ => None,
+    };
+    let lost = if let Some(t) = trace.diverged_at {
+        Some(format!(
+            "the run diverged at t = {t:.4} s (the state became non-finite or |y| left 1e6)"
+        ))
+    } else if scale > 0.0 && m.max_abs_e > RUNAWAY_FACTOR * scale {
+        Some(format!(
+            "|e| ran away to {:.3e}, over {RUNAWAY_FACTOR} times the reference's scale {scale:.3e}",
+            m.max_abs_e
+        ))
+    } else if m.samples_after_settle == 0 {
+        Some(format!("the run ended before the settling time {after} s"))
+    } else {
+        bound
+            // A NaN error fails the bound too.
+            .filter(|b| m.max_abs_e_after_settle.is_nan() || m.max_abs_e_after_settle > *b)
+            .map(|b| {
+                format!(
+                    "max|e| after {after:.3} s is {:.3e}, above the bound {b:.3e}",
+                    m.max_abs_e_after_settle
+                )
+            })
+    };
+    match (expect, lost) {
+        (Expect::Diverges(_), Some(reason)) => Judgement::DivergedAsExpected { reason },
+        (Expect::Diverges(_), None) => Judgement::DidNotDiverge {
+            error: m.max_abs_e_after_settle,
+        },
+        (Expect::Track { .. }, Some(reason)) => Judgement::Lost { reason },
+        (Expect::Track { .. }, None) => Judgement::Tracks {
+            error: m.max_abs_e_after_settle,
+            bound,
+            after,
+        },
+    }
+}

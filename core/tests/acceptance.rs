@@ -1,0 +1,138 @@
+//! The acceptance of a scenario run (`expect:`), as a table over hand-made metrics: the default
+//! bound is 1 % of the larger of the reference's peak and the initial error, an explicit bound
+//! replaces it, a run-away or a diverged run loses tracking, and `diverges` inverts the verdict.
+
+use gearforge_core::model::{Expect, Loc, Located};
+use gearforge_core::scenario::{Judgement, judge};
+use gearforge_core::sim::{Metrics, Trace};
+
+fn trace(peak_w: f64, e0: f64, max_e: f64, after: f64, diverged: Option<f64>) -> Trace {
+    Trace {
+        estimate_names: vec![],
+        t: vec![],
+        w: vec![],
+        y: vec![],
+        e: vec![],
+        s: vec![],
+        u: vec![],
+        estimates: vec![],
+        metrics: Metrics {
+            max_abs_e: max_e,
+            max_abs_e_after_settle: after,
+            samples: 100,
+            samples_after_settle: 50,
+            max_abs_w: peak_w,
+            initial_abs_e: e0,
+            ..Metrics::default()
+        },
+        diverged_at: diverged,
+    }
+}
+
+fn track(max_error: Option<f64>) -> Expect {
+    Expect::Track {
+        max_error: max_error.map(|value| Located {
+            value,
+            loc: Loc::default(),
+        }),
+        after: None,
+    }
+}
+
+#[test]
+fn judgement_table() {
+    let diverges = Expect::Diverges(Loc::default());
+    // (expect, peak |w|, |e0|, max|e|, max|e| after, diverged, passed, what the line says)
+    type Row = (Expect, f64, f64, f64, f64, Option<f64>, bool, &'static str);
+    let rows: Vec<Row> = vec![
+        (track(None), 2.0, 0.0, 0.5, 0.019, None, true, "<= 2.000e-2"),
+        (
+            track(None),
+            2.0,
+            0.0,
+            0.5,
+            0.021,
+            None,
+            false,
+            "above the bound 2.000e-2",
+        ),
+        // The initial error sets the scale when it is larger than the reference.
+        (track(None), 0.0, 3.0, 3.0, 0.029, None, true, "<= 3.000e-2"),
+        (
+            track(Some(0.5)),
+            2.0,
+            0.0,
+            0.5,
+            0.4,
+            None,
+            true,
+            "<= 5.000e-1",
+        ),
+        (
+            track(Some(0.5)),
+            2.0,
+            0.0,
+            0.5,
+            0.6,
+            None,
+            false,
+            "above the bound 5.000e-1",
+        ),
+        // |e| once over 100 x the scale: ran away, however small it is later.
+        (track(None), 1.0, 0.0, 150.0, 0.0, None, false, "ran away"),
+        (
+            track(None),
+            1.0,
+            0.0,
+            0.5,
+            0.0,
+            Some(1.25),
+            false,
+            "diverged at t = 1.2500 s",
+        ),
+        // Zero reference and zero start: only divergence is judged.
+        (
+            track(None),
+            0.0,
+            0.0,
+            1e-3,
+            1e-3,
+            None,
+            true,
+            "only divergence judged",
+        ),
+        (
+            diverges.clone(),
+            1.0,
+            0.0,
+            0.5,
+            0.0,
+            Some(2.0),
+            true,
+            "as expected",
+        ),
+        (
+            diverges,
+            1.0,
+            0.0,
+            0.5,
+            0.001,
+            None,
+            false,
+            "expected to lose tracking",
+        ),
+    ];
+    for (expect, w, e0, max_e, after, div, passed, says) in rows {
+        let j = judge(&expect, 2.5, &trace(w, e0, max_e, after, div));
+        assert_eq!(j.passed(), passed, "{j}");
+        assert!(j.to_string().contains(says), "{j} should say {says}");
+    }
+}
+
+#[test]
+fn a_run_that_ends_before_settling_does_not_track() {
+    let mut t = trace(1.0, 0.0, 0.1, 0.0, None);
+    t.metrics.samples_after_settle = 0;
+    let j = judge(&track(None), 2.5, &t);
+    assert!(matches!(j, Judgement::Lost { .. }), "{j}");
+}

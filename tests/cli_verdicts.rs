@@ -1,0 +1,138 @@
+//! Verdicts a user can trust: a design that does not track makes `simulate`, `verify`, `run`
+//! and `sweep` exit 1 with `tracking lost` and the scenario's name; one that tracks exits 0;
+//! a scenario meant to fail (`expect: { diverges: true }`) passes only when it does.
+
+use std::path::{Path, PathBuf};
+use std::process::Output;
+
+/// The fixture plant with `controller_extra` appended to its controller and `scenario` as its
+/// only scenario, written as `<name>.yaml` in `dir`.
+fn model(dir: &Path, name: &str, controller_extra: &str, scenario: &str) -> PathBuf {
+    let text = include_str!("fixtures/second_order.yaml")
+        .replace("name: second_order", &format!("name: {name}"))
+        .replace(
+            "  sample_time: 0.001\n",
+            &format!("  sample_time: 0.001\n{controller_extra}"),
+        );
+    let path = dir.join(format!("{name}.yaml"));
+    std::fs::write(&path, format!("{text}scenarios:\n{scenario}")).expect("write model");
+    path
+}
+
+const SINE: &str =
+    "  sine:\n    duration: 5\n    reference: { kind: sine, amplitude: 1, frequency: 1 }\n";
+
+fn gearforge(args: &[&str], model: &Path) -> Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_gearforge"))
+        .args(&args[..1])
+        .arg(model)
+        .args(&args[1..])
+        .output()
+        .expect("run gearforge")
+}
+
+fn assert_lost(o: &Output, what: &str) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{what}: {err}");
+    assert!(
+        err.contains("tracking lost") && err.contains("scenario sine"),
+        "{what}: {err}"
+    );
+}
+
+/// An actuator limit far below the torque the sine needs: the error stays bounded (about 5 rad)
+/// but the output never follows; and a sample time too slow for the surface: the loop diverges.
+#[test]
+fn a_design_that_does_not_track_fails_every_command() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let weak = model(dir.path(), "weak", "  actuator_limit: 0.05\n", SINE);
+    let text = std::fs::read_to_string(&weak).expect("read");
+    let diverging = dir.path().join("diverging.yaml");
+    std::fs::write(
+        &diverging,
+        text.replace("name: weak", "name: diverging")
+            .replace("  actuator_limit: 0.05\n", "")
+            .replace("poles: [-3]", "poles: [-300]")
+            .replace("sample_time: 0.001", "sample_time: 0.01"),
+    )
+    .expect("write");
+    for m in [&weak, &diverging] {
+        let check = gearforge(&["check"], m);
+        assert!(check.status.success(), "{m:?} passes check");
+        let sim = gearforge(&["simulate"], m);
+        assert_lost(&sim, "simulate");
+        assert!(String::from_utf8_lossy(&sim.stdout).contains("verdict: tracking lost"));
+        assert_lost(&gearforge(&["verify"], m), "verify");
+        assert_lost(
+            &gearforge(&["sweep", "--scenario", "sine", "--runs", "3"], m),
+            "sweep",
+        );
+        let out = dir.path().join(format!(
+            "out_{}",
+            m.file_stem().unwrap_or_default().to_string_lossy()
+        ));
+        let run = gearforge(&["run", "--out", &out.display().to_string()], m);
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(1), "run: {err}");
+        assert!(
+            err.contains("scenario sine: the design: tracking lost"),
+            "{err}"
+        );
+        // The report and the plots are written for the user to look at.
+        let summary = std::fs::read_to_string(out.join("summary.txt")).expect("summary written");
+        assert!(summary.contains("verification: FAILED"), "{summary}");
+        assert!(out.join("scenarios/sine.svg").is_file());
+        let json = std::fs::read_to_string(out.join("summary.json")).expect("json");
+        assert!(json.contains("\"verification\": \"failed\""), "{json}");
+    }
+}
+
+#[test]
+fn a_design_that_tracks_passes() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let fine = model(dir.path(), "fine", "", SINE);
+    let sim = gearforge(&["simulate"], &fine);
+    assert!(
+        sim.status.success(),
+        "{}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    assert!(String::from_utf8_lossy(&sim.stdout).contains("verdict: tracks"));
+    let verify = gearforge(&["verify"], &fine);
+    assert!(verify.status.success());
+    assert!(String::from_utf8_lossy(&verify.stdout).contains("design: tracks"));
+}
+
+#[test]
+fn expectations_are_the_scenarios_own() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    // The same tracking run, expected to diverge: it fails.
+    let wrong = model(
+        dir.path(),
+        "wrong",
+        "",
+        &format!("{SINE}    expect: {{ diverges: true }}\n"),
+    );
+    let o = gearforge(&["simulate"], &wrong);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("expected to lose tracking"));
+    // The weak actuator with a bound that admits its error: it passes.
+    let loose = model(
+        dir.path(),
+        "loose",
+        "  actuator_limit: 0.05\n",
+        &format!("{SINE}    expect: {{ max_error: 10, after: 1 }}\n"),
+    );
+    let o = gearforge(&["simulate"], &loose);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("max|e| after 1.000 s"));
+    // A diverging design that is expected to diverge: it passes.
+    let text = std::fs::read_to_string(&wrong)
+        .expect("read")
+        .replace("poles: [-3]", "poles: [-300]")
+        .replace("sample_time: 0.001", "sample_time: 0.01");
+    std::fs::write(&wrong, text).expect("write");
+    let o = gearforge(&["simulate"], &wrong);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("diverges, as expected"));
+}
