@@ -94,7 +94,13 @@ fn verify_reports_a_verdict_per_scenario() {
     let text = std::fs::read_to_string(common::root().join("models/vcm2012.yaml"))
         .expect("model")
         .replace("duration: 70", "duration: 1")
-        .replace("duration: 100", "duration: 1");
+        .replace("duration: 100", "duration: 1")
+        // One second is far from settled: the bound admits the transient.
+        .replacen(
+            "  paper:\n    duration: 1\n",
+            "  paper:\n    duration: 1\n    expect: { max_error: 0.5 }\n",
+            1,
+        );
     let short = dir.path().join("vcm2012.yaml");
     std::fs::write(&short, text).expect("write");
     let o = gearforge()
@@ -112,6 +118,8 @@ fn verify_reports_a_verdict_per_scenario() {
     assert!(stdout.contains("scenario paper: 10000 samples"), "{stdout}");
     assert!(stdout.contains("replay C f64") && stdout.contains("bit-identical"));
     assert!(stdout.contains("replay C f32"));
+    assert!(stdout.contains("design: tracks"), "{stdout}");
+    assert!(stdout.contains("f32 surface: within"), "{stdout}");
     assert!(stdout.contains("verdict: ok"));
     assert!(stdout.contains("generated Rust"));
     let o = gearforge()

@@ -136,3 +136,50 @@ fn expectations_are_the_scenarios_own() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("diverges, as expected"));
 }
+
+/// A run that starts on its reference keeps s near zero: relative to max|s| the f32 surface
+/// deviates by about 2e-4 (an f32 controller tracking as well as the f64 one), which a bound
+/// relative to max|s| would call a failure. Against its rounding-error bound it passes, and a
+/// surface off by more than the bound fails.
+#[test]
+fn an_f32_controller_that_tracks_passes_on_the_rounding_bound() {
+    use gearforge::verify;
+    let text = include_str!("fixtures/second_order.yaml").to_owned()
+        + "scenarios:\n  on_reference:\n    duration: 2\n    reference: { kind: sine, amplitude: 1, frequency: 1 }\n    initial_state: [0, 1]\n    truth: { a: 1, g: 1 }\n";
+    let project =
+        gearforge::Project::from_bytes(text.as_bytes(), "on_reference.yaml").expect("model");
+    let v = verify::verify(&project, None).expect("verification runs");
+    let s = &v.scenarios[0];
+    assert!(v.passed(), "{v}");
+    assert!(
+        s.replay_f32.s > 1e-4,
+        "relative to max|s|: {}",
+        s.replay_f32.s
+    );
+    assert!(s.f32_s_rounding < 1.0, "{}", s.f32_s_rounding);
+
+    // The same replay with s moved by twice the whole bound at one sample fails.
+    let mut setup = project.scenario("on_reference").expect("setup");
+    let (rec, _) = verify::record(&mut setup).expect("run");
+    let lib =
+        gearforge::sil::CLibrary::build(&setup.design, gearforge::codegen::Precision::F32, &[])
+            .expect("build");
+    let mut c = lib.controller();
+    let mut out = verify::replay(&mut c, &rec, &|c: &gearforge::sil::CController| c.faults());
+    assert!(verify::s_rounding_ratio(&setup.design, &rec, &out) < 1.0);
+    let k = rec.len() / 2;
+    let scale: f64 = rec
+        .w(k)
+        .iter()
+        .zip(rec.x(k))
+        .map(|(w, x)| w.abs() + x.abs())
+        .sum::<f64>()
+        * (1.0 + setup.design.surface[0].abs());
+    out.s[k] = rec.out.s[k] + 2.0 * 6.0 * verify::F32_UNIT_ROUNDOFF * scale;
+    let d = verify::compare(&out, &rec.out);
+    let fails = verify::check_f32(&setup.design, &rec, &out, &d, false);
+    assert!(
+        fails.iter().any(|f| f.contains("rounding-error bound")),
+        "{fails:?}"
+    );
+}

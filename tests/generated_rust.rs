@@ -211,9 +211,13 @@ fn generated_rust_matches_the_reference_step_by_step() {
                 ));
                 let fails = match p {
                     Precision::F64 => verify::check_f64(&d),
-                    Precision::F32 => {
-                        verify::check_f32(&setup.design, &d, trace.diverged_at.is_some())
-                    }
+                    Precision::F32 => verify::check_f32(
+                        &setup.design,
+                        &rec,
+                        &out,
+                        &d,
+                        trace.diverged_at.is_some(),
+                    ),
                 };
                 assert!(fails.is_empty(), "{module}/{name}: {fails:?}");
                 if p == Precision::F64

@@ -56,8 +56,13 @@ fn generated_c_matches_the_reference_for_every_model_and_scenario() {
                         assert_eq!(t.diverged_at, trace.diverged_at);
                     }
                     Precision::F32 => {
-                        let fails =
-                            verify::check_f32(&setup.design, &d, trace.diverged_at.is_some());
+                        let fails = verify::check_f32(
+                            &setup.design,
+                            &rec,
+                            &out,
+                            &d,
+                            trace.diverged_at.is_some(),
+                        );
                         assert!(fails.is_empty(), "{}/{name}: {fails:?}", l.name());
                     }
                 }

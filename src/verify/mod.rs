@@ -20,9 +20,13 @@ pub const F64_TOLERANCE: f64 = 1e-12;
 /// functions (saturation, tanh). Measured on the shipped models: at most 1.4e-3.
 pub const F32_U_TOLERANCE: f64 = 1e-2;
 
-/// The bound on the f32 replay deviation of s relative to max |s|. Measured: at most 1.1e-6
-/// (f32 rounding of e = w - x).
-pub const F32_S_TOLERANCE: f64 = 1e-4;
+/// The unit roundoff of f32, 2^-24.
+pub const F32_UNIT_ROUNDOFF: f64 = 5.960_464_477_539_063e-8;
+
+/// The largest ratio of the f32 replay's deviation in s to its rounding-error bound
+/// ([`s_rounding_ratio`]) that passes: the bound is a worst case, so a correct f32 controller
+/// stays below 1 (measured on the shipped models: at most 0.37).
+pub const F32_S_TOLERANCE: f64 = 1.0;
 
 /// The bound on the f32 replay deviation of each estimate relative to its max magnitude.
 /// Measured: at most 3.9e-4 (vcm2012, 10^6 samples of integration).
@@ -47,20 +51,73 @@ pub fn check_f64(d: &Deviation) -> Vec<String> {
     f
 }
 
-/// The checks of an f32 replay. s and the estimates must stay within [`F32_S_TOLERANCE`] and
-/// [`F32_ESTIMATE_TOLERANCE`]; u within [`F32_U_TOLERANCE`] unless the switching function is
-/// `sign`, whose u jumps by 2 beta / theta_g wherever f32 rounding flips the sign of a tiny s
-/// (measured up to 0.18 of max |u| on vcm2012; u is then reported, not checked). When the
-/// reference run diverged, the comparison is reported only: the blow-up amplifies rounding.
-pub fn check_f32(design: &Design, d: &Deviation, reference_diverged: bool) -> Vec<String> {
+/// How far an f32 replay's surface `got.s` is from the reference's, in units of the forward
+/// rounding-error bound of computing s in f32.
+///
+/// s = (w_{n-1} - x_{n-1}) + sum_k a_k (w_k - x_k) depends only on the sample's inputs. In f32,
+/// from inputs and coefficients rounded to f32, it differs from its exact value by at most
+/// gamma_{n+4} sum_k c_k (|w_k| + |x_k|) with c = (a_1 .. a_{n-1}, 1) and
+/// gamma_m = m u / (1 - m u), u = 2^-24 (per term: the two inputs, their difference, the
+/// coefficient and the product; then at most n - 1 sums; a fused multiply-add only removes
+/// roundings). The bound holds
+/// sample by sample, whatever the controller's state, so a controller that tracks well (tiny s)
+/// is judged on the same scale as one that does not: the scale of the inputs, not of s.
+/// Returns the largest ratio over the samples with finite inputs (0 when there are none).
+pub fn s_rounding_ratio(design: &Design, rec: &Recording, got: &Outputs) -> f64 {
+    let n = rec.n;
+    let m = (n + 4) as f64 * F32_UNIT_ROUNDOFF;
+    let gamma = m / (1.0 - m);
+    let mut worst = 0.0f64;
+    for k in 0..rec.len().min(got.len()) {
+        let (w, x) = (rec.w(k), rec.x(k));
+        if !w.iter().chain(x).all(|v| v.is_finite()) {
+            continue;
+        }
+        let scale: f64 = (0..n)
+            .map(|i| {
+                let c = if i + 1 < n {
+                    design.surface[i].abs()
+                } else {
+                    1.0
+                };
+                c * (w[i].abs() + x[i].abs())
+            })
+            .sum();
+        let ds = (got.s[k] - rec.out.s[k]).abs();
+        let ratio = if ds == 0.0 {
+            0.0
+        } else if ds.is_nan() {
+            f64::INFINITY
+        } else {
+            ds / (gamma * scale).max(f64::MIN_POSITIVE)
+        };
+        worst = worst.max(ratio);
+    }
+    worst
+}
+
+/// The checks of an f32 replay `got` of the recording `rec`, `d` its deviation
+/// ([`compare`]). s must stay within its rounding-error bound ([`s_rounding_ratio`],
+/// [`F32_S_TOLERANCE`]), the estimates within [`F32_ESTIMATE_TOLERANCE`]; u within
+/// [`F32_U_TOLERANCE`] unless the switching function is `sign`, whose u jumps by
+/// 2 beta / theta_g wherever f32 rounding flips the sign of a tiny s (measured up to 0.18 of
+/// max |u| on vcm2012; u is then reported, not checked). When the reference run diverged, the
+/// comparison is reported only: the blow-up amplifies rounding.
+pub fn check_f32(
+    design: &Design,
+    rec: &Recording,
+    got: &Outputs,
+    d: &Deviation,
+    reference_diverged: bool,
+) -> Vec<String> {
     let mut f = Vec::new();
     if reference_diverged {
         return f;
     }
-    if !within(d.s, F32_S_TOLERANCE) {
+    let ratio = s_rounding_ratio(design, rec, got);
+    if !within(ratio, F32_S_TOLERANCE) {
         f.push(format!(
-            "C f32 replay deviates in s by {:.3e} of max|s| (bound {F32_S_TOLERANCE:.0e})",
-            d.s
+            "C f32 replay deviates in s by {ratio:.3e} times its f32 rounding-error bound (bound {F32_S_TOLERANCE})"
         ));
     }
     if !within(d.estimates, F32_ESTIMATE_TOLERANCE) {

@@ -3,7 +3,9 @@
 //! decide. The result is a typed [`Verification`]; its `Display` is what `gearforge verify`
 //! prints.
 
-use super::{Deviation, F64_TOLERANCE, check_f32, check_f64, compare, record, replay};
+use super::{
+    Deviation, F64_TOLERANCE, check_f32, check_f64, compare, record, replay, s_rounding_ratio,
+};
 use crate::codegen::Precision;
 use crate::core::control::FAULT_NONFINITE_INPUT;
 use crate::core::scenario::{Judgement, Setup};
@@ -83,6 +85,8 @@ pub struct ScenarioVerdict {
     pub replay_f64: Deviation,
     /// The replay into the C f32 controller.
     pub replay_f32: Deviation,
+    /// The f32 replay's largest deviation in s over its rounding-error bound.
+    pub f32_s_rounding: f64,
     /// Samples whose inputs were not finite (the controller's fault path).
     pub nonfinite_inputs: usize,
     /// The closed loop with the reference controller.
@@ -173,7 +177,9 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
     let mut c64 = lib64.controller();
     let mut c32 = lib32.controller();
     let d64 = compare(&replay(&mut c64, &rec, &faults), &rec.out);
-    let d32 = compare(&replay(&mut c32, &rec, &faults), &rec.out);
+    let out32 = replay(&mut c32, &rec, &faults);
+    let d32 = compare(&out32, &rec.out);
+    let f32_s_rounding = s_rounding_ratio(&setup.design, &rec, &out32);
     let every = (rec.len() / ref_trace.t.len().max(1)).max(1);
     let t64 = setup.run(&mut c64, every).map_err(run_fail)?;
     let t32 = setup.run(&mut c32, every).map_err(run_fail)?;
@@ -187,6 +193,8 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
     let mut failures = check_f64(&d64);
     failures.extend(check_f32(
         &setup.design,
+        &rec,
+        &out32,
         &d32,
         ref_trace.diverged_at.is_some(),
     ));
@@ -217,6 +225,7 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
         estimates: rec.m,
         replay_f64: d64,
         replay_f32: d32,
+        f32_s_rounding,
         nonfinite_inputs,
         reference: RunResult::from(&ref_trace),
         c_f64: RunResult::from(&t64),
@@ -260,6 +269,11 @@ impl fmt::Display for ScenarioVerdict {
         )?;
         dev_line(f, "C f64", &self.replay_f64)?;
         dev_line(f, "C f32", &self.replay_f32)?;
+        writeln!(
+            f,
+            "  f32 surface: within {:.3e} of its rounding-error bound",
+            self.f32_s_rounding
+        )?;
         if self.reference.diverged_at.is_some() {
             writeln!(
                 f,

@@ -42,7 +42,7 @@ pub struct Scenario {
 }
 
 /// A scenario's acceptance: what its closed-loop run must show.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub enum Expect {
     /// Tracking: after `after` seconds (default: half the duration), |e| stays at most
     /// `max_error` (default: 1 % of the reference's peak magnitude).
@@ -55,6 +55,23 @@ pub enum Expect {
     /// The run is meant to lose tracking (a design shown to fail, such as the printed law from
     /// a zero start); it passes only if it does.
     Diverges(Loc),
+}
+
+/// Equal when they expect the same, wherever they are written (as for [`Located`]).
+impl PartialEq for Expect {
+    fn eq(&self, other: &Expect) -> bool {
+        match (self, other) {
+            (
+                Expect::Track { max_error, after },
+                Expect::Track {
+                    max_error: m,
+                    after: a,
+                },
+            ) => max_error == m && after == a,
+            (Expect::Diverges(_), Expect::Diverges(_)) => true,
+            _ => false,
+        }
+    }
 }
 
 /// Reference signals.
