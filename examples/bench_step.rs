@@ -6,7 +6,8 @@
 //! from the reference in closed loop, cycled through 10^7 steps; each figure is the median of
 //! 5 runs.
 
-use gearforge::codegen::{self, ControllerIr, Lang, Precision, Provenance};
+use gearforge::codegen::backend::C;
+use gearforge::codegen::{self, ControllerIr, Precision, Provenance};
 use gearforge::core::control::{self, ReferenceController};
 use gearforge::core::sim::Controller;
 
@@ -51,13 +52,8 @@ fn c_bench(design: &control::Design, p: Precision, rec: &verify::Recording) -> V
     } else {
         "float"
     };
-    let files = codegen::generate(
-        design,
-        Lang::C,
-        p,
-        &Provenance::new("bench", "bench.yaml", b""),
-    )
-    .expect("generate");
+    let files = codegen::generate(design, &C, p, &Provenance::new("bench", "bench.yaml", b""))
+        .expect("generate");
     let dir = tempfile::tempdir().expect("temp dir");
     for f in &files {
         std::fs::write(dir.path().join(&f.name), &f.contents).expect("write");

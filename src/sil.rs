@@ -15,7 +15,8 @@
 // controller).
 #![allow(unsafe_code)]
 
-use crate::codegen::{self, CodegenError, Lang, Precision, Provenance, WriteError};
+use crate::codegen::backend::C;
+use crate::codegen::{self, CodegenError, Precision, Provenance, WriteError};
 use crate::core::control::Design;
 use crate::core::sim::Controller;
 use crate::verify::{Outputs, Recording};
@@ -150,7 +151,7 @@ impl CLibrary {
         precision: Precision,
         extra: &[&str],
     ) -> Result<CLibrary, SilError> {
-        let files = codegen::generate(design, Lang::C, precision, &sil_provenance())?;
+        let files = codegen::generate(design, &C, precision, &sil_provenance())?;
         let prefix = &design.model;
         let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
         codegen::write_files(dir.path(), &files)?;
@@ -404,7 +405,7 @@ pub fn run_driver(
     rec: &Recording,
     extra: &[&str],
 ) -> Result<Outputs, SilError> {
-    let files = codegen::generate(design, Lang::C, precision, &sil_provenance())?;
+    let files = codegen::generate(design, &C, precision, &sil_provenance())?;
     let prefix = &design.model;
     let (n, m) = (rec.n, rec.m);
     let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;

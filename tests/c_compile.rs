@@ -5,7 +5,7 @@
 mod common;
 
 use common::{PRECISIONS, models};
-use gearforge::codegen::Lang;
+use gearforge::codegen::backend::C;
 use std::process::Command;
 
 const WARNINGS: &[&str] = &[
@@ -36,7 +36,7 @@ fn generated_c_compiles_without_warnings() {
     for l in models() {
         for p in PRECISIONS {
             let dir = tempfile::tempdir().expect("temp dir");
-            for f in l.generate(Lang::C, p) {
+            for f in l.generate(&C, p) {
                 std::fs::write(dir.path().join(&f.name), &f.contents).expect("write");
             }
             // A user of the header, to compile the header on its own too.
@@ -87,7 +87,7 @@ fn generated_c_compiles_without_warnings() {
 #[test]
 fn f32_code_uses_no_double() {
     for l in models() {
-        for f in l.generate(Lang::C, gearforge::codegen::Precision::F32) {
+        for f in l.generate(&C, gearforge::codegen::Precision::F32) {
             let body: String = f
                 .contents
                 .lines()

@@ -2,7 +2,7 @@
 
 mod common;
 
-use gearforge::codegen::{Lang, Precision};
+use gearforge::codegen::Precision;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -36,7 +36,7 @@ fn generate_writes_the_files_it_prints() {
         let o = generate(&model, lang, prec, &sub);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let stdout = String::from_utf8_lossy(&o.stdout);
-        let want = l.generate(if lang == "c" { Lang::C } else { Lang::Rust }, p);
+        let want = l.generate(gearforge::codegen::backend(lang).expect("a backend"), p);
         assert_eq!(stdout.lines().count(), want.len(), "{stdout}");
         let mut names: Vec<String> = std::fs::read_dir(&sub)
             .expect("out exists")

@@ -11,7 +11,8 @@
 
 mod common;
 
-use gearforge::codegen::{Lang, Precision};
+use gearforge::codegen::Precision;
+use gearforge::codegen::backend::C;
 use gearforge::core::control::{
     self, Design, FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED,
     ReferenceController,
@@ -244,7 +245,7 @@ fn the_theta_g_denominator_is_clamped_away_from_zero() {
         );
         // By construction: `den` is clamped to the theta_g interval right before `u = num / den`.
         for p in common::PRECISIONS {
-            let files = l.generate(Lang::C, p);
+            let files = l.generate(&C, p);
             let c = &files[1].contents;
             let lines: Vec<&str> = c.lines().map(str::trim).collect();
             let div = lines
@@ -252,7 +253,7 @@ fn the_theta_g_denominator_is_clamped_away_from_zero() {
                 .position(|s| s.ends_with("u = num / den;"))
                 .unwrap_or_else(|| panic!("{}: no division\n{c}", l.name()));
             let clamp = lines[div - 1];
-            let real = |v: f64| gearforge::codegen::literal(in_precision(p, v), p, Lang::C);
+            let real = |v: f64| gearforge::codegen::literal(in_precision(p, v), p, &C);
             assert!(
                 clamp.starts_with(&format!("den = {}_clamp(den, ", l.name()))
                     && clamp.contains(&real(lo))

@@ -8,8 +8,9 @@
 mod common;
 
 use common::{Loaded, MAX_SAMPLES, models};
+use gearforge::codegen::Precision;
+use gearforge::codegen::backend::Rust;
 use gearforge::codegen::macro_support::{MacroOptions, expand};
-use gearforge::codegen::{Lang, Precision};
 use gearforge::core::control::{FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED};
 use gearforge::core::scenario;
 use gearforge::verify::{self, Outputs, Recording};
@@ -129,7 +130,7 @@ fn every_module_is_the_generated_file() {
             let opts = MacroOptions::default().with_precision(p);
             let e = expand(&model_file(&l), &root, &opts).unwrap_or_else(|e| panic!("{e}"));
             let (_, items) = e.source.split_once('\n').unwrap_or_default();
-            let file = l.generate(Lang::Rust, p).remove(0).contents;
+            let file = l.generate(&Rust, p).remove(0).contents;
             assert_eq!(items, file, "{module}");
         }
     }
@@ -150,8 +151,7 @@ fn generated_modules_compile_as_no_std_with_rustc() {
         for p in common::PRECISIONS {
             let m = format!("{}_{}", l.name(), p.name());
             let path = dir.path().join(format!("{m}.rs"));
-            std::fs::write(&path, l.generate(Lang::Rust, p).remove(0).contents)
-                .expect("write module");
+            std::fs::write(&path, l.generate(&Rust, p).remove(0).contents).expect("write module");
             src.push_str(&format!(
                 "pub mod {m} {{\n    include!({:?});\n}}\n",
                 path.display().to_string()

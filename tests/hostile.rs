@@ -3,7 +3,8 @@
 
 mod common;
 
-use gearforge::codegen::{self, CodegenError, Lang, Precision, Provenance, check_prefix};
+use gearforge::codegen::backend::{C, Rust};
+use gearforge::codegen::{self, CodegenError, Precision, Provenance, check_prefix};
 use gearforge::core::model;
 
 fn vcm() -> String {
@@ -58,7 +59,7 @@ fn codegen_refuses_a_bad_prefix_even_in_a_valid_design() {
         assert!(check_prefix(bad).is_err(), "{bad:?}");
         let mut d = l.design.clone();
         d.model = bad.to_owned();
-        for lang in [Lang::C, Lang::Rust] {
+        for lang in codegen::backends().iter().copied() {
             let e = codegen::generate(&d, lang, Precision::F64, &prov).expect_err(bad);
             assert!(
                 matches!(e, CodegenError::BadIdentifier { .. }),
@@ -69,7 +70,7 @@ fn codegen_refuses_a_bad_prefix_even_in_a_valid_design() {
     }
     let mut d = l.design.clone();
     d.estimates[0].name = "x */".into();
-    assert!(codegen::generate(&d, Lang::C, Precision::F64, &prov).is_err());
+    assert!(codegen::generate(&d, &C, Precision::F64, &prov).is_err());
 }
 
 #[test]
@@ -79,19 +80,19 @@ fn codegen_refuses_non_finite_constants_and_bad_provenance() {
     let mut d = l.design.clone();
     d.beta = f64::NAN;
     assert!(matches!(
-        codegen::generate(&d, Lang::C, Precision::F64, &prov),
+        codegen::generate(&d, &C, Precision::F64, &prov),
         Err(CodegenError::NonFinite { .. })
     ));
     let mut d = l.design.clone();
     d.surface[0] = f64::INFINITY;
-    assert!(codegen::generate(&d, Lang::Rust, Precision::F64, &prov).is_err());
+    assert!(codegen::generate(&d, &Rust, Precision::F64, &prov).is_err());
     let mut d = l.design.clone();
     d.g_bounds = (3.0, 1.0);
-    assert!(codegen::generate(&d, Lang::C, Precision::F64, &prov).is_err());
+    assert!(codegen::generate(&d, &C, Precision::F64, &prov).is_err());
     let mut bad = prov.clone();
     bad.model_file = "a*/b.yaml".into();
     assert!(matches!(
-        codegen::generate(&l.design, Lang::C, Precision::F64, &bad),
+        codegen::generate(&l.design, &C, Precision::F64, &bad),
         Err(CodegenError::BadProvenance(_))
     ));
 }

@@ -7,8 +7,9 @@
 mod common;
 
 use common::MAX_SAMPLES;
+use gearforge::codegen::Precision;
+use gearforge::codegen::backend::Rust;
 use gearforge::codegen::macro_support::{MacroOptions, expand};
-use gearforge::codegen::{Lang, Precision};
 use gearforge::core::sim::Controller;
 use gearforge::core::{control, scenario};
 use gearforge::verify;
@@ -113,7 +114,7 @@ fn macro_expansion_is_the_generated_file_in_both_precisions() {
         );
         assert_eq!(
             items,
-            l.generate(Lang::Rust, p).remove(0).contents,
+            l.generate(&Rust, p).remove(0).contents,
             "{}: the macro's module is the generated file",
             p.name()
         );

@@ -4,7 +4,7 @@
 
 mod common;
 
-use gearforge::codegen::Lang;
+use gearforge::codegen::backend::Rust;
 use gearforge::codegen::macro_support::{MacroOptions, expand};
 
 /// The expansion minus its `include_bytes!` line.
@@ -28,7 +28,7 @@ fn expansion_is_the_generated_rust_of_every_model_and_precision() {
         for p in common::PRECISIONS {
             let opts = MacroOptions::default().with_precision(p);
             let e = expand(&rel, &root, &opts).unwrap_or_else(|e| panic!("{rel}: {e}"));
-            let file = l.generate(Lang::Rust, p).remove(0).contents;
+            let file = l.generate(&Rust, p).remove(0).contents;
             assert_eq!(items(&e.source), file, "{rel} {}", p.name());
             assert_eq!(e.include_path, root.join(&rel));
         }

@@ -19,7 +19,7 @@
 mod common;
 
 use common::{PRECISIONS, models};
-use gearforge::codegen::Lang;
+use gearforge::codegen::backend::C;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -45,7 +45,7 @@ fn generated() -> (tempfile::TempDir, Vec<(String, std::path::PathBuf, String)>)
         for p in PRECISIONS {
             let dir = root.path().join(format!("{}_{}", l.name(), p.name()));
             std::fs::create_dir_all(&dir).expect("mkdir");
-            for f in l.generate(Lang::C, p) {
+            for f in l.generate(&C, p) {
                 std::fs::write(dir.join(&f.name), &f.contents).expect("write");
             }
             v.push((

@@ -26,7 +26,7 @@ pub mod macro_support;
 mod print;
 mod write;
 
-pub use backend::{Backend, Lang, backend, backends};
+pub use backend::{Backend, backend, backends};
 pub use emit::{EstimateView, GeneratedFile, Provenance, View};
 pub use ir::{
     Assign, BinOp, ControllerIr, EstimateIr, Expr, Func, Local, OpCount, Operand, Place, Precision,
@@ -70,16 +70,16 @@ pub enum CodegenError {
 /// Generates the controller of `design` with `backend` in `precision`: `<prefix>.h` and
 /// `<prefix>.c` for C, `<prefix>.rs` for Rust, in that order.
 ///
-/// `backend` is a `&dyn Backend` (from [`backend()`] or [`backends`]; an item of the latter as
-/// a `for` loop gives it works too) or a [`Lang`].
-pub fn generate<'b>(
+/// `backend` comes from [`backend()`] or [`backends`], or is a backend's unit struct
+/// (`&backend::C`).
+pub fn generate(
     design: &Design,
-    backend: impl Into<&'b dyn Backend>,
+    backend: &dyn Backend,
     precision: Precision,
     provenance: &Provenance,
 ) -> Result<Vec<GeneratedFile>, CodegenError> {
     let ir = ControllerIr::new(design, precision)?;
-    emit::emit(&ir, backend.into(), provenance)
+    emit::emit(&ir, backend, provenance)
 }
 
 /// The Rust module of `design` as one string (what the `controller!` macro expands to).

@@ -13,19 +13,19 @@ use crate::ir::{Assign, BinOp, Expr, Func, Operand, Place, Precision};
 /// target precision, with `f` (C) or `_f32` (Rust) for f32. Infinities map to
 /// `HUGE_VAL`/`HUGE_VALF` (C, needs `<math.h>`) and `f64::INFINITY`/`f64::NEG_INFINITY` (Rust);
 /// NaN maps to `NAN` (C) and `f64::NAN` (Rust), which the IR never needs: it refuses NaN
-/// constants. The same as [`Backend::literal`]; `backend` is a `&dyn Backend` or a
-/// [`Lang`](crate::Lang).
+/// constants. The same as [`Backend::literal`].
 ///
 /// ```
-/// use gearforge_codegen::{Lang, Precision, backend, literal};
-/// assert_eq!(literal(0.1, Precision::F64, Lang::C), "0.1");
-/// assert_eq!(literal(0.1, Precision::F32, Lang::C), "0.1f");
-/// assert_eq!(literal(1e-9, Precision::F32, Lang::Rust), "1e-9_f32");
+/// use gearforge_codegen::backend::{C, Rust};
+/// use gearforge_codegen::{Precision, backend, literal};
+/// assert_eq!(literal(0.1, Precision::F64, &C), "0.1");
+/// assert_eq!(literal(0.1, Precision::F32, &C), "0.1f");
+/// assert_eq!(literal(1e-9, Precision::F32, &Rust), "1e-9_f32");
 /// let rust = backend("rust").unwrap();
 /// assert_eq!(literal(-f64::INFINITY, Precision::F64, rust), "f64::NEG_INFINITY");
 /// ```
-pub fn literal<'b>(v: f64, p: Precision, backend: impl Into<&'b dyn Backend>) -> String {
-    backend.into().literal(v, p)
+pub fn literal(v: f64, p: Precision, backend: &dyn Backend) -> String {
+    backend.literal(v, p)
 }
 
 /// Prints IR for one backend and precision.

@@ -2,9 +2,9 @@
 //! runs through `generate` like the built-in ones, and the registry is iterated as the CLI
 //! does.
 
+use gearforge_codegen::backend::{C, Rust};
 use gearforge_codegen::{
-    Backend, BinOp, CodegenError, GeneratedFile, Lang, Precision, Provenance, View, backends,
-    generate,
+    Backend, BinOp, CodegenError, GeneratedFile, Precision, Provenance, View, backends, generate,
 };
 
 fn vcm() -> gearforge_core::control::Design {
@@ -42,7 +42,7 @@ impl Backend for Listing {
     fn operator(&self, op: BinOp) -> &'static str {
         match op {
             BinOp::Mul => "·",
-            other => Lang::C.backend().operator(other),
+            other => C.operator(other),
         }
     }
     fn sign(&self, _precision: Precision, x: &str) -> String {
@@ -103,13 +103,15 @@ fn the_registry_drives_generation() {
     for (b, (name, files)) in backends().iter().zip(want) {
         assert_eq!(b.name(), *name);
         for p in [Precision::F64, Precision::F32] {
-            // An item of the registry as the loop gives it (`&&dyn Backend`).
-            let got = generate(&design, b, p, &prov()).expect("generates");
+            let got = generate(&design, *b, p, &prov()).expect("generates");
             let names: Vec<&str> = got.iter().map(|f| f.name.as_str()).collect();
             assert_eq!(names, *files, "{name} {p:?}");
-            // The same bytes through the `Lang` of the same name.
-            let lang = if *name == "c" { Lang::C } else { Lang::Rust };
-            assert_eq!(got, generate(&design, lang, p, &prov()).expect("generates"));
+            // The same bytes through the backend's unit struct.
+            let direct: &dyn Backend = if *name == "c" { &C } else { &Rust };
+            assert_eq!(
+                got,
+                generate(&design, direct, p, &prov()).expect("generates")
+            );
         }
     }
 }

@@ -1,7 +1,8 @@
 //! The IR and printers: evaluation order, literals, op counts, prefix checks.
 
+use gearforge_codegen::backend::{C, Rust};
 use gearforge_codegen::{
-    BinOp, ControllerIr, Expr, Lang, Operand, Precision, Printer, check_prefix, literal,
+    BinOp, ControllerIr, Expr, Operand, Precision, Printer, check_prefix, literal,
 };
 
 fn vcm() -> gearforge_core::control::Design {
@@ -24,25 +25,25 @@ fn literals_round_trip() {
         -2.5,
         0.0,
     ] {
-        let s = literal(v, Precision::F64, Lang::C);
+        let s = literal(v, Precision::F64, &C);
         assert_eq!(s.parse::<f64>().expect(&s).to_bits(), v.to_bits(), "{s}");
-        let s = literal(v, Precision::F32, Lang::Rust);
+        let s = literal(v, Precision::F32, &Rust);
         let t = s.trim_end_matches("_f32");
         assert_eq!(t.parse::<f32>().expect(t), v as f32, "{s}");
-        let s = literal(v, Precision::F32, Lang::C);
+        let s = literal(v, Precision::F32, &C);
         assert!(s.ends_with('f'));
     }
-    assert_eq!(literal(f64::INFINITY, Precision::F64, Lang::C), "HUGE_VAL");
+    assert_eq!(literal(f64::INFINITY, Precision::F64, &C), "HUGE_VAL");
     assert_eq!(
-        literal(f64::NEG_INFINITY, Precision::F32, Lang::C),
+        literal(f64::NEG_INFINITY, Precision::F32, &C),
         "(-HUGE_VALF)"
     );
-    assert_eq!(literal(f64::NAN, Precision::F64, Lang::Rust), "f64::NAN");
+    assert_eq!(literal(f64::NAN, Precision::F64, &Rust), "f64::NAN");
 }
 
 #[test]
 fn printing_keeps_the_tree_association() {
-    let p = Printer::new(Lang::C.backend(), Precision::F64, "m");
+    let p = Printer::new(&C, Precision::F64, "m");
     let v = |k| Expr::Op(Operand::X(k));
     let b = |op, a, c| Expr::Bin(op, Box::new(a), Box::new(c));
     // (x0 + x1) + x2  vs  x0 + (x1 + x2)

@@ -8,7 +8,7 @@
 //! and end in a newline, and with projection every estimate stays in its box.
 #![no_main]
 
-use gearforge_codegen::{Lang, Precision, Provenance, generate};
+use gearforge_codegen::{Precision, Provenance, generate};
 use gearforge_core::control::{self, Design, ReferenceController};
 use gearforge_core::Project;
 use gearforge_core::model::{ModelErrors, Projection};
@@ -73,7 +73,7 @@ fn step_reference(d: &Design) {
 }
 
 fn emit(d: &Design, prov: &Provenance) {
-    for lang in [Lang::C, Lang::Rust] {
+    for lang in gearforge_codegen::backends().iter().copied() {
         for p in [Precision::F64, Precision::F32] {
             if let Ok(files) = generate(d, lang, p, prov) {
                 for f in &files {

@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use gearforge::Project;
-use gearforge::codegen::{self, GeneratedFile, Lang, Precision, Provenance};
+use gearforge::codegen::{self, Backend, GeneratedFile, Precision, Provenance};
 use gearforge::core::control::Design;
 use gearforge::core::model::Model;
 use gearforge::core::reduce::Derivation;
@@ -50,7 +50,7 @@ impl Loaded {
     }
 
     /// Generated files with the provenance `gearforge generate models/<file>` prints.
-    pub fn generate(&self, lang: Lang, precision: Precision) -> Vec<GeneratedFile> {
+    pub fn generate(&self, lang: &dyn Backend, precision: Precision) -> Vec<GeneratedFile> {
         codegen::generate(&self.design, lang, precision, &self.provenance)
             .unwrap_or_else(|e| panic!("{}: {e}", self.path.display()))
     }

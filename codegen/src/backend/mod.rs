@@ -120,47 +120,6 @@ pub fn backend(name: &str) -> Option<&'static dyn Backend> {
     BACKENDS.iter().copied().find(|b| b.name() == name)
 }
 
-/// The built-in targets as an enum, for callers that name them statically; everything else
-/// (and every new target) goes through [`Backend`]. A `Lang` is accepted wherever a
-/// `&dyn Backend` is (it converts into one).
-///
-/// ```
-/// use gearforge_codegen::{Backend, Lang};
-/// let b: &dyn Backend = Lang::Rust.into();
-/// assert_eq!(b.name(), "rust");
-/// assert_eq!(Lang::C.backend().name(), "c");
-/// ```
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Lang {
-    /// C99 (.h and .c): [`C`].
-    C,
-    /// Rust (a `no_std`-compatible module): [`Rust`].
-    Rust,
-}
-
-impl Lang {
-    /// The backend of this language.
-    pub fn backend(self) -> &'static dyn Backend {
-        match self {
-            Lang::C => &C,
-            Lang::Rust => &Rust,
-        }
-    }
-}
-
-impl From<Lang> for &'static dyn Backend {
-    fn from(lang: Lang) -> Self {
-        lang.backend()
-    }
-}
-
-/// So that an item of [`backends`] (`&&dyn Backend` in a `for` loop) is accepted as it is.
-impl<'a> From<&'a &'static dyn Backend> for &'a dyn Backend {
-    fn from(b: &'a &'static dyn Backend) -> Self {
-        *b
-    }
-}
-
 /// A rendered template with exactly one final newline (askama drops the template's own).
 pub(crate) fn finish(r: Result<String, askama::Error>) -> Result<String, CodegenError> {
     let mut s = r.map_err(|e| CodegenError::Template(e.to_string()))?;
@@ -184,8 +143,8 @@ mod tests {
             assert!(!b.description().is_empty());
             assert_eq!(b.description(), b.description().to_lowercase());
         }
-        assert_eq!(Lang::C.backend().name(), "c");
-        assert_eq!(Lang::Rust.backend().name(), "rust");
+        assert_eq!(C.name(), "c");
+        assert_eq!(Rust.name(), "rust");
         assert!(backend("").is_none() && backend("C").is_none());
     }
 
