@@ -81,6 +81,7 @@ pub fn design_json(d: &Design) -> serde_json::Value {
         "width": d.width,
         "sample_time": d.sample_time,
         "actuator_limit": d.actuator_limit,
+        "fault_output": d.fault_output.keyword(),
         "sigma": d.sigma,
         "projection": d.projection,
         "structure": format!("{:?}", d.structure).to_lowercase(),

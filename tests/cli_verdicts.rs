@@ -183,3 +183,45 @@ fn an_f32_controller_that_tracks_passes_on_the_rounding_bound() {
         "{fails:?}"
     );
 }
+
+/// A broken sensor must not hold the drive at its last torque: by default a sample with a
+/// non-finite input outputs 0; `fault_output: hold` keeps the last good u, in the reference
+/// controller and the generated code alike.
+#[test]
+fn fault_output_zero_by_default_hold_on_request() {
+    use gearforge::core::control::ReferenceController;
+    use gearforge::core::sim::Controller;
+    for (extra, hold) in [("", false), ("  fault_output: hold\n", true)] {
+        let text = include_str!("fixtures/second_order.yaml").replace(
+            "  sample_time: 0.001\n",
+            &format!("  sample_time: 0.001\n{extra}"),
+        );
+        let project = gearforge::Project::from_bytes(text.as_bytes(), "m.yaml").expect("model");
+        let design = project.design().expect("design").clone();
+        let lib = gearforge::sil::CLibrary::build(&design, gearforge::codegen::Precision::F64, &[])
+            .expect("build");
+        let mut c = lib.controller();
+        let mut r = ReferenceController::new(design);
+        let good = c.step(&[1.0, 0.5, 0.0], &[0.2, 0.0]);
+        assert_eq!(good, r.step(&[1.0, 0.5, 0.0], &[0.2, 0.0]));
+        assert_ne!(good, 0.0);
+        let want = if hold { good } else { 0.0 };
+        assert_eq!(
+            c.step(&[f64::NAN, 0.5, 0.0], &[0.2, 0.0]),
+            want,
+            "hold = {hold}"
+        );
+        assert_eq!(
+            r.step(&[f64::NAN, 0.5, 0.0], &[0.2, 0.0]),
+            want,
+            "hold = {hold}"
+        );
+        let files = gearforge::generate(
+            &project,
+            &gearforge::codegen::backend::C,
+            gearforge::codegen::Precision::F64,
+        )
+        .expect("generate");
+        assert_eq!(files[1].contents.contains("return st->u_last;"), hold);
+    }
+}

@@ -17,7 +17,7 @@ use gearforge::core::control::{
     self, Design, FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED,
     ReferenceController,
 };
-use gearforge::core::model::Projection;
+use gearforge::core::model::{FaultOutput, Projection};
 use gearforge::core::sim::Controller;
 use gearforge::sil::{CController, CLibrary};
 use proptest::prelude::*;
@@ -71,9 +71,25 @@ fn check_in_box(design: &Design, p: Precision, c: &CController) -> Result<(), St
     Ok(())
 }
 
+/// Both fault outputs of every design: u = 0 (the default) and the last good u (`hold`).
+fn both_fault_outputs() -> Vec<(common::Loaded, Design)> {
+    projected()
+        .into_iter()
+        .flat_map(|(l, d)| {
+            let hold = Design {
+                fault_output: FaultOutput::Hold,
+                ..d.clone()
+            };
+            let l2 = common::load(&l.path);
+            [(l, d), (l2, hold)]
+        })
+        .collect()
+}
+
 #[test]
-fn a_non_finite_input_returns_the_last_good_u_and_touches_nothing() {
-    for (l, design) in projected() {
+fn a_non_finite_input_outputs_zero_or_the_last_good_u_and_touches_nothing() {
+    for (l, design) in both_fault_outputs() {
+        assert_eq!(l.design.fault_output, FaultOutput::Zero, "the default");
         let n = design.order;
         for p in common::PRECISIONS {
             let lib = CLibrary::build(&design, p, &[]).expect("build");
@@ -97,7 +113,7 @@ fn a_non_finite_input_returns_the_last_good_u_and_touches_nothing() {
                     assert_eq!(c.faults(), FAULT_NONFINITE_INPUT, "{what}");
                     assert!(same_bits(c.estimates(), &est0), "{what}");
                     assert_eq!(c.surface().to_bits(), 0f64.to_bits(), "{what}");
-                    // After some good steps: the last good u, untouched estimates and s.
+                    // After some good steps: 0 or the last good u, untouched estimates and s.
                     let mut last = 0.0;
                     for k in 0..25 {
                         let (w, x) = good(n, k);
@@ -108,9 +124,14 @@ fn a_non_finite_input_returns_the_last_good_u_and_touches_nothing() {
                     let s = c.surface();
                     let (mut w, mut x) = good(n, 25);
                     poison(&mut w, &mut x);
+                    let want = match design.fault_output {
+                        FaultOutput::Zero => 0.0,
+                        FaultOutput::Hold => last,
+                    };
+                    assert_ne!(last, 0.0, "{what}: the good steps drive");
                     for _ in 0..3 {
                         let u = c.step(&w, &x);
-                        assert_eq!(u.to_bits(), last.to_bits(), "{what}");
+                        assert_eq!(u.to_bits(), want.to_bits(), "{what}");
                         assert_eq!(c.faults(), FAULT_NONFINITE_INPUT, "{what}");
                         assert!(same_bits(c.estimates(), &est), "{what}");
                         assert_eq!(c.surface().to_bits(), s.to_bits(), "{what}");
@@ -173,12 +194,17 @@ fn run_sequence(
             "{}",
             at
         );
+        // What a faulted sample outputs: 0, or the last u with `fault_output: hold`.
+        let faulted = match design.fault_output {
+            FaultOutput::Zero => 0.0,
+            FaultOutput::Hold => last,
+        };
         if nonfinite_in {
             prop_assert_eq!(f, FAULT_NONFINITE_INPUT, "{}", at);
-            prop_assert_eq!(u.to_bits(), last.to_bits(), "{}", at);
+            prop_assert_eq!(u.to_bits(), faulted.to_bits(), "{}", at);
             prop_assert!(same_bits(c.estimates(), &before), "{at}");
         } else if f & FAULT_NONFINITE_OUTPUT != 0 {
-            prop_assert_eq!(u.to_bits(), last.to_bits(), "{}", at);
+            prop_assert_eq!(u.to_bits(), faulted.to_bits(), "{}", at);
             prop_assert!(same_bits(c.estimates(), &before), "{at}");
         }
         if let Some(limit) = design.actuator_limit {
@@ -206,7 +232,7 @@ fn run_sequence(
 
 #[test]
 fn estimates_stay_in_their_boxes_under_any_input_sequence() {
-    for (l, design) in projected() {
+    for (l, design) in both_fault_outputs() {
         for p in common::PRECISIONS {
             let lib = CLibrary::build(&design, p, &[]).expect("build");
             let mut runner = TestRunner::new(ProptestConfig {

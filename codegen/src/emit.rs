@@ -154,6 +154,8 @@ pub struct View {
     pub has_adaptation: bool,
     /// The symmetric actuator limit, a literal.
     pub limit: Option<String>,
+    /// On a faulted sample, hold the last good u (else output 0).
+    pub fault_hold: bool,
     /// Whether a clamp (projection or saturation switching) is called.
     pub needs_clamp: bool,
     /// Whether the code needs the maths library (tanh or an infinite constant).
@@ -221,6 +223,7 @@ impl View {
             adaptation: ir.adaptation.iter().map(|a| p.stmt(a)).collect(),
             has_adaptation: !ir.adaptation.is_empty(),
             limit: ir.actuator_limit.map(|l| p.lit(l)),
+            fault_hold: ir.fault_hold,
             needs_clamp: ir.uses(|f| matches!(f, Func::Clamp(..))),
             needs_math: ir.uses_tanh() || ir.has_infinite_constant(),
             uses_tanh: ir.uses_tanh(),

@@ -232,6 +232,8 @@ pub struct ControllerIr {
     pub law: Vec<Assign>,
     /// Symmetric actuator limit.
     pub actuator_limit: Option<f64>,
+    /// On a faulted sample, hold the last good u (else output 0).
+    pub fault_hold: bool,
     /// The adaptation (gradients, then estimate updates with their projection), run unless the
     /// output saturated.
     pub adaptation: Vec<Assign>,

@@ -44,7 +44,7 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
     st->faults = 0u;
     if (!({{ finite_inputs }})) {
         st->faults |= {{ v.upper }}_FAULT_NONFINITE_INPUT;
-        return st->u_last;
+        return {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
     }
 {%- for line in v.law %}
     {{ line }}
@@ -52,7 +52,7 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
     {{ v.real }} u = num / den;
     if (!({{ v.prefix }}_finite(u) && {{ v.prefix }}_finite(s))) {
         st->faults |= {{ v.upper }}_FAULT_NONFINITE_OUTPUT;
-        return st->u_last;
+        return {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
     }
 {%- match v.limit %}
 {%- when Some(limit) %}

@@ -20,9 +20,9 @@ extern "C" {
 #define {{ v.upper }}_ORDER {{ v.n }}
 /* The number of adapted estimates. */
 #define {{ v.upper }}_ESTIMATES {{ v.m }}
-/* Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated. */
+/* Fault flag: an input was NaN or infinite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated. */
 #define {{ v.upper }}_FAULT_NONFINITE_INPUT 1u
-/* Fault flag: the computed u or s was not finite; the last good u was returned, nothing updated. */
+/* Fault flag: the computed u or s was not finite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated. */
 #define {{ v.upper }}_FAULT_NONFINITE_OUTPUT 2u
 /* Status flag: u was clamped to the actuator limit; the adaptation was frozen. */
 #define {{ v.upper }}_FAULT_SATURATED 4u

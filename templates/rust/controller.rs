@@ -5,9 +5,9 @@
 // measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
 // `no_std`-compatible: uses only `core` (no allocation, no recursion, no floating-point library).
 
-/// Fault flag: an input was NaN or infinite; the last good u was returned, nothing updated.
+/// Fault flag: an input was NaN or infinite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated.
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u or s was not finite; the last good u was returned, nothing updated.
+/// Fault flag: the computed u or s was not finite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated.
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
@@ -72,7 +72,7 @@ impl {{ v.struct_name }} {
         self.faults = 0;
         if w.iter().chain(x.iter()).any(|v| !v.is_finite()) {
             self.faults |= FAULT_NONFINITE_INPUT;
-            return self.u_last;
+            return {% if v.fault_hold %}self.u_last{% else %}{{ v.zero }}{% endif %};
         }
 {%- for line in v.law %}
         {{ line }}
@@ -80,7 +80,7 @@ impl {{ v.struct_name }} {
         let {% if v.limit.is_some() %}mut {% endif %}u = num / den;
         if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
-            return self.u_last;
+            return {% if v.fault_hold %}self.u_last{% else %}{{ v.zero }}{% endif %};
         }
 {%- match v.limit %}
 {%- when Some(limit) %}

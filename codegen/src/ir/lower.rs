@@ -353,6 +353,7 @@ impl ControllerIr {
             sample_time: ts,
             law,
             actuator_limit,
+            fault_hold: d.fault_output == gearforge_core::model::FaultOutput::Hold,
             adaptation,
             switching: d.switching,
         })

@@ -52,7 +52,8 @@ pub use reference::{
 pub use surface::{coefficients_from_poles, is_hurwitz, roots};
 
 use crate::model::{
-    Gain, Loc, Model, ModelError, ModelErrors, Projection, Structure, Surface, SwitchFunction,
+    FaultOutput, Gain, Loc, Model, ModelError, ModelErrors, Projection, Structure, Surface,
+    SwitchFunction,
 };
 use crate::reduce::NormalForm;
 use nalgebra::DMatrix;
@@ -93,6 +94,8 @@ pub struct Design {
     pub sample_time: f64,
     /// Symmetric actuator limit.
     pub actuator_limit: Option<f64>,
+    /// u on a faulted sample (non-finite inputs or result).
+    pub fault_output: FaultOutput,
     /// sigma-modification (0: none).
     pub sigma: f64,
     /// Whether estimates (and the theta_g denominator) are projected.
@@ -426,6 +429,7 @@ pub fn design(
         width,
         sample_time: ts,
         actuator_limit: spec.actuator_limit.as_ref().map(|l| l.value),
+        fault_output: spec.fault_output,
         sigma,
         projection,
         structure: ad.structure,

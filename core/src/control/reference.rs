@@ -1,12 +1,13 @@
 //! The reference controller: the discrete-time semantics of [`super::Design`].
 
 use super::Design;
+use crate::model::FaultOutput;
 use crate::sim::Controller;
 
-/// Fault flag: a measurement or reference value was NaN or infinite (the last good u was
-/// returned and the estimates were left untouched).
+/// Fault flag: a measurement or reference value was NaN or infinite (u was 0, or the last good
+/// u with `fault_output: hold`, and the estimates were left untouched).
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u or s was not finite (the last good u was returned, nothing
+/// Fault flag: the computed u or s was not finite (u as for [`FAULT_NONFINITE_INPUT`], nothing
 /// updated).
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit (the adaptation was frozen).
@@ -54,6 +55,14 @@ impl ReferenceController {
         &self.d
     }
 
+    /// u on a faulted sample: 0, or the last good u ([`FaultOutput`]).
+    fn fault_u(&self) -> f64 {
+        match self.d.fault_output {
+            FaultOutput::Zero => 0.0,
+            FaultOutput::Hold => self.u_last,
+        }
+    }
+
     /// Fault flags of the last step ([`FAULT_NONFINITE_INPUT`], ...).
     pub fn faults(&self) -> u32 {
         self.faults
@@ -97,7 +106,7 @@ impl Controller for ReferenceController {
         self.faults = 0;
         if w.len() < n + 1 || x.len() < n || w[..=n].iter().chain(&x[..n]).any(|v| !v.is_finite()) {
             self.faults |= FAULT_NONFINITE_INPUT;
-            return self.u_last;
+            return self.fault_u();
         }
         // Surface and the known part of the law.
         let mut s = w[n - 1] - x[n - 1];
@@ -130,7 +139,7 @@ impl Controller for ReferenceController {
         // An overflowed s (huge but finite inputs) would make the gradient NaN: a fault too.
         if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
-            return self.u_last;
+            return self.fault_u();
         }
         let mut frozen = false;
         if let Some(limit) = d.actuator_limit.filter(|l| u.abs() > *l) {

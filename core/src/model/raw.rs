@@ -143,6 +143,7 @@ pub(crate) struct RawController {
     pub adaptation: S<RawAdaptation>,
     pub sample_time: S<f64>,
     pub actuator_limit: Option<S<f64>>,
+    pub fault_output: Option<S<String>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -209,6 +209,9 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     if let Some(l) = &c.actuator_limit {
         let _ = writeln!(w, "  actuator_limit: {}", f(l.value));
     }
+    if c.fault_output != FaultOutput::Zero {
+        let _ = writeln!(w, "  fault_output: {}", c.fault_output.keyword());
+    }
 }
 
 fn num_map(m: &BTreeMap<String, Located<f64>>) -> String {

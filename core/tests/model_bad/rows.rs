@@ -304,6 +304,17 @@ pub(crate) fn rows_b() -> Vec<Row> {
             "a `mesh` coupling has no `ratio`",
         ),
         row(
+            "bad fault output",
+            edit(
+                NF,
+                "sample_time: 0.001",
+                "sample_time: 0.001, fault_output: keep",
+            ),
+            (7, "keep"),
+            "controller.fault_output",
+            "unknown value `keep`; expected one of `zero`, `hold`",
+        ),
+        row(
             "bad switching function",
             edit(NF, "{ gain: 1 }", "{ gain: 1, function: bang }"),
             (7, "bang"),

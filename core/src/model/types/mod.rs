@@ -346,9 +346,26 @@ pub struct ControllerSpec {
     pub sample_time: Located<f64>,
     /// Optional symmetric limit |u| <= limit.
     pub actuator_limit: Option<Located<f64>>,
+    /// What u is on a sample whose inputs or result are not finite.
+    pub fault_output: FaultOutput,
     /// Where `controller:` is.
     pub loc: Loc,
 }
+
+/// `fault_output:`, what the controller outputs on a sample whose inputs (or result) are not
+/// finite: a broken sensor must not keep the drive at its last, possibly full, torque.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FaultOutput {
+    /// u = 0 (the default): the drive is released.
+    Zero,
+    /// The last good u is held.
+    Hold,
+}
+
+keywords!(FaultOutput {
+    Zero => "zero",
+    Hold => "hold",
+});
 
 /// `surface:` either poles of p(lambda) or its coefficients a1..a(n-1).
 #[derive(Clone, Debug, PartialEq)]

@@ -55,6 +55,11 @@ impl Ctx<'_> {
             }
             None => None,
         };
+        let fault_output = self.choice(
+            c.fault_output.as_ref(),
+            "controller.fault_output",
+            FaultOutput::Zero,
+        );
         if !(width_ok && limit_ok) {
             return None;
         }
@@ -68,6 +73,7 @@ impl Ctx<'_> {
             adaptation: adaptation?,
             sample_time: sample_time?,
             actuator_limit,
+            fault_output: fault_output?,
             loc: loc_of(raw),
         })
     }
