@@ -44,6 +44,7 @@ controller:
     projection: auto
   sample_time: 1.0e-4
   actuator_limit: 10.0
+  saturation_fault_after: 0.05             # s at the limit before the drive reports a fault
 
 scenarios:
   nominal:

@@ -225,3 +225,50 @@ fn fault_output_zero_by_default_hold_on_request() {
         assert_eq!(files[1].contents.contains("return st->u_last;"), hold);
     }
 }
+
+/// `saturation_fault_after: 0.005` at Ts = 1 ms: the long-saturation flag rises on the sixth
+/// consecutive clamped sample, in the reference controller and the generated C alike, and a
+/// sample inside the limit clears it.
+#[test]
+fn a_long_saturation_raises_a_fault_flag() {
+    use gearforge::core::control::{FAULT_SATURATED, FAULT_SATURATED_LONG, ReferenceController};
+    use gearforge::core::sim::Controller;
+    let text = include_str!("fixtures/second_order.yaml").replace(
+        "  sample_time: 0.001\n",
+        "  sample_time: 0.001\n  actuator_limit: 0.05\n  saturation_fault_after: 0.005\n",
+    );
+    let project = gearforge::Project::from_bytes(text.as_bytes(), "m.yaml").expect("model");
+    let design = project.design().expect("design").clone();
+    assert_eq!(design.saturation_fault_samples, Some(5));
+    let lib = gearforge::sil::CLibrary::build(&design, gearforge::codegen::Precision::F64, &[])
+        .expect("build");
+    let mut c = lib.controller();
+    let mut r = ReferenceController::new(design);
+    let far = ([1.0, 0.0, 0.0], [0.0, 0.0]); // e = 1 rad: u far beyond 0.05
+    for k in 1..=8 {
+        let (u, ur) = (c.step(&far.0, &far.1), r.step(&far.0, &far.1));
+        assert_eq!(u.to_bits(), ur.to_bits());
+        assert_eq!(c.faults(), r.faults(), "sample {k}");
+        assert_ne!(c.faults() & FAULT_SATURATED, 0, "sample {k}");
+        assert_eq!(c.faults() & FAULT_SATURATED_LONG != 0, k > 5, "sample {k}");
+    }
+    let on = ([0.0, 0.0, 0.0], [0.0, 0.0]); // e = 0: u within the limit
+    c.step(&on.0, &on.1);
+    r.step(&on.0, &on.1);
+    assert_eq!(c.faults(), 0);
+    assert_eq!(r.faults(), 0);
+    // The count restarts.
+    c.step(&far.0, &far.1);
+    assert_eq!(c.faults() & FAULT_SATURATED_LONG, 0);
+    // Without an actuator limit there is nothing to saturate: refused at load, located.
+    let bad = include_str!("fixtures/second_order.yaml").replace(
+        "  sample_time: 0.001\n",
+        "  sample_time: 0.001\n  saturation_fault_after: 0.005\n",
+    );
+    let e = gearforge::Project::from_bytes(bad.as_bytes(), "m.yaml").expect_err("refused");
+    assert!(
+        e.details()[0].starts_with("m.yaml:13:27: controller.saturation_fault_after: "),
+        "{:?}",
+        e.details()
+    );
+}

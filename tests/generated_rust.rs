@@ -253,7 +253,8 @@ fn generated_rust_handles_non_finite_inputs_like_the_reference() {
             for k in [50, 60, 70] {
                 assert_eq!(got.faults[k], FAULT_NONFINITE_INPUT, "{module} sample {k}");
                 assert_eq!(want.faults[k], FAULT_NONFINITE_INPUT);
-                assert_eq!(got.u[k], got.u[k - 1], "{module}: the last good u is held");
+                // `fault_output: zero`, the default: the drive is released.
+                assert_eq!(got.u[k], 0.0, "{module}: u = 0 on a fault");
             }
             if p == Precision::F64 {
                 let d = verify::compare(&got, &want);

@@ -96,7 +96,8 @@ fn generated_c_handles_non_finite_inputs_like_the_reference() {
                     l.name()
                 );
                 assert_eq!(want.faults[k], FAULT_NONFINITE_INPUT);
-                assert_eq!(got.u[k], got.u[k - 1]);
+                // `fault_output: zero`, the default: the drive is released.
+                assert_eq!(got.u[k], 0.0);
             }
             if p == Precision::F64 {
                 assert_eq!(

@@ -156,6 +156,8 @@ pub struct View {
     pub limit: Option<String>,
     /// On a faulted sample, hold the last good u (else output 0).
     pub fault_hold: bool,
+    /// The long-saturation fault's sample count, when configured.
+    pub saturation_samples: Option<u32>,
     /// Whether a clamp (projection or saturation switching) is called.
     pub needs_clamp: bool,
     /// Whether the code needs the maths library (tanh or an infinite constant).
@@ -224,6 +226,7 @@ impl View {
             has_adaptation: !ir.adaptation.is_empty(),
             limit: ir.actuator_limit.map(|l| p.lit(l)),
             fault_hold: ir.fault_hold,
+            saturation_samples: ir.saturation_fault_samples,
             needs_clamp: ir.uses(|f| matches!(f, Func::Clamp(..))),
             needs_math: ir.uses_tanh() || ir.has_infinite_constant(),
             uses_tanh: ir.uses_tanh(),

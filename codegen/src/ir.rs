@@ -234,6 +234,8 @@ pub struct ControllerIr {
     pub actuator_limit: Option<f64>,
     /// On a faulted sample, hold the last good u (else output 0).
     pub fault_hold: bool,
+    /// Raise the long-saturation fault after this many consecutive clamped samples.
+    pub saturation_fault_samples: Option<u32>,
     /// The adaptation (gradients, then estimate updates with their projection), run unless the
     /// output saturated.
     pub adaptation: Vec<Assign>,

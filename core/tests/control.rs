@@ -237,10 +237,11 @@ fn one_step_of_the_law_by_hand() {
     assert!((est[0] - (-ts * 50.0 * 0.1 * 26.2)).abs() < 1e-15);
     assert!((est[1] - (-ts * 50.0 * -0.1 * 26.2)).abs() < 1e-15);
     assert!((est[3] - (1.0 - ts * 0.1 * 47.0 * 26.2)).abs() < 1e-15);
-    // A NaN measurement returns the last u, raises the fault flag, keeps the estimates.
+    // A NaN measurement outputs 0 (`fault_output: zero`, the default), raises the fault flag
+    // and keeps the estimates.
     let before = c.estimates().to_vec();
     let u2 = c.step(&w, &[f64::NAN, 0.0, 0.0, 0.0]);
-    assert_eq!(u2, u);
+    assert_eq!(u2, 0.0);
     assert_eq!(
         c.faults() & gearforge_core::control::FAULT_NONFINITE_INPUT,
         1

@@ -37,6 +37,9 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
     st->s = {{ v.zero }};
     st->u_last = {{ v.zero }};
     st->faults = 0u;
+{%- if v.saturation_samples.is_some() %}
+    st->saturated = 0u;
+{%- endif %}
 }
 
 {{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} x[{{ v.n }}])
@@ -65,6 +68,16 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
         frozen = 1;
 {%- endif %}
         st->faults |= {{ v.upper }}_FAULT_SATURATED;
+{%- if let Some(n) = v.saturation_samples %}
+        if (st->saturated <= {{ n }}u) {
+            st->saturated += 1u;
+        }
+        if (st->saturated > {{ n }}u) {
+            st->faults |= {{ v.upper }}_FAULT_SATURATED_LONG;
+        }
+    } else {
+        st->saturated = 0u;
+{%- endif %}
     }
 {%- when None %}
 {%- endmatch %}

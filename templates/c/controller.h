@@ -26,6 +26,10 @@ extern "C" {
 #define {{ v.upper }}_FAULT_NONFINITE_OUTPUT 2u
 /* Status flag: u was clamped to the actuator limit; the adaptation was frozen. */
 #define {{ v.upper }}_FAULT_SATURATED 4u
+{%- if let Some(n) = v.saturation_samples %}
+/* Fault flag: u has been clamped on more than {{ n }} consecutive samples. */
+#define {{ v.upper }}_FAULT_SATURATED_LONG 8u
+{%- endif %}
 
 /* The controller state; initialise it with {{ v.prefix }}_init. */
 typedef struct {{ v.prefix }}_state {
@@ -37,6 +41,10 @@ typedef struct {{ v.prefix }}_state {
     {{ v.real }} u_last;
     /* The fault flags of the last step. */
     uint32_t faults;
+{%- if v.saturation_samples.is_some() %}
+    /* Consecutive samples with u clamped (counted up to the limit + 1). */
+    uint32_t saturated;
+{%- endif %}
 } {{ v.prefix }}_state;
 
 /* Restores the initial state: initial estimates, s = 0, u_last = 0, no faults. */

@@ -11,6 +11,10 @@ pub const FAULT_NONFINITE_INPUT: u32 = 1;
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
+{%- if let Some(n) = v.saturation_samples %}
+/// Fault flag: u has been clamped on more than {{ n }} consecutive samples.
+pub const FAULT_SATURATED_LONG: u32 = 8;
+{%- endif %}
 /// The order n of the normal form: x has n entries, w has n + 1.
 pub const ORDER: usize = {{ v.n }};
 /// The number of adapted estimates.
@@ -27,6 +31,9 @@ pub struct {{ v.struct_name }} {
     s: {{ v.real }},
     u_last: {{ v.real }},
     faults: u32,
+{%- if v.saturation_samples.is_some() %}
+    saturated: u32,
+{%- endif %}
 }
 
 impl Default for {{ v.struct_name }} {
@@ -43,6 +50,9 @@ impl {{ v.struct_name }} {
             s: {{ v.zero }},
             u_last: {{ v.zero }},
             faults: 0,
+{%- if v.saturation_samples.is_some() %}
+            saturated: 0,
+{%- endif %}
         }
     }
 
@@ -88,6 +98,16 @@ impl {{ v.struct_name }} {
         if frozen {
             u = u.clamp(-{{ limit }}, {{ limit }});
             self.faults |= FAULT_SATURATED;
+{%- if let Some(n) = v.saturation_samples %}
+            if self.saturated <= {{ n }} {
+                self.saturated += 1;
+            }
+            if self.saturated > {{ n }} {
+                self.faults |= FAULT_SATURATED_LONG;
+            }
+        } else {
+            self.saturated = 0;
+{%- endif %}
         }
 {%- when None %}
 {%- endmatch %}

@@ -354,6 +354,9 @@ impl ControllerIr {
             law,
             actuator_limit,
             fault_hold: d.fault_output == gearforge_core::model::FaultOutput::Hold,
+            saturation_fault_samples: d
+                .saturation_fault_samples
+                .filter(|_| d.actuator_limit.is_some()),
             adaptation,
             switching: d.switching,
         })

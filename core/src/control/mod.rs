@@ -47,7 +47,8 @@ mod reference;
 mod surface;
 
 pub use reference::{
-    FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED, ReferenceController, project,
+    FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED, FAULT_SATURATED_LONG,
+    ReferenceController, project,
 };
 pub use surface::{coefficients_from_poles, is_hurwitz, roots};
 
@@ -96,6 +97,9 @@ pub struct Design {
     pub actuator_limit: Option<f64>,
     /// u on a faulted sample (non-finite inputs or result).
     pub fault_output: FaultOutput,
+    /// [`FAULT_SATURATED_LONG`] is raised once u has been clamped on more than this many
+    /// consecutive samples (`controller.saturation_fault_after` / Ts, rounded up).
+    pub saturation_fault_samples: Option<u32>,
     /// sigma-modification (0: none).
     pub sigma: f64,
     /// Whether estimates (and the theta_g denominator) are projected.
@@ -430,6 +434,10 @@ pub fn design(
         sample_time: ts,
         actuator_limit: spec.actuator_limit.as_ref().map(|l| l.value),
         fault_output: spec.fault_output,
+        saturation_fault_samples: spec
+            .saturation_fault_after
+            .as_ref()
+            .map(|t| (t.value / ts).ceil().clamp(1.0, f64::from(u32::MAX - 1)) as u32),
         sigma,
         projection,
         structure: ad.structure,

@@ -12,6 +12,9 @@ pub const FAULT_NONFINITE_INPUT: u32 = 1;
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit (the adaptation was frozen).
 pub const FAULT_SATURATED: u32 = 4;
+/// Fault flag: u has been clamped on more consecutive samples than
+/// `controller.saturation_fault_after` allows (the actuator cannot follow the law).
+pub const FAULT_SATURATED_LONG: u32 = 8;
 
 /// The reference implementation of a design, in f64.
 ///
@@ -31,6 +34,8 @@ pub struct ReferenceController {
     s: f64,
     u_last: f64,
     faults: u32,
+    // Consecutive samples with u clamped (counted up to the limit + 1).
+    saturated: u32,
     // Scratch, so that a step does not allocate.
     phi: Vec<f64>,
 }
@@ -46,6 +51,7 @@ impl ReferenceController {
             s: 0.0,
             u_last: 0.0,
             faults: 0,
+            saturated: 0,
             phi: vec![0.0; m],
         }
     }
@@ -98,6 +104,7 @@ impl Controller for ReferenceController {
         self.s = 0.0;
         self.u_last = 0.0;
         self.faults = 0;
+        self.saturated = 0;
     }
 
     fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
@@ -146,6 +153,16 @@ impl Controller for ReferenceController {
             u = u.clamp(-limit, limit);
             frozen = true;
             self.faults |= FAULT_SATURATED;
+            if let Some(n) = d.saturation_fault_samples {
+                if self.saturated <= n {
+                    self.saturated += 1;
+                }
+                if self.saturated > n {
+                    self.faults |= FAULT_SATURATED_LONG;
+                }
+            }
+        } else {
+            self.saturated = 0;
         }
         self.s = s;
         self.u_last = u;

@@ -144,6 +144,7 @@ pub(crate) struct RawController {
     pub sample_time: S<f64>,
     pub actuator_limit: Option<S<f64>>,
     pub fault_output: Option<S<String>>,
+    pub saturation_fault_after: Option<S<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -209,6 +209,9 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     if let Some(l) = &c.actuator_limit {
         let _ = writeln!(w, "  actuator_limit: {}", f(l.value));
     }
+    if let Some(t) = &c.saturation_fault_after {
+        let _ = writeln!(w, "  saturation_fault_after: {}", f(t.value));
+    }
     if c.fault_output != FaultOutput::Zero {
         let _ = writeln!(w, "  fault_output: {}", c.fault_output.keyword());
     }

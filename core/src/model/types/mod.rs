@@ -348,6 +348,8 @@ pub struct ControllerSpec {
     pub actuator_limit: Option<Located<f64>>,
     /// What u is on a sample whose inputs or result are not finite.
     pub fault_output: FaultOutput,
+    /// Raise a fault flag when u stays clamped at the actuator limit longer than this (s).
+    pub saturation_fault_after: Option<Located<f64>>,
     /// Where `controller:` is.
     pub loc: Loc,
 }

@@ -60,6 +60,22 @@ impl Ctx<'_> {
             "controller.fault_output",
             FaultOutput::Zero,
         );
+        let saturation_fault_after = match &c.saturation_fault_after {
+            Some(t) => {
+                let t = self.num(t, "controller.saturation_fault_after", Rule::Positive);
+                limit_ok &= t.is_some();
+                if let (Some(t), None) = (&t, &c.actuator_limit) {
+                    self.err(
+                        t.loc,
+                        "controller.saturation_fault_after",
+                        "a saturation fault needs an `actuator_limit` to saturate at",
+                    );
+                    limit_ok = false;
+                }
+                t
+            }
+            None => None,
+        };
         if !(width_ok && limit_ok) {
             return None;
         }
@@ -74,6 +90,7 @@ impl Ctx<'_> {
             sample_time: sample_time?,
             actuator_limit,
             fault_output: fault_output?,
+            saturation_fault_after,
             loc: loc_of(raw),
         })
     }
