@@ -8,11 +8,9 @@ use gearforge_codegen::{
 };
 
 fn vcm() -> gearforge_core::control::Design {
-    let m =
-        gearforge_core::model::load_str(include_str!("../../models/vcm2012.yaml"), "vcm2012.yaml")
-            .expect("load");
-    let d = gearforge_core::reduce::derive(&m).expect("derive");
-    gearforge_core::control::design(&m, &d.normal_form, None).expect("design")
+    let yaml = include_bytes!("../../models/vcm2012.yaml");
+    let p = gearforge_core::Project::from_bytes(yaml, "vcm2012.yaml").expect("load");
+    p.design().expect("design").clone()
 }
 
 fn prov() -> Provenance {

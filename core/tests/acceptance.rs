@@ -8,14 +8,6 @@ use gearforge_core::sim::{Metrics, Trace};
 
 fn trace(peak_w: f64, e0: f64, max_e: f64, after: f64, diverged: Option<f64>) -> Trace {
     Trace {
-        estimate_names: vec![],
-        t: vec![],
-        w: vec![],
-        y: vec![],
-        e: vec![],
-        s: vec![],
-        u: vec![],
-        estimates: vec![],
         metrics: Metrics {
             max_abs_e: max_e,
             max_abs_e_after_settle: after,
@@ -26,6 +18,7 @@ fn trace(peak_w: f64, e0: f64, max_e: f64, after: f64, diverged: Option<f64>) ->
             ..Metrics::default()
         },
         diverged_at: diverged,
+        ..Trace::default()
     }
 }
 

@@ -546,18 +546,7 @@ fn estimate_count_mismatch_is_an_error() {
 
 #[test]
 fn empty_trace_csv_has_only_the_header() {
-    let trace = Trace {
-        estimate_names: vec![],
-        t: vec![],
-        w: vec![],
-        y: vec![],
-        e: vec![],
-        s: vec![],
-        u: vec![],
-        estimates: vec![],
-        metrics: Metrics::default(),
-        diverged_at: None,
-    };
+    let trace = Trace::default();
     let mut out = Vec::new();
     trace.write_csv(&mut out).expect("csv");
     assert_eq!(out, b"t,w,y,e,s,u\n");

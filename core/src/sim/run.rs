@@ -113,7 +113,7 @@ pub struct Metrics {
 
 /// The recorded result of a run: one entry per recorded sample (every `record_every`-th,
 /// starting with the first), plus the metrics over all samples.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct Trace {
     /// Names of the controller's estimates (the columns of `estimates`).
     pub estimate_names: Vec<String>,
