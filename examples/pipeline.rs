@@ -4,17 +4,13 @@ fn main() -> Result<(), gearforge::Error> {
     let path = std::env::args()
         .nth(1)
         .unwrap_or("models/two_wheel.yaml".into());
-    let project = gearforge::Project::from_path(&path)?;
-    println!("{}", gearforge::check(&project)?);
+    let project = gearforge::Project::from_path(&path)?; // load and validate
+    println!("{}", gearforge::check(&project)?); // derive, design, every stage's checks
     for name in project.scenario_names() {
-        let trace = project.scenario(&name)?.run_reference(100);
-        let e = trace.map_or(f64::NAN, |t| t.metrics.max_abs_e_after_settle);
-        println!("{name}: max|e| after settling {e:.3e} rad");
+        let (setup, trace) = gearforge::simulate(&project, &name, None)?; // closed loop
+        println!("{name}: {}", setup.judge(&trace)); // judged by the scenario's `expect:`
     }
-    let verdict = gearforge::verify::verify(&project, None)?;
-    println!(
-        "verification: {}",
-        if verdict.passed() { "ok" } else { "FAILED" }
-    );
+    let verdict = gearforge::verify::verify(&project, None)?; // generated C vs reference
+    println!("{verdict}");
     Ok(())
 }

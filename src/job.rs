@@ -10,24 +10,8 @@ use crate::core::scenario::Setup;
 use crate::core::sim::Trace;
 use crate::verify::Verification;
 use crate::{Error, Project};
-use serde_json::json;
 
-/// Runs scenario `name` of `project` with the reference controller, keeping every
-/// `every`-th sample in the trace (default: at most about 20,000 rows).
-pub fn run_scenario(
-    project: &Project,
-    name: &str,
-    every: Option<usize>,
-) -> Result<(Setup, Trace), Error> {
-    let mut setup = project.scenario(name)?;
-    let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
-    let every = every.unwrap_or_else(|| samples.div_ceil(20_000).max(1));
-    let trace = setup.run_reference(every).map_err(|message| Error::Run {
-        scenario: name.to_owned(),
-        message,
-    })?;
-    Ok((setup, trace))
-}
+use serde_json::json;
 
 /// The trace as CSV text.
 pub fn csv(trace: &Trace) -> String {
@@ -137,7 +121,7 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     }
     let mut scenarios = Vec::new();
     for name in project.scenario_names() {
-        let (setup, trace) = run_scenario(project, &name, None)?;
+        let (setup, trace) = crate::simulate(project, &name, None)?;
         file(format!("scenarios/{name}.csv"), csv(&trace));
         file(format!("scenarios/{name}.svg"), svg(project, &name, &trace));
         let verdict = setup.judge(&trace);

@@ -24,7 +24,7 @@ mod pipeline;
 pub mod sil;
 pub mod verify;
 
-pub use pipeline::{Error, check, generate, provenance};
+pub use pipeline::{Error, check, generate, provenance, simulate};
 
 #[cfg(feature = "cli")]
 pub mod job;

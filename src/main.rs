@@ -195,7 +195,7 @@ fn simulate_cmd(
     let mut text = String::new();
     let mut lost = Vec::new();
     for name in &names {
-        let (setup, trace) = job::run_scenario(&project, name, every)?;
+        let (setup, trace) = gearforge::simulate(&project, name, every)?;
         let verdict = setup.judge(&trace);
         if !verdict.passed() {
             lost.push((format!("scenario {name}"), verdict.to_string()));

@@ -4,6 +4,8 @@
 use crate::codegen::{
     self, Backend, CodegenError, GeneratedFile, Precision, Provenance, WriteError,
 };
+use crate::core::scenario::Setup;
+use crate::core::sim::Trace;
 use crate::core::{CheckReport, Project, StageError};
 use crate::verify::VerifyError;
 
@@ -102,6 +104,23 @@ pub fn generate(
             error,
         }
     })
+}
+
+/// Runs scenario `name` of `project` with the reference controller, keeping every
+/// `every`-th sample in the trace (default: at most about 20,000 rows).
+pub fn simulate(
+    project: &Project,
+    name: &str,
+    every: Option<usize>,
+) -> Result<(Setup, Trace), Error> {
+    let mut setup = project.scenario(name)?;
+    let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
+    let every = every.unwrap_or_else(|| samples.div_ceil(20_000).max(1));
+    let trace = setup.run_reference(every).map_err(|message| Error::Run {
+        scenario: name.to_owned(),
+        message,
+    })?;
+    Ok((setup, trace))
 }
 
 /// Every validation the later stages run: the core's (derivation, design, scenario set-ups)
