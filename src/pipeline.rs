@@ -127,6 +127,9 @@ pub fn simulate(
 /// and code generation's (identifiers, constants) for every backend and precision.
 pub fn check(project: &Project) -> Result<CheckReport, Error> {
     let report = project.check()?;
+    if project.is_plant_only() {
+        return Ok(report);
+    }
     for backend in codegen::backends() {
         for precision in [Precision::F64, Precision::F32] {
             generate(project, *backend, precision)?;

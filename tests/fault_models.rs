@@ -131,7 +131,9 @@ fn pipeline(text: &str) -> Result<Outcome, TestCaseError> {
         let (stage, outcome) = match e.stage {
             Stage::Load => ("load", Outcome::LoadError),
             Stage::Derive => ("derive", Outcome::DeriveError),
-            Stage::Design | Stage::Scenario(_) => ("design", Outcome::DesignError),
+            Stage::Design | Stage::Scenario(_) | Stage::NoScenarios => {
+                ("design", Outcome::DesignError)
+            }
         };
         located(stage, text, &e.errors)?;
         if std::env::var_os("FAULT_MODELS_VERBOSE").is_some() {

@@ -9,4 +9,4 @@ pub mod reduce;
 pub mod scenario;
 pub mod sim;
 
-pub use project::{CheckReport, PlantSummary, Project, Stage, StageError};
+pub use project::{CheckReport, ControllerSummary, PlantSummary, Project, Stage, StageError};

@@ -34,6 +34,8 @@ pub enum Stage {
     Design,
     /// Setting up the named scenario.
     Scenario(String),
+    /// Selecting scenarios to run, when the model has none.
+    NoScenarios,
 }
 
 /// A stage failed: which stage, of which model, and every located error it found.
@@ -61,6 +63,7 @@ impl StageError {
             Stage::Derive => format!("the normal form of model `{s}` cannot be derived"),
             Stage::Design => format!("the controller of model `{s}` cannot be designed"),
             Stage::Scenario(name) => format!("scenario `{name}` cannot be set up"),
+            Stage::NoScenarios => format!("model `{s}` has no scenarios to run"),
         }
     }
 
@@ -179,8 +182,19 @@ impl Project {
     }
 
     /// The names of the scenarios `only` selects: every scenario for `None`; an unknown name
-    /// is refused with the list of scenarios.
+    /// is refused with the list of scenarios, and a model without scenarios is refused.
     pub fn select(&self, only: Option<&str>) -> Result<Vec<String>, StageError> {
+        if self.model.scenarios.is_empty() {
+            return Err(self.stage_error(
+                Stage::NoScenarios,
+                ModelErrors::from(ModelError::new(
+                    self.file.clone(),
+                    self.model.name.loc,
+                    "scenarios",
+                    "add `scenarios:` (each a duration and a reference) to simulate or verify",
+                )),
+            ));
+        }
         match only {
             None => Ok(self.scenario_names()),
             Some(n) if self.model.scenarios.contains_key(n) => Ok(vec![n.to_owned()]),
@@ -189,11 +203,22 @@ impl Project {
         }
     }
 
-    /// Runs every stage of the core (derivation, design, each scenario's set-up) and
-    /// summarises the model.
+    /// Whether the model describes only a plant (no `disturbance`, `controller` or
+    /// `scenarios`): it derives, and there is nothing to design.
+    pub fn is_plant_only(&self) -> bool {
+        let m = &self.model;
+        m.controller.is_none() && m.disturbance.is_none() && m.scenarios.is_empty()
+    }
+
+    /// Runs every stage of the core (derivation, design, each scenario's set-up; for a
+    /// plant-only model, the derivation) and summarises the model.
     pub fn check(&self) -> Result<CheckReport, StageError> {
         let d = self.derivation()?;
-        let design = self.design()?;
+        let design = if self.is_plant_only() {
+            None
+        } else {
+            Some(self.design()?)
+        };
         for name in self.model.scenarios.keys() {
             self.scenario(name)?;
         }
@@ -226,8 +251,10 @@ impl Project {
                 .iter()
                 .map(|l| (l.name.clone(), l.expr.to_string()))
                 .collect(),
-            estimates: design.estimates.iter().map(|e| e.name.clone()).collect(),
-            sample_time: design.sample_time,
+            controller: design.map(|design| ControllerSummary {
+                estimates: design.estimates.iter().map(|e| e.name.clone()).collect(),
+                sample_time: design.sample_time,
+            }),
             scenarios: self.scenario_names(),
         })
     }
@@ -292,12 +319,19 @@ pub struct CheckReport {
     pub order: usize,
     /// The lumped unknowns: name and expression.
     pub lumped: Vec<(String, String)>,
+    /// The designed controller (`None` for a plant-only model).
+    pub controller: Option<ControllerSummary>,
+    /// The scenarios.
+    pub scenarios: Vec<String>,
+}
+
+/// The designed controller, for the summary.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerSummary {
     /// The adapted estimates.
     pub estimates: Vec<String>,
     /// The sample time, s.
     pub sample_time: f64,
-    /// The scenarios.
-    pub scenarios: Vec<String>,
 }
 
 fn plural(n: usize) -> &'static str {
@@ -348,14 +382,20 @@ impl fmt::Display for CheckReport {
             plural(self.lumped.len()),
             lumped.join(", ")
         )?;
-        writeln!(
-            f,
-            "  controller: {} estimate{} ({}), sample time {} s",
-            self.estimates.len(),
-            plural(self.estimates.len()),
-            self.estimates.join(", "),
-            self.sample_time
-        )?;
+        match &self.controller {
+            Some(c) => writeln!(
+                f,
+                "  controller: {} estimate{} ({}), sample time {} s",
+                c.estimates.len(),
+                plural(c.estimates.len()),
+                c.estimates.join(", "),
+                c.sample_time
+            )?,
+            None => writeln!(
+                f,
+                "  controller: none (a plant-only model; add `disturbance` and `controller` to design one)"
+            )?,
+        }
         writeln!(
             f,
             "  scenarios: {} ({})",

@@ -366,15 +366,17 @@ fn lumped_and_per_coefficient_agree_with_exact_estimates() {
     let m = model("two_wheel.yaml");
     let d = derive(&m).unwrap();
     let mut m1 = m.clone();
-    m1.controller.adaptation.gain.value = gearforge_core::model::Gain::Scalar(1e-30);
+    let c1 = m1.controller.as_mut().expect("controller");
+    c1.adaptation.gain.value = gearforge_core::model::Gain::Scalar(1e-30);
     let lumped = design(&m1, &d.normal_form, None).unwrap();
     let mut m2 = m.clone();
-    m2.controller.adaptation.structure = gearforge_core::model::Structure::PerCoefficient;
-    m2.controller.adaptation.gamma = Some(gearforge_core::model::Located {
+    let c2 = m2.controller.as_mut().expect("controller");
+    c2.adaptation.structure = gearforge_core::model::Structure::PerCoefficient;
+    c2.adaptation.gamma = Some(gearforge_core::model::Located {
         value: 1e-30,
         loc: Default::default(),
     });
-    m2.controller.adaptation.gain.value = gearforge_core::model::Gain::Scalar(1e-30);
+    c2.adaptation.gain.value = gearforge_core::model::Gain::Scalar(1e-30);
     let per = design(&m2, &d.normal_form, None).unwrap();
     let mut a = ReferenceController::new(lumped);
     let mut b = ReferenceController::new(per);

@@ -122,6 +122,39 @@ pub struct Design {
     pub g_bounds: (f64, f64),
 }
 
+/// A plant-only model (or one missing a section) cannot be designed: one error per missing
+/// section, at the model's name.
+fn missing_sections(model: &Model) -> ModelErrors {
+    let needs = [
+        (
+            "disturbance",
+            model.disturbance.is_none(),
+            "`disturbance: { bound: .. }`",
+        ),
+        (
+            "controller",
+            model.controller.is_none(),
+            "`controller:` (surface, switching, adaptation, sample_time)",
+        ),
+    ];
+    ModelErrors::new(
+        needs
+            .iter()
+            .filter(|(_, missing, _)| *missing)
+            .map(|(key, _, what)| {
+                err(
+                    model,
+                    model.name.loc,
+                    key,
+                    format!(
+                        "the model has no `{key}` section: it derives, but designing a controller needs {what}"
+                    ),
+                )
+            })
+            .collect(),
+    )
+}
+
 fn err(model: &Model, loc: Loc, key: &str, msg: impl Into<String>) -> ModelError {
     ModelError::new(model.file.clone(), loc, key, msg)
 }
@@ -132,7 +165,9 @@ pub fn design(
     nf: &NormalForm,
     projection: Option<Projection>,
 ) -> Result<Design, ModelErrors> {
-    let spec = &model.controller;
+    let (Some(spec), Some(disturbance)) = (&model.controller, &model.disturbance) else {
+        return Err(missing_sections(model));
+    };
     let n = nf.order;
     let mut errors = Vec::new();
 
@@ -198,7 +233,7 @@ pub fn design(
 
     // Switching.
     let beta = spec.switching.gain.value;
-    let bound = model.disturbance.bound.value;
+    let bound = disturbance.bound.value;
     if beta.is_nan() || beta <= bound {
         errors.push(err(
             model,

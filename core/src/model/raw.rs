@@ -65,8 +65,8 @@ pub(crate) struct RawModel {
     pub train: Option<S<RawTrain>>,
     pub equations: Option<S<RawEquations>>,
     pub normal_form: Option<S<RawNormalForm>>,
-    pub disturbance: S<RawDisturbance>,
-    pub controller: S<RawController>,
+    pub disturbance: Option<S<RawDisturbance>>,
+    pub controller: Option<S<RawController>>,
     #[serde(default)]
     pub scenarios: RawMap<S<RawScenario>>,
 }

@@ -73,12 +73,12 @@ pub fn to_yaml(model: &Model) -> String {
         }
     }
     plant(w, &model.plant);
-    let _ = writeln!(
-        w,
-        "disturbance: {{ bound: {} }}",
-        f(model.disturbance.bound.value)
-    );
-    controller(w, &model.controller);
+    if let Some(d) = &model.disturbance {
+        let _ = writeln!(w, "disturbance: {{ bound: {} }}", f(d.bound.value));
+    }
+    if let Some(c) = &model.controller {
+        controller(w, c);
+    }
     if model.scenarios.is_empty() {
         let _ = writeln!(w, "scenarios: {{}}");
     } else {

@@ -57,10 +57,10 @@ pub struct Model {
     pub parameters: BTreeMap<String, Parameter>,
     /// Exactly one plant description.
     pub plant: Plant,
-    /// delta_d of (6): a known bound on the lumped disturbance.
-    pub disturbance: Disturbance,
-    /// The controller design.
-    pub controller: ControllerSpec,
+    /// delta_d of (6): a known bound on the lumped disturbance (absent in a plant-only model).
+    pub disturbance: Option<Disturbance>,
+    /// The controller design (absent in a plant-only model, which derives but does not design).
+    pub controller: Option<ControllerSpec>,
     /// Named simulation set-ups (sorted by name).
     pub scenarios: BTreeMap<String, Scenario>,
 }

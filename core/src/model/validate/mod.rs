@@ -407,14 +407,32 @@ impl<'a> Ctx<'a> {
         self.parameters(&raw.parameters);
         let plant = self.plant(raw, loc_of(root));
         let order = plant.as_ref().and_then(order_hint);
-        let disturbance = self
-            .num(
-                &raw.disturbance.value.bound,
-                "disturbance.bound",
-                Rule::NonNegative,
-            )
-            .map(|bound| Disturbance { bound });
-        let controller = self.controller(&raw.controller, order);
+        let disturbance = match &raw.disturbance {
+            Some(d) => self
+                .num(&d.value.bound, "disturbance.bound", Rule::NonNegative)
+                .map(|bound| Some(Disturbance { bound })),
+            None => Some(None),
+        };
+        let controller = match &raw.controller {
+            Some(c) => self.controller(c, order).map(Some),
+            None => Some(None),
+        };
+        // Scenarios run the designed controller: name every missing section at once.
+        let missing = missing_sections(raw.disturbance.is_some(), raw.controller.is_some());
+        if let (Some(first), false) = (raw.scenarios.0.first().map(|(k, _)| k), missing.is_empty())
+        {
+            self.err(
+                loc_of(first),
+                format!("scenarios.{}", first.value),
+                format!(
+                    "scenarios run the designed controller, and the model has no {}; add {} \
+                     or remove `scenarios` (a plant-only model derives without them)",
+                    missing.join(" and no "),
+                    if missing.len() == 1 { "it" } else { "them" }
+                ),
+            );
+        }
+        let spec = controller.as_ref().and_then(|c| c.as_ref());
         let mut scenarios = BTreeMap::new();
         let mut scenarios_ok = true;
         for (k, v) in &raw.scenarios.0 {
@@ -431,7 +449,7 @@ impl<'a> Ctx<'a> {
                 );
                 scenarios_ok = false;
             }
-            match self.scenario(k, v, &key, plant.as_ref(), order, controller.as_ref()) {
+            match self.scenario(k, v, &key, plant.as_ref(), order, spec) {
                 Some(s) => {
                     scenarios.insert(k.value.clone(), s);
                 }
@@ -520,4 +538,16 @@ pub fn order_hint(plant: &Plant) -> Option<usize> {
         Plant::Train(t) => Some(t.physical_state_dimension()),
         Plant::Equations(_) => None,
     }
+}
+/// The sections a design needs that a model lacks (`disturbance`, `controller`), as
+/// backticked names.
+fn missing_sections(disturbance: bool, controller: bool) -> Vec<&'static str> {
+    let mut v = Vec::new();
+    if !disturbance {
+        v.push("`disturbance`");
+    }
+    if !controller {
+        v.push("`controller`");
+    }
+    v
 }
