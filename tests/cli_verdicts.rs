@@ -41,22 +41,25 @@ fn assert_lost(o: &Output, what: &str) {
 }
 
 /// An actuator limit far below the torque the sine needs: the error stays bounded (about 5 rad)
-/// but the output never follows; and a sample time too slow for the surface: the loop diverges.
+/// but the output never follows; and an adaptation gain far too large without projection: the
+/// estimates swing and the error stays near 2 rad.
 #[test]
 fn a_design_that_does_not_track_fails_every_command() {
     let dir = tempfile::tempdir().expect("temp dir");
     let weak = model(dir.path(), "weak", "  actuator_limit: 0.05\n", SINE);
     let text = std::fs::read_to_string(&weak).expect("read");
-    let diverging = dir.path().join("diverging.yaml");
+    let swinging = dir.path().join("swinging.yaml");
     std::fs::write(
-        &diverging,
-        text.replace("name: weak", "name: diverging")
+        &swinging,
+        text.replace("name: weak", "name: swinging")
             .replace("  actuator_limit: 0.05\n", "")
-            .replace("poles: [-3]", "poles: [-300]")
-            .replace("sample_time: 0.001", "sample_time: 0.01"),
+            .replace(
+                "adaptation: { gain: 1 }",
+                "adaptation: { gain: 1.0e4, projection: none }",
+            ),
     )
     .expect("write");
-    for m in [&weak, &diverging] {
+    for m in [&weak, &swinging] {
         let check = gearforge(&["check"], m);
         assert!(check.status.success(), "{m:?} passes check");
         let sim = gearforge(&["simulate"], m);
@@ -126,15 +129,35 @@ fn expectations_are_the_scenarios_own() {
     let o = gearforge(&["simulate"], &loose);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("max|e| after 1.000 s"));
-    // A diverging design that is expected to diverge: it passes.
-    let text = std::fs::read_to_string(&wrong)
-        .expect("read")
-        .replace("poles: [-3]", "poles: [-300]")
-        .replace("sample_time: 0.001", "sample_time: 0.01");
+    // A design that loses tracking, expected to: it passes.
+    let text = std::fs::read_to_string(&wrong).expect("read").replace(
+        "adaptation: { gain: 1 }",
+        "adaptation: { gain: 1.0e4, projection: none }",
+    );
     std::fs::write(&wrong, text).expect("write");
     let o = gearforge(&["simulate"], &wrong);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("diverges, as expected"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("loses tracking, as expected"));
+}
+
+/// Surface poles too fast for the sample time are refused by `check`, located: at Ts = 10 ms a
+/// pole at -300 rad/s (|p| Ts = 3) cannot be followed by the sampled law, which diverges.
+#[test]
+fn poles_too_fast_for_the_sample_time_are_refused() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let m = model(dir.path(), "fast", "", SINE);
+    let text = std::fs::read_to_string(&m)
+        .expect("read")
+        .replace("poles: [-3]", "poles: [-300]")
+        .replace("sample_time: 0.001", "sample_time: 0.01");
+    std::fs::write(&m, text).expect("write");
+    let o = gearforge(&["check"], &m);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("fast.yaml:9:12: controller.surface.poles: the fastest surface pole, 3.000000e2 rad/s, is too fast for the sample time 0.01 s (|p| Ts = 3.000 > 0.5)"),
+        "{err}"
+    );
 }
 
 /// A run that starts on its reference keeps s near zero: relative to max|s| the f32 surface

@@ -102,7 +102,7 @@ fn judgement_table() {
             0.0,
             Some(2.0),
             true,
-            "as expected",
+            "loses tracking, as expected",
         ),
         (
             diverges,

@@ -122,6 +122,11 @@ pub struct Design {
     pub g_bounds: (f64, f64),
 }
 
+/// The largest |p| Ts a surface pole p may have: beyond it the sampled law (updated once per
+/// sample, u held) no longer approximates the continuous surface dynamics, and the loop loses
+/// the sliding mode or diverges.
+pub const MAX_POLE_SAMPLE_PRODUCT: f64 = 0.5;
+
 /// A plant-only model (or one missing a section) cannot be designed: one error per missing
 /// section, at the model's name.
 fn missing_sections(model: &Model) -> ModelErrors {
@@ -231,6 +236,33 @@ pub fn design(
         }
     };
 
+    // The sampled loop must be able to follow the surface.
+    let ts = spec.sample_time.value;
+    if errors.is_empty() && ts > 0.0 {
+        let fastest = roots(&surface)
+            .iter()
+            .map(|(re, im)| re.hypot(*im))
+            .fold(0.0, f64::max);
+        if fastest * ts > MAX_POLE_SAMPLE_PRODUCT {
+            let key = match &spec.surface.value {
+                Surface::Poles(_) => "controller.surface.poles",
+                Surface::Coefficients(_) => "controller.surface.coefficients",
+            };
+            errors.push(err(
+                model,
+                spec.surface.loc,
+                key,
+                format!(
+                    "the fastest surface pole, {fastest:.6e} rad/s, is too fast for the sample time {ts} s \
+                     (|p| Ts = {:.3} > {MAX_POLE_SAMPLE_PRODUCT}): the sampled loop cannot follow it; \
+                     use poles slower than {:.6e} rad/s or a shorter sample time",
+                    fastest * ts,
+                    MAX_POLE_SAMPLE_PRODUCT / ts
+                ),
+            ));
+        }
+    }
+
     // Switching.
     let beta = spec.switching.gain.value;
     let bound = disturbance.bound.value;
@@ -249,7 +281,6 @@ pub fn design(
     };
 
     // Sample time.
-    let ts = spec.sample_time.value;
     if !(ts > 0.0 && ts.is_finite()) {
         errors.push(err(
             model,

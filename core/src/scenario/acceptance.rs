@@ -77,7 +77,7 @@ impl fmt::Display for Judgement {
             ),
             Judgement::Lost { reason } => write!(f, "tracking lost: {reason}"),
             Judgement::DivergedAsExpected { reason } => {
-                write!(f, "diverges, as expected ({reason})")
+                write!(f, "loses tracking, as expected ({reason})")
             }
             Judgement::DidNotDiverge { error } => write!(
                 f,
