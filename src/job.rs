@@ -95,13 +95,14 @@ pub struct Job {
     pub files: Vec<GeneratedFile>,
     /// The summary printed (and written as `summary.txt`).
     pub summary: String,
-    /// The verification of the generated C; when it failed, nothing may be written.
+    /// The verification of the generated C and of the design; the files record it either way.
     pub verification: Verification,
 }
 
-/// Builds every artefact of `project` in memory (the stages `check` runs first).
+/// Builds every artefact of `project` in memory. The stages `check` runs come first; code
+/// generation's checks are the generation of the files themselves.
 pub fn run(project: &Project) -> Result<Job, Error> {
-    let check = crate::check(project)?.to_string();
+    let check = project.check()?.to_string();
     let d = project.derivation()?;
     let design = project.design()?;
     let mut files = Vec::new();
@@ -119,22 +120,28 @@ pub fn run(project: &Project) -> Result<Job, Error> {
             }
         }
     }
-    let mut scenarios = Vec::new();
+    let mut runs = Vec::new();
     for name in project.scenario_names() {
         let (setup, trace) = crate::simulate(project, &name, None)?;
         file(format!("scenarios/{name}.csv"), csv(&trace));
         file(format!("scenarios/{name}.svg"), svg(project, &name, &trace));
         let verdict = setup.judge(&trace);
-        scenarios.push(json!({
-            "scenario": name,
-            "diverged_at": trace.diverged_at,
-            "metrics": trace.metrics,
-            "passed": verdict.passed(),
-            "verdict": verdict.to_string(),
-        }));
+        runs.push((name, trace, verdict));
     }
     let verification = crate::verify::verify(project, None)?;
     file("verify.txt".into(), verification.to_string());
+    let scenarios: Vec<serde_json::Value> = runs
+        .iter()
+        .map(|(name, trace, verdict)| {
+            json!({
+                "scenario": name,
+                "diverged_at": trace.diverged_at,
+                "metrics": trace.metrics,
+                "passed": verdict.passed(),
+                "verdict": verdict.to_string(),
+            })
+        })
+        .collect();
     let summary = json!({
         "model": project.name(),
         "file": project.file(),
@@ -147,25 +154,20 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     file("summary.json".into(), pretty(&summary));
     let mut text = check;
     text.push_str("\nclosed loop (reference controller):\n");
-    for s in &scenarios {
-        let mt = &s["metrics"];
+    for (name, trace, verdict) in &runs {
+        let mt = &trace.metrics;
         text.push_str(&format!(
-            "  {:<22} max|e| {:.3e}  max|e| after settling {:.3e}  max|u| {:.3e}{}\n",
-            s["scenario"].as_str().unwrap_or(""),
-            mt["max_abs_e"].as_f64().unwrap_or(f64::NAN),
-            mt["max_abs_e_after_settle"].as_f64().unwrap_or(f64::NAN),
-            mt["max_abs_u"].as_f64().unwrap_or(f64::NAN),
-            if s["diverged_at"].is_null() {
+            "  {name:<22} max|e| {:.3e}  max|e| after settling {:.3e}  max|u| {:.3e}{}\n",
+            mt.max_abs_e,
+            mt.max_abs_e_after_settle,
+            mt.max_abs_u,
+            if trace.diverged_at.is_none() {
                 ""
             } else {
                 "  DIVERGED"
             },
         ));
-        text.push_str(&format!(
-            "  {:<22} {}\n",
-            "",
-            s["verdict"].as_str().unwrap_or("")
-        ));
+        text.push_str(&format!("  {:<22} {verdict}\n", ""));
     }
     if verification.passed() {
         text.push_str(

@@ -147,10 +147,12 @@ enum DeriveFormat {
     Latex,
 }
 
-/// A failure: the one-line cause, then the located details.
+/// A failure: the one-line cause, then the located details; `output` is the report the
+/// command still prints on stdout (a verdict that failed is shown in full).
 struct Failure {
     cause: String,
     details: Vec<String>,
+    output: String,
 }
 
 impl<E: Into<gearforge::Error>> From<E> for Failure {
@@ -159,7 +161,25 @@ impl<E: Into<gearforge::Error>> From<E> for Failure {
         Failure {
             cause: e.cause(),
             details: e.details(),
+            output: String::new(),
         }
+    }
+}
+
+impl Failure {
+    /// A failure with only a cause.
+    fn new(cause: String) -> Failure {
+        Failure {
+            cause,
+            details: vec![],
+            output: String::new(),
+        }
+    }
+
+    /// The failure, with `output` printed on stdout before it.
+    fn after(mut self, output: String) -> Failure {
+        self.output = output;
+        self
     }
 }
 
@@ -186,10 +206,9 @@ fn simulate_cmd(
     project.derivation()?;
     let names = project.select(scenario.as_deref())?;
     if names.len() != 1 && (csv.is_some() || plot.is_some()) {
-        return Err(Failure {
-            cause: "--csv and --plot need one scenario: pass --scenario NAME".into(),
-            details: vec![],
-        });
+        return Err(Failure::new(
+            "--csv and --plot need one scenario: pass --scenario NAME".into(),
+        ));
     }
     let mut report = Vec::new();
     let mut text = String::new();
@@ -223,11 +242,11 @@ fn simulate_cmd(
     if lost.is_empty() {
         Ok(out)
     } else {
-        print!("{out}");
         Err(Failure::from(gearforge::Error::TrackingLost {
             model: project.name().to_owned(),
             lost,
-        }))
+        })
+        .after(out))
     }
 }
 
@@ -259,6 +278,7 @@ fn sweep_cmd(
             Failure {
                 cause: format!("the sweep of scenario `{scenario}` failed"),
                 details: e.lines().map(str::to_owned).collect(),
+                output: String::new(),
             }
         })?;
     bar.finish_and_clear();
@@ -289,11 +309,11 @@ fn sweep_cmd(
         if lost.is_empty() {
             Ok(out)
         } else {
-            print!("{out}");
             Err(Failure::from(gearforge::Error::TrackingLost {
                 model: m.name.value.clone(),
                 lost: lost.clone(),
-            }))
+            })
+            .after(out))
         }
     };
     if let SimFormat::Json = format {
@@ -366,10 +386,8 @@ fn run(cli: Cli) -> Result<String, Failure> {
                 PrecisionArg::F32 => Precision::F32,
                 PrecisionArg::F64 => Precision::F64,
             };
-            let backend: &dyn Backend = codegen::backend(&lang).ok_or_else(|| Failure {
-                cause: format!("no backend `{lang}`"),
-                details: vec![],
-            })?;
+            let backend: &dyn Backend = codegen::backend(&lang)
+                .ok_or_else(|| Failure::new(format!("no backend `{lang}`")))?;
             let files = gearforge::generate(&load(&model)?, backend, precision)?;
             Ok(codegen::write_files(&out, &files)?.to_string())
         }
@@ -379,8 +397,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
             if v.passed() {
                 Ok(v.to_string())
             } else {
-                print!("{v}");
-                Err(verification_failed(&v))
+                Err(verification_failed(&v).after(v.to_string()))
             }
         }
         Command::Simulate {
@@ -416,8 +433,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
                 Ok(report)
             } else {
                 // Everything is written, the failure included, for the user to look at.
-                print!("{report}");
-                Err(verification_failed(&job.verification))
+                Err(verification_failed(&job.verification).after(report))
             }
         }
         Command::Derive { model, format } => {
@@ -454,6 +470,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(f) => {
+            print!("{}", f.output);
             eprintln!("error: {}", f.cause);
             for d in f.details {
                 eprintln!("  {d}");
