@@ -33,18 +33,14 @@ train:
   input: motor
   output: load
 
-disturbance: { bound: 2.5e9 }        # theta_g ~ 6e11 times ~4e-3 N m of friction
+disturbance:                                # N m: Coulomb friction on the motor and on the load
+  torques: [{ torque: 2.0e-3, at: motor }, { torque: 2.0e-3, at: load }]
 
 controller:
-  surface: { poles: [-20, -20, -20, -20, -20] }
-  switching: { gain: 5.0e9, function: tanh, width: 1.0e5 }   # s ~ a1 e with a1 = 20^5
-  adaptation:
-    structure: lumped
-    gain: 1.0e-15                           # Gamma on the normalised k_s (theta_g ~ 6e11)
-    projection: auto
-  sample_time: 1.0e-4
-  actuator_limit: 10.0
-  saturation_fault_after: 0.05             # s at the limit before the drive reports a fault
+  bandwidth: 20                             # rad/s
+  sample_time: 1.0e-4                       # s
+  actuator_limit: 10.0                      # N m
+  saturation_fault_after: 0.05              # s at the limit before the drive reports a fault
 
 scenarios:
   nominal:

@@ -7,8 +7,8 @@
 # SI units throughout. J1 is motor rotor plus pinion, J2 the wheel with its load. The tooth
 # stiffness c and the pressure angle delta are unknown constants in the ranges below; the
 # normal form has order 4 with the single lumped unknown kappa = c cos^2(delta).
-# The disturbance bound is in normal-form units (rad/s^4): theta_g ~ 3e7 /(N m s^4), so a
-# Coulomb torque of 5e-3 N m on the motor side enters as about 1.5e5.
+# The disturbance is a torque bound on the motor side; the design refers it through theta_g
+# (~ 3e7 /(N m s^4)) to the normal form.
 name: two_wheel
 description: "two wheels in mesh (paper eq. 1): motor + pinion drives a loaded wheel, i = 2.5"
 
@@ -31,16 +31,13 @@ train:
   input: wheel1
   output: wheel2
 
-disturbance: { bound: 2.0e5 }
+disturbance: { torque: 5.0e-3, at: wheel1 }   # N m: Coulomb friction on the motor side
 
+# Physical specifications only: `gearforge design models/two_wheel.yaml` prints the surface,
+# beta, the boundary layer and the adaptation gain chosen from them, with the rules.
 controller:
-  surface: { poles: [-40, -40, -40] }
-  switching: { gain: 3.0e5, function: saturation, width: 0.05 }
-  adaptation:
-    structure: lumped
-    gain: 1.0e-9                            # Gamma on the normalised kappa (regressor ~1e7, s ~1e2)
-    projection: auto
-  sample_time: 1.0e-4
+  bandwidth: 40                             # rad/s, closed-loop tracking bandwidth
+  sample_time: 1.0e-4                       # s
   actuator_limit: 5.0                       # N m, motor peak torque
 
 scenarios:

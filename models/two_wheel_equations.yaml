@@ -28,17 +28,12 @@ equations:
     - "J1*phi1'' + c*r1^2*cos(delta)^2*(phi1 - r2/r1*phi2) + b1*phi1' = u"
     - "J2*phi2'' + c*r2^2*cos(delta)^2*(phi2 - r1/r2*phi1) + b2*phi2' = 0"
 
-disturbance: { bound: 2.0e5 }
+disturbance: { torque: 5.0e-3 }              # N m at the input (the motor)
 
 controller:
-  surface: { poles: [-40, -40, -40] }
-  switching: { gain: 3.0e5, function: saturation, width: 0.05 }
-  adaptation:
-    structure: lumped
-    gain: 1.0e-9
-    projection: auto
-  sample_time: 1.0e-4
-  actuator_limit: 5.0
+  bandwidth: 40                             # rad/s
+  sample_time: 1.0e-4                       # s
+  actuator_limit: 5.0                       # N m
 
 scenarios:
   sine:

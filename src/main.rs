@@ -30,6 +30,12 @@ enum Command {
         /// The model file (YAML).
         model: PathBuf,
     },
+    /// Design the controller and print every number with the key that gave it or the rule
+    /// that chose it, and the design's warnings.
+    Design {
+        /// The model file (YAML).
+        model: PathBuf,
+    },
     /// Derive the normal form (5) and the unknown-parameter structure.
     Derive {
         /// The model file (YAML).
@@ -417,6 +423,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
             format,
         } => sweep_cmd(&model, &scenario, runs, seed, format),
         Command::Check { model } => Ok(gearforge::check(&load(&model)?)?.to_string()),
+        Command::Design { model } => Ok(load(&model)?.design()?.explain()),
         Command::Run { model, out } => {
             let job = job::run(&load(&model)?)?;
             let written = codegen::replace_dir(&out, &job.files)?.written;

@@ -68,7 +68,10 @@ fn a_failing_run_writes_nothing() {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel.yaml"),
     )
     .unwrap()
-    .replace("switching: { gain: 3.0e5", "switching: { gain: 1.0e5");
+    .replace(
+        "controller:\n",
+        "controller:\n  switching: { gain: 1.0e5 }\n",
+    );
     std::fs::write(&bad, text).unwrap();
     let out = tmp.path().join("out");
     let o = gearforge(&["run", bad.to_str().unwrap(), "--out", out.to_str().unwrap()]);

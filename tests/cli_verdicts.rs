@@ -40,19 +40,25 @@ fn assert_lost(o: &Output, what: &str) {
     );
 }
 
-/// An actuator limit far below the torque the sine needs: the error stays bounded (about 5 rad)
-/// but the output never follows; and an adaptation gain far too large without projection: the
-/// estimates swing and the error stays near 2 rad.
+/// An actuator far weaker than the torque the sine needs (the scenario's own limit, a fault
+/// that `check` leaves to the simulation): the error stays bounded (about 5 rad) but the output
+/// never follows; and an adaptation gain far too large without projection: the estimates swing
+/// and the error stays near 2 rad.
 #[test]
 fn a_design_that_does_not_track_fails_every_command() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let weak = model(dir.path(), "weak", "  actuator_limit: 0.05\n", SINE);
+    let weak = model(
+        dir.path(),
+        "weak",
+        "",
+        &format!("{SINE}    actuator_limit: 0.05\n"),
+    );
     let text = std::fs::read_to_string(&weak).expect("read");
     let swinging = dir.path().join("swinging.yaml");
     std::fs::write(
         &swinging,
         text.replace("name: weak", "name: swinging")
-            .replace("  actuator_limit: 0.05\n", "")
+            .replace("    actuator_limit: 0.05\n", "")
             .replace(
                 "adaptation: { gain: 1 }",
                 "adaptation: { gain: 1.0e4, projection: none }",
@@ -123,8 +129,8 @@ fn expectations_are_the_scenarios_own() {
     let loose = model(
         dir.path(),
         "loose",
-        "  actuator_limit: 0.05\n",
-        &format!("{SINE}    expect: {{ max_error: 10, after: 1 }}\n"),
+        "",
+        &format!("{SINE}    actuator_limit: 0.05\n    expect: {{ max_error: 10, after: 1 }}\n"),
     );
     let o = gearforge(&["simulate"], &loose);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -293,5 +299,28 @@ fn a_long_saturation_raises_a_fault_flag() {
         e.details()[0].starts_with("m.yaml:13:27: controller.saturation_fault_after: "),
         "{:?}",
         e.details()
+    );
+}
+
+/// The controller's own actuator limit below the torque the reference needs on the nominal
+/// train: `check` refuses the scenario at its reference, with the torque and the time.
+#[test]
+fn an_actuator_too_weak_for_the_reference_is_refused() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let m = model(dir.path(), "weak", "  actuator_limit: 0.05\n", SINE);
+    let o = gearforge(&["check"], &m);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let text = std::fs::read_to_string(&m).expect("read");
+    let line = text
+        .lines()
+        .position(|l| l.contains("reference: { kind: sine"))
+        .expect("reference line")
+        + 1;
+    assert!(
+        err.contains(&format!(
+            "weak.yaml:{line}:16: scenarios.sine.reference: the reference needs a torque of"
+        )) && err.contains("above controller.actuator_limit = 0.05"),
+        "{err}"
     );
 }

@@ -293,7 +293,9 @@ fn the_theta_g_denominator_is_clamped_away_from_zero() {
 
 #[test]
 fn driving_the_estimates_to_their_bounds_leaves_u_finite() {
-    for (l, design) in projected() {
+    for (l, mut design) in projected() {
+        // Without an actuator limit, so that a saturated u does not freeze the adaptation.
+        design.actuator_limit = None;
         let n = design.order;
         for p in common::PRECISIONS {
             let lib = CLibrary::build(&design, p, &[]).expect("build");

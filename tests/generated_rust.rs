@@ -18,6 +18,12 @@ use gearforge::verify::{self, Outputs, Recording};
 // Each module is what `gearforge generate --lang rust` writes for the model and precision
 // (every_module_is_the_generated_file); generated_modules_compile_as_no_std_with_rustc lints the
 // same text as plain source.
+gearforge::controller!(mod conveyor4_f32 = "models/conveyor4.yaml", precision = f32);
+gearforge::controller!(mod conveyor4_f64 = "models/conveyor4.yaml");
+gearforge::controller!(mod gearbox2_f32 = "models/gearbox2.yaml", precision = f32);
+gearforge::controller!(mod gearbox2_f64 = "models/gearbox2.yaml");
+gearforge::controller!(mod robot_joint_f32 = "models/robot_joint.yaml", precision = f32);
+gearforge::controller!(mod robot_joint_f64 = "models/robot_joint.yaml");
 gearforge::controller!(mod three_body_f32 = "models/three_body.yaml", precision = f32);
 gearforge::controller!(mod three_body_f64 = "models/three_body.yaml");
 gearforge::controller!(mod two_wheel_f32 = "models/two_wheel.yaml", precision = f32);
@@ -32,6 +38,12 @@ gearforge::controller!(mod vcm2012_f64 = "models/vcm2012.yaml");
 
 /// The module names above, `<model>_<precision>`.
 const MODULES: &[&str] = &[
+    "conveyor4_f32",
+    "conveyor4_f64",
+    "gearbox2_f32",
+    "gearbox2_f64",
+    "robot_joint_f32",
+    "robot_joint_f64",
     "three_body_f32",
     "three_body_f64",
     "two_wheel_f32",
@@ -78,6 +90,12 @@ macro_rules! replay_with {
 
 fn replay_generated(module: &str, rec: &Recording) -> Outputs {
     match module {
+        "conveyor4_f32" => replay_with!(conveyor4_f32, Conveyor4Controller, f32, rec),
+        "conveyor4_f64" => replay_with!(conveyor4_f64, Conveyor4Controller, f64, rec),
+        "gearbox2_f32" => replay_with!(gearbox2_f32, Gearbox2Controller, f32, rec),
+        "gearbox2_f64" => replay_with!(gearbox2_f64, Gearbox2Controller, f64, rec),
+        "robot_joint_f32" => replay_with!(robot_joint_f32, RobotJointController, f32, rec),
+        "robot_joint_f64" => replay_with!(robot_joint_f64, RobotJointController, f64, rec),
         "three_body_f32" => replay_with!(three_body_f32, ThreeBodyController, f32, rec),
         "three_body_f64" => replay_with!(three_body_f64, ThreeBodyController, f64, rec),
         "two_wheel_f32" => replay_with!(two_wheel_f32, TwoWheelController, f32, rec),

@@ -254,6 +254,7 @@ impl Project {
             controller: design.map(|design| ControllerSummary {
                 estimates: design.estimates.iter().map(|e| e.name.clone()).collect(),
                 sample_time: design.sample_time,
+                warnings: design.warnings.iter().map(ToString::to_string).collect(),
             }),
             scenarios: self.scenario_names(),
         })
@@ -332,6 +333,8 @@ pub struct ControllerSummary {
     pub estimates: Vec<String>,
     /// The sample time, s.
     pub sample_time: f64,
+    /// The design's warnings, located (`file:line:column: key: message`).
+    pub warnings: Vec<String>,
 }
 
 fn plural(n: usize) -> &'static str {
@@ -383,14 +386,19 @@ impl fmt::Display for CheckReport {
             lumped.join(", ")
         )?;
         match &self.controller {
-            Some(c) => writeln!(
-                f,
-                "  controller: {} estimate{} ({}), sample time {} s",
-                c.estimates.len(),
-                plural(c.estimates.len()),
-                c.estimates.join(", "),
-                c.sample_time
-            )?,
+            Some(c) => {
+                writeln!(
+                    f,
+                    "  controller: {} estimate{} ({}), sample time {} s",
+                    c.estimates.len(),
+                    plural(c.estimates.len()),
+                    c.estimates.join(", "),
+                    c.sample_time
+                )?;
+                for w in &c.warnings {
+                    writeln!(f, "  warning: {w}")?;
+                }
+            }
             None => writeln!(
                 f,
                 "  controller: none (a plant-only model; add `disturbance` and `controller` to design one)"

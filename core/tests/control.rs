@@ -307,10 +307,22 @@ fn bad_designs_are_refused_with_locations() {
             "2 diagonal entries",
         ),
         (
-            "  surface: { poles: [-1, -2] }\n  switching: { gain: 1 }\n  adaptation: { structure: per_coefficient, gain: 1 }",
+            "  surface: { poles: [-1, -2] }\n  switching: { gain: 1, function: saturation, width: 1.0e-4 }\n  adaptation: { structure: per_coefficient, gain: 1, gamma: 1 }",
             0.5,
-            "controller.adaptation.gamma",
-            "needs `gamma`",
+            "controller.switching.width",
+            "is thinner than beta Ts / 2 = 5.0000e-4: inside it the sampled surface is multiplied by 1 - Ts beta / phi = -9.000 per sample",
+        ),
+        (
+            "  surface: { poles: [-1, -2] }\n  switching: { margin: 2 }",
+            0.0,
+            "controller.switching",
+            "the disturbance bound is 0, so beta = margin x delta_d would be 0",
+        ),
+        (
+            "  surface: { poles: [-1e-4, -2] }\n  switching: { gain: 1 }",
+            0.5,
+            "controller.surface.poles",
+            "the slowest surface pole, 1.000000e-4 rad/s, is too slow for the sample time 0.001 s",
         ),
         (
             "  surface: { poles: [-1, -2] }\n  switching: { gain: 1 }\n  adaptation: { structure: per_coefficient, gain: 1, gamma: 1, initial: { theta_h: 1 } }",
@@ -367,7 +379,10 @@ fn lumped_and_per_coefficient_agree_with_exact_estimates() {
     let d = derive(&m).unwrap();
     let mut m1 = m.clone();
     let c1 = m1.controller.as_mut().expect("controller");
-    c1.adaptation.gain.value = gearforge_core::model::Gain::Scalar(1e-30);
+    c1.adaptation.gain = Some(gearforge_core::model::Located {
+        value: gearforge_core::model::Gain::Scalar(1e-30),
+        loc: Default::default(),
+    });
     let lumped = design(&m1, &d.normal_form, None).unwrap();
     let mut m2 = m.clone();
     let c2 = m2.controller.as_mut().expect("controller");
@@ -376,7 +391,10 @@ fn lumped_and_per_coefficient_agree_with_exact_estimates() {
         value: 1e-30,
         loc: Default::default(),
     });
-    c2.adaptation.gain.value = gearforge_core::model::Gain::Scalar(1e-30);
+    c2.adaptation.gain = Some(gearforge_core::model::Located {
+        value: gearforge_core::model::Gain::Scalar(1e-30),
+        loc: Default::default(),
+    });
     let per = design(&m2, &d.normal_form, None).unwrap();
     let mut a = ReferenceController::new(lumped);
     let mut b = ReferenceController::new(per);

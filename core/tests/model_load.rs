@@ -40,7 +40,11 @@ fn vcm2012_is_the_paper_example() {
     };
     let tf: Vec<String> = nf.theta_f.iter().map(|e| e.value.to_string()).collect();
     assert_eq!(tf, ["0", "tf2", "tf3", "tf4"]);
-    assert_eq!(m.disturbance.as_ref().map(|d| d.bound.value), Some(0.5));
+    assert!(
+        matches!(&m.disturbance, Some(gearforge_core::model::Disturbance::Bound(b)) if b.value == 0.5),
+        "{:?}",
+        m.disturbance
+    );
     let names: Vec<&str> = m.scenarios.keys().map(String::as_str).collect();
     assert_eq!(
         names,

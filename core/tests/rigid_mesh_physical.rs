@@ -33,11 +33,9 @@ train:
     - { kind: shaft, from: wheel, to: load, stiffness: k_s }
   input: motor
   output: load
-disturbance: { bound: 5.0e3 }
+disturbance: { torque: 1.0e-3 }
 controller:
-  surface: { poles: [-30, -30, -30] }
-  switching: { gain: 1.0e4, function: saturation, width: 0.05 }
-  adaptation: { structure: lumped, gain: 1.0e-9, projection: auto }
+  bandwidth: 30
   sample_time: 1.0e-4
   actuator_limit: 5.0
 scenarios:

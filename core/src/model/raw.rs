@@ -132,15 +132,26 @@ pub(crate) struct RawNormalForm {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawDisturbance {
-    pub bound: S<f64>,
+    pub bound: Option<S<f64>>,
+    pub torque: Option<S<f64>>,
+    pub at: Option<S<String>>,
+    pub torques: Option<S<Vec<S<RawTorque>>>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawTorque {
+    pub torque: S<f64>,
+    pub at: Option<S<String>>,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawController {
-    pub surface: S<RawSurface>,
-    pub switching: S<RawSwitching>,
-    pub adaptation: S<RawAdaptation>,
+    pub bandwidth: Option<S<f64>>,
+    pub surface: Option<S<RawSurface>>,
+    pub switching: Option<S<RawSwitching>>,
+    pub adaptation: Option<S<RawAdaptation>>,
     pub sample_time: S<f64>,
     pub actuator_limit: Option<S<f64>>,
     pub fault_output: Option<S<String>>,
@@ -157,7 +168,8 @@ pub(crate) struct RawSurface {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawSwitching {
-    pub gain: S<f64>,
+    pub gain: Option<S<f64>>,
+    pub margin: Option<S<f64>>,
     pub function: Option<S<String>>,
     pub width: Option<S<f64>>,
 }
@@ -166,7 +178,8 @@ pub(crate) struct RawSwitching {
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawAdaptation {
     pub structure: Option<S<String>>,
-    pub gain: S<RawGain>,
+    pub gain: Option<S<RawGain>>,
+    pub convergence_time: Option<S<f64>>,
     pub gamma: Option<S<f64>>,
     #[serde(default)]
     pub initial: RawMap<S<f64>>,

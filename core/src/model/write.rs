@@ -74,7 +74,24 @@ pub fn to_yaml(model: &Model) -> String {
     }
     plant(w, &model.plant);
     if let Some(d) = &model.disturbance {
-        let _ = writeln!(w, "disturbance: {{ bound: {} }}", f(d.bound.value));
+        match d {
+            Disturbance::Bound(b) => {
+                let _ = writeln!(w, "disturbance: {{ bound: {} }}", f(b.value));
+            }
+            Disturbance::Torques(ts) => {
+                let entries: Vec<String> = ts
+                    .iter()
+                    .map(|t| {
+                        let at =
+                            t.at.as_ref()
+                                .map(|a| format!(", at: {}", q(&a.value)))
+                                .unwrap_or_default();
+                        format!("{{ torque: {}{at} }}", f(t.torque.value))
+                    })
+                    .collect();
+                let _ = writeln!(w, "disturbance: {{ torques: [{}] }}", entries.join(", "));
+            }
+        }
     }
     if let Some(c) = &model.controller {
         controller(w, c);
@@ -165,36 +182,47 @@ fn plant(w: &mut String, p: &Plant) {
 
 fn controller(w: &mut String, c: &ControllerSpec) {
     let _ = writeln!(w, "controller:");
-    let surface = match &c.surface.value {
-        Surface::Poles(p) => format!("poles: {}", fs(p)),
-        Surface::Coefficients(a) => format!("coefficients: {}", fs(a)),
-    };
-    let _ = writeln!(w, "  surface: {{ {surface} }}");
-    let function = c.switching.function.keyword();
-    let width = c
-        .switching
-        .width
-        .as_ref()
-        .map(|x| format!(", width: {}", f(x.value)))
-        .unwrap_or_default();
-    let _ = writeln!(
-        w,
-        "  switching: {{ gain: {}, function: {function}{width} }}",
-        f(c.switching.gain.value)
-    );
+    match &c.surface.value {
+        Surface::Poles(p) => {
+            let _ = writeln!(w, "  surface: {{ poles: {} }}", fs(p));
+        }
+        Surface::Coefficients(a) => {
+            let _ = writeln!(w, "  surface: {{ coefficients: {} }}", fs(a));
+        }
+        Surface::Bandwidth(b) => {
+            let _ = writeln!(w, "  bandwidth: {}", f(*b));
+        }
+    }
+    let sw = &c.switching;
+    let mut keys = vec![format!("function: {}", sw.function.keyword())];
+    for (k, v) in [
+        ("gain", &sw.gain),
+        ("margin", &sw.margin),
+        ("width", &sw.width),
+    ] {
+        if let Some(v) = v {
+            keys.push(format!("{k}: {}", f(v.value)));
+        }
+    }
+    let _ = writeln!(w, "  switching: {{ {} }}", keys.join(", "));
     let a = &c.adaptation;
     let _ = writeln!(w, "  adaptation:");
     let structure = a.structure.keyword();
     let _ = writeln!(w, "    structure: {structure}");
-    let gain = match &a.gain.value {
-        Gain::Scalar(x) => f(*x),
-        Gain::Diagonal(d) => fs(d),
-        Gain::Matrix(m) => {
-            let rows: Vec<String> = m.iter().map(|r| fs(r)).collect();
-            format!("[{}]", rows.join(", "))
-        }
-    };
-    let _ = writeln!(w, "    gain: {gain}");
+    if let Some(g) = &a.gain {
+        let gain = match &g.value {
+            Gain::Scalar(x) => f(*x),
+            Gain::Diagonal(d) => fs(d),
+            Gain::Matrix(m) => {
+                let rows: Vec<String> = m.iter().map(|r| fs(r)).collect();
+                format!("[{}]", rows.join(", "))
+            }
+        };
+        let _ = writeln!(w, "    gain: {gain}");
+    }
+    if let Some(t) = &a.convergence_time {
+        let _ = writeln!(w, "    convergence_time: {}", f(t.value));
+    }
     if let Some(g) = &a.gamma {
         let _ = writeln!(w, "    gamma: {}", f(g.value));
     }

@@ -221,6 +221,25 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
     }
     let reference =
         reference(&sc.reference.value, n).map_err(|e| err(model, sc, "reference", e))?;
+    if sc.actuator_limit.is_none()
+        && !matches!(sc.expect, Expect::Diverges(_))
+        && let Some(limit) = design.actuator_limit
+        && let Some((t, u)) =
+            peak_reference_torque(nf, &*reference, sc.duration.value, design.sample_time)
+        && u > limit
+    {
+        return Err(ModelErrors::from(located(
+            &model.file,
+            sc.reference.loc,
+            &sc.name.value,
+            "reference",
+            format!(
+                "the reference needs a torque of {u:.4e} at t = {t:.4} s on the nominal train, above \
+                 controller.actuator_limit = {limit}: it cannot be tracked; slow the reference, or \
+                 raise the limit (a scenario's own `actuator_limit` is a fault to simulate and is not checked)"
+            ),
+        )));
+    }
     let noise = |spec: &Option<crate::model::Noise>, key: &str| match spec {
         Some(nz) => Noise::new(nz.seed, nz.bound)
             .map(Some)
@@ -262,6 +281,35 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
             scenario: sc.name.value.clone(),
         }),
     })
+}
+
+/// The largest |u| the nominal train needs to follow the reference exactly over the scenario,
+/// u = (w^(n) - theta_f.(w, .., w^(n-1))) / theta_g, sampled at most 100,000 times: (t, |u|).
+fn peak_reference_torque(
+    nf: &crate::reduce::NormalForm,
+    reference: &dyn Reference,
+    duration: f64,
+    ts: f64,
+) -> Option<(f64, f64)> {
+    let n = nf.order;
+    let samples = (duration / ts).ceil().clamp(1.0, 100_000.0) as usize;
+    let mut w = vec![0.0; n + 1];
+    let mut peak: Option<(f64, f64)> = None;
+    for k in 0..=samples {
+        let t = duration * k as f64 / samples as f64;
+        reference.eval(t, &mut w);
+        let drift: f64 = nf
+            .theta_f
+            .iter()
+            .zip(&w)
+            .map(|(c, wk)| c.nominal * wk)
+            .sum();
+        let u = ((w[n] - drift) / nf.theta_g.nominal).abs();
+        if u.is_finite() && peak.is_none_or(|(_, p)| u > p) {
+            peak = Some((t, u));
+        }
+    }
+    peak
 }
 
 impl Setup {

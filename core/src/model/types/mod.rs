@@ -326,17 +326,29 @@ pub struct NormalFormSpec {
     pub theta_g: LocExpr,
 }
 
-/// `disturbance:`
+/// `disturbance:`, the bound delta_d of (6) on the lumped disturbance d of the normal form.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Disturbance {
-    /// delta_d >= 0.
-    pub bound: Located<f64>,
+pub enum Disturbance {
+    /// `{ bound: delta_d }`: delta_d >= 0 given in normal-form units.
+    Bound(Located<f64>),
+    /// `{ torque, at }` or `{ torques: [...] }`: bounds on unmodelled torques (N m) acting on
+    /// bodies; the design refers them to the input and through theta_g to delta_d.
+    Torques(Vec<DisturbanceTorque>),
+}
+
+/// One bounded unmodelled torque (friction, load) on a body.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DisturbanceTorque {
+    /// The bound |tau| <= torque (N m), > 0.
+    pub torque: Located<f64>,
+    /// The body it acts on (a train's body; `None`: the input).
+    pub at: Option<Located<String>>,
 }
 
 /// `controller:`
 #[derive(Clone, Debug)]
 pub struct ControllerSpec {
-    /// The sliding surface.
+    /// The sliding surface (`surface:` or `bandwidth:`).
     pub surface: Located<Surface>,
     /// The switching term.
     pub switching: Switching,
@@ -369,23 +381,27 @@ keywords!(FaultOutput {
     Hold => "hold",
 });
 
-/// `surface:` either poles of p(lambda) or its coefficients a1..a(n-1).
+/// `surface:` either poles of p(lambda) or its coefficients a1..a(n-1), or `bandwidth:`.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Surface {
+    /// `controller.bandwidth` (rad/s): all n-1 poles at -bandwidth.
+    Bandwidth(f64),
     /// n-1 real poles (complex poles are given as coefficients).
     Poles(Vec<f64>),
     /// a1..a(n-1) (the leading coefficient is 1).
     Coefficients(Vec<f64>),
 }
 
-/// `switching:`
+/// `switching:` (every key optional: the design chooses what is not given).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Switching {
-    /// beta.
-    pub gain: Located<f64>,
-    /// sign, saturation or tanh.
+    /// beta (default: `margin` times delta_d).
+    pub gain: Option<Located<f64>>,
+    /// beta / delta_d when beta is chosen (default [`crate::control::SWITCHING_MARGIN`]).
+    pub margin: Option<Located<f64>>,
+    /// sign, saturation or tanh (default: sign when `gain` is given, saturation otherwise).
     pub function: SwitchFunction,
-    /// Boundary-layer width phi (needed by saturation and tanh).
+    /// Boundary-layer width phi of saturation and tanh (default: chosen from beta and T_s).
     pub width: Option<Located<f64>>,
 }
 
@@ -450,8 +466,12 @@ impl SwitchFunction {
 pub struct Adaptation {
     /// lumped (default) or per_coefficient.
     pub structure: Structure,
-    /// F (per_coefficient) or the normalised gain Gamma (lumped).
-    pub gain: Located<Gain>,
+    /// F (per_coefficient) or the normalised gain Gamma (lumped); default: chosen from
+    /// `convergence_time`.
+    pub gain: Option<Located<Gain>>,
+    /// The time constant (s) of the estimates' convergence on the design motion, from which
+    /// the gains are chosen when `gain` (or `gamma`) is not given.
+    pub convergence_time: Option<Located<f64>>,
     /// gamma, the theta_g gain of per_coefficient (ignored by lumped).
     pub gamma: Option<Located<f64>>,
     /// Initial estimates by estimate name (default: nominal values).

@@ -1,6 +1,6 @@
 //! `controller:`: sliding surface, switching term, adaptive law and sample time.
 
-use super::{Ctx, Rule, loc_of, spanned_like};
+use super::{Ctx, Rule, loc_of, located, spanned_like};
 use crate::model::names::is_ident;
 use crate::model::raw::*;
 use crate::model::types::*;
@@ -13,38 +13,28 @@ impl Ctx<'_> {
         order: Option<usize>,
     ) -> Option<ControllerSpec> {
         let c = &raw.value;
-        let surface = self.surface(&c.surface, order);
-        let sw = &c.switching.value;
-        let gain = self.num(&sw.gain, "controller.switching.gain", Rule::Positive);
-        let function = self.choice(
-            sw.function.as_ref(),
-            "controller.switching.function",
-            SwitchFunction::Sign,
-        );
-        let mut width_ok = true;
-        let width = match &sw.width {
-            Some(w) => {
-                let w = self.num(w, "controller.switching.width", Rule::Positive);
-                width_ok = w.is_some();
-                w
-            }
-            None => None,
+        let surface = self.surface_or_bandwidth(raw, order);
+        let switching = match &c.switching {
+            Some(sw) => self.switching(sw),
+            None => Some(Switching {
+                gain: None,
+                margin: None,
+                function: SwitchFunction::Saturation,
+                width: None,
+            }),
         };
-        if let Some(f) = function
-            && f.needs_width()
-            && sw.width.is_none()
-        {
-            let name = f.keyword();
-            self.err(
-                loc_of(&c.switching),
-                "controller.switching.width",
-                format!(
-                    "`function: {name}` needs a boundary-layer `width` > 0, e.g. `width: 0.01`"
-                ),
-            );
-            width_ok = false;
-        }
-        let adaptation = self.adaptation(&c.adaptation);
+        let adaptation = match &c.adaptation {
+            Some(a) => self.adaptation(a),
+            None => Some(Adaptation {
+                structure: Structure::Lumped,
+                gain: None,
+                convergence_time: None,
+                gamma: None,
+                initial: BTreeMap::new(),
+                projection: Projection::Auto,
+                sigma: None,
+            }),
+        };
         let sample_time = self.num(&c.sample_time, "controller.sample_time", Rule::Positive);
         let mut limit_ok = true;
         let actuator_limit = match &c.actuator_limit {
@@ -76,16 +66,12 @@ impl Ctx<'_> {
             }
             None => None,
         };
-        if !(width_ok && limit_ok) {
+        if !limit_ok {
             return None;
         }
         Some(ControllerSpec {
             surface: surface?,
-            switching: Switching {
-                gain: gain?,
-                function: function?,
-                width,
-            },
+            switching: switching?,
             adaptation: adaptation?,
             sample_time: sample_time?,
             actuator_limit,
@@ -93,6 +79,102 @@ impl Ctx<'_> {
             saturation_fault_after,
             loc: loc_of(raw),
         })
+    }
+
+    /// `switching:` as given (`None` after an error). The function defaults to sign (the
+    /// printed law) when the gain is given and to saturation when the design chooses it; a
+    /// missing width is chosen by the design.
+    fn switching(&mut self, raw: &S<RawSwitching>) -> Option<Switching> {
+        let sw = &raw.value;
+        let mut ok = true;
+        let mut positive = |ctx: &mut Self, v: &Option<S<f64>>, key: &str| match v {
+            Some(v) => {
+                let x = ctx.num(v, key, Rule::Positive);
+                ok &= x.is_some();
+                x
+            }
+            None => None,
+        };
+        let gain = positive(self, &sw.gain, "controller.switching.gain");
+        let margin = positive(self, &sw.margin, "controller.switching.margin");
+        let width = positive(self, &sw.width, "controller.switching.width");
+        if let (Some(m), true) = (&margin, ok)
+            && m.value <= 1.0
+        {
+            self.err(
+                m.loc,
+                "controller.switching.margin",
+                format!(
+                    "the margin beta / delta_d must exceed 1 (the sliding condition), not {}",
+                    m.value
+                ),
+            );
+            ok = false;
+        }
+        if let (Some(_), Some(m)) = (&sw.gain, &sw.margin) {
+            self.err(
+                loc_of(m),
+                "controller.switching.margin",
+                "give either `gain` (beta itself) or `margin` (beta / delta_d), not both",
+            );
+            ok = false;
+        }
+        let default = if sw.gain.is_some() {
+            SwitchFunction::Sign
+        } else {
+            SwitchFunction::Saturation
+        };
+        let function = self.choice(
+            sw.function.as_ref(),
+            "controller.switching.function",
+            default,
+        );
+        if !ok {
+            return None;
+        }
+        Some(Switching {
+            gain,
+            margin,
+            function: function?,
+            width,
+        })
+    }
+
+    /// `controller.surface` or `controller.bandwidth`: exactly one.
+    fn surface_or_bandwidth(
+        &mut self,
+        raw: &S<RawController>,
+        order: Option<usize>,
+    ) -> Option<Located<Surface>> {
+        let c = &raw.value;
+        match (&c.bandwidth, &c.surface) {
+            (Some(b), None) => {
+                let b = self.num(b, "controller.bandwidth", Rule::Positive)?;
+                Some(Located {
+                    value: Surface::Bandwidth(b.value),
+                    loc: b.loc,
+                })
+            }
+            (None, Some(s)) => self.surface(s, order),
+            (Some(b), Some(_)) => {
+                self.err(
+                    loc_of(b),
+                    "controller.bandwidth",
+                    "give either `bandwidth` (the design places the surface poles) or `surface`, \
+                     not both",
+                );
+                None
+            }
+            (None, None) => {
+                self.err(
+                    loc_of(raw),
+                    "controller",
+                    "give `bandwidth: <rad/s>` (the closed-loop tracking bandwidth) or \
+                     `surface: { poles: [...] }`",
+                );
+                None
+            }
+        }
     }
 
     fn surface(&mut self, s: &S<RawSurface>, order: Option<usize>) -> Option<Located<Surface>> {
@@ -149,8 +231,32 @@ impl Ctx<'_> {
             &format!("{key}.structure"),
             Structure::Lumped,
         );
-        let gain = self.gain(&a.gain, &format!("{key}.gain"));
         let mut ok = true;
+        let gain = match &a.gain {
+            Some(g) => {
+                let g = self.gain(g, &format!("{key}.gain"));
+                ok &= g.is_some();
+                g
+            }
+            None => None,
+        };
+        let convergence_time = match &a.convergence_time {
+            Some(t) => {
+                let t = self.num(t, &format!("{key}.convergence_time"), Rule::Positive);
+                ok &= t.is_some();
+                t
+            }
+            None => None,
+        };
+        if let (Some(_), Some(t)) = (&a.gain, &a.convergence_time) {
+            self.err(
+                loc_of(t),
+                format!("{key}.convergence_time"),
+                "give either `gain` or `convergence_time` (from which the design chooses the \
+                 gain), not both",
+            );
+            ok = false;
+        }
         let gamma = match &a.gamma {
             Some(g) => {
                 let g = self.num(g, &format!("{key}.gamma"), Rule::Positive);
@@ -194,7 +300,8 @@ impl Ctx<'_> {
         }
         Some(Adaptation {
             structure: structure?,
-            gain: gain?,
+            gain,
+            convergence_time,
             gamma,
             initial,
             projection: projection?,
@@ -280,5 +387,123 @@ impl Ctx<'_> {
             }
         };
         Some(Located { value, loc })
+    }
+}
+
+impl Ctx<'_> {
+    /// `disturbance:`: exactly one of `bound` (normal-form units), `torque` (with an optional
+    /// `at`) or `torques` (a list of `{ torque, at }`). `at` names a body of a train; other
+    /// plants take the torque at the input.
+    pub(super) fn disturbance(
+        &mut self,
+        raw: &S<RawDisturbance>,
+        plant: Option<&Plant>,
+    ) -> Option<Disturbance> {
+        let d = &raw.value;
+        let given = [
+            d.bound.as_ref().map(|b| ("bound", loc_of(b))),
+            d.torque.as_ref().map(|b| ("torque", loc_of(b))),
+            d.torques.as_ref().map(|b| ("torques", loc_of(b))),
+        ];
+        let given: Vec<_> = given.into_iter().flatten().collect();
+        if given.len() != 1 {
+            let (loc, key) = given
+                .get(1)
+                .map_or((loc_of(raw), "disturbance".to_owned()), |(k, l)| {
+                    (*l, format!("disturbance.{k}"))
+                });
+            self.err(
+                loc,
+                key,
+                "give exactly one of `bound: <delta_d in normal-form units>`, `torque: <N m>` \
+                 (with `at: <body>`, default the input) or `torques: [{ torque, at }, ...]`",
+            );
+            return None;
+        }
+        if let (Some(at), None) = (&d.at, &d.torque) {
+            self.err(
+                loc_of(at),
+                "disturbance.at",
+                "`at` goes with `torque` (or inside each entry of `torques`)",
+            );
+            return None;
+        }
+        if let Some(b) = &d.bound {
+            return self
+                .num(b, "disturbance.bound", Rule::NonNegative)
+                .map(Disturbance::Bound);
+        }
+        type Entry<'r> = (&'r S<f64>, Option<&'r S<String>>, String);
+        let entries: Vec<Entry<'_>> = match (&d.torque, &d.torques) {
+            (Some(t), _) => vec![(t, d.at.as_ref(), "disturbance".to_owned())],
+            (_, Some(list)) => list
+                .value
+                .iter()
+                .enumerate()
+                .map(|(i, e)| {
+                    (
+                        &e.value.torque,
+                        e.value.at.as_ref(),
+                        format!("disturbance.torques[{i}]"),
+                    )
+                })
+                .collect(),
+            (None, None) => return None,
+        };
+        if entries.is_empty() {
+            self.err(
+                loc_of(raw),
+                "disturbance.torques",
+                "the list is empty; give at least one `{ torque, at }`",
+            );
+            return None;
+        }
+        let mut out = Some(Vec::new());
+        for (torque, at, key) in entries {
+            let torque = self.num(torque, &format!("{key}.torque"), Rule::Positive);
+            let at = at.and_then(|a| self.torque_body(a, &format!("{key}.at"), plant));
+            match (torque, out.as_mut()) {
+                (Some(torque), Some(o)) => o.push(DisturbanceTorque { torque, at }),
+                _ => out = None,
+            }
+        }
+        out.map(Disturbance::Torques)
+    }
+
+    /// The body a disturbance torque acts on: a body of the train (`None` after an error).
+    fn torque_body(
+        &mut self,
+        at: &S<String>,
+        key: &str,
+        plant: Option<&Plant>,
+    ) -> Option<Located<String>> {
+        match plant {
+            Some(Plant::Train(t)) => {
+                if t.bodies.iter().any(|b| b.name.value == at.value) {
+                    Some(located(at))
+                } else {
+                    self.err(
+                        loc_of(at),
+                        key,
+                        format!(
+                            "`{}` is not a body of the train; the bodies are: {}",
+                            at.value,
+                            super::list(t.bodies.iter().map(|b| &b.name.value))
+                        ),
+                    );
+                    None
+                }
+            }
+            Some(_) => {
+                self.err(
+                    loc_of(at),
+                    key,
+                    "`at` names a body of a `train`; for equations or a normal form the torque \
+                     acts at the input (leave `at` out)",
+                );
+                None
+            }
+            None => None,
+        }
     }
 }

@@ -408,9 +408,7 @@ impl<'a> Ctx<'a> {
         let plant = self.plant(raw, loc_of(root));
         let order = plant.as_ref().and_then(order_hint);
         let disturbance = match &raw.disturbance {
-            Some(d) => self
-                .num(&d.value.bound, "disturbance.bound", Rule::NonNegative)
-                .map(|bound| Some(Disturbance { bound })),
+            Some(d) => self.disturbance(d, plant.as_ref()).map(Some),
             None => Some(None),
         };
         let controller = match &raw.controller {
