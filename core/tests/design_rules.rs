@@ -1,0 +1,302 @@
+//! Design from physical specifications (docs/method.md, section 5): every number the design
+//! chooses against its closed form, the convergence time against a simulation, and each design
+//! check refused (or warned) at its line and column.
+#![allow(clippy::unwrap_used)]
+
+use gearforge_core::Project;
+use gearforge_core::control::{Design, coefficients_from_poles, kinematic_gain};
+use gearforge_core::model::{Plant, load_str};
+
+fn project(yaml: &str) -> Project {
+    Project::from_bytes(yaml.as_bytes(), "m.yaml").unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn design(yaml: &str) -> Design {
+    project(yaml)
+        .design()
+        .unwrap_or_else(|e| panic!("{e}"))
+        .clone()
+}
+
+/// The design's error messages (`file:line:column: key: message`), one per line.
+fn refused(yaml: &str) -> String {
+    match project(yaml).design() {
+        Ok(_) => panic!("designed, but should be refused:\n{yaml}"),
+        Err(e) => e.errors.to_string(),
+    }
+}
+
+fn relative(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+/// Three significant digits, as the design rounds what it chooses.
+fn round3(x: f64) -> f64 {
+    let e = x.abs().log10().floor() as i32 - 2;
+    (x / 10f64.powi(e)).round() * 10f64.powi(e)
+}
+
+fn two_wheel(disturbance: &str, controller: &str) -> String {
+    let text = include_str!("../../models/two_wheel.yaml");
+    let start = text.find("disturbance:").unwrap();
+    let end = text.find("\nscenarios:").unwrap();
+    format!(
+        "{}{disturbance}\ncontroller:\n{controller}{}",
+        &text[..start],
+        &text[end..]
+    )
+}
+
+const TW_CONTROLLER: &str = "  bandwidth: 40\n  sample_time: 1.0e-4\n  actuator_limit: 5.0\n";
+
+/// theta_g = c cos^2(delta) r1 r2 / (J1 J2) is largest at c = 1.4e6, delta = 0.3.
+fn two_wheel_theta_g_max() -> f64 {
+    1.4e6 * 0.3f64.cos().powi(2) * 0.02 * 0.05 / (2.5e-3 * 1.2e-2)
+}
+
+#[test]
+fn the_bandwidth_places_every_pole() {
+    let d = design(&two_wheel("disturbance: { torque: 5.0e-3 }", TW_CONTROLLER));
+    // (p + 40)^3 = p^3 + 120 p^2 + 4800 p + 64000.
+    assert_eq!(d.surface, vec![64000.0, 4800.0, 120.0]);
+    assert_eq!(d.surface, coefficients_from_poles(&[-40.0; 3]));
+}
+
+#[test]
+fn a_torque_at_the_input_enters_through_the_largest_theta_g() {
+    let d = design(&two_wheel(
+        "disturbance: { torque: 5.0e-3, at: wheel1 }",
+        TW_CONTROLLER,
+    ));
+    let delta = two_wheel_theta_g_max() * 5.0e-3;
+    // beta = 3 delta_d and phi = 2 beta Ts, each rounded to three digits.
+    assert!(relative(d.beta, round3(3.0 * delta)) < 1e-12, "{}", d.beta);
+    assert!(
+        relative(d.width, round3(2.0 * d.beta * 1.0e-4)) < 1e-12,
+        "{}",
+        d.width
+    );
+    let explained = d.explain();
+    assert!(explained.contains("delta_d"), "{explained}");
+    assert!(explained.contains(&format!("{:.4e}", delta)), "{explained}");
+}
+
+#[test]
+fn a_torque_on_the_output_is_referred_by_the_gear_ratio() {
+    // By virtual work a torque on wheel 2 does the work of (r1 / r2) tau at wheel 1.
+    let at_input = design(&two_wheel("disturbance: { torque: 0.01 }", TW_CONTROLLER));
+    let at_output = design(&two_wheel(
+        "disturbance: { torque: 0.01, at: wheel2 }",
+        TW_CONTROLLER,
+    ));
+    let expected = round3(3.0 * two_wheel_theta_g_max() * 0.01 * 0.02 / 0.05);
+    assert!(relative(at_output.beta, expected) < 1e-12, "{}", at_output.beta);
+    assert!(at_output.beta < at_input.beta);
+    // Two torques add, each referred by its own gain.
+    let both = design(&two_wheel(
+        "disturbance:\n  torques: [{ torque: 0.01 }, { torque: 0.01, at: wheel2 }]",
+        TW_CONTROLLER,
+    ));
+    let sum = round3(3.0 * two_wheel_theta_g_max() * 0.01 * (1.0 + 0.4));
+    assert!(relative(both.beta, sum) < 1e-12, "{}", both.beta);
+}
+
+#[test]
+fn kinematic_gains_follow_meshes_shafts_and_rigid_meshes() {
+    let m = load_str(include_str!("../../models/conveyor4.yaml"), "c.yaml").unwrap();
+    let Plant::Train(t) = &m.plant else {
+        panic!("a train")
+    };
+    let gain = |b: &str| kinematic_gain(t, &m.parameters, b).unwrap();
+    // motor -shaft- gear_in -rigid mesh 15- drive -mesh (equal radii)- tail.
+    for (body, g) in [
+        ("motor", 1.0),
+        ("gear_in", 1.0),
+        ("drive", 1.0 / 15.0),
+        ("tail", 1.0 / 15.0),
+    ] {
+        let iv = gain(body);
+        assert!(
+            relative(iv.lo(), g) < 1e-12 && relative(iv.hi(), g) < 1e-12,
+            "{body}: [{}, {}]",
+            iv.lo(),
+            iv.hi()
+        );
+    }
+    let m = load_str(include_str!("../../models/three_body.yaml"), "t.yaml").unwrap();
+    let Plant::Train(t) = &m.plant else {
+        panic!("a train")
+    };
+    // motor -mesh r_m = 0.015, r_w = 0.06- wheel -shaft- load.
+    let iv = kinematic_gain(t, &m.parameters, "load").unwrap();
+    assert!(relative(iv.hi(), 0.25) < 1e-12, "{}", iv.hi());
+}
+
+/// y'' = a y' + u with a unknown: the lumped estimate rho = a / 1 has the regressor x2, whose
+/// amplitude on the design motion sin(omega t) is omega.
+fn second_order(controller: &str, scenarios: &str) -> String {
+    format!(
+        "name: so\ndescription: d\nparameters:\n  a: {{ nominal: 1.0, range: [0.5, 2.0] }}\n\
+         normal_form: {{ order: 2, theta_f: [\"0\", a], theta_g: \"1\" }}\n\
+         disturbance: {{ torque: 1.0 }}\ncontroller:\n{controller}{scenarios}"
+    )
+}
+
+#[test]
+fn the_adaptation_gain_is_the_convergence_time_on_the_design_motion() {
+    let d = design(&second_order("  bandwidth: 2\n  sample_time: 1.0e-3\n", ""));
+    let (beta, phi, omega) = (3.0, 6.0e-3, 2.0);
+    assert_eq!((d.beta, d.width), (beta, phi));
+    // T_a = 20 / bandwidth = 10 s; Gamma = beta / (phi T_a omega^2).
+    let expected = round3(beta / (phi * 10.0 * omega * omega));
+    assert!(relative(d.gain[0][0], expected) < 1e-12, "{:?}", d.gain);
+    let given = design(&second_order(
+        "  bandwidth: 2\n  sample_time: 1.0e-3\n  adaptation: { convergence_time: 2.5 }\n",
+        "",
+    ));
+    assert!(relative(given.gain[0][0], 4.0 * expected) < 1e-2);
+}
+
+#[test]
+fn the_estimate_converges_with_the_stated_time_constant() {
+    // On the design motion (w = sin(2 t)) with the true a = 1.5, inside the layer
+    // s = -(phi / beta) x2 rhotilde, so rhotilde' = -(Gamma phi / beta) x2^2 rhotilde: on
+    // average x2^2 = omega^2 / 2, a decay with time constant 2 T_a = 20 s.
+    let yaml = second_order(
+        "  bandwidth: 2\n  sample_time: 1.0e-3\n",
+        "scenarios:\n  design_motion:\n    duration: 40\n    reference: { kind: sine, amplitude: 1, frequency: 2 }\n    initial_state: [0, 2]\n    truth: { a: 1.5 }\n",
+    );
+    let p = project(&yaml);
+    let mut setup = p.scenario("design_motion").unwrap();
+    let trace = setup.run_reference(1).unwrap();
+    let at = |t: f64| {
+        let k = trace.t.iter().position(|x| *x >= t).unwrap();
+        (trace.estimates[0][k] - 1.5).abs()
+    };
+    let (e0, e20, e40) = (at(0.0), at(20.0), at(39.99));
+    assert!((e0 - 0.5).abs() < 1e-9, "{e0}");
+    let (r20, r40) = (e20 / e0, e40 / e0);
+    let (x20, x40) = ((-1.0f64).exp(), (-2.0f64).exp());
+    assert!(
+        r20 > 0.8 * x20 && r20 < 1.25 * x20,
+        "after 20 s {r20}, expected {x20}"
+    );
+    assert!(
+        r40 > 0.8 * x40 && r40 < 1.25 * x40,
+        "after 40 s {r40}, expected {x40}"
+    );
+}
+
+/// `needle` names the line it is on (first occurrence), and the column is where `at` starts
+/// on that line: `m.yaml:<line>:<column>: <key>: <message start>`.
+fn located(yaml: &str, needle: &str, at: &str) -> String {
+    let (i, line) = yaml
+        .lines()
+        .enumerate()
+        .find(|(_, l)| l.contains(needle))
+        .unwrap_or_else(|| panic!("no `{needle}`"));
+    let col = line.find(at).unwrap_or_else(|| panic!("no `{at}` in `{line}`")) + 1;
+    format!("m.yaml:{}:{col}:", i + 1)
+}
+
+#[test]
+fn a_boundary_layer_that_chatters_is_refused_at_its_width() {
+    let yaml = two_wheel(
+        "disturbance: { torque: 5.0e-3 }",
+        "  bandwidth: 40\n  switching: { function: saturation, width: 0.05 }\n  sample_time: 1.0e-4\n",
+    );
+    let e = refused(&yaml);
+    let at = located(&yaml, "width: 0.05", "0.05");
+    assert!(
+        e.contains(&format!("{at} controller.switching.width: the boundary layer 5.0000e-2 is thinner than beta Ts / 2")),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_switching_gain_below_the_disturbance_is_refused_at_the_gain() {
+    let yaml = two_wheel(
+        "disturbance: { torque: 5.0e-3 }",
+        "  bandwidth: 40\n  switching: { gain: 1.0e5, function: saturation }\n  sample_time: 1.0e-4\n",
+    );
+    let e = refused(&yaml);
+    let at = located(&yaml, "gain: 1.0e5", "1.0e5");
+    assert!(
+        e.contains(&format!(
+            "{at} controller.switching.gain: beta = 100000 must exceed the disturbance bound"
+        )),
+        "{e}"
+    );
+}
+
+#[test]
+fn an_elastic_mode_above_nyquist_is_refused_at_the_sample_time() {
+    // The mesh mode is 433..686 rad/s; at Ts = 20 ms the Nyquist frequency is 157 rad/s.
+    let yaml = two_wheel(
+        "disturbance: { torque: 5.0e-3 }",
+        "  bandwidth: 10\n  sample_time: 2.0e-2\n",
+    );
+    let e = refused(&yaml);
+    let at = located(&yaml, "sample_time: 2.0e-2", "2.0e-2");
+    assert!(
+        e.contains(&format!("{at} controller.sample_time: the train's fastest elastic mode, 6.860265e2 rad/s"))
+            && e.contains("above the Nyquist frequency pi/Ts = 1.570796e2 rad/s"),
+        "{e}"
+    );
+}
+
+#[test]
+fn an_elastic_mode_inside_the_bandwidth_is_a_located_warning() {
+    let yaml = two_wheel(
+        "disturbance: { torque: 5.0e-3 }",
+        "  bandwidth: 500\n  sample_time: 5.0e-5\n",
+    );
+    let d = design(&yaml);
+    let at = located(&yaml, "bandwidth: 500", "500");
+    let w: Vec<String> = d.warnings.iter().map(ToString::to_string).collect();
+    assert!(
+        w.iter().any(|w| w.starts_with(&format!(
+            "{at} controller.bandwidth: the train's slowest elastic mode, 4.329966e2 rad/s"
+        ))),
+        "{w:?}"
+    );
+    // check prints it.
+    let report = project(&yaml).check().unwrap().to_string();
+    assert!(report.contains("warning: m.yaml:"), "{report}");
+}
+
+#[test]
+fn a_sampled_loop_unstable_in_the_box_is_refused_with_what_would_pass() {
+    // conveyor4 at Ts = 0.2 ms: with the estimates at nominal the in-layer loop is unstable at
+    // a corner of the box; the simulation of that corner loses tracking (measured: |e| 16 rad
+    // after 3 s on `start`).
+    let yaml = include_str!("../../models/conveyor4.yaml")
+        .replace("sample_time: 1.0e-4 ", "sample_time: 2.0e-4 ");
+    let e = refused(&yaml);
+    let at = located(&yaml, "sample_time: 2.0e-4", "2.0e-4");
+    assert!(
+        e.contains(&format!(
+            "{at} controller.sample_time: the sampled loop is unstable at the corner J_t = 1, k_b = 260000 of the parameter box"
+        )) && e.contains("bandwidths that pass:")
+            && e.contains("a sample time of 1.000e-4 s passes"),
+        "{e}"
+    );
+}
+
+#[test]
+fn every_shipped_model_designs_without_warnings() {
+    for name in [
+        "conveyor4",
+        "gearbox2",
+        "robot_joint",
+        "three_body",
+        "two_wheel",
+        "two_wheel_equations",
+        "vcm2012",
+    ] {
+        let path = format!("{}/../models/{name}.yaml", env!("CARGO_MANIFEST_DIR"));
+        let p = Project::from_path(&path).unwrap_or_else(|e| panic!("{e}"));
+        let d = p.design().unwrap_or_else(|e| panic!("{e}"));
+        assert!(d.warnings.is_empty(), "{name}: {:?}", d.warnings);
+    }
+}
