@@ -140,14 +140,17 @@ fn printed_law_diverges_from_zero_start_and_projection_fixes_it() {
 fn physical_trains_track_with_backlash_and_coulomb_friction() {
     let table = [
         // (model, scenario, bound on |e| after the settling time (half the duration))
-        ("two_wheel.yaml", "sine", 1e-3),        // measured 2.4e-4
-        ("two_wheel.yaml", "smooth_step", 0.06), // measured 4.3e-2 (backlash limit cycle)
-        ("two_wheel.yaml", "rough_sine", 0.15),  // measured 1.2e-1
-        ("two_wheel.yaml", "soft_mesh", 1e-3),   // measured 1.6e-4
-        ("three_body.yaml", "sine", 1e-3),       // measured 3.8e-4
-        ("three_body.yaml", "rough_step", 0.12), // measured 9.0e-2
-        ("three_body.yaml", "rough_sine", 0.18), // measured 1.4e-1
-        ("two_wheel_equations.yaml", "sine", 1e-3), // measured 2.4e-4
+        ("two_wheel.yaml", "sine", 2e-6),        // measured 3.6e-7
+        ("two_wheel.yaml", "smooth_step", 0.05), // measured 3.4e-2 (backlash limit cycle)
+        ("two_wheel.yaml", "rough_sine", 0.15),  // measured 1.04e-1
+        ("two_wheel.yaml", "soft_mesh", 2e-6),   // measured 3.7e-7
+        ("three_body.yaml", "sine", 1e-4),       // measured 1.8e-5
+        ("three_body.yaml", "rough_step", 0.13), // measured 9.9e-2
+        ("three_body.yaml", "rough_sine", 0.16), // measured 1.1e-1
+        ("two_wheel_equations.yaml", "sine", 2e-6), // measured 3.6e-7
+        ("gearbox2.yaml", "rough_index", 1e-2),  // measured 5.2e-3
+        ("robot_joint.yaml", "rough_move", 5e-3), // measured 2.0e-3
+        ("conveyor4.yaml", "rough_index", 5e-3), // measured 2.0e-3
     ];
     for (name, scenario, bound) in table {
         let m = model(name);
@@ -417,11 +420,11 @@ fn fault_scenarios_stay_within_their_measured_bounds() {
     let d = derive(&m).unwrap();
     let table = [
         // (scenario, bound on |e| after settling, measured)
-        ("noisy_sensors", 2e-4),  // 7.8e-5
-        ("stiffness_loss", 5e-4), // 1.7e-4
-        ("time_varying", 6e-4),   // 3.0e-4
-        ("saturation", 6e-4),     // 3.0e-4
-        ("jitter", 1e-4),         // 2.3e-5
+        ("noisy_sensors", 2e-4),  // 7.5e-5
+        ("stiffness_loss", 2e-6), // 3.7e-7
+        ("time_varying", 2e-6),   // 3.6e-7
+        ("saturation", 2e-6),     // 2.0e-7
+        ("jitter", 2e-6),         // 3.6e-7
     ];
     for (scenario, bound) in table {
         let mut s = setup(&m, &d, scenario).unwrap();
@@ -436,7 +439,7 @@ fn fault_scenarios_stay_within_their_measured_bounds() {
         }
     }
     // Without projection, backlash and friction drive kappa-hat negative and tracking is lost;
-    // with it, the error stays bounded (0.12 rad).
+    // with it, the error stays bounded (0.10 rad).
     let mut printed = m.clone();
     printed.scenarios.get_mut("rough_sine").unwrap().projection =
         Some(gearforge_core::model::Projection::None);
