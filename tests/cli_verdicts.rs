@@ -324,3 +324,39 @@ fn an_actuator_too_weak_for_the_reference_is_refused() {
         "{err}"
     );
 }
+
+/// `gearforge design` prints every number with the key or rule behind it, and fails with the
+/// missing sections of a plant-only model.
+#[test]
+fn design_prints_each_number_with_its_rule() {
+    let two_wheel = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel.yaml");
+    let o = gearforge(&["design"], &two_wheel);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "surface poles              3 x -4.0000e1",
+        "(n-1 poles at -bandwidth (controller.bandwidth)",
+        "0.005 N m on wheel1",
+        "beta                       6.3900e5",
+        "(3 x delta_d (controller.switching.margin, default 3)",
+        "boundary layer phi         1.2800e2",
+        "steady |e| under delta_d",
+        "adaptation gains (chosen)  kappa 1.5200e-9",
+        "sampled loop",
+    ] {
+        assert!(out.contains(needle), "no `{needle}` in\n{out}");
+    }
+    let dir = tempfile::tempdir().expect("temp dir");
+    let plant = dir.path().join("plant.yaml");
+    let text = include_str!("fixtures/second_order.yaml");
+    let cut = text.find("disturbance:").expect("disturbance");
+    std::fs::write(&plant, &text[..cut]).expect("write");
+    let o = gearforge(&["design"], &plant);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("the model has no `disturbance` section")
+            && err.contains("the model has no `controller` section"),
+        "{err}"
+    );
+}

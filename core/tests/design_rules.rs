@@ -90,7 +90,11 @@ fn a_torque_on_the_output_is_referred_by_the_gear_ratio() {
         TW_CONTROLLER,
     ));
     let expected = round3(3.0 * two_wheel_theta_g_max() * 0.01 * 0.02 / 0.05);
-    assert!(relative(at_output.beta, expected) < 1e-12, "{}", at_output.beta);
+    assert!(
+        relative(at_output.beta, expected) < 1e-12,
+        "{}",
+        at_output.beta
+    );
     assert!(at_output.beta < at_input.beta);
     // Two torques add, each referred by its own gain.
     let both = design(&two_wheel(
@@ -195,7 +199,10 @@ fn located(yaml: &str, needle: &str, at: &str) -> String {
         .enumerate()
         .find(|(_, l)| l.contains(needle))
         .unwrap_or_else(|| panic!("no `{needle}`"));
-    let col = line.find(at).unwrap_or_else(|| panic!("no `{at}` in `{line}`")) + 1;
+    let col = line
+        .find(at)
+        .unwrap_or_else(|| panic!("no `{at}` in `{line}`"))
+        + 1;
     format!("m.yaml:{}:{col}:", i + 1)
 }
 
@@ -239,8 +246,9 @@ fn an_elastic_mode_above_nyquist_is_refused_at_the_sample_time() {
     let e = refused(&yaml);
     let at = located(&yaml, "sample_time: 2.0e-2", "2.0e-2");
     assert!(
-        e.contains(&format!("{at} controller.sample_time: the train's fastest elastic mode, 6.860265e2 rad/s"))
-            && e.contains("above the Nyquist frequency pi/Ts = 1.570796e2 rad/s"),
+        e.contains(&format!(
+            "{at} controller.sample_time: the train's fastest elastic mode, 6.860265e2 rad/s"
+        )) && e.contains("above the Nyquist frequency pi/Ts = 1.570796e2 rad/s"),
         "{e}"
     );
 }

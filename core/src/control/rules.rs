@@ -1,0 +1,447 @@
+//! The design's rules and checks, one function per part of the design (docs/method.md,
+//! sections 3.1 and 3.5): the surface and its poles against the sample time, the train's
+//! elastic modes, the switching term from the disturbance, and the sampled loop over the
+//! parameter box. Each pushes located errors, warnings and the rationale of what it chose.
+
+use super::physical::{round3, sig};
+use super::{
+    Choice, LAYER_SAMPLES, MAX_POLE_SAMPLE_PRODUCT, MIN_POLE_SAMPLE_PRODUCT, SWITCHING_MARGIN,
+    coefficients_at, coefficients_from_poles, disturbance_bound, err, is_hurwitz, mode_frequencies,
+    parameter_points, roots, sampled_loop_radius,
+};
+use crate::model::{ControllerSpec, Disturbance, Model, ModelError, Surface};
+use crate::reduce::NormalForm;
+
+/// What the design's parts report: located errors and warnings, and the rationale.
+pub(super) struct Notes {
+    pub(super) errors: Vec<ModelError>,
+    pub(super) warnings: Vec<ModelError>,
+    pub(super) rationale: Vec<Choice>,
+}
+
+/// The surface coefficients a1..a(n-1): from the bandwidth, the poles or as given.
+pub(super) fn surface(
+    model: &Model,
+    spec: &ControllerSpec,
+    n: usize,
+    surface_key: &str,
+    notes: &mut Notes,
+) -> Vec<f64> {
+    match &spec.surface.value {
+        Surface::Bandwidth(b) => {
+            let poles = vec![-b; n - 1];
+            notes.rationale.push(Choice::new(
+                "surface poles",
+                format!("{} x {}", n - 1, sig(-b)),
+                "n-1 poles at -bandwidth (controller.bandwidth): on s = 0, e decays like (d/dt + bandwidth)^(n-1) e = 0",
+            ));
+            coefficients_from_poles(&poles)
+        }
+        Surface::Poles(p) => {
+            if p.len() != n - 1 {
+                notes.errors.push(err(
+                    model,
+                    spec.surface.loc,
+                    surface_key,
+                    format!(
+                        "the order is {n}, so the surface needs {} poles, not {}",
+                        n - 1,
+                        p.len()
+                    ),
+                ));
+            }
+            if let Some(bad) = p.iter().find(|x| x.is_nan() || **x >= 0.0) {
+                notes.errors.push(err(
+                    model,
+                    spec.surface.loc,
+                    surface_key,
+                    format!("pole {bad} is not in the open left half-plane; every pole must be negative (give complex poles as coefficients)"),
+                ));
+            }
+            notes.rationale.push(Choice::new(
+                "surface poles",
+                p.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", "),
+                "given (controller.surface.poles)",
+            ));
+            coefficients_from_poles(p)
+        }
+        Surface::Coefficients(a) => {
+            if a.len() != n - 1 {
+                notes.errors.push(err(
+                    model,
+                    spec.surface.loc,
+                    surface_key,
+                    format!(
+                        "the order is {n}, so the surface needs {} coefficients a1..a{}, not {}",
+                        n - 1,
+                        n - 1,
+                        a.len()
+                    ),
+                ));
+            } else if !is_hurwitz(a) {
+                let r: Vec<String> = roots(a).iter().map(|&(re, im)| show_root(re, im)).collect();
+                notes.errors.push(err(
+                    model,
+                    spec.surface.loc,
+                    surface_key,
+                    format!("p(lambda) is not Hurwitz: its roots are {}; every root must have a negative real part", r.join(", ")),
+                ));
+            }
+            notes.rationale.push(Choice::new(
+                "surface coefficients",
+                a.iter().map(|x| sig(*x)).collect::<Vec<_>>().join(", "),
+                "given (controller.surface.coefficients)",
+            ));
+            a.clone()
+        }
+    }
+}
+
+/// The surface's poles against the sample time (too fast to follow, too slow to converge);
+/// returns the design motion's frequency: the bandwidth, or the slowest pole of a given surface.
+pub(super) fn pole_checks(
+    model: &Model,
+    spec: &ControllerSpec,
+    n: usize,
+    surface: &[f64],
+    surface_key: &str,
+    notes: &mut Notes,
+) -> f64 {
+    let ts = spec.sample_time.value;
+    let speeds: Vec<f64> = roots(surface)
+        .iter()
+        .map(|(re, im)| re.hypot(*im))
+        .collect();
+    let fastest = speeds.iter().copied().fold(0.0, f64::max);
+    let slowest = speeds.iter().copied().fold(f64::INFINITY, f64::min);
+    if notes.errors.is_empty() && ts > 0.0 && fastest * ts > MAX_POLE_SAMPLE_PRODUCT {
+        notes.errors.push(err(
+            model,
+            spec.surface.loc,
+            surface_key,
+            format!(
+                "the fastest surface pole, {fastest:.6e} rad/s, is too fast for the sample time {ts} s \
+                 (|p| Ts = {:.3} > {MAX_POLE_SAMPLE_PRODUCT}): the sampled loop cannot follow it; \
+                 use poles slower than {:.6e} rad/s or a shorter sample time",
+                fastest * ts,
+                MAX_POLE_SAMPLE_PRODUCT / ts
+            ),
+        ));
+    }
+    if notes.errors.is_empty() && ts > 0.0 && n > 1 && slowest * ts < MIN_POLE_SAMPLE_PRODUCT {
+        notes.errors.push(err(
+            model,
+            spec.surface.loc,
+            surface_key,
+            format!(
+                "the slowest surface pole, {slowest:.6e} rad/s, is too slow for the sample time {ts} s \
+                 (|p| Ts = {:.3e} < {MIN_POLE_SAMPLE_PRODUCT:e}): the error would take more than a \
+                 million samples per time constant to decay; use poles faster than {:.6e} rad/s",
+                slowest * ts,
+                MIN_POLE_SAMPLE_PRODUCT / ts
+            ),
+        ));
+    }
+    match &spec.surface.value {
+        Surface::Bandwidth(b) => *b,
+        _ if n > 1 => slowest,
+        _ => 1.0 / (20.0 * ts),
+    }
+}
+
+/// The train's elastic modes against the Nyquist frequency (an error) and the bandwidth (a
+/// warning).
+pub(super) fn mode_checks(
+    model: &Model,
+    nf: &NormalForm,
+    spec: &ControllerSpec,
+    bandwidth: f64,
+    surface_key: &str,
+    notes: &mut Notes,
+) {
+    let ts = spec.sample_time.value;
+    if matches!(
+        model.plant,
+        crate::model::Plant::Train(_) | crate::model::Plant::Equations(_)
+    ) && ts > 0.0
+        && let Some((lo, hi)) = mode_frequencies(model, nf)
+    {
+        let nyquist = std::f64::consts::PI / ts;
+        if hi > nyquist {
+            notes.errors.push(err(
+                model,
+                spec.sample_time.loc,
+                "controller.sample_time",
+                format!(
+                    "the train's fastest elastic mode, {hi:.6e} rad/s over the parameter ranges, is \
+                     above the Nyquist frequency pi/Ts = {nyquist:.6e} rad/s: the sampled law cannot \
+                     see it; use a sample time below {:.6e} s",
+                    std::f64::consts::PI / hi
+                ),
+            ));
+        } else if lo < bandwidth {
+            notes.warnings.push(err(
+                model,
+                spec.surface.loc,
+                surface_key,
+                format!(
+                    "the train's slowest elastic mode, {lo:.6e} rad/s over the parameter ranges, is \
+                     inside the tracking bandwidth {bandwidth:.6e} rad/s: the law cancels the \
+                     resonance with the model's numbers instead of staying below it, so tracking \
+                     near that frequency rests on the model; run `gearforge sweep` over the \
+                     parameter ranges"
+                ),
+            ));
+        }
+        notes.rationale.push(Choice::new(
+            "elastic modes",
+            format!("{} .. {} rad/s", sig(lo), sig(hi)),
+            format!(
+                "over the parameter box; Nyquist pi/Ts = {} rad/s",
+                sig(nyquist)
+            ),
+        ));
+    }
+}
+
+/// The switching term's numbers.
+pub(super) struct Switched {
+    /// beta.
+    pub(super) beta: f64,
+    /// The boundary-layer width (1 for sign).
+    pub(super) width: f64,
+    /// The layer the adaptation sees: phi, or the chatter amplitude beta Ts of sign.
+    pub(super) layer: f64,
+}
+
+/// delta_d, beta and the boundary layer, given or chosen, with their checks.
+pub(super) fn switching(
+    model: &Model,
+    nf: &NormalForm,
+    spec: &ControllerSpec,
+    disturbance: &Disturbance,
+    surface: &[f64],
+    notes: &mut Notes,
+) -> Switched {
+    let ts = spec.sample_time.value;
+    let (delta, delta_rule) = disturbance_bound(model, nf, disturbance);
+    notes
+        .rationale
+        .push(Choice::new("delta_d", sig(delta), delta_rule));
+    let sw = &spec.switching;
+    let (beta, beta_loc, beta_key) = match (&sw.gain, &sw.margin) {
+        (Some(g), _) => {
+            notes.rationale.push(Choice::new(
+                "beta",
+                sig(g.value),
+                "given (controller.switching.gain)",
+            ));
+            (g.value, g.loc, "controller.switching.gain")
+        }
+        (None, m) => {
+            let margin = m.as_ref().map_or(SWITCHING_MARGIN, |m| m.value);
+            let loc = m.as_ref().map_or(spec.loc, |m| m.loc);
+            notes.rationale.push(Choice::new(
+                "beta",
+                sig(round3(margin * delta)),
+                format!("{margin} x delta_d (controller.switching.margin, default {SWITCHING_MARGIN}): V' <= -(beta - delta_d)|s|"),
+            ));
+            if delta <= 0.0 {
+                notes.errors.push(err(
+                    model,
+                    loc,
+                    "controller.switching",
+                    "the disturbance bound is 0, so beta = margin x delta_d would be 0; give a positive disturbance or `switching.gain`",
+                ));
+            }
+            (round3(margin * delta), loc, "controller.switching.margin")
+        }
+    };
+    if sw.gain.is_some() && (beta.is_nan() || beta <= delta) {
+        notes.errors.push(err(
+            model,
+            beta_loc,
+            beta_key,
+            format!("beta = {beta} must exceed the disturbance bound delta_d = {} ({}), or V' <= -(beta - delta_d)|s| fails", sig(delta), disturbance_key(disturbance)),
+        ));
+    }
+    let width = if sw.function.needs_width() {
+        match &sw.width {
+            Some(w) => {
+                notes.rationale.push(Choice::new(
+                    "boundary layer phi",
+                    sig(w.value),
+                    "given (controller.switching.width)",
+                ));
+                if ts > 0.0 && w.value < beta * ts / 2.0 {
+                    notes.errors.push(err(
+                        model,
+                        w.loc,
+                        "controller.switching.width",
+                        format!(
+                            "the boundary layer {} is thinner than beta Ts / 2 = {}: inside it the sampled \
+                             surface is multiplied by 1 - Ts beta / phi = {:.3} per sample, so it oscillates \
+                             and the loop chatters at about beta Ts; use a width of at least {} \
+                             (the design's choice is {LAYER_SAMPLES} beta Ts = {})",
+                            sig(w.value),
+                            sig(beta * ts / 2.0),
+                            1.0 - ts * beta / w.value,
+                            sig(beta * ts / 2.0),
+                            sig(LAYER_SAMPLES * beta * ts)
+                        ),
+                    ));
+                }
+                w.value
+            }
+            None => {
+                let w = round3(LAYER_SAMPLES * beta * ts);
+                notes.rationale.push(Choice::new(
+                    "boundary layer phi",
+                    sig(w),
+                    format!("{LAYER_SAMPLES} x beta x Ts: inside the layer s contracts by 1 - Ts beta / phi = {} per sample, no chatter", 1.0 - 1.0 / LAYER_SAMPLES),
+                ));
+                w
+            }
+        }
+    } else {
+        notes.rationale.push(Choice::new(
+            "switching",
+            "sign",
+            "given (controller.switching.function): the sampled law chatters at about beta Ts",
+        ));
+        1.0
+    };
+    let layer = if sw.function.needs_width() {
+        width
+    } else {
+        beta * ts
+    };
+    if let Some(a1) = surface.first().filter(|a| **a > 0.0)
+        && beta > 0.0
+    {
+        notes.rationale.push(Choice::new(
+            "steady |e| under delta_d",
+            format!("{} rad", sig(layer * delta / (beta * a1))),
+            "inside the layer |s| <= phi delta_d / beta, and a steady s leaves e = s / a1: raise the bandwidth or shorten Ts to tighten it",
+        ));
+    }
+    Switched { beta, width, layer }
+}
+
+/// The sampled loop inside the boundary layer (estimates at nominal, u held over T_s) must be
+/// stable on the nominal train and at every corner of the parameter box: a loop that is
+/// unstable with frozen estimates somewhere in the box diverges there (the adaptation is far too
+/// slow to rescue it), so the design does not hold over the box. The error names the point and
+/// the bandwidths (same sample time) or sample times that would pass.
+pub(super) fn sampled_loop_check(
+    model: &Model,
+    nf: &NormalForm,
+    spec: &crate::model::ControllerSpec,
+    (surface, slope, bandwidth): (&[f64], f64, f64),
+    notes: &mut Notes,
+) {
+    let ts = spec.sample_time.value;
+    let n = nf.order;
+    let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
+    let est_g = nf.theta_g.nominal;
+    let omega = mode_frequencies(model, nf).map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+    let points = parameter_points(model);
+    let coefficients: Vec<(Vec<f64>, f64)> = points
+        .iter()
+        .filter_map(|p| coefficients_at(nf, p))
+        .collect();
+    if coefficients.len() != points.len() {
+        return;
+    }
+    // The worst point (index, spectral radius) for a surface, layer slope and sample time.
+    let worst = |surface: &[f64], slope: f64, ts: f64| {
+        coefficients
+            .iter()
+            .enumerate()
+            .map(|(i, (f, g))| {
+                let r = sampled_loop_radius(surface, slope, ts, f, *g, &est_f, est_g, omega);
+                (i, if r.is_nan() { f64::INFINITY } else { r })
+            })
+            .fold((0, 0.0), |acc, x| if x.1 > acc.1 { x } else { acc })
+    };
+    let (at, radius) = worst(surface, slope, ts);
+    notes.rationale.push(Choice::new(
+        "sampled loop",
+        format!("largest spectral radius {radius:.6} over {} points", points.len()),
+        "inside the layer, estimates at nominal, u held over Ts, at the nominal parameters and every corner of the box: below 1 is stable",
+    ));
+    if radius < 1.0 {
+        return;
+    }
+    let unknown: Vec<&String> = model
+        .parameters
+        .iter()
+        .filter(|(_, p)| !p.is_known())
+        .map(|(k, _)| k)
+        .collect();
+    let place = if at == 0 {
+        "on the nominal train".to_owned()
+    } else {
+        let v: Vec<String> = unknown
+            .iter()
+            .map(|k| format!("{k} = {}", points[at][*k]))
+            .collect();
+        format!("at the corner {} of the parameter box", v.join(", "))
+    };
+    // What would pass: other bandwidths at this sample time (when the design places the
+    // poles), or shorter sample times (when it also chooses the layer, slope = 1 / (2 Ts)).
+    let chosen_layer = spec.switching.width.is_none();
+    let mut hints = Vec::new();
+    if matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1 {
+        let passing: Vec<String> = [0.125, 0.25, 0.35, 0.5, 0.7, 1.4, 2.0, 2.8, 4.0]
+            .iter()
+            .map(|k| round3(bandwidth * k))
+            .filter(|b| *b * ts <= MAX_POLE_SAMPLE_PRODUCT)
+            .filter(|b| worst(&coefficients_from_poles(&vec![-b; n - 1]), slope, ts).1 < 1.0)
+            .map(|b| format!("{b}"))
+            .collect();
+        if !passing.is_empty() {
+            hints.push(format!(
+                "bandwidths that pass: {} rad/s",
+                passing.join(", ")
+            ));
+        }
+    }
+    if let Some(t) = (1..=8).map(|k| ts / f64::from(1u32 << k)).find(|t| {
+        let slope = if chosen_layer { slope * ts / t } else { slope };
+        worst(surface, slope, *t).1 < 1.0
+    }) {
+        hints.push(format!("a sample time of {t:.3e} s passes"));
+    }
+    if hints.is_empty() {
+        hints.push("narrow the parameter ranges, or lower the bandwidth".to_owned());
+    }
+    notes.errors.push(err(
+        model,
+        spec.sample_time.loc,
+        "controller.sample_time",
+        format!(
+            "the sampled loop is unstable {place}: inside the boundary layer, with the estimates at \
+             nominal and u held over Ts = {ts} s, it has an eigenvalue of modulus {radius:.4} >= 1, \
+             so the design does not hold there (the train's modes reach {omega:.4e} rad/s); {}",
+            hints.join("; ")
+        ),
+    ));
+}
+
+/// The key that gave delta_d, for messages.
+fn disturbance_key(d: &Disturbance) -> &'static str {
+    match d {
+        Disturbance::Bound(_) => "disturbance.bound",
+        Disturbance::Torques(_) => "from the disturbance torques",
+    }
+}
+
+/// A root as `re` or `re+imi`.
+fn show_root(re: f64, im: f64) -> String {
+    if im.abs() < 1e-12 {
+        format!("{re:.6}")
+    } else {
+        format!("{re:.6}{im:+.6}i")
+    }
+}
