@@ -161,7 +161,7 @@ fn poles_too_fast_for_the_sample_time_are_refused() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(
-        err.contains("fast.yaml:9:12: controller.surface.poles: the fastest surface pole, 3.000000e2 rad/s, is too fast for the sample time 0.01 s (|p| Ts = 3.000 > 0.5)"),
+        err.contains("fast.yaml:9:12: controller.surface.poles: the fastest surface pole, 3.000000e2 rad/s, is too fast for the sample time 0.01 s (|p| Ts = 3.000e0 > 0.5)"),
         "{err}"
     );
 }

@@ -308,3 +308,43 @@ fn every_shipped_model_designs_without_warnings() {
         assert!(d.warnings.is_empty(), "{name}: {:?}", d.warnings);
     }
 }
+
+#[test]
+fn extreme_specifications_are_refused_with_a_reason_not_a_panic() {
+    for (from, to, key) in [
+        (
+            "bandwidth: 40 ",
+            "bandwidth: 1.0e300 ",
+            "controller.bandwidth",
+        ),
+        (
+            "bandwidth: 40 ",
+            "bandwidth: 1.0e-300 ",
+            "controller.bandwidth",
+        ),
+        (
+            "  actuator_limit: 5.0",
+            "  adaptation: { convergence_time: 1.0e-300 }\n  actuator_limit: 5.0",
+            "controller.adaptation.convergence_time",
+        ),
+        (
+            "  actuator_limit: 5.0",
+            "  adaptation: { convergence_time: 1.0e300 }\n  actuator_limit: 5.0",
+            "controller.adaptation.gain",
+        ),
+        (
+            "  actuator_limit: 5.0",
+            "  switching: { margin: 1.0e300 }\n  actuator_limit: 5.0",
+            "controller.adaptation.gain",
+        ),
+    ] {
+        let yaml = include_str!("../../models/two_wheel.yaml").replace(from, to);
+        assert_ne!(yaml, include_str!("../../models/two_wheel.yaml"), "{from}");
+        let e = refused(&yaml);
+        assert!(e.contains(&format!(": {key}: ")), "{to}: {e}");
+        assert!(
+            !e.contains("000000000000"),
+            "{to}: unreadable number in {e}"
+        );
+    }
+}

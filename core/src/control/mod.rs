@@ -354,6 +354,21 @@ pub fn design(
         .convergence_time
         .as_ref()
         .map_or(CONVERGENCE_TIME_CONSTANTS / bandwidth, |t| t.value);
+    if let Some(t) = &ad.convergence_time
+        && t.value < 10.0 * ts
+    {
+        errors.push(err(
+            model,
+            t.loc,
+            "controller.adaptation.convergence_time",
+            format!(
+                "a convergence time of {} s is shorter than 10 sample times ({} s): the estimates \
+                 cannot settle faster than the sampled boundary layer, and the update would overshoot",
+                sig(t.value),
+                sig(10.0 * ts)
+            ),
+        ));
+    }
     let chosen: Vec<f64> = (0..m)
         .map(|j| {
             let amp = regressor_amplitude(nf, bandwidth, &regressor[j], input_regressor[j]);
@@ -385,14 +400,19 @@ pub fn design(
                 sig(bandwidth)
             ),
         ));
-        if let Some(j) = chosen.iter().position(|g| !(g.is_finite() && *g > 0.0)) {
+        if !(beta.is_finite() && layer.is_finite() && layer > 0.0) {
+            // Reported where beta or the layer was chosen; no gain follows from them.
+        } else if let Some(j) = chosen.iter().position(|g| !(g.is_finite() && *g > 0.0)) {
             errors.push(err(
                 model,
                 spec.loc,
                 "controller.adaptation.gain",
                 format!(
-                    "the regressor of `{}` vanishes on the design motion, so no gain can be chosen from a convergence time; give `adaptation.gain`",
-                    estimates[j].name
+                    "no usable adaptation gain for `{}` follows from a convergence time of {} s (it \
+                     comes out as {}); give `adaptation.gain`",
+                    estimates[j].name,
+                    sig(ta),
+                    sig(chosen[j])
                 ),
             ));
         }
@@ -400,6 +420,7 @@ pub fn design(
     let gain_key = "controller.adaptation.gain";
     let gl = ad.gain.as_ref().map_or(spec.loc, |g| g.loc);
     let fmat: Option<DMatrix<f64>> = match ad.gain.as_ref().map(|g| &g.value) {
+        None if chosen.iter().any(|g| !(g.is_finite() && *g > 0.0)) => None,
         None => Some(DMatrix::from_fn(f_count, f_count, |i, j| {
             if i == j { chosen[i] } else { 0.0 }
         })),

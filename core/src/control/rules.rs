@@ -108,10 +108,14 @@ pub(super) fn pole_checks(
     notes: &mut Notes,
 ) -> f64 {
     let ts = spec.sample_time.value;
-    let speeds: Vec<f64> = roots(surface)
-        .iter()
-        .map(|(re, im)| re.hypot(*im))
-        .collect();
+    // A bandwidth places every pole at -bandwidth (its expanded coefficients may overflow).
+    let speeds: Vec<f64> = match &spec.surface.value {
+        Surface::Bandwidth(b) => vec![*b; n.saturating_sub(1)],
+        _ => roots(surface)
+            .iter()
+            .map(|(re, im)| re.hypot(*im))
+            .collect(),
+    };
     let fastest = speeds.iter().copied().fold(0.0, f64::max);
     let slowest = speeds.iter().copied().fold(f64::INFINITY, f64::min);
     if notes.errors.is_empty() && ts > 0.0 && fastest * ts > MAX_POLE_SAMPLE_PRODUCT {
@@ -121,7 +125,7 @@ pub(super) fn pole_checks(
             surface_key,
             format!(
                 "the fastest surface pole, {fastest:.6e} rad/s, is too fast for the sample time {ts} s \
-                 (|p| Ts = {:.3} > {MAX_POLE_SAMPLE_PRODUCT}): the sampled loop cannot follow it; \
+                 (|p| Ts = {:.3e} > {MAX_POLE_SAMPLE_PRODUCT}): the sampled loop cannot follow it; \
                  use poles slower than {:.6e} rad/s or a shorter sample time",
                 fastest * ts,
                 MAX_POLE_SAMPLE_PRODUCT / ts
@@ -227,7 +231,18 @@ pub(super) fn switching(
     let (delta, delta_rule) = disturbance_bound(model, nf, disturbance);
     notes
         .rationale
-        .push(Choice::new("delta_d", sig(delta), delta_rule));
+        .push(Choice::new("delta_d", sig(delta), delta_rule.clone()));
+    if !delta.is_finite() {
+        notes.errors.push(err(
+            model,
+            model.name.loc,
+            "disturbance",
+            format!(
+                "the disturbance bound in normal-form units is not finite ({}): {delta_rule}",
+                sig(delta)
+            ),
+        ));
+    }
     let sw = &spec.switching;
     let (beta, beta_loc, beta_key) = match (&sw.gain, &sw.margin) {
         (Some(g), _) => {
@@ -257,6 +272,17 @@ pub(super) fn switching(
             (round3(margin * delta), loc, "controller.switching.margin")
         }
     };
+    if delta.is_finite() && !beta.is_finite() {
+        notes.errors.push(err(
+            model,
+            beta_loc,
+            beta_key,
+            format!(
+                "beta = margin x delta_d overflows ({}); give a smaller margin",
+                sig(beta)
+            ),
+        ));
+    }
     if sw.gain.is_some() && (beta.is_nan() || beta <= delta) {
         notes.errors.push(err(
             model,
