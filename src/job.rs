@@ -79,6 +79,10 @@ pub fn design_json(d: &Design) -> serde_json::Value {
         "input_regressor": d.input_regressor,
         "gain": d.gain,
         "g_bounds": [d.g_bounds.0, d.g_bounds.1],
+        "rationale": d.rationale.iter().map(|c| json!({
+            "quantity": c.quantity, "value": c.value, "rule": c.rule,
+        })).collect::<Vec<_>>(),
+        "warnings": d.warnings.iter().map(ToString::to_string).collect::<Vec<_>>(),
     })
 }
 
@@ -112,6 +116,7 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     file("derivation.json".into(), reduce::to_json(d));
     file("derivation.tex".into(), reduce::to_latex(d));
     file("design.json".into(), pretty(&design_json(design)));
+    file("design.txt".into(), design.explain());
     for backend in codegen::backends() {
         for precision in [Precision::F64, Precision::F32] {
             for f in crate::generate(project, *backend, precision)? {

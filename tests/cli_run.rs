@@ -34,6 +34,7 @@ fn run_writes_every_artefact() {
         "derivation.json",
         "derivation.tex",
         "design.json",
+        "design.txt",
         "c/f64/two_wheel.h",
         "c/f64/two_wheel.c",
         "c/f32/two_wheel.c",
@@ -50,6 +51,14 @@ fn run_writes_every_artefact() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["verification"], "ok");
     assert_eq!(summary["lumped"][0]["name"], "kappa");
+    let design = std::fs::read_to_string(out.join("design.txt")).unwrap();
+    assert!(
+        design.contains("boundary layer phi") && design.contains("controller.bandwidth"),
+        "{design}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("design.json")).unwrap()).unwrap();
+    assert_eq!(json["rationale"][0]["quantity"], "surface poles");
     let csv = std::fs::read_to_string(out.join("scenarios/sine.csv")).unwrap();
     assert!(csv.starts_with("t,w,y,e,s,u,hat_kappa\n"), "{}", &csv[..40]);
     // Nothing but the output folder was created next to it.
