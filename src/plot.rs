@@ -29,6 +29,20 @@ fn range(series: &[&[f64]]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A y-axis label with enough digits that ticks a tenth of the axis apart read differently: an
+/// estimate that moves by 1e-6 around 1 gets labels like 0.9999990, not a column of 1.0.
+fn tick_label(v: f64, lo: f64, hi: f64) -> String {
+    let span = (hi - lo).abs().max(f64::MIN_POSITIVE);
+    let mag = lo.abs().max(hi.abs()).max(span);
+    let digits = ((mag / span).log10().ceil() as i32 + 2).clamp(2, 15);
+    if (1e-3..1e5).contains(&mag) {
+        let decimals = (digits - 1 - mag.log10().floor() as i32).max(0) as usize;
+        format!("{v:.decimals$}")
+    } else {
+        format!("{v:.*e}", (digits - 1) as usize)
+    }
+}
+
 type Panel<'a> = (&'a str, Vec<(&'a str, &'a [f64])>);
 
 fn draw(trace: &Trace, title: &str, panels: &[Panel<'_>], svg: &mut String) -> Result<(), String> {
@@ -48,12 +62,14 @@ fn draw(trace: &Trace, title: &str, panels: &[Panel<'_>], svg: &mut String) -> R
             .caption(*caption, ("sans-serif", 16))
             .margin(8)
             .x_label_area_size(30)
-            .y_label_area_size(70)
+            .y_label_area_size(85)
             .build_cartesian_2d(t0..t1, lo..hi)
             .map_err(|e| e.to_string())?;
+        let label = |v: &f64| tick_label(*v, lo, hi);
         chart
             .configure_mesh()
             .x_desc("t [s]")
+            .y_label_formatter(&label)
             .light_line_style(WHITE.mix(0.0))
             .draw()
             .map_err(|e| e.to_string())?;
@@ -119,4 +135,22 @@ pub fn svg(trace: &Trace, title: &str) -> String {
         out.push('\n');
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick_label;
+
+    #[test]
+    fn tick_labels_resolve_the_axis() {
+        // A range of 1e-6 around 1: neighbouring ticks must print differently.
+        let (lo, hi) = (0.999_999, 1.0);
+        assert_ne!(
+            tick_label(0.999_999_2, lo, hi),
+            tick_label(0.999_999_3, lo, hi)
+        );
+        assert_eq!(tick_label(0.05, 0.0, 0.1), "0.05");
+        assert_eq!(tick_label(2.5e-7, 0.0, 1e-6), "2.5e-7");
+        assert_eq!(tick_label(1.5e6, 0.0, 2e6), "1.5e6");
+    }
 }
