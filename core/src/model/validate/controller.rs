@@ -7,6 +7,20 @@ use crate::model::types::*;
 use std::collections::BTreeMap;
 
 impl Ctx<'_> {
+    /// An optional number: `None` when absent; when present and invalid, an error and
+    /// `*ok = false`.
+    fn opt_num(
+        &mut self,
+        v: Option<&S<f64>>,
+        key: &str,
+        rule: Rule,
+        ok: &mut bool,
+    ) -> Option<Located<f64>> {
+        let x = self.num(v?, key, rule);
+        *ok &= x.is_some();
+        x
+    }
+
     pub(super) fn controller(
         &mut self,
         raw: &S<RawController>,
@@ -37,35 +51,31 @@ impl Ctx<'_> {
         };
         let sample_time = self.num(&c.sample_time, "controller.sample_time", Rule::Positive);
         let mut limit_ok = true;
-        let actuator_limit = match &c.actuator_limit {
-            Some(l) => {
-                let l = self.num(l, "controller.actuator_limit", Rule::Positive);
-                limit_ok = l.is_some();
-                l
-            }
-            None => None,
-        };
+        let actuator_limit = self.opt_num(
+            c.actuator_limit.as_ref(),
+            "controller.actuator_limit",
+            Rule::Positive,
+            &mut limit_ok,
+        );
         let fault_output = self.choice(
             c.fault_output.as_ref(),
             "controller.fault_output",
             FaultOutput::Zero,
         );
-        let saturation_fault_after = match &c.saturation_fault_after {
-            Some(t) => {
-                let t = self.num(t, "controller.saturation_fault_after", Rule::Positive);
-                limit_ok &= t.is_some();
-                if let (Some(t), None) = (&t, &c.actuator_limit) {
-                    self.err(
-                        t.loc,
-                        "controller.saturation_fault_after",
-                        "a saturation fault needs an `actuator_limit` to saturate at",
-                    );
-                    limit_ok = false;
-                }
-                t
-            }
-            None => None,
-        };
+        let saturation_fault_after = self.opt_num(
+            c.saturation_fault_after.as_ref(),
+            "controller.saturation_fault_after",
+            Rule::Positive,
+            &mut limit_ok,
+        );
+        if let (Some(t), None) = (&saturation_fault_after, &c.actuator_limit) {
+            self.err(
+                t.loc,
+                "controller.saturation_fault_after",
+                "a saturation fault needs an `actuator_limit` to saturate at",
+            );
+            limit_ok = false;
+        }
         if !limit_ok {
             return None;
         }
@@ -87,17 +97,24 @@ impl Ctx<'_> {
     fn switching(&mut self, raw: &S<RawSwitching>) -> Option<Switching> {
         let sw = &raw.value;
         let mut ok = true;
-        let mut positive = |ctx: &mut Self, v: &Option<S<f64>>, key: &str| match v {
-            Some(v) => {
-                let x = ctx.num(v, key, Rule::Positive);
-                ok &= x.is_some();
-                x
-            }
-            None => None,
-        };
-        let gain = positive(self, &sw.gain, "controller.switching.gain");
-        let margin = positive(self, &sw.margin, "controller.switching.margin");
-        let width = positive(self, &sw.width, "controller.switching.width");
+        let gain = self.opt_num(
+            sw.gain.as_ref(),
+            "controller.switching.gain",
+            Rule::Positive,
+            &mut ok,
+        );
+        let margin = self.opt_num(
+            sw.margin.as_ref(),
+            "controller.switching.margin",
+            Rule::Positive,
+            &mut ok,
+        );
+        let width = self.opt_num(
+            sw.width.as_ref(),
+            "controller.switching.width",
+            Rule::Positive,
+            &mut ok,
+        );
         if let (Some(m), true) = (&margin, ok)
             && m.value <= 1.0
         {
@@ -240,14 +257,12 @@ impl Ctx<'_> {
             }
             None => None,
         };
-        let convergence_time = match &a.convergence_time {
-            Some(t) => {
-                let t = self.num(t, &format!("{key}.convergence_time"), Rule::Positive);
-                ok &= t.is_some();
-                t
-            }
-            None => None,
-        };
+        let convergence_time = self.opt_num(
+            a.convergence_time.as_ref(),
+            &format!("{key}.convergence_time"),
+            Rule::Positive,
+            &mut ok,
+        );
         if let (Some(_), Some(t)) = (&a.gain, &a.convergence_time) {
             self.err(
                 loc_of(t),
@@ -257,22 +272,18 @@ impl Ctx<'_> {
             );
             ok = false;
         }
-        let gamma = match &a.gamma {
-            Some(g) => {
-                let g = self.num(g, &format!("{key}.gamma"), Rule::Positive);
-                ok &= g.is_some();
-                g
-            }
-            None => None,
-        };
-        let sigma = match &a.sigma {
-            Some(g) => {
-                let g = self.num(g, &format!("{key}.sigma"), Rule::NonNegative);
-                ok &= g.is_some();
-                g
-            }
-            None => None,
-        };
+        let gamma = self.opt_num(
+            a.gamma.as_ref(),
+            &format!("{key}.gamma"),
+            Rule::Positive,
+            &mut ok,
+        );
+        let sigma = self.opt_num(
+            a.sigma.as_ref(),
+            &format!("{key}.sigma"),
+            Rule::NonNegative,
+            &mut ok,
+        );
         let mut initial = BTreeMap::new();
         for (k, v) in &a.initial.0 {
             let ikey = format!("{key}.initial.{}", k.value);
