@@ -51,6 +51,11 @@ scenarios:
     backlash: [{ coupling: 1, width: 1.0e-4 }]
     coulomb: [{ body: link, torque: 1.0 }, { body: motor, torque: 0.005 }]
     expect: { max_error: 0.02 }
+  # A point-to-point move of 1.5 rad within the joint's limits: 2 rad/s and 10 rad/s^2.
+  point_to_point:
+    duration: 3
+    reference: { kind: move, distance: 1.5, max_velocity: 2, max_acceleration: 10, start: 0.1 }
+    plant: physical
   # Weaving motion with an empty gripper.
   weave:
     duration: 4

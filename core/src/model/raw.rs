@@ -302,6 +302,10 @@ pub(crate) struct RawReference {
     pub start: Option<S<f64>>,
     pub rise_time: Option<S<f64>>,
     pub expr: Option<ExprText>,
+    pub distance: Option<S<f64>>,
+    pub max_velocity: Option<S<f64>>,
+    pub max_acceleration: Option<S<f64>>,
+    pub max_jerk: Option<S<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

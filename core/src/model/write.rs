@@ -284,6 +284,27 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
             f(*rise_time)
         ),
         Reference::Expression(x) => format!("expr: {}", q(&x.to_string())),
+        Reference::Move {
+            distance,
+            start,
+            max_velocity,
+            max_acceleration,
+            max_jerk,
+        } => {
+            let mut v = format!(
+                "distance: {}, start: {}, max_velocity: {}",
+                f(*distance),
+                f(*start),
+                f(*max_velocity)
+            );
+            if let Some(a) = max_acceleration {
+                v.push_str(&format!(", max_acceleration: {}", f(*a)));
+            }
+            if let Some(j) = max_jerk {
+                v.push_str(&format!(", max_jerk: {}", f(*j)));
+            }
+            v
+        }
     };
     let kind = s.reference.value.kind().keyword();
     let _ = writeln!(w, "    reference: {{ kind: {kind}, {fields} }}");

@@ -146,6 +146,16 @@ fn reference(spec: &RefSpec, n: usize) -> Result<SharedReference, String> {
         } => {
             Arc::new(SmoothStep::new(*amplitude, *start, *rise_time, n).map_err(|e| e.to_string())?)
         }
+        RefSpec::Move {
+            distance,
+            start,
+            max_velocity,
+            max_acceleration,
+            max_jerk,
+        } => {
+            let rise = move_rise_time(*distance, n, *max_velocity, *max_acceleration, *max_jerk)?;
+            Arc::new(SmoothStep::new(*distance, *start, rise, n.max(3)).map_err(|e| e.to_string())?)
+        }
         RefSpec::Expression(e) => {
             let mut derivs: Vec<Box<dyn Fn(f64) -> f64 + Send + Sync>> = Vec::new();
             let mut cur = e.clone();
@@ -160,6 +170,42 @@ fn reference(spec: &RefSpec, n: usize) -> Result<SharedReference, String> {
             Arc::new(FnReference::new(derivs))
         }
     })
+}
+
+/// The shortest rise time of a smooth step of order `n` over `distance` whose velocity,
+/// acceleration and jerk stay within the limits: the unit step's peak derivatives c_k (sampled
+/// finely) scale as |distance| c_k / T^k, so T = max_k (|distance| c_k / limit_k)^(1/k).
+pub fn move_rise_time(
+    distance: f64,
+    n: usize,
+    max_velocity: f64,
+    max_acceleration: Option<f64>,
+    max_jerk: Option<f64>,
+) -> Result<f64, String> {
+    let unit = SmoothStep::new(1.0, 0.0, 1.0, n.max(3)).map_err(|e| e.to_string())?;
+    let mut peak = [0.0f64; 4];
+    let mut w = vec![0.0; n.max(3) + 1];
+    for i in 0..=4000 {
+        unit.eval(f64::from(i) / 4000.0, &mut w);
+        for k in 1..4 {
+            peak[k] = peak[k].max(w[k].abs());
+        }
+    }
+    let d = distance.abs();
+    let mut rise: f64 = d * peak[1] / max_velocity;
+    if let Some(a) = max_acceleration {
+        rise = rise.max((d * peak[2] / a).sqrt());
+    }
+    if let Some(j) = max_jerk {
+        rise = rise.max((d * peak[3] / j).cbrt());
+    }
+    if rise.is_finite() && rise > 0.0 {
+        Ok(rise)
+    } else {
+        Err(format!(
+            "the move's rise time {rise} is not a positive number; check the distance and the limits"
+        ))
+    }
 }
 
 /// The scenario's initial state (zeros when not given), which must have `dim` entries.

@@ -96,6 +96,20 @@ pub enum Reference {
     },
     /// An expression in `t`.
     Expression(Expr),
+    /// A point-to-point move of `distance` from `start`: the smooth step of the plant's order
+    /// whose rise time is the shortest that keeps the velocity, acceleration and jerk within the limits.
+    Move {
+        /// Distance (rad), not 0.
+        distance: f64,
+        /// Start time.
+        start: f64,
+        /// Velocity limit (rad/s), > 0.
+        max_velocity: f64,
+        /// Acceleration limit (rad/s^2), > 0 if given.
+        max_acceleration: Option<f64>,
+        /// Jerk limit (rad/s^3), > 0 if given.
+        max_jerk: Option<f64>,
+    },
 }
 
 impl Reference {
@@ -105,6 +119,7 @@ impl Reference {
             Reference::Sine { .. } => ReferenceKeyword::Sine,
             Reference::SmoothStep { .. } => ReferenceKeyword::SmoothStep,
             Reference::Expression(_) => ReferenceKeyword::Expression,
+            Reference::Move { .. } => ReferenceKeyword::Move,
         }
     }
 }
@@ -118,12 +133,15 @@ pub enum ReferenceKeyword {
     SmoothStep,
     /// `expression`: an expression in `t`.
     Expression,
+    /// `move`: a point-to-point move within velocity, acceleration and jerk limits.
+    Move,
 }
 
 keywords!(ReferenceKeyword {
     Sine => "sine",
     SmoothStep => "smooth_step",
     Expression => "expression",
+    Move => "move",
 });
 
 /// Bounded random noise.

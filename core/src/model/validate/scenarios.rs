@@ -408,12 +408,19 @@ impl Ctx<'_> {
             return None;
         };
         let kind = which.keyword();
-        let fields: [(&str, Option<Loc>); 5] = [
+        let fields: [(&str, Option<Loc>); 9] = [
             ("amplitude", raw.amplitude.as_ref().map(loc_of)),
             ("frequency", raw.frequency.as_ref().map(loc_of)),
             ("start", raw.start.as_ref().map(loc_of)),
             ("rise_time", raw.rise_time.as_ref().map(loc_of)),
             ("expr", raw.expr.as_ref().map(loc_of)),
+            ("distance", raw.distance.as_ref().map(loc_of)),
+            ("max_velocity", raw.max_velocity.as_ref().map(loc_of)),
+            (
+                "max_acceleration",
+                raw.max_acceleration.as_ref().map(loc_of),
+            ),
+            ("max_jerk", raw.max_jerk.as_ref().map(loc_of)),
         ];
         let (allowed, required, describe): (&[&str], &[&str], &str) = match which {
             ReferenceKeyword::Sine => (
@@ -427,6 +434,18 @@ impl Ctx<'_> {
                 "`amplitude`, `rise_time` > 0 and optional `start`",
             ),
             ReferenceKeyword::Expression => (&["expr"], &["expr"], "`expr`, an expression in `t`"),
+            ReferenceKeyword::Move => (
+                &[
+                    "distance",
+                    "start",
+                    "max_velocity",
+                    "max_acceleration",
+                    "max_jerk",
+                ],
+                &["distance", "max_velocity"],
+                "`distance` (rad), `max_velocity` (rad/s), optional `max_acceleration` (rad/s^2), \
+                 `max_jerk` (rad/s^3) and `start` (s)",
+            ),
         };
         let mut ok = true;
         for (f, l) in fields {
@@ -483,6 +502,43 @@ impl Ctx<'_> {
             ReferenceKeyword::Expression => {
                 let e = self.time_expr(raw.expr.as_ref()?, &format!("{key}.expr"), false)?;
                 Reference::Expression(e.value)
+            }
+            ReferenceKeyword::Move => {
+                let d = num(self, &raw.distance, "distance", Rule::Any);
+                if let (Some(0.0), Some(l)) = (d, &raw.distance) {
+                    self.err(
+                        loc_of(l),
+                        format!("{key}.distance"),
+                        "a move of distance 0 goes nowhere; give a non-zero distance",
+                    );
+                    return None;
+                }
+                let start = match &raw.start {
+                    Some(_) => num(self, &raw.start, "start", Rule::Any),
+                    None => Some(0.0),
+                };
+                let v = num(self, &raw.max_velocity, "max_velocity", Rule::Positive);
+                let mut limits_ok = true;
+                let mut optional = |ctx: &mut Self, raw: &Option<S<f64>>, f: &str| match raw {
+                    Some(_) => {
+                        let x = num(ctx, raw, f, Rule::Positive);
+                        limits_ok &= x.is_some();
+                        x
+                    }
+                    None => None,
+                };
+                let a = optional(self, &raw.max_acceleration, "max_acceleration");
+                let j = optional(self, &raw.max_jerk, "max_jerk");
+                if !limits_ok {
+                    return None;
+                }
+                Reference::Move {
+                    distance: d?,
+                    start: start?,
+                    max_velocity: v?,
+                    max_acceleration: a,
+                    max_jerk: j,
+                }
             }
         };
         Some(Located {
