@@ -3,7 +3,6 @@
 #![allow(clippy::unwrap_used)]
 
 use gearforge_core::Project;
-use gearforge_core::sim::Reference;
 
 fn peaks(reference: &str, duration: f64) -> [f64; 4] {
     let yaml = include_str!("../../models/two_wheel.yaml").replace(
