@@ -164,6 +164,8 @@ pub struct View {
     pub needs_math: bool,
     /// Whether tanh is called.
     pub uses_tanh: bool,
+    /// The design's numbers, one `quantity: value` line each.
+    pub design_notes: Vec<String>,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -230,6 +232,7 @@ impl View {
             needs_clamp: ir.uses(|f| matches!(f, Func::Clamp(..))),
             needs_math: ir.uses_tanh() || ir.has_infinite_constant(),
             uses_tanh: ir.uses_tanh(),
+            design_notes: ir.design_notes.clone(),
         }
     }
 }

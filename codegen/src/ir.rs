@@ -241,6 +241,9 @@ pub struct ControllerIr {
     pub adaptation: Vec<Assign>,
     /// The switching function (documentation).
     pub switching: SwitchFunction,
+    /// The design's numbers as `quantity: value` lines (documentation, printable ASCII without
+    /// comment delimiters).
+    pub design_notes: Vec<String>,
 }
 
 /// Checks that `name` is a symbol prefix the generated code may use: `[a-z][a-z0-9_]*`, at

@@ -4,6 +4,12 @@
  * Call {{ v.prefix }}_step once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }}))
  * and the measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
  * No heap, no recursion, no globals: all state is in {{ v.prefix }}_state.
+{%- if !v.design_notes.is_empty() %}
+ * The design (`gearforge design` prints the rule behind each number):
+{%- for line in v.design_notes %}
+ *   {{ line }}
+{%- endfor %}
+{%- endif %}
  * Compile without floating-point contraction (e.g. -ffp-contract=off; the default for -std=c99)
  * to reproduce the reference controller bit for bit.
  */

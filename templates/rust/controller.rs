@@ -4,6 +4,12 @@
 // Call `step` once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }})) and the
 // measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
 // `no_std`-compatible: uses only `core` (no allocation, no recursion, no floating-point library).
+{%- if !v.design_notes.is_empty() %}
+// The design (`gearforge design` prints the rule behind each number):
+{%- for line in v.design_notes %}
+//   {{ line }}
+{%- endfor %}
+{%- endif %}
 
 /// Fault flag: an input was NaN or infinite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated.
 pub const FAULT_NONFINITE_INPUT: u32 = 1;

@@ -344,7 +344,26 @@ impl ControllerIr {
             }
         }
         prune(&mut law, &mut adaptation);
+        let design_notes = d
+            .rationale
+            .iter()
+            .map(|c| {
+                format!("{}: {}", c.quantity, c.value)
+                    .chars()
+                    .map(|ch| {
+                        if ch.is_ascii_graphic() || ch == ' ' {
+                            ch
+                        } else {
+                            '?'
+                        }
+                    })
+                    .collect::<String>()
+                    .replace("*/", "* /")
+                    .replace("/*", "/ *")
+            })
+            .collect();
         Ok(ControllerIr {
+            design_notes,
             prefix: d.model.clone(),
             precision,
             n,
