@@ -64,7 +64,8 @@ mod tests {
         round_trip::<Projection>();
         round_trip::<NoiseKind>();
         round_trip::<PlantKind>();
+        round_trip::<FaultOutput>();
         assert_eq!(CouplingKeyword::ALL.len(), 3);
-        assert_eq!(ReferenceKeyword::ALL.len(), 3);
+        assert_eq!(ReferenceKeyword::ALL.len(), 4);
     }
 }
