@@ -348,3 +348,19 @@ fn extreme_specifications_are_refused_with_a_reason_not_a_panic() {
         );
     }
 }
+
+#[test]
+fn poles_too_slow_for_the_sample_time_are_refused_at_the_surface() {
+    let yaml = two_wheel(
+        "disturbance: { torque: 5.0e-3 }",
+        "  surface: { poles: [-1.0e-4, -40, -40] }\n  sample_time: 1.0e-4\n",
+    );
+    let e = refused(&yaml);
+    let at = located(&yaml, "poles: [-1.0e-4", "{ poles");
+    assert!(
+        e.contains(&format!(
+            "{at} controller.surface.poles: the slowest surface pole, 1.000000e-4 rad/s, is too slow"
+        )),
+        "{e}"
+    );
+}
