@@ -202,7 +202,9 @@ pub fn design(
     };
     let surface = rules::surface(model, spec, n, surface_key, &mut notes);
     let bandwidth = rules::pole_checks(model, spec, n, &surface, surface_key, &mut notes);
-    rules::mode_checks(model, nf, spec, bandwidth, surface_key, &mut notes);
+    // The train's elastic modes over the box, for the mode checks and the sampled loop.
+    let modes = mode_frequencies(model, nf);
+    rules::mode_checks(model, modes, spec, bandwidth, surface_key, &mut notes);
     let rules::Switched { beta, width, layer } =
         rules::switching(model, nf, spec, disturbance, &surface, &mut notes);
     let sw = &spec.switching;
@@ -508,6 +510,7 @@ pub fn design(
             nf,
             spec,
             (&surface, beta / width, bandwidth),
+            modes,
             &mut sampled,
         );
         errors.append(&mut sampled.errors);

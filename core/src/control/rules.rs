@@ -6,8 +6,8 @@
 use super::physical::{round3, sig};
 use super::{
     Choice, LAYER_SAMPLES, MAX_POLE_SAMPLE_PRODUCT, MIN_POLE_SAMPLE_PRODUCT, SWITCHING_MARGIN,
-    coefficients_at, coefficients_from_poles, disturbance_bound, err, is_hurwitz, mode_frequencies,
-    parameter_points, roots, sampled_loop_radius,
+    coefficients_at, coefficients_from_poles, disturbance_bound, err, is_hurwitz, parameter_points,
+    roots, sampled_loop_radius,
 };
 use crate::model::{ControllerSpec, Disturbance, Model, ModelError, Surface};
 use crate::reduce::NormalForm;
@@ -157,7 +157,7 @@ pub(super) fn pole_checks(
 /// warning).
 pub(super) fn mode_checks(
     model: &Model,
-    nf: &NormalForm,
+    modes: Option<(f64, f64)>,
     spec: &ControllerSpec,
     bandwidth: f64,
     surface_key: &str,
@@ -168,7 +168,7 @@ pub(super) fn mode_checks(
         model.plant,
         crate::model::Plant::Train(_) | crate::model::Plant::Equations(_)
     ) && ts > 0.0
-        && let Some((lo, hi)) = mode_frequencies(model, nf)
+        && let Some((lo, hi)) = modes
     {
         let nyquist = std::f64::consts::PI / ts;
         if hi > nyquist {
@@ -364,13 +364,14 @@ pub(super) fn sampled_loop_check(
     nf: &NormalForm,
     spec: &crate::model::ControllerSpec,
     (surface, slope, bandwidth): (&[f64], f64, f64),
+    modes: Option<(f64, f64)>,
     notes: &mut Notes,
 ) {
     let ts = spec.sample_time.value;
     let n = nf.order;
     let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
     let est_g = nf.theta_g.nominal;
-    let omega = mode_frequencies(model, nf).map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+    let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
     let points = parameter_points(model);
     let coefficients: Vec<(Vec<f64>, f64)> = points
         .iter()
