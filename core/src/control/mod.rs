@@ -60,7 +60,7 @@ pub use reference::{
     FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED, FAULT_SATURATED_LONG,
     ReferenceController, project,
 };
-pub use surface::{coefficients_from_poles, is_hurwitz, roots};
+pub use surface::{coefficients_from_poles, eigenvalues, is_hurwitz, roots};
 
 use crate::model::{
     FaultOutput, Gain, Loc, Model, ModelError, ModelErrors, Projection, Structure, Surface,

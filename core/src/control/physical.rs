@@ -279,11 +279,34 @@ pub fn sampled_loop_radius(
     let gamma = e.view((0, n), (n, 1)).into_owned();
     let k_scaled = nalgebra::DMatrix::from_fn(1, n, |_, j| k_gain[j] * scale(j));
     let closed = phi + gamma * k_scaled;
-    closed
-        .complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0, f64::max)
+    match super::eigenvalues(closed.clone()) {
+        Some(ev) => ev.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max),
+        None => gelfand_radius(closed),
+    }
+}
+
+/// The spectral radius as the limit of ||A^k||^(1/k) (Gelfand), by repeated squaring with
+/// rescaling: the fallback where the Schur iteration does not converge. Not finite when `a` is
+/// not (the loop is then refused as unstable).
+fn gelfand_radius(mut a: nalgebra::DMatrix<f64>) -> f64 {
+    // radius(A) = exp(log_scale) * radius(A / exp(log_scale)); after j squarings the estimate
+    // is ||A^(2^j)||^(2^-j).
+    let mut log_scale = 0.0f64;
+    let mut estimate = f64::INFINITY;
+    for j in 0..40 {
+        let norm = a.norm();
+        if !norm.is_finite() {
+            return f64::INFINITY;
+        }
+        if norm == 0.0 {
+            return 0.0;
+        }
+        estimate = (log_scale + norm.ln() / 2f64.powi(j)).exp();
+        a /= norm;
+        log_scale += norm.ln() / 2f64.powi(j);
+        a = &a * &a;
+    }
+    estimate
 }
 
 /// `x` rounded to three significant digits: the numbers the design chooses are rules of thumb,
@@ -335,7 +358,8 @@ impl super::Design {
 
 #[cfg(test)]
 mod tests {
-    use super::round3;
+    use super::{gelfand_radius, round3};
+    use nalgebra::DMatrix;
 
     #[test]
     fn three_significant_digits() {
@@ -344,5 +368,21 @@ mod tests {
         assert_eq!(round3(1.5255607996755828e-9), 1.53e-9);
         assert_eq!(round3(-0.0012345), -0.00123);
         assert_eq!(round3(0.0), 0.0);
+    }
+
+    #[test]
+    fn gelfand_radius_agrees_with_the_eigenvalues() {
+        // A rotation-and-scale block (radius 0.9), a Jordan block (radius 0.5) and a nilpotent
+        // shift (radius 0).
+        let (c, s) = (0.9 * 0.3f64.cos(), 0.9 * 0.3f64.sin());
+        let table = [
+            (DMatrix::from_row_slice(2, 2, &[c, -s, s, c]), 0.9),
+            (DMatrix::from_row_slice(2, 2, &[0.5, 1e3, 0.0, 0.5]), 0.5),
+            (DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]), 0.0),
+        ];
+        for (m, want) in table {
+            let got = gelfand_radius(m);
+            assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        }
     }
 }
