@@ -43,10 +43,14 @@
 //! the estimates untouched. Terms whose design constant is exactly 0 are skipped, as the
 //! generated code omits them.
 
+mod estimator;
+pub mod kfilter;
 mod physical;
 mod reference;
 mod rules;
 mod surface;
+
+pub use estimator::{EstimatorDesign, Observer, design_observer, error_radius};
 
 pub use physical::{
     CONVERGENCE_TIME_CONSTANTS, Choice, LAYER_SAMPLES, MIN_POLE_SAMPLE_PRODUCT, SWITCHING_MARGIN,
@@ -63,8 +67,8 @@ pub use reference::{
 pub use surface::{coefficients_from_poles, eigenvalues, is_hurwitz, roots};
 
 use crate::model::{
-    FaultOutput, Gain, Loc, Model, ModelError, ModelErrors, Projection, Structure, Surface,
-    SwitchFunction,
+    EstimatorKind, FaultOutput, Gain, Loc, Model, ModelError, ModelErrors, Projection, Structure,
+    Surface, SwitchFunction,
 };
 use crate::reduce::NormalForm;
 use nalgebra::DMatrix;
@@ -134,12 +138,18 @@ pub struct Design {
     pub rationale: Vec<Choice>,
     /// Located warnings: the design works but is fragile (`gearforge check` prints them).
     pub warnings: Vec<ModelError>,
+    /// The state estimator when the model has `sensors` (the step then takes the sensor reading
+    /// instead of the state).
+    pub estimator: Option<EstimatorDesign>,
 }
 
 /// The largest |p| Ts a surface pole p may have: beyond it the sampled law (updated once per
 /// sample, u held) no longer approximates the continuous surface dynamics, and the loop loses
 /// the sliding mode or diverges.
 pub const MAX_POLE_SAMPLE_PRODUCT: f64 = 0.5;
+
+/// The estimator's bandwidth, when not given, as a multiple of the tracking bandwidth.
+pub const ESTIMATOR_BANDWIDTHS: f64 = 3.0;
 
 /// A plant-only model (or one missing a section) cannot be designed: one error per missing
 /// section, at the model's name.
@@ -516,6 +526,73 @@ pub fn design(
         errors.append(&mut sampled.errors);
         rationale.append(&mut sampled.rationale);
     }
+    let estimator = match model.sensors.first() {
+        Some(sensor) => {
+            let q = sensor.resolution();
+            let from = &sensor.body.value;
+            let designed = match spec.estimator.kind {
+                EstimatorKind::KFilter => {
+                    let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
+                    let delta = disturbance_bound(model, nf, disturbance).0;
+                    kfilter::design(&f, nf.theta_g.nominal, delta, q, bandwidth, ts).map(|k| {
+                        let poles: Vec<String> = k
+                            .poles
+                            .iter()
+                            .map(|&(re, im)| rules::show_root(re, im))
+                            .collect();
+                        rationale.push(Choice::new(
+                            "estimator",
+                            format!("kfilter, poles {}", poles.join(", ")),
+                            format!(
+                                "from `{from}` alone: the steady-state Kalman poles of the nominal \
+                                 train (input torque of intensity delta_d against the sensor's \
+                                 step^2 / 12) and {} x the bandwidth for the absorbed disturbance",
+                                kfilter::DISTURBANCE_POLE_BANDWIDTHS
+                            ),
+                        ));
+                        EstimatorDesign::KFilter(k)
+                    })
+                }
+                EstimatorKind::Observer => {
+                    let bw = spec
+                        .estimator
+                        .bandwidth
+                        .unwrap_or(ESTIMATOR_BANDWIDTHS * bandwidth);
+                    design_observer(nf, bw, ts, q)
+                        .map(|o| {
+                            rationale.push(Choice::new(
+                                "estimator",
+                                format!(
+                                    "observer at {} rad/s, error radius {:.6}",
+                                    sig(bw),
+                                    error_radius(&o)
+                                ),
+                                format!(
+                                    "from `{from}` alone; every eigenvalue of the nominal estimation \
+                                     error at exp(-bandwidth Ts) (controller.estimator.bandwidth, \
+                                     default {ESTIMATOR_BANDWIDTHS} x the tracking bandwidth)"
+                                ),
+                            ));
+                            EstimatorDesign::Observer(o)
+                        })
+                        .ok_or_else(|| "the observer's numbers overflow f64".to_owned())
+                }
+            };
+            match designed {
+                Ok(e) => Some(e),
+                Err(reason) => {
+                    errors.push(err(
+                        model,
+                        sensor.body.loc,
+                        "sensors",
+                        format!("no estimator can be designed from `{from}`: {reason}"),
+                    ));
+                    None
+                }
+            }
+        }
+        None => None,
+    };
     if !errors.is_empty() {
         return Err(ModelErrors::new(errors));
     }
@@ -545,5 +622,6 @@ pub fn design(
         g_bounds: (g.interval.lo(), g.interval.hi()),
         rationale,
         warnings,
+        estimator,
     })
 }

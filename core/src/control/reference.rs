@@ -1,6 +1,6 @@
 //! The reference controller: the discrete-time semantics of [`super::Design`].
 
-use super::Design;
+use super::{Design, EstimatorDesign, kfilter};
 use crate::model::FaultOutput;
 use crate::sim::Controller;
 
@@ -38,6 +38,28 @@ pub struct ReferenceController {
     saturated: u32,
     // Scratch, so that a step does not allocate.
     phi: Vec<f64>,
+    est: EstimatorState,
+}
+
+/// The estimator's state and scratch (empty without an estimator).
+#[derive(Clone, Debug, Default)]
+struct EstimatorState {
+    // K-filters: eta, lambda (n_a), the last reading and the last applied u; scratch.
+    eta: Vec<f64>,
+    lambda: Vec<f64>,
+    y_prev: f64,
+    u_prev: f64,
+    started: bool,
+    zhat: Vec<f64>,
+    pow: Vec<f64>,
+    next: Vec<f64>,
+    // The law's state estimate of the last step (n), and the disturbance estimate.
+    x: Vec<f64>,
+    disturbance: f64,
+    // Observer: the predicted state for this sample.
+    xh: Vec<f64>,
+    // theta_f and theta_g at the current estimates.
+    f: Vec<f64>,
 }
 
 impl ReferenceController {
@@ -46,14 +68,124 @@ impl ReferenceController {
         let rho = d.estimates.iter().map(|e| e.initial).collect();
         let m = d.estimates.len();
         ReferenceController {
-            d,
             rho,
             s: 0.0,
             u_last: 0.0,
             faults: 0,
             saturated: 0,
+            est: EstimatorState::new(&d),
             phi: vec![0.0; m],
+            d,
         }
+    }
+
+    /// The law's state estimate (y .. y^(n-1)) the last step used, and the estimate of the
+    /// disturbance (normal-form units, 0 for the observer); `None` without an estimator.
+    pub fn state_estimate(&self) -> Option<(&[f64], f64)> {
+        self.d
+            .estimator
+            .as_ref()
+            .map(|_| (&self.est.x[..], self.est.disturbance))
+    }
+
+    /// theta_f, theta_g at the current estimates (into the scratch `f`).
+    fn coefficients(&mut self) -> f64 {
+        let d = &self.d;
+        self.est.f.copy_from_slice(&d.known_f);
+        let mut g = d.known_g;
+        for (l, rho) in self.rho.iter().enumerate() {
+            for (t, r) in self.est.f.iter_mut().zip(&d.regressor[l]) {
+                *t += rho * r;
+            }
+            g += rho * d.input_regressor[l];
+        }
+        if d.projection {
+            g = project(g, d.g_bounds.0, d.g_bounds.1);
+        }
+        g
+    }
+
+    /// One step from the sensor reading `y`: the estimator, then the law at its estimate.
+    fn step_output(&mut self, w: &[f64], y: f64) -> f64 {
+        let n = self.d.order;
+        self.faults = 0;
+        if w.len() < n + 1 || w[..=n].iter().chain([&y]).any(|v| !v.is_finite()) {
+            self.faults |= FAULT_NONFINITE_INPUT;
+            return self.fault_u();
+        }
+        let g = self.coefficients();
+        let mut est = std::mem::take(&mut self.est);
+        let d_hat = match self.d.estimator.as_ref() {
+            Some(EstimatorDesign::KFilter(kf)) => {
+                if !est.started {
+                    kf.rest(y, &mut est.eta);
+                    est.y_prev = y;
+                    est.started = true;
+                }
+                kfilter::advance(
+                    kf,
+                    &mut est.eta,
+                    &mut est.lambda,
+                    est.y_prev,
+                    y,
+                    est.u_prev,
+                    &mut est.next,
+                );
+                kfilter::estimate(
+                    kf,
+                    &est.eta,
+                    &est.lambda,
+                    &est.f,
+                    g,
+                    &mut est.pow,
+                    &mut est.next,
+                    &mut est.zhat,
+                );
+                kfilter::chain(&est.zhat, &est.f, &mut est.x)
+            }
+            Some(EstimatorDesign::Observer(o)) => {
+                if !est.started {
+                    est.xh[0] = y;
+                    est.started = true;
+                }
+                let innovation = y - est.xh[0];
+                for (i, xb) in est.x.iter_mut().enumerate() {
+                    *xb = est.xh[i] + o.gain[i] * innovation;
+                }
+                0.0
+            }
+            None => 0.0,
+        };
+        est.disturbance = d_hat;
+        let rho_before = self.rho.clone();
+        let u = self.step_state(w, &est.x, d_hat);
+        // The filters take the applied u; the observer predicts the next sample.
+        est.y_prev = y;
+        est.u_prev = u;
+        if let Some(EstimatorDesign::Observer(o)) = self.d.estimator.as_ref() {
+            let d = &self.d;
+            for i in 0..n {
+                let mut acc = o.gamma[i] * u;
+                for (p, xj) in o.phi[i].iter().zip(&est.x) {
+                    acc += p * xj;
+                }
+                if i == n - 1 {
+                    // The adapted estimates' correction, to first order in T_s.
+                    let mut corr = 0.0;
+                    for (l, rho) in rho_before.iter().enumerate() {
+                        let mut px = d.input_regressor[l] * u;
+                        for (r, xi) in d.regressor[l].iter().zip(&est.x) {
+                            px += r * xi;
+                        }
+                        corr += (rho - d.estimates[l].nominal) * px;
+                    }
+                    acc += d.sample_time * corr;
+                }
+                est.xh[i] = acc;
+            }
+        }
+        self.est = est;
+        u
     }
 
     /// The design it implements.
@@ -105,16 +237,65 @@ impl Controller for ReferenceController {
         self.u_last = 0.0;
         self.faults = 0;
         self.saturated = 0;
+        self.est = EstimatorState::new(&self.d);
     }
 
+    /// `x` is the normal-form state, or with an estimator the sensor reading `[y]`.
     fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
-        let d = &self.d;
-        let n = d.order;
+        let n = self.d.order;
+        if self.d.estimator.is_some() {
+            return match x.first() {
+                Some(y) => self.step_output(w, *y),
+                None => {
+                    self.faults = FAULT_NONFINITE_INPUT;
+                    self.fault_u()
+                }
+            };
+        }
         self.faults = 0;
         if w.len() < n + 1 || x.len() < n || w[..=n].iter().chain(&x[..n]).any(|v| !v.is_finite()) {
             self.faults |= FAULT_NONFINITE_INPUT;
             return self.fault_u();
         }
+        self.step_state(w, x, 0.0)
+    }
+
+    fn surface(&self) -> f64 {
+        self.s
+    }
+
+    fn estimates(&self) -> &[f64] {
+        &self.rho
+    }
+}
+
+impl EstimatorState {
+    fn new(d: &Design) -> Self {
+        let n = d.order;
+        let na = match &d.estimator {
+            Some(EstimatorDesign::KFilter(k)) => k.order(),
+            _ => 0,
+        };
+        EstimatorState {
+            eta: vec![0.0; na],
+            lambda: vec![0.0; na],
+            zhat: vec![0.0; na],
+            pow: vec![0.0; na],
+            next: vec![0.0; na],
+            x: vec![0.0; n],
+            xh: vec![0.0; n],
+            f: vec![0.0; n],
+            ..Default::default()
+        }
+    }
+}
+
+impl ReferenceController {
+    /// One step of the law at the state `x` (measured, or estimated), with `d_hat` the
+    /// estimated disturbance (normal-form units) the law compensates.
+    fn step_state(&mut self, w: &[f64], x: &[f64], d_hat: f64) -> f64 {
+        let d = &self.d;
+        let n = d.order;
         // Surface and the known part of the law.
         let mut s = w[n - 1] - x[n - 1];
         let mut v = w[n];
@@ -125,7 +306,7 @@ impl Controller for ReferenceController {
             v += d.surface[k] * ek1;
         }
         v += d.beta * d.switching.eval(s, d.width);
-        let mut num = v;
+        let mut num = v - d_hat;
         for (c, xi) in d.known_f.iter().zip(x) {
             num -= c * xi;
         }
@@ -192,13 +373,5 @@ impl Controller for ReferenceController {
             }
         }
         u
-    }
-
-    fn surface(&self) -> f64 {
-        self.s
-    }
-
-    fn estimates(&self) -> &[f64] {
-        &self.rho
     }
 }

@@ -465,7 +465,7 @@ fn disturbance_key(d: &Disturbance) -> &'static str {
 }
 
 /// A root as `re` or `re+imi`.
-fn show_root(re: f64, im: f64) -> String {
+pub(super) fn show_root(re: f64, im: f64) -> String {
     if im.abs() < 1e-12 {
         format!("{re:.6}")
     } else {

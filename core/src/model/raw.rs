@@ -67,8 +67,24 @@ pub(crate) struct RawModel {
     pub normal_form: Option<S<RawNormalForm>>,
     pub disturbance: Option<S<RawDisturbance>>,
     pub controller: Option<S<RawController>>,
+    pub sensors: Option<S<Vec<S<RawSensor>>>>,
     #[serde(default)]
     pub scenarios: RawMap<S<RawScenario>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawSensor {
+    pub body: S<String>,
+    pub kind: S<String>,
+    pub counts_per_rev: Option<S<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawEstimator {
+    pub kind: Option<S<String>>,
+    pub bandwidth: Option<S<f64>>,
 }
 
 /// `{ value: x, unit }` or `{ nominal: x, range: [lo, hi], unit }`.
@@ -156,6 +172,7 @@ pub(crate) struct RawController {
     pub actuator_limit: Option<S<f64>>,
     pub fault_output: Option<S<String>>,
     pub saturation_fault_after: Option<S<f64>>,
+    pub estimator: Option<S<RawEstimator>>,
 }
 
 #[derive(Debug, Deserialize)]

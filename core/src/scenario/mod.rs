@@ -394,6 +394,7 @@ impl Setup {
             .disturbance(self.noise.as_mut())
             .measurement(self.measurement.as_mut())
             .jitter(self.jitter.as_mut())
+            .sensor(self.design.estimator.as_ref().map(|e| e.resolution()))
             .run(ctrl)
             .map_err(|e| e.to_string())
     }

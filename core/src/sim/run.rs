@@ -310,6 +310,7 @@ pub struct Simulation<'a, P: Plant + ?Sized, R: Reference + ?Sized> {
     disturbance: Option<&'a mut Noise>,
     measurement: Option<&'a mut Noise>,
     jitter: Option<&'a mut Noise>,
+    sensor: Option<f64>,
 }
 
 impl<P: Plant + ?Sized, R: Reference + ?Sized> fmt::Debug for Simulation<'_, P, R> {
@@ -320,6 +321,7 @@ impl<P: Plant + ?Sized, R: Reference + ?Sized> fmt::Debug for Simulation<'_, P, 
             .field("disturbance", &self.disturbance)
             .field("measurement", &self.measurement)
             .field("jitter", &self.jitter)
+            .field("sensor", &self.sensor)
             .finish_non_exhaustive()
     }
 }
@@ -348,7 +350,16 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             disturbance: None,
             measurement: None,
             jitter: None,
+            sensor: None,
         }
+    }
+
+    /// The controller sees one angle sensor on the output instead of the state: y plus the
+    /// measurement noise, quantised to `resolution` rad (an encoder; 0: an ideal angle), as the
+    /// one-entry measurement `[y_measured]`.
+    pub fn sensor(mut self, resolution: Option<f64>) -> Self {
+        self.sensor = resolution;
+        self
     }
 
     /// Starts from `x0` (`plant.dim()` finite entries, checked by [`run`](Simulation::run))
@@ -458,6 +469,7 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             mut disturbance,
             mut measurement,
             mut jitter,
+            sensor,
         } = self;
         let (samples, substeps) = cfg.validate()?;
         let n = plant.order();
@@ -534,7 +546,15 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                 }
             }
             reference.eval(t, &mut wbuf);
-            let u = ctrl.step(&wbuf, &meas);
+            let u = match sensor {
+                Some(q) => {
+                    if q > 0.0 {
+                        meas[0] = (meas[0] / q).round() * q;
+                    }
+                    ctrl.step(&wbuf, &meas[..1])
+                }
+                None => ctrl.step(&wbuf, &meas),
+            };
             if !u.is_finite() {
                 trace.diverged_at = Some(t);
                 break;

@@ -61,6 +61,10 @@ pub struct Model {
     pub disturbance: Option<Disturbance>,
     /// The controller design (absent in a plant-only model, which derives but does not design).
     pub controller: Option<ControllerSpec>,
+    /// What the controller measures: empty for the whole normal-form state (ideal sensors of
+    /// every derivative), or one angle sensor on the output, from which the generated code
+    /// estimates the state.
+    pub sensors: Vec<Sensor>,
     /// Named simulation set-ups (sorted by name).
     pub scenarios: BTreeMap<String, Scenario>,
 }
@@ -362,9 +366,71 @@ pub struct ControllerSpec {
     pub fault_output: FaultOutput,
     /// Raise a fault flag when u stays clamped at the actuator limit longer than this (s).
     pub saturation_fault_after: Option<Located<f64>>,
+    /// How the state is estimated when the model has `sensors`.
+    pub estimator: EstimatorSpec,
     /// Where `controller:` is.
     pub loc: Loc,
 }
+
+/// A sensor of an angle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sensor {
+    /// The body (or coordinate) whose angle it measures.
+    pub body: Located<String>,
+    /// Its kind.
+    pub kind: SensorKind,
+    /// Counts per revolution of an encoder (a positive whole number).
+    pub counts_per_rev: Option<Located<f64>>,
+}
+
+impl Sensor {
+    /// The quantisation step in rad (2 pi / counts), 0 for an ideal angle sensor.
+    pub fn resolution(&self) -> f64 {
+        self.counts_per_rev
+            .as_ref()
+            .map_or(0.0, |c| std::f64::consts::TAU / c.value)
+    }
+}
+
+/// `sensors[].kind`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SensorKind {
+    /// An incremental encoder: the angle quantised to `counts_per_rev`.
+    Encoder,
+    /// An ideal angle sensor (no quantisation).
+    Angle,
+}
+
+keywords!(SensorKind {
+    Encoder => "encoder",
+    Angle => "angle",
+});
+
+/// `controller.estimator:` how the state is estimated from the sensor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EstimatorSpec {
+    /// The method.
+    pub kind: EstimatorKind,
+    /// The estimator's bandwidth (rad/s); `None`: 3 times the tracking bandwidth.
+    pub bandwidth: Option<f64>,
+}
+
+/// `controller.estimator.kind`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EstimatorKind {
+    /// Kreisselmeier filters of y and u on the disturbance-absorbing model: the estimate is
+    /// affine in the adapted coefficients, and its error decays with the filter's poles for
+    /// every coefficient in the box.
+    KFilter,
+    /// A current-estimator observer of the nominal normal form (the comparison method: its
+    /// error equation depends on how far the true coefficients are from nominal).
+    Observer,
+}
+
+keywords!(EstimatorKind {
+    KFilter => "kfilter",
+    Observer => "observer",
+});
 
 /// `fault_output:`, what the controller outputs on a sample whose inputs (or result) are not
 /// finite: a broken sensor must not keep the drive at its last, possibly full, torque.

@@ -76,6 +76,28 @@ impl Ctx<'_> {
             );
             limit_ok = false;
         }
+        let estimator = match &c.estimator {
+            Some(e) => {
+                let kind = self.choice(
+                    e.value.kind.as_ref(),
+                    "controller.estimator.kind",
+                    EstimatorKind::KFilter,
+                );
+                let bandwidth = self
+                    .opt_num(
+                        e.value.bandwidth.as_ref(),
+                        "controller.estimator.bandwidth",
+                        Rule::Positive,
+                        &mut limit_ok,
+                    )
+                    .map(|b| b.value);
+                kind.map(|kind| EstimatorSpec { kind, bandwidth })
+            }
+            None => Some(EstimatorSpec {
+                kind: EstimatorKind::KFilter,
+                bandwidth: None,
+            }),
+        };
         if !limit_ok {
             return None;
         }
@@ -87,6 +109,7 @@ impl Ctx<'_> {
             actuator_limit,
             fault_output: fault_output?,
             saturation_fault_after,
+            estimator: estimator?,
             loc: loc_of(raw),
         })
     }
@@ -516,5 +539,101 @@ impl Ctx<'_> {
             }
             None => None,
         }
+    }
+}
+
+impl Ctx<'_> {
+    /// `sensors:`: one angle sensor (an encoder, or an ideal angle) on the output.
+    pub(super) fn sensors(
+        &mut self,
+        raw: &S<Vec<S<RawSensor>>>,
+        plant: Option<&Plant>,
+    ) -> Option<Vec<Sensor>> {
+        let mut out = Some(Vec::new());
+        if raw.value.len() != 1 {
+            self.err(
+                loc_of(raw),
+                "sensors",
+                format!(
+                    "give one sensor, an angle sensor on the output (found {}); estimation from \
+                     several sensors is not supported yet",
+                    raw.value.len()
+                ),
+            );
+            return None;
+        }
+        let output = plant.map(|p| match p {
+            Plant::Train(t) => t.output.value.clone(),
+            Plant::Equations(e) => e.output.value.clone(),
+            Plant::NormalForm(_) => "y".to_owned(),
+        });
+        for (i, r) in raw.value.iter().enumerate() {
+            let key = format!("sensors[{i}]");
+            let kind = self.choice(
+                Some(&r.value.kind),
+                &format!("{key}.kind"),
+                SensorKind::Encoder,
+            );
+            if let Some(o) = &output
+                && r.value.body.value != *o
+            {
+                self.err(
+                    loc_of(&r.value.body),
+                    format!("{key}.body"),
+                    format!(
+                        "the sensor must measure the output `{o}`; sensors on other bodies are not \
+                         supported yet"
+                    ),
+                );
+                out = None;
+            }
+            let counts = match (&r.value.counts_per_rev, kind) {
+                (Some(c), Some(SensorKind::Encoder)) => {
+                    let c = self.num(c, &format!("{key}.counts_per_rev"), Rule::Positive);
+                    if let Some(c) = &c
+                        && (c.value.fract() != 0.0 || c.value > 4_294_967_296.0)
+                    {
+                        self.err(
+                            c.loc,
+                            format!("{key}.counts_per_rev"),
+                            format!(
+                                "counts per revolution must be a whole number up to 2^32, not {}",
+                                c.value
+                            ),
+                        );
+                        out = None;
+                    }
+                    c
+                }
+                (None, Some(SensorKind::Encoder)) => {
+                    self.err(
+                        loc_of(r),
+                        format!("{key}.counts_per_rev"),
+                        "an encoder needs `counts_per_rev`, e.g. `counts_per_rev: 131072` (17 bits)",
+                    );
+                    out = None;
+                    None
+                }
+                (Some(c), Some(SensorKind::Angle)) => {
+                    self.err(
+                        loc_of(c),
+                        format!("{key}.counts_per_rev"),
+                        "an ideal angle sensor has no counts; use `kind: encoder`",
+                    );
+                    out = None;
+                    None
+                }
+                _ => None,
+            };
+            match (kind, out.as_mut()) {
+                (Some(kind), Some(o)) => o.push(Sensor {
+                    body: located(&r.value.body),
+                    kind,
+                    counts_per_rev: counts,
+                }),
+                _ => out = None,
+            }
+        }
+        out
     }
 }

@@ -415,6 +415,10 @@ impl<'a> Ctx<'a> {
             Some(c) => self.controller(c, order).map(Some),
             None => Some(None),
         };
+        let sensors = match &raw.sensors {
+            Some(s) => self.sensors(s, plant.as_ref()),
+            None => Some(Vec::new()),
+        };
         // Scenarios run the designed controller: name every missing section at once.
         let missing = missing_sections(raw.disturbance.is_some(), raw.controller.is_some());
         if let (Some(first), false) = (raw.scenarios.0.first().map(|(k, _)| k), missing.is_empty())
@@ -465,6 +469,7 @@ impl<'a> Ctx<'a> {
             plant: plant?,
             disturbance: disturbance?,
             controller: controller?,
+            sensors: sensors?,
             scenarios,
         })
     }

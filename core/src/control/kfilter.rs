@@ -1,0 +1,430 @@
+//! Kreisselmeier filters (K-filters) on the disturbance-absorbing model: the state the law
+//! needs, from y and the applied u only (docs/method.md, section 3.6).
+//!
+//! The normal form y^(n) = theta_f.(y .. y^(n-1)) + theta_g u + d is the transfer function
+//! theta_g / a(s), a(s) = s^n - theta_f[n-1] s^(n-1) - .. - theta_f[0]. A constant d is absorbed
+//! by writing it as s a(s) y = s b(s) u: order n_a = n + 1, in observer form
+//!
+//! ```text
+//! z' = A z - abar y + bbar u,  y = z_1,  (A z)_i = z_(i+1),
+//! abar = coefficients of s a(s) (abar_0 = 0),  bbar = theta_g e_n
+//! ```
+//!
+//! With a fixed Hurwitz A0 = A - k e_1^T (characteristic polynomial s^n_a + k_1 s^(n_a-1) + ..),
+//! the filters `eta' = A0 eta + e_(n_a) y` and `lambda' = A0 lambda + e_(n_a) u` give
+//!
+//! ```text
+//! zhat = theta_g A0 lambda - abar(A0) eta = theta_g A0 lambda - A0^(n_a) eta + sum_i theta_f[i-1] A0^i eta
+//! ```
+//!
+//! whose error obeys eps' = A0 eps for every theta: the filters do not depend on the unknown
+//! coefficients, and the estimate is affine in them, so the adapted estimates enter it exactly.
+//! From zhat: y^(0) = zhat_1, y^(i) = zhat_(i+1) + sum_(j=1..i) theta_f[n-j] y^(i-j), and the
+//! disturbance estimate (normal-form units) is zhat_(n+1).
+//!
+//! A0's poles are those of the steady-state Kalman filter of the nominal n-th order model
+//! (white torque at the input, of intensity the disturbance bound, against the sensor's
+//! quantisation noise q^2 / 12), plus one real pole for the absorbed disturbance.
+
+use nalgebra::{DMatrix, DVector};
+
+/// The disturbance pole, as a multiple of the tracking bandwidth.
+pub const DISTURBANCE_POLE_BANDWIDTHS: f64 = 5.0;
+
+/// The largest |p| T_s of a filter pole: faster poles make the first-order hold of y a poor
+/// interpolation (the estimate then carries the hold error amplified by p^i).
+pub const MAX_FILTER_POLE_SAMPLE_PRODUCT: f64 = 0.3;
+
+/// The largest |p| T_s the Kalman part may have: the measurement noise is raised until it is
+/// met (a sensor finer than the sample time can use is treated as coarser).
+pub const KALMAN_POLE_SAMPLE_PRODUCT: f64 = 0.2;
+
+/// The largest modulus of a list of poles.
+fn fastest_of(poles: &[(f64, f64)]) -> f64 {
+    poles.iter().fold(0.0f64, |m, p| m.max(p.0.hypot(p.1)))
+}
+
+/// A designed K-filter.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KFilter {
+    /// The filter's poles (re, im), rad/s.
+    pub poles: Vec<(f64, f64)>,
+    /// k_1 .. k_(n_a): A0 = A - k e_1^T.
+    pub k: Vec<f64>,
+    /// exp(A0 T_s), n_a x n_a, row-major.
+    pub phi: Vec<Vec<f64>>,
+    /// The weights of y_(k-1) and y_k (first-order hold) and of u_(k-1) (zero-order hold) in
+    /// the filters' update: the input enters at e_(n_a).
+    pub g_prev: Vec<f64>,
+    /// See `g_prev`.
+    pub g_now: Vec<f64>,
+    /// See `g_prev`.
+    pub g_u: Vec<f64>,
+    /// The sensor's quantisation step (rad), 0 for an ideal angle sensor.
+    pub resolution: f64,
+}
+
+impl KFilter {
+    /// The filter order n_a = n + 1.
+    pub fn order(&self) -> usize {
+        self.k.len()
+    }
+
+    /// `out = A0 v` (a companion matrix: n_a multiplications).
+    pub fn apply_a0(&self, v: &[f64], out: &mut [f64]) {
+        let na = self.k.len();
+        for i in 0..na {
+            let next = if i + 1 < na { v[i + 1] } else { 0.0 };
+            out[i] = next - self.k[i] * v[0];
+        }
+    }
+
+    /// eta at rest for a constant y (eta' = 0): what the filter is started from, so that the
+    /// first samples do not see a step from 0 to y.
+    pub fn rest(&self, y: f64, eta: &mut [f64]) {
+        // A0 v = -e_na y: v_(i+1) = k_i v_1, k_na v_1 = y.
+        let na = self.k.len();
+        let v1 = y / self.k[na - 1];
+        eta[0] = v1;
+        for i in 1..na {
+            eta[i] = self.k[i - 1] * v1;
+        }
+    }
+}
+
+/// Designs the K-filter of an n-th order normal form: `f`, `g` the nominal theta_f, theta_g,
+/// `disturbance` the disturbance bound (normal-form units), `resolution` the sensor's step (rad,
+/// 0 for an ideal sensor), `bandwidth` the tracking bandwidth (rad/s). `Err` with the reason.
+pub fn design(
+    f: &[f64],
+    g: f64,
+    disturbance: f64,
+    resolution: f64,
+    bandwidth: f64,
+    ts: f64,
+) -> Result<KFilter, String> {
+    let n = f.len();
+    // The measurement noise: the quantisation's q^2 / 12, raised (by factors of 4) until the
+    // Kalman poles are slow enough for the sample time; an ideal sensor starts from 1e-24 rad^2.
+    let mut r = (resolution * resolution / 12.0).max(1e-24);
+    let mut poles = loop {
+        // A Riccati solution that is inaccurate (an unstable filter) or poles too fast for the
+        // sample time both mean: less trust in the sensor.
+        match kalman_poles(f, g, disturbance, r, bandwidth, ts) {
+            Ok(p) if fastest_of(&p) * ts <= KALMAN_POLE_SAMPLE_PRODUCT => break p,
+            Ok(_) | Err(_) if r < 1.0 => r *= 4.0,
+            Ok(_) => return Err("no estimator pole is slow enough for the sample time".to_owned()),
+            Err(e) => return Err(e),
+        }
+    };
+    poles.push((-DISTURBANCE_POLE_BANDWIDTHS * bandwidth, 0.0));
+    poles.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    let fastest = fastest_of(&poles);
+    if fastest * ts > MAX_FILTER_POLE_SAMPLE_PRODUCT {
+        return Err(format!(
+            "the estimator's fastest pole, {fastest:.4e} rad/s, times the sample time is {:.3}, \
+             above {MAX_FILTER_POLE_SAMPLE_PRODUCT}: sample faster",
+            fastest * ts
+        ));
+    }
+    let na = n + 1;
+    let k = real_polynomial(&poles);
+    // Scaled coordinates: zs_i = z_i / omega^(i-1), so that every entry of A0 is of the order
+    // of omega (the exponential is then accurate).
+    let omega = fastest.max(bandwidth);
+    let sc = |i: usize| omega.powi(i as i32);
+    let mut m = DMatrix::<f64>::zeros(na + 2, na + 2);
+    for i in 0..na {
+        if i + 1 < na {
+            m[(i, i + 1)] = omega * ts;
+        }
+        m[(i, 0)] = -k[i] / sc(i) * ts;
+    }
+    // Input at e_na, scaled: 1 / omega^(na-1).
+    m[(na - 1, na)] = ts / sc(na - 1);
+    m[(na, na + 1)] = 1.0;
+    let e = m.exp();
+    let phi: Vec<Vec<f64>> = (0..na)
+        .map(|i| (0..na).map(|j| e[(i, j)] * sc(i) / sc(j)).collect())
+        .collect();
+    let gamma1: Vec<f64> = (0..na).map(|i| e[(i, na)] * sc(i)).collect();
+    let gamma2: Vec<f64> = (0..na).map(|i| e[(i, na + 1)] * sc(i)).collect();
+    let g_prev: Vec<f64> = gamma1.iter().zip(&gamma2).map(|(a, b)| a - b).collect();
+    let kf = KFilter {
+        poles,
+        k,
+        phi,
+        g_prev,
+        g_now: gamma2,
+        g_u: gamma1,
+        resolution,
+    };
+    let finite = kf
+        .phi
+        .iter()
+        .flatten()
+        .chain(&kf.g_prev)
+        .chain(&kf.g_now)
+        .chain(&kf.k)
+        .all(|v| v.is_finite());
+    if finite {
+        Ok(kf)
+    } else {
+        Err("the estimator's numbers overflow f64".to_owned())
+    }
+}
+
+/// The monic real polynomial with the given roots (conjugate pairs listed once, with im > 0,
+/// or both: entries with im < 0 are skipped): k_1 .. k_m of s^m + k_1 s^(m-1) + .. + k_m.
+fn real_polynomial(poles: &[(f64, f64)]) -> Vec<f64> {
+    // c: lowest degree first.
+    let mut c = vec![1.0];
+    let mul = |c: &Vec<f64>, q: &[f64]| {
+        let mut out = vec![0.0; c.len() + q.len() - 1];
+        for (i, a) in c.iter().enumerate() {
+            for (j, b) in q.iter().enumerate() {
+                out[i + j] += a * b;
+            }
+        }
+        out
+    };
+    for &(re, im) in poles {
+        if im < 0.0 {
+            continue;
+        }
+        c = if im > 0.0 {
+            mul(&c, &[re * re + im * im, -2.0 * re, 1.0])
+        } else {
+            mul(&c, &[-re, 1.0])
+        };
+    }
+    c.pop();
+    c.reverse();
+    c
+}
+
+/// The poles of the steady-state Kalman filter of the nominal n-th order model in observer form
+/// with y measured every T_s: process noise a white input of standard deviation
+/// `disturbance / g` per sample (`disturbance` in normal-form units), measurement noise
+/// variance `r` (rad^2). The discrete Riccati
+/// equation is solved by doubling in time-scaled coordinates; the continuous poles are
+/// ln(z) / T_s of the discrete filter's eigenvalues z. Conjugate pairs are both listed.
+fn kalman_poles(
+    f: &[f64],
+    g: f64,
+    disturbance: f64,
+    r: f64,
+    bandwidth: f64,
+    ts: f64,
+) -> Result<Vec<(f64, f64)>, String> {
+    let n = f.len();
+    // Time scaled by omega (tau = omega t): the companion entries become f_k / omega^(n-k).
+    let omega = mode_scale(f).max(bandwidth);
+    let mut a = DMatrix::<f64>::zeros(n + 1, n + 1);
+    for i in 0..n.saturating_sub(1) {
+        a[(i, i + 1)] = 1.0;
+    }
+    for (k, fk) in f.iter().enumerate() {
+        a[(n - 1, k)] = fk / omega.powi((n - k) as i32);
+    }
+    a[(n - 1, n)] = g / omega.powi(n as i32);
+    let h = ts * omega;
+    let e = (a * h).exp();
+    let phi = e.view((0, 0), (n, n)).into_owned();
+    let b = e.view((0, n), (n, 1)).into_owned();
+    // The process noise: a white input of standard deviation delta_d / theta_g per sample
+    // (intensity (delta_d / theta_g)^2 T_s), entering as u does: Q = b b^T (delta_d / theta_g)^2
+    // with b the input's discretised column (a similarity of the unscaled one: y is unscaled).
+    let sigma2 = (disturbance / g).powi(2).max(f64::MIN_POSITIVE);
+    let q = &b * b.transpose() * sigma2;
+    let mut c = DMatrix::<f64>::zeros(1, n);
+    c[(0, 0)] = 1.0;
+    let p = dare(&phi, &c, &q, r).ok_or_else(|| {
+        "the estimator's Riccati equation did not converge (is the train observable from \
+         its output?)"
+            .to_owned()
+    })?;
+    // Predictor gain and the filter's eigenvalues.
+    let s = (&c * &p * c.transpose())[(0, 0)] + r;
+    let l = &phi * &p * c.transpose() / s;
+    let closed = &phi - &l * &c;
+    let z = super::eigenvalues(closed).ok_or("the estimator's poles could not be computed")?;
+    let mut poles = Vec::with_capacity(n);
+    for (re, im) in z {
+        let modulus = re.hypot(im);
+        if !(modulus > 0.0 && modulus < 1.0) {
+            return Err(format!(
+                "the estimator is not stable (an eigenvalue of modulus {modulus:.6})"
+            ));
+        }
+        poles.push((modulus.ln() / ts, im.atan2(re) / ts));
+    }
+    Ok(poles)
+}
+
+/// The time scale of a companion polynomial: max over k of |f_k|^(1 / (n - k)), the size of its
+/// roots to within a factor of n.
+fn mode_scale(f: &[f64]) -> f64 {
+    let n = f.len();
+    f.iter()
+        .enumerate()
+        .map(|(k, c)| c.abs().powf(1.0 / (n - k) as f64))
+        .fold(0.0, f64::max)
+}
+
+/// The stabilising solution P of the filter Riccati equation
+/// P = Phi P Phi^T + Q - Phi P C^T (C P C^T + r)^-1 C P Phi^T, by the structured doubling
+/// algorithm (quadratic convergence); `None` if it does not converge in 100 doublings.
+fn dare(phi: &DMatrix<f64>, c: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Option<DMatrix<f64>> {
+    let n = phi.nrows();
+    let eye = DMatrix::<f64>::identity(n, n);
+    let mut ak = phi.transpose();
+    let mut gk = c.transpose() * c / r;
+    let mut hk = q.clone();
+    for _ in 0..100 {
+        let w = (&eye + &gk * &hk).try_inverse()?;
+        let a_next = &ak * &w * &ak;
+        let g_next = &gk + &ak * &w * &gk * ak.transpose();
+        let h_next = &hk + ak.transpose() * &hk * &w * &ak;
+        let change = (&h_next - &hk).norm() / h_next.norm().max(f64::MIN_POSITIVE);
+        ak = a_next;
+        gk = g_next;
+        hk = h_next;
+        if !hk.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        if change < 1e-13 {
+            return Some((&hk + hk.transpose()) / 2.0);
+        }
+    }
+    None
+}
+
+/// The estimate zhat (n_a entries) from the filters and the coefficient estimates, with `pow`
+/// scratch of n_a entries and `next` another: zhat = g A0 lambda - A0^n_a eta +
+/// sum_(i=1..n) f[i-1] A0^i eta.
+pub fn estimate(
+    kf: &KFilter,
+    eta: &[f64],
+    lambda: &[f64],
+    f: &[f64],
+    g: f64,
+    pow: &mut [f64],
+    next: &mut [f64],
+    zhat: &mut [f64],
+) {
+    let na = kf.order();
+    kf.apply_a0(lambda, next);
+    for i in 0..na {
+        zhat[i] = g * next[i];
+    }
+    pow.copy_from_slice(eta);
+    for i in 1..=na {
+        kf.apply_a0(pow, next);
+        pow.copy_from_slice(next);
+        let c = if i == na { -1.0 } else { f[i - 1] };
+        for j in 0..na {
+            zhat[j] += c * pow[j];
+        }
+    }
+}
+
+/// The law's state y .. y^(n-1) from zhat and theta_f (see the module notes); returns the
+/// disturbance estimate zhat_(n+1).
+pub fn chain(zhat: &[f64], f: &[f64], x: &mut [f64]) -> f64 {
+    let n = f.len();
+    for i in 0..n {
+        let mut v = zhat[i];
+        for j in 1..=i {
+            v += f[n - j] * x[i - j];
+        }
+        x[i] = v;
+    }
+    zhat[n]
+}
+
+/// The filters' update over one sample: `eta = Phi eta + g_prev y_prev + g_now y`,
+/// `lambda = Phi lambda + g_u u_prev`, with `tmp` scratch of n_a entries.
+pub fn advance(
+    kf: &KFilter,
+    eta: &mut [f64],
+    lambda: &mut [f64],
+    y_prev: f64,
+    y: f64,
+    u_prev: f64,
+    tmp: &mut [f64],
+) {
+    let na = kf.order();
+    let phi = DMatrix::from_fn(na, na, |i, j| kf.phi[i][j]);
+    let mv = |v: &[f64]| phi.clone() * DVector::from_column_slice(v);
+    let e = mv(eta);
+    for i in 0..na {
+        tmp[i] = e[i] + kf.g_prev[i] * y_prev + kf.g_now[i] * y;
+    }
+    eta.copy_from_slice(tmp);
+    let l = mv(lambda);
+    for i in 0..na {
+        lambda[i] = l[i] + kf.g_u[i] * u_prev;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polynomial_from_conjugate_pairs() {
+        // (s + 1)(s^2 + 2 s + 5) = s^3 + 3 s^2 + 7 s + 5.
+        let k = real_polynomial(&[(-1.0, 0.0), (-1.0, 2.0), (-1.0, -2.0)]);
+        assert_eq!(k, vec![3.0, 7.0, 5.0]);
+    }
+
+    #[test]
+    fn the_estimate_is_exact_for_the_true_coefficients_after_the_transient() {
+        // y'' = -4 y - 0.4 y' + 2 u + d with d = 0.3, u = sin t: the filters' estimate of
+        // (y, y') and of d converges to the truth (error decaying with A0's poles).
+        let f = [-4.0, -0.4];
+        let g = 2.0;
+        let ts = 1e-4;
+        let kf = design(&f, g, 0.3, 0.0, 10.0, ts).unwrap();
+        let na = kf.order();
+        let (mut eta, mut lambda) = (vec![0.0; na], vec![0.0; na]);
+        let (mut pow, mut next, mut zhat, mut tmp) =
+            (vec![0.0; na], vec![0.0; na], vec![0.0; na], vec![0.0; na]);
+        let mut x = [0.1, 0.0];
+        let d = 0.3;
+        let (mut y_prev, mut u_prev) = (x[0], 0.0);
+        kf.rest(x[0], &mut eta);
+        let mut err = (0.0f64, 0.0f64, 0.0f64);
+        let steps = 200_000;
+        for k in 0..steps {
+            let t = k as f64 * ts;
+            advance(&kf, &mut eta, &mut lambda, y_prev, x[0], u_prev, &mut tmp);
+            estimate(&kf, &eta, &lambda, &f, g, &mut pow, &mut next, &mut zhat);
+            let mut xh = [0.0; 2];
+            let dh = chain(&zhat, &f, &mut xh);
+            if k > steps / 2 {
+                err.0 = err.0.max((xh[0] - x[0]).abs());
+                err.1 = err.1.max((xh[1] - x[1]).abs());
+                err.2 = err.2.max((dh - d).abs());
+            }
+            let u = t.sin();
+            let y_now = x[0];
+            // The plant over the sample, u held (RK4 with 10 substeps).
+            let rhs = |x: [f64; 2]| [x[1], f[0] * x[0] + f[1] * x[1] + g * u + d];
+            let h = ts / 10.0;
+            for _ in 0..10 {
+                let k1 = rhs(x);
+                let k2 = rhs([x[0] + h / 2.0 * k1[0], x[1] + h / 2.0 * k1[1]]);
+                let k3 = rhs([x[0] + h / 2.0 * k2[0], x[1] + h / 2.0 * k2[1]]);
+                let k4 = rhs([x[0] + h * k3[0], x[1] + h * k3[1]]);
+                for i in 0..2 {
+                    x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+                }
+            }
+            y_prev = y_now;
+            u_prev = u;
+        }
+        assert!(err.0 < 1e-8 && err.1 < 1e-6 && err.2 < 1e-5, "{err:?}");
+    }
+}
