@@ -59,6 +59,9 @@ pub enum CodegenError {
     /// The design's vectors and matrices do not fit its order and number of estimates.
     #[error("the design's dimensions do not match: {0}")]
     Dimension(String),
+    /// The design needs something the generated code does not implement yet.
+    #[error("{0}")]
+    Unsupported(String),
     /// The provenance line would break a comment.
     #[error("bad provenance: {0}")]
     BadProvenance(String),

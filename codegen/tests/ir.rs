@@ -115,3 +115,20 @@ fn prefixes() {
         assert!(check_prefix(bad).is_err(), "{bad}");
     }
 }
+
+#[test]
+fn a_design_with_sensors_is_refused_not_generated_as_full_state() {
+    // The generated step would take the whole state while the model says only y is
+    // measured: refused with the reason, for every precision.
+    let yaml = include_str!("../../models/two_wheel.yaml").replace(
+        "disturbance:",
+        "sensors:\n  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n\ndisturbance:",
+    );
+    let p = gearforge_core::Project::from_bytes(yaml.as_bytes(), "enc.yaml").expect("load");
+    let d = p.design().expect("design");
+    assert!(d.estimator.is_some());
+    for precision in [Precision::F64, Precision::F32] {
+        let e = ControllerIr::new(d, precision).unwrap_err().to_string();
+        assert!(e.contains("`sensors:`") && e.contains("not built yet"), "{e}");
+    }
+}

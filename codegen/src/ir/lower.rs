@@ -114,6 +114,15 @@ impl ControllerIr {
     pub fn new(design: &Design, precision: Precision) -> Result<ControllerIr, CodegenError> {
         let d = design;
         check_prefix(&d.model)?;
+        if let Some(e) = &d.estimator {
+            return Err(CodegenError::Unsupported(format!(
+                "model `{}` is measured by `sensors:` (estimator `{}`): output feedback runs in \
+                 `simulate` with the reference controller only, and the generated estimator is not \
+                 built yet; remove `sensors:` to generate the full-state law",
+                d.model,
+                e.kind().keyword()
+            )));
+        }
         let n = d.order;
         let m = d.estimates.len();
         let dim = |what: &str, ok: bool| {

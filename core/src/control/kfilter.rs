@@ -26,7 +26,7 @@
 //! (white torque at the input, of intensity the disturbance bound, against the sensor's
 //! quantisation noise q^2 / 12), plus one real pole for the absorbed disturbance.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 
 /// The disturbance pole, as a multiple of the tracking bandwidth.
 pub const DISTURBANCE_POLE_BANDWIDTHS: f64 = 5.0;
@@ -86,8 +86,8 @@ impl KFilter {
         let na = self.k.len();
         let v1 = y / self.k[na - 1];
         eta[0] = v1;
-        for i in 1..na {
-            eta[i] = self.k[i - 1] * v1;
+        for (e, k) in eta[1..na].iter_mut().zip(&self.k) {
+            *e = k * v1;
         }
     }
 }
@@ -300,31 +300,81 @@ fn dare(phi: &DMatrix<f64>, c: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Optio
     None
 }
 
-/// The estimate zhat (n_a entries) from the filters and the coefficient estimates, with `pow`
-/// scratch of n_a entries and `next` another: zhat = g A0 lambda - A0^n_a eta +
-/// sum_(i=1..n) f[i-1] A0^i eta.
-pub fn estimate(
-    kf: &KFilter,
-    eta: &[f64],
-    lambda: &[f64],
-    f: &[f64],
-    g: f64,
-    pow: &mut [f64],
-    next: &mut [f64],
-    zhat: &mut [f64],
-) {
-    let na = kf.order();
-    kf.apply_a0(lambda, next);
-    for i in 0..na {
-        zhat[i] = g * next[i];
+/// The filters' state and scratch: what a controller keeps between samples.
+#[derive(Clone, Debug, Default)]
+pub struct FilterState {
+    /// eta (n_a), the filter of y.
+    pub eta: Vec<f64>,
+    /// lambda (n_a), the filter of u.
+    pub lambda: Vec<f64>,
+    /// The estimate zhat (n_a) of the last [`KFilter::estimate`].
+    pub zhat: Vec<f64>,
+    /// The last reading.
+    pub y_prev: f64,
+    /// The last applied u.
+    pub u_prev: f64,
+    /// Whether the filters have seen a reading (the first one starts them at rest).
+    pub started: bool,
+    pow: Vec<f64>,
+    next: Vec<f64>,
+}
+
+impl FilterState {
+    /// At rest, for a filter of order `na`.
+    pub fn new(na: usize) -> Self {
+        FilterState {
+            eta: vec![0.0; na],
+            lambda: vec![0.0; na],
+            zhat: vec![0.0; na],
+            pow: vec![0.0; na],
+            next: vec![0.0; na],
+            ..Default::default()
+        }
     }
-    pow.copy_from_slice(eta);
-    for i in 1..=na {
-        kf.apply_a0(pow, next);
-        pow.copy_from_slice(next);
-        let c = if i == na { -1.0 } else { f[i - 1] };
-        for j in 0..na {
-            zhat[j] += c * pow[j];
+}
+
+impl KFilter {
+    /// The filters' update over one sample with this sample's reading `y`:
+    /// `eta = Phi eta + g_prev y_prev + g_now y`, `lambda = Phi lambda + g_u u_prev`.
+    pub fn advance(&self, st: &mut FilterState, y: f64) {
+        if !st.started {
+            self.rest(y, &mut st.eta);
+            st.y_prev = y;
+            st.started = true;
+        }
+        let (y_prev, u_prev) = (st.y_prev, st.u_prev);
+        for (i, row) in self.phi.iter().enumerate() {
+            let dot = |v: &[f64]| row.iter().zip(v).map(|(p, x)| p * x).sum::<f64>();
+            st.pow[i] = dot(&st.eta) + self.g_prev[i] * y_prev + self.g_now[i] * y;
+            st.next[i] = dot(&st.lambda) + self.g_u[i] * u_prev;
+        }
+        std::mem::swap(&mut st.eta, &mut st.pow);
+        std::mem::swap(&mut st.lambda, &mut st.next);
+        st.y_prev = y;
+    }
+
+    /// Records the u applied after this sample (the filter of u takes the applied u, clamped
+    /// or faulted as it was).
+    pub fn applied(&self, st: &mut FilterState, u: f64) {
+        st.u_prev = u;
+    }
+
+    /// The estimate zhat = g A0 lambda - A0^n_a eta + sum_(i=1..n) f[i-1] A0^i eta (into
+    /// `st.zhat`) from the coefficient estimates `f`, `g`.
+    pub fn estimate(&self, st: &mut FilterState, f: &[f64], g: f64) {
+        let na = self.order();
+        self.apply_a0(&st.lambda, &mut st.next);
+        for (z, v) in st.zhat.iter_mut().zip(&st.next) {
+            *z = g * v;
+        }
+        st.pow.copy_from_slice(&st.eta);
+        for i in 1..=na {
+            self.apply_a0(&st.pow, &mut st.next);
+            std::mem::swap(&mut st.pow, &mut st.next);
+            let c = if i == na { -1.0 } else { f[i - 1] };
+            for (z, p) in st.zhat.iter_mut().zip(&st.pow) {
+                *z += c * p;
+            }
         }
     }
 }
@@ -341,31 +391,6 @@ pub fn chain(zhat: &[f64], f: &[f64], x: &mut [f64]) -> f64 {
         x[i] = v;
     }
     zhat[n]
-}
-
-/// The filters' update over one sample: `eta = Phi eta + g_prev y_prev + g_now y`,
-/// `lambda = Phi lambda + g_u u_prev`, with `tmp` scratch of n_a entries.
-pub fn advance(
-    kf: &KFilter,
-    eta: &mut [f64],
-    lambda: &mut [f64],
-    y_prev: f64,
-    y: f64,
-    u_prev: f64,
-    tmp: &mut [f64],
-) {
-    let na = kf.order();
-    let phi = DMatrix::from_fn(na, na, |i, j| kf.phi[i][j]);
-    let mv = |v: &[f64]| phi.clone() * DVector::from_column_slice(v);
-    let e = mv(eta);
-    for i in 0..na {
-        tmp[i] = e[i] + kf.g_prev[i] * y_prev + kf.g_now[i] * y;
-    }
-    eta.copy_from_slice(tmp);
-    let l = mv(lambda);
-    for i in 0..na {
-        lambda[i] = l[i] + kf.g_u[i] * u_prev;
-    }
 }
 
 #[cfg(test)]
@@ -387,29 +412,24 @@ mod tests {
         let g = 2.0;
         let ts = 1e-4;
         let kf = design(&f, g, 0.3, 0.0, 10.0, ts).unwrap();
-        let na = kf.order();
-        let (mut eta, mut lambda) = (vec![0.0; na], vec![0.0; na]);
-        let (mut pow, mut next, mut zhat, mut tmp) =
-            (vec![0.0; na], vec![0.0; na], vec![0.0; na], vec![0.0; na]);
+        let mut st = FilterState::new(kf.order());
         let mut x = [0.1, 0.0];
         let d = 0.3;
-        let (mut y_prev, mut u_prev) = (x[0], 0.0);
-        kf.rest(x[0], &mut eta);
         let mut err = (0.0f64, 0.0f64, 0.0f64);
         let steps = 200_000;
         for k in 0..steps {
             let t = k as f64 * ts;
-            advance(&kf, &mut eta, &mut lambda, y_prev, x[0], u_prev, &mut tmp);
-            estimate(&kf, &eta, &lambda, &f, g, &mut pow, &mut next, &mut zhat);
+            kf.advance(&mut st, x[0]);
+            kf.estimate(&mut st, &f, g);
             let mut xh = [0.0; 2];
-            let dh = chain(&zhat, &f, &mut xh);
+            let dh = chain(&st.zhat, &f, &mut xh);
             if k > steps / 2 {
                 err.0 = err.0.max((xh[0] - x[0]).abs());
                 err.1 = err.1.max((xh[1] - x[1]).abs());
                 err.2 = err.2.max((dh - d).abs());
             }
             let u = t.sin();
-            let y_now = x[0];
+            kf.applied(&mut st, u);
             // The plant over the sample, u held (RK4 with 10 substeps).
             let rhs = |x: [f64; 2]| [x[1], f[0] * x[0] + f[1] * x[1] + g * u + d];
             let h = ts / 10.0;
@@ -422,8 +442,6 @@ mod tests {
                     x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
                 }
             }
-            y_prev = y_now;
-            u_prev = u;
         }
         assert!(err.0 < 1e-8 && err.1 < 1e-6 && err.2 < 1e-5, "{err:?}");
     }

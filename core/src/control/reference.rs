@@ -44,15 +44,10 @@ pub struct ReferenceController {
 /// The estimator's state and scratch (empty without an estimator).
 #[derive(Clone, Debug, Default)]
 struct EstimatorState {
-    // K-filters: eta, lambda (n_a), the last reading and the last applied u; scratch.
-    eta: Vec<f64>,
-    lambda: Vec<f64>,
-    y_prev: f64,
-    u_prev: f64,
+    // K-filters.
+    filters: kfilter::FilterState,
+    // Observer: whether it has seen a reading.
     started: bool,
-    zhat: Vec<f64>,
-    pow: Vec<f64>,
-    next: Vec<f64>,
     // The law's state estimate of the last step (n), and the disturbance estimate.
     x: Vec<f64>,
     disturbance: f64,
@@ -60,6 +55,8 @@ struct EstimatorState {
     xh: Vec<f64>,
     // theta_f and theta_g at the current estimates.
     f: Vec<f64>,
+    // The estimates before this step's update (observer).
+    rho: Vec<f64>,
 }
 
 impl ReferenceController {
@@ -117,31 +114,9 @@ impl ReferenceController {
         let mut est = std::mem::take(&mut self.est);
         let d_hat = match self.d.estimator.as_ref() {
             Some(EstimatorDesign::KFilter(kf)) => {
-                if !est.started {
-                    kf.rest(y, &mut est.eta);
-                    est.y_prev = y;
-                    est.started = true;
-                }
-                kfilter::advance(
-                    kf,
-                    &mut est.eta,
-                    &mut est.lambda,
-                    est.y_prev,
-                    y,
-                    est.u_prev,
-                    &mut est.next,
-                );
-                kfilter::estimate(
-                    kf,
-                    &est.eta,
-                    &est.lambda,
-                    &est.f,
-                    g,
-                    &mut est.pow,
-                    &mut est.next,
-                    &mut est.zhat,
-                );
-                kfilter::chain(&est.zhat, &est.f, &mut est.x)
+                kf.advance(&mut est.filters, y);
+                kf.estimate(&mut est.filters, &est.f, g);
+                kfilter::chain(&est.filters.zhat, &est.f, &mut est.x)
             }
             Some(EstimatorDesign::Observer(o)) => {
                 if !est.started {
@@ -157,11 +132,16 @@ impl ReferenceController {
             None => 0.0,
         };
         est.disturbance = d_hat;
-        let rho_before = self.rho.clone();
+        // The observer's prediction uses the estimates this step's law used.
+        let observing = matches!(self.d.estimator, Some(EstimatorDesign::Observer(_)));
+        if observing {
+            est.rho.clone_from(&self.rho);
+        }
         let u = self.step_state(w, &est.x, d_hat);
         // The filters take the applied u; the observer predicts the next sample.
-        est.y_prev = y;
-        est.u_prev = u;
+        if let Some(EstimatorDesign::KFilter(kf)) = self.d.estimator.as_ref() {
+            kf.applied(&mut est.filters, u);
+        }
         if let Some(EstimatorDesign::Observer(o)) = self.d.estimator.as_ref() {
             let d = &self.d;
             for i in 0..n {
@@ -172,7 +152,7 @@ impl ReferenceController {
                 if i == n - 1 {
                     // The adapted estimates' correction, to first order in T_s.
                     let mut corr = 0.0;
-                    for (l, rho) in rho_before.iter().enumerate() {
+                    for (l, rho) in est.rho.iter().enumerate() {
                         let mut px = d.input_regressor[l] * u;
                         for (r, xi) in d.regressor[l].iter().zip(&est.x) {
                             px += r * xi;
@@ -277,14 +257,11 @@ impl EstimatorState {
             _ => 0,
         };
         EstimatorState {
-            eta: vec![0.0; na],
-            lambda: vec![0.0; na],
-            zhat: vec![0.0; na],
-            pow: vec![0.0; na],
-            next: vec![0.0; na],
+            filters: kfilter::FilterState::new(na),
             x: vec![0.0; n],
             xh: vec![0.0; n],
             f: vec![0.0; n],
+            rho: vec![0.0; d.estimates.len()],
             ..Default::default()
         }
     }

@@ -1,0 +1,218 @@
+//! Output feedback: the law run from one load encoder through the K-filters (docs/method.md,
+//! section 3.6), on the physical train, against the encoder's own resolution.
+
+use gearforge_core::control::{ReferenceController, design, kfilter};
+use gearforge_core::model::{EstimatorKind, load_str};
+use gearforge_core::reduce::derive;
+use gearforge_core::scenario::setup;
+use gearforge_core::sim::{Controller, Trace};
+
+const COUNTS: f64 = 131_072.0;
+
+/// two_wheel.yaml with one 2^17-count encoder on the load, and `scenarios` in place of its own.
+fn two_wheel_from_encoder(extra_controller: &str, scenarios: &str) -> String {
+    let src = include_str!("../../models/two_wheel.yaml");
+    let head = &src[..src.find("scenarios:").expect("scenarios")];
+    let head = head.replace(
+        "disturbance:",
+        &format!("sensors:\n  - {{ body: wheel2, kind: encoder, counts_per_rev: {COUNTS} }}\n\ndisturbance:"),
+    );
+    let head = head.replace(
+        "  actuator_limit: 5.0                       # N m, motor peak torque\n",
+        &format!("  actuator_limit: 5.0\n{extra_controller}"),
+    );
+    format!("{head}scenarios:\n{scenarios}")
+}
+
+fn max_abs_after(t: &Trace, from: f64) -> f64 {
+    t.t.iter()
+        .zip(&t.e)
+        .filter(|(t, _)| **t >= from)
+        .map(|(_, e)| e.abs())
+        .fold(0.0, f64::max)
+}
+
+/// The parameter box's nominal point and its four corners (c, delta).
+const POINTS: [(f64, f64); 5] = [
+    (1.0e6, 0.35),
+    (6.0e5, 0.3),
+    (6.0e5, 0.4),
+    (1.4e6, 0.3),
+    (1.4e6, 0.4),
+];
+
+#[test]
+fn two_wheel_tracks_within_twenty_counts_from_one_load_encoder_over_the_box() {
+    // A 1 rad sine on the elastic train, and a smooth 1 rad step against 5 mN m of Coulomb
+    // friction on the motor, with the truth at the nominal point and at every corner; the
+    // controller sees only the quantised load angle and designs at nominal.
+    let mut scenarios = String::new();
+    for (i, (c, delta)) in POINTS.iter().enumerate() {
+        scenarios += &format!(
+            "  sine{i}:\n    duration: 5\n    reference: {{ kind: sine, amplitude: 1, frequency: 2 }}\n    plant: physical\n    truth: {{ c: {c}, delta: {delta} }}\n  \
+             step{i}:\n    duration: 3\n    step: 1.0e-5\n    reference: {{ kind: smooth_step, amplitude: 1, start: 0.1, rise_time: 0.5 }}\n    plant: physical\n    coulomb: [{{ body: wheel1, torque: 0.005 }}]\n    truth: {{ c: {c}, delta: {delta} }}\n"
+        );
+    }
+    let m = load_str(&two_wheel_from_encoder("", &scenarios), "enc.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let count = std::f64::consts::TAU / COUNTS;
+    for name in m.scenarios.keys() {
+        let mut s = setup(&m, &d, name).unwrap();
+        assert!(s.design.estimator.is_some());
+        let t = s.run_reference(1).unwrap();
+        assert!(t.diverged_at.is_none(), "{name}");
+        let late = max_abs_after(&t, s.cfg.settle_time);
+        // Measured: sines 1.8e-5 .. 2.7e-5 rad (0.4 .. 0.6 counts), steps 3.0e-5 .. 6.9e-5.
+        assert!(
+            late <= 20.0 * count,
+            "{name}: |e| after settling {late:e} rad = {:.1} counts",
+            late / count
+        );
+        assert!(t.metrics.max_abs_u <= 5.0);
+    }
+}
+
+#[test]
+fn the_estimate_converges_to_the_true_state_on_the_normal_form_plant() {
+    // An ideal angle sensor on the normal-form plant at nominal: after the transient the
+    // K-filter's estimate of (y, y', y'', y''') is the true state to within what the
+    // first-order hold of y leaves, and the loop tracks as with the measured state.
+    let scenarios = "  nominal:\n    duration: 3\n    reference: { kind: sine, amplitude: 1, frequency: 2 }\n    plant: normal_form\n";
+    let src = two_wheel_from_encoder("", scenarios).replace(
+        &format!("kind: encoder, counts_per_rev: {COUNTS}"),
+        "kind: angle",
+    );
+    let m = load_str(&src, "angle.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let spec = design(&m, &d.normal_form, None).unwrap();
+    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &spec.estimator else {
+        panic!("the default estimator is the K-filter");
+    };
+    // Every filter pole is stable and within the sample time's reach.
+    for (re, im) in &kf.poles {
+        assert!(*re < 0.0, "{re} {im}");
+        assert!(
+            re.hypot(*im) * spec.sample_time <= kfilter::MAX_FILTER_POLE_SAMPLE_PRODUCT,
+            "{re} {im}"
+        );
+    }
+    let mut s = setup(&m, &d, "nominal").unwrap();
+    let t = s.run_reference(1).unwrap();
+    let late = max_abs_after(&t, s.cfg.settle_time);
+    // Measured 4.3e-7 rad; the measured-state law gives 3.6e-7 on this scenario.
+    assert!(late < 2e-6, "{late:e}");
+    // The estimate itself, against the normal form's state, on a free trajectory.
+    let mut c = ReferenceController::new(spec.clone());
+    let f: Vec<f64> = d.normal_form.theta_f.iter().map(|c| c.nominal).collect();
+    let g = d.normal_form.theta_g.nominal;
+    let ts = spec.sample_time;
+    let mut x = [0.0f64; 4];
+    let mut worst = [0.0f64; 4];
+    let steps = 20_000;
+    for k in 0..steps {
+        let tk = k as f64 * ts;
+        let w = [
+            (2.0 * tk).sin(),
+            2.0 * (2.0 * tk).cos(),
+            -4.0 * (2.0 * tk).sin(),
+            -8.0 * (2.0 * tk).cos(),
+            16.0 * (2.0 * tk).sin(),
+        ];
+        let u = c.step(&w, &x[..1]);
+        if k > steps / 2 {
+            let (xh, _) = c.state_estimate().unwrap();
+            for i in 0..4 {
+                let scale = 2f64.powi(i as i32);
+                worst[i] = worst[i].max((xh[i] - x[i]).abs() / scale);
+            }
+        }
+        // The normal form over the sample, u held (RK4, 20 substeps).
+        let rhs = |x: [f64; 4]| {
+            let top: f64 = f.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>() + g * u;
+            [x[1], x[2], x[3], top]
+        };
+        let h = ts / 20.0;
+        for _ in 0..20 {
+            let k1 = rhs(x);
+            let k2 = rhs(std::array::from_fn(|i| x[i] + h / 2.0 * k1[i]));
+            let k3 = rhs(std::array::from_fn(|i| x[i] + h / 2.0 * k2[i]));
+            let k4 = rhs(std::array::from_fn(|i| x[i] + h * k3[i]));
+            for i in 0..4 {
+                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+        }
+    }
+    // Relative to the motion's own scale 2^i (a 1 rad sine at 2 rad/s). Measured 3.0e-9,
+    // 1.3e-8, 1.0e-5, 4.2e-3: the first-order hold of y between samples, amplified by the
+    // filter's poles for each derivative.
+    let bounds = [2e-8, 1e-7, 5e-5, 2e-2];
+    assert!(worst.iter().zip(bounds).all(|(e, b)| *e < b), "{worst:?}");
+}
+
+#[test]
+fn the_observer_option_is_designed_and_compared() {
+    // The nominal observer at 3 x the bandwidth tracks the elastic sine from the same encoder,
+    // but its error equation holds only at nominal: the K-filter is the default.
+    let scenarios = "  sine:\n    duration: 5\n    reference: { kind: sine, amplitude: 1, frequency: 2 }\n    plant: physical\n";
+    let run = |extra: &str| {
+        let m = load_str(&two_wheel_from_encoder(extra, scenarios), "enc.yaml").unwrap();
+        let d = derive(&m).unwrap();
+        let mut s = setup(&m, &d, "sine").unwrap();
+        let kind = s.design.estimator.as_ref().map(|e| e.kind());
+        let t = s.run_reference(1).unwrap();
+        (kind, max_abs_after(&t, s.cfg.settle_time))
+    };
+    let (k, kfilter_err) = run("");
+    assert_eq!(k, Some(EstimatorKind::KFilter));
+    let (o, observer_err) = run("  estimator: { kind: observer }\n");
+    assert_eq!(o, Some(EstimatorKind::Observer));
+    assert!(kfilter_err.is_finite() && observer_err.is_finite());
+    // Measured: K-filter 1.96e-5 rad; the observer at its default 120 rad/s, far below the
+    // elastic mode (433 .. 686 rad/s), loses the loop (6.4 rad).
+    assert!(
+        kfilter_err < observer_err / 10.0,
+        "{kfilter_err:e} vs {observer_err:e}"
+    );
+}
+
+#[test]
+fn sensor_keys_are_checked_with_locations() {
+    let table = [
+        (
+            "sensors:\n  - { body: wheel1, kind: encoder, counts_per_rev: 131072 }\n",
+            "sensors[0].body",
+            "must measure the output `wheel2`",
+        ),
+        (
+            "sensors:\n  - { body: wheel2, kind: encoder }\n",
+            "sensors[0].counts_per_rev",
+            "needs `counts_per_rev`",
+        ),
+        (
+            "sensors:\n  - { body: wheel2, kind: encoder, counts_per_rev: 1000.5 }\n",
+            "sensors[0].counts_per_rev",
+            "whole number",
+        ),
+        (
+            "sensors:\n  - { body: wheel2, kind: angle, counts_per_rev: 1000 }\n",
+            "sensors[0].counts_per_rev",
+            "no counts",
+        ),
+        (
+            "sensors:\n  - { body: wheel2, kind: tachometer }\n",
+            "sensors[0].kind",
+            "encoder",
+        ),
+    ];
+    let src = include_str!("../../models/two_wheel.yaml");
+    for (sensors, key, needle) in table {
+        let text = src.replace("disturbance:", &format!("{sensors}\ndisturbance:"));
+        let e = load_str(&text, "s.yaml").unwrap_err();
+        let hit = e
+            .iter()
+            .find(|x| x.key == key)
+            .unwrap_or_else(|| panic!("no {key} in {e}"));
+        assert!(hit.message.contains(needle), "{hit}");
+        assert!(hit.to_string().starts_with("s.yaml:3"), "{hit}");
+    }
+}
