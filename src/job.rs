@@ -3,7 +3,7 @@
 //! as a list of files, built in memory and written by the caller in one go; and the
 //! scenario runs and their text shared with `gearforge simulate`.
 
-use crate::codegen::{self, GeneratedFile, Precision};
+use crate::codegen::{self, GeneratedFile};
 use crate::core::control::Design;
 use crate::core::reduce;
 use crate::core::scenario::Setup;
@@ -118,7 +118,7 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     file("design.json".into(), pretty(&design_json(design)));
     file("design.txt".into(), design.explain());
     for backend in codegen::backends() {
-        for precision in [Precision::F64, Precision::F32] {
+        for &precision in codegen::precisions(design) {
             for f in crate::generate(project, *backend, precision)? {
                 let dir = format!("{}/{}", backend.name(), precision.name());
                 file(format!("{dir}/{}", f.name), f.contents);

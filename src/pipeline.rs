@@ -130,8 +130,9 @@ pub fn check(project: &Project) -> Result<CheckReport, Error> {
     if project.is_plant_only() {
         return Ok(report);
     }
+    let design = project.design()?;
     for backend in codegen::backends() {
-        for precision in [Precision::F64, Precision::F32] {
+        for &precision in codegen::precisions(design) {
             generate(project, *backend, precision)?;
         }
     }

@@ -139,6 +139,7 @@ pub struct CLibrary {
     faults: Faults,
     state_size: usize,
     n: usize,
+    inputs: usize,
     names: Vec<String>,
     precision: Precision,
 }
@@ -218,6 +219,7 @@ impl CLibrary {
             faults,
             state_size,
             n: design.order,
+            inputs: design.inputs(),
             names: design.estimates.iter().map(|e| e.name.clone()).collect(),
             precision,
         })
@@ -232,10 +234,11 @@ impl CLibrary {
             faults_fn: self.faults,
             state: vec![0u64; self.state_size.div_ceil(8).max(1)],
             n: self.n,
+            inputs: self.inputs,
             names: self.names.clone(),
             est: vec![0.0; self.names.len()],
             w32: vec![0.0; self.n + 1],
-            x32: vec![0.0; self.n],
+            x32: vec![0.0; self.inputs],
         };
         c.reset();
         c
@@ -256,6 +259,8 @@ pub struct CController {
     faults_fn: Faults,
     state: Vec<u64>,
     n: usize,
+    // The length of the measurement: n, or 1 with an estimator.
+    inputs: usize,
     names: Vec<String>,
     est: Vec<f64>,
     w32: Vec<f32>,
@@ -316,9 +321,13 @@ impl Controller for CController {
 
     fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
         let n = self.n;
-        assert!(w.len() > n && x.len() >= n, "w needs n+1 and x n entries");
+        assert!(
+            w.len() > n && x.len() >= self.inputs,
+            "w needs n+1 entries and x the measurement's"
+        );
         let st = self.st();
-        // SAFETY: w and x hold at least n+1 and n values (checked above), the state is valid.
+        // SAFETY: w and x hold at least n+1 values and the measurement's (checked above), the
+        // state is valid.
         let u = unsafe {
             match self.api {
                 Api::F64(step, _, _) => step(st, w.as_ptr(), x.as_ptr()),
@@ -353,10 +362,17 @@ impl Controller for CController {
     }
 }
 
-/// The C source of a standalone driver: it reads samples of (w[n+1], x[n]) as native-endian
-/// doubles from the file `argv[1]`, runs `<prefix>_step` on each and writes u, s, the m
-/// estimates and the fault flags (as doubles) per sample to the file `argv[2]`.
-pub fn driver_source(prefix: &str, precision: Precision, n: usize, m: usize) -> String {
+/// The C source of a standalone driver: it reads samples of (w[n+1], x[inputs]) as
+/// native-endian doubles from the file `argv[1]`, runs `<prefix>_step` on each and writes u, s,
+/// the m estimates and the fault flags (as doubles) per sample to the file `argv[2]`. `inputs`
+/// is n (the state), or 1 (the sensor reading) with an estimator.
+pub fn driver_source(
+    prefix: &str,
+    precision: Precision,
+    n: usize,
+    inputs: usize,
+    m: usize,
+) -> String {
     let real = match precision {
         Precision::F64 => "double",
         Precision::F32 => "float",
@@ -367,7 +383,7 @@ pub fn driver_source(prefix: &str, precision: Precision, n: usize, m: usize) -> 
 int main(int argc, char **argv)
 {{
     double in[{inn}], out[{outn}];
-    {real} w[{n1}], x[{n}];
+    {real} w[{n1}], x[{inputs}];
     {prefix}_state st;
     FILE *fi, *fo;
     int i;
@@ -378,7 +394,7 @@ int main(int argc, char **argv)
     {prefix}_init(&st);
     while (fread(in, sizeof(double), {inn}, fi) == {inn}) {{
         for (i = 0; i < {n1}; i++) w[i] = ({real})in[i];
-        for (i = 0; i < {n}; i++) x[i] = ({real})in[{n1} + i];
+        for (i = 0; i < {inputs}; i++) x[i] = ({real})in[{n1} + i];
         out[0] = (double){prefix}_step(&st, w, x);
         out[1] = (double){prefix}_surface(&st);
         for (i = 0; i < {m}; i++) out[2 + i] = (double){prefix}_estimates(&st)[i];
@@ -389,7 +405,7 @@ int main(int argc, char **argv)
     return fclose(fo) == 0 ? 0 : 3;
 }}
 "#,
-        inn = 2 * n + 1,
+        inn = n + 1 + inputs,
         outn = m + 3,
         n1 = n + 1,
         mf = m + 2,
@@ -412,7 +428,7 @@ pub fn run_driver(
     codegen::write_files(dir.path(), &files)?;
     std::fs::write(
         dir.path().join("driver.c"),
-        driver_source(prefix, precision, n, m),
+        driver_source(prefix, precision, n, rec.nx, m),
     )
     .map_err(io("cannot write the driver"))?;
     let exe: PathBuf = dir.path().join("driver");
@@ -426,7 +442,7 @@ pub fn run_driver(
         "-lm".to_owned(),
     ]);
     run_cc(dir.path(), &args)?;
-    let mut input = Vec::with_capacity(rec.len() * (2 * n + 1) * 8);
+    let mut input = Vec::with_capacity(rec.len() * (n + 1 + rec.nx) * 8);
     for k in 0..rec.len() {
         for v in rec.w(k).iter().chain(rec.x(k)) {
             input.extend_from_slice(&v.to_ne_bytes());

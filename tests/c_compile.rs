@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{PRECISIONS, models};
+use common::models;
 use gearforge::codegen::backend::C;
 use std::process::Command;
 
@@ -34,7 +34,7 @@ fn generated_c_compiles_without_warnings() {
     }
     assert!(have("gcc"), "gcc is needed for the C tests");
     for l in models() {
-        for p in PRECISIONS {
+        for &p in common::precisions(&l.design) {
             let dir = tempfile::tempdir().expect("temp dir");
             for f in l.generate(&C, p) {
                 std::fs::write(dir.path().join(&f.name), &f.contents).expect("write");

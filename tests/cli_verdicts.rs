@@ -181,11 +181,14 @@ fn an_f32_controller_that_tracks_passes_on_the_rounding_bound() {
     let s = &v.scenarios[0];
     assert!(v.passed(), "{v}");
     assert!(
-        s.replay_f32.s > 1e-4,
+        s.replay_f32.as_ref().expect("f32 replayed").s > 1e-4,
         "relative to max|s|: {}",
-        s.replay_f32.s
+        s.replay_f32.as_ref().expect("f32 replayed").s
     );
-    assert!(s.f32_s_rounding < 1.0, "{}", s.f32_s_rounding);
+    let ratio = s
+        .f32_s_rounding
+        .expect("a full-state design has the per-sample bound");
+    assert!(ratio < 1.0, "{ratio}");
 
     // The same replay with s moved by twice the whole bound at one sample fails.
     let mut setup = project.scenario("on_reference").expect("setup");
@@ -195,7 +198,7 @@ fn an_f32_controller_that_tracks_passes_on_the_rounding_bound() {
             .expect("build");
     let mut c = lib.controller();
     let mut out = verify::replay(&mut c, &rec, &|c: &gearforge::sil::CController| c.faults());
-    assert!(verify::s_rounding_ratio(&setup.design, &rec, &out) < 1.0);
+    assert!(verify::s_rounding_ratio(&setup.design, &rec, &out).is_some_and(|r| r < 1.0));
     let k = rec.len() / 2;
     let scale: f64 = rec
         .w(k)

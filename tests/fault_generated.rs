@@ -91,7 +91,7 @@ fn a_non_finite_input_outputs_zero_or_the_last_good_u_and_touches_nothing() {
     for (l, design) in both_fault_outputs() {
         assert_eq!(l.design.fault_output, FaultOutput::Zero, "the default");
         let n = design.order;
-        for p in common::PRECISIONS {
+        for &p in common::precisions(&design) {
             let lib = CLibrary::build(&design, p, &[]).expect("build");
             for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
                 for slot in 0..2 * n + 1 {
@@ -233,7 +233,7 @@ fn run_sequence(
 #[test]
 fn estimates_stay_in_their_boxes_under_any_input_sequence() {
     for (l, design) in both_fault_outputs() {
-        for p in common::PRECISIONS {
+        for &p in common::precisions(&design) {
             let lib = CLibrary::build(&design, p, &[]).expect("build");
             let mut runner = TestRunner::new(ProptestConfig {
                 // FAULT_GENERATED_CASES=n runs more (outside CI, to hunt for bugs).
@@ -270,7 +270,7 @@ fn the_theta_g_denominator_is_clamped_away_from_zero() {
             l.name()
         );
         // By construction: `den` is clamped to the theta_g interval right before `u = num / den`.
-        for p in common::PRECISIONS {
+        for &p in common::precisions(&design) {
             let files = l.generate(&C, p);
             let c = &files[1].contents;
             let lines: Vec<&str> = c.lines().map(str::trim).collect();
@@ -297,7 +297,7 @@ fn driving_the_estimates_to_their_bounds_leaves_u_finite() {
         // Without an actuator limit, so that a saturated u does not freeze the adaptation.
         design.actuator_limit = None;
         let n = design.order;
-        for p in common::PRECISIONS {
+        for &p in common::precisions(&design) {
             let lib = CLibrary::build(&design, p, &[]).expect("build");
             let mut hit = vec![false; design.estimates.len()];
             // A constant tracking error of either sign and growing size, for long enough that

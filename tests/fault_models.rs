@@ -71,7 +71,10 @@ fn located(stage: &str, text: &str, errs: &ModelErrors) -> Result<(), TestCaseEr
 /// loop of every scenario that sets up against the reference: bit-identical.
 fn sil_check(project: &Project, text: &str) -> Result<usize, TestCaseError> {
     for backend in gearforge::codegen::backends() {
-        for p in common::PRECISIONS {
+        let precisions = project
+            .design()
+            .map_or(&common::PRECISIONS[..], common::precisions);
+        for &p in precisions {
             let files = gearforge::generate(project, *backend, p);
             prop_assert!(
                 files.is_ok(),

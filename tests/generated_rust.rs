@@ -28,6 +28,7 @@ gearforge::controller!(mod three_body_f32 = "models/three_body.yaml", precision 
 gearforge::controller!(mod three_body_f64 = "models/three_body.yaml");
 gearforge::controller!(mod two_wheel_f32 = "models/two_wheel.yaml", precision = f32);
 gearforge::controller!(mod two_wheel_f64 = "models/two_wheel.yaml");
+gearforge::controller!(mod two_wheel_encoder_f64 = "models/two_wheel_encoder.yaml");
 gearforge::controller!(
     mod two_wheel_equations_f32 = "models/two_wheel_equations.yaml",
     precision = f32
@@ -48,6 +49,7 @@ const MODULES: &[&str] = &[
     "three_body_f64",
     "two_wheel_f32",
     "two_wheel_f64",
+    "two_wheel_encoder_f64",
     "two_wheel_equations_f32",
     "two_wheel_equations_f64",
     "vcm2012_f32",
@@ -60,6 +62,7 @@ macro_rules! replay_with {
         use $m as g;
         let rec: &Recording = $rec;
         const N: usize = g::ORDER;
+        const NX: usize = g::INPUTS;
         assert_eq!(g::ESTIMATES, rec.m);
         assert_eq!(g::FAULT_NONFINITE_INPUT, FAULT_NONFINITE_INPUT);
         assert_eq!(g::FAULT_NONFINITE_OUTPUT, FAULT_NONFINITE_OUTPUT);
@@ -67,12 +70,12 @@ macro_rules! replay_with {
         assert!(g::SAMPLE_TIME > 0.0);
         assert_eq!(g::ESTIMATE_NAMES.len(), g::ESTIMATES);
         let mut c = g::$t::default();
-        c.step(&[0.5; N + 1], &[0.25; N]);
+        c.step(&[0.5; N + 1], &[0.25; NX]);
         c.reset();
         assert_eq!(c, g::$t::new());
         let mut out = Outputs::with_capacity(rec.len(), rec.m);
         let mut w = [0.0 as $r; N + 1];
-        let mut x = [0.0 as $r; N];
+        let mut x = [0.0 as $r; NX];
         for k in 0..rec.len() {
             for (d, s) in w.iter_mut().zip(rec.w(k)) {
                 *d = *s as $r;
@@ -100,6 +103,9 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         "three_body_f64" => replay_with!(three_body_f64, ThreeBodyController, f64, rec),
         "two_wheel_f32" => replay_with!(two_wheel_f32, TwoWheelController, f32, rec),
         "two_wheel_f64" => replay_with!(two_wheel_f64, TwoWheelController, f64, rec),
+        "two_wheel_encoder_f64" => {
+            replay_with!(two_wheel_encoder_f64, TwoWheelEncoderController, f64, rec)
+        }
         "two_wheel_equations_f32" => {
             replay_with!(
                 two_wheel_equations_f32,
@@ -135,7 +141,7 @@ fn every_module_is_the_generated_file() {
     let root = common::root();
     let mut seen = Vec::new();
     for l in models() {
-        for p in common::PRECISIONS {
+        for &p in common::precisions(&l.design) {
             let module = format!("{}_{}", l.name(), p.name());
             assert!(
                 MODULES.contains(&module.as_str()),
@@ -166,7 +172,7 @@ fn generated_modules_compile_as_no_std_with_rustc() {
     let dir = tempfile::tempdir().expect("temp dir");
     let mut src = String::from("#![no_std]\n#![deny(warnings)]\n");
     for l in models() {
-        for p in common::PRECISIONS {
+        for &p in common::precisions(&l.design) {
             let m = format!("{}_{}", l.name(), p.name());
             let path = dir.path().join(format!("{m}.rs"));
             std::fs::write(&path, l.generate(&Rust, p).remove(0).contents).expect("write module");
@@ -219,7 +225,7 @@ fn generated_rust_matches_the_reference_step_by_step() {
             }
             verify::truncate(&mut setup, MAX_SAMPLES);
             let (rec, trace) = verify::record(&mut setup).expect("run");
-            for p in common::PRECISIONS {
+            for &p in common::precisions(&setup.design) {
                 let module = format!("{}_{}", l.name(), p.name());
                 let out = replay_generated(&module, &rec);
                 let d = verify::compare(&out, &rec.out);
@@ -265,7 +271,7 @@ fn generated_rust_handles_non_finite_inputs_like_the_reference() {
         rec.w[70 * (n + 1) + n] = f64::NEG_INFINITY;
         let mut reference = gearforge::core::control::ReferenceController::new(l.design.clone());
         let want = verify::replay(&mut reference, &rec, &|c| c.faults());
-        for p in common::PRECISIONS {
+        for &p in common::precisions(&l.design) {
             let module = format!("{}_{}", l.name(), p.name());
             let got = replay_generated(&module, &rec);
             for k in [50, 60, 70] {

@@ -25,7 +25,7 @@ fn expansion_is_the_generated_rust_of_every_model_and_precision() {
             "models/{}",
             l.path.file_name().expect("file name").to_string_lossy()
         );
-        for p in common::PRECISIONS {
+        for &p in common::precisions(&l.design) {
             let opts = MacroOptions::default().with_precision(p);
             let e = expand(&rel, &root, &opts).unwrap_or_else(|e| panic!("{rel}: {e}"));
             let file = l.generate(&Rust, p).remove(0).contents;

@@ -27,7 +27,7 @@ fn generated_c_matches_the_reference_for_every_model_and_scenario() {
             verify::truncate(&mut setup, MAX_SAMPLES);
             let (rec, trace) = verify::record(&mut setup).expect("run");
             assert!(!rec.is_empty());
-            for p in common::PRECISIONS {
+            for &p in common::precisions(&setup.design) {
                 let lib = CLibrary::build(&setup.design, p, &[]).expect("build");
                 let mut c = lib.controller();
                 let out = verify::replay(&mut c, &rec, &faults);
@@ -85,7 +85,7 @@ fn generated_c_handles_non_finite_inputs_like_the_reference() {
         rec.x[70 * n + n - 1] = f64::NEG_INFINITY;
         let mut reference = ReferenceController::new(setup.design.clone());
         let want = verify::replay(&mut reference, &rec, &|c| c.faults());
-        for p in common::PRECISIONS {
+        for &p in common::precisions(&setup.design) {
             let lib = CLibrary::build(&setup.design, p, &[]).expect("build");
             let got = verify::replay(&mut lib.controller(), &rec, &faults);
             for k in [50, 60, 70] {
@@ -125,7 +125,7 @@ fn generated_c_is_clean_under_address_and_undefined_behaviour_sanitizers() {
             rec.w[100 * (n + 1)] = f64::NAN;
             let mut reference = ReferenceController::new(setup.design.clone());
             rec.out = verify::replay(&mut reference, &rec, &|c| c.faults());
-            for p in common::PRECISIONS {
+            for &p in common::precisions(&setup.design) {
                 let out = sil::run_driver(
                     &setup.design,
                     p,

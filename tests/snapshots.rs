@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{Loaded, PRECISIONS, models};
+use common::{Loaded, models};
 use gearforge::codegen::{self, Backend, GeneratedFile, Precision, backends};
 
 fn generate(l: &Loaded, b: &dyn Backend, p: Precision) -> Vec<GeneratedFile> {
@@ -22,7 +22,7 @@ fn generated_code_snapshots() {
         let mut names = Vec::new();
         for l in models() {
             for b in backends() {
-                for p in PRECISIONS {
+                for &p in common::precisions(&l.design) {
                     for f in generate(&l, *b, p) {
                         // `<model>_<precision>_<extension>`: the extensions of the backends'
                         // files are distinct.
@@ -42,7 +42,7 @@ fn generated_code_snapshots() {
 fn output_is_deterministic_and_well_formed() {
     for l in models() {
         for &backend in backends() {
-            for p in PRECISIONS {
+            for &p in common::precisions(&l.design) {
                 let a = generate(&l, backend, p);
                 let b = generate(&l, backend, p);
                 assert_eq!(a, b, "{} {} {p:?}", l.name(), backend.name());

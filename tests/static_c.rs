@@ -18,7 +18,7 @@
 
 mod common;
 
-use common::{PRECISIONS, models};
+use common::models;
 use gearforge::codegen::backend::C;
 use std::path::Path;
 use std::process::{Command, Output};
@@ -42,7 +42,7 @@ fn generated() -> (tempfile::TempDir, Vec<(String, std::path::PathBuf, String)>)
     let root = tempfile::tempdir().expect("temp dir");
     let mut v = Vec::new();
     for l in models() {
-        for p in PRECISIONS {
+        for &p in common::precisions(&l.design) {
             let dir = root.path().join(format!("{}_{}", l.name(), p.name()));
             std::fs::create_dir_all(&dir).expect("mkdir");
             for f in l.generate(&C, p) {

@@ -134,6 +134,8 @@ pub struct View {
     pub n_minus_1: usize,
     /// The number of estimates m.
     pub m: usize,
+    /// The length of the step's measurement: n, or 1 with an estimator.
+    pub inputs: usize,
     /// `""` for one estimate, else `"s"`.
     pub plural: &'static str,
     /// ` (a, b)`: the estimate names in parentheses after a space, or empty.
@@ -166,6 +168,21 @@ pub struct View {
     pub uses_tanh: bool,
     /// The design's numbers, one `quantity: value` line each.
     pub design_notes: Vec<String>,
+    /// The K-filter estimator, when the step takes one sensor reading instead of the state.
+    pub estimator: Option<EstimatorView>,
+}
+
+/// The estimator as the templates see it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct EstimatorView {
+    /// The filter order n_a (the length of `eta` and `lambda`).
+    pub order: usize,
+    /// The statements of the first sample (start at rest), without indentation.
+    pub start: Vec<String>,
+    /// The filters' update and the estimate, without indentation.
+    pub update: Vec<String>,
+    /// The filter's poles (documentation).
+    pub poles: String,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -199,6 +216,7 @@ impl View {
             n_plus_1: ir.n + 1,
             n_minus_1: ir.n - 1,
             m: ir.m,
+            inputs: ir.inputs(),
             plural: if ir.m == 1 { "" } else { "s" },
             estimate_list: if names.is_empty() {
                 String::new()
@@ -233,6 +251,12 @@ impl View {
             needs_math: ir.uses_tanh() || ir.has_infinite_constant(),
             uses_tanh: ir.uses_tanh(),
             design_notes: ir.design_notes.clone(),
+            estimator: ir.estimator.as_ref().map(|e| EstimatorView {
+                order: e.order,
+                start: e.start.iter().map(|a| p.stmt(a)).collect(),
+                update: e.update.iter().map(|a| p.stmt(a)).collect(),
+                poles: e.poles.clone(),
+            }),
         }
     }
 }

@@ -51,6 +51,22 @@ pub enum Local {
     Den,
     /// The adaptation gradient of estimate l: Phi_l s + sigma (rho_l - nominal_l).
     G(usize),
+    /// K-filter: the updated filter of y, entry i.
+    EtaNext(usize),
+    /// K-filter: the updated filter of u, entry i.
+    LambdaNext(usize),
+    /// theta_f[i] at the current estimates.
+    ThetaF(usize),
+    /// theta_g at the current estimates (projected like the law's denominator).
+    ThetaG,
+    /// (A0 lambda)_i.
+    A0Lambda(usize),
+    /// (A0^p eta)_i: `Power(p, i)`.
+    Power(usize, usize),
+    /// The observer-form estimate zhat_i (zhat_n is the disturbance estimate).
+    Zhat(usize),
+    /// The estimated state entry y^(i).
+    Xhat(usize),
 }
 
 impl Local {
@@ -65,6 +81,14 @@ impl Local {
             Local::Num => "num".into(),
             Local::Den => "den".into(),
             Local::G(l) => format!("g{l}"),
+            Local::EtaNext(i) => format!("eta_next{i}"),
+            Local::LambdaNext(i) => format!("lambda_next{i}"),
+            Local::ThetaF(i) => format!("theta_f{i}"),
+            Local::ThetaG => "theta_g".into(),
+            Local::A0Lambda(i) => format!("a0_lambda{i}"),
+            Local::Power(p, i) => format!("pow{p}_{i}"),
+            Local::Zhat(i) => format!("zhat{i}"),
+            Local::Xhat(i) => format!("xhat{i}"),
         }
     }
 }
@@ -76,6 +100,10 @@ pub enum Operand {
     W(usize),
     /// `x[k]` (the measured state).
     X(usize),
+    /// `meas[k]` (a sensor reading, with an estimator).
+    Meas(usize),
+    /// A variable of the estimator's state.
+    State(StateVar),
     /// The current estimate `rho[j]`.
     Rho(usize),
     /// The control input u (after saturation).
@@ -84,6 +112,31 @@ pub enum Operand {
     Local(Local),
     /// A constant.
     Const(f64),
+}
+
+/// A variable of the estimator's state (besides the estimates).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum StateVar {
+    /// The filter of y, entry i.
+    Eta(usize),
+    /// The filter of u, entry i.
+    Lambda(usize),
+    /// The last reading.
+    YPrev,
+    /// The last applied u.
+    UPrev,
+}
+
+impl StateVar {
+    /// The field of the state it lives in (`eta[2]`, `y_prev`).
+    pub fn field(self) -> String {
+        match self {
+            StateVar::Eta(i) => format!("eta[{i}]"),
+            StateVar::Lambda(i) => format!("lambda[{i}]"),
+            StateVar::YPrev => "y_prev".into(),
+            StateVar::UPrev => "u_prev".into(),
+        }
+    }
 }
 
 /// A binary operator.
@@ -167,6 +220,8 @@ pub enum Place {
     Reassign(Local),
     /// The estimate `rho[j]` in the state.
     Rho(usize),
+    /// A variable of the estimator's state.
+    State(StateVar),
 }
 
 /// One statement of straight-line code.
@@ -185,6 +240,21 @@ pub struct EstimateIr {
     pub name: String,
     /// Initial value.
     pub initial: f64,
+}
+
+/// The K-filter estimator of an output-feedback design, as straight-line code: the step reads
+/// one sensor value `meas[0]` instead of the state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EstimatorIr {
+    /// The filter order n_a = n + 1 (the length of `eta` and `lambda`).
+    pub order: usize,
+    /// Run once, on the first sample (the filters start at rest at the first reading).
+    pub start: Vec<Assign>,
+    /// The filters' update, the coefficients at the current estimates, the estimate zhat and the
+    /// state estimate xhat (at the start of the law).
+    pub update: Vec<Assign>,
+    /// The filter's poles as text (documentation).
+    pub poles: String,
 }
 
 /// Floating-point operation counts of one step (the path without faults, saturation off).
@@ -244,6 +314,8 @@ pub struct ControllerIr {
     /// The design's numbers as `quantity: value` lines (documentation, printable ASCII without
     /// comment delimiters).
     pub design_notes: Vec<String>,
+    /// The estimator, when the design measures only y: the step then takes `meas` (one entry).
+    pub estimator: Option<EstimatorIr>,
 }
 
 /// Checks that `name` is a symbol prefix the generated code may use: `[a-z][a-z0-9_]*`, at
@@ -283,15 +355,30 @@ impl ControllerIr {
     /// Floating-point operation counts of one step without faults and saturation.
     pub fn op_count(&self) -> OpCount {
         let mut c = OpCount::default();
-        for a in self.law.iter().chain(&self.adaptation) {
+        let update = self.estimator.iter().flat_map(|e| &e.update);
+        for a in update.chain(&self.law).chain(&self.adaptation) {
             a.expr.count(&mut c);
         }
         c.div += 1; // u = num / den
-        c.finite_checks = 2 * self.n + 3; // the inputs, u and s
+        c.finite_checks = self.n + 1 + self.inputs() + 2; // the inputs, u and s
         if self.actuator_limit.is_some() {
             c.compare += 2;
         }
         c
+    }
+
+    /// Every statement: the estimator's, the law's and the adaptation's.
+    fn statements(&self) -> impl Iterator<Item = &Assign> {
+        let est = self
+            .estimator
+            .iter()
+            .flat_map(|e| e.start.iter().chain(&e.update));
+        est.chain(&self.law).chain(&self.adaptation)
+    }
+
+    /// The length of the step's measurement: n (the state), or 1 (the sensor) with an estimator.
+    pub fn inputs(&self) -> usize {
+        if self.estimator.is_some() { 1 } else { self.n }
     }
 
     /// Whether the step calls tanh.
@@ -309,10 +396,7 @@ impl ControllerIr {
                 Expr::Call(g, a) => f(g) || walk(a, f),
             }
         }
-        self.law
-            .iter()
-            .chain(&self.adaptation)
-            .any(|a| walk(&a.expr, f))
+        self.statements().any(|a| walk(&a.expr, f))
     }
 
     /// Whether a constant anywhere is infinite (projection bounds may be).
@@ -329,9 +413,6 @@ impl ControllerIr {
                 Expr::Call(_, a) => walk(a),
             }
         }
-        self.law
-            .iter()
-            .chain(&self.adaptation)
-            .any(|a| walk(&a.expr))
+        self.statements().any(|a| walk(&a.expr))
     }
 }

@@ -27,10 +27,10 @@ mod print;
 mod write;
 
 pub use backend::{Backend, backend, backends};
-pub use emit::{EstimateView, GeneratedFile, Provenance, View};
+pub use emit::{EstimateView, EstimatorView, GeneratedFile, Provenance, View};
 pub use ir::{
-    Assign, BinOp, ControllerIr, EstimateIr, Expr, Func, Local, OpCount, Operand, Place, Precision,
-    check_prefix,
+    Assign, BinOp, ControllerIr, EstimateIr, EstimatorIr, Expr, Func, Local, OpCount, Operand,
+    Place, Precision, StateVar, check_prefix,
 };
 pub use print::{Printer, literal};
 pub use write::{WriteError, WriteReport, replace_dir, write_files};
@@ -68,6 +68,18 @@ pub enum CodegenError {
     /// A template failed to render.
     #[error("template error: {0}")]
     Template(String),
+}
+
+/// The precisions `design` can be generated in: f64 and f32, or f64 alone with an estimator
+/// (the K-filter's sums cancel terms many orders of magnitude larger than the state estimate,
+/// which f32 does not resolve: measured on two_wheel, the f32 closed loop loses the sine by
+/// 178 rad where f64 tracks to 2e-5).
+pub fn precisions(design: &Design) -> &'static [Precision] {
+    if design.estimator.is_some() {
+        &[Precision::F64]
+    } else {
+        &[Precision::F64, Precision::F32]
+    }
 }
 
 /// Generates the controller of `design` with `backend` in `precision`: `<prefix>.h` and

@@ -76,6 +76,8 @@ impl<'a> Printer<'a> {
         match o {
             Operand::W(k) => format!("w[{k}]"),
             Operand::X(k) => format!("x[{k}]"),
+            Operand::Meas(k) => format!("meas[{k}]"),
+            Operand::State(v) => self.backend.state(&v.field()),
             Operand::Rho(j) => self.backend.estimate(*j),
             Operand::U => "u".into(),
             Operand::Local(l) => l.name(),
@@ -149,6 +151,10 @@ impl<'a> Printer<'a> {
                     }
                     e => self.backend.store(&place, None, &self.expr(e)),
                 }
+            }
+            Place::State(v) => {
+                self.backend
+                    .store(&self.backend.state(&v.field()), None, &self.expr(&a.expr))
             }
         }
     }

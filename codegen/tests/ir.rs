@@ -117,18 +117,41 @@ fn prefixes() {
 }
 
 #[test]
-fn a_design_with_sensors_is_refused_not_generated_as_full_state() {
-    // The generated step would take the whole state while the model says only y is
-    // measured: refused with the reason, for every precision.
+fn a_design_with_sensors_carries_the_estimator_in_f64_only() {
+    // The step takes the one reading and carries the K-filters; f32 is refused (the filters'
+    // sums need f64), and so is the observer, which runs in simulation only.
     let yaml = include_str!("../../models/two_wheel.yaml").replace(
         "disturbance:",
         "sensors:\n  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n\ndisturbance:",
     );
     let p = gearforge_core::Project::from_bytes(yaml.as_bytes(), "enc.yaml").expect("load");
     let d = p.design().expect("design");
-    assert!(d.estimator.is_some());
-    for precision in [Precision::F64, Precision::F32] {
-        let e = ControllerIr::new(d, precision).unwrap_err().to_string();
-        assert!(e.contains("`sensors:`") && e.contains("not built yet"), "{e}");
-    }
+    let ir = ControllerIr::new(d, Precision::F64).expect("f64");
+    let est = ir.estimator.as_ref().expect("an estimator");
+    assert_eq!((ir.inputs(), est.order), (1, 5));
+    // The law reads the estimate, never a measured state entry.
+    let printed: Vec<String> = ir
+        .law
+        .iter()
+        .map(|a| Printer::new(&C, Precision::F64, "m").stmt(a))
+        .collect();
+    assert!(printed.iter().all(|l| !l.contains("x[")), "{printed:?}");
+    assert!(printed.iter().any(|l| l.contains("xhat3")), "{printed:?}");
+    assert_eq!(gearforge_codegen::precisions(d), &[Precision::F64]);
+    let e = ControllerIr::new(d, Precision::F32)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("need f64"), "{e}");
+    let observer = yaml.replace(
+        "  actuator_limit: 5.0 ",
+        "  estimator: { kind: observer }\n  actuator_limit: 5.0 ",
+    );
+    let p = gearforge_core::Project::from_bytes(observer.as_bytes(), "obs.yaml").expect("load");
+    let e = ControllerIr::new(p.design().expect("design"), Precision::F64)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("kind: observer") && e.contains("simulate"),
+        "{e}"
+    );
 }

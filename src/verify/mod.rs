@@ -62,9 +62,14 @@ pub fn check_f64(d: &Deviation) -> Vec<String> {
 /// roundings). The bound holds
 /// sample by sample, whatever the controller's state, so a controller that tracks well (tiny s)
 /// is judged on the same scale as one that does not: the scale of the inputs, not of s.
-/// Returns the largest ratio over the samples with finite inputs (0 when there are none).
-pub fn s_rounding_ratio(design: &Design, rec: &Recording, got: &Outputs) -> f64 {
+/// Returns the largest ratio over the samples with finite inputs (0 when there are none), and
+/// `None` with an estimator: s then depends on the filters' state, not on the sample's inputs
+/// alone, and this bound does not apply.
+pub fn s_rounding_ratio(design: &Design, rec: &Recording, got: &Outputs) -> Option<f64> {
     let n = rec.n;
+    if rec.nx != n {
+        return None;
+    }
     let m = (n + 4) as f64 * F32_UNIT_ROUNDOFF;
     let gamma = m / (1.0 - m);
     let mut worst = 0.0f64;
@@ -93,7 +98,7 @@ pub fn s_rounding_ratio(design: &Design, rec: &Recording, got: &Outputs) -> f64 
         };
         worst = worst.max(ratio);
     }
-    worst
+    Some(worst)
 }
 
 /// The checks of an f32 replay `got` of the recording `rec`, `d` its deviation
@@ -115,7 +120,7 @@ pub fn check_f32(
         return f;
     }
     let ratio = s_rounding_ratio(design, rec, got);
-    if !within(ratio, F32_S_TOLERANCE) {
+    if let Some(ratio) = ratio.filter(|r| !within(*r, F32_S_TOLERANCE)) {
         f.push(format!(
             "C f32 replay deviates in s by {ratio:.3e} times its f32 rounding-error bound (bound {F32_S_TOLERANCE})"
         ));
@@ -196,11 +201,13 @@ impl Outputs {
 pub struct Recording {
     /// Order n.
     pub n: usize,
+    /// The length of the measurement: n (the state), or 1 (a sensor reading, with an estimator).
+    pub nx: usize,
     /// Number of estimates.
     pub m: usize,
     /// w, n+1 per sample.
     pub w: Vec<f64>,
-    /// x, n per sample.
+    /// x, nx per sample.
     pub x: Vec<f64>,
     /// What the reference returned.
     pub out: Outputs,
@@ -224,14 +231,14 @@ impl Recording {
 
     /// x of sample k.
     pub fn x(&self, k: usize) -> &[f64] {
-        &self.x[k * self.n..(k + 1) * self.n]
+        &self.x[k * self.nx..(k + 1) * self.nx]
     }
 
     /// Keeps the first `k` samples.
     pub fn truncate(&mut self, k: usize) {
         let k = k.min(self.len());
         self.w.truncate(k * (self.n + 1));
-        self.x.truncate(k * self.n);
+        self.x.truncate(k * self.nx);
         self.out.truncate(k);
     }
 }
@@ -248,11 +255,13 @@ impl Recorder {
     /// A recorder around the reference controller of `design`.
     pub fn new(design: Design) -> Recorder {
         let n = design.order;
+        let nx = design.inputs();
         let m = design.estimates.len();
         Recorder {
             inner: ReferenceController::new(design),
             rec: Recording {
                 n,
+                nx,
                 m,
                 out: Outputs::with_capacity(0, m),
                 ..Recording::default()
@@ -270,18 +279,19 @@ impl Controller for Recorder {
     }
     fn reset(&mut self) {
         self.inner.reset();
-        let (n, m) = (self.rec.n, self.rec.m);
+        let (n, nx, m) = (self.rec.n, self.rec.nx, self.rec.m);
         self.rec = Recording {
             n,
+            nx,
             m,
             out: Outputs::with_capacity(0, m),
             ..Recording::default()
         };
     }
     fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
-        let n = self.rec.n;
+        let (n, nx) = (self.rec.n, self.rec.nx);
         self.rec.w.extend_from_slice(&w[..=n]);
-        self.rec.x.extend_from_slice(&x[..n]);
+        self.rec.x.extend_from_slice(&x[..nx]);
         let u = self.inner.step(w, x);
         self.rec.out.push(
             u,

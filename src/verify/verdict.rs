@@ -83,18 +83,20 @@ pub struct ScenarioVerdict {
     pub estimates: usize,
     /// The replay of the recorded inputs into the C f64 controller.
     pub replay_f64: Deviation,
-    /// The replay into the C f32 controller.
-    pub replay_f32: Deviation,
-    /// The f32 replay's largest deviation in s over its rounding-error bound.
-    pub f32_s_rounding: f64,
+    /// The replay into the C f32 controller (`None` when the design is generated in f64 only,
+    /// [`gearforge_codegen::precisions`]).
+    pub replay_f32: Option<Deviation>,
+    /// The f32 replay's largest deviation in s over its rounding-error bound (`None` with an
+    /// estimator, where s depends on the filters' state and the bound does not apply).
+    pub f32_s_rounding: Option<f64>,
     /// Samples whose inputs were not finite (the controller's fault path).
     pub nonfinite_inputs: usize,
     /// The closed loop with the reference controller.
     pub reference: RunResult,
     /// The closed loop with the C f64 controller.
     pub c_f64: RunResult,
-    /// The closed loop with the C f32 controller.
-    pub c_f32: RunResult,
+    /// The closed loop with the C f32 controller (`None` as for `replay_f32`).
+    pub c_f32: Option<RunResult>,
     /// Whether the design meets the scenario's acceptance (the reference controller's run,
     /// judged by `expect:`); separate from whether the generated code equals the reference.
     pub tracking: Judgement,
@@ -167,7 +169,12 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
             error,
         })
     };
-    let (lib64, lib32) = (build(Precision::F64)?, build(Precision::F32)?);
+    let lib64 = build(Precision::F64)?;
+    let lib32 = if crate::codegen::precisions(&setup.design).contains(&Precision::F32) {
+        Some(build(Precision::F32)?)
+    } else {
+        None
+    };
     let run_fail = |message: String| VerifyError::Run {
         scenario: name.clone(),
         message,
@@ -175,14 +182,32 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
     let (rec, ref_trace) = record(&mut setup).map_err(run_fail)?;
     let faults = |c: &CController| c.faults();
     let mut c64 = lib64.controller();
-    let mut c32 = lib32.controller();
     let d64 = compare(&replay(&mut c64, &rec, &faults), &rec.out);
-    let out32 = replay(&mut c32, &rec, &faults);
-    let d32 = compare(&out32, &rec.out);
-    let f32_s_rounding = s_rounding_ratio(&setup.design, &rec, &out32);
     let every = (rec.len() / ref_trace.t.len().max(1)).max(1);
     let t64 = setup.run(&mut c64, every).map_err(run_fail)?;
-    let t32 = setup.run(&mut c32, every).map_err(run_fail)?;
+    let mut f32_failures = Vec::new();
+    let (d32, f32_s_rounding, t32) = match &lib32 {
+        Some(lib32) => {
+            let mut c32 = lib32.controller();
+            let out32 = replay(&mut c32, &rec, &faults);
+            let d32 = compare(&out32, &rec.out);
+            let ratio = s_rounding_ratio(&setup.design, &rec, &out32);
+            f32_failures = check_f32(
+                &setup.design,
+                &rec,
+                &out32,
+                &d32,
+                ref_trace.diverged_at.is_some(),
+            );
+            let t32 = setup.run(&mut c32, every).map_err(run_fail)?;
+            if ref_trace.diverged_at.is_none() && t32.diverged_at.is_some() {
+                f32_failures
+                    .push("the C f32 closed loop diverged where the reference did not".to_owned());
+            }
+            (Some(d32), ratio, Some(RunResult::from(&t32)))
+        }
+        None => (None, None, None),
+    };
     let nonfinite_inputs = rec
         .out
         .faults
@@ -191,13 +216,7 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
         .count();
 
     let mut failures = check_f64(&d64);
-    failures.extend(check_f32(
-        &setup.design,
-        &rec,
-        &out32,
-        &d32,
-        ref_trace.diverged_at.is_some(),
-    ));
+    failures.extend(f32_failures);
     let (rm, cm) = (&ref_trace.metrics, &t64.metrics);
     let closed = [
         rel_diff(rm.max_abs_e, cm.max_abs_e),
@@ -211,9 +230,6 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
         failures.push(format!(
             "the C f64 closed loop differs from the reference's (metrics by {closed:.3e})"
         ));
-    }
-    if ref_trace.diverged_at.is_none() && t32.diverged_at.is_some() {
-        failures.push("the C f32 closed loop diverged where the reference did not".to_owned());
     }
     let tracking = setup.judge(&ref_trace);
     if !tracking.passed() {
@@ -229,7 +245,7 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
         nonfinite_inputs,
         reference: RunResult::from(&ref_trace),
         c_f64: RunResult::from(&t64),
-        c_f32: RunResult::from(&t32),
+        c_f32: t32,
         tracking,
         failures,
     })
@@ -268,12 +284,22 @@ impl fmt::Display for ScenarioVerdict {
             if self.estimates == 1 { "" } else { "s" }
         )?;
         dev_line(f, "C f64", &self.replay_f64)?;
-        dev_line(f, "C f32", &self.replay_f32)?;
-        writeln!(
-            f,
-            "  f32 surface: within {:.3e} of its rounding-error bound",
-            self.f32_s_rounding
-        )?;
+        match &self.replay_f32 {
+            Some(d32) => {
+                dev_line(f, "C f32", d32)?;
+                match self.f32_s_rounding {
+                    Some(r) => writeln!(
+                        f,
+                        "  f32 surface: within {r:.3e} of its rounding-error bound"
+                    )?,
+                    None => writeln!(
+                        f,
+                        "  f32 surface: no per-sample bound (s depends on the estimator's state)"
+                    )?,
+                }
+            }
+            None => writeln!(f, "  replay C f32: not generated (the estimator needs f64)")?,
+        }
         if self.reference.diverged_at.is_some() {
             writeln!(
                 f,
@@ -287,7 +313,11 @@ impl fmt::Display for ScenarioVerdict {
                 self.nonfinite_inputs
             )?;
         }
-        let runs = [&self.reference, &self.c_f64, &self.c_f32];
+        let runs = [
+            Some(&self.reference),
+            Some(&self.c_f64),
+            self.c_f32.as_ref(),
+        ];
         writeln!(
             f,
             "  closed loop {:<12}{:>14}{:>14}{:>14}",
@@ -304,15 +334,21 @@ impl fmt::Display for ScenarioVerdict {
         for (label, get) in rows {
             write!(f, "    {label:<22}")?;
             for r in runs {
-                write!(f, "{:>14.4e}", get(&r.metrics))?;
+                match r {
+                    Some(r) => write!(f, "{:>14.4e}", get(&r.metrics))?,
+                    None => write!(f, "{:>14}", "-")?,
+                }
             }
             writeln!(f)?;
         }
         write!(f, "    {:<22}", "diverged")?;
         for r in runs {
-            let d = r
-                .diverged_at
-                .map_or("no".to_owned(), |x| format!("at {x:.4} s"));
+            let d = match r {
+                Some(r) => r
+                    .diverged_at
+                    .map_or("no".to_owned(), |x| format!("at {x:.4} s")),
+                None => "-".to_owned(),
+            };
             write!(f, "{d:>14}")?;
         }
         writeln!(f)?;

@@ -40,21 +40,51 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- if v.saturation_samples.is_some() %}
     st->saturated = 0u;
 {%- endif %}
+{%- if let Some(e) = v.estimator %}
+{%- for i in 0..e.order %}
+    st->eta[{{ i }}] = {{ v.zero }};
+    st->lambda[{{ i }}] = {{ v.zero }};
+{%- endfor %}
+    st->y_prev = {{ v.zero }};
+    st->u_prev = {{ v.zero }};
+    st->started = 0u;
+{%- endif %}
 }
 
+{% if v.estimator.is_some() -%}
+{{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} meas[1])
+{%- else -%}
 {{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} x[{{ v.n }}])
+{%- endif %}
 {
     st->faults = 0u;
     if (!({{ finite_inputs }})) {
         st->faults |= {{ v.upper }}_FAULT_NONFINITE_INPUT;
         return {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
     }
+{%- if let Some(e) = v.estimator %}
+    /* The filters start at rest at the first reading. */
+    if (st->started == 0u) {
+{%- for line in e.start %}
+        {{ line }}
+{%- endfor %}
+        st->started = 1u;
+    }
+    /* The K-filters over the last sample, and the state estimate at the current estimates. */
+{%- for line in e.update %}
+    {{ line }}
+{%- endfor %}
+{%- endif %}
 {%- for line in v.law %}
     {{ line }}
 {%- endfor %}
     {{ v.real }} u = num / den;
     if (!({{ v.prefix }}_finite(u) && {{ v.prefix }}_finite(s))) {
         st->faults |= {{ v.upper }}_FAULT_NONFINITE_OUTPUT;
+{%- if v.estimator.is_some() %}
+        /* The filter of u takes the u applied. */
+        st->u_prev = {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
+{%- endif %}
         return {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
     }
 {%- match v.limit %}
@@ -83,6 +113,9 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- endmatch %}
     st->s = s;
     st->u_last = u;
+{%- if v.estimator.is_some() %}
+    st->u_prev = u;
+{%- endif %}
 {%- if v.has_adaptation %}
 {%- if v.limit.is_some() %}
     if (!frozen) {

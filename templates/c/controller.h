@@ -2,7 +2,13 @@
 /*
  * Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
  * Call {{ v.prefix }}_step once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }}))
+{%- if let Some(e) = v.estimator %}
+ * and the sensor reading meas[0] = y (rad); hold the returned u until the next sample.
+ * The state x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of
+ * order {{ e.order }} (poles {{ e.poles }} rad/s), fed with y and the u applied.
+{%- else %}
  * and the measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
+{%- endif %}
  * No heap, no recursion, no globals: all state is in {{ v.prefix }}_state.
 {%- if !v.design_notes.is_empty() %}
  * The design (`gearforge design` prints the rule behind each number):
@@ -24,6 +30,8 @@ extern "C" {
 
 /* The order n of the normal form: x has n entries, w has n + 1. */
 #define {{ v.upper }}_ORDER {{ v.n }}
+/* The length of the measurement {{ v.prefix }}_step takes: {% if v.estimator.is_some() %}the one sensor reading y{% else %}the state x{% endif %}. */
+#define {{ v.upper }}_INPUTS {{ v.inputs }}
 /* The number of adapted estimates. */
 #define {{ v.upper }}_ESTIMATES {{ v.m }}
 /* Fault flag: an input was NaN or infinite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated. */
@@ -51,13 +59,27 @@ typedef struct {{ v.prefix }}_state {
     /* Consecutive samples with u clamped (counted up to the limit + 1). */
     uint32_t saturated;
 {%- endif %}
+{%- if let Some(e) = v.estimator %}
+    /* The K-filters of y and of u. */
+    {{ v.real }} eta[{{ e.order }}];
+    {{ v.real }} lambda[{{ e.order }}];
+    /* The last reading and the last u applied. */
+    {{ v.real }} y_prev;
+    {{ v.real }} u_prev;
+    /* Nonzero once the filters have seen a reading. */
+    uint32_t started;
+{%- endif %}
 } {{ v.prefix }}_state;
 
-/* Restores the initial state: initial estimates, s = 0, u_last = 0, no faults. */
+/* Restores the initial state: initial estimates, s = 0, u_last = 0, no faults{% if v.estimator.is_some() %}, filters at rest{% endif %}. */
 void {{ v.prefix }}_init({{ v.prefix }}_state *st);
 
 /* One sample: returns u. */
+{%- if v.estimator.is_some() %}
+{{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} meas[1]);
+{%- else %}
 {{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} x[{{ v.n }}]);
+{%- endif %}
 
 /* The {{ v.m }} current estimate{{ v.plural }}. */
 const {{ v.real }} *{{ v.prefix }}_estimates(const {{ v.prefix }}_state *st);

@@ -2,7 +2,13 @@
 //
 // Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
 // Call `step` once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }})) and the
+{%- if let Some(e) = v.estimator %}
+// sensor reading meas[0] = y (rad); hold the returned u until the next sample. The state
+// x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of order {{ e.order }}
+// (poles {{ e.poles }} rad/s), fed with y and the u applied.
+{%- else %}
 // measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
+{%- endif %}
 // `no_std`-compatible: uses only `core` (no allocation, no recursion, no floating-point library).
 {%- if !v.design_notes.is_empty() %}
 // The design (`gearforge design` prints the rule behind each number):
@@ -23,6 +29,8 @@ pub const FAULT_SATURATED_LONG: u32 = 8;
 {%- endif %}
 /// The order n of the normal form: x has n entries, w has n + 1.
 pub const ORDER: usize = {{ v.n }};
+/// The length of the measurement `step` takes: {% if v.estimator.is_some() %}the one sensor reading y{% else %}the state x = (y, .., y^(n-1)){% endif %}.
+pub const INPUTS: usize = {{ v.inputs }};
 /// The number of adapted estimates.
 pub const ESTIMATES: usize = {{ v.m }};
 /// The names of the estimates, in the order of [`{{ v.struct_name }}::estimates`].
@@ -39,6 +47,13 @@ pub struct {{ v.struct_name }} {
     faults: u32,
 {%- if v.saturation_samples.is_some() %}
     saturated: u32,
+{%- endif %}
+{%- if let Some(e) = v.estimator %}
+    eta: [{{ v.real }}; {{ e.order }}],
+    lambda: [{{ v.real }}; {{ e.order }}],
+    y_prev: {{ v.real }},
+    u_prev: {{ v.real }},
+    started: bool,
 {%- endif %}
 }
 
@@ -58,6 +73,13 @@ impl {{ v.struct_name }} {
             faults: 0,
 {%- if v.saturation_samples.is_some() %}
             saturated: 0,
+{%- endif %}
+{%- if let Some(e) = v.estimator %}
+            eta: [{{ v.zero }}; {{ e.order }}],
+            lambda: [{{ v.zero }}; {{ e.order }}],
+            y_prev: {{ v.zero }},
+            u_prev: {{ v.zero }},
+            started: false,
 {%- endif %}
         }
     }
@@ -84,18 +106,41 @@ impl {{ v.struct_name }} {
 
     /// One sample: returns u.
     #[allow(clippy::approx_constant)]
+{%- if v.estimator.is_some() %}
+    pub fn step(&mut self, w: &[{{ v.real }}; {{ v.n_plus_1 }}], meas: &[{{ v.real }}; 1]) -> {{ v.real }} {
+        self.faults = 0;
+        if w.iter().chain(meas.iter()).any(|v| !v.is_finite()) {
+{%- else %}
     pub fn step(&mut self, w: &[{{ v.real }}; {{ v.n_plus_1 }}], x: &[{{ v.real }}; {{ v.n }}]) -> {{ v.real }} {
         self.faults = 0;
         if w.iter().chain(x.iter()).any(|v| !v.is_finite()) {
+{%- endif %}
             self.faults |= FAULT_NONFINITE_INPUT;
             return {% if v.fault_hold %}self.u_last{% else %}{{ v.zero }}{% endif %};
         }
+{%- if let Some(e) = v.estimator %}
+        // The filters start at rest at the first reading.
+        if !self.started {
+{%- for line in e.start %}
+            {{ line }}
+{%- endfor %}
+            self.started = true;
+        }
+        // The K-filters over the last sample, and the state estimate at the current estimates.
+{%- for line in e.update %}
+        {{ line }}
+{%- endfor %}
+{%- endif %}
 {%- for line in v.law %}
         {{ line }}
 {%- endfor %}
         let {% if v.limit.is_some() %}mut {% endif %}u = num / den;
         if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
+{%- if v.estimator.is_some() %}
+            // The filter of u takes the u applied.
+            self.u_prev = {% if v.fault_hold %}self.u_last{% else %}{{ v.zero }}{% endif %};
+{%- endif %}
             return {% if v.fault_hold %}self.u_last{% else %}{{ v.zero }}{% endif %};
         }
 {%- match v.limit %}
@@ -119,6 +164,9 @@ impl {{ v.struct_name }} {
 {%- endmatch %}
         self.s = s;
         self.u_last = u;
+{%- if v.estimator.is_some() %}
+        self.u_prev = u;
+{%- endif %}
 {%- if v.has_adaptation %}
 {%- if v.limit.is_some() %}
         if !frozen {

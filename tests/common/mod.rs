@@ -82,5 +82,10 @@ pub fn models() -> Vec<Loaded> {
 /// Both precisions.
 pub const PRECISIONS: [Precision; 2] = [Precision::F64, Precision::F32];
 
+/// The precisions `design` is generated in (f64 alone with an estimator).
+pub fn precisions(design: &Design) -> &'static [Precision] {
+    codegen::precisions(design)
+}
+
 /// The number of samples each replay is cut to, so that the suite stays fast.
 pub const MAX_SAMPLES: usize = 20_000;

@@ -99,7 +99,12 @@ impl Backend for C {
     fn render(&self, v: &View) -> Result<Vec<GeneratedFile>, CodegenError> {
         let finite_inputs = (0..=v.n)
             .map(|k| format!("{}_finite(w[{k}])", v.prefix))
-            .chain((0..v.n).map(|k| format!("{}_finite(x[{k}])", v.prefix)))
+            .chain(match v.estimator {
+                Some(_) => vec![format!("{}_finite(meas[0])", v.prefix)],
+                None => (0..v.n)
+                    .map(|k| format!("{}_finite(x[{k}])", v.prefix))
+                    .collect(),
+            })
             .collect::<Vec<_>>()
             .join("\n          && ");
         let header = Header {

@@ -48,6 +48,13 @@ pub trait Backend: Sync + std::fmt::Debug {
     /// The current estimate `rho[j]` as the step reads and writes it (it lives in the state).
     fn estimate(&self, j: usize) -> String;
 
+    /// A field of the controller state (`eta[2]`, `u_prev`) as the step reads and writes it.
+    /// The default spells it as [`Backend::estimate`] spells `rho[0]`, with the field in its
+    /// place (`st->eta[2]`, `self.eta[2]`).
+    fn state(&self, field: &str) -> String {
+        self.estimate(0).replacen("rho[0]", field, 1)
+    }
+
     /// The spelling of a binary operator.
     fn operator(&self, op: BinOp) -> &'static str {
         match op {

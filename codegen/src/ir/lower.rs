@@ -1,11 +1,11 @@
 //! Lowering a [`Design`] to the IR: [`ControllerIr::new`] and the sum chains it builds.
 
 use super::{
-    Assign, BinOp, ControllerIr, EstimateIr, Expr, Func, Local, Operand, Place, Precision,
-    check_name, check_prefix,
+    Assign, BinOp, ControllerIr, EstimateIr, EstimatorIr, Expr, Func, Local, Operand, Place,
+    Precision, StateVar, check_name, check_prefix,
 };
 use crate::CodegenError;
-use gearforge_core::control::Design;
+use gearforge_core::control::{Design, EstimatorDesign, kfilter::KFilter};
 use gearforge_core::model::SwitchFunction;
 
 /// A sum under construction: a left-associated chain `start ± t1 ± t2 ...`.
@@ -75,7 +75,7 @@ fn round(p: Precision, v: f64) -> f64 {
 
 /// Removes locals that are never read (s is kept: the state stores it), so that generated code
 /// has no unused variables whatever the design's zeros.
-fn prune(law: &mut Vec<Assign>, adaptation: &mut Vec<Assign>) {
+fn prune(estimator: Option<&mut EstimatorIr>, law: &mut Vec<Assign>, adaptation: &mut Vec<Assign>) {
     fn reads(e: &Expr, out: &mut Vec<Local>) {
         match e {
             Expr::Op(Operand::Local(l)) => out.push(*l),
@@ -87,19 +87,26 @@ fn prune(law: &mut Vec<Assign>, adaptation: &mut Vec<Assign>) {
             Expr::Neg(a) | Expr::Call(_, a) => reads(a, out),
         }
     }
+    let mut estimator = estimator;
+    let mut none = Vec::new();
+    let update = match estimator.as_mut() {
+        Some(e) => &mut e.update,
+        None => &mut none,
+    };
     loop {
         let mut used = vec![Local::S, Local::Num, Local::Den];
-        for a in law.iter().chain(adaptation.iter()) {
+        for a in update.iter().chain(law.iter()).chain(adaptation.iter()) {
             reads(&a.expr, &mut used);
         }
         let keep = |a: &Assign| match a.dst {
             Place::Local(l) => used.contains(&l),
             _ => true,
         };
-        let before = law.len() + adaptation.len();
+        let before = update.len() + law.len() + adaptation.len();
+        update.retain(keep);
         law.retain(keep);
         adaptation.retain(keep);
-        if law.len() + adaptation.len() == before {
+        if update.len() + law.len() + adaptation.len() == before {
             return;
         }
     }
@@ -114,13 +121,22 @@ impl ControllerIr {
     pub fn new(design: &Design, precision: Precision) -> Result<ControllerIr, CodegenError> {
         let d = design;
         check_prefix(&d.model)?;
-        if let Some(e) = &d.estimator {
+        if let Some(e @ EstimatorDesign::Observer(_)) = &d.estimator {
             return Err(CodegenError::Unsupported(format!(
-                "model `{}` is measured by `sensors:` (estimator `{}`): output feedback runs in \
-                 `simulate` with the reference controller only, and the generated estimator is not \
-                 built yet; remove `sensors:` to generate the full-state law",
+                "model `{}` uses `estimator: {{ kind: {} }}`, which runs in `simulate` with the \
+                 reference controller only; the generated code carries the K-filter \
+                 (`kind: kfilter`, the default)",
                 d.model,
                 e.kind().keyword()
+            )));
+        }
+        if d.estimator.is_some() && precision == Precision::F32 {
+            return Err(CodegenError::Unsupported(format!(
+                "model `{}` estimates its state with K-filters, which need f64: their sums cancel \
+                 terms many orders of magnitude larger than the estimate, and in f32 the loop is \
+                 lost; generate it with `--precision f64` (on a target without a double-precision \
+                 FPU, f64 runs in software)",
+                d.model
             )));
         }
         let n = d.order;
@@ -159,16 +175,28 @@ impl ControllerIr {
             Ok((r(lo), r(hi)))
         };
 
-        let mut law = Vec::new();
         let let_ = |l: Local, e: Expr| Assign {
             dst: Place::Local(l),
             expr: e,
         };
+        let estimator = match &d.estimator {
+            Some(EstimatorDesign::KFilter(kf)) => Some(lower_kfilter(d, kf, precision)?),
+            _ => None,
+        };
+        // The law reads the measured state, or the estimate.
+        let xop = |i: usize| {
+            if estimator.is_some() {
+                Operand::Local(Local::Xhat(i))
+            } else {
+                Operand::X(i)
+            }
+        };
+        let mut law = Vec::new();
         // e_k = w_k - x_k (shared by s and v).
         for k in 0..n {
             law.push(let_(
                 Local::E(k),
-                Expr::bin(BinOp::Sub, Expr::op(Operand::W(k)), Expr::op(Operand::X(k))),
+                Expr::bin(BinOp::Sub, Expr::op(Operand::W(k)), Expr::op(xop(k))),
             ));
         }
         let e = |k: usize| Expr::op(Operand::Local(Local::E(k)));
@@ -215,7 +243,7 @@ impl ControllerIr {
         for (j, row) in d.regressor.iter().enumerate() {
             let mut ch = Chain::new();
             for (i, rv) in row.iter().enumerate() {
-                ch.add_scaled(c("regressor entry", *rv)?, Expr::op(Operand::X(i)), false);
+                ch.add_scaled(c("regressor entry", *rv)?, Expr::op(xop(i)), false);
             }
             px.push(match ch.finish() {
                 None => None,
@@ -228,8 +256,12 @@ impl ControllerIr {
         }
         // num = v - c0.x - sum_j rho_j px_j;  den = g0 + sum_j rho_j gamma_j.
         let mut num = Chain::from(Expr::op(Operand::Local(Local::V)));
+        if estimator.is_some() {
+            // The disturbance estimate zhat_n.
+            num.push(Expr::op(Operand::Local(Local::Zhat(n))), true);
+        }
         for (i, kf) in d.known_f.iter().enumerate() {
-            num.add_scaled(c("known theta_f", *kf)?, Expr::op(Operand::X(i)), true);
+            num.add_scaled(c("known theta_f", *kf)?, Expr::op(xop(i)), true);
         }
         let mut den = Chain::constant(c("known theta_g", d.known_g)?);
         for (j, pxj) in px.iter().enumerate() {
@@ -352,7 +384,8 @@ impl ControllerIr {
                 });
             }
         }
-        prune(&mut law, &mut adaptation);
+        let mut estimator = estimator;
+        prune(estimator.as_mut(), &mut law, &mut adaptation);
         let design_notes = d
             .rationale
             .iter()
@@ -387,6 +420,178 @@ impl ControllerIr {
                 .filter(|_| d.actuator_limit.is_some()),
             adaptation,
             switching: d.switching,
+            estimator,
         })
     }
+}
+
+/// The K-filter's statements, in the reference controller's order of evaluation
+/// (`gearforge_core::control::kfilter`): start at rest, advance the filters, theta at the
+/// current estimates, zhat, then xhat.
+fn lower_kfilter(
+    d: &Design,
+    kf: &KFilter,
+    precision: Precision,
+) -> Result<EstimatorIr, CodegenError> {
+    let n = d.order;
+    let na = kf.order();
+    let r = |v: f64| round(precision, v);
+    let c = |what: &str, v: f64| finite(what, v).map(r);
+    let op = Expr::op;
+    let local = |l: Local| Expr::op(Operand::Local(l));
+    let state = |v: StateVar| Expr::op(Operand::State(v));
+    let let_ = |l: Local, e: Expr| Assign {
+        dst: Place::Local(l),
+        expr: e,
+    };
+    let store = |v: StateVar, e: Expr| Assign {
+        dst: Place::State(v),
+        expr: e,
+    };
+    let zero = || Expr::op(Operand::Const(0.0));
+    // Start at rest at the first reading: eta_0 = y / k_na, eta_i = k_i eta_0.
+    let mut start = vec![store(
+        StateVar::Eta(0),
+        Expr::bin(
+            BinOp::Div,
+            op(Operand::Meas(0)),
+            op(Operand::Const(c("filter coefficient", kf.k[na - 1])?)),
+        ),
+    )];
+    for i in 1..na {
+        let mut ch = Chain::new();
+        ch.add_scaled(
+            c("filter coefficient", kf.k[i - 1])?,
+            state(StateVar::Eta(0)),
+            false,
+        );
+        start.push(store(StateVar::Eta(i), ch.finish().unwrap_or_else(zero)));
+    }
+    start.push(store(StateVar::YPrev, op(Operand::Meas(0))));
+    // Advance: eta' = Phi eta + g_prev y_prev + g_now y, lambda' = Phi lambda + g_u u_prev.
+    let mut update = Vec::new();
+    for i in 0..na {
+        let mut e = Chain::new();
+        let mut l = Chain::new();
+        for j in 0..na {
+            let p = c("filter transition", kf.phi[i][j])?;
+            e.add_scaled(p, state(StateVar::Eta(j)), false);
+            l.add_scaled(p, state(StateVar::Lambda(j)), false);
+        }
+        e.add_scaled(
+            c("filter input", kf.g_prev[i])?,
+            state(StateVar::YPrev),
+            false,
+        );
+        e.add_scaled(c("filter input", kf.g_now[i])?, op(Operand::Meas(0)), false);
+        l.add_scaled(c("filter input", kf.g_u[i])?, state(StateVar::UPrev), false);
+        update.push(let_(Local::EtaNext(i), e.finish().unwrap_or_else(zero)));
+        update.push(let_(Local::LambdaNext(i), l.finish().unwrap_or_else(zero)));
+    }
+    for i in 0..na {
+        update.push(store(StateVar::Eta(i), local(Local::EtaNext(i))));
+        update.push(store(StateVar::Lambda(i), local(Local::LambdaNext(i))));
+    }
+    update.push(store(StateVar::YPrev, op(Operand::Meas(0))));
+    // theta_f, theta_g at the current estimates.
+    for i in 0..n {
+        let mut t = Chain::constant(c("known theta_f", d.known_f[i])?);
+        for (l, row) in d.regressor.iter().enumerate() {
+            t.add_scaled(c("regressor entry", row[i])?, op(Operand::Rho(l)), false);
+        }
+        update.push(let_(Local::ThetaF(i), t.finish().unwrap_or_else(zero)));
+    }
+    let mut g = Chain::constant(c("known theta_g", d.known_g)?);
+    for (l, ir) in d.input_regressor.iter().enumerate() {
+        g.add_scaled(c("input regressor entry", *ir)?, op(Operand::Rho(l)), false);
+    }
+    let mut g = g.finish().unwrap_or_else(zero);
+    if d.projection {
+        let (lo, hi) = (r(d.g_bounds.0), r(d.g_bounds.1));
+        if lo.is_nan() || hi.is_nan() || lo > hi {
+            return Err(CodegenError::NonFinite {
+                what: format!("theta_g bounds [{lo}, {hi}]"),
+                value: f64::NAN,
+            });
+        }
+        g = Expr::Call(Func::Clamp(lo, hi), Box::new(g));
+    }
+    update.push(let_(Local::ThetaG, g));
+    // (A0 v)_i = v_(i+1) - k_i v_0, the last -(k v_0).
+    let a0 = |v: &dyn Fn(usize) -> Expr, i: usize| -> Result<Expr, CodegenError> {
+        let mut ch = if i + 1 < na {
+            Chain::from(v(i + 1))
+        } else {
+            Chain::new()
+        };
+        ch.add_scaled(c("filter coefficient", kf.k[i])?, v(0), true);
+        Ok(ch.finish().unwrap_or_else(zero))
+    };
+    for i in 0..na {
+        let e = a0(&|j| local(Local::LambdaNext(j)), i)?;
+        update.push(let_(Local::A0Lambda(i), e));
+    }
+    for p in 1..=na {
+        for i in 0..na {
+            let e = if p == 1 {
+                a0(&|j| local(Local::EtaNext(j)), i)?
+            } else {
+                a0(&|j| local(Local::Power(p - 1, j)), i)?
+            };
+            update.push(let_(Local::Power(p, i), e));
+        }
+    }
+    // zhat_i = theta_g (A0 lambda)_i + sum_p theta_f[p-1] (A0^p eta)_i - (A0^na eta)_i.
+    for i in 0..na {
+        let mut z = Chain::from(Expr::bin(
+            BinOp::Mul,
+            local(Local::ThetaG),
+            local(Local::A0Lambda(i)),
+        ));
+        for p in 1..na {
+            z.push(
+                Expr::bin(
+                    BinOp::Mul,
+                    local(Local::ThetaF(p - 1)),
+                    local(Local::Power(p, i)),
+                ),
+                false,
+            );
+        }
+        z.push(local(Local::Power(na, i)), true);
+        update.push(let_(Local::Zhat(i), z.finish().unwrap_or_else(zero)));
+    }
+    // xhat_i = zhat_i + sum_(j=1..i) theta_f[n-j] xhat_(i-j).
+    for i in 0..n {
+        let mut x = Chain::from(local(Local::Zhat(i)));
+        for j in 1..=i {
+            x.push(
+                Expr::bin(
+                    BinOp::Mul,
+                    local(Local::ThetaF(n - j)),
+                    local(Local::Xhat(i - j)),
+                ),
+                false,
+            );
+        }
+        update.push(let_(Local::Xhat(i), x.finish().unwrap_or_else(zero)));
+    }
+    let poles = kf
+        .poles
+        .iter()
+        .map(|(re, im)| {
+            if *im == 0.0 {
+                format!("{re:.6e}")
+            } else {
+                format!("{re:.6e}{im:+.6e}i")
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ");
+    Ok(EstimatorIr {
+        order: na,
+        start,
+        update,
+        poles,
+    })
 }

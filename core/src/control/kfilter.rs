@@ -70,12 +70,18 @@ impl KFilter {
         self.k.len()
     }
 
-    /// `out = A0 v` (a companion matrix: n_a multiplications).
+    /// `out = A0 v` (a companion matrix: n_a multiplications): `v_(i+1) - k_i v_0`, the last
+    /// `-(k v_0)`, a zero k skipped (the generated code's order of evaluation).
     pub fn apply_a0(&self, v: &[f64], out: &mut [f64]) {
         let na = self.k.len();
         for i in 0..na {
-            let next = if i + 1 < na { v[i + 1] } else { 0.0 };
-            out[i] = next - self.k[i] * v[0];
+            let k = self.k[i];
+            out[i] = match (i + 1 < na, k != 0.0) {
+                (true, true) => v[i + 1] - k * v[0],
+                (true, false) => v[i + 1],
+                (false, true) => -(k * v[0]),
+                (false, false) => 0.0,
+            };
         }
     }
 
@@ -344,9 +350,11 @@ impl KFilter {
         }
         let (y_prev, u_prev) = (st.y_prev, st.u_prev);
         for (i, row) in self.phi.iter().enumerate() {
-            let dot = |v: &[f64]| row.iter().zip(v).map(|(p, x)| p * x).sum::<f64>();
-            st.pow[i] = dot(&st.eta) + self.g_prev[i] * y_prev + self.g_now[i] * y;
-            st.next[i] = dot(&st.lambda) + self.g_u[i] * u_prev;
+            let eta = row.iter().zip(&st.eta).map(|(p, x)| (*p, *x));
+            let inputs = [(self.g_prev[i], y_prev), (self.g_now[i], y)];
+            st.pow[i] = chain_sum(eta.chain(inputs));
+            let lambda = row.iter().zip(&st.lambda).map(|(p, x)| (*p, *x));
+            st.next[i] = chain_sum(lambda.chain([(self.g_u[i], u_prev)]));
         }
         std::mem::swap(&mut st.eta, &mut st.pow);
         std::mem::swap(&mut st.lambda, &mut st.next);
@@ -377,6 +385,19 @@ impl KFilter {
             }
         }
     }
+}
+
+/// The sum of `c x` over the terms, left to right, a zero `c` skipped, 0 for none: the order
+/// of evaluation of the generated code, so that both agree bit for bit.
+pub fn chain_sum(terms: impl IntoIterator<Item = (f64, f64)>) -> f64 {
+    let mut acc: Option<f64> = None;
+    for (c, x) in terms {
+        if c != 0.0 {
+            let t = c * x;
+            acc = Some(acc.map_or(t, |a| a + t));
+        }
+    }
+    acc.unwrap_or(0.0)
 }
 
 /// The law's state y .. y^(n-1) from zhat and theta_f (see the module notes); returns the

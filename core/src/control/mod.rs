@@ -143,6 +143,18 @@ pub struct Design {
     pub estimator: Option<EstimatorDesign>,
 }
 
+impl Design {
+    /// The length of the controller's measurement: the state (n values), or with an estimator
+    /// the one sensor reading.
+    pub fn inputs(&self) -> usize {
+        if self.estimator.is_some() {
+            1
+        } else {
+            self.order
+        }
+    }
+}
+
 /// The largest |p| Ts a surface pole p may have: beyond it the sampled law (updated once per
 /// sample, u held) no longer approximates the continuous surface dynamics, and the loop loses
 /// the sliding mode or diverges.

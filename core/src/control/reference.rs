@@ -85,21 +85,30 @@ impl ReferenceController {
             .map(|_| (&self.est.x[..], self.est.disturbance))
     }
 
-    /// theta_f, theta_g at the current estimates (into the scratch `f`).
+    /// theta_f, theta_g at the current estimates (into the scratch `f`), in the generated
+    /// code's order: the known part, then each estimate times its regressor entry, zeros
+    /// skipped; theta_g projected like the law's denominator.
     fn coefficients(&mut self) -> f64 {
         let d = &self.d;
-        self.est.f.copy_from_slice(&d.known_f);
-        let mut g = d.known_g;
-        for (l, rho) in self.rho.iter().enumerate() {
-            for (t, r) in self.est.f.iter_mut().zip(&d.regressor[l]) {
-                *t += rho * r;
-            }
-            g += rho * d.input_regressor[l];
+        for (i, t) in self.est.f.iter_mut().enumerate() {
+            let terms = d
+                .regressor
+                .iter()
+                .zip(&self.rho)
+                .map(|(r, rho)| (r[i], *rho));
+            *t = kfilter::chain_sum([(d.known_f[i], 1.0)].into_iter().chain(terms));
         }
+        let terms = d
+            .input_regressor
+            .iter()
+            .zip(&self.rho)
+            .map(|(r, rho)| (*r, *rho));
+        let g = kfilter::chain_sum([(d.known_g, 1.0)].into_iter().chain(terms));
         if d.projection {
-            g = project(g, d.g_bounds.0, d.g_bounds.1);
+            project(g, d.g_bounds.0, d.g_bounds.1)
+        } else {
+            g
         }
-        g
     }
 
     /// One step from the sensor reading `y`: the estimator, then the law at its estimate.
@@ -137,7 +146,7 @@ impl ReferenceController {
         if observing {
             est.rho.clone_from(&self.rho);
         }
-        let u = self.step_state(w, &est.x, d_hat);
+        let u = self.law(w, &est.x, Some(d_hat));
         // The filters take the applied u; the observer predicts the next sample.
         if let Some(EstimatorDesign::KFilter(kf)) = self.d.estimator.as_ref() {
             kf.applied(&mut est.filters, u);
@@ -237,7 +246,7 @@ impl Controller for ReferenceController {
             self.faults |= FAULT_NONFINITE_INPUT;
             return self.fault_u();
         }
-        self.step_state(w, x, 0.0)
+        self.law(w, x, None)
     }
 
     fn surface(&self) -> f64 {
@@ -268,9 +277,10 @@ impl EstimatorState {
 }
 
 impl ReferenceController {
-    /// One step of the law at the state `x` (measured, or estimated), with `d_hat` the
-    /// estimated disturbance (normal-form units) the law compensates.
-    fn step_state(&mut self, w: &[f64], x: &[f64], d_hat: f64) -> f64 {
+    /// One step of the law at the state `x` (measured, or estimated: the inputs are checked by
+    /// the caller), with `d_hat` the estimated disturbance (normal-form units) the law
+    /// compensates.
+    fn law(&mut self, w: &[f64], x: &[f64], d_hat: Option<f64>) -> f64 {
         let d = &self.d;
         let n = d.order;
         // Surface and the known part of the law.
@@ -283,7 +293,10 @@ impl ReferenceController {
             v += d.surface[k] * ek1;
         }
         v += d.beta * d.switching.eval(s, d.width);
-        let mut num = v - d_hat;
+        let mut num = match d_hat {
+            Some(dh) => v - dh,
+            None => v,
+        };
         for (c, xi) in d.known_f.iter().zip(x) {
             num -= c * xi;
         }

@@ -1,0 +1,70 @@
+# two_wheel_encoder.yaml: the paper's two-wheel train (two_wheel.yaml, where the model is
+# explained), tracked from one load encoder instead of the exact normal-form state.
+name: two_wheel_encoder
+description: "two_wheel.yaml measured by one 17-bit encoder on the load wheel (output feedback)"
+
+parameters:
+  J1:    { value: 2.5e-3, unit: "kg m^2" }         # motor rotor + pinion
+  J2:    { value: 1.2e-2, unit: "kg m^2" }         # wheel 2 + load
+  r1:    { value: 0.02, unit: "m" }                # pinion pitch radius
+  r2:    { value: 0.05, unit: "m" }                # wheel pitch radius
+  b1:    { value: 1.0e-3, unit: "N m s/rad" }      # viscous friction, motor side
+  b2:    { value: 5.0e-3, unit: "N m s/rad" }      # viscous friction, load side
+  c:     { nominal: 1.0e6, range: [6.0e5, 1.4e6], unit: "N/m" }   # mesh (tooth) stiffness
+  delta: { nominal: 0.35, range: [0.3, 0.4], unit: "rad" }        # pressure angle, ~20 deg
+
+train:
+  bodies:
+    - { name: wheel1, inertia: J1, damping: b1 }
+    - { name: wheel2, inertia: J2, damping: b2 }
+  couplings:
+    - { kind: mesh, from: wheel1, to: wheel2, radii: [r1, r2], stiffness: "c*cos(delta)^2" }
+  input: wheel1
+  output: wheel2
+
+# The controller sees only this encoder (quantised to 2^17 counts per revolution in
+# simulation, 1 count = 4.79e-5 rad) and estimates the derivatives y' .. y^(3) with K-filters
+# fed with y and the applied u (docs/method.md, section 3.6). The generated step is
+# `step(st, w, meas)`, in f64 only.
+sensors:
+  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }
+
+disturbance: { torque: 5.0e-3, at: wheel1 }   # N m: Coulomb friction on the motor side
+
+# Physical specifications only: `gearforge design models/two_wheel.yaml` prints the surface,
+# beta, the boundary layer and the adaptation gain chosen from them, with the rules.
+controller:
+  bandwidth: 40                             # rad/s, closed-loop tracking bandwidth
+  sample_time: 1.0e-4                       # s
+  actuator_limit: 5.0                       # N m, motor peak torque
+
+scenarios:
+  # A 1 rad sine on the elastic train: about 0.4 counts after settling.
+  sine:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+  # The true mesh 30 % softer and the pressure angle off nominal.
+  soft_mesh:
+    duration: 5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+    truth: { c: 7.0e5, delta: 0.38 }
+  # A smooth 1 rad step against Coulomb friction on the motor: the filters' disturbance
+  # estimate absorbs it (about 1.4 counts; the full-state law leaves 4e-4 rad).
+  coulomb_step:
+    duration: 3
+    step: 1.0e-5
+    reference: { kind: smooth_step, amplitude: 1, start: 0.1, rise_time: 0.5 }
+    plant: physical
+    coulomb: [{ body: wheel1, torque: 0.005 }]
+    expect: { max_error: 1.0e-3 }
+  # With tooth backlash too, the linear filters meet a limit cycle of about 5e-3 rad.
+  rough_step:
+    duration: 3
+    step: 1.0e-5
+    reference: { kind: smooth_step, amplitude: 1, start: 0.1, rise_time: 0.5 }
+    plant: physical
+    backlash: [{ coupling: 0, width: 1.0e-4 }]
+    coulomb: [{ body: wheel1, torque: 0.005 }]
+    expect: { max_error: 1.0e-2 }
