@@ -86,8 +86,12 @@ fn generated_c_compiles_without_warnings() {
 
 #[test]
 fn f32_code_uses_no_double() {
-    for l in models() {
-        for f in l.generate(&C, gearforge::codegen::Precision::F32) {
+    let f32 = gearforge::codegen::Precision::F32;
+    for l in models()
+        .iter()
+        .filter(|l| common::precisions(&l.design).contains(&f32))
+    {
+        for f in l.generate(&C, f32) {
             let body: String = f
                 .contents
                 .lines()

@@ -94,7 +94,8 @@ fn a_non_finite_input_outputs_zero_or_the_last_good_u_and_touches_nothing() {
         for &p in common::precisions(&design) {
             let lib = CLibrary::build(&design, p, &[]).expect("build");
             for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-                for slot in 0..2 * n + 1 {
+                // w, then the measurement (the state, or the one sensor reading).
+                for slot in 0..n + 1 + design.inputs() {
                     let poison = |w: &mut Vec<f64>, x: &mut Vec<f64>| {
                         if slot <= n {
                             w[slot] = bad;
@@ -185,7 +186,11 @@ fn run_sequence(
         let before = c.estimates().to_vec();
         let u = c.step(w, x);
         let f = c.faults();
-        let nonfinite_in = w.iter().chain(x).any(|v| !in_precision(p, *v).is_finite());
+        let measured = &x[..design.inputs()];
+        let nonfinite_in = w
+            .iter()
+            .chain(measured)
+            .any(|v| !in_precision(p, *v).is_finite());
         let at = format!("{} {} sample {k}: w {w:?} x {x:?}", design.model, p.name());
         prop_assert!(u.is_finite(), "{at}: u = {u}");
         prop_assert_eq!(

@@ -265,9 +265,9 @@ fn generated_rust_handles_non_finite_inputs_like_the_reference() {
         setup.design = l.design.clone();
         verify::truncate(&mut setup, 200);
         let (mut rec, _) = verify::record(&mut setup).expect("run");
-        let n = rec.n;
+        let (n, nx) = (rec.n, rec.nx);
         rec.w[50 * (n + 1)] = f64::NAN;
-        rec.x[60 * n + n - 1] = f64::INFINITY;
+        rec.x[60 * nx + nx - 1] = f64::INFINITY;
         rec.w[70 * (n + 1) + n] = f64::NEG_INFINITY;
         let mut reference = gearforge::core::control::ReferenceController::new(l.design.clone());
         let want = verify::replay(&mut reference, &rec, &|c| c.faults());

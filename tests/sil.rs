@@ -79,10 +79,10 @@ fn generated_c_handles_non_finite_inputs_like_the_reference() {
         let mut setup = scenario::setup(&l.model, &l.derivation, &name).expect("setup");
         verify::truncate(&mut setup, 200);
         let (mut rec, _) = verify::record(&mut setup).expect("run");
-        let n = rec.n;
+        let (n, nx) = (rec.n, rec.nx);
         rec.w[50 * (n + 1)] = f64::NAN;
-        rec.x[60 * n] = f64::INFINITY;
-        rec.x[70 * n + n - 1] = f64::NEG_INFINITY;
+        rec.x[60 * nx] = f64::INFINITY;
+        rec.x[70 * nx + nx - 1] = f64::NEG_INFINITY;
         let mut reference = ReferenceController::new(setup.design.clone());
         let want = verify::replay(&mut reference, &rec, &|c| c.faults());
         for &p in common::precisions(&setup.design) {

@@ -49,7 +49,7 @@ pub struct Printer<'a> {
 
 fn prec(e: &Expr) -> u8 {
     match e {
-        Expr::Op(Operand::Const(c)) if c.is_sign_negative() => 0,
+        // A negative constant is printed parenthesised (`operand`): a leaf too.
         Expr::Op(_) | Expr::Call(..) => 4,
         Expr::Neg(_) => 3,
         Expr::Bin(BinOp::Mul | BinOp::Div, ..) => 2,
@@ -137,9 +137,14 @@ impl<'a> Printer<'a> {
     /// One statement, without indentation or a newline.
     pub fn stmt(&self, a: &Assign) -> String {
         let real = self.real();
+        // A whole right-hand side that is a constant needs no parentheses (Rust lints them).
+        let rhs = |e: &Expr| match e {
+            Expr::Op(Operand::Const(c)) => self.lit(*c),
+            e => self.expr(e),
+        };
         match a.dst {
-            Place::Local(l) => self.backend.declare(real, &l.name(), &self.expr(&a.expr)),
-            Place::Reassign(l) => self.backend.reassign(real, &l.name(), &self.expr(&a.expr)),
+            Place::Local(l) => self.backend.declare(real, &l.name(), &rhs(&a.expr)),
+            Place::Reassign(l) => self.backend.reassign(real, &l.name(), &rhs(&a.expr)),
             Place::Rho(j) => {
                 let place = self.operand(&Operand::Rho(j));
                 // rho[j] = rho[j] - t  is printed  rho[j] -= t  (the same evaluation).
@@ -154,7 +159,7 @@ impl<'a> Printer<'a> {
             }
             Place::State(v) => {
                 self.backend
-                    .store(&self.backend.state(&v.field()), None, &self.expr(&a.expr))
+                    .store(&self.backend.state(&v.field()), None, &rhs(&a.expr))
             }
         }
     }

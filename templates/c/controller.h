@@ -5,7 +5,7 @@
 {%- if let Some(e) = v.estimator %}
  * and the sensor reading meas[0] = y (rad); hold the returned u until the next sample.
  * The state x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of
- * order {{ e.order }} (poles {{ e.poles }} rad/s), fed with y and the u applied.
+ * order {{ e.order }} fed with y and the u applied (their poles are in the design below).
 {%- else %}
  * and the measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
 {%- endif %}
@@ -28,7 +28,7 @@
 extern "C" {
 #endif
 
-/* The order n of the normal form: x has n entries, w has n + 1. */
+/* The order n of the normal form: {% if v.estimator.is_some() %}w has n + 1 entries{% else %}x has n entries, w has n + 1{% endif %}. */
 #define {{ v.upper }}_ORDER {{ v.n }}
 /* The length of the measurement {{ v.prefix }}_step takes: {% if v.estimator.is_some() %}the one sensor reading y{% else %}the state x{% endif %}. */
 #define {{ v.upper }}_INPUTS {{ v.inputs }}
@@ -36,7 +36,7 @@ extern "C" {
 #define {{ v.upper }}_ESTIMATES {{ v.m }}
 /* Fault flag: an input was NaN or infinite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated. */
 #define {{ v.upper }}_FAULT_NONFINITE_INPUT 1u
-/* Fault flag: the computed u or s was not finite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated. */
+/* Fault flag: the computed u or s was not finite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, {% if v.estimator.is_some() %}the estimates and s not updated (the filters took the reading and that u){% else %}nothing updated{% endif %}. */
 #define {{ v.upper }}_FAULT_NONFINITE_OUTPUT 2u
 /* Status flag: u was clamped to the actuator limit; the adaptation was frozen. */
 #define {{ v.upper }}_FAULT_SATURATED 4u

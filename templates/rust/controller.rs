@@ -5,7 +5,7 @@
 {%- if let Some(e) = v.estimator %}
 // sensor reading meas[0] = y (rad); hold the returned u until the next sample. The state
 // x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of order {{ e.order }}
-// (poles {{ e.poles }} rad/s), fed with y and the u applied.
+// fed with y and the u applied (their poles are in the design below).
 {%- else %}
 // measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
 {%- endif %}
@@ -19,7 +19,7 @@
 
 /// Fault flag: an input was NaN or infinite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated.
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
-/// Fault flag: the computed u or s was not finite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, nothing updated.
+/// Fault flag: the computed u or s was not finite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, {% if v.estimator.is_some() %}the estimates and s not updated (the filters took the reading and that u){% else %}nothing updated{% endif %}.
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
@@ -27,7 +27,7 @@ pub const FAULT_SATURATED: u32 = 4;
 /// Fault flag: u has been clamped on more than {{ n }} consecutive samples.
 pub const FAULT_SATURATED_LONG: u32 = 8;
 {%- endif %}
-/// The order n of the normal form: x has n entries, w has n + 1.
+/// The order n of the normal form: {% if v.estimator.is_some() %}w has n + 1 entries{% else %}x has n entries, w has n + 1{% endif %}.
 pub const ORDER: usize = {{ v.n }};
 /// The length of the measurement `step` takes: {% if v.estimator.is_some() %}the one sensor reading y{% else %}the state x = (y, .., y^(n-1)){% endif %}.
 pub const INPUTS: usize = {{ v.inputs }};

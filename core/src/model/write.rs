@@ -96,6 +96,22 @@ pub fn to_yaml(model: &Model) -> String {
     if let Some(c) = &model.controller {
         controller(w, c);
     }
+    if !model.sensors.is_empty() {
+        let _ = writeln!(w, "sensors:");
+        for s in &model.sensors {
+            let counts = s
+                .counts_per_rev
+                .as_ref()
+                .map(|c| format!(", counts_per_rev: {}", f(c.value)))
+                .unwrap_or_default();
+            let _ = writeln!(
+                w,
+                "  - {{ body: {}, kind: {}{counts} }}",
+                q(&s.body.value),
+                s.kind.keyword()
+            );
+        }
+    }
     if model.scenarios.is_empty() {
         let _ = writeln!(w, "scenarios: {{}}");
     } else {
@@ -242,6 +258,18 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     }
     if c.fault_output != FaultOutput::Zero {
         let _ = writeln!(w, "  fault_output: {}", c.fault_output.keyword());
+    }
+    let est = &c.estimator;
+    let bandwidth = est
+        .bandwidth
+        .map(|b| format!(", bandwidth: {}", f(b)))
+        .unwrap_or_default();
+    if est.kind != EstimatorKind::KFilter || est.bandwidth.is_some() {
+        let _ = writeln!(
+            w,
+            "  estimator: {{ kind: {}{bandwidth} }}",
+            est.kind.keyword()
+        );
     }
 }
 
