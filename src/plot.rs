@@ -35,6 +35,8 @@ fn tick_label(v: f64, lo: f64, hi: f64) -> String {
     let span = (hi - lo).abs().max(f64::MIN_POSITIVE);
     let mag = lo.abs().max(hi.abs()).max(span);
     let digits = ((mag / span).log10().ceil() as i32 + 2).clamp(2, 15);
+    // A tick at zero that the axis arithmetic left at 1e-21 reads as 0.
+    let v = if v.abs() < 1e-12 * span { 0.0 } else { v };
     if (1e-3..1e5).contains(&mag) {
         let decimals = (digits - 1 - mag.log10().floor() as i32).max(0) as usize;
         format!("{v:.decimals$}")
@@ -97,7 +99,8 @@ fn draw(trace: &Trace, title: &str, panels: &[Panel<'_>], svg: &mut String) -> R
     root.present().map_err(|e| e.to_string())
 }
 
-/// The trace as one SVG document: error, reference and output, and (if any) the estimates.
+/// The trace as one SVG document: error, reference and output, (if any) the estimates, and
+/// (with a sensor) the estimator's error in each derivative.
 pub fn svg(trace: &Trace, title: &str) -> String {
     let names: Vec<String> = trace
         .estimate_names
@@ -127,6 +130,18 @@ pub fn svg(trace: &Trace, title: &str) -> String {
                 .collect(),
         ));
     }
+    // The estimator's own error, one panel per derivative (their scales differ by the
+    // bandwidth's powers).
+    let errs: Vec<String> = (0..trace.state_error.len())
+        .map(|i| match i {
+            0 => "estimator error in y (rad)".to_owned(),
+            1 => "estimator error in y' (rad/s)".to_owned(),
+            i => format!("estimator error in y^({i}) (rad/s^{i})"),
+        })
+        .collect();
+    for (label, c) in errs.iter().zip(&trace.state_error) {
+        panels.push((label.as_str(), vec![("xhat - x", c.as_slice())]));
+    }
     let mut out = String::new();
     if let Err(e) = draw(trace, title, &panels, &mut out) {
         out = format!("<svg xmlns=\"http://www.w3.org/2000/svg\"><text>{e}</text></svg>");
@@ -152,5 +167,7 @@ mod tests {
         assert_eq!(tick_label(0.05, 0.0, 0.1), "0.05");
         assert_eq!(tick_label(2.5e-7, 0.0, 1e-6), "2.5e-7");
         assert_eq!(tick_label(1.5e6, 0.0, 2e6), "1.5e6");
+        // The zero tick of an axis from -2.5e-5 to 2e-5, computed as -3.4e-21.
+        assert_eq!(tick_label(-3.4e-21, -2.5e-5, 2e-5), "0.0e0");
     }
 }

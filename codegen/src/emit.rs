@@ -181,8 +181,6 @@ pub struct EstimatorView {
     pub start: Vec<String>,
     /// The filters' update and the estimate, without indentation.
     pub update: Vec<String>,
-    /// The filter's poles (documentation).
-    pub poles: String,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -255,7 +253,6 @@ impl View {
                 order: e.order,
                 start: e.start.iter().map(|a| p.stmt(a)).collect(),
                 update: e.update.iter().map(|a| p.stmt(a)).collect(),
-                poles: e.poles.clone(),
             }),
         }
     }

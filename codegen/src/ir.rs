@@ -253,8 +253,6 @@ pub struct EstimatorIr {
     /// The filters' update, the coefficients at the current estimates, the estimate zhat and the
     /// state estimate xhat (at the start of the law).
     pub update: Vec<Assign>,
-    /// The filter's poles as text (documentation).
-    pub poles: String,
 }
 
 /// Floating-point operation counts of one step (the path without faults, saturation off).

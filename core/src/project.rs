@@ -255,6 +255,21 @@ impl Project {
                 estimates: design.estimates.iter().map(|e| e.name.clone()).collect(),
                 sample_time: design.sample_time,
                 warnings: design.warnings.iter().map(ToString::to_string).collect(),
+                measured: design.estimator.as_ref().map(|e| {
+                    let sensor = &self.model().sensors[0];
+                    let what = match sensor.counts_per_rev.as_ref() {
+                        Some(c) => format!("an encoder of {} counts per revolution", c.value),
+                        None => "an ideal angle sensor".to_owned(),
+                    };
+                    format!(
+                        "`{}` alone ({what}), the state estimated by the {}",
+                        sensor.body.value,
+                        match e.kind() {
+                            crate::model::EstimatorKind::KFilter => "K-filters",
+                            crate::model::EstimatorKind::Observer => "nominal observer",
+                        }
+                    )
+                }),
             }),
             scenarios: self.scenario_names(),
         })
@@ -335,6 +350,8 @@ pub struct ControllerSummary {
     pub sample_time: f64,
     /// The design's warnings, located (`file:line:column: key: message`).
     pub warnings: Vec<String>,
+    /// With `sensors:`, what the controller measures and how it estimates the state.
+    pub measured: Option<String>,
 }
 
 fn plural(n: usize) -> &'static str {
@@ -395,6 +412,9 @@ impl fmt::Display for CheckReport {
                     c.estimates.join(", "),
                     c.sample_time
                 )?;
+                if let Some(m) = &c.measured {
+                    writeln!(f, "  measured: {m}")?;
+                }
                 for w in &c.warnings {
                     writeln!(f, "  warning: {w}")?;
                 }

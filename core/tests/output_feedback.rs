@@ -120,7 +120,7 @@ fn the_estimate_converges_to_the_true_state_on_the_normal_form_plant() {
         ];
         let u = c.step(&w, &x[..1]);
         if k > steps / 2 {
-            let (xh, _) = c.state_estimate().unwrap();
+            let xh = c.state_estimate().unwrap();
             for i in 0..4 {
                 let scale = 2f64.powi(i as i32);
                 worst[i] = worst[i].max((xh[i] - x[i]).abs() / scale);
@@ -215,4 +215,45 @@ fn sensor_keys_are_checked_with_locations() {
         assert!(hit.message.contains(needle), "{hit}");
         assert!(hit.to_string().starts_with("s.yaml:3"), "{hit}");
     }
+}
+
+#[test]
+fn the_trace_records_the_estimators_error_against_the_true_state() {
+    let src = include_str!("../../models/two_wheel_encoder.yaml");
+    let m = load_str(src, "two_wheel_encoder.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let mut s = setup(&m, &d, "sine").unwrap();
+    let t = s.run_reference(1).unwrap();
+    assert_eq!(t.state_error.len(), 4);
+    let late = |col: &[f64]| {
+        t.t.iter()
+            .zip(col)
+            .filter(|(t, _)| **t >= s.cfg.settle_time)
+            .map(|(_, v)| v.abs())
+            .fold(0.0, f64::max)
+    };
+    // The angle's estimate stays within one encoder count of the true angle (measured 2.5e-5
+    // rad, half a count); the derivatives' errors grow with the filter's poles.
+    let count = std::f64::consts::TAU / COUNTS;
+    assert!(
+        late(&t.state_error[0]) < count,
+        "{}",
+        late(&t.state_error[0])
+    );
+    for col in &t.state_error {
+        assert!(col.iter().all(|v| v.is_finite()));
+    }
+    let mut csv = Vec::new();
+    t.write_csv(&mut csv).unwrap();
+    let header = String::from_utf8(csv).unwrap();
+    assert!(
+        header.starts_with("t,w,y,e,s,u,hat_kappa,xerr_0,xerr_1,xerr_2,xerr_3\n"),
+        "{}",
+        &header[..80]
+    );
+    // Without sensors there is no estimator error to record.
+    let full = load_str(include_str!("../../models/two_wheel.yaml"), "tw.yaml").unwrap();
+    let fd = derive(&full).unwrap();
+    let t = setup(&full, &fd, "sine").unwrap().run_reference(1).unwrap();
+    assert!(t.state_error.is_empty());
 }

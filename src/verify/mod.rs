@@ -307,6 +307,9 @@ impl Controller for Recorder {
     fn estimates(&self) -> &[f64] {
         self.inner.estimates()
     }
+    fn state_estimate(&self) -> Option<&[f64]> {
+        self.inner.state_estimate()
+    }
 }
 
 /// Shortens a set-up to at most `max_samples` samples (for fast tests).

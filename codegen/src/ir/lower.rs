@@ -576,22 +576,9 @@ fn lower_kfilter(
         }
         update.push(let_(Local::Xhat(i), x.finish().unwrap_or_else(zero)));
     }
-    let poles = kf
-        .poles
-        .iter()
-        .map(|(re, im)| {
-            if *im == 0.0 {
-                format!("{re:.6e}")
-            } else {
-                format!("{re:.6e}{im:+.6e}i")
-            }
-        })
-        .collect::<Vec<_>>()
-        .join(", ");
     Ok(EstimatorIr {
         order: na,
         start,
         update,
-        poles,
     })
 }

@@ -76,13 +76,11 @@ impl ReferenceController {
         }
     }
 
-    /// The law's state estimate (y .. y^(n-1)) the last step used, and the estimate of the
-    /// disturbance (normal-form units, 0 for the observer); `None` without an estimator.
-    pub fn state_estimate(&self) -> Option<(&[f64], f64)> {
-        self.d
-            .estimator
-            .as_ref()
-            .map(|_| (&self.est.x[..], self.est.disturbance))
+    /// The estimate of the disturbance (normal-form units, 0 for the observer) of the last
+    /// step; `None` without an estimator. The state estimate is
+    /// [`Controller::state_estimate`].
+    pub fn disturbance_estimate(&self) -> Option<f64> {
+        self.d.estimator.as_ref().map(|_| self.est.disturbance)
     }
 
     /// theta_f, theta_g at the current estimates (into the scratch `f`), in the generated
@@ -255,6 +253,10 @@ impl Controller for ReferenceController {
 
     fn estimates(&self) -> &[f64] {
         &self.rho
+    }
+
+    fn state_estimate(&self) -> Option<&[f64]> {
+        self.d.estimator.as_ref().map(|_| &self.est.x[..])
     }
 }
 

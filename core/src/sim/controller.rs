@@ -19,6 +19,11 @@ pub trait Controller {
     fn surface(&self) -> f64;
     /// The current estimates, one per name.
     fn estimates(&self) -> &[f64];
+    /// The state (y, y', .., y^(n-1)) the last step's law used, when the controller estimates
+    /// it from a sensor; `None` (the default) when it is given the state.
+    fn state_estimate(&self) -> Option<&[f64]> {
+        None
+    }
 }
 
 /// u = -K x + kr w: a static linear state feedback with reference gain (for tests). It has no

@@ -131,6 +131,9 @@ pub struct Trace {
     pub u: Vec<f64>,
     /// One column per estimate, the values after each recorded step.
     pub estimates: Vec<Vec<f64>>,
+    /// With a sensor and an estimator: n columns, the estimator's error xhat_i - x_i against
+    /// the plant's true (noise-free) normal-form state; empty otherwise.
+    pub state_error: Vec<Vec<f64>>,
     /// The metrics over all samples.
     pub metrics: Metrics,
     /// `Some(t)` if the run stopped because the state or u became non-finite or |y| exceeded
@@ -149,8 +152,8 @@ impl Trace {
         self.t.is_empty()
     }
 
-    /// Writes the recorded samples as CSV: header `t,w,y,e,s,u,hat_<name>...`, one line per
-    /// sample, floats printed with `{:?}` (shortest round-trip form; NaN and infinities as
+    /// Writes the recorded samples as CSV: header `t,w,y,e,s,u,hat_<name>...` (then
+    /// `xerr_0 .. xerr_(n-1)`, the estimator's error, when recorded), one line per sample, floats printed with `{:?}` (shortest round-trip form; NaN and infinities as
     /// `NaN`, `inf`, `-inf`), LF endings. The output depends only on the data. Pass a buffered
     /// writer for large traces.
     ///
@@ -159,7 +162,8 @@ impl Trace {
     /// let trace = Trace {
     ///     estimate_names: vec!["g".into()],
     ///     t: vec![0.0], w: vec![1.0], y: vec![0.5], e: vec![0.5], s: vec![-0.25], u: vec![2.0],
-    ///     estimates: vec![vec![1.0]], metrics: Metrics::default(), diverged_at: None,
+    ///     estimates: vec![vec![1.0]], state_error: vec![], metrics: Metrics::default(),
+    ///     diverged_at: None,
     /// };
     /// let mut out = Vec::new();
     /// trace.write_csv(&mut out).unwrap();
@@ -170,11 +174,15 @@ impl Trace {
         for name in &self.estimate_names {
             write!(w, ",hat_{name}")?;
         }
+        for i in 0..self.state_error.len() {
+            write!(w, ",xerr_{i}")?;
+        }
         w.write_all(b"\n")?;
         let cols = [&self.w, &self.y, &self.e, &self.s, &self.u];
         for (i, t) in self.t.iter().enumerate() {
             write!(w, "{t:?}")?;
-            for col in cols.iter().copied().chain(self.estimates.iter()) {
+            let columns = cols.iter().copied().chain(&self.estimates);
+            for col in columns.chain(&self.state_error) {
                 match col.get(i) {
                     Some(v) => write!(w, ",{v:?}")?,
                     None => w.write_all(b",")?,
@@ -517,6 +525,10 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             s: column(),
             u: column(),
             estimates: (0..ne).map(|_| column()).collect(),
+            state_error: match sensor {
+                Some(_) => (0..n).map(|_| column()).collect(),
+                None => Vec::new(),
+            },
             metrics: Metrics::default(),
             diverged_at: None,
         };
@@ -524,6 +536,8 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
 
         let mut x = x0.map_or_else(|| vec![0.0; dim], <[f64]>::to_vec);
         let mut meas = vec![0.0; n];
+        // The true state, for the estimator's error (with a sensor).
+        let mut truth = vec![0.0; n];
         let mut wbuf = vec![0.0; n + 1];
         let mut rk = Rk4::new(dim);
 
@@ -540,6 +554,9 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                 break;
             }
             plant.normal_state(t, &x, &mut meas);
+            if sensor.is_some() {
+                truth.copy_from_slice(&meas);
+            }
             if let Some(noise) = measurement.as_deref_mut() {
                 for m in meas.iter_mut() {
                     *m += noise.sample();
@@ -578,6 +595,12 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                 trace.u.push(u);
                 for (col, v) in trace.estimates.iter_mut().zip(est) {
                     col.push(*v);
+                }
+                if !trace.state_error.is_empty() {
+                    let xh = ctrl.state_estimate().unwrap_or(&[]);
+                    for (i, col) in trace.state_error.iter_mut().enumerate() {
+                        col.push(xh.get(i).map_or(f64::NAN, |v| v - truth[i]));
+                    }
                 }
             }
             let d = disturbance.as_deref_mut().map_or(0.0, Noise::sample);
