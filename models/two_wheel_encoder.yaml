@@ -39,7 +39,7 @@ controller:
   actuator_limit: 5.0                       # N m, motor peak torque
 
 scenarios:
-  # A 1 rad sine on the elastic train: about 0.4 counts after settling.
+  # A 1 rad sine on the elastic train: about 0.5 counts after settling.
   sine:
     duration: 5
     reference: { kind: sine, amplitude: 1, frequency: 2 }
@@ -51,7 +51,7 @@ scenarios:
     plant: physical
     truth: { c: 7.0e5, delta: 0.38 }
   # A smooth 1 rad step against Coulomb friction on the motor: the filters' disturbance
-  # estimate absorbs it (about 1.4 counts; the full-state law leaves 4e-4 rad).
+  # estimate absorbs it (about 0.6 counts; the full-state law leaves 4e-4 rad).
   coulomb_step:
     duration: 3
     step: 1.0e-5

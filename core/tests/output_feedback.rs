@@ -62,7 +62,7 @@ fn two_wheel_tracks_within_twenty_counts_from_one_load_encoder_over_the_box() {
         let t = s.run_reference(1).unwrap();
         assert!(t.diverged_at.is_none(), "{name}");
         let late = max_abs_after(&t, s.cfg.settle_time);
-        // Measured: sines 1.8e-5 .. 2.7e-5 rad (0.4 .. 0.6 counts), steps 3.0e-5 .. 6.9e-5.
+        // Measured: sines 2.2e-5 .. 3.0e-5 rad (0.45 .. 0.62 counts), steps 1.2e-5 .. 3.5e-5.
         assert!(
             late <= 20.0 * count,
             "{name}: |e| after settling {late:e} rad = {:.1} counts",
@@ -99,7 +99,7 @@ fn the_estimate_converges_to_the_true_state_on_the_normal_form_plant() {
     let mut s = setup(&m, &d, "nominal").unwrap();
     let t = s.run_reference(1).unwrap();
     let late = max_abs_after(&t, s.cfg.settle_time);
-    // Measured 4.3e-7 rad; the measured-state law gives 3.6e-7 on this scenario.
+    // Measured 6.7e-7 rad; the measured-state law gives 3.6e-7 on this scenario.
     assert!(late < 2e-6, "{late:e}");
     // The estimate itself, against the normal form's state, on a free trajectory.
     let mut c = ReferenceController::new(spec.clone());
@@ -167,8 +167,8 @@ fn the_observer_option_is_designed_and_compared() {
     let (o, observer_err) = run("  estimator: { kind: observer }\n");
     assert_eq!(o, Some(EstimatorKind::Observer));
     assert!(kfilter_err.is_finite() && observer_err.is_finite());
-    // Measured: K-filter 1.96e-5 rad; the observer at its default 120 rad/s, far below the
-    // elastic mode (433 .. 686 rad/s), loses the loop (6.4 rad).
+    // Measured: K-filter 2.2e-5 rad; the observer at its default 120 rad/s, far below the
+    // elastic mode (433 .. 686 rad/s), loses the loop (5.2 rad).
     assert!(
         kfilter_err < observer_err / 10.0,
         "{kfilter_err:e} vs {observer_err:e}"
@@ -232,7 +232,7 @@ fn the_trace_records_the_estimators_error_against_the_true_state() {
             .map(|(_, v)| v.abs())
             .fold(0.0, f64::max)
     };
-    // The angle's estimate stays within one encoder count of the true angle (measured 2.5e-5
+    // The angle's estimate stays within one encoder count of the true angle (measured 2.4e-5
     // rad, half a count); the derivatives' errors grow with the filter's poles.
     let count = std::f64::consts::TAU / COUNTS;
     assert!(
@@ -256,4 +256,72 @@ fn the_trace_records_the_estimators_error_against_the_true_state() {
     let fd = derive(&full).unwrap();
     let t = setup(&full, &fd, "sine").unwrap().run_reference(1).unwrap();
     assert!(t.state_error.is_empty());
+}
+
+/// A telescope mount on an elastic shaft, read by a 20-bit encoder (a train written for these
+/// tests, not shipped).
+const MOUNT: &str = r#"
+name: azimuth
+description: "servo motor, elastic shaft, telescope mount; 20-bit encoder on the mount"
+parameters:
+  Jm: { value: 3.0e-4 }
+  Jl: { value: 5.0e-2 }
+  bm: { value: 1.0e-4 }
+  bl: { value: 1.0e-2 }
+  k:  { nominal: 1000, range: [800, 1500] }
+train:
+  bodies:
+    - { name: motor, inertia: Jm, damping: bm }
+    - { name: mount, inertia: Jl, damping: bl }
+  couplings:
+    - { kind: shaft, from: motor, to: mount, stiffness: k }
+  input: motor
+  output: mount
+sensors:
+  - { body: mount, kind: encoder, counts_per_rev: 1048576 }
+disturbance: { torque: 2.0e-3, at: motor }
+controller:
+  bandwidth: 30
+  sample_time: 1.0e-4
+  actuator_limit: 1.5
+scenarios:
+  slew:
+    duration: 4
+    reference: { kind: move, distance: 0.5, max_velocity: 1.0, max_acceleration: 4 }
+    plant: physical
+  track:
+    duration: 6
+    reference: { kind: sine, amplitude: 0.2, frequency: 1.5 }
+    plant: physical
+    coulomb: [{ body: motor, torque: 0.002 }]
+"#;
+
+#[test]
+fn a_shaft_coupled_mount_tracks_from_a_twenty_bit_encoder() {
+    let m = load_str(MOUNT, "mount.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let count = std::f64::consts::TAU / 1_048_576.0;
+    for (name, counts) in [("slew", 3.0), ("track", 100.0)] {
+        let mut s = setup(&m, &d, name).unwrap();
+        let t = s.run_reference(1).unwrap();
+        let late = max_abs_after(&t, s.cfg.settle_time);
+        // Measured: slew 5.6e-6 rad (0.9 counts); the sine against Coulomb friction 2.4e-4
+        // (the full-state law: 8.7e-4). At the full-state convergence time (20 / bandwidth)
+        // the adaptation drove the estimate to its box and the loop was lost (0.38 rad).
+        assert!(
+            late <= counts * count,
+            "{name}: {late:e} rad = {:.1} counts",
+            late / count
+        );
+    }
+    // At twice the sample time the filter cannot be slower than the shaft's mode (1831
+    // rad/s): refused, with the sample time that works.
+    let slow = MOUNT.replace("sample_time: 1.0e-4", "sample_time: 2.0e-4");
+    let m = load_str(&slow, "mount.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let e = design(&m, &d.normal_form, None).unwrap_err().to_string();
+    assert!(
+        e.contains("mount.yaml:19:") && e.contains("sample at 1.09e-4 s or faster"),
+        "{e}"
+    );
 }

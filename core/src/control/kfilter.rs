@@ -113,13 +113,26 @@ pub fn design(
     // The measurement noise: the quantisation's q^2 / 12, raised (by factors of 4) until the
     // Kalman poles are slow enough for the sample time; an ideal sensor starts from 1e-24 rad^2.
     let mut r = (resolution * resolution / 12.0).max(1e-24);
+    let mut slowest_seen = f64::INFINITY;
     let mut poles = loop {
         // A Riccati solution that is inaccurate (an unstable filter) or poles too fast for the
         // sample time both mean: less trust in the sensor.
         match kalman_poles(f, g, disturbance, r, bandwidth, ts) {
             Ok(p) if fastest_of(&p) * ts <= KALMAN_POLE_SAMPLE_PRODUCT => break p,
-            Ok(_) | Err(_) if r < 1.0 => r *= 4.0,
-            Ok(_) => return Err("no estimator pole is slow enough for the sample time".to_owned()),
+            Ok(p) if r < 1.0 => {
+                slowest_seen = slowest_seen.min(fastest_of(&p));
+                r *= 4.0;
+            }
+            Err(_) if r < 1.0 => r *= 4.0,
+            Ok(p) => {
+                let fastest = slowest_seen.min(fastest_of(&p));
+                return Err(format!(
+                    "the estimator's poles cannot be slower than the train's own mode, about \
+                     {fastest:.4e} rad/s, and a pole times the sample time must stay below \
+                     {KALMAN_POLE_SAMPLE_PRODUCT}: sample at {:.2e} s or faster",
+                    KALMAN_POLE_SAMPLE_PRODUCT / fastest
+                ));
+            }
             Err(e) => return Err(e),
         }
     };

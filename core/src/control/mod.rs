@@ -53,9 +53,10 @@ mod surface;
 pub use estimator::{EstimatorDesign, Observer, design_observer, error_radius};
 
 pub use physical::{
-    CONVERGENCE_TIME_CONSTANTS, Choice, LAYER_SAMPLES, MIN_POLE_SAMPLE_PRODUCT, SWITCHING_MARGIN,
-    coefficients_at, disturbance_bound, kinematic_gain, mode_frequencies, parameter_points,
-    regressor_amplitude, sampled_loop_radius,
+    CONVERGENCE_TIME_CONSTANTS, Choice, LAYER_SAMPLES, MIN_POLE_SAMPLE_PRODUCT,
+    OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS, SWITCHING_MARGIN, coefficients_at,
+    disturbance_bound, kinematic_gain, mode_frequencies, parameter_points, regressor_amplitude,
+    sampled_loop_radius,
 };
 use physical::{round3, sig};
 use rules::Notes;
@@ -374,10 +375,15 @@ pub fn design(
     }
 
     // Gains: given, or chosen from the convergence time on the design motion.
+    let constants = if model.sensors.is_empty() {
+        CONVERGENCE_TIME_CONSTANTS
+    } else {
+        OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS
+    };
     let ta = ad
         .convergence_time
         .as_ref()
-        .map_or(CONVERGENCE_TIME_CONSTANTS / bandwidth, |t| t.value);
+        .map_or(constants / bandwidth, |t| t.value);
     if let Some(t) = &ad.convergence_time
         && t.value < 10.0 * ts
     {
@@ -412,7 +418,13 @@ pub fn design(
             format!("{} s", sig(ta)),
             match &ad.convergence_time {
                 Some(_) => "given (controller.adaptation.convergence_time)".to_owned(),
-                None => format!("{CONVERGENCE_TIME_CONSTANTS} / bandwidth"),
+                None if model.sensors.is_empty() => {
+                    format!("{CONVERGENCE_TIME_CONSTANTS} / bandwidth")
+                }
+                None => format!(
+                    "{OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS} / bandwidth: ten times the \
+                     full-state default, the gradient running on the estimated state"
+                ),
             },
         ));
         rationale.push(Choice::new(

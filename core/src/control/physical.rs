@@ -33,6 +33,12 @@ pub const LAYER_SAMPLES: f64 = 2.0;
 /// adaptation is this many tracking time constants slower than the surface.
 pub const CONVERGENCE_TIME_CONSTANTS: f64 = 20.0;
 
+/// The default convergence time with an estimator (`sensors:`), in units of 1 / bandwidth: ten
+/// times slower, because the gradient then runs on the estimated state, whose error in the
+/// reaching phase would otherwise drive the estimates to their box (measured: a shaft-coupled
+/// mount from a 20-bit encoder lost the loop at 20 / bandwidth and tracked to one count at 200).
+pub const OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS: f64 = 200.0;
+
 /// The slowest surface pole may not be slower than this many rad per sample (|p| T_s): below
 /// it the surface's time constant spans more than a million samples.
 pub const MIN_POLE_SAMPLE_PRODUCT: f64 = 1e-6;
