@@ -175,9 +175,14 @@ pub fn run(project: &Project) -> Result<Job, Error> {
         text.push_str(&format!("  {:<22} {verdict}\n", ""));
     }
     if verification.passed() {
-        text.push_str(
-            "verification: ok (generated C f64 bit-identical, f32 within its bounds, every scenario meets its acceptance)\n",
-        );
+        let f32 = if codegen::precisions(design).contains(&codegen::Precision::F32) {
+            "f32 within its bounds"
+        } else {
+            "f32 not generated: the estimator needs f64"
+        };
+        text.push_str(&format!(
+            "verification: ok (generated C f64 bit-identical, {f32}, every scenario meets its acceptance)\n"
+        ));
     } else {
         text.push_str("verification: FAILED\n");
         for f in verification.failures() {
