@@ -5,7 +5,7 @@ use gearforge_core::control::{ReferenceController, design, kfilter};
 use gearforge_core::model::{EstimatorKind, load_str};
 use gearforge_core::reduce::derive;
 use gearforge_core::scenario::setup;
-use gearforge_core::sim::{Controller, Trace};
+use gearforge_core::sim::Controller;
 
 const COUNTS: f64 = 131_072.0;
 
@@ -22,14 +22,6 @@ fn two_wheel_from_encoder(extra_controller: &str, scenarios: &str) -> String {
         &format!("  actuator_limit: 5.0\n{extra_controller}"),
     );
     format!("{head}scenarios:\n{scenarios}")
-}
-
-fn max_abs_after(t: &Trace, from: f64) -> f64 {
-    t.t.iter()
-        .zip(&t.e)
-        .filter(|(t, _)| **t >= from)
-        .map(|(_, e)| e.abs())
-        .fold(0.0, f64::max)
 }
 
 /// The parameter box's nominal point and its four corners (c, delta).
@@ -61,7 +53,7 @@ fn two_wheel_tracks_within_twenty_counts_from_one_load_encoder_over_the_box() {
         assert!(s.design.estimator.is_some());
         let t = s.run_reference(1).unwrap();
         assert!(t.diverged_at.is_none(), "{name}");
-        let late = max_abs_after(&t, s.cfg.settle_time);
+        let late = t.metrics.max_abs_e_after_settle;
         // Measured: sines 2.2e-5 .. 3.0e-5 rad (0.45 .. 0.62 counts), steps 1.2e-5 .. 3.5e-5.
         assert!(
             late <= 20.0 * count,
@@ -98,7 +90,7 @@ fn the_estimate_converges_to_the_true_state_on_the_normal_form_plant() {
     }
     let mut s = setup(&m, &d, "nominal").unwrap();
     let t = s.run_reference(1).unwrap();
-    let late = max_abs_after(&t, s.cfg.settle_time);
+    let late = t.metrics.max_abs_e_after_settle;
     // Measured 6.7e-7 rad; the measured-state law gives 3.6e-7 on this scenario.
     assert!(late < 2e-6, "{late:e}");
     // The estimate itself, against the normal form's state, on a free trajectory.
@@ -160,7 +152,7 @@ fn the_observer_option_is_designed_and_compared() {
         let mut s = setup(&m, &d, "sine").unwrap();
         let kind = s.design.estimator.as_ref().map(|e| e.kind());
         let t = s.run_reference(1).unwrap();
-        (kind, max_abs_after(&t, s.cfg.settle_time))
+        (kind, t.metrics.max_abs_e_after_settle)
     };
     let (k, kfilter_err) = run("");
     assert_eq!(k, Some(EstimatorKind::KFilter));
@@ -304,7 +296,7 @@ fn a_shaft_coupled_mount_tracks_from_a_twenty_bit_encoder() {
     for (name, counts) in [("slew", 3.0), ("track", 100.0)] {
         let mut s = setup(&m, &d, name).unwrap();
         let t = s.run_reference(1).unwrap();
-        let late = max_abs_after(&t, s.cfg.settle_time);
+        let late = t.metrics.max_abs_e_after_settle;
         // Measured: slew 5.6e-6 rad (0.9 counts); the sine against Coulomb friction 2.4e-4
         // (the full-state law: 8.7e-4). At the full-state convergence time (20 / bandwidth)
         // the adaptation drove the estimate to its box and the loop was lost (0.38 rad).
