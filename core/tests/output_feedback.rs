@@ -317,3 +317,37 @@ fn a_shaft_coupled_mount_tracks_from_a_twenty_bit_encoder() {
         "{e}"
     );
 }
+
+#[test]
+fn a_sensor_read_one_sample_late_costs_one_sample_of_lag() {
+    // The sine's error with a one-sample-late reading is the reference's motion over one
+    // sample: max |w'| Ts = 2 rad/s x 1e-4 s = 2e-4 rad (measured 2.1e-4, 4.4 counts; on time
+    // 2.2e-5). The Coulomb step, at rest after the move, does not see it (measured 2.9e-5).
+    let src = include_str!("../../models/two_wheel_encoder.yaml").replace(
+        "    plant: physical\n",
+        "    plant: physical\n    sensor_delay: 1\n",
+    );
+    let m = load_str(&src, "late.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let count = std::f64::consts::TAU / COUNTS;
+    for (name, lo, hi) in [("sine", 1.5e-4, 3e-4), ("coulomb_step", 0.0, 2.0 * count)] {
+        let mut s = setup(&m, &d, name).unwrap();
+        assert_eq!(s.sensor_delay, 1);
+        let late = s.run_reference(1).unwrap().metrics.max_abs_e_after_settle;
+        assert!((lo..=hi).contains(&late), "{name}: {late:e}");
+    }
+    // A delay is a whole number of samples, and only for a model with sensors.
+    let bad = src.replacen("sensor_delay: 1", "sensor_delay: 1.5", 1);
+    let e = load_str(&bad, "late.yaml").unwrap_err().to_string();
+    assert!(
+        e.contains("sensor_delay") && e.contains("whole number"),
+        "{e}"
+    );
+    let plain = include_str!("../../models/two_wheel.yaml").replacen(
+        "    plant: physical\n",
+        "    plant: physical\n    sensor_delay: 1\n",
+        1,
+    );
+    let e = load_str(&plain, "plain.yaml").unwrap_err().to_string();
+    assert!(e.contains("needs `sensors:`"), "{e}");
+}

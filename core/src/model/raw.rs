@@ -296,6 +296,7 @@ pub(crate) struct RawScenario {
     #[serde(default)]
     pub coulomb: Vec<S<RawCoulomb>>,
     pub jitter: Option<S<RawNoise>>,
+    pub sensor_delay: Option<S<f64>>,
     pub actuator_limit: Option<S<f64>>,
     pub expect: Option<S<RawExpect>>,
 }

@@ -358,6 +358,9 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
     if let Some(p) = s.projection {
         let _ = writeln!(w, "    projection: {}", p.keyword());
     }
+    if s.sensor_delay != 0 {
+        let _ = writeln!(w, "    sensor_delay: {}", s.sensor_delay);
+    }
     if let Some(j) = &s.jitter {
         let _ = writeln!(w, "    jitter: {}", noise(j));
     }

@@ -65,6 +65,8 @@ pub struct Setup {
     pub measurement: Option<Noise>,
     /// Sample-time jitter (a fraction of the sample time).
     pub jitter: Option<Noise>,
+    /// Samples by which the sensor reading reaches the controller late.
+    pub sensor_delay: u32,
     /// Timing; `settle_time` is the acceptance's settling time.
     pub cfg: SimConfig,
     /// What a run must show to pass ([`Setup::judge`]).
@@ -107,6 +109,7 @@ impl fmt::Debug for Setup {
             .field("noise", &self.noise)
             .field("measurement", &self.measurement)
             .field("jitter", &self.jitter)
+            .field("sensor_delay", &self.sensor_delay)
             .field("cfg", &self.cfg)
             .field("truth", &self.truth)
             .finish_non_exhaustive()
@@ -317,6 +320,7 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         noise: disturbance,
         measurement,
         jitter,
+        sensor_delay: sc.sensor_delay,
         cfg,
         expect: sc.expect.clone(),
         truth,
@@ -394,7 +398,12 @@ impl Setup {
             .disturbance(self.noise.as_mut())
             .measurement(self.measurement.as_mut())
             .jitter(self.jitter.as_mut())
-            .sensor(self.design.estimator.as_ref().map(|e| e.resolution()))
+            .sensor(
+                self.design
+                    .estimator
+                    .as_ref()
+                    .map(|e| (e.resolution(), self.sensor_delay)),
+            )
             .run(ctrl)
             .map_err(|e| e.to_string())
     }

@@ -318,7 +318,7 @@ pub struct Simulation<'a, P: Plant + ?Sized, R: Reference + ?Sized> {
     disturbance: Option<&'a mut Noise>,
     measurement: Option<&'a mut Noise>,
     jitter: Option<&'a mut Noise>,
-    sensor: Option<f64>,
+    sensor: Option<(f64, u32)>,
 }
 
 impl<P: Plant + ?Sized, R: Reference + ?Sized> fmt::Debug for Simulation<'_, P, R> {
@@ -363,10 +363,11 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
     }
 
     /// The controller sees one angle sensor on the output instead of the state: y plus the
-    /// measurement noise, quantised to `resolution` rad (an encoder; 0: an ideal angle), as the
-    /// one-entry measurement `[y_measured]`.
-    pub fn sensor(mut self, resolution: Option<f64>) -> Self {
-        self.sensor = resolution;
+    /// measurement noise, quantised to `resolution` rad (an encoder; 0: an ideal angle), read
+    /// `delay` samples late (the first reading until there is an older one), as the one-entry
+    /// measurement `[y_measured]`.
+    pub fn sensor(mut self, sensor: Option<(f64, u32)>) -> Self {
+        self.sensor = sensor;
         self
     }
 
@@ -538,6 +539,9 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
         let mut meas = vec![0.0; n];
         // The true state, for the estimator's error (with a sensor).
         let mut truth = vec![0.0; n];
+        // The readings not yet delivered (a delayed sensor), oldest first.
+        let mut pending: std::collections::VecDeque<f64> =
+            std::collections::VecDeque::with_capacity(sensor.map_or(0, |(_, d)| d as usize + 1));
         let mut wbuf = vec![0.0; n + 1];
         let mut rk = Rk4::new(dim);
 
@@ -564,11 +568,19 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             }
             reference.eval(t, &mut wbuf);
             let u = match sensor {
-                Some(q) => {
-                    if q > 0.0 {
-                        meas[0] = (meas[0] / q).round() * q;
-                    }
-                    ctrl.step(&wbuf, &meas[..1])
+                Some((q, delay)) => {
+                    let reading = if q > 0.0 {
+                        (meas[0] / q).round() * q
+                    } else {
+                        meas[0]
+                    };
+                    pending.push_back(reading);
+                    let seen = if pending.len() > delay as usize {
+                        pending.pop_front().unwrap_or(reading)
+                    } else {
+                        pending.front().copied().unwrap_or(reading)
+                    };
+                    ctrl.step(&wbuf, &[seen])
                 }
                 None => ctrl.step(&wbuf, &meas),
             };

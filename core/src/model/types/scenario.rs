@@ -35,6 +35,9 @@ pub struct Scenario {
     /// Sample-time jitter: each sample interval lasts Ts (1 + j), j uniform in
     /// [-bound, bound] (a fraction of the sample time, < 1); the controller still assumes Ts.
     pub jitter: Option<Noise>,
+    /// With `sensors:`, the controller reads the sensor this many samples late (0 to 10): a
+    /// latched encoder or a slow bus.
+    pub sensor_delay: u32,
     /// Overrides the controller's actuator limit for this scenario.
     pub actuator_limit: Option<Located<f64>>,
     /// What the run must show to pass.

@@ -60,6 +60,8 @@ pub(crate) struct Ctx<'a> {
     /// Every name under `parameters:`, valid or not (so that a bad parameter does not also
     /// make every expression using it fail).
     param_names: BTreeSet<String>,
+    /// Whether the model declares `sensors:` (scenario keys about them need it).
+    has_sensors: bool,
 }
 
 fn list(names: impl IntoIterator<Item = impl AsRef<str>>) -> String {
@@ -98,6 +100,7 @@ impl<'a> Ctx<'a> {
             declared: Vec::new(),
             params: BTreeMap::new(),
             param_names: BTreeSet::new(),
+            has_sensors: false,
         }
     }
 
@@ -437,6 +440,7 @@ impl<'a> Ctx<'a> {
         let spec = controller.as_ref().and_then(|c| c.as_ref());
         let mut scenarios = BTreeMap::new();
         let mut scenarios_ok = true;
+        self.has_sensors = raw.sensors.is_some();
         for (k, v) in &raw.scenarios.0 {
             let key = format!("scenarios.{}", k.value);
             if !is_ident(&k.value) {

@@ -269,6 +269,31 @@ impl Ctx<'_> {
             );
             ok = false;
         }
+        let sensor_delay = match &s.sensor_delay {
+            Some(d) if !(d.value >= 0.0 && d.value <= 10.0 && d.value.fract() == 0.0) => {
+                self.err(
+                    loc_of(d),
+                    format!("{key}.sensor_delay"),
+                    format!(
+                        "the sensor delay is a whole number of samples from 0 to 10, not {}",
+                        show(d.value)
+                    ),
+                );
+                ok = false;
+                0
+            }
+            Some(d) if !self.has_sensors => {
+                self.err(
+                    loc_of(d),
+                    format!("{key}.sensor_delay"),
+                    "a sensor delay needs `sensors:` (without them the controller is given the state)",
+                );
+                ok = false;
+                0
+            }
+            Some(d) => d.value as u32,
+            None => 0,
+        };
         let actuator_limit = match &s.actuator_limit {
             Some(l) => {
                 let v = self.num(l, &format!("{key}.actuator_limit"), Rule::Positive);
@@ -296,6 +321,7 @@ impl Ctx<'_> {
             backlash,
             coulomb,
             jitter: jitter?,
+            sensor_delay,
             actuator_limit,
             expect: expect?,
         })
