@@ -262,7 +262,8 @@ impl Project {
                         None => "an ideal angle sensor".to_owned(),
                     };
                     format!(
-                        "`{}` alone ({what}), the state estimated by the {}",
+                        "`{}` alone ({what}), the state estimated by the {}; observable for every \
+                         parameter in the box (the state is y and its derivatives)",
                         sensor.body.value,
                         match e.kind() {
                             crate::model::EstimatorKind::KFilter => "K-filters",
