@@ -37,6 +37,9 @@ controller:
   bandwidth: 40                             # rad/s, closed-loop tracking bandwidth
   sample_time: 1.0e-4                       # s
   actuator_limit: 5.0                       # N m, motor peak torque
+  # The generated code also gets a reference filter: firmware gives a set-point, the filter
+  # gives w .. w^(4) (five poles at -20 rad/s): two_wheel_encoder_reference_step.
+  reference_filter: { bandwidth: 20 }
 
 scenarios:
   # A 1 rad sine on the elastic train: about 0.5 counts after settling.

@@ -287,3 +287,32 @@ fn generated_rust_handles_non_finite_inputs_like_the_reference() {
         }
     }
 }
+
+#[test]
+fn the_generated_rust_reference_filter_is_the_reference_bit_for_bit() {
+    use two_wheel_encoder_f64 as g;
+    let l = common::load(&common::root().join("models/two_wheel_encoder.yaml"));
+    let rf = l
+        .design
+        .reference_filter
+        .clone()
+        .expect("a reference filter");
+    let mut want = gearforge::core::control::reference_filter::ReferenceFilter::new(rf);
+    let mut got = g::ReferenceFilter::default();
+    let mut w = [0.0; 5];
+    for k in 0..12_000usize {
+        let r = match k {
+            0..100 => 0.0,
+            100..8000 => 1.0,
+            _ => -0.3 + (k as f64 * 1e-3).sin(),
+        };
+        want.step(r, &mut w);
+        let v = got.step(r);
+        for i in 0..5 {
+            assert_eq!(v[i].to_bits(), w[i].to_bits(), "sample {k}, w^({i})");
+        }
+    }
+    // At rest again after a reset.
+    got = g::ReferenceFilter::new();
+    assert_eq!(got.step(1.0), [0.0; 5]);
+}

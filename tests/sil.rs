@@ -149,3 +149,59 @@ fn generated_c_is_clean_under_address_and_undefined_behaviour_sanitizers() {
         }
     }
 }
+
+/// The set-points a reference-filter test feeds: rest, a step, then a moving set-point.
+fn set_point(k: usize) -> f64 {
+    match k {
+        0..100 => 0.0,
+        100..8000 => 1.0,
+        _ => -0.3 + (k as f64 * 1e-3).sin(),
+    }
+}
+
+#[test]
+fn the_generated_c_reference_filter_is_the_reference_bit_for_bit() {
+    let l = common::load(&common::root().join("models/two_wheel_encoder.yaml"));
+    let rf = l
+        .design
+        .reference_filter
+        .clone()
+        .expect("a reference filter");
+    let files = l.generate(&gearforge::codegen::backend::C, Precision::F64);
+    let dir = tempfile::tempdir().expect("temp dir");
+    gearforge::codegen::write_files(dir.path(), &files).expect("write");
+    let samples = 12_000;
+    let driver = format!(
+        "#include <stdio.h>\n#include <string.h>\n#include <math.h>\n#include \"two_wheel_encoder.h\"\n\
+         static double r_of(int k) {{ return k < 100 ? 0.0 : (k < 8000 ? 1.0 : -0.3 + sin((double)k * 1e-3)); }}\n\
+         int main(void) {{ two_wheel_encoder_reference_state st; double w[5]; unsigned long long b; int k, i;\n\
+         two_wheel_encoder_reference_init(&st);\n\
+         for (k = 0; k < {samples}; k++) {{ two_wheel_encoder_reference_step(&st, r_of(k), w);\n\
+         for (i = 0; i < 5; i++) {{ memcpy(&b, &w[i], 8); printf(\"%016llx\\n\", b); }} }}\n\
+         return 0; }}\n"
+    );
+    std::fs::write(dir.path().join("driver.c"), driver).expect("driver");
+    let mut args: Vec<String> = sil::BASE_CFLAGS.iter().map(|s| s.to_string()).collect();
+    args.extend(["-o", "driver", "two_wheel_encoder.c", "driver.c", "-lm"].map(String::from));
+    sil::run_cc(dir.path(), &args).expect("cc");
+    let out = std::process::Command::new(dir.path().join("driver"))
+        .output()
+        .expect("run");
+    assert!(out.status.success());
+    let got: Vec<u64> = String::from_utf8(out.stdout)
+        .expect("utf8")
+        .lines()
+        .map(|l| u64::from_str_radix(l, 16).expect("hex"))
+        .collect();
+    assert_eq!(got.len(), samples * 5);
+    let mut want = gearforge::core::control::reference_filter::ReferenceFilter::new(rf);
+    let mut w = [0.0; 5];
+    for k in 0..samples {
+        // The driver's set-point: the same expression (sin of the same double) in C.
+        let r = set_point(k);
+        want.step(r, &mut w);
+        for i in 0..5 {
+            assert_eq!(got[k * 5 + i], w[i].to_bits(), "sample {k}, w^({i})");
+        }
+    }
+}

@@ -170,6 +170,8 @@ pub struct View {
     pub design_notes: Vec<String>,
     /// The K-filter estimator, when the step takes one sensor reading instead of the state.
     pub estimator: Option<EstimatorView>,
+    /// The reference filter's update statements (its order is n + 1), without indentation.
+    pub reference_filter: Option<Vec<String>>,
 }
 
 /// The estimator as the templates see it.
@@ -249,6 +251,10 @@ impl View {
             needs_math: ir.uses_tanh() || ir.has_infinite_constant(),
             uses_tanh: ir.uses_tanh(),
             design_notes: ir.design_notes.clone(),
+            reference_filter: ir
+                .reference_filter
+                .as_ref()
+                .map(|r| r.iter().map(|a| p.stmt(a)).collect()),
             estimator: ir.estimator.as_ref().map(|e| EstimatorView {
                 order: e.order,
                 start: e.start.iter().map(|a| p.stmt(a)).collect(),

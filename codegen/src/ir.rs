@@ -67,6 +67,8 @@ pub enum Local {
     Zhat(usize),
     /// The estimated state entry y^(i).
     Xhat(usize),
+    /// The reference filter's updated state, entry i.
+    QNext(usize),
 }
 
 impl Local {
@@ -89,6 +91,7 @@ impl Local {
             Local::Power(p, i) => format!("pow{p}_{i}"),
             Local::Zhat(i) => format!("zhat{i}"),
             Local::Xhat(i) => format!("xhat{i}"),
+            Local::QNext(i) => format!("q_next{i}"),
         }
     }
 }
@@ -102,8 +105,10 @@ pub enum Operand {
     X(usize),
     /// `meas[k]` (a sensor reading, with an estimator).
     Meas(usize),
-    /// A variable of the estimator's state.
+    /// A variable of the estimator's or the reference filter's state.
     State(StateVar),
+    /// The reference filter's set-point `r`.
+    SetPoint,
     /// The current estimate `rho[j]`.
     Rho(usize),
     /// The control input u (after saturation).
@@ -125,6 +130,8 @@ pub enum StateVar {
     YPrev,
     /// The last applied u.
     UPrev,
+    /// The reference filter's state, entry i.
+    Q(usize),
 }
 
 impl StateVar {
@@ -135,6 +142,7 @@ impl StateVar {
             StateVar::Lambda(i) => format!("lambda[{i}]"),
             StateVar::YPrev => "y_prev".into(),
             StateVar::UPrev => "u_prev".into(),
+            StateVar::Q(i) => format!("q[{i}]"),
         }
     }
 }
@@ -314,6 +322,8 @@ pub struct ControllerIr {
     pub design_notes: Vec<String>,
     /// The estimator, when the design measures only y: the step then takes `meas` (one entry).
     pub estimator: Option<EstimatorIr>,
+    /// The reference filter's update (its order is n + 1), when the design has one.
+    pub reference_filter: Option<Vec<Assign>>,
 }
 
 /// Checks that `name` is a symbol prefix the generated code may use: `[a-z][a-z0-9_]*`, at
@@ -371,7 +381,8 @@ impl ControllerIr {
             .estimator
             .iter()
             .flat_map(|e| e.start.iter().chain(&e.update));
-        est.chain(&self.law).chain(&self.adaptation)
+        let rf = self.reference_filter.iter().flatten();
+        est.chain(&self.law).chain(&self.adaptation).chain(rf)
     }
 
     /// The length of the step's measurement: n (the state), or 1 (the sensor) with an estimator.

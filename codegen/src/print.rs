@@ -77,6 +77,7 @@ impl<'a> Printer<'a> {
             Operand::W(k) => format!("w[{k}]"),
             Operand::X(k) => format!("x[{k}]"),
             Operand::Meas(k) => format!("meas[{k}]"),
+            Operand::SetPoint => "r".into(),
             Operand::State(v) => self.backend.state(&v.field()),
             Operand::Rho(j) => self.backend.estimate(*j),
             Operand::U => "u".into(),

@@ -146,3 +146,22 @@ uint32_t {{ v.prefix }}_faults(const {{ v.prefix }}_state *st)
 {
     return st->s;
 }
+{%- if let Some(rf) = v.reference_filter %}
+
+void {{ v.prefix }}_reference_init({{ v.prefix }}_reference_state *st)
+{
+{%- for i in 0..v.n_plus_1 %}
+    st->q[{{ i }}] = {{ v.zero }};
+{%- endfor %}
+}
+
+void {{ v.prefix }}_reference_step({{ v.prefix }}_reference_state *st, {{ v.real }} r, {{ v.real }} w[{{ v.n_plus_1 }}])
+{
+{%- for i in 0..v.n_plus_1 %}
+    w[{{ i }}] = st->q[{{ i }}];
+{%- endfor %}
+{%- for line in rf %}
+    {{ line }}
+{%- endfor %}
+}
+{%- endif %}

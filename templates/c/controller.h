@@ -89,6 +89,21 @@ uint32_t {{ v.prefix }}_faults(const {{ v.prefix }}_state *st);
 
 /* The sliding surface s of the last good step. */
 {{ v.real }} {{ v.prefix }}_surface(const {{ v.prefix }}_state *st);
+{%- if v.reference_filter.is_some() %}
+
+/* The reference filter: the set-point r in, w = (w, w', ..., w^({{ v.n }})) out, for
+ * {{ v.prefix }}_step (all {{ v.n_plus_1 }} poles at -bandwidth, exact for r held over each sample). */
+typedef struct {{ v.prefix }}_reference_state {
+    /* w, w', ..., w^({{ v.n }}) of the next sample. */
+    {{ v.real }} q[{{ v.n_plus_1 }}];
+} {{ v.prefix }}_reference_state;
+
+/* At rest at 0 (initialise it with the drive at rest at 0). */
+void {{ v.prefix }}_reference_init({{ v.prefix }}_reference_state *st);
+
+/* One sample: writes this sample's w (from the set-points before it), then takes r. */
+void {{ v.prefix }}_reference_step({{ v.prefix }}_reference_state *st, {{ v.real }} r, {{ v.real }} w[{{ v.n_plus_1 }}]);
+{%- endif %}
 
 #ifdef __cplusplus
 }

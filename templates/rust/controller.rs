@@ -183,6 +183,41 @@ impl {{ v.struct_name }} {
         u
     }
 }
+{%- if let Some(rf) = v.reference_filter %}
+
+/// The reference filter: the set-point r in, w = (w, w', ..., w^({{ v.n }})) out, for
+/// [`{{ v.struct_name }}::step`] (all {{ v.n_plus_1 }} poles at -bandwidth, exact for r held over each
+/// sample).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceFilter {
+    q: [{{ v.real }}; {{ v.n_plus_1 }}],
+}
+
+impl Default for ReferenceFilter {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ReferenceFilter {
+    /// At rest at 0.
+    pub const fn new() -> Self {
+        ReferenceFilter {
+            q: [{{ v.zero }}; {{ v.n_plus_1 }}],
+        }
+    }
+
+    /// One sample: returns this sample's w (from the set-points before it), then takes `r`.
+    #[allow(clippy::approx_constant)]
+    pub fn step(&mut self, r: {{ v.real }}) -> [{{ v.real }}; {{ v.n_plus_1 }}] {
+        let w = self.q;
+{%- for line in rf %}
+        {{ line }}
+{%- endfor %}
+        w
+    }
+}
+{%- endif %}
 {%- if v.needs_clamp %}
 
 /// `v` clamped to [lo, hi]; a NaN, which lies nowhere in the box, goes to `lo`.

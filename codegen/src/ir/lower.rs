@@ -386,6 +386,10 @@ impl ControllerIr {
         }
         let mut estimator = estimator;
         prune(estimator.as_mut(), &mut law, &mut adaptation);
+        let reference_filter = match &d.reference_filter {
+            Some(rf) => Some(lower_reference_filter(rf, precision)?),
+            None => None,
+        };
         let design_notes = d
             .rationale
             .iter()
@@ -421,8 +425,46 @@ impl ControllerIr {
             adaptation,
             switching: d.switching,
             estimator,
+            reference_filter,
         })
     }
+}
+
+/// The reference filter's update: q_next_i = sum_j phi_ij q_j + gamma_i r, then q = q_next
+/// (the order of `gearforge_core::control::reference_filter::ReferenceFilter::step`).
+fn lower_reference_filter(
+    rf: &gearforge_core::control::reference_filter::ReferenceFilterDesign,
+    precision: Precision,
+) -> Result<Vec<Assign>, CodegenError> {
+    let c = |what: &str, v: f64| finite(what, v).map(|v| round(precision, v));
+    let order = rf.order();
+    let mut out = Vec::new();
+    for i in 0..order {
+        let mut ch = Chain::new();
+        for j in 0..order {
+            ch.add_scaled(
+                c("reference filter transition", rf.phi[i][j])?,
+                Expr::op(Operand::State(StateVar::Q(j))),
+                false,
+            );
+        }
+        ch.add_scaled(
+            c("reference filter input", rf.gamma[i])?,
+            Expr::op(Operand::SetPoint),
+            false,
+        );
+        out.push(Assign {
+            dst: Place::Local(Local::QNext(i)),
+            expr: ch.finish().unwrap_or(Expr::op(Operand::Const(0.0))),
+        });
+    }
+    for i in 0..order {
+        out.push(Assign {
+            dst: Place::State(StateVar::Q(i)),
+            expr: Expr::op(Operand::Local(Local::QNext(i))),
+        });
+    }
+    Ok(out)
 }
 
 /// The K-filter's statements, in the reference controller's order of evaluation

@@ -47,6 +47,7 @@ mod estimator;
 pub mod kfilter;
 mod physical;
 mod reference;
+pub mod reference_filter;
 mod rules;
 mod surface;
 
@@ -139,6 +140,8 @@ pub struct Design {
     pub rationale: Vec<Choice>,
     /// Located warnings: the design works but is fragile (`gearforge check` prints them).
     pub warnings: Vec<ModelError>,
+    /// The reference filter, with `controller.reference_filter`.
+    pub reference_filter: Option<reference_filter::ReferenceFilterDesign>,
     /// The state estimator when the model has `sensors` (the step then takes the sensor reading
     /// instead of the state).
     pub estimator: Option<EstimatorDesign>,
@@ -617,6 +620,42 @@ pub fn design(
         }
         None => None,
     };
+    let reference_filter = match &spec.reference_filter {
+        Some(b) if b.value * ts > MAX_POLE_SAMPLE_PRODUCT => {
+            errors.push(err(
+                model,
+                b.loc,
+                "controller.reference_filter.bandwidth",
+                format!(
+                    "a reference filter at {} rad/s is too fast for the sample time {} s: keep \
+                     bandwidth x Ts at or below {MAX_POLE_SAMPLE_PRODUCT}",
+                    sig(b.value),
+                    sig(ts)
+                ),
+            ));
+            None
+        }
+        Some(b) => match reference_filter::design(n, b.value, ts) {
+            Ok(f) => {
+                rationale.push(Choice::new(
+                    "reference filter",
+                    format!("{} poles at -{} rad/s", n + 1, sig(b.value)),
+                    "given (controller.reference_filter): the set-point's w .. w^(n)".to_owned(),
+                ));
+                Some(f)
+            }
+            Err(reason) => {
+                errors.push(err(
+                    model,
+                    b.loc,
+                    "controller.reference_filter.bandwidth",
+                    reason,
+                ));
+                None
+            }
+        },
+        None => None,
+    };
     if !errors.is_empty() {
         return Err(ModelErrors::new(errors));
     }
@@ -647,5 +686,6 @@ pub fn design(
         rationale,
         warnings,
         estimator,
+        reference_filter,
     })
 }

@@ -82,6 +82,12 @@ pub(crate) struct RawSensor {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+pub(crate) struct RawReferenceFilter {
+    pub bandwidth: S<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub(crate) struct RawEstimator {
     pub kind: Option<S<String>>,
     pub bandwidth: Option<S<f64>>,
@@ -173,6 +179,7 @@ pub(crate) struct RawController {
     pub fault_output: Option<S<String>>,
     pub saturation_fault_after: Option<S<f64>>,
     pub estimator: Option<S<RawEstimator>>,
+    pub reference_filter: Option<S<RawReferenceFilter>>,
 }
 
 #[derive(Debug, Deserialize)]

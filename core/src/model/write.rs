@@ -259,6 +259,9 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     if c.fault_output != FaultOutput::Zero {
         let _ = writeln!(w, "  fault_output: {}", c.fault_output.keyword());
     }
+    if let Some(b) = &c.reference_filter {
+        let _ = writeln!(w, "  reference_filter: {{ bandwidth: {} }}", f(b.value));
+    }
     let est = &c.estimator;
     let bandwidth = est
         .bandwidth

@@ -368,6 +368,9 @@ pub struct ControllerSpec {
     pub saturation_fault_after: Option<Located<f64>>,
     /// How the state is estimated when the model has `sensors`.
     pub estimator: EstimatorSpec,
+    /// `reference_filter: { bandwidth }` (rad/s): the generated code also gets an (n+1)-th
+    /// order filter that turns a set-point into w, w', .., w^(n).
+    pub reference_filter: Option<Located<f64>>,
     /// Where `controller:` is.
     pub loc: Loc,
 }

@@ -76,6 +76,12 @@ impl Ctx<'_> {
             );
             limit_ok = false;
         }
+        let reference_filter = self.opt_num(
+            c.reference_filter.as_ref().map(|r| &r.value.bandwidth),
+            "controller.reference_filter.bandwidth",
+            Rule::Positive,
+            &mut limit_ok,
+        );
         let estimator = match &c.estimator {
             Some(e) => {
                 let kind = self.choice(
@@ -110,6 +116,7 @@ impl Ctx<'_> {
             fault_output: fault_output?,
             saturation_fault_after,
             estimator: estimator?,
+            reference_filter,
             loc: loc_of(raw),
         })
     }
