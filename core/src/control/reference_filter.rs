@@ -98,10 +98,12 @@ impl ReferenceFilter {
         self.q.iter_mut().for_each(|v| *v = 0.0);
     }
 
-    /// One sample: `w` (n + 1 entries) gets this sample's w .. w^(n), then the filter takes the
-    /// set-point `r`, held until the next sample.
+    /// One sample: `w` gets this sample's w .. w^(n) (as many as it has room for, n + 1 in
+    /// use), then the filter takes the set-point `r`, held until the next sample.
     pub fn step(&mut self, r: f64, w: &mut [f64]) {
-        w[..self.q.len()].copy_from_slice(&self.q);
+        for (out, q) in w.iter_mut().zip(&self.q) {
+            *out = *q;
+        }
         for (i, row) in self.d.phi.iter().enumerate() {
             let terms = row.iter().zip(&self.q).map(|(p, q)| (*p, *q));
             self.next[i] = chain_sum(terms.chain([(self.d.gamma[i], r)]));
