@@ -64,22 +64,6 @@ pub struct Observer {
     pub resolution: f64,
 }
 
-/// The companion system of order n, scaled by `omega` (x_k = omega^k xs_k, a similarity): the
-/// augmented [A B; 0 0] of xs with the nominal theta_f, theta_g (or the bare chain).
-fn scaled_system(f: &[f64], g: f64, omega: f64) -> DMatrix<f64> {
-    let n = f.len();
-    let scale = |k: usize| omega.powi(k as i32);
-    let mut m = DMatrix::<f64>::zeros(n + 1, n + 1);
-    for k in 0..n.saturating_sub(1) {
-        m[(k, k + 1)] = omega;
-    }
-    for (k, fk) in f.iter().enumerate() {
-        m[(n - 1, k)] += fk * scale(k) / scale(n - 1);
-    }
-    m[(n - 1, n)] = g / scale(n - 1);
-    m
-}
-
 /// Designs the nominal observer: `None` if the pair is not observable numerically (it always
 /// is for the companion form with C = e_1, unless the numbers overflow).
 pub fn design_observer(
@@ -92,7 +76,7 @@ pub fn design_observer(
     let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
     let g = nf.theta_g.nominal;
     let omega = bandwidth;
-    let e = (scaled_system(&f, g, omega) * ts).exp();
+    let e = (super::physical::scaled_companion(&f, g, omega) * ts).exp();
     let phi_s = e.view((0, 0), (n, n)).into_owned();
     let gamma_s = e.view((0, n), (n, 1)).into_owned();
     // Observability matrix of (Phi_s, e_1) and Ackermann's formula for the predictor gain.

@@ -237,18 +237,9 @@ fn kalman_poles(
     ts: f64,
 ) -> Result<Vec<(f64, f64)>, String> {
     let n = f.len();
-    // Time scaled by omega (tau = omega t): the companion entries become f_k / omega^(n-k).
+    // The state scaled by powers of omega (y itself unscaled).
     let omega = mode_scale(f).max(bandwidth);
-    let mut a = DMatrix::<f64>::zeros(n + 1, n + 1);
-    for i in 0..n.saturating_sub(1) {
-        a[(i, i + 1)] = 1.0;
-    }
-    for (k, fk) in f.iter().enumerate() {
-        a[(n - 1, k)] = fk / omega.powi((n - k) as i32);
-    }
-    a[(n - 1, n)] = g / omega.powi(n as i32);
-    let h = ts * omega;
-    let e = (a * h).exp();
+    let e = (super::physical::scaled_companion(f, g, omega) * ts).exp();
     let phi = e.view((0, 0), (n, n)).into_owned();
     let b = e.view((0, n), (n, 1)).into_owned();
     // The process noise: a white input of standard deviation delta_d / theta_g per sample

@@ -231,8 +231,12 @@ pub fn design(
     // The train's elastic modes over the box, for the mode checks and the sampled loop.
     let modes = mode_frequencies(model, nf);
     rules::mode_checks(model, modes, spec, bandwidth, surface_key, &mut notes);
-    let rules::Switched { beta, width, layer } =
-        rules::switching(model, nf, spec, disturbance, &surface, &mut notes);
+    let rules::Switched {
+        beta,
+        width,
+        layer,
+        delta,
+    } = rules::switching(model, nf, spec, disturbance, &surface, &mut notes);
     let sw = &spec.switching;
     let Notes {
         mut errors,
@@ -560,7 +564,6 @@ pub fn design(
             let designed = match spec.estimator.kind {
                 EstimatorKind::KFilter => {
                     let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
-                    let delta = disturbance_bound(model, nf, disturbance).0;
                     kfilter::design(&f, nf.theta_g.nominal, delta, q, bandwidth, ts).map(|k| {
                         let poles: Vec<String> = k
                             .poles

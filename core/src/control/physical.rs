@@ -241,6 +241,23 @@ pub fn mode_frequencies(model: &Model, nf: &NormalForm) -> Option<(f64, f64)> {
     (hi > 0.0).then_some((lo, hi))
 }
 
+/// The normal form's companion system augmented with a held input, [A B; 0 0], in the state
+/// scaled by `omega` (x_k = omega^k xs_k, a similarity: the eigenvalues are unchanged, and the
+/// entries stay of the order of omega so that its exponential is accurate).
+pub(super) fn scaled_companion(f: &[f64], g: f64, omega: f64) -> nalgebra::DMatrix<f64> {
+    let n = f.len();
+    let scale = |k: usize| omega.powi(k as i32);
+    let mut m = nalgebra::DMatrix::<f64>::zeros(n + 1, n + 1);
+    for k in 0..n.saturating_sub(1) {
+        m[(k, k + 1)] = omega;
+    }
+    for (k, fk) in f.iter().enumerate() {
+        m[(n - 1, k)] += fk * scale(k) / scale(n - 1);
+    }
+    m[(n - 1, n)] = g / scale(n - 1);
+    m
+}
+
 /// The spectral radius of the sampled closed loop inside the boundary layer, estimates frozen
 /// at `(est_f, est_g)`, on the normal form with true coefficients `(f, g)`: the plant is the
 /// companion system discretised exactly with u held over T_s (zero-order hold), the law
@@ -271,16 +288,7 @@ pub fn sampled_loop_radius(
             (-shift - slope * a[j] - est_f[j]) / est_g
         })
         .collect();
-    // Augmented continuous system [x; u] with u constant, scaled.
-    let mut m = nalgebra::DMatrix::<f64>::zeros(n + 1, n + 1);
-    for k in 0..n.saturating_sub(1) {
-        m[(k, k + 1)] = scale(k + 1) / scale(k);
-    }
-    for (k, fk) in f.iter().enumerate() {
-        m[(n - 1, k)] += fk * scale(k) / scale(n - 1);
-    }
-    m[(n - 1, n)] = g / scale(n - 1);
-    let e = (m * ts).exp();
+    let e = (scaled_companion(f, g, omega) * ts).exp();
     let phi = e.view((0, 0), (n, n)).into_owned();
     let gamma = e.view((0, n), (n, 1)).into_owned();
     let k_scaled = nalgebra::DMatrix::from_fn(1, n, |_, j| k_gain[j] * scale(j));

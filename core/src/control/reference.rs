@@ -117,7 +117,12 @@ impl ReferenceController {
             self.faults |= FAULT_NONFINITE_INPUT;
             return self.fault_u();
         }
-        let g = self.coefficients();
+        // The K-filter's estimate is evaluated at the current coefficients (the observer's
+        // gain is fixed).
+        let g = match self.d.estimator {
+            Some(EstimatorDesign::KFilter(_)) => self.coefficients(),
+            _ => 0.0,
+        };
         let mut est = std::mem::take(&mut self.est);
         let d_hat = match self.d.estimator.as_ref() {
             Some(EstimatorDesign::KFilter(kf)) => {

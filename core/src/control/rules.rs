@@ -216,6 +216,8 @@ pub(super) struct Switched {
     pub(super) width: f64,
     /// The layer the adaptation sees: phi, or the chatter amplitude beta Ts of sign.
     pub(super) layer: f64,
+    /// delta_d, the disturbance bound in normal-form units.
+    pub(super) delta: f64,
 }
 
 /// delta_d, beta and the boundary layer, given or chosen, with their checks.
@@ -351,7 +353,12 @@ pub(super) fn switching(
             "inside the layer |s| <= phi delta_d / beta, and a steady s leaves e = s / a1: raise the bandwidth or shorten Ts to tighten it",
         ));
     }
-    Switched { beta, width, layer }
+    Switched {
+        beta,
+        width,
+        layer,
+        delta,
+    }
 }
 
 /// The sampled loop inside the boundary layer (estimates at nominal, u held over T_s) must be
