@@ -73,6 +73,23 @@ fn round(p: Precision, v: f64) -> f64 {
     }
 }
 
+/// A design constant in `precision`, refused when NaN or infinite.
+fn constant(precision: Precision, what: &str, v: f64) -> Result<f64, CodegenError> {
+    finite(what, v).map(|v| round(precision, v))
+}
+
+/// An interval's bounds in `precision`, refused when NaN or reversed (infinite bounds are
+/// allowed: a projection may be one-sided).
+fn bounds(precision: Precision, what: &str, lo: f64, hi: f64) -> Result<(f64, f64), CodegenError> {
+    if lo.is_nan() || hi.is_nan() || lo > hi {
+        return Err(CodegenError::NonFinite {
+            what: format!("{what} [{lo}, {hi}]"),
+            value: f64::NAN,
+        });
+    }
+    Ok((round(precision, lo), round(precision, hi)))
+}
+
 /// Removes locals that are never read (s is kept: the state stores it), so that generated code
 /// has no unused variables whatever the design's zeros.
 fn prune(estimator: Option<&mut EstimatorIr>, law: &mut Vec<Assign>, adaptation: &mut Vec<Assign>) {
@@ -130,7 +147,7 @@ impl ControllerIr {
                 e.kind().keyword()
             )));
         }
-        if d.estimator.is_some() && precision == Precision::F32 {
+        if !crate::precisions(d).contains(&precision) {
             return Err(CodegenError::Unsupported(format!(
                 "model `{}` estimates its state with K-filters, which need f64: their sums cancel \
                  terms many orders of magnitude larger than the estimate, and in f32 the loop is \
@@ -164,16 +181,8 @@ impl ControllerIr {
             d.gain.len() == m && d.gain.iter().all(|r| r.len() == m),
         )?;
         let r = |v: f64| round(precision, v);
-        let c = |what: &str, v: f64| finite(what, v).map(r);
-        let interval = |what: &str, lo: f64, hi: f64| -> Result<(f64, f64), CodegenError> {
-            if lo.is_nan() || hi.is_nan() || lo > hi {
-                return Err(CodegenError::NonFinite {
-                    what: format!("{what} [{lo}, {hi}]"),
-                    value: f64::NAN,
-                });
-            }
-            Ok((r(lo), r(hi)))
-        };
+        let c = |what: &str, v: f64| constant(precision, what, v);
+        let interval = |what: &str, lo: f64, hi: f64| bounds(precision, what, lo, hi);
 
         let let_ = |l: Local, e: Expr| Assign {
             dst: Place::Local(l),
@@ -436,7 +445,7 @@ fn lower_reference_filter(
     rf: &gearforge_core::control::reference_filter::ReferenceFilterDesign,
     precision: Precision,
 ) -> Result<Vec<Assign>, CodegenError> {
-    let c = |what: &str, v: f64| finite(what, v).map(|v| round(precision, v));
+    let c = |what: &str, v: f64| constant(precision, what, v);
     let order = rf.order();
     let mut out = Vec::new();
     for i in 0..order {
@@ -477,8 +486,7 @@ fn lower_kfilter(
 ) -> Result<EstimatorIr, CodegenError> {
     let n = d.order;
     let na = kf.order();
-    let r = |v: f64| round(precision, v);
-    let c = |what: &str, v: f64| finite(what, v).map(r);
+    let c = |what: &str, v: f64| constant(precision, what, v);
     let op = Expr::op;
     let local = |l: Local| Expr::op(Operand::Local(l));
     let state = |v: StateVar| Expr::op(Operand::State(v));
@@ -549,13 +557,7 @@ fn lower_kfilter(
     }
     let mut g = g.finish().unwrap_or_else(zero);
     if d.projection {
-        let (lo, hi) = (r(d.g_bounds.0), r(d.g_bounds.1));
-        if lo.is_nan() || hi.is_nan() || lo > hi {
-            return Err(CodegenError::NonFinite {
-                what: format!("theta_g bounds [{lo}, {hi}]"),
-                value: f64::NAN,
-            });
-        }
+        let (lo, hi) = bounds(precision, "theta_g bounds", d.g_bounds.0, d.g_bounds.1)?;
         g = Expr::Call(Func::Clamp(lo, hi), Box::new(g));
     }
     update.push(let_(Local::ThetaG, g));
