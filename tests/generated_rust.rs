@@ -301,11 +301,7 @@ fn the_generated_rust_reference_filter_is_the_reference_bit_for_bit() {
     let mut got = g::ReferenceFilter::default();
     let mut w = [0.0; 5];
     for k in 0..12_000usize {
-        let r = match k {
-            0..100 => 0.0,
-            100..8000 => 1.0,
-            _ => -0.3 + (k as f64 * 1e-3).sin(),
-        };
+        let r = common::set_point(k);
         want.step(r, &mut w);
         let v = got.step(r);
         for i in 0..5 {

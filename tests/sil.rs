@@ -150,15 +150,6 @@ fn generated_c_is_clean_under_address_and_undefined_behaviour_sanitizers() {
     }
 }
 
-/// The set-points a reference-filter test feeds: rest, a step, then a moving set-point.
-fn set_point(k: usize) -> f64 {
-    match k {
-        0..100 => 0.0,
-        100..8000 => 1.0,
-        _ => -0.3 + (k as f64 * 1e-3).sin(),
-    }
-}
-
 #[test]
 fn the_generated_c_reference_filter_is_the_reference_bit_for_bit() {
     let l = common::load(&common::root().join("models/two_wheel_encoder.yaml"));
@@ -198,7 +189,7 @@ fn the_generated_c_reference_filter_is_the_reference_bit_for_bit() {
     let mut w = [0.0; 5];
     for k in 0..samples {
         // The driver's set-point: the same expression (sin of the same double) in C.
-        let r = set_point(k);
+        let r = common::set_point(k);
         want.step(r, &mut w);
         for i in 0..5 {
             assert_eq!(got[k * 5 + i], w[i].to_bits(), "sample {k}, w^({i})");

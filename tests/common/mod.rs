@@ -82,6 +82,16 @@ pub fn models() -> Vec<Loaded> {
 /// Both precisions.
 pub const PRECISIONS: [Precision; 2] = [Precision::F64, Precision::F32];
 
+/// The set-points the reference-filter tests feed at sample k: rest, a unit step at sample 100,
+/// then from sample 8000 a moving set-point (the C driver in sil.rs computes the same).
+pub fn set_point(k: usize) -> f64 {
+    match k {
+        0..100 => 0.0,
+        100..8000 => 1.0,
+        _ => -0.3 + (k as f64 * 1e-3).sin(),
+    }
+}
+
 /// The precisions `design` is generated in (f64 alone with an estimator).
 pub fn precisions(design: &Design) -> &'static [Precision] {
     codegen::precisions(design)
