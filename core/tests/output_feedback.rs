@@ -297,7 +297,7 @@ fn a_shaft_coupled_mount_tracks_from_a_twenty_bit_encoder() {
         let mut s = setup(&m, &d, name).unwrap();
         let t = s.run_reference(1).unwrap();
         let late = t.metrics.max_abs_e_after_settle;
-        // Measured: slew 5.6e-6 rad (0.9 counts); the sine against Coulomb friction 2.4e-4
+        // Measured: slew 5.8e-6 rad (1.0 count); the sine against Coulomb friction 2.4e-4
         // (the full-state law: 8.7e-4). At the full-state convergence time (20 / bandwidth)
         // the adaptation drove the estimate to its box and the loop was lost (0.38 rad).
         assert!(
