@@ -71,3 +71,13 @@ scenarios:
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
     expect: { max_error: 1.0e-2 }
+  # Firmware's view: set-point steps (1 rad, then back to 0.2 rad) through the generated
+  # reference filter, which gives the law w .. w^(4); Coulomb friction on the motor.
+  setpoint_steps:
+    duration: 5
+    step: 1.0e-5
+    reference: { kind: steps, steps: [[0.1, 1.0], [2.5, 0.2]] }
+    reference_filter: true
+    plant: physical
+    coulomb: [{ body: wheel1, torque: 0.005 }]
+    expect: { max_error: 1.0e-3, after: 0.5 }

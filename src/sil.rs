@@ -9,8 +9,10 @@
 
 // Loading a shared library and calling its C functions needs `unsafe`; it is confined to this
 // module. Soundness rests on the generated C API, whose signatures this module spells out
-// exactly (`<prefix>_init`, `_step`, `_estimates`, `_surface`, `_faults`), on a state buffer of
-// `sizeof(<prefix>_state)` bytes reported by a compiled shim, aligned to 8 bytes, and on the
+// exactly (`<prefix>_init`, `_step`, `_estimates`, `_surface`, `_faults`, and with a reference
+// filter `_reference_init` and `_reference_step`), on state buffers of `sizeof(<prefix>_state)`
+// and `sizeof(<prefix>_reference_state)` bytes reported by a compiled shim, aligned to 8 bytes,
+// and on the
 // `Library` outliving every function pointer taken from it (it is held in an `Arc` by each
 // controller).
 #![allow(unsafe_code)]
@@ -122,6 +124,7 @@ type SurfF32 = unsafe extern "C" fn(*const c_void) -> f32;
 type Init = unsafe extern "C" fn(*mut c_void);
 type Faults = unsafe extern "C" fn(*const c_void) -> u32;
 type Size = unsafe extern "C" fn() -> usize;
+type RefStepF64 = unsafe extern "C" fn(*mut c_void, f64, *mut f64);
 
 #[derive(Clone, Copy, Debug)]
 enum Api {
@@ -142,6 +145,9 @@ pub struct CLibrary {
     inputs: usize,
     names: Vec<String>,
     precision: Precision,
+    /// `<prefix>_reference_init`, `_reference_step` and the size of their state (f64 builds of
+    /// a design with a reference filter).
+    reference: Option<(Init, RefStepF64, usize)>,
 }
 
 impl CLibrary {
@@ -156,9 +162,14 @@ impl CLibrary {
         let prefix = &design.model;
         let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
         codegen::write_files(dir.path(), &files)?;
-        let shim = format!(
+        let mut shim = format!(
             "#include <stddef.h>\n#include \"{prefix}.h\"\nsize_t gearforge_sil_state_size(void);\nsize_t gearforge_sil_state_size(void) {{ return sizeof({prefix}_state); }}\n"
         );
+        if design.reference_filter.is_some() {
+            shim.push_str(&format!(
+                "size_t gearforge_sil_reference_state_size(void);\nsize_t gearforge_sil_reference_state_size(void) {{ return sizeof({prefix}_reference_state); }}\n"
+            ));
+        }
         std::fs::write(dir.path().join("gearforge_sil_shim.c"), shim)
             .map_err(io("cannot write the shim"))?;
         let so = dir.path().join(format!("lib{prefix}.so"));
@@ -211,6 +222,18 @@ impl CLibrary {
         let size: Size = sym(&lib, "gearforge_sil_state_size")?;
         // SAFETY: the shim takes no arguments and returns sizeof the state struct.
         let state_size = unsafe { size() };
+        let reference = match (&design.reference_filter, precision) {
+            (Some(_), Precision::F64) => {
+                let size: Size = sym(&lib, "gearforge_sil_reference_state_size")?;
+                Some((
+                    sym(&lib, &format!("{prefix}_reference_init"))?,
+                    sym(&lib, &format!("{prefix}_reference_step"))?,
+                    // SAFETY: as for the state size.
+                    unsafe { size() },
+                ))
+            }
+            _ => None,
+        };
         Ok(CLibrary {
             lib: Arc::new(lib),
             _dir: dir,
@@ -222,7 +245,23 @@ impl CLibrary {
             inputs: design.inputs(),
             names: design.estimates.iter().map(|e| e.name.clone()).collect(),
             precision,
+            reference,
         })
+    }
+
+    /// The generated reference filter, at rest (f64 builds of a design with one; `None`
+    /// otherwise).
+    pub fn reference_filter(&self) -> Option<CReferenceFilter> {
+        let (init, step, size) = self.reference?;
+        let mut f = CReferenceFilter {
+            _lib: Arc::clone(&self.lib),
+            init,
+            step,
+            state: vec![0u64; size.div_ceil(8).max(1)],
+            order: self.n + 1,
+        };
+        f.reset();
+        Some(f)
     }
 
     /// A controller running this library's code, at its initial state.
@@ -247,6 +286,32 @@ impl CLibrary {
     /// The precision the library was generated in.
     pub fn precision(&self) -> Precision {
         self.precision
+    }
+}
+
+/// One instance of a [`CLibrary`]'s generated reference filter (its own state buffer).
+#[derive(Debug)]
+pub struct CReferenceFilter {
+    _lib: Arc<Library>,
+    init: Init,
+    step: RefStepF64,
+    state: Vec<u64>,
+    order: usize,
+}
+
+impl CReferenceFilter {
+    /// Back at rest at 0 (`<prefix>_reference_init`).
+    pub fn reset(&mut self) {
+        // SAFETY: the buffer holds at least sizeof(<prefix>_reference_state) bytes, 8-aligned.
+        unsafe { (self.init)(self.state.as_mut_ptr().cast()) };
+    }
+
+    /// One sample (`<prefix>_reference_step`): `w` (n + 1 entries) gets this sample's
+    /// w .. w^(n), then the filter takes the set-point `r`.
+    pub fn step(&mut self, r: f64, w: &mut [f64]) {
+        assert!(w.len() >= self.order, "w needs n+1 entries");
+        // SAFETY: the state is initialised and w holds the n + 1 entries written.
+        unsafe { (self.step)(self.state.as_mut_ptr().cast(), r, w.as_mut_ptr()) };
     }
 }
 

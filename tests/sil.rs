@@ -196,3 +196,32 @@ fn the_generated_c_reference_filter_is_the_reference_bit_for_bit() {
         }
     }
 }
+
+#[test]
+fn verify_replays_the_set_points_into_the_generated_reference_filter() {
+    let l = common::load(&common::root().join("models/two_wheel_encoder.yaml"));
+    let mut setup = scenario::setup(&l.model, &l.derivation, "setpoint_steps").expect("setup");
+    verify::truncate(&mut setup, MAX_SAMPLES);
+    let v = verify::verify_scenario(setup.clone()).expect("verify");
+    assert_eq!(v.reference_filter, Some((v.samples, 0)), "{v}");
+    assert!(v.passed(), "{v}");
+    assert!(v.to_string().contains("replay C reference filter"), "{v}");
+    // A simulator whose filter is not the generated one (another bandwidth): caught.
+    let rf = setup.design.reference_filter.as_ref().expect("a filter");
+    let other = gearforge::core::control::reference_filter::design(
+        setup.design.order,
+        1.5 * rf.bandwidth,
+        setup.cfg.sample_time,
+    )
+    .expect("design");
+    setup.reference_filter = Some(other);
+    let v = verify::verify_scenario(setup).expect("verify");
+    let (samples, differ) = v.reference_filter.expect("replayed");
+    assert!(differ > samples / 2, "{v}");
+    assert!(
+        v.failures
+            .iter()
+            .any(|f| f.contains("reference filter differs")),
+        "{v}"
+    );
+}

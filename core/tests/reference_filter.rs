@@ -64,3 +64,106 @@ fn a_filter_too_fast_for_the_sample_time_is_refused_at_its_key() {
         "{e}"
     );
 }
+
+/// The scenario `setpoint_steps` of two_wheel_encoder.yaml: the law is given the filter's
+/// response to the set-point steps. Each step of size d at time tau is taken by the filter at
+/// the first sample k0 with k0 Ts >= tau and held from there, so at sample k the filter's w is
+/// the continuous filter's response sum_j d_j S((k - k0_j) Ts) (S: the unit step response).
+#[test]
+fn a_steps_scenario_gives_the_law_the_filters_response_to_the_set_point() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/two_wheel_encoder.yaml");
+    let model = gearforge_core::model::load(&path).unwrap();
+    let d = gearforge_core::reduce::derive(&model).unwrap();
+    let mut s = gearforge_core::scenario::setup(&model, &d, "setpoint_steps").unwrap();
+    let gearforge_core::model::Reference::Steps(steps) =
+        &model.scenarios["setpoint_steps"].reference.value
+    else {
+        panic!("setpoint_steps is a steps reference");
+    };
+    let bandwidth = s.reference_filter.as_ref().unwrap().bandwidth;
+    let n = d.normal_form.order;
+    let ts = s.cfg.sample_time;
+    let trace = s.run_reference(1).unwrap();
+    let mut before = 0.0;
+    let jumps: Vec<(usize, f64)> = steps
+        .iter()
+        .map(|(tau, value)| {
+            let k0 = (0..).find(|k| *k as f64 * ts >= *tau).unwrap();
+            let jump = (k0, value - before);
+            before = *value;
+            jump
+        })
+        .collect();
+    let mut worst = 0.0f64;
+    for (k, w) in trace.w.iter().enumerate() {
+        let want: f64 = jumps
+            .iter()
+            .filter(|(k0, _)| k > *k0)
+            .map(|(k0, jump)| jump * step_response(n + 1, bandwidth, (k - k0) as f64 * ts)[0])
+            .sum();
+        worst = worst.max((w - want).abs());
+    }
+    assert!(worst < 1e-9, "w deviates from the closed form by {worst:e}");
+    // And the law tracks it from the encoder (the scenario's own acceptance: 20 counts).
+    let verdict = s.judge(&trace);
+    assert!(verdict.passed(), "{verdict:?}");
+}
+
+#[test]
+fn set_point_keys_are_checked_with_locations() {
+    let src = include_str!("../../models/two_wheel_encoder.yaml");
+    let table = [
+        (
+            "    reference: { kind: steps, steps: [[0.1, 1.0]] }\n",
+            "scenarios.extra.reference",
+            "reference_filter: true",
+        ),
+        (
+            "    reference: { kind: steps, steps: [[0.5, 1.0], [0.2, 0.0]] }\n    reference_filter: true\n",
+            "scenarios.extra.reference.steps[1]",
+            "must increase",
+        ),
+        (
+            "    reference: { kind: steps, steps: [[0.5, 1.0, 2.0]] }\n    reference_filter: true\n",
+            "scenarios.extra.reference.steps[0]",
+            "pair",
+        ),
+        (
+            "    reference: { kind: steps, steps: [] }\n    reference_filter: true\n",
+            "scenarios.extra.reference.steps",
+            "at least one",
+        ),
+        (
+            "    reference: { kind: sine, amplitude: 1, frequency: 2, steps: [[0, 1]] }\n",
+            "scenarios.extra.reference.steps",
+            "has no `steps`",
+        ),
+    ];
+    for (lines, key, needle) in table {
+        let text = format!("{src}  extra:\n    duration: 1\n{lines}");
+        let line = src.lines().count() as u32 + 3;
+        let e = gearforge_core::model::load_str(&text, "s.yaml").unwrap_err();
+        let hit = e
+            .iter()
+            .find(|x| x.key == key)
+            .unwrap_or_else(|| panic!("no {key} in {e}"));
+        assert!(hit.message.contains(needle), "{hit}");
+        assert_eq!(hit.loc.line, line, "{hit}");
+        assert!(hit.loc.column > 4, "{hit}");
+    }
+    // `reference_filter: true` without a filter in the controller: at the scenario's key.
+    let text = src.replace("  reference_filter: { bandwidth: 20 }\n", "");
+    let e = gearforge_core::model::load_str(&text, "s.yaml").unwrap_err();
+    let hit = e
+        .iter()
+        .find(|x| x.key == "scenarios.setpoint_steps.reference_filter")
+        .unwrap_or_else(|| panic!("no reference_filter error in {e}"));
+    let want = text
+        .lines()
+        .position(|l| l.trim() == "reference_filter: true")
+        .unwrap() as u32
+        + 1;
+    assert_eq!(hit.loc.line, want, "{hit}");
+    assert!(hit.message.contains("controller.reference_filter"), "{hit}");
+}

@@ -4,14 +4,15 @@
 //! prints.
 
 use super::{
-    Deviation, F64_TOLERANCE, check_f32, check_f64, compare, record, replay, s_rounding_ratio,
+    Deviation, F64_TOLERANCE, Recording, check_f32, check_f64, compare, record, replay,
+    s_rounding_ratio,
 };
 use crate::codegen::Precision;
 use crate::core::control::FAULT_NONFINITE_INPUT;
 use crate::core::scenario::{Judgement, Setup};
 use crate::core::sim::{Metrics, Trace};
 use crate::core::{Project, StageError};
-use crate::sil::{CController, CLibrary, SilError};
+use crate::sil::{CController, CLibrary, CReferenceFilter, SilError};
 use std::fmt;
 
 /// Why a verification could not be carried out (as opposed to carried out and failed).
@@ -89,6 +90,10 @@ pub struct ScenarioVerdict {
     /// The f32 replay's largest deviation in s over its rounding-error bound (`None` with an
     /// estimator, where s depends on the filters' state and the bound does not apply).
     pub f32_s_rounding: Option<f64>,
+    /// With a scenario run through the reference filter: the set-points replayed into the
+    /// generated C f64 reference filter, (samples, samples whose w .. w^(n) differ in any bit
+    /// from what the reference filter gave the controller).
+    pub reference_filter: Option<(usize, usize)>,
     /// Samples whose inputs were not finite (the controller's fault path).
     pub nonfinite_inputs: usize,
     /// The closed loop with the reference controller.
@@ -215,8 +220,19 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
         .filter(|f| **f & FAULT_NONFINITE_INPUT != 0)
         .count();
 
+    let reference_filter = setup
+        .reference_filter
+        .as_ref()
+        .and_then(|_| lib64.reference_filter())
+        .map(|mut f| replay_reference_filter(&mut f, &setup, &rec));
+
     let mut failures = check_f64(&d64);
     failures.extend(f32_failures);
+    if let Some((_, differ @ 1..)) = reference_filter {
+        failures.push(format!(
+            "the C reference filter differs from the reference's in {differ} samples"
+        ));
+    }
     let (rm, cm) = (&ref_trace.metrics, &t64.metrics);
     let closed = [
         rel_diff(rm.max_abs_e, cm.max_abs_e),
@@ -242,6 +258,7 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
         replay_f64: d64,
         replay_f32: d32,
         f32_s_rounding,
+        reference_filter,
         nonfinite_inputs,
         reference: RunResult::from(&ref_trace),
         c_f64: RunResult::from(&t64),
@@ -249,6 +266,31 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
         tracking,
         failures,
     })
+}
+
+/// Replays the scenario's set-points (r at k Ts, as the simulator gives them) into the generated
+/// reference filter: (samples, samples whose w .. w^(n) differ in any bit from the recording).
+fn replay_reference_filter(
+    f: &mut CReferenceFilter,
+    setup: &Setup,
+    rec: &Recording,
+) -> (usize, usize) {
+    let ts = setup.cfg.sample_time;
+    let mut r = [0.0];
+    let mut w = vec![0.0; rec.n + 1];
+    let mut differ = 0;
+    f.reset();
+    for k in 0..rec.len() {
+        setup.reference.eval(k as f64 * ts, &mut r);
+        f.step(r[0], &mut w);
+        if w.iter()
+            .zip(rec.w(k))
+            .any(|(a, b)| a.to_bits() != b.to_bits())
+        {
+            differ += 1;
+        }
+    }
+    (rec.len(), differ)
 }
 
 fn dev_line(f: &mut fmt::Formatter<'_>, label: &str, d: &Deviation) -> fmt::Result {
@@ -299,6 +341,19 @@ impl fmt::Display for ScenarioVerdict {
                 }
             }
             None => writeln!(f, "  replay C f32: not generated (the estimator needs f64)")?,
+        }
+        if let Some((samples, differ)) = self.reference_filter {
+            if differ == 0 {
+                writeln!(
+                    f,
+                    "  replay C reference filter: {samples} set-points, w .. w^(n) bit-identical"
+                )?;
+            } else {
+                writeln!(
+                    f,
+                    "  replay C reference filter: {samples} set-points, {differ} samples differ in some bit"
+                )?;
+            }
         }
         if self.reference.diverged_at.is_some() {
             writeln!(

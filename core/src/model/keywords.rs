@@ -66,6 +66,6 @@ mod tests {
         round_trip::<PlantKind>();
         round_trip::<FaultOutput>();
         assert_eq!(CouplingKeyword::ALL.len(), 3);
-        assert_eq!(ReferenceKeyword::ALL.len(), 4);
+        assert_eq!(ReferenceKeyword::ALL.len(), 5);
     }
 }

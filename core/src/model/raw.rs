@@ -305,6 +305,7 @@ pub(crate) struct RawScenario {
     pub jitter: Option<S<RawNoise>>,
     pub sensor_delay: Option<S<f64>>,
     pub actuator_limit: Option<S<f64>>,
+    pub reference_filter: Option<S<bool>>,
     pub expect: Option<S<RawExpect>>,
 }
 
@@ -316,6 +317,9 @@ pub(crate) struct RawExpect {
     pub after: Option<S<f64>>,
     pub diverges: Option<S<bool>>,
 }
+
+/// `steps: [[t, value], ...]`, each pair a located list.
+pub(crate) type RawSteps = Vec<S<Vec<S<f64>>>>;
 
 /// Every reference kind's fields; which ones are required or allowed depends on `kind`.
 #[derive(Debug, Deserialize)]
@@ -331,6 +335,7 @@ pub(crate) struct RawReference {
     pub max_velocity: Option<S<f64>>,
     pub max_acceleration: Option<S<f64>>,
     pub max_jerk: Option<S<f64>>,
+    pub steps: Option<S<RawSteps>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -336,6 +336,13 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
             }
             v
         }
+        Reference::Steps(steps) => {
+            let pairs: Vec<String> = steps
+                .iter()
+                .map(|(t, v)| format!("[{}, {}]", f(*t), f(*v)))
+                .collect();
+            format!("steps: [{}]", pairs.join(", "))
+        }
     };
     let kind = s.reference.value.kind().keyword();
     let _ = writeln!(w, "    reference: {{ kind: {kind}, {fields} }}");
@@ -360,6 +367,9 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
     let _ = writeln!(w, "    plant: {plant}");
     if let Some(p) = s.projection {
         let _ = writeln!(w, "    projection: {}", p.keyword());
+    }
+    if s.reference_filter {
+        let _ = writeln!(w, "    reference_filter: true");
     }
     if s.sensor_delay != 0 {
         let _ = writeln!(w, "    sensor_delay: {}", s.sensor_delay);

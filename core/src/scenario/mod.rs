@@ -28,12 +28,13 @@ mod truth;
 pub use acceptance::{DEFAULT_RELATIVE_ERROR, Judgement, RUNAWAY_FACTOR, judge};
 pub use plant::train_params;
 
+use crate::control::reference_filter::{self, ReferenceFilter, ReferenceFilterDesign};
 use crate::control::{Design, ReferenceController, design};
 use crate::model::{Expect, Loc, Model, ModelError, ModelErrors, Reference as RefSpec, Scenario};
 use crate::reduce::Derivation;
 use crate::sim::{
     Controller, FnReference, Noise, Plant, Reference, SimConfig, Simulation, Sine, SmoothStep,
-    Trace,
+    Steps, Trace,
 };
 use plant::PlantRecipe;
 use std::collections::BTreeMap;
@@ -55,8 +56,12 @@ pub struct Setup {
     pub design: Design,
     /// The plant, with the true parameter values.
     pub plant: Arc<dyn Plant + Send + Sync>,
-    /// The reference with derivatives up to order n.
+    /// The reference with derivatives up to order n, or (with `reference_filter`) the
+    /// set-point.
     pub reference: Arc<dyn Reference + Send + Sync>,
+    /// The design's reference filter, when the scenario runs its reference through it
+    /// (`reference_filter: true`): the controller is given the filter's w .. w^(n).
+    pub reference_filter: Option<ReferenceFilterDesign>,
     /// Initial state of the plant.
     pub x0: Vec<f64>,
     /// Disturbance noise.
@@ -110,6 +115,7 @@ impl fmt::Debug for Setup {
             .field("measurement", &self.measurement)
             .field("jitter", &self.jitter)
             .field("sensor_delay", &self.sensor_delay)
+            .field("reference_filter", &self.reference_filter)
             .field("cfg", &self.cfg)
             .field("truth", &self.truth)
             .finish_non_exhaustive()
@@ -159,6 +165,7 @@ fn reference(spec: &RefSpec, n: usize) -> Result<SharedReference, String> {
             let rise = move_rise_time(*distance, n, *max_velocity, *max_acceleration, *max_jerk)?;
             Arc::new(SmoothStep::new(*distance, *start, rise, n.max(3)).map_err(|e| e.to_string())?)
         }
+        RefSpec::Steps(steps) => Arc::new(Steps::new(steps.clone())),
         RefSpec::Expression(e) => {
             let mut derivs: Vec<Box<dyn Fn(f64) -> f64 + Send + Sync>> = Vec::new();
             let mut cur = e.clone();
@@ -270,11 +277,28 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
     }
     let reference =
         reference(&sc.reference.value, n).map_err(|e| err(model, sc, "reference", e))?;
+    let reference_filter = match (sc.reference_filter, &design.reference_filter) {
+        (true, Some(f)) => Some(f.clone()),
+        (true, None) => {
+            return Err(err(
+                model,
+                sc,
+                "reference_filter",
+                "the design has no reference filter to run the reference through",
+            ));
+        }
+        (false, _) => None,
+    };
     if sc.actuator_limit.is_none()
         && !matches!(sc.expect, Expect::Diverges(_))
         && let Some(limit) = design.actuator_limit
-        && let Some((t, u)) =
-            peak_reference_torque(nf, &*reference, sc.duration.value, design.sample_time)
+        && let Some((t, u)) = peak_reference_torque(
+            nf,
+            &*reference,
+            reference_filter.as_ref(),
+            sc.duration.value,
+            design.sample_time,
+        )
         && u > limit
     {
         return Err(ModelErrors::from(located(
@@ -321,6 +345,7 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         measurement,
         jitter,
         sensor_delay: sc.sensor_delay,
+        reference_filter,
         cfg,
         expect: sc.expect.clone(),
         truth,
@@ -335,19 +360,29 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
 
 /// The largest |u| the nominal train needs to follow the reference exactly over the scenario,
 /// u = (w^(n) - theta_f.(w, .., w^(n-1))) / theta_g, sampled at most 100,000 times: (t, |u|).
+/// With a reference filter, w .. w^(n) are the filter's, run on that coarser grid (the filter
+/// redesigned for it, so its numbers are those of the sampled filter up to where the set-point's
+/// steps fall).
 fn peak_reference_torque(
     nf: &crate::reduce::NormalForm,
     reference: &dyn Reference,
+    filter: Option<&ReferenceFilterDesign>,
     duration: f64,
     ts: f64,
 ) -> Option<(f64, f64)> {
     let n = nf.order;
     let samples = (duration / ts).ceil().clamp(1.0, 100_000.0) as usize;
+    let mut filter = match filter {
+        Some(f) => Some(ReferenceFilter::new(
+            reference_filter::design(n, f.bandwidth, duration / samples as f64).ok()?,
+        )),
+        None => None,
+    };
     let mut w = vec![0.0; n + 1];
     let mut peak: Option<(f64, f64)> = None;
     for k in 0..=samples {
         let t = duration * k as f64 / samples as f64;
-        reference.eval(t, &mut w);
+        crate::sim::sample_reference(reference, filter.as_mut(), t, &mut w);
         let drift: f64 = nf
             .theta_f
             .iter()
@@ -398,6 +433,7 @@ impl Setup {
             .disturbance(self.noise.as_mut())
             .measurement(self.measurement.as_mut())
             .jitter(self.jitter.as_mut())
+            .reference_filter(self.reference_filter.as_ref())
             .sensor(
                 self.design
                     .estimator

@@ -41,6 +41,7 @@ pub use error::SimError;
 pub use linear::LinearPlant;
 pub use noise::Noise;
 pub use plant::{COULOMB_V_EPS, Coef, Link, NormalFormPlant, PhysicalTrain, Plant, TrainParams};
-pub use reference::{FnReference, Reference, Sine, SmoothStep};
+pub(crate) use reference::sample as sample_reference;
+pub use reference::{FnReference, Reference, Sine, SmoothStep, Steps};
 pub use rk4::Rk4;
 pub use run::{DIVERGENCE_BOUND, MAX_SAMPLES, Metrics, SimConfig, Simulation, Trace};

@@ -1,6 +1,7 @@
 //! References w(t) with their time derivatives.
 
 use super::error::{SimError, check_finite, check_nonneg};
+use crate::control::reference_filter::ReferenceFilter;
 use std::fmt;
 
 /// A reference signal w(t) with derivatives.
@@ -248,5 +249,68 @@ impl Reference for FnReference {
 
     fn max_len(&self) -> Option<usize> {
         Some(self.derivatives.len())
+    }
+}
+
+/// A piecewise-constant set-point: `steps` are `(time, value)` pairs with increasing times;
+/// r(t) is the value of the last step at or before t, 0 before the first. It has no
+/// derivatives ([`Reference::max_len`] is 1): it is meant for a reference filter
+/// ([`Simulation::reference_filter`](super::Simulation::reference_filter)).
+///
+/// ```
+/// use gearforge_core::sim::{Reference, Steps};
+/// let r = Steps::new(vec![(0.5, 1.0), (2.0, -0.25)]);
+/// let mut w = [0.0; 1];
+/// r.eval(0.4, &mut w);
+/// assert_eq!(w, [0.0]);
+/// r.eval(0.5, &mut w);
+/// assert_eq!(w, [1.0]);
+/// r.eval(7.0, &mut w);
+/// assert_eq!(w, [-0.25]);
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct Steps {
+    steps: Vec<(f64, f64)>,
+}
+
+impl Steps {
+    /// The set-point given by `steps` (sorted by time here if they are not).
+    pub fn new(mut steps: Vec<(f64, f64)>) -> Self {
+        steps.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Steps { steps }
+    }
+}
+
+impl Reference for Steps {
+    fn eval(&self, t: f64, out: &mut [f64]) {
+        let after = self.steps.partition_point(|(at, _)| *at <= t);
+        let value = after.checked_sub(1).map_or(0.0, |i| self.steps[i].1);
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = if k == 0 { value } else { f64::NAN };
+        }
+    }
+
+    fn max_len(&self) -> Option<usize> {
+        Some(1)
+    }
+}
+
+/// What the controller is given at time t: `reference`'s w .. w^(n) (`w.len()` entries), or,
+/// with a reference filter, the filter's output, after which the filter takes the set-point
+/// r(t) (the reference's value).
+pub(crate) fn sample(
+    reference: &(impl Reference + ?Sized),
+    filter: Option<&mut ReferenceFilter>,
+    t: f64,
+    w: &mut [f64],
+) {
+    match filter {
+        Some(f) => {
+            let Some(first) = w.first_mut() else { return };
+            reference.eval(t, std::slice::from_mut(first));
+            let r = *first;
+            f.step(r, w);
+        }
+        None => reference.eval(t, w),
     }
 }

@@ -6,6 +6,7 @@ use super::noise::Noise;
 use super::plant::Plant;
 use super::reference::Reference;
 use super::rk4::Rk4;
+use crate::control::reference_filter::{ReferenceFilter, ReferenceFilterDesign};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::io;
@@ -286,7 +287,9 @@ fn healthy(x: &[f64], y: f64) -> bool {
 /// k = 0..N-1, N = round(duration / Ts), t = k Ts:
 /// 1. measure x = `plant.normal_state(t, state)` and add one measurement noise draw to each
 ///    entry (in order);
-/// 2. w = `reference.eval(t)` with n+1 entries;
+/// 2. w = `reference.eval(t)` with n+1 entries (with a [reference
+///    filter](Simulation::reference_filter): the filter's output, then it takes the set-point
+///    `reference.eval(k Ts)[0]`, by the sample count even under jitter);
 /// 3. u = `ctrl.step(w, x)`;
 /// 4. record t, w, y (true output), e = w - y, s = `ctrl.surface()`, u, `ctrl.estimates()`
 ///    (metrics for every sample, the trace every `record_every`-th);
@@ -319,6 +322,7 @@ pub struct Simulation<'a, P: Plant + ?Sized, R: Reference + ?Sized> {
     measurement: Option<&'a mut Noise>,
     jitter: Option<&'a mut Noise>,
     sensor: Option<(f64, u32)>,
+    reference_filter: Option<&'a ReferenceFilterDesign>,
 }
 
 impl<P: Plant + ?Sized, R: Reference + ?Sized> fmt::Debug for Simulation<'_, P, R> {
@@ -330,6 +334,7 @@ impl<P: Plant + ?Sized, R: Reference + ?Sized> fmt::Debug for Simulation<'_, P, 
             .field("measurement", &self.measurement)
             .field("jitter", &self.jitter)
             .field("sensor", &self.sensor)
+            .field("reference_filter", &self.reference_filter)
             .finish_non_exhaustive()
     }
 }
@@ -359,7 +364,29 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             measurement: None,
             jitter: None,
             sensor: None,
+            reference_filter: None,
         }
+    }
+
+    /// The reference's value is a set-point r(t), and the controller is given w .. w^(n) from
+    /// `filter`, as the generated reference filter gives them: per sample, w is the filter's
+    /// output, then the filter takes r(t) (held until the next sample). The reference then
+    /// needs to supply only w (one entry). `None`: the reference's own derivatives.
+    ///
+    /// ```
+    /// use gearforge_core::control::reference_filter::design;
+    /// use gearforge_core::sim::{Coef, LinearStateFeedback, NormalFormPlant, SimConfig, Simulation, Sine};
+    /// let plant = NormalFormPlant::new(vec![Coef::Const(0.0)], Coef::Const(1.0)).unwrap();
+    /// let one = Sine { amplitude: 1.0, frequency: 0.0 }; // r = 0: sin 0
+    /// let cfg = SimConfig { duration: 1.0, sample_time: 0.01, step: 0.01, record_every: 1, settle_time: 0.0 };
+    /// let filter = design(1, 10.0, 0.01).unwrap();
+    /// let mut ctrl = LinearStateFeedback::new(vec![5.0], 0.0).unwrap();
+    /// let trace = Simulation::new(&plant, &one, &cfg).reference_filter(Some(&filter)).run(&mut ctrl).unwrap();
+    /// assert!(trace.w.iter().all(|w| *w == 0.0));
+    /// ```
+    pub fn reference_filter(mut self, filter: Option<&'a ReferenceFilterDesign>) -> Self {
+        self.reference_filter = filter;
+        self
     }
 
     /// The controller sees one angle sensor on the output instead of the state: y plus the
@@ -479,6 +506,7 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             mut measurement,
             mut jitter,
             sensor,
+            reference_filter,
         } = self;
         let (samples, substeps) = cfg.validate()?;
         let n = plant.order();
@@ -500,14 +528,19 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                 check_finite(&format!("initial state[{i}]"), *v)?;
             }
         }
+        let needed = if reference_filter.is_some() { 1 } else { n + 1 };
         if let Some(available) = reference.max_len()
-            && available < n + 1
+            && available < needed
         {
-            return Err(SimError::ReferenceTooShort {
-                needed: n + 1,
-                available,
-            });
+            return Err(SimError::ReferenceTooShort { needed, available });
         }
+        let mut filter = match reference_filter {
+            Some(d) if d.order() != n + 1 => {
+                return Err(SimError::dims("reference filter", n + 1, d.order()));
+            }
+            Some(d) => Some(ReferenceFilter::new(d.clone())),
+            None => None,
+        };
 
         ctrl.reset();
         let estimate_names = ctrl.estimate_names();
@@ -566,7 +599,9 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                     *m += noise.sample();
                 }
             }
-            reference.eval(t, &mut wbuf);
+            // The firmware's set-point goes by the sample count (k Ts, also under jitter).
+            let t_reference = if filter.is_some() { k as f64 * ts } else { t };
+            super::reference::sample(reference, filter.as_mut(), t_reference, &mut wbuf);
             let u = match sensor {
                 Some((q, delay)) => {
                     let reading = if q > 0.0 {

@@ -40,6 +40,10 @@ pub struct Scenario {
     pub sensor_delay: u32,
     /// Overrides the controller's actuator limit for this scenario.
     pub actuator_limit: Option<Located<f64>>,
+    /// `reference_filter: true`: the reference's value is the firmware's set-point, and the
+    /// controller is given w .. w^(n) by the model's reference filter (`controller.reference_filter`),
+    /// run once per sample as the generated code runs it.
+    pub reference_filter: bool,
     /// What the run must show to pass.
     pub expect: Expect,
 }
@@ -113,6 +117,9 @@ pub enum Reference {
         /// Jerk limit (rad/s^3), > 0 if given.
         max_jerk: Option<f64>,
     },
+    /// A piecewise-constant set-point: `(time, value)` pairs with increasing times; 0 before the
+    /// first. It has no derivatives, so it is only given through the reference filter.
+    Steps(Vec<(f64, f64)>),
 }
 
 impl Reference {
@@ -123,6 +130,7 @@ impl Reference {
             Reference::SmoothStep { .. } => ReferenceKeyword::SmoothStep,
             Reference::Expression(_) => ReferenceKeyword::Expression,
             Reference::Move { .. } => ReferenceKeyword::Move,
+            Reference::Steps(_) => ReferenceKeyword::Steps,
         }
     }
 }
@@ -138,6 +146,8 @@ pub enum ReferenceKeyword {
     Expression,
     /// `move`: a point-to-point move within velocity, acceleration and jerk limits.
     Move,
+    /// `steps`: a piecewise-constant set-point, for the reference filter.
+    Steps,
 }
 
 keywords!(ReferenceKeyword {
@@ -145,6 +155,7 @@ keywords!(ReferenceKeyword {
     SmoothStep => "smooth_step",
     Expression => "expression",
     Move => "move",
+    Steps => "steps",
 });
 
 /// Bounded random noise.

@@ -294,6 +294,35 @@ impl Ctx<'_> {
             Some(d) => d.value as u32,
             None => 0,
         };
+        let reference_filter = match &s.reference_filter {
+            Some(f) if f.value && controller.is_some_and(|c| c.reference_filter.is_none()) => {
+                self.err(
+                    loc_of(f),
+                    format!("{key}.reference_filter"),
+                    "`reference_filter: true` runs the reference through the controller's \
+                     reference filter, and the controller has none; add \
+                     `controller.reference_filter: { bandwidth: ... }` (rad/s)",
+                );
+                ok = false;
+                false
+            }
+            Some(f) => f.value,
+            None => false,
+        };
+        if let Some(r) = &reference
+            && matches!(r.value, Reference::Steps(_))
+            && !reference_filter
+            && s.reference_filter.as_ref().is_none_or(|f| !f.value)
+        {
+            self.err(
+                r.loc,
+                format!("{key}.reference"),
+                "a `steps` reference is a set-point without derivatives; give the scenario \
+                 `reference_filter: true` so that the controller's reference filter makes \
+                 w .. w^(n) from it",
+            );
+            ok = false;
+        }
         let actuator_limit = match &s.actuator_limit {
             Some(l) => {
                 let v = self.num(l, &format!("{key}.actuator_limit"), Rule::Positive);
@@ -323,6 +352,7 @@ impl Ctx<'_> {
             jitter: jitter?,
             sensor_delay,
             actuator_limit,
+            reference_filter,
             expect: expect?,
         })
     }
@@ -434,7 +464,7 @@ impl Ctx<'_> {
             return None;
         };
         let kind = which.keyword();
-        let fields: [(&str, Option<Loc>); 9] = [
+        let fields: [(&str, Option<Loc>); 10] = [
             ("amplitude", raw.amplitude.as_ref().map(loc_of)),
             ("frequency", raw.frequency.as_ref().map(loc_of)),
             ("start", raw.start.as_ref().map(loc_of)),
@@ -447,6 +477,7 @@ impl Ctx<'_> {
                 raw.max_acceleration.as_ref().map(loc_of),
             ),
             ("max_jerk", raw.max_jerk.as_ref().map(loc_of)),
+            ("steps", raw.steps.as_ref().map(loc_of)),
         ];
         let (allowed, required, describe): (&[&str], &[&str], &str) = match which {
             ReferenceKeyword::Sine => (
@@ -471,6 +502,11 @@ impl Ctx<'_> {
                 &["distance", "max_velocity"],
                 "`distance` (rad), `max_velocity` (rad/s), optional `max_acceleration` (rad/s^2), \
                  `max_jerk` (rad/s^3) and `start` (s)",
+            ),
+            ReferenceKeyword::Steps => (
+                &["steps"],
+                &["steps"],
+                "`steps`, a list of [time (s), set-point] pairs with increasing times",
             ),
         };
         let mut ok = true;
@@ -566,11 +602,62 @@ impl Ctx<'_> {
                     max_jerk: j,
                 }
             }
+            ReferenceKeyword::Steps => Reference::Steps(self.steps(raw.steps.as_ref()?, key)?),
         };
         Some(Located {
             value,
             loc: loc_of(r),
         })
+    }
+
+    /// `steps: [[t, value], ...]`: pairs of finite numbers, at least one, times increasing.
+    fn steps(&mut self, raw: &S<RawSteps>, key: &str) -> Option<Vec<(f64, f64)>> {
+        let key = format!("{key}.steps");
+        if raw.value.is_empty() {
+            self.err(
+                loc_of(raw),
+                &key,
+                "a `steps` reference needs at least one [time, set-point] pair",
+            );
+            return None;
+        }
+        let mut out: Vec<(f64, f64)> = Vec::with_capacity(raw.value.len());
+        let mut ok = true;
+        for (i, pair) in raw.value.iter().enumerate() {
+            let k = format!("{key}[{i}]");
+            let Some(v) = self.nums(&pair.value, &k, Rule::Any) else {
+                ok = false;
+                continue;
+            };
+            let [t, value] = v[..] else {
+                self.err(
+                    loc_of(pair),
+                    &k,
+                    format!(
+                        "each step is a pair [time (s), set-point], not {} numbers",
+                        v.len()
+                    ),
+                );
+                ok = false;
+                continue;
+            };
+            if let Some((before, _)) = out.last()
+                && t <= *before
+            {
+                self.err(
+                    loc_of(pair),
+                    &k,
+                    format!(
+                        "the step times must increase: {} comes after {}",
+                        show(t),
+                        show(*before)
+                    ),
+                );
+                ok = false;
+            }
+            out.push((t, value));
+        }
+        ok.then_some(out)
     }
 
     /// `None` on error; `Some(None)` when absent.
