@@ -503,3 +503,71 @@ fn a_vanishing_leading_coefficient_is_refused() {
         .to_string();
     assert!(e.contains("not provably non-zero"), "{e}");
 }
+
+#[test]
+fn a_shaft_with_a_ratio_is_a_gear_stage_with_an_elastic_output_shaft() {
+    // V = 1/2 k (phi1 / i - phi2)^2. With y = phi2, eliminating phi1 from
+    //   J1 phi1'' + b1 phi1' + (k / i)(phi1 / i - phi2) = u,
+    //   J2 phi2'' + b2 phi2' - k (phi1 / i - phi2) = 0
+    // gives y'''' = -((J1 b2 + J2 b1) / (J1 J2)) y''' - (b1 b2 + k J1 + k J2 / i^2) / (J1 J2) y''
+    //   - k (b1 + b2 / i^2) / (J1 J2) y' + k / (i J1 J2) u.
+    let yaml = r#"
+name: geared_shaft
+description: "gear stage of ratio i with an elastic output shaft"
+parameters:
+  J1: { value: 0.02 }
+  J2: { value: 1.5 }
+  b1: { value: 0.01 }
+  b2: { value: 0.3 }
+  i: { value: 12.5 }
+  k: { nominal: 800, range: [500, 1200] }
+train:
+  bodies:
+    - { name: motor, inertia: J1, damping: b1 }
+    - { name: load, inertia: J2, damping: b2 }
+  couplings:
+    - { kind: shaft, from: motor, to: load, ratio: i, stiffness: k }
+  input: motor
+  output: load
+disturbance: { bound: 0.1 }
+controller:
+  surface: { poles: [-2, -2, -2] }
+  switching: { gain: 1 }
+  adaptation: { gain: 1 }
+  sample_time: 0.001
+"#;
+    let m = load_str(yaml, "geared_shaft.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    assert_eq!(d.normal_form.order, 4);
+    for k_true in [500.0, 800.0, 1200.0] {
+        let v = |s: &str| match s {
+            "k" => Some(k_true),
+            _ => m.parameters.get(s).map(|p| p.nominal()),
+        };
+        let (f, g) = d.normal_form.eval_at(&v);
+        let p = |s: &str| v(s).unwrap();
+        let (j1, j2, b1, b2, i, k) = (p("J1"), p("J2"), p("b1"), p("b2"), p("i"), k_true);
+        let jj = j1 * j2;
+        let want = [
+            0.0,
+            -k * (b1 + b2 / (i * i)) / jj,
+            -(b1 * b2 + k * j1 + k * j2 / (i * i)) / jj,
+            -(j1 * b2 + j2 * b1) / jj,
+        ];
+        for (got, want) in f.iter().zip(want) {
+            assert!(close(*got, want, 1e-12), "k {k_true}: {f:?} vs {want}");
+        }
+        assert!(close(g, k / (i * jj), 1e-12), "k {k_true}: {g}");
+    }
+    // The ratio, like a rigid mesh's, must not be zero anywhere in the box.
+    let bad = yaml
+        .replace("i: { value: 12.5 }", "i: { nominal: 1, range: [-1, 2] }")
+        .replace("ratio: i,", "ratio: \"i\",");
+    let e = load_str(&bad, "geared_shaft.yaml").unwrap_err();
+    let hit = e
+        .iter()
+        .find(|x| x.key == "train.couplings[0].ratio")
+        .unwrap_or_else(|| panic!("no ratio error in {e}"));
+    assert!(hit.message.contains("must not be zero"), "{hit}");
+    assert_eq!(hit.loc.line, 16, "{hit}");
+}

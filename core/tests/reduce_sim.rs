@@ -39,8 +39,9 @@ impl Controller for OpenLoop {
 struct Chain {
     inertia: Vec<f64>,
     damping: Vec<f64>,
-    /// (is_mesh, r_from, r_to, stiffness)
-    links: Vec<(bool, f64, f64, f64)>,
+    /// (kind: 0 mesh, 1 shaft, 2 shaft behind a gear stage of ratio r_from, r_from, r_to,
+    /// stiffness)
+    links: Vec<(u8, f64, f64, f64)>,
     unknown_stiffness: Vec<bool>,
 }
 
@@ -49,10 +50,7 @@ fn chain(max_bodies: usize) -> impl Strategy<Value = Chain> {
         (
             prop::collection::vec(0.5f64..2.0, n),
             prop::collection::vec(0.0f64..0.3, n),
-            prop::collection::vec(
-                (any::<bool>(), 0.3f64..1.5, 0.3f64..1.5, 5.0f64..40.0),
-                n - 1,
-            ),
+            prop::collection::vec((0u8..3, 0.3f64..1.5, 0.3f64..1.5, 5.0f64..40.0), n - 1),
             prop::collection::vec(any::<bool>(), n - 1),
         )
             .prop_map(|(inertia, damping, links, unknown_stiffness)| Chain {
@@ -94,18 +92,16 @@ fn yaml(c: &Chain) -> String {
         ));
     }
     s.push_str("  couplings:\n");
-    for (i, (mesh, _, _, _)) in c.links.iter().enumerate() {
-        if *mesh {
-            s.push_str(&format!(
-                "    - {{ kind: mesh, from: body{i}, to: body{}, radii: [rf{i}, rt{i}], stiffness: k{i} }}\n",
-                i + 1
-            ));
-        } else {
-            s.push_str(&format!(
-                "    - {{ kind: shaft, from: body{i}, to: body{}, stiffness: k{i} }}\n",
-                i + 1
-            ));
-        }
+    for (i, (kind, _, _, _)) in c.links.iter().enumerate() {
+        let rest = match kind {
+            0 => format!("kind: mesh, radii: [rf{i}, rt{i}], stiffness: k{i}"),
+            1 => format!("kind: shaft, stiffness: k{i}"),
+            _ => format!("kind: shaft, ratio: rf{i}, stiffness: k{i}"),
+        };
+        s.push_str(&format!(
+            "    - {{ {rest}, from: body{i}, to: body{} }}\n",
+            i + 1
+        ));
     }
     let order = 2 * n;
     s.push_str(&format!(
@@ -182,11 +178,11 @@ fn six_body_chain_matches_by_simulation() {
         inertia: vec![1.0, 0.7, 1.3, 0.9, 1.1, 1.6],
         damping: vec![0.1, 0.0, 0.05, 0.2, 0.0, 0.1],
         links: vec![
-            (true, 0.5, 1.0, 20.0),
-            (false, 1.0, 1.0, 15.0),
-            (true, 0.8, 0.4, 30.0),
-            (false, 1.0, 1.0, 10.0),
-            (true, 1.2, 0.6, 25.0),
+            (0, 0.5, 1.0, 20.0),
+            (1, 1.0, 1.0, 15.0),
+            (0, 0.8, 0.4, 30.0),
+            (2, 2.5, 1.0, 10.0),
+            (0, 1.2, 0.6, 25.0),
         ],
         unknown_stiffness: vec![true, false, true, false, false],
     };

@@ -102,7 +102,10 @@ pub fn kinematic_gain(
                 crate::model::CouplingKind::Mesh { radii, .. } => {
                     interval(&radii[0].value, params) / interval(&radii[1].value, params)
                 }
-                crate::model::CouplingKind::Shaft { .. } => Interval::point(1.0),
+                crate::model::CouplingKind::Shaft { ratio: None, .. } => Interval::point(1.0),
+                crate::model::CouplingKind::Shaft {
+                    ratio: Some(ratio), ..
+                } => Interval::point(1.0) / interval(&ratio.value, params),
                 crate::model::CouplingKind::RigidMesh { ratio } => {
                     Interval::point(1.0) / interval(&ratio.value, params)
                 }

@@ -154,8 +154,16 @@ fn plant(w: &mut String, p: &Plant) {
                         e(&radii[1]),
                         e(stiffness)
                     ),
-                    CouplingKind::Shaft { stiffness, damping } => format!(
-                        ", stiffness: {}{}",
+                    CouplingKind::Shaft {
+                        ratio,
+                        stiffness,
+                        damping,
+                    } => format!(
+                        "{}, stiffness: {}{}",
+                        ratio
+                            .as_ref()
+                            .map(|r| format!(", ratio: {}", e(r)))
+                            .unwrap_or_default(),
                         e(stiffness),
                         damping
                             .as_ref()

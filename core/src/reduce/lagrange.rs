@@ -174,10 +174,18 @@ pub(crate) fn from_train(
                 radii[0].value.clone(),
                 radii[1].value.clone(),
             ),
-            CouplingKind::Shaft { stiffness, damping } => (
+            // V = 1/2 k (phi_from / i - phi_to)^2: a mesh of radii [1 / i, 1].
+            CouplingKind::Shaft {
+                ratio,
+                stiffness,
+                damping,
+            } => (
                 &stiffness.value,
                 damping.as_ref().map(|d| &d.value),
-                Expr::num(Number::one()),
+                ratio.as_ref().map_or_else(
+                    || Expr::num(Number::one()),
+                    |i| Expr::num(Number::one()).div(&i.value),
+                ),
                 Expr::num(Number::one()),
             ),
         };

@@ -234,8 +234,11 @@ pub enum CouplingKind {
         /// Mesh stiffness k.
         stiffness: LocExpr,
     },
-    /// Elastic shaft: V = 1/2 k (phi_from - phi_to)^2, D = 1/2 b (phi_from' - phi_to')^2.
+    /// Elastic shaft, optionally behind a gear stage of ratio i (1 without):
+    /// V = 1/2 k (phi_from / i - phi_to)^2, D = 1/2 b (phi_from' / i - phi_to')^2.
     Shaft {
+        /// Gear ratio i = phi_from / phi_to at rest, as for a rigid mesh (optional).
+        ratio: Option<LocExpr>,
         /// Torsional stiffness k.
         stiffness: LocExpr,
         /// Torsional damping b (optional).

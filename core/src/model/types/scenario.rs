@@ -28,7 +28,8 @@ pub struct Scenario {
     pub plant: PlantKind,
     /// Overrides the controller's projection for this scenario.
     pub projection: Option<Projection>,
-    /// Dead-zone backlash in couplings of the physical train: coupling index -> half width (rad).
+    /// Dead-zone backlash in couplings of the physical train: coupling index -> half width (in
+    /// the coupling's displacement units, see [`Backlash`]).
     pub backlash: Vec<Backlash>,
     /// Coulomb friction on bodies of the physical train.
     pub coulomb: Vec<Coulomb>,
@@ -194,8 +195,10 @@ keywords!(PlantKind {
     Physical => "physical",
 });
 
-/// `backlash: [{ coupling: 0, width: 0.001 }]`: dead zone of half-width `width` (rad at the
-/// `from` side) in an elastic coupling.
+/// `backlash: [{ coupling: 0, width: 0.001 }]`: dead zone of half-width `width` in an elastic
+/// coupling, in the units of its relative displacement: metres along the line of action for a
+/// mesh (r_from phi_from - r_to phi_to), radians at the `to` side for a shaft
+/// (phi_from / i - phi_to).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Backlash {
     /// Index of the coupling in `train.couplings`.

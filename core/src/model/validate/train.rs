@@ -204,8 +204,8 @@ impl Ctx<'_> {
                 "`radii: [r_from, r_to]` and `stiffness`",
             ),
             CouplingKeyword::Shaft => (
-                &["stiffness", "damping"],
-                "`stiffness` and optional `damping`",
+                &["stiffness", "damping", "ratio"],
+                "`stiffness`, optional `damping` and optional `ratio` (a gear stage before the shaft)",
             ),
             CouplingKeyword::RigidMesh => (&["ratio"], "`ratio`"),
         };
@@ -290,39 +290,50 @@ impl Ctx<'_> {
                     }
                     None => None,
                 };
+                let ratio = match &r.ratio {
+                    Some(raw) => Some(self.ratio(raw, key)?),
+                    None => None,
+                };
                 Some(CouplingKind::Shaft {
+                    ratio,
                     stiffness: k?,
                     damping,
                 })
             }
-            CouplingKeyword::RigidMesh => {
-                let rk = format!("{key}.ratio");
-                let e = self.param_expr(r.ratio.as_ref()?, &rk)?;
-                let params = &self.params;
-                let iv = e.value.eval_interval(&|s: &str| {
-                    params.get(s).map(|p| {
-                        let (lo, hi) = p.range();
-                        Interval::new(lo, hi)
-                    })
-                });
-                if let Ok(iv) = iv
-                    && iv.sign().is_none()
-                {
-                    self.err(
-                        e.loc,
-                        &rk,
-                        format!(
-                            "the gear ratio `{}` must not be zero, but over the parameter ranges \
-                             it lies in [{}, {}]",
-                            e.value,
-                            show(iv.lo()),
-                            show(iv.hi())
-                        ),
-                    );
-                    return None;
-                }
-                Some(CouplingKind::RigidMesh { ratio: e })
-            }
+            CouplingKeyword::RigidMesh => Some(CouplingKind::RigidMesh {
+                ratio: self.ratio(r.ratio.as_ref()?, key)?,
+            }),
         }
+    }
+
+    /// A coupling's `ratio`: an expression of the parameters that is not zero anywhere in the
+    /// box.
+    fn ratio(&mut self, raw: &ExprText, key: &str) -> Option<LocExpr> {
+        let rk = format!("{key}.ratio");
+        let e = self.param_expr(raw, &rk)?;
+        let params = &self.params;
+        let iv = e.value.eval_interval(&|s: &str| {
+            params.get(s).map(|p| {
+                let (lo, hi) = p.range();
+                Interval::new(lo, hi)
+            })
+        });
+        if let Ok(iv) = iv
+            && iv.sign().is_none()
+        {
+            self.err(
+                e.loc,
+                &rk,
+                format!(
+                    "the gear ratio `{}` must not be zero, but over the parameter ranges \
+                     it lies in [{}, {}]",
+                    e.value,
+                    show(iv.lo()),
+                    show(iv.hi())
+                ),
+            );
+            return None;
+        }
+        Some(e)
     }
 }
