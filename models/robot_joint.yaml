@@ -1,8 +1,10 @@
 # robot_joint.yaml: one joint of a light robot arm. A servo motor drives a harmonic drive
 # (ratio 100, rigid kinematics) whose flexspline is the joint's elastic element
 # (K = 1e4 N m/rad at the output), then the link. The payload makes the link inertia unknown.
-# The flexspline's internal damping acts across the spring; until damped couplings derive, it
-# is modelled as damping of the link to ground.
+# The flexspline's internal damping (D = 6 N m s/rad) acts across the spring: y / u then has a
+# zero at -K/D (-1333 .. -2000 rad/s over the box), proven stable, and the relative degree is
+# 3. The zero lies about 90 bandwidths away; the design neglects it (`zeros: neglect`), which
+# leaves a tracking error of about |w'| D/K (1e-3 rad at 2 rad/s) while the joint moves.
 name: robot_joint
 description: "servo motor, harmonic drive 100:1 with flexible flexspline, link with payload"
 
@@ -13,7 +15,8 @@ parameters:
   n_hd: { value: 100 }                        # harmonic drive ratio
   K:   { nominal: 1.0e4, range: [8.0e3, 1.2e4], unit: "N m/rad" }   # flexspline stiffness
   b_m: { value: 1.0e-4, unit: "N m s/rad" }   # motor viscous friction
-  b_l: { value: 0.5, unit: "N m s/rad" }      # joint bearing + flexspline damping, lumped
+  b_l: { value: 0.05, unit: "N m s/rad" }     # joint bearing
+  D:   { value: 6.0, unit: "N m s/rad" }      # flexspline damping, across the spring
 
 train:
   bodies:
@@ -22,7 +25,7 @@ train:
     - { name: link, inertia: J_l, damping: b_l }
   couplings:
     - { kind: rigid_mesh, from: motor, to: flange, ratio: n_hd }
-    - { kind: shaft, from: flange, to: link, stiffness: K }
+    - { kind: shaft, from: flange, to: link, stiffness: K, damping: D }
   input: motor
   output: link
 
@@ -33,6 +36,7 @@ controller:
   bandwidth: 15               # rad/s, below the joint's elastic mode (~100 rad/s)
   sample_time: 2.5e-4         # s (4 kHz servo loop)
   actuator_limit: 1.5         # N m at the motor
+  zeros: neglect              # design on the reduced form (the zero at -K/D dropped)
 
 scenarios:
   # A 1 rad point-to-point move in 1 s.

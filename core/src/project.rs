@@ -251,6 +251,18 @@ impl Project {
                 .iter()
                 .map(|l| (l.name.clone(), l.expr.to_string()))
                 .collect(),
+            zeros: nf
+                .zeros
+                .iter()
+                .map(|z| {
+                    format!(
+                        "{} in [{:.4e}, {:.4e}] rad/s",
+                        z.expr,
+                        z.interval.lo(),
+                        z.interval.hi()
+                    )
+                })
+                .collect(),
             controller: design.map(|design| ControllerSummary {
                 estimates: design.estimates.iter().map(|e| e.name.clone()).collect(),
                 sample_time: design.sample_time,
@@ -336,6 +348,8 @@ pub struct CheckReport {
     pub order: usize,
     /// The lumped unknowns: name and expression.
     pub lumped: Vec<(String, String)>,
+    /// The zeros of y / u (damped couplings), as text: `-(K/D) in [lo, hi]`.
+    pub zeros: Vec<String>,
     /// The designed controller (`None` for a plant-only model).
     pub controller: Option<ControllerSummary>,
     /// The scenarios.
@@ -403,6 +417,15 @@ impl fmt::Display for CheckReport {
             plural(self.lumped.len()),
             lumped.join(", ")
         )?;
+        if !self.zeros.is_empty() {
+            writeln!(
+                f,
+                "  zeros: {} (relative degree {} < {}; each negative over the whole box: the internal dynamics are stable)",
+                self.zeros.join(", "),
+                self.order - self.zeros.len(),
+                self.order
+            )?;
+        }
         match &self.controller {
             Some(c) => {
                 writeln!(

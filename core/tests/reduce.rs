@@ -378,20 +378,27 @@ controller:
 }
 
 #[test]
-fn a_damped_coupling_is_refused_naming_it() {
+fn a_damped_coupling_derives_with_its_zero_and_the_design_names_it() {
     let yaml = three_body_variant(
         "    - { kind: mesh, from: motor, to: wheel, radii: [r_m, r_w], stiffness: k_m }\n    - { kind: shaft, from: wheel, to: load, stiffness: k_s, damping: c_s }",
         "load",
     );
     let m = load_str(&yaml, "damped.yaml").unwrap();
-    let e = derive(&m).unwrap_err();
-    let e = e.iter().next().unwrap();
-    assert_eq!(e.key, "train.couplings[1]", "{e}");
-    assert_eq!(e.loc.line, 20, "{e}");
+    let d = derive(&m).unwrap();
+    assert_eq!(d.normal_form.order, 6);
+    assert_eq!(d.normal_form.relative_degree(), 5);
+    let z = &d.normal_form.zeros[0];
+    let v = |s: &str| m.parameters.get(s).map(|p| p.nominal()).unwrap();
     assert!(
-        e.message.contains("relative degree drops below the order"),
-        "{e}"
+        close(z.nominal, -v("k_s") / v("c_s"), 1e-12),
+        "{}",
+        z.nominal
     );
+    // Without `controller.zeros`, the design refuses at the damped coupling.
+    let e = gearforge_core::control::design(&m, &d.normal_form, None).unwrap_err();
+    let e = e.iter().find(|x| x.key == "train.couplings[1]").unwrap();
+    assert_eq!(e.loc.line, 20, "{e}");
+    assert!(e.message.contains("relative degree is 5 < 6"), "{e}");
     assert!(e.message.contains("shaft wheel -> load"), "{e}");
 }
 

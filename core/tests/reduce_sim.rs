@@ -1,7 +1,11 @@
 #![allow(clippy::unwrap_used)]
 //! The derivation checked by simulation: for random chains (two to six bodies, meshes and
-//! shafts, random parameters and initial states), integrating the physical train in its own
-//! coordinates and integrating the derived normal form give the same output trajectory.
+//! shafts, geared and damped shafts, random parameters and initial states), integrating the
+//! physical train in its own coordinates and integrating the derived normal form give the same
+//! trajectory of the measured state's first entry: y itself, or with damped couplings (zeros
+//! in y / u) the reduced form's (N(0) / N(s)) y. And the derived transfer function, zeros
+//! included, equals (M s^2 + C s + K)^-1 b of the Euler-Lagrange matrices at random
+//! frequencies.
 //!
 //! The physical plant is built from the couplings directly (not from the symbolic
 //! Euler-Lagrange equations), so this is an independent check of the whole reduction.
@@ -12,10 +16,11 @@ use gearforge_core::scenario::train_params;
 use gearforge_core::sim::{
     Coef, Controller, NormalFormPlant, PhysicalTrain, Plant, SimConfig, Simulation, Sine,
 };
+use nalgebra::{Complex, DMatrix, DVector};
 use proptest::prelude::*;
 
-/// Open loop: u = w(t), whatever the state.
-struct OpenLoop(usize);
+/// Open loop: u = w(t), whatever the state; records the measured state's first entry.
+struct OpenLoop(usize, Vec<f64>);
 impl Controller for OpenLoop {
     fn order(&self) -> usize {
         self.0
@@ -23,8 +28,11 @@ impl Controller for OpenLoop {
     fn estimate_names(&self) -> Vec<String> {
         Vec::new()
     }
-    fn reset(&mut self) {}
-    fn step(&mut self, w: &[f64], _x: &[f64]) -> f64 {
+    fn reset(&mut self) {
+        self.1.clear();
+    }
+    fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
+        self.1.push(x[0]);
         w[0]
     }
     fn surface(&self) -> f64 {
@@ -39,8 +47,8 @@ impl Controller for OpenLoop {
 struct Chain {
     inertia: Vec<f64>,
     damping: Vec<f64>,
-    /// (kind: 0 mesh, 1 shaft, 2 shaft behind a gear stage of ratio r_from, r_from, r_to,
-    /// stiffness)
+    /// (kind: 0 mesh, 1 shaft, 2 shaft behind a gear stage of ratio r_from, 3 that shaft damped
+    /// with d = 0.05 + 0.1 r_to; r_from, r_to, stiffness)
     links: Vec<(u8, f64, f64, f64)>,
     unknown_stiffness: Vec<bool>,
 }
@@ -50,7 +58,7 @@ fn chain(max_bodies: usize) -> impl Strategy<Value = Chain> {
         (
             prop::collection::vec(0.5f64..2.0, n),
             prop::collection::vec(0.0f64..0.3, n),
-            prop::collection::vec((0u8..3, 0.3f64..1.5, 0.3f64..1.5, 5.0f64..40.0), n - 1),
+            prop::collection::vec((0u8..4, 0.3f64..1.5, 0.3f64..1.5, 5.0f64..40.0), n - 1),
             prop::collection::vec(any::<bool>(), n - 1),
         )
             .prop_map(|(inertia, damping, links, unknown_stiffness)| Chain {
@@ -73,7 +81,8 @@ fn yaml(c: &Chain) -> String {
     }
     for (i, (_, rf, rt, k)) in c.links.iter().enumerate() {
         s.push_str(&format!(
-            "  rf{i}: {{ value: {rf:?} }}\n  rt{i}: {{ value: {rt:?} }}\n"
+            "  rf{i}: {{ value: {rf:?} }}\n  rt{i}: {{ value: {rt:?} }}\n  d{i}: {{ value: {:?} }}\n",
+            0.05 + 0.1 * rt
         ));
         if c.unknown_stiffness[i] {
             s.push_str(&format!(
@@ -96,7 +105,8 @@ fn yaml(c: &Chain) -> String {
         let rest = match kind {
             0 => format!("kind: mesh, radii: [rf{i}, rt{i}], stiffness: k{i}"),
             1 => format!("kind: shaft, stiffness: k{i}"),
-            _ => format!("kind: shaft, ratio: rf{i}, stiffness: k{i}"),
+            2 => format!("kind: shaft, ratio: rf{i}, stiffness: k{i}"),
+            _ => format!("kind: shaft, ratio: rf{i}, stiffness: k{i}, damping: d{i}"),
         };
         s.push_str(&format!(
             "    - {{ {rest}, from: body{i}, to: body{} }}\n",
@@ -139,24 +149,58 @@ fn compare(c: &Chain, z0: &[f64]) -> Result<(), TestCaseError> {
         amplitude: 1.0,
         frequency: 2.3,
     };
-    let a = Simulation::new(&physical, &input, &cfg)
+    let mut a = OpenLoop(n, Vec::new());
+    Simulation::new(&physical, &input, &cfg)
         .initial_state(&z0)
-        .run(&mut OpenLoop(n))
+        .run(&mut a)
         .unwrap();
-    let b = Simulation::new(&nf, &input, &cfg)
+    let mut b = OpenLoop(n, Vec::new());
+    Simulation::new(&nf, &input, &cfg)
         .initial_state(&x0)
-        .run(&mut OpenLoop(n))
+        .run(&mut b)
         .unwrap();
-    let scale = a.y.iter().fold(1e-3f64, |s, y| s.max(y.abs()));
+    let zeros = d.normal_form.zeros.len();
+    prop_assert_eq!(
+        zeros,
+        c.links.iter().filter(|l| l.0 == 3).count(),
+        "one zero per damped coupling"
+    );
+    let scale = a.1.iter().fold(1e-3f64, |s, y| s.max(y.abs()));
     let worst =
-        a.y.iter()
-            .zip(&b.y)
+        a.1.iter()
+            .zip(&b.1)
             .map(|(p, q)| (p - q).abs())
             .fold(0.0, f64::max);
     prop_assert!(
         worst <= 1e-6 * scale,
-        "order {n}: max |y_physical - y_normal_form| = {worst:e} (scale {scale:e})\n{text}"
+        "order {n}, {zeros} zeros: max |x0_physical - x0_normal_form| = {worst:e} (scale {scale:e})\n{text}"
     );
+    // The transfer function with its zeros against the Euler-Lagrange matrices.
+    let lin = d.linear.as_ref().unwrap();
+    let ev = |e: &gearforge_core::expr::Expr| e.eval(&nominal).unwrap();
+    let zs: Vec<f64> = d.normal_form.zeros.iter().map(|z| z.nominal).collect();
+    let (f_nominal, g_nominal) = d.normal_form.eval_at(&nominal);
+    let m = lin.coordinates.len();
+    for omega in [0.37, 1.9, 7.3, 41.0] {
+        let s = Complex::new(0.0, omega);
+        let mat = DMatrix::from_fn(m, m, |i, j| {
+            s * s * ev(&lin.mass[i][j]) + s * ev(&lin.damping[i][j]) + ev(&lin.stiffness[i][j])
+        });
+        let rhs = DVector::from_fn(m, |i, _| Complex::new(ev(&lin.input[i]), 0.0));
+        let want = mat.lu().solve(&rhs).unwrap()[lin.output];
+        let mut den = s.powi(n as i32);
+        for (k, fk) in f_nominal.iter().enumerate() {
+            den -= s.powi(k as i32) * fk;
+        }
+        let num = zs.iter().fold(Complex::new(g_nominal, 0.0), |acc, z| {
+            acc * (Complex::new(1.0, 0.0) - s / z)
+        });
+        let got = num / den;
+        prop_assert!(
+            (got - want).norm() <= 1e-8 * want.norm(),
+            "order {n}, {zeros} zeros, w {omega}: {got} vs {want}\n{text}"
+        );
+    }
     Ok(())
 }
 
@@ -181,7 +225,7 @@ fn six_body_chain_matches_by_simulation() {
             (0, 0.5, 1.0, 20.0),
             (1, 1.0, 1.0, 15.0),
             (0, 0.8, 0.4, 30.0),
-            (2, 2.5, 1.0, 10.0),
+            (3, 2.5, 1.0, 10.0),
             (0, 1.2, 0.6, 25.0),
         ],
         unknown_stiffness: vec![true, false, true, false, false],

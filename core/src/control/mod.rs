@@ -231,6 +231,7 @@ pub fn design(
     // The train's elastic modes over the box, for the mode checks and the sampled loop.
     let modes = mode_frequencies(model, nf);
     rules::mode_checks(model, modes, spec, bandwidth, surface_key, &mut notes);
+    rules::zero_checks(model, nf, spec, bandwidth, modes, &mut notes);
     let rules::Switched {
         beta,
         width,

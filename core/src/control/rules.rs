@@ -208,6 +208,121 @@ pub(super) fn mode_checks(
     }
 }
 
+/// The smallest |z| / bandwidth at which `controller.zeros: neglect` is accepted: the dropped
+/// factor prod (1 - s / z) then shifts the phase by at most atan(0.1), 5.7 degrees, per zero
+/// at the bandwidth.
+pub const MIN_ZERO_BANDWIDTHS: f64 = 10.0;
+
+/// The zeros of y / u (damped couplings): refused without `controller.zeros`, and with
+/// `neglect` only when every zero is at least [`MIN_ZERO_BANDWIDTHS`] bandwidths away; the
+/// rationale states the phase the reduced form gives up.
+pub(super) fn zero_checks(
+    model: &Model,
+    nf: &NormalForm,
+    spec: &ControllerSpec,
+    bandwidth: f64,
+    modes: Option<(f64, f64)>,
+    notes: &mut Notes,
+) {
+    let Some(nearest) = nf
+        .zeros
+        .iter()
+        .map(|z| -z.interval.hi())
+        .min_by(f64::total_cmp)
+    else {
+        if let Some(z) = &spec.zeros {
+            notes.warnings.push(err(
+                model,
+                z.loc,
+                "controller.zeros",
+                "y / u has no zeros (no damped coupling between the input and the output): `zeros` has no effect",
+            ));
+        }
+        return;
+    };
+    // The phase of prod (1 - j w / z) at w, at the zeros nearest the origin over the box.
+    let phase = |w: f64| -> f64 {
+        nf.zeros
+            .iter()
+            .map(|z| (w / -z.interval.hi()).atan().to_degrees())
+            .sum()
+    };
+    let ratio = nearest / bandwidth;
+    let listed: Vec<String> = nf
+        .zeros
+        .iter()
+        .map(|z| {
+            format!(
+                "{} at z = {} in [{}, {}] rad/s (nominal {})",
+                z.coupling,
+                z.expr,
+                sig(z.interval.lo()),
+                sig(z.interval.hi()),
+                sig(z.nominal)
+            )
+        })
+        .collect();
+    let at_mode = modes.map_or(String::new(), |(_, hi)| {
+        format!(
+            " and {:.1} deg at the fastest elastic mode ({} rad/s)",
+            phase(hi),
+            sig(hi)
+        )
+    });
+    let cost = format!("{:.2} deg at the bandwidth{at_mode}", phase(bandwidth));
+    let r = nf.relative_degree();
+    let n = nf.order;
+    match &spec.zeros {
+        None => {
+            let z = &nf.zeros[0];
+            let offer = if ratio >= MIN_ZERO_BANDWIDTHS {
+                format!(
+                    "the nearest zero lies {ratio:.0} x beyond the bandwidth, so `controller.zeros: neglect` designs on the reduced form (the poles and the static gain kept, the zeros dropped), which shifts the phase of y / u by at most {cost}"
+                )
+            } else {
+                format!(
+                    "the nearest zero is only {ratio:.1} x the bandwidth, too close to neglect (`controller.zeros: neglect` needs {MIN_ZERO_BANDWIDTHS} x); lower the bandwidth, or track a body on the input side of the damped coupling"
+                )
+            };
+            notes.errors.push(err(
+                model,
+                z.loc,
+                &z.key,
+                format!(
+                    "y / u has {} zero{} from damped couplings: {}; each is negative over the whole parameter box (its coupling's stiffness and damping share their sign), so the internal dynamics are stable, and the relative degree is {r} < {n}. The law is designed on the normal form (5), which has no zeros, and the exact design on the {r}-chain with internal dynamics is not available; {offer}",
+                    nf.zeros.len(),
+                    if nf.zeros.len() == 1 { "" } else { "s" },
+                    listed.join("; ")
+                ),
+            ));
+        }
+        Some(z) if ratio < MIN_ZERO_BANDWIDTHS => notes.errors.push(err(
+            model,
+            z.loc,
+            "controller.zeros",
+            format!(
+                "the nearest zero of y / u ({}) is only {ratio:.1} x the bandwidth {} rad/s; neglecting it would shift the phase by {cost}, and `neglect` needs {MIN_ZERO_BANDWIDTHS} x: lower the bandwidth",
+                listed.join("; "),
+                sig(bandwidth)
+            ),
+        )),
+        Some(_) => notes.rationale.push(Choice::new(
+            "zeros (neglected)",
+            format!(
+                "{} (relative degree {r} < {n})",
+                nf.zeros
+                    .iter()
+                    .map(|z| format!("[{}, {}]", sig(z.interval.lo()), sig(z.interval.hi())))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            format!(
+                "controller.zeros: neglect; the law is designed on the reduced form (theta_f exact, theta_g = the numerator at s = 0). The nearest zero lies {ratio:.0} x beyond the bandwidth (at least {MIN_ZERO_BANDWIDTHS} x), and dropping the zeros shifts the phase of y / u by at most {cost}; the scenarios on the physical train carry the zeros"
+            ),
+        )),
+    }
+}
+
 /// The switching term's numbers.
 pub(super) struct Switched {
     /// beta.

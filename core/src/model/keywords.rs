@@ -65,6 +65,7 @@ mod tests {
         round_trip::<NoiseKind>();
         round_trip::<PlantKind>();
         round_trip::<FaultOutput>();
+        round_trip::<ZeroHandling>();
         assert_eq!(CouplingKeyword::ALL.len(), 3);
         assert_eq!(ReferenceKeyword::ALL.len(), 5);
     }

@@ -180,6 +180,7 @@ pub(crate) struct RawController {
     pub saturation_fault_after: Option<S<f64>>,
     pub estimator: Option<S<RawEstimator>>,
     pub reference_filter: Option<S<RawReferenceFilter>>,
+    pub zeros: Option<S<String>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -264,6 +264,9 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     if let Some(t) = &c.saturation_fault_after {
         let _ = writeln!(w, "  saturation_fault_after: {}", f(t.value));
     }
+    if let Some(z) = &c.zeros {
+        let _ = writeln!(w, "  zeros: {}", z.value.keyword());
+    }
     if c.fault_output != FaultOutput::Zero {
         let _ = writeln!(w, "  fault_output: {}", c.fault_output.keyword());
     }

@@ -12,6 +12,13 @@
 //!
 //! Everything is fraction-free polynomial algebra; the only division is the final one by the
 //! leading coefficient of D.
+//!
+//! A damped coupling makes its c_k = c0 + c1 s (stiffness and damping terms) a polynomial in s:
+//! the same recursion then gives N(s) = b_0 prod_k c_k(s), one zero -c0 / c1 per damped coupling
+//! (negative over the whole box when c0 and c1 provably share their sign, which is checked), and
+//! the relative degree drops by one per damped coupling. The elimination steps from a damped
+//! coupling towards the input are not reported (q_{k-1} = A_{k-1}(s) y / d_{k-1}(s) is no longer
+//! a combination of y's derivatives).
 
 use super::frac::Frac;
 use super::linear::{Origin, SPoly, System, trim};
@@ -20,12 +27,24 @@ use super::structure::atom_interval;
 use super::{EliminationStep, ReduceError, located};
 use crate::model::{Model, ModelErrors};
 
-/// The result: D(s) y = N u along `path`.
+/// The result: D(s) y = N(s) u along `path`.
 #[derive(Clone, Debug)]
 pub(crate) struct Elimination {
     pub d: SPoly,
-    pub n: Poly,
+    /// N(s) = b_0 prod_k c_k(s): free of s unless a coupling on the path is damped.
+    pub n: SPoly,
     pub steps: Vec<EliminationStep>,
+    /// One linear factor c_k(s) = c0 + c1 s of N per damped coupling on the path: a zero at
+    /// -c0 / c1, proven negative over the box.
+    pub zeros: Vec<ZeroFactor>,
+}
+
+/// A damped coupling's factor c0 + c1 s of the transfer function's numerator.
+#[derive(Clone, Debug)]
+pub(crate) struct ZeroFactor {
+    pub origin: Origin,
+    pub c0: Poly,
+    pub c1: Poly,
 }
 
 fn sp_mul(a: &SPoly, b: &SPoly) -> Result<SPoly, ReduceError> {
@@ -220,24 +239,24 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
     let p = |a: usize, b: usize| &sys.rows[path[a]].p[path[b]];
     let iv = |poly: &Poly| poly.eval_interval(&|a| atom_interval(model, &sys.atoms, a));
     let err = |o: &Origin, e: ReduceError| at(o, e.to_string());
-    // c_k = P_{k,k-1}: solving row k for q_{k-1} needs it free of s and non-zero.
-    let mut c: Vec<Poly> = vec![Poly::one(); m];
+    // c_k = P_{k,k-1}: solving row k for q_{k-1} needs its stiffness term non-zero; a damping
+    // term adds a zero, which must be in the left half-plane for every parameter in the box.
+    let mut c: Vec<SPoly> = vec![vec![Poly::one()]; m];
+    let mut zeros = Vec::new();
     for k in 1..m {
         let origin = sys
             .link_origin
             .get(&(path[k].min(path[k - 1]), path[k].max(path[k - 1])))
             .unwrap_or(&sys.row_origin[path[k]]);
         let ck = p(k, k - 1);
-        if ck.len() > 1 {
+        if ck.len() > 2 {
             return Err(at(
                 origin,
                 format!(
-                    "{} couples `{}` to `{}` through a derivative (damping in the coupling): the equation of `{}` is then differential, not algebraic, in `{}`. The transfer function gains a zero and the relative degree drops below the order (internal dynamics), which the normal form (5) cannot express; model the damping to ground on the bodies instead",
+                    "{} couples `{}` to `{}` through a second derivative; a coupling is a spring and a damper",
                     origin.label,
                     sys.coords[path[k]],
                     sys.coords[path[k - 1]],
-                    sys.coords[path[k]],
-                    sys.coords[path[k - 1]]
                 ),
             ));
         }
@@ -252,7 +271,36 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
                 ),
             ));
         }
-        c[k] = ck[0].clone();
+        if let [c0, c1] = ck.as_slice() {
+            let (s0, s1) = (iv(c0).sign(), iv(c1).sign());
+            if s1.is_none() {
+                return Err(at(
+                    origin,
+                    format!(
+                        "the damping term `{}` of {} is not provably non-zero over the parameter ranges: the transfer function's zero -k/d, and with it the relative degree, would change inside the box; give the damping a range that excludes 0, or no damping",
+                        c1.to_expr(&sys.atoms),
+                        origin.label
+                    ),
+                ));
+            }
+            if s0 != s1 {
+                return Err(at(
+                    origin,
+                    format!(
+                        "{} puts a zero of the transfer function at -({}) / ({}), which is positive: the internal dynamics are unstable (non-minimum phase) and the tracking law would excite them",
+                        origin.label,
+                        c0.to_expr(&sys.atoms),
+                        c1.to_expr(&sys.atoms)
+                    ),
+                ));
+            }
+            zeros.push(ZeroFactor {
+                origin: origin.clone(),
+                c0: c0.clone(),
+                c1: c1.clone(),
+            });
+        }
+        c[k] = ck.clone();
     }
     let b0 = &sys.rows[input].b;
     if iv(b0).sign().is_none() {
@@ -266,29 +314,33 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
     }
     // A_j and d_j.
     let mut a_of: Vec<SPoly> = vec![Vec::new(); m];
-    let mut d_of: Vec<Poly> = vec![Poly::one(); m];
+    let mut d_of: Vec<SPoly> = vec![vec![Poly::one()]; m];
     a_of[m - 1] = vec![Poly::one()];
     let mut steps = Vec::new();
     for k in (1..m).rev() {
         let origin = &sys.row_origin[path[k]];
-        let go = || -> Result<(SPoly, Poly), ReduceError> {
+        let go = || -> Result<(SPoly, SPoly), ReduceError> {
             let mut next = sp_mul(p(k, k), &a_of[k])?;
             if k + 1 < m {
                 next = sp_add(
                     &next,
-                    &sp_scale(&sp_mul(p(k, k + 1), &a_of[k + 1])?, &c[k + 1])?,
+                    &sp_mul(&sp_mul(p(k, k + 1), &a_of[k + 1])?, &c[k + 1])?,
                 )?;
             }
-            Ok((sp_neg(&next)?, c[k].mul(&d_of[k])?))
+            Ok((sp_neg(&next)?, sp_mul(&c[k], &d_of[k])?))
         };
         let (a, d) = go().map_err(|e| err(origin, e))?;
         a_of[k - 1] = a;
         d_of[k - 1] = d;
+        // With a damped coupling beyond, d_{k-1} depends on s: no step to report.
+        let [den] = d_of[k - 1].as_slice() else {
+            continue;
+        };
         let terms = a_of[k - 1]
             .iter()
             .enumerate()
             .filter(|(_, x)| !x.is_zero())
-            .map(|(i, x)| Ok((i, Frac::new(x.clone(), d_of[k - 1].clone())?)))
+            .map(|(i, x)| Ok((i, Frac::new(x.clone(), den.clone())?)))
             .collect::<Result<Vec<_>, ReduceError>>()
             .map_err(|e| err(origin, e))?;
         steps.push(EliminationStep {
@@ -298,12 +350,12 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
         });
     }
     let origin = &sys.row_origin[input];
-    let go = || -> Result<(SPoly, Poly), ReduceError> {
+    let go = || -> Result<(SPoly, SPoly), ReduceError> {
         let mut d = sp_mul(p(0, 0), &a_of[0])?;
         if m > 1 {
-            d = sp_add(&d, &sp_scale(&sp_mul(p(0, 1), &a_of[1])?, &c[1])?)?;
+            d = sp_add(&d, &sp_mul(&sp_mul(p(0, 1), &a_of[1])?, &c[1])?)?;
         }
-        Ok((d, b0.mul(&d_of[0])?))
+        Ok((d, sp_scale(&d_of[0], b0)?))
     };
     let (d, nn) = go().map_err(|e| err(origin, e))?;
     if d.len() < 2 {
@@ -334,5 +386,10 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
             ),
         ));
     }
-    Ok(Elimination { d, n: nn, steps })
+    Ok(Elimination {
+        d,
+        n: nn,
+        steps,
+        zeros,
+    })
 }

@@ -10,8 +10,12 @@
 //!   "theta_g": C,
 //!   "lumped": [{"name", "expr", "nominal", "interval": [lo, hi], "sign"}],
 //!   "equations": [{"coordinate", "text"}],
-//!   "steps": [{"coordinate", "from_equation_of", "terms": [{"derivative": k, "expr"}]}]
+//!   "steps": [{"coordinate", "from_equation_of", "terms": [{"derivative": k, "expr"}]}],
+//!   "relative_degree": r,       // n minus the number of zeros
+//!   "zeros": [{"coupling", "key", "expr", "nominal", "interval": [lo, hi]}]
 //! }
+//! With zeros (damped couplings), y / u = theta_g prod_k (1 - s / z_k) / (s^n - sum_k
+//! theta_f[k] s^(k-1)): theta_f is exact and theta_g is the numerator's value at s = 0.
 //! C = {"expr": infix, "known": bool, "nominal": number, "interval": [lo, hi],
 //!      "sign": "+" | "-" | null,
 //!      "affine": {"constant": infix, "lumped": [{"name", "coefficient": infix}]}}
@@ -91,6 +95,14 @@ pub fn to_json(d: &Derivation) -> String {
             "from_equation_of": s.from_equation_of,
             "terms": s.terms.iter().map(|(k, f)| json!({"derivative": k, "expr": frac_text(f, d)})).collect::<Vec<_>>(),
         })).collect::<Vec<_>>(),
+        "relative_degree": nf.relative_degree(),
+        "zeros": nf.zeros.iter().map(|z| json!({
+            "coupling": z.coupling,
+            "key": z.key,
+            "expr": z.expr.to_string(),
+            "nominal": num(z.nominal),
+            "interval": interval(&z.interval),
+        })).collect::<Vec<_>>(),
     });
     let mut s = serde_json::to_string_pretty(&v).unwrap_or_default();
     s.push('\n');
@@ -169,6 +181,23 @@ pub fn to_text(d: &Derivation) -> String {
         out.push_str(&line(format!("theta_f[{}]", k + 1), c));
     }
     out.push_str(&line("theta_g".into(), &nf.theta_g));
+    if !nf.zeros.is_empty() {
+        out.push_str(&format!(
+            "\nzeros of y / u (relative degree {} < {}): y / u = theta_g prod_k (1 - s/z_k) / (s^{} - sum_k theta_f[k] s^(k-1))\n",
+            nf.relative_degree(),
+            nf.order,
+            nf.order
+        ));
+        for z in &nf.zeros {
+            out.push_str(&format!(
+                "  z = {}, nominal {:.6e}, interval {}, negative over the box ({})\n",
+                z.expr,
+                z.nominal,
+                fmt_iv(&z.interval),
+                z.coupling
+            ));
+        }
+    }
     out.push_str(&format!("\nlumped unknowns ({})\n", nf.lumped.len()));
     for l in &nf.lumped {
         out.push_str(&format!(
@@ -276,6 +305,25 @@ pub fn to_latex(d: &Derivation) -> String {
         "  \\theta_g &= {}\n\\end{{align*}}\n",
         nf.theta_g.expr.to_latex()
     ));
+    if !nf.zeros.is_empty() {
+        out.push_str(&format!(
+            "\\paragraph{{Zeros}} Relative degree {} $<$ {}: $y/u = \\theta_g \\prod_k (1 - s/z_k) / (s^{{{}}} - \\sum_k \\theta_{{f,k}} s^{{k-1}})$ with\n\\begin{{align*}}\n",
+            nf.relative_degree(),
+            nf.order,
+            nf.order
+        ));
+        for (i, z) in nf.zeros.iter().enumerate() {
+            let end = if i + 1 < nf.zeros.len() { " \\\\" } else { "" };
+            out.push_str(&format!(
+                "  z_{{{}}} &= {} \\in [{:.4e}, {:.4e}]{end}\n",
+                i + 1,
+                z.expr.to_latex(),
+                z.interval.lo(),
+                z.interval.hi()
+            ));
+        }
+        out.push_str("\\end{align*}\n");
+    }
     if !nf.lumped.is_empty() {
         out.push_str("\\paragraph{Lumped unknowns}\n\\begin{align*}\n");
         for (i, l) in nf.lumped.iter().enumerate() {

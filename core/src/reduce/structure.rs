@@ -60,6 +60,26 @@ pub struct LumpedUnknown {
     pub mono: Mono,
 }
 
+/// A zero of the transfer function y / u, from one damped coupling on the path from the input
+/// to the output: its factor c0 + c1 s of the numerator vanishes at z = -c0 / c1.
+#[derive(Clone, Debug)]
+pub struct Zero {
+    /// The coupling, as in messages (`coupling 1 (shaft flange -> link)`).
+    pub coupling: String,
+    /// Its key in the model, `train.couplings[1]`.
+    pub key: String,
+    /// Where the coupling is.
+    pub loc: crate::model::Loc,
+    /// z as a simplified expression in the parameters (verified equal to the exact form).
+    pub expr: Expr,
+    /// z at the nominal parameters.
+    pub nominal: f64,
+    /// Encloses z over the parameter ranges; its upper end is negative (proven stable).
+    pub interval: Interval,
+    /// The exact form.
+    pub exact: Frac,
+}
+
 /// The uncertain normal form (5): `x_k' = x_{k+1}`, `x_n' = sum_k theta_f[k] x_k + theta_g u + d`.
 #[derive(Clone, Debug)]
 pub struct NormalForm {
@@ -79,6 +99,11 @@ pub struct NormalForm {
     pub lumped: Vec<LumpedUnknown>,
     /// The atoms the exact forms are written over.
     pub atoms: Atoms,
+    /// The zeros of y / u (one per damped coupling on the path); empty for the normal form (5)
+    /// proper. With zeros, y / u = theta_g prod_k (1 - s / z_k) / (s^n - sum_k theta_f[k] s^(k-1)):
+    /// theta_f is exact and theta_g is the numerator's value at s = 0, and the relative degree is
+    /// n minus the number of zeros.
+    pub zeros: Vec<Zero>,
 }
 
 /// The value of an atom at the nominal parameters.
@@ -126,9 +151,27 @@ pub(crate) fn build(
     for k in 0..n {
         exact_f.push(Frac::new(elim.d[k].neg().map_err(err)?, lead.clone()).map_err(err)?);
     }
-    let exact_g = Frac::new(elim.n.clone(), lead.clone()).map_err(err)?;
+    let n0 = elim.n.first().cloned().unwrap_or_else(Poly::zero);
+    let exact_g = Frac::new(n0, lead.clone()).map_err(err)?;
     let output = sys.coords[sys.output].clone();
-    finish(model, sys.atoms.clone(), &output, exact_f, exact_g).map_err(err)
+    let mut nf = finish(model, sys.atoms.clone(), &output, exact_f, exact_g).map_err(err)?;
+    for z in &elim.zeros {
+        let e = |e: ReduceError| super::located(model, z.origin.loc, &z.origin.key, e.to_string());
+        let exact = Frac::new(z.c0.neg().map_err(e)?, z.c1.clone()).map_err(e)?;
+        let expr = simplify::simplify(&exact, &nf.atoms).map_err(e)?;
+        let nominal = exact.eval(&|a| atom_nominal(model, &nf.atoms, a));
+        let interval = exact.eval_interval(&|a| atom_interval(model, &nf.atoms, a));
+        nf.zeros.push(Zero {
+            coupling: z.origin.label.clone(),
+            key: z.origin.key.clone(),
+            loc: z.origin.loc,
+            expr,
+            nominal,
+            interval,
+            exact,
+        });
+    }
+    Ok(nf)
 }
 
 /// Builds the normal form of a `normal_form:` model.
@@ -314,10 +357,16 @@ fn finish(
         theta_g,
         lumped,
         atoms,
+        zeros: Vec::new(),
     })
 }
 
 impl NormalForm {
+    /// The relative degree of y / u: the order minus the number of zeros.
+    pub fn relative_degree(&self) -> usize {
+        self.order - self.zeros.len()
+    }
+
     /// The exact coefficients (theta_f, theta_g) at the parameter values `value` gives.
     ///
     /// ```

@@ -45,6 +45,15 @@ impl PlantRecipe {
     pub(crate) fn new(sc: &Scenario, d: &Derivation) -> Result<PlantRecipe, PlantError> {
         let nf = &d.normal_form;
         Ok(match sc.plant {
+            PlantKind::NormalForm if !nf.zeros.is_empty() => {
+                return Err((
+                    "plant",
+                    format!(
+                        "the normal-form plant has no zeros, and this train's y / u has {} (damped couplings): it would not be the train; use `plant: physical`",
+                        nf.zeros.len()
+                    ),
+                ));
+            }
             PlantKind::NormalForm => PlantRecipe::NormalForm {
                 theta_f: nf.theta_f.iter().map(|c| c.expr.clone()).collect(),
                 theta_g: nf.theta_g.expr.clone(),

@@ -273,10 +273,62 @@ pub struct TrainParams {
 #[derive(Clone, Debug)]
 pub struct PhysicalTrain {
     params: TrainParams,
-    /// Rows C A^k, k = 0..n-1, each of length 2m, row-major.
+    /// Rows C A^k, k = 0..n-1, each of length 2m, row-major; with a relative degree below n,
+    /// the rows n_0 h A^k of the reduced form's state instead (see [`PhysicalTrain::new`]).
     rows: Vec<f64>,
+    /// Whether `rows` are those of the reduced form (relative degree below n).
+    reduced: bool,
+    /// The relative degree of the linear part (from C A^k B).
+    relative_degree: Option<usize>,
     /// Whether any backlash or Coulomb friction is present.
     nonlinear: bool,
+}
+
+/// The rows n_0 h A^k (k < n) of the reduced form's state (see [`PhysicalTrain::new`]), from
+/// the linear part `a` (row-major, n x n) and the rows C A^k; `None` if the controllability
+/// matrix is singular or the numbers are not finite. Computed in time-scaled coordinates
+/// (A / sigma, sigma the largest row sum of |A|) to keep the powers of A in range.
+fn reduced_rows(a: &[f64], p: &TrainParams, c_rows: &[f64]) -> Option<Vec<f64>> {
+    use nalgebra::{DMatrix, DVector};
+    let n = 2 * p.inertia.len();
+    let m = p.inertia.len();
+    let sigma = (0..n)
+        .map(|i| a[i * n..(i + 1) * n].iter().map(|v| v.abs()).sum::<f64>())
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    let a_s = DMatrix::from_row_slice(n, n, a) / sigma;
+    let mut b = DVector::zeros(n);
+    b[m + p.input] = p.input_gain / p.inertia[p.input];
+    // Scaled controllability matrix [b, A_s b, .., A_s^(n-1) b]; h_s ctrb = e_n^T.
+    let mut ctrb = DMatrix::zeros(n, n);
+    let mut col = b.clone();
+    for k in 0..n {
+        ctrb.set_column(k, &col);
+        col = &a_s * col;
+    }
+    let mut e_n = DVector::zeros(n);
+    e_n[n - 1] = 1.0;
+    let h_s = ctrb.transpose().lu().solve(&e_n)?;
+    // T_s rows h_s A_s^k; y = c = sum_i n_i h A^i, and h A^i = sigma^(i - n + 1) h_s A_s^i.
+    let mut t_s = DMatrix::zeros(n, n);
+    let mut row = h_s.transpose();
+    for k in 0..n {
+        t_s.set_row(k, &row);
+        row *= &a_s;
+    }
+    let c = DVector::from_row_slice(&c_rows[..n]);
+    // c^T = coef^T T_s with coef_i = n_i sigma^(i - n + 1): n_0 = coef_0 sigma^(n - 1).
+    let coef = t_s.transpose().lu().solve(&c)?;
+    // h A^k = sigma^(k - n + 1) h_s A_s^k and n_0 = coef_0 sigma^(n - 1): the row n_0 h A^k is
+    // coef_0 sigma^k h_s A_s^k.
+    let mut rows = vec![0.0; n * n];
+    for k in 0..n {
+        let scale = coef[0] * sigma.powi(k as i32);
+        for j in 0..n {
+            rows[k * n + j] = scale * t_s[(k, j)];
+        }
+    }
+    rows.iter().all(|v| v.is_finite()).then_some(rows)
 }
 
 /// The dead-zone function of half-width `w`.
@@ -294,6 +346,15 @@ fn dead_zone(x: f64, w: f64) -> f64 {
 impl PhysicalTrain {
     /// Validates the parameters (sizes, positivity, finiteness, indices) and precomputes the
     /// normal-form rows C A^k.
+    ///
+    /// When the relative degree r from u to y is below n (a damped coupling between input and
+    /// output puts zeros in y / u = N(s) / D(s)), y's derivatives beyond r - 1 depend on u and
+    /// are not a state of the normal form (5). The rows are then those of the reduced form's
+    /// state: with psi = h z the latent variable of D(s) psi = u (h A^k B = 0 for k < n - 1,
+    /// h A^(n-1) B = 1) and y = sum_i n_i psi^(i), the measured state is
+    /// x_k = n_0 h A^k z = (N(0) / N(s)) y and its derivatives, which obey
+    /// D(s) x_0 = N(0) u exactly: the plant the design with `controller.zeros: neglect` is
+    /// made for. The output y itself stays the true one.
     pub fn new(params: TrainParams) -> Result<Self, SimError> {
         let m = params.inertia.len();
         if m == 0 {
@@ -395,11 +456,23 @@ impl PhysicalTrain {
         }
         let nonlinear = params.links.iter().any(|l| l.backlash > 0.0)
             || params.coulomb.iter().any(|c| *c > 0.0);
-        Ok(PhysicalTrain {
+        let b = params.input_gain / params.inertia[params.input];
+        let relative_degree =
+            (0..n).find_map(|k| (rows[k * dim + m + params.input] * b != 0.0).then_some(k + 1));
+        let mut train = PhysicalTrain {
             params,
             rows,
+            reduced: false,
+            relative_degree,
             nonlinear,
-        })
+        };
+        if relative_degree.is_some_and(|r| r < n)
+            && let Some(rows) = reduced_rows(&a_mat, &train.params, &train.rows)
+        {
+            train.rows = rows;
+            train.reduced = true;
+        }
+        Ok(train)
     }
 
     /// The output derivatives along the true (nonlinear) flow with u = d = 0, which is exact
@@ -435,7 +508,15 @@ impl PhysicalTrain {
                 jac[(m + b) * dim + off + b] -= c * l.gb * l.gb / p.inertia[b];
             }
         }
-        out[0] = z[p.output];
+        // The measured combination: y, or the reduced form's n_0 h (row 0).
+        let pick = |v: &[f64]| -> f64 {
+            if self.reduced {
+                self.rows[..dim].iter().zip(v).map(|(r, x)| r * x).sum()
+            } else {
+                v[p.output]
+            }
+        };
+        out[0] = pick(z);
         let mut next = vec![0.0; dim];
         for (k, o) in out.iter_mut().enumerate().skip(1) {
             if k > 1 {
@@ -448,7 +529,7 @@ impl PhysicalTrain {
                 }
                 std::mem::swap(&mut w, &mut next);
             }
-            *o = w[p.output];
+            *o = pick(&w);
         }
     }
 
@@ -457,7 +538,8 @@ impl PhysicalTrain {
         &self.params
     }
 
-    /// The row C A^k (length 2m) of the linear part, for k < n; `None` otherwise.
+    /// The row of the measured state's entry k (length 2m), for k < n: C A^k of the linear part,
+    /// or with a relative degree below n the reduced form's n_0 h A^k; `None` otherwise.
     pub fn normal_row(&self, k: usize) -> Option<&[f64]> {
         let dim = 2 * self.params.inertia.len();
         self.rows.get(k * dim..(k + 1) * dim)
@@ -466,12 +548,12 @@ impl PhysicalTrain {
     /// The relative degree r of the linear part from u to y: the smallest r with
     /// C A^(r-1) B exactly nonzero, `None` if there is none up to n (e.g. `input_gain` = 0).
     pub fn relative_degree(&self) -> Option<usize> {
-        let m = self.params.inertia.len();
-        let b = self.params.input_gain / self.params.inertia[self.params.input];
-        (0..2 * m).find_map(|k| {
-            let row = self.normal_row(k)?;
-            (row[m + self.params.input] * b != 0.0).then_some(k + 1)
-        })
+        self.relative_degree
+    }
+
+    /// Whether the measured state is the reduced form's (relative degree below n).
+    pub fn is_reduced(&self) -> bool {
+        self.reduced
     }
 }
 

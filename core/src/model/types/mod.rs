@@ -374,6 +374,11 @@ pub struct ControllerSpec {
     /// `reference_filter: { bandwidth }` (rad/s): the generated code also gets an (n+1)-th
     /// order filter that turns a set-point into w, w', .., w^(n).
     pub reference_filter: Option<Located<f64>>,
+    /// `zeros: neglect`: with damped couplings (zeros in y / u, relative degree below the
+    /// order), design on the reduced form that keeps the poles and the static gain and drops
+    /// the zeros. Without it such a train is refused by the design, with the zeros and the
+    /// reason.
+    pub zeros: Option<Located<ZeroHandling>>,
     /// Where `controller:` is.
     pub loc: Loc,
 }
@@ -447,6 +452,18 @@ pub enum FaultOutput {
     /// The last good u is held.
     Hold,
 }
+
+/// `controller.zeros:`, what the design does with the zeros of y / u.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ZeroHandling {
+    /// Design on the reduced form (the zeros dropped, the static gain kept), allowed when every
+    /// zero lies far beyond the bandwidth.
+    Neglect,
+}
+
+keywords!(ZeroHandling {
+    Neglect => "neglect",
+});
 
 keywords!(FaultOutput {
     Zero => "zero",

@@ -82,6 +82,17 @@ impl Ctx<'_> {
             Rule::Positive,
             &mut limit_ok,
         );
+        let zeros = match &c.zeros {
+            Some(z) => self
+                .choice(Some(z), "controller.zeros", ZeroHandling::Neglect)
+                .map(|value| {
+                    Some(Located {
+                        value,
+                        loc: loc_of(z),
+                    })
+                }),
+            None => Some(None),
+        };
         let estimator = match &c.estimator {
             Some(e) => {
                 let kind = self.choice(
@@ -117,6 +128,7 @@ impl Ctx<'_> {
             saturation_fault_after,
             estimator: estimator?,
             reference_filter,
+            zeros: zeros?,
             loc: loc_of(raw),
         })
     }

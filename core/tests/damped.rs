@@ -1,0 +1,208 @@
+#![allow(clippy::unwrap_used)]
+//! Damped couplings: the zeros of y / u, their proof of stability over the box, the reduced
+//! design (`controller.zeros: neglect`) and the errors that refuse what cannot be proven or
+//! designed.
+
+use gearforge_core::control::design;
+use gearforge_core::model::load_str;
+use gearforge_core::reduce::derive;
+
+/// Motor, gear stage of ratio i with a damped elastic output shaft (k, d), load.
+const GEARED: &str = r#"
+name: damped
+description: "gear stage of ratio i with a damped elastic output shaft"
+parameters:
+  J1: { value: 0.02 }
+  J2: { value: 1.5 }
+  b1: { value: 0.01 }
+  b2: { value: 0.3 }
+  i: { value: 12.5 }
+  k: { nominal: 800, range: [500, 1200] }
+  d: { value: 2.0 }
+train:
+  bodies:
+    - { name: motor, inertia: J1, damping: b1 }
+    - { name: load, inertia: J2, damping: b2 }
+  couplings:
+    - { kind: shaft, from: motor, to: load, ratio: i, stiffness: k, damping: d }
+  input: motor
+  output: load
+disturbance: { bound: 0.1 }
+controller:
+  bandwidth: 2
+  sample_time: 0.001
+"#;
+
+/// The line of the shaft coupling in [`GEARED`].
+fn shaft_line() -> u32 {
+    GEARED
+        .lines()
+        .position(|l| l.contains("kind: shaft"))
+        .unwrap() as u32
+        + 1
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * a.abs().max(b.abs()).max(1e-300)
+}
+
+/// Polynomial product, coefficients lowest degree first.
+fn mul(a: &[f64], b: &[f64]) -> Vec<f64> {
+    let mut out = vec![0.0; a.len() + b.len() - 1];
+    for (i, x) in a.iter().enumerate() {
+        for (j, y) in b.iter().enumerate() {
+            out[i + j] += x * y;
+        }
+    }
+    out
+}
+
+fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
+    (0..a.len().max(b.len()))
+        .map(|i| a.get(i).unwrap_or(&0.0) + b.get(i).unwrap_or(&0.0))
+        .collect()
+}
+
+#[test]
+fn a_damped_shaft_gives_the_closed_form_transfer_function() {
+    // J1 phi1'' + b1 phi1' + (c(s) / i)(phi1 / i - phi2) = u and
+    // J2 phi2'' + b2 phi2' - c(s)(phi1 / i - phi2) = 0, c(s) = k + d s, give
+    // [i^2 P1 (c + P2) + c P2] y = i c u with P_j = J_j s^2 + b_j s: the zero is -k/d.
+    let m = load_str(GEARED, "damped.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let nf = &d.normal_form;
+    assert_eq!(nf.order, 4);
+    assert_eq!(nf.relative_degree(), 3);
+    assert_eq!(nf.zeros.len(), 1);
+    for k in [500.0, 800.0, 1200.0] {
+        let v = |s: &str| match s {
+            "k" => Some(k),
+            _ => m.parameters.get(s).map(|p| p.nominal()),
+        };
+        let p = |s: &str| v(s).unwrap();
+        let (j1, j2, b1, b2, i, dd) = (p("J1"), p("J2"), p("b1"), p("b2"), p("i"), p("d"));
+        let (p1, p2, c) = ([0.0, b1, j1], [0.0, b2, j2], [k, dd]);
+        let den = add(&mul(&[i * i], &mul(&p1, &add(&c, &p2))), &mul(&c, &p2));
+        let lead = den[4];
+        let (f, g) = nf.eval_at(&v);
+        for (kk, fk) in f.iter().enumerate() {
+            assert!(
+                close(*fk, -den[kk] / lead, 1e-12),
+                "k {k}: theta_f {f:?} vs {den:?}"
+            );
+        }
+        assert!(close(g, i * k / lead, 1e-12), "k {k}: theta_g {g}");
+    }
+    let z = &nf.zeros[0];
+    assert!(close(z.nominal, -800.0 / 2.0, 1e-12), "{}", z.nominal);
+    // The box: k in [500, 1200] and d = 2, so z in [-600, -250], with the upper end negative.
+    assert!(close(z.interval.lo(), -600.0, 1e-9) && close(z.interval.hi(), -250.0, 1e-9));
+    assert_eq!(z.key, "train.couplings[0]");
+    assert_eq!(z.loc.line, shaft_line());
+    // The JSON and text reports carry them.
+    let json = gearforge_core::reduce::to_json(&d);
+    assert!(json.contains("\"relative_degree\": 3"), "{json}");
+    assert!(gearforge_core::reduce::to_text(&d).contains("relative degree 3 < 4"));
+}
+
+#[test]
+fn a_train_with_zeros_is_refused_by_the_design_unless_they_are_neglected() {
+    let m = load_str(GEARED, "damped.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let e = design(&m, &d.normal_form, None).unwrap_err();
+    let hit = e.iter().find(|x| x.key == "train.couplings[0]").unwrap();
+    assert_eq!(hit.loc.line, shaft_line(), "{hit}");
+    for needle in [
+        "[-6.0000e2, -2.5000e2]",
+        "relative degree is 3 < 4",
+        "zeros: neglect",
+    ] {
+        assert!(hit.message.contains(needle), "{needle}: {hit}");
+    }
+    // With `neglect`: the nearest zero, 250 rad/s, is 125 bandwidths away.
+    let text = GEARED.replace("  bandwidth: 2\n", "  bandwidth: 2\n  zeros: neglect\n");
+    let m = load_str(&text, "damped.yaml").unwrap();
+    let designed = design(&m, &d.normal_form, None).unwrap();
+    let choice = designed
+        .rationale
+        .iter()
+        .find(|c| c.quantity.starts_with("zeros"))
+        .unwrap();
+    // The phase the reduced form gives up at the bandwidth: atan(2 / 250).
+    let phase = format!(
+        "{:.2} deg at the bandwidth",
+        (2.0f64 / 250.0).atan().to_degrees()
+    );
+    assert!(choice.rule.contains(&phase), "{}", choice.rule);
+    // Too close to neglect: a bandwidth of 30 rad/s puts the zero at 8.3 bandwidths.
+    let close_zero = text.replace("  bandwidth: 2\n", "  bandwidth: 30\n");
+    let m = load_str(&close_zero, "damped.yaml").unwrap();
+    let e = design(&m, &d.normal_form, None).unwrap_err();
+    let hit = e.iter().find(|x| x.key == "controller.zeros").unwrap();
+    assert!(hit.message.contains("8.3 x the bandwidth"), "{hit}");
+    assert_eq!(
+        hit.loc.line,
+        text.lines().position(|l| l.contains("zeros:")).unwrap() as u32 + 1
+    );
+}
+
+#[test]
+fn damping_that_may_vanish_is_refused_at_its_coupling() {
+    let text = GEARED.replace("d: { value: 2.0 }", "d: { nominal: 1.0, range: [0, 2] }");
+    let m = load_str(&text, "damped.yaml").unwrap();
+    let e = derive(&m).unwrap_err();
+    let hit = e.iter().find(|x| x.key == "train.couplings[0]").unwrap();
+    assert!(hit.message.contains("not provably non-zero"), "{hit}");
+    assert_eq!(hit.loc.line, shaft_line(), "{hit}");
+}
+
+#[test]
+fn the_normal_form_plant_is_refused_for_a_train_with_zeros() {
+    let text = format!(
+        "{}  zeros: neglect\nscenarios:\n  s:\n    duration: 1\n    reference: {{ kind: sine, amplitude: 1, frequency: 1 }}\n    plant: normal_form\n",
+        GEARED.trim_end_matches('\n').to_owned() + "\n"
+    );
+    let m = load_str(&text, "damped.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let e = gearforge_core::scenario::setup(&m, &d, "s").unwrap_err();
+    let hit = e.iter().find(|x| x.key == "scenarios.s.plant").unwrap();
+    assert!(hit.message.contains("plant: physical"), "{hit}");
+}
+
+/// The physical train's measured state for the reduced design is (N(0) / N(s)) y and its
+/// derivatives: driven from rest by u = sin(3 t), it starts at 0 and its first entry differs
+/// from y by about the neglected lead y' / |z| (the filter 1 / (1 + s / |z|) acting on y).
+#[test]
+fn the_reduced_state_lags_y_by_the_neglected_zero() {
+    use gearforge_core::scenario::train_params;
+    use gearforge_core::sim::{PhysicalTrain, Plant, Rk4};
+    let m = load_str(GEARED, "damped.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let nominal = |s: &str| m.parameters.get(s).map(|p| p.nominal());
+    let train =
+        PhysicalTrain::new(train_params(d.train.as_ref().unwrap(), &nominal).unwrap()).unwrap();
+    let z_abs = -d.normal_form.zeros[0].nominal;
+    let mut z = vec![0.0; train.dim()];
+    let mut x = vec![0.0; 4];
+    let mut rk = Rk4::new(train.dim());
+    let h = 1e-4;
+    let mut worst = 0.0f64;
+    let mut scale = 0.0f64;
+    for k in 0..40_000 {
+        let t = k as f64 * h;
+        train.normal_state(t, &z, &mut x);
+        // y and y' from the state (the load's angle and velocity).
+        let (y0, y1) = (train.output(&z), z[train.dim() / 2 + 1]);
+        // x0 = y - y'/|z| + O(1/|z|^2) for a slow input.
+        if t > 2.0 {
+            worst = worst.max((x[0] - (y0 - y1 / z_abs)).abs());
+            scale = scale.max((y1 / z_abs).abs());
+        }
+        rk.step(&train, t, &mut z, (3.0 * t).sin(), 0.0, h).unwrap();
+    }
+    // The first-order term is captured: what is left is at most a fifth of it.
+    assert!(
+        scale > 0.0 && worst < 0.2 * scale,
+        "worst {worst:e}, lead {scale:e}"
+    );
+}
