@@ -578,3 +578,105 @@ controller:
     assert!(hit.message.contains("must not be zero"), "{hit}");
     assert_eq!(hit.loc.line, 16, "{hit}");
 }
+
+/// Every coefficient's and lumped unknown's interval encloses its values over the box and is at
+/// most twice the span those values sample on a dense grid (9 points per unknown parameter), on
+/// the shipped trains and on a train with an unknown rigid ratio (where one interval
+/// evaluation overestimates i^2 / (J_m i^2 + J_w) ninefold).
+#[test]
+fn intervals_enclose_the_box_and_are_at_most_twice_its_sampled_span() {
+    let geared = {
+        let s = include_str!("reduce.rs");
+        let a = s.find("name: geared\n").unwrap();
+        let b = a + s[a..].find("\"#;").unwrap();
+        s[a..b].replace(
+            "i: { value: 4.0 }",
+            "i: { nominal: 4.0, range: [3.5, 4.5] }",
+        )
+    };
+    let mut models: Vec<(String, Model)> = [
+        "two_wheel",
+        "three_body",
+        "gearbox2",
+        "robot_joint",
+        "conveyor4",
+    ]
+    .iter()
+    .map(|n| (n.to_string(), model(&format!("{n}.yaml"))))
+    .collect();
+    models.push(("geared".into(), load_str(&geared, "geared.yaml").unwrap()));
+    for (name, m) in &models {
+        let d = derive(m).unwrap();
+        let nf = &d.normal_form;
+        let unknown: Vec<(&String, f64, f64)> = m
+            .parameters
+            .iter()
+            .filter_map(|(k, p)| {
+                let (lo, hi) = p.range();
+                (hi > lo).then_some((k, lo, hi))
+            })
+            .collect();
+        let points = 9usize.pow(unknown.len() as u32);
+        let mut quantities: Vec<(String, gearforge_core::expr::Interval, Vec<f64>)> = nf
+            .theta_f
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| !c.known)
+            .map(|(k, c)| (format!("theta_f[{}]", k + 1), c.interval, Vec::new()))
+            .chain(
+                (!nf.theta_g.known)
+                    .then(|| ("theta_g".to_owned(), nf.theta_g.interval, Vec::new())),
+            )
+            .chain(
+                nf.lumped
+                    .iter()
+                    .map(|l| (l.name.clone(), l.interval, Vec::new())),
+            )
+            .collect();
+        for index in 0..points {
+            let value = |s: &str| -> Option<f64> {
+                match unknown.iter().position(|u| u.0 == s) {
+                    Some(i) => {
+                        let (_, lo, hi) = unknown[i];
+                        let cell = (index / 9usize.pow(i as u32)) % 9;
+                        Some(lo + (hi - lo) * cell as f64 / 8.0)
+                    }
+                    None => m.parameters.get(s).map(|p| p.nominal()),
+                }
+            };
+            let (f, g) = nf.eval_at(&value);
+            let mut q = 0;
+            for (k, c) in nf.theta_f.iter().enumerate() {
+                if !c.known {
+                    quantities[q].2.push(f[k]);
+                    q += 1;
+                }
+            }
+            if !nf.theta_g.known {
+                quantities[q].2.push(g);
+                q += 1;
+            }
+            for l in &nf.lumped {
+                quantities[q].2.push(l.expr.eval(&value).unwrap());
+                q += 1;
+            }
+        }
+        for (what, iv, samples) in &quantities {
+            let lo = samples.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = samples.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let slack = 1e-9 * lo.abs().max(hi.abs());
+            assert!(
+                iv.lo() <= lo + slack && iv.hi() >= hi - slack,
+                "{name} {what}: [{}, {}] misses the sampled [{lo}, {hi}]",
+                iv.lo(),
+                iv.hi()
+            );
+            assert!(
+                iv.hi() - iv.lo() <= 2.0 * (hi - lo) + slack,
+                "{name} {what}: [{}, {}] is more than twice the sampled [{lo}, {hi}]",
+                iv.lo(),
+                iv.hi()
+            );
+        }
+    }
+}

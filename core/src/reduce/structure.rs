@@ -137,6 +137,98 @@ pub(crate) fn atom_interval(model: &Model, atoms: &Atoms, a: AtomId) -> Interval
     }
 }
 
+/// The intervals of the atoms over a (sub-)box.
+pub(crate) type AtomIntervals<'a> = &'a dyn Fn(AtomId) -> Interval;
+
+/// The most sub-boxes [`subdivided`] evaluates an enclosure on.
+pub const SUBDIVISION_BOXES: usize = 64;
+
+/// Encloses `f`, a function of the atoms `uses`, over the parameter box more tightly than one
+/// interval evaluation: the ranges of the parameters it depends on are split into a grid of at
+/// most [`SUBDIVISION_BOXES`] sub-boxes (k pieces each, k^p <= the budget for p parameters
+/// with a range), and the union of the enclosures over the sub-boxes is returned. It is an enclosure because the sub-boxes cover
+/// the box; it is tighter because interval arithmetic's overestimation (a parameter appearing
+/// several times, as i in i^2 / (J_m i^2 + J_w)) shrinks with the width of the ranges.
+pub(crate) fn subdivided(
+    model: &Model,
+    atoms: &Atoms,
+    uses: &std::collections::BTreeSet<AtomId>,
+    f: &dyn Fn(AtomIntervals<'_>) -> Interval,
+) -> Interval {
+    let mut names = std::collections::BTreeSet::new();
+    for a in uses {
+        match atoms.kind(*a) {
+            AtomKind::Param { .. } => {
+                names.insert(atoms.name(*a).to_owned());
+            }
+            AtomKind::Opaque { expr, .. } => names.extend(expr.symbols()),
+            _ => {}
+        }
+    }
+    let split: Vec<(&str, f64, f64)> = model
+        .parameters
+        .iter()
+        .filter(|(name, _)| names.contains(*name))
+        .filter_map(|(name, p)| {
+            let (lo, hi) = p.range();
+            (hi > lo).then_some((name.as_str(), lo, hi))
+        })
+        .collect();
+    let whole = f(&|a| atom_interval(model, atoms, a));
+    let p = split.len();
+    if p == 0 {
+        return whole;
+    }
+    let mut k = 1usize;
+    while (k + 1)
+        .checked_pow(p as u32)
+        .is_some_and(|b| b <= SUBDIVISION_BOXES)
+    {
+        k += 1;
+    }
+    if k == 1 {
+        return whole;
+    }
+    let boxes = k.pow(p as u32);
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for index in 0..boxes {
+        let piece = |name: &str| -> Option<Interval> {
+            let (i, (_, a, b)) = split.iter().enumerate().find(|(_, s)| s.0 == name)?;
+            let cell = (index / k.pow(i as u32)) % k;
+            let w = (b - a) / k as f64;
+            let start = a + w * cell as f64;
+            let end = if cell + 1 == k {
+                *b
+            } else {
+                a + w * (cell + 1) as f64
+            };
+            Some(Interval::new(start, end))
+        };
+        let range = |s: &str| {
+            piece(s).or_else(|| {
+                model.parameters.get(s).map(|p| {
+                    let (lo, hi) = p.range();
+                    Interval::new(lo, hi)
+                })
+            })
+        };
+        let iv = f(&|a| match atoms.kind(a) {
+            AtomKind::Param { .. } => range(atoms.name(a)).unwrap_or_else(Interval::entire),
+            AtomKind::Opaque { expr, .. } => expr
+                .eval_interval(&range)
+                .unwrap_or_else(|_| Interval::entire()),
+            _ => Interval::entire(),
+        });
+        if iv.lo().is_nan() || iv.hi().is_nan() || iv.lo() > iv.hi() {
+            return whole;
+        }
+        lo = lo.min(iv.lo());
+        hi = hi.max(iv.hi());
+    }
+    whole.intersect(&Interval::new(lo, hi))
+}
+
 /// Builds the normal form from D(s) y = N u.
 pub(crate) fn build(
     model: &Model,
@@ -160,7 +252,9 @@ pub(crate) fn build(
         let exact = Frac::new(z.c0.neg().map_err(e)?, z.c1.clone()).map_err(e)?;
         let expr = simplify::simplify(&exact, &nf.atoms).map_err(e)?;
         let nominal = exact.eval(&|a| atom_nominal(model, &nf.atoms, a));
-        let interval = exact.eval_interval(&|a| atom_interval(model, &nf.atoms, a));
+        let interval = subdivided(model, &nf.atoms, &exact.atoms(), &|v| {
+            exact.eval_interval(v)
+        });
         nf.zeros.push(Zero {
             coupling: z.origin.label.clone(),
             key: z.origin.key.clone(),
@@ -272,7 +366,7 @@ fn finish(
         });
         let p = Poly::monomial(m.clone(), crate::expr::Number::one());
         let nominal = p.eval(&|a| atom_nominal(model, &atoms, a));
-        let interval = p.eval_interval(&|a| atom_interval(model, &atoms, a));
+        let interval = subdivided(model, &atoms, &p.atoms(), &|v| p.eval_interval(v));
         lumped.push(LumpedUnknown {
             name,
             expr: p.to_expr(&atoms),
@@ -319,7 +413,7 @@ fn finish(
                 }
             }
             lumped_terms.sort_by_key(|t| t.0);
-            let direct = exact.eval_interval(&ivf);
+            let direct = subdivided(model, atoms, &exact.atoms(), &|v| exact.eval_interval(v));
             let simplified = expr
                 .eval_interval(&|s: &str| {
                     model.parameters.get(s).map(|p| {
