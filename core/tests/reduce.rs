@@ -608,6 +608,10 @@ fn intervals_enclose_the_box_and_are_at_most_twice_its_sampled_span() {
     for (name, m) in &models {
         let d = derive(m).unwrap();
         let nf = &d.normal_form;
+        // A coefficient that is 0 is known, even over an unknown ratio's denominator.
+        for c in nf.theta_f.iter().filter(|c| c.is_zero()) {
+            assert!(c.known, "{name}: a zero coefficient marked unknown");
+        }
         let unknown: Vec<(&String, f64, f64)> = m
             .parameters
             .iter()

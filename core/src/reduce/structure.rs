@@ -378,7 +378,8 @@ fn finish(
     }
     let coefficient =
         |atoms: &Atoms, exact: &Frac, src: &Frac| -> Result<Coefficient, ReduceError> {
-            let known = exact.atoms().iter().all(|a| atoms.is_known(*a));
+            // A zero is known whatever its (unknown) denominator.
+            let known = exact.is_zero() || exact.atoms().iter().all(|a| atoms.is_known(*a));
             let nom = |a| atom_nominal(model, atoms, a);
             let ivf = |a| atom_interval(model, atoms, a);
             let nominal = exact.eval(&nom);
