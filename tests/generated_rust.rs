@@ -34,6 +34,8 @@ gearforge::controller!(
     precision = f32
 );
 gearforge::controller!(mod two_wheel_equations_f64 = "models/two_wheel_equations.yaml");
+gearforge::controller!(mod two_wheel_motor_f32 = "models/two_wheel_motor.yaml", precision = f32);
+gearforge::controller!(mod two_wheel_motor_f64 = "models/two_wheel_motor.yaml");
 gearforge::controller!(mod vcm2012_f32 = "models/vcm2012.yaml", precision = f32);
 gearforge::controller!(mod vcm2012_f64 = "models/vcm2012.yaml");
 
@@ -52,6 +54,8 @@ const MODULES: &[&str] = &[
     "two_wheel_encoder_f64",
     "two_wheel_equations_f32",
     "two_wheel_equations_f64",
+    "two_wheel_motor_f32",
+    "two_wheel_motor_f64",
     "vcm2012_f32",
     "vcm2012_f64",
 ];
@@ -99,6 +103,12 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         "gearbox2_f64" => replay_with!(gearbox2_f64, Gearbox2Controller, f64, rec),
         "robot_joint_f32" => replay_with!(robot_joint_f32, RobotJointController, f32, rec),
         "robot_joint_f64" => replay_with!(robot_joint_f64, RobotJointController, f64, rec),
+        "two_wheel_motor_f32" => {
+            replay_with!(two_wheel_motor_f32, TwoWheelMotorController, f32, rec)
+        }
+        "two_wheel_motor_f64" => {
+            replay_with!(two_wheel_motor_f64, TwoWheelMotorController, f64, rec)
+        }
         "three_body_f32" => replay_with!(three_body_f32, ThreeBodyController, f32, rec),
         "three_body_f64" => replay_with!(three_body_f64, ThreeBodyController, f64, rec),
         "two_wheel_f32" => replay_with!(two_wheel_f32, TwoWheelController, f32, rec),

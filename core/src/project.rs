@@ -262,7 +262,15 @@ impl Project {
                         z.interval.hi()
                     )
                 })
+                .chain(nf.internal.as_ref().map(|z| {
+                    format!(
+                        "the roots of the part of the chain beyond the output ({}), degree {}",
+                        z.bodies.join(", "),
+                        z.coefficients.len().saturating_sub(1)
+                    )
+                }))
                 .collect(),
+            relative_degree: nf.relative_degree(),
             controller: design.map(|design| ControllerSummary {
                 estimates: design.estimates.iter().map(|e| e.name.clone()).collect(),
                 sample_time: design.sample_time,
@@ -348,8 +356,10 @@ pub struct CheckReport {
     pub order: usize,
     /// The lumped unknowns: name and expression.
     pub lumped: Vec<(String, String)>,
-    /// The zeros of y / u (damped couplings), as text: `-(K/D) in [lo, hi]`.
+    /// The zeros of y / u (damped couplings, the part beyond an inner output), as text.
     pub zeros: Vec<String>,
+    /// The relative degree of y / u.
+    pub relative_degree: usize,
     /// The designed controller (`None` for a plant-only model).
     pub controller: Option<ControllerSummary>,
     /// The scenarios.
@@ -420,9 +430,9 @@ impl fmt::Display for CheckReport {
         if !self.zeros.is_empty() {
             writeln!(
                 f,
-                "  zeros: {} (relative degree {} < {}; each negative over the whole box: the internal dynamics are stable)",
+                "  zeros: {} (relative degree {} < {}; stable over the whole box: the internal dynamics are stable)",
                 self.zeros.join(", "),
-                self.order - self.zeros.len(),
+                self.relative_degree,
                 self.order
             )?;
         }

@@ -206,3 +206,41 @@ fn the_reduced_state_lags_y_by_the_neglected_zero() {
         "worst {worst:e}, lead {scale:e}"
     );
 }
+
+/// The paper's train tracked on the motor: the output is the input body, so y / u has the load's
+/// anti-resonance as zeros (J2 s^2 + b2 s + k r2^2 up to a factor), proven stable; a sensor on
+/// that body is refused (the K-filters model y / u without zeros).
+#[test]
+fn a_collocated_output_has_the_anti_resonance_as_zeros() {
+    let src = include_str!("../../models/two_wheel_motor.yaml");
+    let m = load_str(src, "two_wheel_motor.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let nf = &d.normal_form;
+    assert_eq!(nf.relative_degree(), 2);
+    let z = nf.internal.as_ref().unwrap();
+    assert_eq!(z.bodies, vec!["wheel2".to_owned()]);
+    let p = |s: &str| m.parameters.get(s).map(|p| p.nominal()).unwrap();
+    let k = p("c") * p("delta").cos().powi(2);
+    let a: Vec<f64> = z.coefficients.iter().map(|c| c.1).collect();
+    let scale = a[2] / p("J2");
+    assert!(
+        close(a[1], scale * p("b2"), 1e-12) && close(a[0], scale * k * p("r2").powi(2), 1e-12),
+        "{a:?}"
+    );
+    // The design with `zeros: neglect` at 30 rad/s; at 40 it is refused as too close.
+    design(&m, nf, None).unwrap();
+    let fast = src.replace("  bandwidth: 30 ", "  bandwidth: 40 ");
+    let m40 = load_str(&fast, "two_wheel_motor.yaml").unwrap();
+    let e = design(&m40, nf, None).unwrap_err();
+    let hit = e.iter().find(|x| x.key == "controller.zeros").unwrap();
+    assert!(hit.message.contains("8.1 x the bandwidth"), "{hit}");
+    // A sensor on the tracked motor is refused at `sensors`.
+    let sensed = src.replace(
+        "disturbance:",
+        "sensors:\n  - { body: wheel1, kind: encoder, counts_per_rev: 131072 }\ndisturbance:",
+    );
+    let ms = load_str(&sensed, "two_wheel_motor.yaml").unwrap();
+    let e = design(&ms, nf, None).unwrap_err();
+    let hit = e.iter().find(|x| x.key == "sensors").unwrap();
+    assert!(hit.message.contains("anti-resonances"), "{hit}");
+}

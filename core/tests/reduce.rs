@@ -403,15 +403,47 @@ fn a_damped_coupling_derives_with_its_zero_and_the_design_names_it() {
 }
 
 #[test]
-fn an_output_inside_the_chain_is_refused() {
+fn an_output_inside_an_undamped_chain_is_refused_naming_its_zeros() {
+    // Beyond `wheel`, the load on its shaft held at the wheel: J_l s^2 + k_s, whose roots are
+    // on the imaginary axis. Kharitonov's test cannot prove them stable (the s coefficient is 0).
     let yaml = three_body_variant(
         "    - { kind: mesh, from: motor, to: wheel, radii: [r_m, r_w], stiffness: k_m }\n    - { kind: shaft, from: wheel, to: load, stiffness: k_s }",
         "wheel",
     );
     let m = load_str(&yaml, "middle.yaml").unwrap();
-    let e = derive(&m).unwrap_err().to_string();
-    assert!(e.contains("not at the far end"), "{e}");
-    assert!(e.contains("load is not on the path"), "{e}");
+    let e = derive(&m).unwrap_err();
+    let e = e.iter().next().unwrap();
+    assert_eq!(e.key, "train.bodies[1]", "{e}");
+    for needle in ["beyond it (load)", "cannot be proven", "Kharitonov"] {
+        assert!(e.message.contains(needle), "{needle}: {e}");
+    }
+}
+
+#[test]
+fn an_output_inside_a_damped_chain_has_the_zeros_of_the_part_beyond_it() {
+    // With the load damped to ground (b_l), the part beyond `wheel` is J_l s^2 + b_l s + k_s
+    // (up to sign), Hurwitz for every k_s in the box: y / u = theta_g (that polynomial
+    // normalised to 1 at s = 0) / (the denominator), relative degree 4 of 6.
+    let yaml = three_body_variant(
+        "    - { kind: mesh, from: motor, to: wheel, radii: [r_m, r_w], stiffness: k_m }\n    - { kind: shaft, from: wheel, to: load, stiffness: k_s }",
+        "wheel",
+    )
+    .replace("{ name: load, inertia: J_l }", "{ name: load, inertia: J_l, damping: c_s }");
+    let m = load_str(&yaml, "middle.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let nf = &d.normal_form;
+    assert_eq!(nf.relative_degree(), 4);
+    let z = nf.internal.as_ref().unwrap();
+    assert_eq!(z.bodies, vec!["load".to_owned()]);
+    let v = |s: &str| m.parameters.get(s).map(|p| p.nominal()).unwrap();
+    // Coefficients proportional to (k_s, c_s, J_l).
+    let a: Vec<f64> = z.coefficients.iter().map(|c| c.1).collect();
+    assert_eq!(a.len(), 3);
+    let scale = a[2] / v("J_l");
+    assert!(
+        close(a[0], scale * v("k_s"), 1e-12) && close(a[1], scale * v("c_s"), 1e-12),
+        "{a:?}"
+    );
 }
 
 #[test]

@@ -51,22 +51,29 @@ struct Chain {
     /// with d = 0.05 + 0.1 r_to; r_from, r_to, stiffness)
     links: Vec<(u8, f64, f64, f64)>,
     unknown_stiffness: Vec<bool>,
+    /// The output body (the far end, or anywhere on the chain).
+    output: usize,
 }
 
 fn chain(max_bodies: usize) -> impl Strategy<Value = Chain> {
     (2..=max_bodies).prop_flat_map(|n| {
         (
             prop::collection::vec(0.5f64..2.0, n),
-            prop::collection::vec(0.0f64..0.3, n),
+            prop::collection::vec(0.02f64..0.3, n),
             prop::collection::vec((0u8..4, 0.3f64..1.5, 0.3f64..1.5, 5.0f64..40.0), n - 1),
             prop::collection::vec(any::<bool>(), n - 1),
+            // Half the chains track the far end, the others any body.
+            (any::<bool>(), 0..n).prop_map(move |(end, k)| if end { n - 1 } else { k }),
         )
-            .prop_map(|(inertia, damping, links, unknown_stiffness)| Chain {
-                inertia,
-                damping,
-                links,
-                unknown_stiffness,
-            })
+            .prop_map(
+                |(inertia, damping, links, unknown_stiffness, output)| Chain {
+                    inertia,
+                    damping,
+                    links,
+                    unknown_stiffness,
+                    output,
+                },
+            )
     })
 }
 
@@ -116,7 +123,7 @@ fn yaml(c: &Chain) -> String {
     let order = 2 * n;
     s.push_str(&format!(
         "  input: body0\n  output: body{}\ndisturbance: {{ bound: 0.1 }}\ncontroller:\n  surface: {{ poles: [{}] }}\n  switching: {{ gain: 1 }}\n  adaptation: {{ gain: 1 }}\n  sample_time: 0.01\n",
-        n - 1,
+        c.output,
         vec!["-1"; order - 1].join(", ")
     ));
     s
@@ -126,7 +133,16 @@ fn compare(c: &Chain, z0: &[f64]) -> Result<(), TestCaseError> {
     let text = yaml(c);
     let m =
         load_str(&text, "chain.yaml").map_err(|e| TestCaseError::fail(format!("{e}\n{text}")))?;
-    let d = derive(&m).map_err(|e| TestCaseError::fail(format!("{e}\n{text}")))?;
+    let d = match derive(&m) {
+        Ok(d) => d,
+        // An inner output whose zeros Kharitonov's test cannot prove stable is refused: not a
+        // case to compare.
+        Err(e) if e.to_string().contains("cannot be proven") => {
+            prop_assume!(false);
+            unreachable!()
+        }
+        Err(e) => return Err(TestCaseError::fail(format!("{e}\n{text}"))),
+    };
     let n = d.normal_form.order;
     prop_assert_eq!(n, 2 * c.inertia.len());
     let nominal = |s: &str| m.parameters.get(s).map(|p| p.nominal());
@@ -162,8 +178,8 @@ fn compare(c: &Chain, z0: &[f64]) -> Result<(), TestCaseError> {
     let zeros = d.normal_form.zeros.len();
     prop_assert_eq!(
         zeros,
-        c.links.iter().filter(|l| l.0 == 3).count(),
-        "one zero per damped coupling"
+        c.links[..c.output].iter().filter(|l| l.0 == 3).count(),
+        "one zero per damped coupling between the input and the output"
     );
     let scale = a.1.iter().fold(1e-3f64, |s, y| s.max(y.abs()));
     let worst =
@@ -192,9 +208,23 @@ fn compare(c: &Chain, z0: &[f64]) -> Result<(), TestCaseError> {
         for (k, fk) in f_nominal.iter().enumerate() {
             den -= s.powi(k as i32) * fk;
         }
-        let num = zs.iter().fold(Complex::new(g_nominal, 0.0), |acc, z| {
-            acc * (Complex::new(1.0, 0.0) - s / z)
-        });
+        // The part beyond an inner output: A(s) / A(0).
+        let beyond = d
+            .normal_form
+            .internal
+            .as_ref()
+            .map_or(Complex::new(1.0, 0.0), |z| {
+                let a: Vec<f64> = z.coefficients.iter().map(|c| c.1).collect();
+                a.iter()
+                    .rev()
+                    .fold(Complex::new(0.0, 0.0), |acc, ak| acc * s + ak)
+                    / a[0]
+            });
+        let num = zs
+            .iter()
+            .fold(Complex::new(g_nominal, 0.0) * beyond, |acc, z| {
+                acc * (Complex::new(1.0, 0.0) - s / z)
+            });
         let got = num / den;
         prop_assert!(
             (got - want).norm() <= 1e-8 * want.norm(),
@@ -229,6 +259,7 @@ fn six_body_chain_matches_by_simulation() {
             (0, 1.2, 0.6, 25.0),
         ],
         unknown_stiffness: vec![true, false, true, false, false],
+        output: 5,
     };
     let z0 = [
         0.1, -0.2, 0.3, 0.0, 0.05, -0.1, 0.0, 0.2, -0.1, 0.1, 0.0, 0.3,

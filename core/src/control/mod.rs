@@ -559,6 +559,22 @@ pub fn design(
         rationale.append(&mut sampled.rationale);
     }
     let estimator = match model.sensors.first() {
+        // The filters model a train without zeros; the anti-resonances of the part beyond an
+        // inner output dominate what its sensor reads (a motor encoder on a collocated train
+        // tracked this way lost its loop), so they are refused rather than left to mislead.
+        Some(sensor) if nf.internal.is_some() => {
+            errors.push(err(
+                model,
+                sensor.body.loc,
+                "sensors",
+                format!(
+                    "the estimator models y / u without zeros, and `{}` inside the chain sees the anti-resonances of the part beyond it ({}): the K-filters would estimate the wrong state; measure the far end of the chain, or simulate without `sensors` (the state given)",
+                    sensor.body.value,
+                    nf.internal.as_ref().map_or(String::new(), |z| z.bodies.join(", "))
+                ),
+            ));
+            None
+        }
         Some(sensor) => {
             let q = sensor.resolution();
             let from = &sensor.body.value;

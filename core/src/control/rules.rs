@@ -213,9 +213,13 @@ pub(super) fn mode_checks(
 /// at the bandwidth.
 pub const MIN_ZERO_BANDWIDTHS: f64 = 10.0;
 
-/// The zeros of y / u (damped couplings): refused without `controller.zeros`, and with
-/// `neglect` only when every zero is at least [`MIN_ZERO_BANDWIDTHS`] bandwidths away; the
-/// rationale states the phase the reduced form gives up.
+/// The zeros of y / u (damped couplings, an output inside the chain): refused without
+/// `controller.zeros`, and with `neglect` only when every zero is at least
+/// [`MIN_ZERO_BANDWIDTHS`] bandwidths from the origin; the rationale states the phase the
+/// reduced form gives up, at most sum_k asin(w / |z_k|) at a frequency w below every |z_k|.
+/// The magnitudes of a damper's zero come from its interval over the box; those of the
+/// sub-chain beyond an inner output from its roots at the nominal parameters and at every
+/// corner of the box (their stability is proven by the derivation, their distance sampled).
 pub(super) fn zero_checks(
     model: &Model,
     nf: &NormalForm,
@@ -224,31 +228,9 @@ pub(super) fn zero_checks(
     modes: Option<(f64, f64)>,
     notes: &mut Notes,
 ) {
-    let Some(nearest) = nf
-        .zeros
-        .iter()
-        .map(|z| -z.interval.hi())
-        .min_by(f64::total_cmp)
-    else {
-        if let Some(z) = &spec.zeros {
-            notes.warnings.push(err(
-                model,
-                z.loc,
-                "controller.zeros",
-                "y / u has no zeros (no damped coupling between the input and the output): `zeros` has no effect",
-            ));
-        }
-        return;
-    };
-    // The phase of prod (1 - j w / z) at w, at the zeros nearest the origin over the box.
-    let phase = |w: f64| -> f64 {
-        nf.zeros
-            .iter()
-            .map(|z| (w / -z.interval.hi()).atan().to_degrees())
-            .sum()
-    };
-    let ratio = nearest / bandwidth;
-    let listed: Vec<String> = nf
+    // The smallest |z| of each zero over the box (a pair of complex roots counts twice).
+    let mut magnitudes: Vec<f64> = nf.zeros.iter().map(|z| -z.interval.hi()).collect();
+    let mut listed: Vec<String> = nf
         .zeros
         .iter()
         .map(|z| {
@@ -262,36 +244,113 @@ pub(super) fn zero_checks(
             )
         })
         .collect();
+    if let Some(internal) = &nf.internal {
+        let degree = internal.exact.len().saturating_sub(1);
+        let mut nearest = vec![f64::INFINITY; degree];
+        let mut nominal_roots = Vec::new();
+        for (i, point) in super::physical::parameter_points(model).iter().enumerate() {
+            let value = |s: &str| point.get(s).copied();
+            let c: Vec<f64> = internal
+                .exact
+                .iter()
+                .map(|f| nf.eval_exact(f, &value))
+                .collect();
+            let Some(lead) = c.last().copied().filter(|l| *l != 0.0 && l.is_finite()) else {
+                continue;
+            };
+            // `roots` takes the monic polynomial's lower coefficients, the constant first.
+            let monic: Vec<f64> = c[..degree].iter().map(|x| x / lead).collect();
+            let mut mags: Vec<f64> = super::roots(&monic)
+                .iter()
+                .map(|(re, im)| re.hypot(*im))
+                .collect();
+            mags.sort_by(f64::total_cmp);
+            for (n, m) in nearest.iter_mut().zip(&mags) {
+                *n = n.min(*m);
+            }
+            if i == 0 {
+                nominal_roots = super::roots(&monic);
+            }
+        }
+        magnitudes.extend(nearest);
+        listed.push(format!(
+            "the part of the chain beyond the output ({}) held at the output: {} zero{} at {} rad/s (nominal), proven stable over the box by Kharitonov's theorem",
+            internal.bodies.join(", "),
+            degree,
+            if degree == 1 { "" } else { "s" },
+            nominal_roots
+                .iter()
+                .map(|(re, im)| if *im == 0.0 {
+                    sig(*re)
+                } else {
+                    format!("{} {} {}i", sig(*re), if *im < 0.0 { "-" } else { "+" }, sig(im.abs()))
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    let Some(nearest) = magnitudes.iter().copied().min_by(f64::total_cmp) else {
+        if let Some(z) = &spec.zeros {
+            notes.warnings.push(err(
+                model,
+                z.loc,
+                "controller.zeros",
+                "y / u has no zeros (no damped coupling between the input and the output, the output at the far end): `zeros` has no effect",
+            ));
+        }
+        return;
+    };
+    // The phase of prod (1 - j w / z) at w is at most sum asin(w / |z|) for w below every |z|.
+    let phase = |w: f64| -> f64 {
+        magnitudes
+            .iter()
+            .map(|m| (w / m).min(1.0).asin().to_degrees())
+            .sum()
+    };
+    let ratio = nearest / bandwidth;
     let at_mode = modes.map_or(String::new(), |(_, hi)| {
-        format!(
-            " and {:.1} deg at the fastest elastic mode ({} rad/s)",
-            phase(hi),
-            sig(hi)
-        )
+        if hi < nearest {
+            format!(
+                " and {:.1} deg at the fastest elastic mode ({} rad/s)",
+                phase(hi),
+                sig(hi)
+            )
+        } else {
+            format!(
+                ", and the fastest elastic mode ({} rad/s) lies beyond the nearest zero",
+                sig(hi)
+            )
+        }
     });
     let cost = format!("{:.2} deg at the bandwidth{at_mode}", phase(bandwidth));
     let r = nf.relative_degree();
     let n = nf.order;
+    let count = nf.zero_count();
+    let (loc, key) = match nf.zeros.first() {
+        Some(z) => (z.loc, z.key.clone()),
+        None => match &model.plant {
+            crate::model::Plant::Train(t) => (t.output.loc, "train.output".to_owned()),
+            _ => (model.name.loc, "train".to_owned()),
+        },
+    };
     match &spec.zeros {
         None => {
-            let z = &nf.zeros[0];
             let offer = if ratio >= MIN_ZERO_BANDWIDTHS {
                 format!(
                     "the nearest zero lies {ratio:.0} x beyond the bandwidth, so `controller.zeros: neglect` designs on the reduced form (the poles and the static gain kept, the zeros dropped), which shifts the phase of y / u by at most {cost}"
                 )
             } else {
                 format!(
-                    "the nearest zero is only {ratio:.1} x the bandwidth, too close to neglect (`controller.zeros: neglect` needs {MIN_ZERO_BANDWIDTHS} x); lower the bandwidth, or track a body on the input side of the damped coupling"
+                    "the nearest zero is only {ratio:.1} x the bandwidth, too close to neglect (`controller.zeros: neglect` needs {MIN_ZERO_BANDWIDTHS} x); lower the bandwidth, or track another body"
                 )
             };
             notes.errors.push(err(
                 model,
-                z.loc,
-                &z.key,
+                loc,
+                &key,
                 format!(
-                    "y / u has {} zero{} from damped couplings: {}; each is negative over the whole parameter box (its coupling's stiffness and damping share their sign), so the internal dynamics are stable, and the relative degree is {r} < {n}. The law is designed on the normal form (5), which has no zeros, and the exact design on the {r}-chain with internal dynamics is not available; {offer}",
-                    nf.zeros.len(),
-                    if nf.zeros.len() == 1 { "" } else { "s" },
+                    "y / u has {count} zero{}: {}; the internal dynamics are stable over the whole parameter box, and the relative degree is {r} < {n}. The law is designed on the normal form (5), which has no zeros, and the exact design on the {r}-chain with internal dynamics is not available; {offer}",
+                    if count == 1 { "" } else { "s" },
                     listed.join("; ")
                 ),
             ));
@@ -308,16 +367,10 @@ pub(super) fn zero_checks(
         )),
         Some(_) => notes.rationale.push(Choice::new(
             "zeros (neglected)",
+            format!("{count}, nearest |z| {} rad/s (relative degree {r} < {n})", sig(nearest)),
             format!(
-                "{} (relative degree {r} < {n})",
-                nf.zeros
-                    .iter()
-                    .map(|z| format!("[{}, {}]", sig(z.interval.lo()), sig(z.interval.hi())))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-            format!(
-                "controller.zeros: neglect; the law is designed on the reduced form (theta_f exact, theta_g = the numerator at s = 0). The nearest zero lies {ratio:.0} x beyond the bandwidth (at least {MIN_ZERO_BANDWIDTHS} x), and dropping the zeros shifts the phase of y / u by at most {cost}; the scenarios on the physical train carry the zeros"
+                "controller.zeros: neglect; {}. The law is designed on the reduced form (theta_f exact, theta_g = the numerator at s = 0). The nearest zero lies {ratio:.0} x beyond the bandwidth (at least {MIN_ZERO_BANDWIDTHS} x), and dropping the zeros shifts the phase of y / u by at most {cost}; the scenarios on the physical train carry the zeros",
+                listed.join("; ")
             ),
         )),
     }

@@ -34,9 +34,87 @@ pub(crate) struct Elimination {
     /// N(s) = b_0 prod_k c_k(s): free of s unless a coupling on the path is damped.
     pub n: SPoly,
     pub steps: Vec<EliminationStep>,
-    /// One linear factor c_k(s) = c0 + c1 s of N per damped coupling on the path: a zero at
-    /// -c0 / c1, proven negative over the box.
+    /// One linear factor c_k(s) = c0 + c1 s of N per damped coupling between the input and the
+    /// output: a zero at -c0 / c1, proven negative over the box.
     pub zeros: Vec<ZeroFactor>,
+    /// With the output inside the chain (or on the input body): the factor A_out(s) of N, the
+    /// characteristic polynomial of the part of the chain beyond the output with the output
+    /// held fixed, its stability proven by Kharitonov's theorem over the box.
+    pub beyond: Option<Beyond>,
+}
+
+/// The sub-chain beyond the output: its polynomial (coefficients lowest degree first) and where
+/// it starts, for messages.
+#[derive(Clone, Debug)]
+pub(crate) struct Beyond {
+    pub poly: SPoly,
+    /// The bodies beyond the output, in chain order.
+    pub bodies: Vec<String>,
+}
+
+/// `x > 0`, false for NaN.
+fn positive(x: f64) -> bool {
+    x.partial_cmp(&0.0) == Some(std::cmp::Ordering::Greater)
+}
+
+/// Whether the real polynomial `c` (lowest degree first, positive leading coefficient) is
+/// Hurwitz, by the Routh array: every entry of its first column positive.
+fn routh_hurwitz(c: &[f64]) -> bool {
+    let d = c.len() - 1;
+    if d == 0 {
+        return positive(c[0]);
+    }
+    // Rows of the Routh array from the highest degree down.
+    let desc: Vec<f64> = c.iter().rev().copied().collect();
+    let mut r0: Vec<f64> = desc.iter().step_by(2).copied().collect();
+    let mut r1: Vec<f64> = desc.iter().skip(1).step_by(2).copied().collect();
+    if !positive(r0[0]) {
+        return false;
+    }
+    for _ in 0..d {
+        if !positive(r1.first().copied().unwrap_or(0.0)) {
+            return false;
+        }
+        let next: Vec<f64> = (0..r0.len().saturating_sub(1))
+            .map(|j| {
+                let b = r1.get(j + 1).copied().unwrap_or(0.0);
+                (r1[0] * r0[j + 1] - r0[0] * b) / r1[0]
+            })
+            .collect();
+        r0 = std::mem::replace(&mut r1, next);
+        if r1.is_empty() {
+            return true;
+        }
+    }
+    true
+}
+
+/// Kharitonov's theorem: the interval polynomial with coefficients `iv` (lowest degree first,
+/// leading interval positive) is Hurwitz for every coefficient choice iff its four Kharitonov
+/// polynomials are. `false` when a lower bound is not positive or a test fails.
+pub(crate) fn kharitonov(iv: &[(f64, f64)]) -> bool {
+    if iv.iter().any(|(lo, _)| !positive(*lo)) {
+        return false;
+    }
+    if iv.len() <= 3 {
+        // Degree 2 or less: positive coefficients suffice.
+        return true;
+    }
+    // Patterns over i mod 4: (lo, lo, hi, hi), (hi, hi, lo, lo), (lo, hi, hi, lo), (hi, lo, lo, hi).
+    let patterns: [[bool; 4]; 4] = [
+        [false, false, true, true],
+        [true, true, false, false],
+        [false, true, true, false],
+        [true, false, false, true],
+    ];
+    patterns.iter().all(|pat| {
+        let c: Vec<f64> = iv
+            .iter()
+            .enumerate()
+            .map(|(i, (lo, hi))| if pat[i % 4] { *hi } else { *lo })
+            .collect();
+        routh_hurwitz(&c)
+    })
 }
 
 /// A damped coupling's factor c0 + c1 s of the transfer function's numerator.
@@ -147,7 +225,7 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
         at(
             o,
             format!(
-                "{why}: {} {} not on the path from the input `{}` to the output `{}`; such bodies add zeros to the transfer function (internal dynamics), so the relative degree is below the order and the normal form (5) does not exist. Put the output at the far end of a chain from the input",
+                "{why}: {} {} not on the chain that runs from the input `{}` (output `{}`); gearforge reduces chains, with the input at one end and every body on one line, and branching trains are not supported",
                 names.join(", "),
                 if names.len() == 1 { "is" } else { "are" },
                 sys.coords[input],
@@ -164,16 +242,17 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
             ),
         ));
     }
-    // Walk the chain.
+    // Walk the chain from the input to its far end (the output may be anywhere on it).
     let mut path = vec![input];
     let mut prev: Option<usize> = None;
     let mut cur = input;
-    while cur != sys.output {
+    loop {
         let next: Vec<usize> = neighbours(cur)
             .into_iter()
             .filter(|k| Some(*k) != prev)
             .collect();
         match next.as_slice() {
+            [] => break,
             [k] if !path.contains(k) => {
                 prev = Some(cur);
                 cur = *k;
@@ -197,18 +276,6 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
                 ));
             }
         }
-    }
-    let beyond: Vec<&str> = neighbours(sys.output)
-        .into_iter()
-        .filter(|k| Some(*k) != prev)
-        .map(|k| sys.coords[k].as_str())
-        .collect();
-    if !beyond.is_empty() {
-        return Err(off_path_error(
-            beyond,
-            &sys.row_origin[sys.output],
-            "the output is not at the far end of the chain",
-        ));
     }
     let off: Vec<&str> = (0..n)
         .filter(|i| !path.contains(i))
@@ -236,6 +303,8 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
     }
 
     let m = path.len();
+    // The output's position on the chain (every coordinate is on it).
+    let out = path.iter().position(|c| *c == sys.output).unwrap_or(m - 1);
     let p = |a: usize, b: usize| &sys.rows[path[a]].p[path[b]];
     let iv = |poly: &Poly| poly.eval_interval(&|a| atom_interval(model, &sys.atoms, a));
     let err = |o: &Origin, e: ReduceError| at(o, e.to_string());
@@ -271,7 +340,9 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
                 ),
             ));
         }
-        if let [c0, c1] = ck.as_slice() {
+        // A damper between the input and the output is a zero of its own; one beyond the output
+        // is part of the sub-chain's polynomial A_out.
+        if let ([c0, c1], true) = (ck.as_slice(), k <= out) {
             let (s0, s1) = (iv(c0).sign(), iv(c1).sign());
             if s1.is_none() {
                 return Err(at(
@@ -357,7 +428,68 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
         }
         Ok((d, sp_scale(&d_of[0], b0)?))
     };
-    let (d, nn) = go().map_err(|e| err(origin, e))?;
+    let (d, mut nn) = go().map_err(|e| err(origin, e))?;
+    // The output inside the chain: y = q_out = A_out q_(m-1) / d_out, so
+    // N_y = b_0 A_out prod_(k <= out) c_k (d_0 / d_out = prod_(k <= out) c_k).
+    let mut beyond = None;
+    if out + 1 < m {
+        let go = || -> Result<SPoly, ReduceError> {
+            let mut num = sp_scale(&a_of[out], b0)?;
+            for ck in &c[1..=out] {
+                num = sp_mul(&num, ck)?;
+            }
+            Ok(num)
+        };
+        nn = go().map_err(|e| err(origin, e))?;
+        let mut poly = a_of[out].clone();
+        trim(&mut poly);
+        let bodies: Vec<String> = path[out + 1..]
+            .iter()
+            .map(|i| sys.coords[*i].clone())
+            .collect();
+        // Stability of the zeros of A_out: Kharitonov over the coefficients' intervals.
+        let out_origin = &sys.row_origin[sys.output];
+        let ivs: Vec<crate::expr::Interval> = poly
+            .iter()
+            .map(|p| {
+                super::structure::subdivided(model, &sys.atoms, &p.atoms(), &|v| p.eval_interval(v))
+            })
+            .collect();
+        let lead_sign = ivs.last().and_then(|l| l.sign());
+        let normalised: Option<Vec<(f64, f64)>> = lead_sign.map(|sg| {
+            ivs.iter()
+                .map(|i| {
+                    if sg > 0 {
+                        (i.lo(), i.hi())
+                    } else {
+                        (-i.hi(), -i.lo())
+                    }
+                })
+                .collect()
+        });
+        if !normalised.as_deref().is_some_and(kharitonov) {
+            return Err(at(
+                out_origin,
+                format!(
+                    "with the output `{}` inside the chain, y / u has the zeros of the part beyond it ({}) held at the output, the roots of {}; their stability over the parameter box cannot be proven (Kharitonov's four polynomials on the coefficients' intervals {}), so the internal dynamics may be unstable: track the far end, or narrow the ranges",
+                    sys.coords[sys.output],
+                    bodies.join(", "),
+                    poly.iter()
+                        .enumerate()
+                        .map(|(k, p)| format!("({})*s^{k}", p.to_expr(&sys.atoms)))
+                        .collect::<Vec<_>>()
+                        .join(" + "),
+                    ivs.iter()
+                        .map(|i| format!("[{:.4e}, {:.4e}]", i.lo(), i.hi()))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        }
+        beyond = Some(Beyond { poly, bodies });
+        // Steps express coordinates through the far end, not through y: not reported.
+        steps.clear();
+    }
     if d.len() < 2 {
         return Err(at(
             origin,
@@ -391,5 +523,46 @@ pub(crate) fn eliminate(model: &Model, sys: &System) -> Result<Elimination, Mode
         n: nn,
         steps,
         zeros,
+        beyond,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{kharitonov, routh_hurwitz};
+
+    #[test]
+    fn routh_hurwitz_separates_stable_from_unstable_cubics() {
+        // (s + 1)^3 = s^3 + 3 s^2 + 3 s + 1: Hurwitz. s^3 + s^2 + s + 2: a2 a1 = 1 < a0 = 2, not.
+        assert!(routh_hurwitz(&[1.0, 3.0, 3.0, 1.0]));
+        assert!(!routh_hurwitz(&[2.0, 1.0, 1.0, 1.0]));
+        // s^2 + 1 (roots on the imaginary axis) is not Hurwitz; s^4 + 2 s^3 + 3 s^2 + 2 s + 1 =
+        // (s^2 + s + 1)^2 is.
+        assert!(!routh_hurwitz(&[1.0, 0.0, 1.0]));
+        assert!(routh_hurwitz(&[1.0, 2.0, 3.0, 2.0, 1.0]));
+    }
+
+    #[test]
+    fn kharitonov_proves_a_family_only_when_every_member_is_stable() {
+        // (s^2 + s + 1)^2 with +-5 % on every coefficient: its four Kharitonov polynomials are
+        // Hurwitz.
+        let tight: Vec<(f64, f64)> = [1.0, 2.0, 3.0, 2.0, 1.0]
+            .iter()
+            .map(|c| (0.95 * c, 1.05 * c))
+            .collect();
+        assert!(kharitonov(&tight));
+        // s^4 + a3 s^3 + a2 s^2 + a1 s + a0 is Hurwitz iff (with positive coefficients)
+        // a3 a2 a1 > a1^2 + a3^2 a0: with a3 = 2, a2 = 3, a0 = 1 that is 6 a1 > a1^2 + 4, true
+        // at a1 = 2 and false at a1 = 6 (36 < 40). A family reaching a1 = 6 is not proven.
+        assert!(!kharitonov(&[
+            (1.0, 1.0),
+            (2.0, 6.0),
+            (3.0, 3.0),
+            (2.0, 2.0),
+            (1.0, 1.0)
+        ]));
+        // A lower bound of 0 is never proven.
+        assert!(!kharitonov(&[(0.0, 1.0), (1.0, 2.0), (1.0, 1.0)]));
+        assert!(kharitonov(&[(0.5, 1.0), (1.0, 2.0), (1.0, 1.0)]));
+    }
 }

@@ -26,7 +26,7 @@ mod structure;
 
 pub use frac::Frac;
 pub use report::{to_json, to_latex, to_text};
-pub use structure::{Coefficient, LumpedUnknown, NormalForm, Zero};
+pub use structure::{Coefficient, InternalZeros, LumpedUnknown, NormalForm, Zero};
 
 use crate::model::{Loc, Model, ModelError, ModelErrors, Plant};
 use thiserror::Error;

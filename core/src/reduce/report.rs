@@ -12,7 +12,9 @@
 //!   "equations": [{"coordinate", "text"}],
 //!   "steps": [{"coordinate", "from_equation_of", "terms": [{"derivative": k, "expr"}]}],
 //!   "relative_degree": r,       // n minus the number of zeros
-//!   "zeros": [{"coupling", "key", "expr", "nominal", "interval": [lo, hi]}]
+//!   "zeros": [{"coupling", "key", "expr", "nominal", "interval": [lo, hi]}],
+//!   "internal_zeros": null | {"bodies": [str], "coefficients": [{"expr", "nominal",
+//!                     "interval": [lo, hi]}]}   // the polynomial beyond an inner output
 //! }
 //! With zeros (damped couplings), y / u = theta_g prod_k (1 - s / z_k) / (s^n - sum_k
 //! theta_f[k] s^(k-1)): theta_f is exact and theta_g is the numerator's value at s = 0.
@@ -103,6 +105,14 @@ pub fn to_json(d: &Derivation) -> String {
             "nominal": num(z.nominal),
             "interval": interval(&z.interval),
         })).collect::<Vec<_>>(),
+        "internal_zeros": nf.internal.as_ref().map(|z| json!({
+            "bodies": z.bodies,
+            "coefficients": z.coefficients.iter().map(|(e, v, iv)| json!({
+                "expr": e.to_string(),
+                "nominal": num(*v),
+                "interval": interval(iv),
+            })).collect::<Vec<_>>(),
+        })),
     });
     let mut s = serde_json::to_string_pretty(&v).unwrap_or_default();
     s.push('\n');
@@ -181,6 +191,20 @@ pub fn to_text(d: &Derivation) -> String {
         out.push_str(&line(format!("theta_f[{}]", k + 1), c));
     }
     out.push_str(&line("theta_g".into(), &nf.theta_g));
+    if let Some(z) = &nf.internal {
+        out.push_str(&format!(
+            "\nzeros of y / u beyond the output (relative degree {} < {}): the roots of A(s) = sum_k a_k s^k, the part of the chain beyond the output ({}) held at the output; stable over the box (Kharitonov)\n",
+            nf.relative_degree(),
+            nf.order,
+            z.bodies.join(", ")
+        ));
+        for (k, (e, v, iv)) in z.coefficients.iter().enumerate() {
+            out.push_str(&format!(
+                "  a_{k} = {e}, nominal {v:.6e}, interval {}\n",
+                fmt_iv(iv)
+            ));
+        }
+    }
     if !nf.zeros.is_empty() {
         out.push_str(&format!(
             "\nzeros of y / u (relative degree {} < {}): y / u = theta_g prod_k (1 - s/z_k) / (s^{} - sum_k theta_f[k] s^(k-1))\n",
@@ -305,6 +329,28 @@ pub fn to_latex(d: &Derivation) -> String {
         "  \\theta_g &= {}\n\\end{{align*}}\n",
         nf.theta_g.expr.to_latex()
     ));
+    if let Some(z) = &nf.internal {
+        out.push_str(&format!(
+            "\\paragraph{{Zeros beyond the output}} Relative degree {} $<$ {}: the roots of $A(s) = \\sum_k a_k s^k$ (the bodies {} held at the output), stable over the box, with\n\\begin{{align*}}\n",
+            nf.relative_degree(),
+            nf.order,
+            z.bodies.join(", ")
+        ));
+        for (k, (e, _, iv)) in z.coefficients.iter().enumerate() {
+            let end = if k + 1 < z.coefficients.len() {
+                " \\\\"
+            } else {
+                ""
+            };
+            out.push_str(&format!(
+                "  a_{{{k}}} &= {} \\in [{:.4e}, {:.4e}]{end}\n",
+                e.to_latex(),
+                iv.lo(),
+                iv.hi()
+            ));
+        }
+        out.push_str("\\end{align*}\n");
+    }
     if !nf.zeros.is_empty() {
         out.push_str(&format!(
             "\\paragraph{{Zeros}} Relative degree {} $<$ {}: $y/u = \\theta_g \\prod_k (1 - s/z_k) / (s^{{{}}} - \\sum_k \\theta_{{f,k}} s^{{k-1}})$ with\n\\begin{{align*}}\n",

@@ -80,6 +80,20 @@ pub struct Zero {
     pub exact: Frac,
 }
 
+/// The zeros of y / u contributed by the part of the chain beyond an output inside it (or on
+/// the input body): the roots of that sub-chain's characteristic polynomial with the output
+/// held fixed (anti-resonances), proven stable over the box by Kharitonov's theorem.
+#[derive(Clone, Debug)]
+pub struct InternalZeros {
+    /// The bodies beyond the output, in chain order.
+    pub bodies: Vec<String>,
+    /// The polynomial's coefficients, lowest degree first: simplified expression, nominal value
+    /// and interval over the box.
+    pub coefficients: Vec<(Expr, f64, Interval)>,
+    /// The exact coefficients.
+    pub exact: Vec<Frac>,
+}
+
 /// The uncertain normal form (5): `x_k' = x_{k+1}`, `x_n' = sum_k theta_f[k] x_k + theta_g u + d`.
 #[derive(Clone, Debug)]
 pub struct NormalForm {
@@ -104,6 +118,8 @@ pub struct NormalForm {
     /// theta_f is exact and theta_g is the numerator's value at s = 0, and the relative degree is
     /// n minus the number of zeros.
     pub zeros: Vec<Zero>,
+    /// With the output inside the chain: the zeros of the part beyond it (their polynomial).
+    pub internal: Option<InternalZeros>,
 }
 
 /// The value of an atom at the nominal parameters.
@@ -262,6 +278,25 @@ pub(crate) fn build(
             expr,
             nominal,
             interval,
+            exact,
+        });
+    }
+    if let Some(b) = &elim.beyond {
+        let origin = &sys.row_origin[sys.output];
+        let e = |e: ReduceError| super::located(model, origin.loc, &origin.key, e.to_string());
+        let mut coefficients = Vec::new();
+        let mut exact = Vec::new();
+        for p in &b.poly {
+            let f = Frac::poly(p.clone());
+            let expr = simplify::simplify(&f, &nf.atoms).map_err(e)?;
+            let nominal = f.eval(&|a| atom_nominal(model, &nf.atoms, a));
+            let interval = subdivided(model, &nf.atoms, &f.atoms(), &|v| f.eval_interval(v));
+            coefficients.push((expr, nominal, interval));
+            exact.push(f);
+        }
+        nf.internal = Some(InternalZeros {
+            bodies: b.bodies.clone(),
+            coefficients,
             exact,
         });
     }
@@ -453,13 +488,31 @@ fn finish(
         lumped,
         atoms,
         zeros: Vec::new(),
+        internal: None,
     })
 }
 
 impl NormalForm {
     /// The relative degree of y / u: the order minus the number of zeros.
     pub fn relative_degree(&self) -> usize {
-        self.order - self.zeros.len()
+        let internal = self
+            .internal
+            .as_ref()
+            .map_or(0, |z| z.coefficients.len().saturating_sub(1));
+        self.order - self.zeros.len() - internal
+    }
+
+    /// The number of zeros of y / u.
+    pub fn zero_count(&self) -> usize {
+        self.order - self.relative_degree()
+    }
+
+    /// The value of an exact form at the parameter values `value` gives.
+    pub fn eval_exact(&self, f: &Frac, value: &dyn Fn(&str) -> Option<f64>) -> f64 {
+        f.eval(&|a: AtomId| match self.atoms.kind(a) {
+            AtomKind::Opaque { expr, .. } => expr.eval(value).unwrap_or(f64::NAN),
+            _ => value(self.atoms.name(a)).unwrap_or(f64::NAN),
+        })
     }
 
     /// The exact coefficients (theta_f, theta_g) at the parameter values `value` gives.

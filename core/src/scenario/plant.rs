@@ -45,12 +45,12 @@ impl PlantRecipe {
     pub(crate) fn new(sc: &Scenario, d: &Derivation) -> Result<PlantRecipe, PlantError> {
         let nf = &d.normal_form;
         Ok(match sc.plant {
-            PlantKind::NormalForm if !nf.zeros.is_empty() => {
+            PlantKind::NormalForm if nf.zero_count() > 0 => {
                 return Err((
                     "plant",
                     format!(
-                        "the normal-form plant has no zeros, and this train's y / u has {} (damped couplings): it would not be the train; use `plant: physical`",
-                        nf.zeros.len()
+                        "the normal-form plant has no zeros, and this train's y / u has {}: it would not be the train; use `plant: physical`",
+                        nf.zero_count()
                     ),
                 ));
             }

@@ -90,13 +90,6 @@ pub(crate) fn rows_a() -> Vec<Row> {
             "two different bodies, but both ends are `w1`",
         ),
         row(
-            "input == output",
-            edit(TRAIN, "output: w2", "output: w1"),
-            (14, "w1"),
-            "train.output",
-            "nothing to derive",
-        ),
-        row(
             "negative inertia (value)",
             edit(TRAIN, "J1: { value: 1 }", "J1: { value: -1 }"),
             (9, "J1"),

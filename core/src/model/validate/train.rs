@@ -124,18 +124,6 @@ impl Ctx<'_> {
                 ok = false;
             }
         }
-        if t.input.value == t.output.value && exists(&t.input.value) {
-            self.err(
-                loc_of(&t.output),
-                "train.output",
-                format!(
-                    "the output is the input body `{}`: there is nothing to derive; track another \
-                     body",
-                    t.input.value
-                ),
-            );
-            ok = false;
-        }
         let start = names.iter().position(|b| *b == t.input.value);
         if let (Some(start), true) = (start, ends_ok) {
             let mut seen = vec![false; names.len()];
