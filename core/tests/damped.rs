@@ -67,32 +67,38 @@ fn add(a: &[f64], b: &[f64]) -> Vec<f64> {
 fn a_damped_shaft_gives_the_closed_form_transfer_function() {
     // J1 phi1'' + b1 phi1' + (c(s) / i)(phi1 / i - phi2) = u and
     // J2 phi2'' + b2 phi2' - c(s)(phi1 / i - phi2) = 0, c(s) = k + d s, give
-    // [i^2 P1 (c + P2) + c P2] y = i c u with P_j = J_j s^2 + b_j s: the zero is -k/d.
+    // [i^2 P1 (c + P2) + c P2] y = i c u with P_j = J_j s^2 + b_j s: the zero is -k/d. Without
+    // the damper (d = 0) the same closed form holds, with no zero.
+    let undamped = GEARED.replace(", damping: d }", " }");
+    for (text, dd) in [(GEARED.to_owned(), 2.0), (undamped, 0.0)] {
+        let m = load_str(&text, "damped.yaml").unwrap();
+        let d = derive(&m).unwrap();
+        let nf = &d.normal_form;
+        assert_eq!(nf.order, 4);
+        assert_eq!(nf.relative_degree(), if dd > 0.0 { 3 } else { 4 });
+        for k in [500.0, 800.0, 1200.0] {
+            let v = |s: &str| match s {
+                "k" => Some(k),
+                _ => m.parameters.get(s).map(|p| p.nominal()),
+            };
+            let p = |s: &str| v(s).unwrap();
+            let (j1, j2, b1, b2, i) = (p("J1"), p("J2"), p("b1"), p("b2"), p("i"));
+            let (p1, p2, c) = ([0.0, b1, j1], [0.0, b2, j2], [k, dd]);
+            let den = add(&mul(&[i * i], &mul(&p1, &add(&c, &p2))), &mul(&c, &p2));
+            let lead = den[4];
+            let (f, g) = nf.eval_at(&v);
+            for (kk, fk) in f.iter().enumerate() {
+                assert!(
+                    close(*fk, -den[kk] / lead, 1e-12),
+                    "d {dd}, k {k}: theta_f {f:?} vs {den:?}"
+                );
+            }
+            assert!(close(g, i * k / lead, 1e-12), "d {dd}, k {k}: theta_g {g}");
+        }
+    }
     let m = load_str(GEARED, "damped.yaml").unwrap();
     let d = derive(&m).unwrap();
     let nf = &d.normal_form;
-    assert_eq!(nf.order, 4);
-    assert_eq!(nf.relative_degree(), 3);
-    assert_eq!(nf.zeros.len(), 1);
-    for k in [500.0, 800.0, 1200.0] {
-        let v = |s: &str| match s {
-            "k" => Some(k),
-            _ => m.parameters.get(s).map(|p| p.nominal()),
-        };
-        let p = |s: &str| v(s).unwrap();
-        let (j1, j2, b1, b2, i, dd) = (p("J1"), p("J2"), p("b1"), p("b2"), p("i"), p("d"));
-        let (p1, p2, c) = ([0.0, b1, j1], [0.0, b2, j2], [k, dd]);
-        let den = add(&mul(&[i * i], &mul(&p1, &add(&c, &p2))), &mul(&c, &p2));
-        let lead = den[4];
-        let (f, g) = nf.eval_at(&v);
-        for (kk, fk) in f.iter().enumerate() {
-            assert!(
-                close(*fk, -den[kk] / lead, 1e-12),
-                "k {k}: theta_f {f:?} vs {den:?}"
-            );
-        }
-        assert!(close(g, i * k / lead, 1e-12), "k {k}: theta_g {g}");
-    }
     let z = &nf.zeros[0];
     assert!(close(z.nominal, -800.0 / 2.0, 1e-12), "{}", z.nominal);
     // The box: k in [500, 1200] and d = 2, so z in [-600, -250], with the upper end negative.
@@ -153,6 +159,15 @@ fn damping_that_may_vanish_is_refused_at_its_coupling() {
     let e = derive(&m).unwrap_err();
     let hit = e.iter().find(|x| x.key == "train.couplings[0]").unwrap();
     assert!(hit.message.contains("not provably non-zero"), "{hit}");
+    assert_eq!(hit.loc.line, shaft_line(), "{hit}");
+    // The ratio, like a rigid mesh's, must not be zero anywhere in the box.
+    let text = GEARED.replace("i: { value: 12.5 }", "i: { nominal: 1, range: [-1, 2] }");
+    let e = load_str(&text, "damped.yaml").unwrap_err();
+    let hit = e
+        .iter()
+        .find(|x| x.key == "train.couplings[0].ratio")
+        .unwrap();
+    assert!(hit.message.contains("must not be zero"), "{hit}");
     assert_eq!(hit.loc.line, shaft_line(), "{hit}");
 }
 
