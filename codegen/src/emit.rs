@@ -168,6 +168,8 @@ pub struct View {
     pub uses_tanh: bool,
     /// The design's numbers, one `quantity: value` line each.
     pub design_notes: Vec<String>,
+    /// The design neglects zeros: x is the reduced form's state.
+    pub reduced: bool,
     /// The K-filter estimator, when the step takes one sensor reading instead of the state.
     pub estimator: Option<EstimatorView>,
     /// The reference filter's update statements (its order is n + 1), without indentation.
@@ -251,6 +253,7 @@ impl View {
             needs_math: ir.uses_tanh() || ir.has_infinite_constant(),
             uses_tanh: ir.uses_tanh(),
             design_notes: ir.design_notes.clone(),
+            reduced: ir.reduced,
             reference_filter: ir
                 .reference_filter
                 .as_ref()

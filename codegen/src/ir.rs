@@ -324,6 +324,9 @@ pub struct ControllerIr {
     pub estimator: Option<EstimatorIr>,
     /// The reference filter's update (its order is n + 1), when the design has one.
     pub reference_filter: Option<Vec<Assign>>,
+    /// Whether the design neglects zeros of y / u (`controller.zeros: neglect`): the state the
+    /// step takes is then the reduced form's (documentation).
+    pub reduced: bool,
 }
 
 /// Checks that `name` is a symbol prefix the generated code may use: `[a-z][a-z0-9_]*`, at

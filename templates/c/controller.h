@@ -6,6 +6,11 @@
  * and the sensor reading meas[0] = y (rad); hold the returned u until the next sample.
  * The state x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of
  * order {{ e.order }} fed with y and the u applied (their poles are in the design below).
+{%- else if v.reduced %}
+ * and the measured x = (y~, y~', ..., y~^({{ v.n_minus_1 }})), the state of the reduced form this
+ * design is made for: y~ = (N(0) / N(s)) y, the output with its neglected zeros divided out
+ * (`controller.zeros: neglect`, gearforge's docs/method.md 2.4); not y's own derivatives, which
+ * beyond the relative degree depend on u. Hold the returned u until the next sample.
 {%- else %}
  * and the measured x = (y, y', ..., y^({{ v.n_minus_1 }})); hold the returned u until the next sample.
 {%- endif %}

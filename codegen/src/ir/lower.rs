@@ -419,6 +419,7 @@ impl ControllerIr {
             .collect();
         Ok(ControllerIr {
             design_notes,
+            reduced: d.relative_degree < d.order,
             prefix: d.model.clone(),
             precision,
             n,

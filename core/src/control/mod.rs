@@ -145,6 +145,9 @@ pub struct Design {
     /// The state estimator when the model has `sensors` (the step then takes the sensor reading
     /// instead of the state).
     pub estimator: Option<EstimatorDesign>,
+    /// The relative degree of y / u: below `order` when the design neglects zeros
+    /// (`controller.zeros: neglect`); the measured state is then the reduced form's.
+    pub relative_degree: usize,
 }
 
 impl Design {
@@ -707,5 +710,6 @@ pub fn design(
         warnings,
         estimator,
         reference_filter,
+        relative_degree: nf.relative_degree(),
     })
 }
