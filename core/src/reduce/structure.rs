@@ -1,10 +1,12 @@
 //! The normal form (5) and its unknown-parameter structure.
 //!
 //! Every coefficient is classified known (only known parameters: computed, not adapted) or
-//! unknown, and written as an affine function of the fewest lumped unknowns, the distinct
-//! monomials in the unknown parameters: `theta = k_0 + sum_j k_j lambda_j` with every `k`
-//! known. Nominal values come from the nominal parameters; intervals enclose every value over
-//! the parameter ranges (the tighter of the exact and the simplified form's enclosures).
+//! unknown, and written as an affine function of the lumped unknowns, the distinct monomials in
+//! the unknown parameters: `theta = k_0 + sum_j k_j lambda_j` with every `k` known. They are not
+//! always the fewest: their number can exceed the rank of the coefficient-by-monomial matrix
+//! (and even the number of unknown coefficients). Nominal values come from the nominal
+//! parameters; intervals enclose every value over the parameter ranges (the tightest of the
+//! exact form's sub-box enclosure, the affine form's and the simplified form's).
 
 use super::ReduceError;
 use super::chain::Elimination;
