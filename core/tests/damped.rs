@@ -259,3 +259,45 @@ fn a_collocated_output_has_the_anti_resonance_as_zeros() {
     let hit = e.iter().find(|x| x.key == "sensors").unwrap();
     assert!(hit.message.contains("anti-resonances"), "{hit}");
 }
+
+/// An `equations` plant with a damper across the spring derives its zero, and its physical
+/// scenario is refused: that plant measures y's own derivatives, not the reduced state.
+#[test]
+fn an_equations_plant_with_zeros_is_refused_as_a_physical_scenario() {
+    let text = r#"
+name: eq_damped
+description: "two inertias, a damped spring between them"
+parameters:
+  J1: { value: 0.02 }
+  J2: { value: 1.5 }
+  d: { value: 2.0 }
+  k: { nominal: 800, range: [500, 1200] }
+equations:
+  coordinates: [p1, p2]
+  input: u
+  output: p2
+  equations:
+    - "J1*p1'' + d*(p1' - p2') + k*(p1 - p2) = u"
+    - "J2*p2'' - d*(p1' - p2') - k*(p1 - p2) = 0"
+disturbance: { bound: 0.1 }
+controller:
+  bandwidth: 2
+  sample_time: 0.001
+  zeros: neglect
+scenarios:
+  s:
+    duration: 1
+    reference: { kind: sine, amplitude: 1, frequency: 1 }
+    plant: physical
+"#;
+    let m = load_str(text, "eq.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    assert_eq!(d.normal_form.relative_degree(), 3);
+    assert!(close(d.normal_form.zeros[0].nominal, -400.0, 1e-12));
+    let e = gearforge_core::scenario::setup(&m, &d, "s").unwrap_err();
+    let hit = e.iter().find(|x| x.key == "scenarios.s.plant").unwrap();
+    assert!(
+        hit.message.contains("describe the plant as a `train`"),
+        "{hit}"
+    );
+}

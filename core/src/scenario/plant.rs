@@ -58,6 +58,17 @@ impl PlantRecipe {
                 theta_f: nf.theta_f.iter().map(|c| c.expr.clone()).collect(),
                 theta_g: nf.theta_g.expr.clone(),
             },
+            // The equations plant reports y's own derivatives (C A^k z), which are not the
+            // reduced form's state when y / u has zeros.
+            PlantKind::Physical if d.train.is_none() && nf.zero_count() > 0 => {
+                return Err((
+                    "plant",
+                    format!(
+                        "y / u has {} zeros, and an `equations` plant measures y's own derivatives, not the reduced form's state the design needs; describe the plant as a `train`",
+                        nf.zero_count()
+                    ),
+                ));
+            }
             PlantKind::Physical if d.train.is_none() => match &d.linear {
                 Some(lin) => PlantRecipe::Linear(lin.clone()),
                 None => {
