@@ -301,12 +301,7 @@ fn generated_rust_handles_non_finite_inputs_like_the_reference() {
 #[test]
 fn the_generated_rust_reference_filter_is_the_reference_bit_for_bit() {
     use two_wheel_encoder_f64 as g;
-    let l = common::load(&common::root().join("models/two_wheel_encoder.yaml"));
-    let rf = l
-        .design
-        .reference_filter
-        .clone()
-        .expect("a reference filter");
+    let (_, rf) = common::encoder_reference_filter();
     let mut want = gearforge::core::control::reference_filter::ReferenceFilter::new(rf);
     let mut got = g::ReferenceFilter::default();
     let mut w = [0.0; 5];

@@ -152,12 +152,7 @@ fn generated_c_is_clean_under_address_and_undefined_behaviour_sanitizers() {
 
 #[test]
 fn the_generated_c_reference_filter_is_the_reference_bit_for_bit() {
-    let l = common::load(&common::root().join("models/two_wheel_encoder.yaml"));
-    let rf = l
-        .design
-        .reference_filter
-        .clone()
-        .expect("a reference filter");
+    let (l, rf) = common::encoder_reference_filter();
     let files = l.generate(&gearforge::codegen::backend::C, Precision::F64);
     let dir = tempfile::tempdir().expect("temp dir");
     gearforge::codegen::write_files(dir.path(), &files).expect("write");

@@ -82,6 +82,20 @@ pub fn models() -> Vec<Loaded> {
 /// Both precisions.
 pub const PRECISIONS: [Precision; 2] = [Precision::F64, Precision::F32];
 
+/// two_wheel_encoder.yaml, the shipped model with a reference filter, and its filter design.
+pub fn encoder_reference_filter() -> (
+    Loaded,
+    gearforge::core::control::reference_filter::ReferenceFilterDesign,
+) {
+    let l = load(&root().join("models/two_wheel_encoder.yaml"));
+    let rf = l
+        .design
+        .reference_filter
+        .clone()
+        .expect("a reference filter");
+    (l, rf)
+}
+
 /// The set-points the reference-filter tests feed at sample k: rest, a unit step at sample 100,
 /// then from sample 8000 a moving set-point (the C driver in sil.rs computes the same).
 pub fn set_point(k: usize) -> f64 {

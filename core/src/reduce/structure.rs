@@ -140,16 +140,28 @@ pub(crate) fn atom_nominal(model: &Model, atoms: &Atoms, a: AtomId) -> f64 {
 
 /// The interval of an atom over the parameter ranges.
 pub(crate) fn atom_interval(model: &Model, atoms: &Atoms, a: AtomId) -> Interval {
-    let range = |s: &str| {
-        model.parameters.get(s).map(|p| {
-            let (lo, hi) = p.range();
-            Interval::new(lo, hi)
-        })
-    };
+    atom_interval_in(atoms, a, &|s| parameter_range(model, s))
+}
+
+/// A parameter's range over the box.
+fn parameter_range(model: &Model, name: &str) -> Option<Interval> {
+    model.parameters.get(name).map(|p| {
+        let (lo, hi) = p.range();
+        Interval::new(lo, hi)
+    })
+}
+
+/// The interval of an atom when the parameters range over `range` (a parameter's own range, an
+/// opaque sub-expression's enclosure over them).
+fn atom_interval_in(
+    atoms: &Atoms,
+    a: AtomId,
+    range: &dyn Fn(&str) -> Option<Interval>,
+) -> Interval {
     match atoms.kind(a) {
         AtomKind::Param { .. } => range(atoms.name(a)).unwrap_or_else(Interval::entire),
         AtomKind::Opaque { expr, .. } => expr
-            .eval_interval(&range)
+            .eval_interval(range)
             .unwrap_or_else(|_| Interval::entire()),
         _ => Interval::entire(),
     }
@@ -223,21 +235,8 @@ pub(crate) fn subdivided(
             };
             Some(Interval::new(start, end))
         };
-        let range = |s: &str| {
-            piece(s).or_else(|| {
-                model.parameters.get(s).map(|p| {
-                    let (lo, hi) = p.range();
-                    Interval::new(lo, hi)
-                })
-            })
-        };
-        let iv = f(&|a| match atoms.kind(a) {
-            AtomKind::Param { .. } => range(atoms.name(a)).unwrap_or_else(Interval::entire),
-            AtomKind::Opaque { expr, .. } => expr
-                .eval_interval(&range)
-                .unwrap_or_else(|_| Interval::entire()),
-            _ => Interval::entire(),
-        });
+        let range = |s: &str| piece(s).or_else(|| parameter_range(model, s));
+        let iv = f(&|a| atom_interval_in(atoms, a, &range));
         if iv.lo().is_nan() || iv.hi().is_nan() || iv.lo() > iv.hi() {
             return whole;
         }
@@ -527,11 +526,11 @@ impl NormalForm {
     /// assert_eq!(f, vec![0.0, 1.0, 1.0, 1.0]);
     /// ```
     pub fn eval_at(&self, value: &dyn Fn(&str) -> Option<f64>) -> (Vec<f64>, f64) {
-        let atom = |a: AtomId| match self.atoms.kind(a) {
-            AtomKind::Opaque { expr, .. } => expr.eval(value).unwrap_or(f64::NAN),
-            _ => value(self.atoms.name(a)).unwrap_or(f64::NAN),
-        };
-        let f = self.theta_f.iter().map(|c| c.exact.eval(&atom)).collect();
-        (f, self.theta_g.exact.eval(&atom))
+        let f = self
+            .theta_f
+            .iter()
+            .map(|c| self.eval_exact(&c.exact, value))
+            .collect();
+        (f, self.eval_exact(&self.theta_g.exact, value))
     }
 }

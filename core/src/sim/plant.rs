@@ -550,11 +550,6 @@ impl PhysicalTrain {
     pub fn relative_degree(&self) -> Option<usize> {
         self.relative_degree
     }
-
-    /// Whether the measured state is the reduced form's (relative degree below n).
-    pub fn is_reduced(&self) -> bool {
-        self.reduced
-    }
 }
 
 impl Plant for PhysicalTrain {
