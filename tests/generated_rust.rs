@@ -26,6 +26,7 @@ gearforge::controller!(mod robot_joint_f32 = "models/robot_joint.yaml", precisio
 gearforge::controller!(mod robot_joint_f64 = "models/robot_joint.yaml");
 gearforge::controller!(mod three_body_f32 = "models/three_body.yaml", precision = f32);
 gearforge::controller!(mod three_body_f64 = "models/three_body.yaml");
+gearforge::controller!(mod three_body_encoder_f64 = "models/three_body_encoder.yaml");
 gearforge::controller!(mod two_wheel_f32 = "models/two_wheel.yaml", precision = f32);
 gearforge::controller!(mod two_wheel_f64 = "models/two_wheel.yaml");
 gearforge::controller!(mod two_wheel_encoder_f64 = "models/two_wheel_encoder.yaml");
@@ -38,6 +39,7 @@ gearforge::controller!(mod two_wheel_motor_f32 = "models/two_wheel_motor.yaml", 
 gearforge::controller!(mod two_wheel_motor_f64 = "models/two_wheel_motor.yaml");
 gearforge::controller!(mod vcm2012_f32 = "models/vcm2012.yaml", precision = f32);
 gearforge::controller!(mod vcm2012_f64 = "models/vcm2012.yaml");
+gearforge::controller!(mod vcm2012_output_f64 = "models/vcm2012_output.yaml");
 
 /// The module names above, `<model>_<precision>`.
 const MODULES: &[&str] = &[
@@ -49,6 +51,7 @@ const MODULES: &[&str] = &[
     "robot_joint_f64",
     "three_body_f32",
     "three_body_f64",
+    "three_body_encoder_f64",
     "two_wheel_f32",
     "two_wheel_f64",
     "two_wheel_encoder_f64",
@@ -58,6 +61,7 @@ const MODULES: &[&str] = &[
     "two_wheel_motor_f64",
     "vcm2012_f32",
     "vcm2012_f64",
+    "vcm2012_output_f64",
 ];
 
 /// Replays a recording through a generated controller (module `$m`, struct `$t`, real `$r`).
@@ -111,6 +115,9 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         }
         "three_body_f32" => replay_with!(three_body_f32, ThreeBodyController, f32, rec),
         "three_body_f64" => replay_with!(three_body_f64, ThreeBodyController, f64, rec),
+        "three_body_encoder_f64" => {
+            replay_with!(three_body_encoder_f64, ThreeBodyEncoderController, f64, rec)
+        }
         "two_wheel_f32" => replay_with!(two_wheel_f32, TwoWheelController, f32, rec),
         "two_wheel_f64" => replay_with!(two_wheel_f64, TwoWheelController, f64, rec),
         "two_wheel_encoder_f64" => {
@@ -134,6 +141,9 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         }
         "vcm2012_f32" => replay_with!(vcm2012_f32, Vcm2012Controller, f32, rec),
         "vcm2012_f64" => replay_with!(vcm2012_f64, Vcm2012Controller, f64, rec),
+        "vcm2012_output_f64" => {
+            replay_with!(vcm2012_output_f64, Vcm2012OutputController, f64, rec)
+        }
         other => panic!("no generated module {other}: add it to tests/generated_rust.rs"),
     }
 }

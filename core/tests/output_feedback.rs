@@ -351,3 +351,66 @@ fn a_sensor_read_one_sample_late_costs_one_sample_of_lag() {
     let e = load_str(&plain, "plain.yaml").unwrap_err().to_string();
     assert!(e.contains("needs `sensors:`"), "{e}");
 }
+
+#[test]
+fn three_body_tracks_within_twenty_counts_from_one_load_encoder_with_backlash_over_the_box() {
+    // models/three_body_encoder.yaml: the order-6 train read by one 2^17-count load encoder,
+    // with the mesh's backlash and Coulomb friction, the shaft stiffness at nominal and at
+    // both ends of its range; the design is at nominal. The full-state law of three_body.yaml
+    // (20 rad/s) leaves about 0.1 rad on these scenarios.
+    let src = include_str!("../../models/three_body_encoder.yaml");
+    let m = load_str(src, "three_body_encoder.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let count = std::f64::consts::TAU / COUNTS;
+    for name in ["coulomb_step", "rough_step", "rough_sine", "sine"] {
+        let base = setup(&m, &d, name).unwrap();
+        assert!(base.design.estimator.is_some());
+        for k_s in [350.0, 500.0, 650.0] {
+            let truth = std::collections::BTreeMap::from([("k_s".to_owned(), k_s)]);
+            let mut s = base.with_truth(&truth).unwrap();
+            let t = s.run_reference(1).unwrap();
+            assert!(t.diverged_at.is_none(), "{name} k_s {k_s}");
+            let late = t.metrics.max_abs_e_after_settle;
+            // Measured: rough_sine 3.1e-4 .. 6.7e-4 rad (6.6 .. 14 counts), rough_step
+            // 6.1e-5 .. 1.9e-4, coulomb_step 6.6e-5 .. 7.5e-5, sine 2.6e-5 .. 2.9e-5.
+            assert!(
+                late <= 20.0 * count,
+                "{name}, k_s {k_s}: |e| after settling {late:e} rad = {:.1} counts",
+                late / count
+            );
+            assert!(
+                t.metrics.max_abs_u <= 0.5,
+                "{name}: {}",
+                t.metrics.max_abs_u
+            );
+        }
+    }
+}
+
+#[test]
+fn the_papers_example_converges_from_a_quantised_y_alone() {
+    // models/vcm2012_output.yaml: the open-loop unstable normal form of the paper, the
+    // estimates starting at 0 (theta_g at 1), the plant disturbed by the paper's uniform noise
+    // of bound 0.1, the controller given y quantised to 2^24 counts and never x2 .. x4. With
+    // the state given the same scenarios settle to 1.5e-6.
+    let src = include_str!("../../models/vcm2012_output.yaml");
+    let m = load_str(src, "vcm2012_output.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    for name in ["paper", "paper_time_varying", "zero_start"] {
+        let mut s = setup(&m, &d, name).unwrap();
+        assert!(s.design.estimator.is_some());
+        let t = s.run_reference(10).unwrap();
+        assert!(t.diverged_at.is_none(), "{name}");
+        let late = t.metrics.max_abs_e_after_settle;
+        // Measured 2.4e-6, 1.6e-6, 1.6e-6 after 35 s (50 s).
+        assert!(late < 1e-5, "{name}: {late:e}");
+    }
+    // A 2^17-count sensor is too coarse for this plant: the loop is lost (measured: every
+    // scenario diverges), and the verdict says so rather than "ok".
+    let coarse = src.replace("counts_per_rev: 16777216", "counts_per_rev: 131072");
+    let m = load_str(&coarse, "coarse.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let mut s = setup(&m, &d, "paper").unwrap();
+    let t = s.run_reference(10).unwrap();
+    assert!(t.diverged_at.is_some());
+}
