@@ -1,10 +1,11 @@
 //! The normal form (5) and its unknown-parameter structure.
 //!
 //! Every coefficient is classified known (only known parameters: computed, not adapted) or
-//! unknown, and written as an affine function of the lumped unknowns, the distinct monomials in
-//! the unknown parameters: `theta = k_0 + sum_j k_j lambda_j` with every `k` known. They are not
-//! always the fewest: their number can exceed the rank of the coefficient-by-monomial matrix
-//! (and even the number of unknown coefficients). Nominal values come from the nominal
+//! unknown, and written as an affine function of the lumped unknowns: `theta = k_0 + sum_j k_j
+//! lambda_j` with every `k` known. The lumped unknowns are the distinct monomials in the unknown
+//! parameters, unless they outnumber the rank of the coefficient-by-monomial matrix: then they
+//! are that many of the unknown coefficients themselves (`minimal_basis`), so there are never
+//! more than the unknown coefficients. Nominal values come from the nominal
 //! parameters; intervals enclose every value over the parameter ranges (the tightest of the
 //! exact form's sub-box enclosure, the affine form's and the simplified form's).
 
@@ -45,12 +46,14 @@ impl Coefficient {
     }
 }
 
-/// A lumped unknown: a monomial in the unknown parameters.
+/// A lumped unknown: a monomial in the unknown parameters, or, when the monomials outnumber
+/// the rank of the coefficient-by-monomial matrix, one of the coefficients themselves.
 #[derive(Clone, Debug)]
 pub struct LumpedUnknown {
-    /// Identifier (`kappa`, or the parameter's name when it is a single parameter).
+    /// Identifier (`kappa`, the parameter's name when it is a single parameter, or the
+    /// coefficient's name, `theta_f3`, `theta_g`).
     pub name: String,
-    /// The monomial.
+    /// The monomial or coefficient, in the parameters.
     pub expr: Expr,
     /// Value at the nominal parameters.
     pub nominal: f64,
@@ -58,8 +61,8 @@ pub struct LumpedUnknown {
     pub interval: Interval,
     /// The sign, when the interval proves it.
     pub sign: Option<i8>,
-    /// The exact monomial.
-    pub mono: Mono,
+    /// The exact form.
+    pub exact: Frac,
 }
 
 /// A zero of the transfer function y / u, from one damped coupling on the path from the input
@@ -409,7 +412,7 @@ fn finish(
             nominal,
             interval,
             sign: interval.sign(),
-            mono: m.clone(),
+            exact: Frac::poly(p),
         });
     }
     let coefficient =
@@ -475,7 +478,8 @@ fn finish(
     for k in 0..n {
         theta_f.push(coefficient(&atoms, &exact_f[k], &affine_src[k])?);
     }
-    let theta_g = coefficient(&atoms, &exact_g, &affine_src[n])?;
+    let mut theta_g = coefficient(&atoms, &exact_g, &affine_src[n])?;
+    minimal_basis(model, &mut theta_f, &mut theta_g, &mut lumped);
     let states = (0..n)
         .map(|k| format!("{output}{}", "'".repeat(k)))
         .collect();
@@ -491,6 +495,212 @@ fn finish(
         zeros: Vec::new(),
         internal: None,
     })
+}
+
+/// The relative size below which a coefficient's row of the coefficient-by-monomial matrix
+/// counts as a combination of the rows chosen before it (the rows are scaled to a largest
+/// entry of 1; a structural dependency leaves a residual of rounding size, 1e-15).
+pub const RANK_TOLERANCE: f64 = 1e-9;
+
+/// The name of coefficient `i` of the rows [`minimal_basis`] orders: `theta_f1 .. theta_fn`
+/// (1-based, the state x_k it multiplies), `theta_g` for `n`.
+fn coefficient_name(i: usize, n: usize) -> String {
+    if i == n {
+        "theta_g".to_owned()
+    } else {
+        format!("theta_f{}", i + 1)
+    }
+}
+
+/// A decimal expression for a computed number (12 significant digits).
+fn decimal_expr(v: f64) -> Expr {
+    let text = format!("{v:.11e}");
+    let (mantissa, exponent) = text.split_once('e').unwrap_or((&text, "0"));
+    let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
+    let exponent: i32 = exponent.parse().unwrap_or(0);
+    if let Ok(n) = format!("{mantissa}e{exponent}").parse::<crate::expr::Number>() {
+        return Expr::num(n);
+    }
+    let m = mantissa
+        .parse::<crate::expr::Number>()
+        .unwrap_or_else(|_| crate::expr::Number::zero());
+    Expr::num(m).mul(
+        &Expr::num(crate::expr::Number::int(10))
+            .pow(&Expr::num(crate::expr::Number::int(i128::from(exponent)))),
+    )
+}
+
+/// Replaces the monomial lumped unknowns by the fewest estimates when the monomials outnumber
+/// the rank r of the coefficient-by-monomial matrix K (k_ij of coefficient i's affine form):
+/// r of the unknown coefficients themselves, those whose rows of K are independent (theta_g
+/// first, then theta_f1 .. theta_fn), and every other coefficient an affine combination of
+/// them, `theta_i = c_i0 + sum_a c_ia theta_a`. Each estimate is then a coefficient, named
+/// after it, with the coefficient's own (tight) interval and sign. The rank is found by
+/// Gram-Schmidt on the rows scaled by the monomials' magnitudes over the box, and the
+/// combinations by least squares on the chosen rows; the k_ij are numbers (they involve known
+/// parameters only), so the new c are printed as decimals.
+fn minimal_basis(
+    model: &Model,
+    theta_f: &mut [Coefficient],
+    theta_g: &mut Coefficient,
+    lumped: &mut Vec<LumpedUnknown>,
+) {
+    let m = lumped.len();
+    let n = theta_f.len();
+    if m == 0 {
+        return;
+    }
+    let scale: Vec<f64> = lumped
+        .iter()
+        .map(|l| {
+            let s = l.interval.lo().abs().max(l.interval.hi().abs());
+            if s.is_finite() && s > 0.0 {
+                s
+            } else if l.nominal.is_finite() && l.nominal != 0.0 {
+                l.nominal.abs()
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    // Rows in the order of preference: theta_g, then theta_f1 .. theta_fn.
+    let order: Vec<usize> = std::iter::once(n).chain(0..n).collect();
+    let coef = |i: usize, f: &[Coefficient], g: &Coefficient| -> Coefficient {
+        if i == n { g.clone() } else { f[i].clone() }
+    };
+    let row = |c: &Coefficient| -> (Vec<f64>, f64) {
+        let mut r = vec![0.0; m];
+        for (j, _, k) in &c.lumped {
+            r[*j] = k * scale[*j];
+        }
+        let s = r.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        if s > 0.0 {
+            r.iter_mut().for_each(|v| *v /= s);
+        }
+        (r, s)
+    };
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    let mut chosen: Vec<usize> = Vec::new();
+    for &i in &order {
+        let c = coef(i, theta_f, theta_g);
+        if c.known || c.lumped.is_empty() {
+            continue;
+        }
+        let (r, s) = row(&c);
+        if !(s.is_finite() && s > 0.0) {
+            continue;
+        }
+        let mut v = r.clone();
+        for _ in 0..2 {
+            for q in &basis {
+                let p = dot(q, &v);
+                v.iter_mut().zip(q).for_each(|(x, y)| *x -= p * y);
+            }
+        }
+        let norm = dot(&v, &v).sqrt();
+        if norm > RANK_TOLERANCE {
+            v.iter_mut().for_each(|x| *x /= norm);
+            basis.push(v);
+            chosen.push(i);
+        }
+    }
+    if chosen.len() >= m || chosen.is_empty() {
+        return;
+    }
+    let r = chosen.len();
+    let rows: Vec<(Vec<f64>, f64)> = chosen
+        .iter()
+        .map(|&a| row(&coef(a, theta_f, theta_g)))
+        .collect();
+    let a_mat = nalgebra::DMatrix::from_fn(m, r, |j, a| rows[a].0[j]);
+    let Some(svd) = nalgebra::linalg::SVD::try_new(a_mat.clone(), true, true, f64::EPSILON, 0)
+    else {
+        return;
+    };
+    // The combinations, before anything is changed: c_i (r) and the new constant.
+    let mut updates: Vec<(usize, Vec<f64>)> = Vec::new();
+    for &i in &order {
+        let c = coef(i, theta_f, theta_g);
+        if c.known || c.lumped.is_empty() {
+            continue;
+        }
+        let combination = match chosen.iter().position(|&a| a == i) {
+            Some(p) => (0..r).map(|a| if a == p { 1.0 } else { 0.0 }).collect(),
+            None => {
+                let (ri, si) = row(&c);
+                let b = nalgebra::DVector::from_vec(ri.clone());
+                let Ok(x) = svd.solve(&b, f64::EPSILON) else {
+                    return;
+                };
+                let residual = (&a_mat * &x - &b).norm();
+                if residual.is_nan() || residual > 1e3 * RANK_TOLERANCE {
+                    return;
+                }
+                // A scaled weight at rounding size is a structural zero.
+                (0..r)
+                    .map(|a| {
+                        if x[a].abs() <= 1e-12 {
+                            0.0
+                        } else {
+                            x[a] * si / rows[a].1
+                        }
+                    })
+                    .collect()
+            }
+        };
+        updates.push((i, combination));
+    }
+    let params_named = |s: &str| model.parameters.contains_key(s);
+    let new_lumped: Vec<LumpedUnknown> = chosen
+        .iter()
+        .map(|&a| {
+            let c = coef(a, theta_f, theta_g);
+            let base = coefficient_name(a, n);
+            let name = if params_named(&base) {
+                format!("lumped_{base}")
+            } else {
+                base
+            };
+            LumpedUnknown {
+                name,
+                expr: c.expr.clone(),
+                nominal: c.nominal,
+                interval: c.interval,
+                sign: c.sign,
+                exact: c.exact.clone(),
+            }
+        })
+        .collect();
+    let constants: Vec<f64> = chosen
+        .iter()
+        .map(|&a| coef(a, theta_f, theta_g).constant.1)
+        .collect();
+    for (i, combination) in updates {
+        let target = if i == n {
+            &mut *theta_g
+        } else {
+            &mut theta_f[i]
+        };
+        if chosen.contains(&i) {
+            target.constant = (Expr::num(crate::expr::Number::zero()), 0.0);
+            let a = chosen.iter().position(|&x| x == i).unwrap_or(0);
+            target.lumped = vec![(a, Expr::num(crate::expr::Number::one()), 1.0)];
+            continue;
+        }
+        let shift: f64 = combination.iter().zip(&constants).map(|(c, k)| c * k).sum();
+        if shift != 0.0 {
+            let v = target.constant.1 - shift;
+            target.constant = (decimal_expr(v), v);
+        }
+        target.lumped = combination
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.abs() > 0.0)
+            .map(|(a, c)| (a, decimal_expr(*c), *c))
+            .collect();
+    }
+    *lumped = new_lumped;
 }
 
 impl NormalForm {
