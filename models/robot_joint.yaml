@@ -3,8 +3,10 @@
 # (K = 1e4 N m/rad at the output), then the link. The payload makes the link inertia unknown.
 # The flexspline's internal damping (D = 6 N m s/rad) acts across the spring: y / u then has a
 # zero at -K/D (-1333 .. -2000 rad/s over the box), proven stable, and the relative degree is
-# 3. The zero lies about 90 bandwidths away; the design neglects it (`zeros: neglect`), which
-# leaves a tracking error of about |w'| D/K (1e-3 rad at 2 rad/s) while the joint moves.
+# 3. The design compensates it (`zeros: compensate`): the law runs on the reduced form and
+# tracks w / q(s), q(s) = 1 + s D/K at the nominal K, so that the link itself tracks w.
+# Neglecting the zero instead (`zeros: neglect`, allowed: it lies about 90 bandwidths away)
+# leaves about |w'| D/K while the joint moves (1.5e-3 rad on `move`, 1.6e-5 compensated).
 name: robot_joint
 description: "servo motor, harmonic drive 100:1 with flexible flexspline, link with payload"
 
@@ -36,7 +38,7 @@ controller:
   bandwidth: 15               # rad/s, below the joint's elastic mode (~100 rad/s)
   sample_time: 2.5e-4         # s (4 kHz servo loop)
   actuator_limit: 1.5         # N m at the motor
-  zeros: neglect              # design on the reduced form (the zero at -K/D dropped)
+  zeros: compensate           # reduced form, reference through 1 / (1 + s D/K) at nominal K
 
 scenarios:
   # A 1 rad point-to-point move in 1 s.

@@ -174,6 +174,17 @@ pub struct View {
     pub estimator: Option<EstimatorView>,
     /// The reference filter's update statements (its order is n + 1), without indentation.
     pub reference_filter: Option<Vec<String>>,
+    /// The zero compensation of `controller.zeros: compensate`.
+    pub zero_filter: Option<ZeroFilterView>,
+}
+
+/// The zero compensation as the templates see it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ZeroFilterView {
+    /// The number of zeros m.
+    pub zeros: usize,
+    /// wz .. wz^(n), without indentation.
+    pub update: Vec<String>,
 }
 
 /// The estimator as the templates see it.
@@ -258,6 +269,10 @@ impl View {
                 .reference_filter
                 .as_ref()
                 .map(|r| r.iter().map(|a| p.stmt(a)).collect()),
+            zero_filter: ir.zero_filter.as_ref().map(|z| ZeroFilterView {
+                zeros: z.zeros,
+                update: z.update.iter().map(|a| p.stmt(a)).collect(),
+            }),
             estimator: ir.estimator.as_ref().map(|e| EstimatorView {
                 order: e.order,
                 start: e.start.iter().map(|a| p.stmt(a)).collect(),

@@ -69,6 +69,8 @@ pub enum Local {
     Xhat(usize),
     /// The reference filter's updated state, entry i.
     QNext(usize),
+    /// The zero compensation's wz^(i), the reference the law tracks.
+    Wz(usize),
 }
 
 impl Local {
@@ -92,6 +94,7 @@ impl Local {
             Local::Zhat(i) => format!("zhat{i}"),
             Local::Xhat(i) => format!("xhat{i}"),
             Local::QNext(i) => format!("q_next{i}"),
+            Local::Wz(i) => format!("wz{i}"),
         }
     }
 }
@@ -263,6 +266,16 @@ pub struct EstimatorIr {
     pub update: Vec<Assign>,
 }
 
+/// The zero compensation of `controller.zeros: compensate`: w in, the law's reference
+/// wz = w / q(s) out, as the series of 1 / q(s) (`gearforge_core::control::zero_filter`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ZeroFilterIr {
+    /// The number of zeros m.
+    pub zeros: usize,
+    /// wz .. wz^(n) (at the start of the law).
+    pub update: Vec<Assign>,
+}
+
 /// Floating-point operation counts of one step (the path without faults, saturation off).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct OpCount {
@@ -327,6 +340,8 @@ pub struct ControllerIr {
     /// Whether the design neglects zeros of y / u (`controller.zeros: neglect`): the state the
     /// step takes is then the reduced form's (documentation).
     pub reduced: bool,
+    /// The zero compensation, with `controller.zeros: compensate`.
+    pub zero_filter: Option<ZeroFilterIr>,
 }
 
 /// Checks that `name` is a symbol prefix the generated code may use: `[a-z][a-z0-9_]*`, at
@@ -367,7 +382,8 @@ impl ControllerIr {
     pub fn op_count(&self) -> OpCount {
         let mut c = OpCount::default();
         let update = self.estimator.iter().flat_map(|e| &e.update);
-        for a in update.chain(&self.law).chain(&self.adaptation) {
+        let zf = self.zero_filter.iter().flat_map(|z| &z.update);
+        for a in zf.chain(update).chain(&self.law).chain(&self.adaptation) {
             a.expr.count(&mut c);
         }
         c.div += 1; // u = num / den
@@ -385,7 +401,11 @@ impl ControllerIr {
             .iter()
             .flat_map(|e| e.start.iter().chain(&e.update));
         let rf = self.reference_filter.iter().flatten();
-        est.chain(&self.law).chain(&self.adaptation).chain(rf)
+        let zf = self.zero_filter.iter().flat_map(|z| &z.update);
+        zf.chain(est)
+            .chain(&self.law)
+            .chain(&self.adaptation)
+            .chain(rf)
     }
 
     /// The length of the step's measurement: n (the state), or 1 (the sensor) with an estimator.

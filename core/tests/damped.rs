@@ -1,11 +1,12 @@
 #![allow(clippy::unwrap_used)]
 //! Damped couplings: the zeros of y / u, their proof of stability over the box, the reduced
-//! design (`controller.zeros: neglect`) and the errors that refuse what cannot be proven or
-//! designed.
+//! design (`controller.zeros: neglect`), the compensated one (`controller.zeros: compensate`)
+//! and the errors that refuse what cannot be proven or designed.
 
 use gearforge_core::control::design;
 use gearforge_core::model::load_str;
 use gearforge_core::reduce::derive;
+use gearforge_core::scenario::setup;
 
 /// Motor, gear stage of ratio i with a damped elastic output shaft (k, d), load.
 const GEARED: &str = r#"
@@ -242,13 +243,26 @@ fn a_collocated_output_has_the_anti_resonance_as_zeros() {
         close(a[1], scale * p("b2"), 1e-12) && close(a[0], scale * k * p("r2").powi(2), 1e-12),
         "{a:?}"
     );
-    // The design with `zeros: neglect` at 30 rad/s; at 40 it is refused as too close.
+    // The shipped design compensates the zeros at 60 rad/s. With `zeros: neglect` 30 rad/s
+    // is designed, and 40 is refused as too close (the compensation then offered).
     design(&m, nf, None).unwrap();
-    let fast = src.replace("  bandwidth: 30 ", "  bandwidth: 40 ");
-    let m40 = load_str(&fast, "two_wheel_motor.yaml").unwrap();
-    let e = design(&m40, nf, None).unwrap_err();
-    let hit = e.iter().find(|x| x.key == "controller.zeros").unwrap();
-    assert!(hit.message.contains("8.1 x the bandwidth"), "{hit}");
+    let neglect = src.replace("zeros: compensate", "zeros: neglect");
+    for (bandwidth, ok) in [(30, true), (40, false)] {
+        let text = neglect.replace("  bandwidth: 60 ", &format!("  bandwidth: {bandwidth} "));
+        let mb = load_str(&text, "two_wheel_motor.yaml").unwrap();
+        match design(&mb, nf, None) {
+            Ok(_) => assert!(ok, "{bandwidth}"),
+            Err(e) => {
+                assert!(!ok, "{bandwidth}: {e}");
+                let hit = e.iter().find(|x| x.key == "controller.zeros").unwrap();
+                assert!(
+                    hit.message.contains("8.1 x the bandwidth")
+                        && hit.message.contains("zeros: compensate"),
+                    "{hit}"
+                );
+            }
+        }
+    }
     // A sensor on the tracked motor is refused at `sensors`.
     let sensed = src.replace(
         "disturbance:",
@@ -299,5 +313,89 @@ scenarios:
     assert!(
         hit.message.contains("describe the plant as a `train`"),
         "{hit}"
+    );
+}
+
+/// Max |e| over the whole run and max |w'| (by differences of the recorded w) of a scenario.
+fn whole_run(src: &str, name: &str, truth: &[(&str, f64)]) -> (f64, f64) {
+    let m = load_str(src, "model.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let base = setup(&m, &d, name).unwrap();
+    let truth: std::collections::BTreeMap<String, f64> =
+        truth.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect();
+    let mut s = base.with_truth(&truth).unwrap();
+    let t = s.run_reference(1).unwrap();
+    assert!(t.diverged_at.is_none(), "{name}");
+    let speed =
+        t.t.windows(2)
+            .zip(t.w.windows(2))
+            .map(|(t, w)| ((w[1] - w[0]) / (t[1] - t[0])).abs())
+            .fold(0.0f64, f64::max);
+    (t.metrics.max_abs_e, speed)
+}
+
+/// The robot joint's zero at -K/D: neglected, the link lags the reduced output by about
+/// |w'| D / K while it moves; compensated (the reference through 1 / (1 + s D / K) at the
+/// nominal K), the link itself tracks, and off nominal only the zero's own spread is left,
+/// about |w'| D |1 / K - 1 / K_nominal|.
+#[test]
+fn compensating_the_zero_makes_the_link_itself_track() {
+    let src = include_str!("../../models/robot_joint.yaml");
+    assert!(src.contains("zeros: compensate"));
+    let neglect = src.replace("zeros: compensate", "zeros: neglect");
+    let (d, k_nominal) = (6.0, 1.0e4);
+    let (e_neglect, speed) = whole_run(&neglect, "move", &[]);
+    let lag = speed * d / k_nominal;
+    // Measured 1.5e-3 rad for |w'| D / K = 1.1e-3.
+    assert!(
+        (0.5 * lag..=2.0 * lag).contains(&e_neglect),
+        "neglected: {e_neglect:e} against |w'| D/K = {lag:e}"
+    );
+    let (e_comp, _) = whole_run(src, "move", &[]);
+    // Measured 1.6e-5 rad: the adaptation's own transient.
+    assert!(e_comp < 0.05 * lag, "compensated: {e_comp:e}");
+    for k in [8.0e3, 1.2e4] {
+        let (e_k, _) = whole_run(src, "move", &[("K", k)]);
+        let spread = speed * d * (1.0 / k - 1.0 / k_nominal).abs();
+        let (e_n, _) = whole_run(&neglect, "move", &[("K", k)]);
+        assert!(
+            e_k <= 2.0 * spread + 5e-5 && e_k < 0.5 * e_n,
+            "K = {k}: compensated {e_k:e}, spread {spread:e}, neglected {e_n:e}"
+        );
+    }
+}
+
+/// The paper's train tracked on the motor, its two zeros (the load's anti-resonance)
+/// compensated at 60 rad/s, where neglecting them is refused: the sine is tracked to the
+/// tenth of a micro-radian, where the neglecting design at 30 rad/s keeps the mesh
+/// deflection w'' / |z|^2.
+#[test]
+fn compensating_a_pair_of_zeros_removes_the_mesh_deflection() {
+    let src = include_str!("../../models/two_wheel_motor.yaml");
+    let m = load_str(src, "two_wheel_motor.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let late = |text: &str| {
+        let m = load_str(text, "two_wheel_motor.yaml").unwrap();
+        let mut s = setup(&m, &d, "sine").unwrap();
+        s.run_reference(1).unwrap().metrics.max_abs_e_after_settle
+    };
+    // |z|^2 = c cos^2(delta) r2^2 / J2 at nominal; w'' = 4 rad/s^2 on this sine.
+    let p = |s: &str| m.parameters.get(s).map(|p| p.nominal()).unwrap();
+    let z2 = p("c") * p("delta").cos().powi(2) * p("r2").powi(2) / p("J2");
+    let deflection = 4.0 / z2;
+    let neglected = late(
+        &src.replace("zeros: compensate", "zeros: neglect")
+            .replace("  bandwidth: 60 ", "  bandwidth: 30 "),
+    );
+    // Measured 2.2e-5 rad for w'' / |z|^2 = 2.2e-5.
+    assert!(
+        (0.7 * deflection..=1.5 * deflection).contains(&neglected),
+        "neglected {neglected:e}, deflection {deflection:e}"
+    );
+    // Measured 1.1e-7 rad.
+    let compensated = late(src);
+    assert!(
+        compensated < 0.02 * deflection,
+        "compensated {compensated:e}"
     );
 }

@@ -54,7 +54,8 @@ pub fn check_f64(d: &Deviation) -> Vec<String> {
 /// How far an f32 replay's surface `got.s` is from the reference's, in units of the forward
 /// rounding-error bound of computing s in f32.
 ///
-/// s = (w_{n-1} - x_{n-1}) + sum_k a_k (w_k - x_k) depends only on the sample's inputs. In f32,
+/// s = (w_{n-1} - x_{n-1}) + sum_k a_k (w_k - x_k) depends only on the sample's inputs (with
+/// `controller.zeros: compensate`, w_k is the series sum_j a_j w_(k+j) of them). In f32,
 /// from inputs and coefficients rounded to f32, it differs from its exact value by at most
 /// gamma_{n+4} sum_k c_k (|w_k| + |x_k|) with c = (a_1 .. a_{n-1}, 1) and
 /// gamma_m = m u / (1 - m u), u = 2^-24 (per term: the two inputs, their difference, the
@@ -70,8 +71,19 @@ pub fn s_rounding_ratio(design: &Design, rec: &Recording, got: &Outputs) -> Opti
     if rec.nx != n {
         return None;
     }
-    let m = (n + 4) as f64 * F32_UNIT_ROUNDOFF;
+    // With the zero compensation the law's reference is wz_i = sum_j a_j w_(i+j), itself
+    // computed in f32 with at most n + 2 roundings: |w_i| becomes sum_j |a_j w_(i+j)| and the
+    // roundings add up to 2 n + 6.
+    let series = design.zero_filter.as_ref().map(|z| &z.series);
+    let roundings = if series.is_some() { 2 * n + 6 } else { n + 4 };
+    let m = roundings as f64 * F32_UNIT_ROUNDOFF;
     let gamma = m / (1.0 - m);
+    let reference = |w: &[f64], i: usize| -> f64 {
+        match series {
+            Some(a) => (0..=n - i).map(|j| (a[j] * w[i + j]).abs()).sum(),
+            None => w[i].abs(),
+        }
+    };
     let mut worst = 0.0f64;
     for k in 0..rec.len().min(got.len()) {
         let (w, x) = (rec.w(k), rec.x(k));
@@ -85,7 +97,7 @@ pub fn s_rounding_ratio(design: &Design, rec: &Recording, got: &Outputs) -> Opti
                 } else {
                     1.0
                 };
-                c * (w[i].abs() + x[i].abs())
+                c * (reference(w, i) + x[i].abs())
             })
             .sum();
         let ds = (got.s[k] - rec.out.s[k]).abs();

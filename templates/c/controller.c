@@ -62,6 +62,12 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
         st->faults |= {{ v.upper }}_FAULT_NONFINITE_INPUT;
         return {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
     }
+{%- if let Some(z) = v.zero_filter %}
+    /* The reference the law tracks, wz = w / q(s): the series of 1 / q(s) on w. */
+{%- for line in z.update %}
+    {{ line }}
+{%- endfor %}
+{%- endif %}
 {%- if let Some(e) = v.estimator %}
     /* The filters start at rest at the first reading. */
     if (st->started == 0u) {

@@ -6,6 +6,14 @@
  * and the sensor reading meas[0] = y (rad); hold the returned u until the next sample.
  * The state x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of
  * order {{ e.order }} fed with y and the u applied (their poles are in the design below).
+{%- else if let Some(z) = v.zero_filter %}
+ * and the measured x = (y~, y~', ..., y~^({{ v.n_minus_1 }})), the state of the reduced form this
+ * design is made for: y~ = (N(0) / N(s)) y, the output with its {% if z.zeros == 1 %}zero{% else %}{{ z.zeros }} zeros{% endif %} divided out;
+ * not y's own derivatives, which beyond the relative degree depend on u. The step passes w
+ * through 1 / q(s), q(s) = N(s) / N(0) at the nominal parameters (the series of 1 / q(s) on
+ * w .. w^({{ v.n }})), and tracks that with y~, so that y itself tracks w
+ * (`controller.zeros: compensate`, gearforge's docs/method.md 2.4).
+ * Hold the returned u until the next sample.
 {%- else if v.reduced %}
  * and the measured x = (y~, y~', ..., y~^({{ v.n_minus_1 }})), the state of the reduced form this
  * design is made for: y~ = (N(0) / N(s)) y, the output with its neglected zeros divided out

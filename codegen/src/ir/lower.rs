@@ -2,7 +2,7 @@
 
 use super::{
     Assign, BinOp, ControllerIr, EstimateIr, EstimatorIr, Expr, Func, Local, Operand, Place,
-    Precision, StateVar, check_name, check_prefix,
+    Precision, StateVar, ZeroFilterIr, check_name, check_prefix,
 };
 use crate::CodegenError;
 use gearforge_core::control::{Design, EstimatorDesign, kfilter::KFilter};
@@ -200,12 +200,24 @@ impl ControllerIr {
                 Operand::X(i)
             }
         };
+        let zero_filter = match &d.zero_filter {
+            Some(zf) => Some(lower_zero_filter(zf, n, precision)?),
+            None => None,
+        };
+        // The law's reference: w, or the zero filter's wz.
+        let wop = |k: usize| {
+            if zero_filter.is_some() {
+                Operand::Local(Local::Wz(k))
+            } else {
+                Operand::W(k)
+            }
+        };
         let mut law = Vec::new();
         // e_k = w_k - x_k (shared by s and v).
         for k in 0..n {
             law.push(let_(
                 Local::E(k),
-                Expr::bin(BinOp::Sub, Expr::op(Operand::W(k)), Expr::op(xop(k))),
+                Expr::bin(BinOp::Sub, Expr::op(wop(k)), Expr::op(xop(k))),
             ));
         }
         let e = |k: usize| Expr::op(Operand::Local(Local::E(k)));
@@ -234,7 +246,7 @@ impl ControllerIr {
         };
         law.push(let_(Local::Psi, psi));
         // v = w_n + sum_k a_k e_(k+1) + beta psi.
-        let mut v = Chain::from(Expr::op(Operand::W(n)));
+        let mut v = Chain::from(Expr::op(wop(n)));
         for (k, a) in d.surface.iter().enumerate() {
             v.add_scaled(c("surface coefficient", *a)?, e(k + 1), false);
         }
@@ -436,8 +448,38 @@ impl ControllerIr {
             switching: d.switching,
             estimator,
             reference_filter,
+            zero_filter,
         })
     }
+}
+
+/// The zero compensation's statements (the order of
+/// `gearforge_core::control::zero_filter::ZeroFilterDesign::apply`): wz_k = sum_(j=0..n-k)
+/// a_j w_(k+j).
+fn lower_zero_filter(
+    zf: &gearforge_core::control::zero_filter::ZeroFilterDesign,
+    n: usize,
+    precision: Precision,
+) -> Result<ZeroFilterIr, CodegenError> {
+    let mut update = Vec::new();
+    for k in 0..=n {
+        let mut ch = Chain::new();
+        for j in 0..=n - k {
+            ch.add_scaled(
+                constant(precision, "zero compensation", zf.series[j])?,
+                Expr::op(Operand::W(k + j)),
+                false,
+            );
+        }
+        update.push(Assign {
+            dst: Place::Local(Local::Wz(k)),
+            expr: ch.finish().unwrap_or(Expr::op(Operand::Const(0.0))),
+        });
+    }
+    Ok(ZeroFilterIr {
+        zeros: zf.zeros(),
+        update,
+    })
 }
 
 /// The reference filter's update: q_next_i = sum_j phi_ij q_j + gamma_i r, then q = q_next

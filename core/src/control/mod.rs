@@ -50,6 +50,7 @@ mod reference;
 pub mod reference_filter;
 mod rules;
 mod surface;
+pub mod zero_filter;
 
 pub use estimator::{EstimatorDesign, Observer, design_observer, error_radius};
 
@@ -145,6 +146,9 @@ pub struct Design {
     /// The state estimator when the model has `sensors` (the step then takes the sensor reading
     /// instead of the state).
     pub estimator: Option<EstimatorDesign>,
+    /// With `controller.zeros: compensate`: the series that turns w into w / q(s), which the
+    /// law then tracks (q the nominal zero polynomial, q(0) = 1).
+    pub zero_filter: Option<zero_filter::ZeroFilterDesign>,
     /// The relative degree of y / u: below `order` when the design neglects zeros
     /// (`controller.zeros: neglect`); the measured state is then the reduced form's.
     pub relative_degree: usize,
@@ -679,6 +683,18 @@ pub fn design(
         },
         None => None,
     };
+    let zero_filter = match &spec.zeros {
+        Some(z) if z.value == crate::model::ZeroHandling::Compensate && nf.zero_count() > 0 => {
+            match zero_filter::design(n, &zero_polynomial(nf)) {
+                Ok(f) => Some(f),
+                Err(reason) => {
+                    errors.push(err(model, z.loc, "controller.zeros", reason));
+                    None
+                }
+            }
+        }
+        _ => None,
+    };
     if !errors.is_empty() {
         return Err(ModelErrors::new(errors));
     }
@@ -710,6 +726,35 @@ pub fn design(
         warnings,
         estimator,
         reference_filter,
+        zero_filter,
         relative_degree: nf.relative_degree(),
     })
+}
+
+/// q(s) = N(s) / N(0) at the nominal parameters, lowest degree first (q_0 = 1): the factors
+/// 1 - s / z of the damped couplings' zeros times the polynomial of the part beyond an inner
+/// output, divided by its value at 0.
+fn zero_polynomial(nf: &NormalForm) -> Vec<f64> {
+    let mul = |a: &[f64], b: &[f64]| {
+        let mut out = vec![0.0; a.len() + b.len() - 1];
+        for (i, x) in a.iter().enumerate() {
+            for (j, y) in b.iter().enumerate() {
+                out[i + j] += x * y;
+            }
+        }
+        out
+    };
+    let mut q = vec![1.0];
+    for z in &nf.zeros {
+        q = mul(&q, &[1.0, -1.0 / z.nominal]);
+    }
+    if let Some(internal) = &nf.internal {
+        let c: Vec<f64> = internal.coefficients.iter().map(|c| c.1).collect();
+        if let Some(c0) = c.first().copied().filter(|c0| *c0 != 0.0) {
+            let normalised: Vec<f64> = c.iter().map(|v| v / c0).collect();
+            q = mul(&q, &normalised);
+        }
+    }
+    q[0] = 1.0;
+    q
 }

@@ -39,6 +39,8 @@ pub struct ReferenceController {
     // Scratch, so that a step does not allocate.
     phi: Vec<f64>,
     est: EstimatorState,
+    // `controller.zeros: compensate`: the law's reference w / q(s).
+    wz: Vec<f64>,
 }
 
 /// The estimator's state and scratch (empty without an estimator).
@@ -72,6 +74,7 @@ impl ReferenceController {
             saturated: 0,
             est: EstimatorState::new(&d),
             phi: vec![0.0; m],
+            wz: vec![0.0; d.order + 1],
             d,
         }
     }
@@ -248,6 +251,13 @@ impl Controller for ReferenceController {
         if w.len() < n + 1 || x.len() < n || w[..=n].iter().chain(&x[..n]).any(|v| !v.is_finite()) {
             self.faults |= FAULT_NONFINITE_INPUT;
             return self.fault_u();
+        }
+        if let Some(f) = &self.d.zero_filter {
+            let mut wz = std::mem::take(&mut self.wz);
+            f.apply(&w[..=n], &mut wz);
+            let u = self.law(&wz, x, None);
+            self.wz = wz;
+            return u;
         }
         self.law(w, x, None)
     }

@@ -337,11 +337,11 @@ pub(super) fn zero_checks(
         None => {
             let offer = if ratio >= MIN_ZERO_BANDWIDTHS {
                 format!(
-                    "the nearest zero lies {ratio:.0} x beyond the bandwidth, so `controller.zeros: neglect` designs on the reduced form (the poles and the static gain kept, the zeros dropped), which shifts the phase of y / u by at most {cost}"
+                    "the nearest zero lies {ratio:.0} x beyond the bandwidth, so `controller.zeros: neglect` designs on the reduced form (the poles and the static gain kept, the zeros dropped), which shifts the phase of y / u by at most {cost}; `controller.zeros: compensate` also passes the reference through the inverse of the nominal zeros, so that y itself tracks w"
                 )
             } else {
                 format!(
-                    "the nearest zero is only {ratio:.1} x the bandwidth, too close to neglect (`controller.zeros: neglect` needs {MIN_ZERO_BANDWIDTHS} x); lower the bandwidth, or track another body"
+                    "the nearest zero is only {ratio:.1} x the bandwidth, too close to neglect (`controller.zeros: neglect` needs {MIN_ZERO_BANDWIDTHS} x); `controller.zeros: compensate` designs on the reduced form and passes the reference through the inverse of the nominal zeros, so that y itself tracks w"
                 )
             };
             notes.errors.push(err(
@@ -349,8 +349,18 @@ pub(super) fn zero_checks(
                 loc,
                 &key,
                 format!(
-                    "y / u has {count} zero{}: {}; the internal dynamics are stable over the whole parameter box, and the relative degree is {r} < {n}. The law is designed on the normal form (5), which has no zeros, and the exact design on the {r}-chain with internal dynamics is not available; {offer}",
+                    "y / u has {count} zero{}: {}; the internal dynamics are stable over the whole parameter box, and the relative degree is {r} < {n}. The law is designed on the normal form (5), which has no zeros: say how to treat them; {offer}",
                     if count == 1 { "" } else { "s" },
+                    listed.join("; ")
+                ),
+            ));
+        }
+        Some(z) if z.value == crate::model::ZeroHandling::Compensate => {
+            notes.rationale.push(Choice::new(
+                "zeros (compensated)",
+                format!("{count}, nearest |z| {} rad/s (relative degree {r} < {n})", sig(nearest)),
+                format!(
+                    "controller.zeros: compensate; {}. The law is designed on the reduced form (theta_f exact, theta_g = the numerator at s = 0) and tracks w / q(s), q(s) = N(s) / N(0) at the nominal parameters, so that y tracks w: exactly at the nominal zeros, and elsewhere in the box off by (q(s) / q_nominal(s) - 1) w. Neglecting them instead would shift the phase of y / u by up to {cost}",
                     listed.join("; ")
                 ),
             ));
@@ -360,7 +370,7 @@ pub(super) fn zero_checks(
             z.loc,
             "controller.zeros",
             format!(
-                "the nearest zero of y / u ({}) is only {ratio:.1} x the bandwidth {} rad/s; neglecting it would shift the phase by {cost}, and `neglect` needs {MIN_ZERO_BANDWIDTHS} x: lower the bandwidth",
+                "the nearest zero of y / u ({}) is only {ratio:.1} x the bandwidth {} rad/s; neglecting it would shift the phase by {cost}, and `neglect` needs {MIN_ZERO_BANDWIDTHS} x: lower the bandwidth, or use `controller.zeros: compensate`",
                 listed.join("; "),
                 sig(bandwidth)
             ),

@@ -459,10 +459,15 @@ pub enum ZeroHandling {
     /// Design on the reduced form (the zeros dropped, the static gain kept), allowed when every
     /// zero lies far beyond the bandwidth.
     Neglect,
+    /// Design on the reduced form and pass the reference through the inverse of the nominal
+    /// zero polynomial, so that y itself tracks w (exact at the nominal zeros), at any distance
+    /// of the zeros from the bandwidth.
+    Compensate,
 }
 
 keywords!(ZeroHandling {
     Neglect => "neglect",
+    Compensate => "compensate",
 });
 
 keywords!(FaultOutput {
