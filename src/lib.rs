@@ -22,6 +22,7 @@ pub use gearforge_macros::controller;
 
 mod pipeline;
 pub mod sil;
+pub mod target;
 pub mod verify;
 
 pub use pipeline::{Error, check, generate, provenance, simulate};

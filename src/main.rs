@@ -116,7 +116,20 @@ enum Command {
         /// The scenario to verify (default: every scenario).
         #[arg(long)]
         scenario: Option<String>,
+        /// Also replay on an emulated processor (cross compiler and qemu needed): the generated
+        /// C bit for bit against the host, with its size, stack and instructions per step.
+        #[arg(long, value_parser = target_names())]
+        target: Option<String>,
     },
+}
+
+/// The `--target` values: the processors of `gearforge::target::TARGETS`.
+fn target_names() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(
+        gearforge::target::TARGETS
+            .iter()
+            .map(|t| clap::builder::PossibleValue::new(t.name).help(t.description)),
+    )
 }
 
 /// The `--lang` values: the names of the code generation backends.
@@ -397,13 +410,31 @@ fn run(cli: Cli) -> Result<String, Failure> {
             let files = gearforge::generate(&load(&model)?, backend, precision)?;
             Ok(codegen::write_files(&out, &files)?.to_string())
         }
-        Command::Verify { model, scenario } => {
+        Command::Verify {
+            model,
+            scenario,
+            target,
+        } => {
             let project = load(&model)?;
             let v = gearforge::verify::verify(&project, scenario.as_deref())?;
-            if v.passed() {
-                Ok(v.to_string())
+            if !v.passed() {
+                return Err(verification_failed(&v).after(v.to_string()));
+            }
+            let Some(name) = target else {
+                return Ok(v.to_string());
+            };
+            let t = gearforge::target::find(&name)
+                .ok_or_else(|| Failure::new(format!("no target `{name}`")))?;
+            let tv = gearforge::target::verify(&project, scenario.as_deref(), t)?;
+            let text = format!("{v}\n{tv}");
+            if tv.passed() {
+                Ok(text)
             } else {
-                Err(verification_failed(&v).after(v.to_string()))
+                Err(Failure::from(gearforge::Error::Failed {
+                    model: tv.model.clone(),
+                    failures: tv.failures(),
+                })
+                .after(text))
             }
         }
         Command::Simulate {

@@ -1,0 +1,678 @@
+//! Processor-in-the-loop: the generated C cross-compiled for a microcontroller, run bare-metal
+//! under an emulator, replaying recorded inputs (docs/architecture.md, "Targets").
+//!
+//! A [`Target`] names the cross compiler and its flags, the emulated machine and what the chip
+//! computes in hardware. [`run`] builds the generated controller with a small harness (a vector
+//! table and startup, a linker script, semihosting file I/O: `harness/*.c`), replays a
+//! [`Recording`]'s inputs through it under the emulator and returns the outputs with what the
+//! target costs: the controller object's .text/.data/.bss, the stack of one step (painted and
+//! scanned), and the instructions of one step (counted from a one-instruction-per-block
+//! execution trace of the first samples, the step and every helper it calls). Adding a target
+//! is one more entry of [`TARGETS`].
+
+use crate::codegen::{self, Precision, backend::C};
+use crate::core::control::Design;
+use crate::sil::SilError;
+use crate::verify::{Outputs, Recording};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A processor the generated C is verified on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Target {
+    /// Its name on the command line (`--target`).
+    pub name: &'static str,
+    /// What it is.
+    pub description: &'static str,
+    /// The cross compiler, and the prefix of its binutils (`<prefix>size`, `<prefix>nm`).
+    pub cc: &'static str,
+    /// See `cc`.
+    pub binutils: &'static str,
+    /// The compiler flags: the core, its floating-point unit and ABI, and the flags that
+    /// reproduce the verified arithmetic (no contraction of a * b + c).
+    pub cflags: &'static [&'static str],
+    /// The emulator, its machine and CPU.
+    pub qemu: &'static str,
+    /// See `qemu`.
+    pub machine: &'static str,
+    /// See `qemu`.
+    pub cpu: &'static str,
+    /// Where the machine has code and RAM (origin, length), for the linker script.
+    pub code: (u32, u32),
+    /// See `code`.
+    pub ram: (u32, u32),
+    /// Whether the FPU computes in double precision (else f64 runs in software).
+    pub double_fpu: bool,
+    /// The clock the cycle budget is estimated at, Hz (a typical part).
+    pub clock_hz: f64,
+    /// A typical part, for the budget's wording.
+    pub part: &'static str,
+    /// The Debian packages that provide the tools.
+    pub packages: &'static str,
+}
+
+/// The targets `verify --target` knows.
+pub const TARGETS: &[Target] = &[Target {
+    name: "cortex-m4f",
+    description: "Arm Cortex-M4 with the single-precision FPU (FPv4-SP), emulated as an MPS2 AN386 board",
+    cc: "arm-none-eabi-gcc",
+    binutils: "arm-none-eabi-",
+    cflags: &[
+        "-mcpu=cortex-m4",
+        "-mthumb",
+        "-mfloat-abi=hard",
+        "-mfpu=fpv4-sp-d16",
+        "-O2",
+        "-std=c99",
+        "-ffp-contract=off",
+    ],
+    qemu: "qemu-system-arm",
+    machine: "mps2-an386",
+    cpu: "cortex-m4",
+    code: (0x0000_0000, 0x0040_0000),
+    ram: (0x2000_0000, 0x0040_0000),
+    double_fpu: false,
+    clock_hz: 168.0e6,
+    part: "an STM32F4 at 168 MHz",
+    packages: "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm",
+}];
+
+/// The target called `name`.
+pub fn find(name: &str) -> Option<&'static Target> {
+    TARGETS.iter().find(|t| t.name == name)
+}
+
+/// The samples whose instructions are counted (a one-instruction trace is slow).
+pub const COUNTED_SAMPLES: usize = 100;
+
+/// The longest an emulator run may take before it is stopped.
+const RUN_LIMIT: Duration = Duration::from_secs(300);
+
+/// What one replay on the target gave.
+#[derive(Clone, Debug)]
+pub struct PilReport {
+    /// The precision of the generated code.
+    pub precision: Precision,
+    /// The controller object's sections, bytes.
+    pub text: u64,
+    /// See `text`.
+    pub data: u64,
+    /// See `text`.
+    pub bss: u64,
+    /// The stack one step uses, bytes (below the caller's stack pointer).
+    pub stack: u64,
+    /// The instructions of one step, averaged over the counted samples.
+    pub instructions: f64,
+    /// Whether f64 arithmetic runs in software on this target.
+    pub soft_float: bool,
+    /// The replayed outputs.
+    pub outputs: Outputs,
+}
+
+impl PilReport {
+    /// The step's time at one instruction per cycle at the target's clock, s.
+    pub fn step_time(&self, t: &Target) -> f64 {
+        self.instructions / t.clock_hz
+    }
+}
+
+fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> SilError {
+    let what = what.into();
+    move |source| SilError::Io { what, source }
+}
+
+/// Runs a tool in `dir`; its output, or the error with its diagnostics.
+fn tool(dir: &Path, program: &str, args: &[String], packages: &str) -> Result<String, SilError> {
+    let out = Command::new(program)
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .map_err(|source| SilError::NoCompiler {
+            compiler: format!("{program} (Debian packages: {packages})"),
+            source,
+        })?;
+    if out.status.success() {
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+    } else {
+        Err(SilError::Compile {
+            command: format!("{program} {}", args.join(" ")),
+            output: format!(
+                "{}{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            ),
+        })
+    }
+}
+
+/// The linker script for `t`'s memory map.
+fn linker_script(t: &Target) -> String {
+    format!(
+        "MEMORY {{\n  CODE (rx) : ORIGIN = {:#010x}, LENGTH = {:#x}\n  RAM (rwx) : ORIGIN = {:#010x}, LENGTH = {:#x}\n}}\n{}",
+        t.code.0,
+        t.code.1,
+        t.ram.0,
+        t.ram.1,
+        include_str!("harness/link.ld")
+    )
+}
+
+/// The replay driver for the target: reads (w[n+1], x[inputs]) as doubles per sample from
+/// `in.bin` over semihosting, runs the step and writes u, s, the estimates and the faults as
+/// doubles to `out.bin`; before the first sample it measures the stack of one step on a copy
+/// of the state and writes it to `stack.bin`.
+fn driver(prefix: &str, precision: Precision, n: usize, inputs: usize, m: usize) -> String {
+    let real = match precision {
+        Precision::F64 => "double",
+        Precision::F32 => "float",
+    };
+    include_str!("harness/driver.c")
+        .replace("PREFIX", prefix)
+        .replace("REAL", real)
+        .replace("N_W", &(n + 1).to_string())
+        .replace("N_X", &inputs.to_string())
+        .replace("N_EST", &m.to_string())
+}
+
+/// Runs the emulator on `elf` in `dir` with `extra` arguments; its exit status must be 0.
+fn emulate(t: &Target, dir: &Path, elf: &str, extra: &[&str]) -> Result<(), SilError> {
+    let mut child = Command::new(t.qemu)
+        .args([
+            "-machine",
+            t.machine,
+            "-cpu",
+            t.cpu,
+            "-nographic",
+            "-monitor",
+            "none",
+            "-serial",
+            "none",
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-kernel",
+            elf,
+        ])
+        .args(extra)
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|source| SilError::NoCompiler {
+            compiler: format!("{} (Debian packages: {})", t.qemu, t.packages),
+            source,
+        })?;
+    let start = Instant::now();
+    loop {
+        match child
+            .try_wait()
+            .map_err(io("cannot wait for the emulator"))?
+        {
+            Some(status) if status.success() => return Ok(()),
+            Some(status) => {
+                return Err(SilError::Driver(format!(
+                    "the replay on {} failed ({status}; 2: a file could not be opened, 3: a write failed, 70: a processor fault)",
+                    t.name
+                )));
+            }
+            None if start.elapsed() > RUN_LIMIT => {
+                let _ = child.kill();
+                return Err(SilError::Driver(format!(
+                    "the replay on {} did not finish within {} s",
+                    t.name,
+                    RUN_LIMIT.as_secs()
+                )));
+            }
+            None => std::thread::sleep(Duration::from_millis(5)),
+        }
+    }
+}
+
+/// `(address, size)` of the function `name` in `elf` (from `nm -S`).
+fn symbol(t: &Target, dir: &Path, elf: &str, name: &str) -> Result<(u64, u64), SilError> {
+    let nm = format!("{}nm", t.binutils);
+    let out = tool(dir, &nm, &["-S".into(), elf.into()], t.packages)?;
+    out.lines()
+        .find_map(|l| {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            match f.as_slice() {
+                [addr, size, _, sym] if *sym == name => Some((
+                    u64::from_str_radix(addr, 16).ok()?,
+                    u64::from_str_radix(size, 16).ok()?,
+                )),
+                _ => None,
+            }
+        })
+        .ok_or_else(|| SilError::Load(format!("`{name}` is not in the target build")))
+}
+
+/// The instructions executed from each entry into `step` until control is back in one of its
+/// callers, and the number of entries, from a qemu `-d exec` trace with one instruction per
+/// block.
+fn count_instructions(trace: &str, step: (u64, u64), callers: &[(u64, u64)]) -> (u64, u64) {
+    let (mut inside, mut count, mut entries) = (false, 0u64, 0u64);
+    for line in trace.lines() {
+        // `Trace 0: 0x... [cs_base/pc/flags/cflags] symbol`
+        let Some(pc) = line
+            .split_once('[')
+            .and_then(|(_, r)| r.split('/').nth(1))
+            .and_then(|pc| u64::from_str_radix(pc, 16).ok())
+        else {
+            continue;
+        };
+        let pc = pc & !1;
+        if !inside && pc == step.0 {
+            inside = true;
+            entries += 1;
+        } else if inside && callers.iter().any(|c| (c.0..c.0 + c.1).contains(&pc)) {
+            inside = false;
+        }
+        if inside {
+            count += 1;
+        }
+    }
+    (count, entries)
+}
+
+/// Builds the generated C of `design` in `precision` for `t` with the harness, replays `rec`'s
+/// inputs under the emulator and measures the step (see the module notes).
+pub fn run(
+    t: &Target,
+    design: &Design,
+    precision: Precision,
+    rec: &Recording,
+) -> Result<PilReport, SilError> {
+    let prov = codegen::Provenance::new(env!("CARGO_PKG_VERSION"), "target.yaml", b"");
+    let files = codegen::generate(design, &C, precision, &prov)?;
+    let prefix = &design.model;
+    let (n, m) = (rec.n, rec.m);
+    let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
+    let d = dir.path();
+    codegen::write_files(d, &files)?;
+    let write = |name: &str, text: &str| {
+        std::fs::write(d.join(name), text).map_err(io(format!("cannot write {name}")))
+    };
+    write("startup.c", include_str!("harness/startup.c"))?;
+    write("semihost.c", include_str!("harness/semihost.c"))?;
+    write("link.ld", &linker_script(t))?;
+    write("driver.c", &driver(prefix, precision, n, rec.nx, m))?;
+    let flags: Vec<String> = t.cflags.iter().map(|s| s.to_string()).collect();
+    let mut obj = flags.clone();
+    obj.extend(
+        [
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-c",
+            &format!("{prefix}.c"),
+            "-o",
+            "controller.o",
+        ]
+        .map(String::from),
+    );
+    tool(d, t.cc, &obj, t.packages)?;
+    let mut link = flags;
+    link.extend(
+        [
+            "-nostartfiles",
+            "-T",
+            "link.ld",
+            "-o",
+            "harness.elf",
+            "startup.c",
+            "semihost.c",
+            "driver.c",
+            "controller.o",
+            "-lm",
+            "--specs=nano.specs",
+            "--specs=nosys.specs",
+        ]
+        .map(String::from),
+    );
+    tool(d, t.cc, &link, t.packages)?;
+    // Berkeley format: text data bss dec hex filename.
+    let size = tool(
+        d,
+        &format!("{}size", t.binutils),
+        &["controller.o".into()],
+        t.packages,
+    )?;
+    let sections: Vec<u64> = size
+        .lines()
+        .nth(1)
+        .unwrap_or("")
+        .split_whitespace()
+        .take(3)
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    let [text, data, bss] = sections[..] else {
+        return Err(SilError::Driver(format!(
+            "cannot read the sizes from `size`: {size}"
+        )));
+    };
+    let inputs = |samples: usize| {
+        let mut b = Vec::with_capacity(samples * (n + 1 + rec.nx) * 8);
+        for k in 0..samples {
+            for v in rec.w(k).iter().chain(rec.x(k)) {
+                b.extend_from_slice(&v.to_ne_bytes());
+            }
+        }
+        b
+    };
+    std::fs::write(d.join("in.bin"), inputs(rec.len())).map_err(io("cannot write in.bin"))?;
+    emulate(t, d, "harness.elf", &[])?;
+    let bytes = std::fs::read(d.join("out.bin")).map_err(io("cannot read out.bin"))?;
+    let mut outputs = Outputs::with_capacity(rec.len(), m);
+    for row in bytes.chunks_exact((m + 3) * 8) {
+        let v: Vec<f64> = row
+            .chunks_exact(8)
+            .map(|c| f64::from_ne_bytes(c.try_into().unwrap_or([0; 8])))
+            .collect();
+        outputs.push(v[0], v[1], &v[2..2 + m], v[2 + m] as u32);
+    }
+    if outputs.len() != rec.len() {
+        return Err(SilError::Driver(format!(
+            "the target replayed {} of {} samples",
+            outputs.len(),
+            rec.len()
+        )));
+    }
+    let stack = std::fs::read(d.join("stack.bin")).map_err(io("cannot read stack.bin"))?;
+    let stack = u64::from(u32::from_ne_bytes(
+        stack
+            .get(..4)
+            .and_then(|s| s.try_into().ok())
+            .unwrap_or([0; 4]),
+    ));
+    // The instruction count: the first samples again, traced one instruction per block.
+    let counted = COUNTED_SAMPLES.min(rec.len());
+    std::fs::write(d.join("in.bin"), inputs(counted)).map_err(io("cannot write in.bin"))?;
+    emulate(
+        t,
+        d,
+        "harness.elf",
+        &["-singlestep", "-d", "exec,nochain", "-D", "trace.log"],
+    )?;
+    let trace =
+        std::fs::read_to_string(d.join("trace.log")).map_err(io("cannot read the trace"))?;
+    let step = symbol(t, d, "harness.elf", &format!("{prefix}_step"))?;
+    let main = symbol(t, d, "harness.elf", "main")?;
+    let measure = symbol(t, d, "harness.elf", "step_stack")?;
+    let (count, entries) = count_instructions(&trace, step, &[main, measure]);
+    // One entry is the stack measurement's.
+    if entries != counted as u64 + 1 {
+        return Err(SilError::Driver(format!(
+            "the trace shows {entries} entries into the step for {} calls",
+            counted + 1
+        )));
+    }
+    Ok(PilReport {
+        precision,
+        text,
+        data,
+        bss,
+        stack,
+        instructions: count as f64 / entries as f64,
+        soft_float: precision == Precision::F64 && !t.double_fpu,
+        outputs,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_trace_counts_the_step_and_its_helpers_until_main() {
+        // main at 0x100 (0x40 long), the step at 0x200, a helper at 0x300.
+        let line = |pc: u64| format!("Trace 0: 0x7f00 [00800408/{pc:08x}/00000110/ff000201] f\n");
+        let mut trace = String::new();
+        for pc in [
+            0x100, 0x104, 0x200, 0x202, 0x300, 0x302, 0x204, 0x108, 0x201, 0x10c,
+        ] {
+            trace += &line(pc);
+        }
+        let (count, entries) = count_instructions(&trace, (0x200, 0x10), &[(0x100, 0x40)]);
+        // 0x200 0x202 0x300 0x302 0x204, then 0x201 (the Thumb bit cleared).
+        assert_eq!((count, entries), (6, 2));
+    }
+
+    #[test]
+    fn every_target_has_a_unique_name_and_reproducible_flags() {
+        for t in TARGETS {
+            assert_eq!(find(t.name), Some(t));
+            assert!(t.cflags.contains(&"-ffp-contract=off"), "{}", t.name);
+        }
+    }
+}
+
+/// The samples of each scenario replayed on a target (the emulator is slower than the host).
+pub const MAX_TARGET_SAMPLES: usize = 20_000;
+
+/// One scenario and precision replayed on a target.
+#[derive(Clone, Debug)]
+pub struct TargetReplay {
+    /// The scenario.
+    pub scenario: String,
+    /// What the target gave and cost.
+    pub report: PilReport,
+    /// Against what it was compared: the reference controller (f64) or the host's build of
+    /// the same C (f32).
+    pub against: &'static str,
+    /// Samples whose u, s or estimates differ in some bit, and fault-flag mismatches.
+    pub differ: usize,
+    /// See `differ`.
+    pub fault_mismatches: usize,
+    /// The samples replayed.
+    pub samples: usize,
+}
+
+/// Every scenario and generated precision of a model replayed on a target.
+#[derive(Clone, Debug)]
+pub struct TargetVerification {
+    /// The model.
+    pub model: String,
+    /// The target.
+    pub target: &'static Target,
+    /// The sample time, s (for the budget).
+    pub sample_time: f64,
+    /// The replays.
+    pub replays: Vec<TargetReplay>,
+}
+
+impl TargetVerification {
+    /// Whether every replay matched bit for bit and every step fits the sample time.
+    pub fn passed(&self) -> bool {
+        self.failures().is_empty()
+    }
+
+    /// The precisions whose step takes longer than the sample time on the target's clock even
+    /// at one instruction per cycle (a lower bound: it cannot fit).
+    pub fn over_budget(&self) -> Vec<&PilReport> {
+        let mut out: Vec<&PilReport> = Vec::new();
+        for r in &self.replays {
+            let p = &r.report;
+            if p.step_time(self.target) > self.sample_time
+                && !out.iter().any(|q| q.precision == p.precision)
+            {
+                out.push(p);
+            }
+        }
+        out
+    }
+
+    /// The failures, one line each.
+    pub fn failures(&self) -> Vec<String> {
+        let budget = self.over_budget().into_iter().map(|p| {
+            format!(
+                "{} {} needs at least {:.1} us per step on {} ({:.0} instructions at one per cycle{}), more than the sample time of {} us",
+                self.model,
+                p.precision.name(),
+                p.step_time(self.target) * 1e6,
+                self.target.part,
+                p.instructions,
+                if p.soft_float {
+                    ", f64 in software"
+                } else {
+                    ""
+                },
+                self.sample_time * 1e6
+            )
+        });
+        self.replays
+            .iter()
+            .filter(|r| r.differ != 0 || r.fault_mismatches != 0)
+            .map(|r| {
+                format!(
+                    "scenario {}: {} {} on {} differs from {} in {} of {} samples ({} fault-flag mismatches)",
+                    r.scenario,
+                    self.model,
+                    r.report.precision.name(),
+                    self.target.name,
+                    r.against,
+                    r.differ,
+                    r.samples,
+                    r.fault_mismatches
+                )
+            })
+            .chain(budget)
+            .collect()
+    }
+}
+
+impl std::fmt::Display for TargetVerification {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let t = self.target;
+        writeln!(
+            f,
+            "target {} ({}), built with {} {}",
+            t.name,
+            t.description,
+            t.cc,
+            t.cflags.join(" ")
+        )?;
+        for r in &self.replays {
+            let p = &r.report;
+            let verdict = if r.differ == 0 && r.fault_mismatches == 0 {
+                format!("bit-identical to {}", r.against)
+            } else {
+                format!(
+                    "DIFFERS from {} in {} samples, {} fault-flag mismatches",
+                    r.against, r.differ, r.fault_mismatches
+                )
+            };
+            writeln!(
+                f,
+                "  scenario {} {}: {} samples {verdict}",
+                r.scenario,
+                p.precision.name(),
+                r.samples
+            )?;
+        }
+        // The costs do not depend on the scenario: once per precision.
+        let mut seen = Vec::new();
+        for r in &self.replays {
+            let p = &r.report;
+            if seen.contains(&p.precision) {
+                continue;
+            }
+            seen.push(p.precision);
+            let time = p.step_time(t);
+            writeln!(
+                f,
+                "  {} {}: .text {} B, .data {} B, .bss {} B, stack of a step {} B, {:.0} instructions per step (over the first {COUNTED_SAMPLES} samples; about {:.2} us on {} at one instruction per cycle, {:.1} % of the {} us sample time)",
+                self.model,
+                p.precision.name(),
+                p.text,
+                p.data,
+                p.bss,
+                p.stack,
+                p.instructions,
+                time * 1e6,
+                t.part,
+                100.0 * time / self.sample_time,
+                self.sample_time * 1e6
+            )?;
+            if p.soft_float {
+                writeln!(
+                    f,
+                    "  warning: {} has no double-precision FPU: f64 runs in software here ({:.0} instructions per step); generate f32 for this target{}",
+                    t.name,
+                    p.instructions,
+                    if self
+                        .replays
+                        .iter()
+                        .any(|r| r.report.precision == Precision::F32)
+                    {
+                        ""
+                    } else {
+                        " (this model's estimator needs f64, so f32 is not generated)"
+                    }
+                )?;
+            }
+        }
+        if self.passed() {
+            write!(f, "  verdict: ok")
+        } else {
+            write!(f, "  verdict: FAILED")?;
+            for line in self.failures() {
+                write!(f, "\n    - {line}")?;
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Replays every scenario `only` selects (all for `None`), truncated to
+/// [`MAX_TARGET_SAMPLES`], on `target` in every precision the model generates: f64 against the
+/// reference controller, f32 against the host's build of the same C (both must match bit for
+/// bit: the flags forbid contraction, and IEEE 754 arithmetic is the same on both).
+pub fn verify(
+    project: &crate::Project,
+    only: Option<&str>,
+    target: &'static Target,
+) -> Result<TargetVerification, crate::verify::VerifyError> {
+    use crate::verify::VerifyError;
+    let mut replays = Vec::new();
+    let mut sample_time = 0.0;
+    for name in project.select(only)? {
+        let mut setup = project.scenario(&name)?;
+        sample_time = setup.design.sample_time;
+        let (mut rec, _) =
+            crate::verify::record(&mut setup).map_err(|message| VerifyError::Run {
+                scenario: name.clone(),
+                message,
+            })?;
+        rec.truncate(MAX_TARGET_SAMPLES);
+        for &precision in codegen::precisions(&setup.design) {
+            let build = |error| VerifyError::Build {
+                scenario: name.clone(),
+                precision,
+                error,
+            };
+            let report = run(target, &setup.design, precision, &rec).map_err(build)?;
+            let (expected, against) = match precision {
+                Precision::F64 => (rec.out.clone(), "the reference controller"),
+                Precision::F32 => (
+                    crate::sil::run_driver(&setup.design, precision, &rec, &[]).map_err(build)?,
+                    "the host's f32 build",
+                ),
+            };
+            let d = crate::verify::compare(&report.outputs, &expected);
+            replays.push(TargetReplay {
+                scenario: name.clone(),
+                against,
+                differ: d.bit_mismatches,
+                fault_mismatches: d.fault_mismatches,
+                samples: rec.len(),
+                report,
+            });
+        }
+    }
+    Ok(TargetVerification {
+        model: project.name().to_owned(),
+        target,
+        sample_time,
+        replays,
+    })
+}

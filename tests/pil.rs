@@ -1,0 +1,151 @@
+//! Processor-in-the-loop on the emulated Cortex-M4F (`gearforge verify --target cortex-m4f`):
+//! every shipped model's generated C, cross-compiled with arm-none-eabi-gcc and run bare-metal
+//! under qemu-system-arm, replays its scenarios bit for bit against the host, and its costs on
+//! the chip are measured. `.ci/run` installs the tools; without them these tests fail.
+
+mod common;
+
+use gearforge::codegen::Precision;
+use gearforge::target::{self, TARGETS, Target};
+
+fn cortex_m4f() -> &'static Target {
+    target::find("cortex-m4f").expect("the Cortex-M4F target")
+}
+
+/// The models whose K-filter estimator needs f64, which this chip computes in software.
+const F64_ONLY: [&str; 3] = ["three_body_encoder", "two_wheel_encoder", "vcm2012_output"];
+
+#[test]
+fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
+    let t = cortex_m4f();
+    let mut table = Vec::new();
+    for l in common::models() {
+        let name = l.name().to_owned();
+        // Two scenarios per model (all of them: `gearforge verify MODEL --target cortex-m4f`).
+        let scenarios = l.project.scenario_names();
+        let mut replays = Vec::new();
+        let mut over = Vec::new();
+        for s in scenarios.iter().take(2) {
+            let v =
+                target::verify(&l.project, Some(s), t).unwrap_or_else(|e| panic!("{name}: {e}"));
+            over.extend(v.over_budget().iter().map(|p| p.precision));
+            replays.extend(v.replays.clone());
+            for r in &v.replays {
+                assert_eq!(
+                    (r.differ, r.fault_mismatches),
+                    (0, 0),
+                    "{name}/{s} {}: differs from {}",
+                    r.report.precision.name(),
+                    r.against
+                );
+                assert!(r.samples > 0);
+            }
+        }
+        let precisions: Vec<Precision> = {
+            let mut p: Vec<Precision> = replays.iter().map(|r| r.report.precision).collect();
+            p.dedup();
+            p
+        };
+        assert_eq!(
+            precisions.contains(&Precision::F32),
+            !F64_ONLY.contains(&name.as_str()),
+            "{name}: {precisions:?}"
+        );
+        for r in &replays {
+            let p = &r.report;
+            assert_eq!(p.soft_float, p.precision == Precision::F64, "{name}");
+            assert!(p.text > 0 && p.instructions > 0.0, "{name}");
+            // The controller keeps everything in its state: no static data of its own.
+            assert_eq!((p.data, p.bss), (0, 0), "{name}");
+            if p.precision == Precision::F32 {
+                // Measured 126 .. 250 instructions and 0 .. 8 bytes of stack.
+                assert!(p.instructions < 400.0 && p.stack <= 64, "{name}: {p:?}");
+            } else {
+                // Software floating point: thousands of instructions (measured 2748 .. 17923).
+                assert!(p.instructions > 1000.0, "{name}: {}", p.instructions);
+            }
+        }
+        // Only the f64-only estimator models at 10 kHz miss the budget, and they are refused
+        // for it rather than reported as fitting.
+        if !over.is_empty() {
+            assert!(
+                F64_ONLY.contains(&name.as_str()) && over.iter().all(|p| *p == Precision::F64),
+                "{name}: over budget in {over:?}"
+            );
+        }
+        for p in [Precision::F32, Precision::F64] {
+            if let Some(r) = replays.iter().find(|r| r.report.precision == p) {
+                let rep = &r.report;
+                table.push(format!(
+                    "| `{name}` | {} | {} | {} | {:.0} | {:.2} us ({:.1} %) |",
+                    p.name(),
+                    rep.text,
+                    rep.stack,
+                    rep.instructions,
+                    rep.step_time(t) * 1e6,
+                    100.0 * rep.step_time(t) / l.design.sample_time
+                ));
+            }
+        }
+    }
+    // The README's table.
+    println!("{}", table.join("\n"));
+}
+
+#[test]
+fn contraction_on_the_target_is_caught_as_a_difference_from_the_host() {
+    // The same chip built with plain -O2 (GCC fuses a * b + c into vfma.f32): the f32 replay
+    // no longer matches the host's build, and the comparison says so.
+    let base = cortex_m4f();
+    let fused = Box::leak(Box::new(Target {
+        name: "cortex-m4f-fused",
+        cflags: &[
+            "-mcpu=cortex-m4",
+            "-mthumb",
+            "-mfloat-abi=hard",
+            "-mfpu=fpv4-sp-d16",
+            "-O2",
+        ],
+        ..*base
+    }));
+    let l = common::load(&common::root().join("models/two_wheel.yaml"));
+    let v = target::verify(&l.project, Some("sine"), fused).unwrap();
+    let f32 = v
+        .replays
+        .iter()
+        .find(|r| r.report.precision == Precision::F32)
+        .unwrap();
+    assert!(f32.differ > 0, "{f32:?}");
+    assert!(!v.passed());
+    assert!(
+        v.failures()
+            .iter()
+            .any(|f| f.contains("differs from the host's f32 build"))
+    );
+    // The f64 build goes through the software helpers, which do not fuse: still identical.
+    let f64 = v
+        .replays
+        .iter()
+        .find(|r| r.report.precision == Precision::F64)
+        .unwrap();
+    assert_eq!(f64.differ, 0);
+}
+
+#[test]
+fn the_budget_refuses_a_step_that_cannot_fit_the_sample_time() {
+    // vcm2012_output's f64 K-filters in software: about 18,000 instructions on `paper`, more
+    // than the 16,800 cycles of a 100 us sample at 168 MHz even at one instruction per cycle.
+    // (Software floating point costs less on zeros: `zero_start`, whose first samples are
+    // counted, comes out below the budget.)
+    let l = common::load(&common::root().join("models/vcm2012_output.yaml"));
+    let v = target::verify(&l.project, Some("paper"), cortex_m4f()).unwrap();
+    assert!(v.replays.iter().all(|r| r.differ == 0));
+    assert!(!v.passed());
+    let f = v.failures();
+    assert!(
+        f.len() == 1 && f[0].contains("more than the sample time of 100 us"),
+        "{f:?}"
+    );
+    assert!(v.to_string().contains("verdict: FAILED"));
+    assert!(TARGETS.iter().all(|t| !t.name.is_empty()));
+}
