@@ -28,8 +28,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 
-/// The flags every SIL build uses (before the caller's).
-pub const BASE_CFLAGS: &[&str] = &["-std=c99", "-O2"];
+/// The flags every SIL build uses (before the caller's). `-ffp-contract=off` is GCC's default
+/// under `-std=c99` and what the generated `.mk` asks for; clang needs it said.
+pub const BASE_CFLAGS: &[&str] = &["-std=c99", "-O2", "-ffp-contract=off"];
 
 /// The provenance used for SIL builds (the bytes do not matter for behaviour).
 fn sil_provenance() -> Provenance {

@@ -53,30 +53,56 @@ pub struct Target {
 }
 
 /// The targets `verify --target` knows.
-pub const TARGETS: &[Target] = &[Target {
-    name: "cortex-m4f",
-    description: "Arm Cortex-M4 with the single-precision FPU (FPv4-SP), emulated as an MPS2 AN386 board",
-    cc: "arm-none-eabi-gcc",
-    binutils: "arm-none-eabi-",
-    cflags: &[
-        "-mcpu=cortex-m4",
-        "-mthumb",
-        "-mfloat-abi=hard",
-        "-mfpu=fpv4-sp-d16",
-        "-O2",
-        "-std=c99",
-        "-ffp-contract=off",
-    ],
-    qemu: "qemu-system-arm",
-    machine: "mps2-an386",
-    cpu: "cortex-m4",
-    code: (0x0000_0000, 0x0040_0000),
-    ram: (0x2000_0000, 0x0040_0000),
-    double_fpu: false,
-    clock_hz: 168.0e6,
-    part: "an STM32F4 at 168 MHz",
-    packages: "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm",
-}];
+pub const TARGETS: &[Target] = &[
+    Target {
+        name: "cortex-m4f",
+        description: "Arm Cortex-M4 with the single-precision FPU (FPv4-SP), emulated as an MPS2 AN386 board",
+        cc: "arm-none-eabi-gcc",
+        binutils: "arm-none-eabi-",
+        cflags: &[
+            "-mcpu=cortex-m4",
+            "-mthumb",
+            "-mfloat-abi=hard",
+            "-mfpu=fpv4-sp-d16",
+            "-O2",
+            "-std=c99",
+            "-ffp-contract=off",
+        ],
+        qemu: "qemu-system-arm",
+        machine: "mps2-an386",
+        cpu: "cortex-m4",
+        code: (0x0000_0000, 0x0040_0000),
+        ram: (0x2000_0000, 0x0040_0000),
+        double_fpu: false,
+        clock_hz: 168.0e6,
+        part: "an STM32F4 at 168 MHz",
+        packages: "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm",
+    },
+    Target {
+        name: "cortex-m7",
+        description: "Arm Cortex-M7 with the double-precision FPU (FPv5-D16), emulated as an MPS2 AN500 board",
+        cc: "arm-none-eabi-gcc",
+        binutils: "arm-none-eabi-",
+        cflags: &[
+            "-mcpu=cortex-m7",
+            "-mthumb",
+            "-mfloat-abi=hard",
+            "-mfpu=fpv5-d16",
+            "-O2",
+            "-std=c99",
+            "-ffp-contract=off",
+        ],
+        qemu: "qemu-system-arm",
+        machine: "mps2-an500",
+        cpu: "cortex-m7",
+        code: (0x0000_0000, 0x0040_0000),
+        ram: (0x2000_0000, 0x0040_0000),
+        double_fpu: true,
+        clock_hz: 480.0e6,
+        part: "an STM32H7 at 480 MHz",
+        packages: "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm",
+    },
+];
 
 /// The target called `name`.
 pub fn find(name: &str) -> Option<&'static Target> {

@@ -149,3 +149,57 @@ fn the_budget_refuses_a_step_that_cannot_fit_the_sample_time() {
     assert!(v.to_string().contains("verdict: FAILED"));
     assert!(TARGETS.iter().all(|t| !t.name.is_empty()));
 }
+
+#[test]
+fn the_generated_build_snippet_has_the_flags_every_verification_builds_with() {
+    let l = common::load(&common::root().join("models/two_wheel.yaml"));
+    let files = gearforge::codegen::generate(
+        &l.design,
+        &gearforge::codegen::backend::C,
+        Precision::F32,
+        &l.provenance,
+    )
+    .unwrap();
+    let mk = files.iter().find(|f| f.name.ends_with(".mk")).unwrap();
+    let text = mk.contents.as_str();
+    let flags: Vec<&str> = text
+        .lines()
+        .find_map(|l| l.strip_prefix("TWO_WHEEL_CFLAGS := "))
+        .unwrap()
+        .split_whitespace()
+        .collect();
+    assert!(flags.contains(&"-ffp-contract=off"), "{flags:?}");
+    for f in &flags {
+        assert!(
+            gearforge::sil::BASE_CFLAGS.contains(f),
+            "host build lacks {f}"
+        );
+        for t in TARGETS {
+            assert!(t.cflags.contains(f), "{} lacks {f}", t.name);
+        }
+    }
+    assert!(text.contains("TWO_WHEEL_SOURCES := two_wheel.c"));
+}
+
+#[test]
+fn the_cortex_m7_runs_the_f64_estimators_in_hardware_within_the_budget() {
+    // The same harness on a Cortex-M7 with a double-precision FPU (one more entry of
+    // TARGETS): the K-filter models, refused on the Cortex-M4F, fit with f64 in hardware.
+    let t = target::find("cortex-m7").expect("the Cortex-M7 target");
+    assert!(t.double_fpu);
+    for (model, scenario) in [("vcm2012_output", "paper"), ("three_body_encoder", "sine")] {
+        let l = common::load(&common::root().join(format!("models/{model}.yaml")));
+        let v = target::verify(&l.project, Some(scenario), t).unwrap();
+        assert!(v.passed(), "{model}: {v}");
+        let r = &v.replays[0];
+        assert_eq!(r.differ, 0);
+        assert!(!r.report.soft_float);
+        // Measured 441 and 812 instructions, against 17,923 and 17,522 on the Cortex-M4F in
+        // software.
+        assert!(
+            r.report.instructions < 4000.0,
+            "{model}: {}",
+            r.report.instructions
+        );
+    }
+}

@@ -74,7 +74,7 @@ impl Provenance {
 /// One generated file.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct GeneratedFile {
-    /// The file's relative path: `<prefix>.h`, `<prefix>.c` or `<prefix>.rs` as the backends
+    /// The file's relative path: `<prefix>.h`, `<prefix>.c`, `<prefix>.mk` or `<prefix>.rs` as the backends
     /// give it, or with folders (`c/f64/<prefix>.h`) when a caller files them so;
     /// [`write_files`](crate::write_files) refuses absolute paths and `..`.
     pub name: String,

@@ -94,7 +94,7 @@ fn the_registry_drives_generation() {
     let design = vcm();
     // (backend, precision, file names): the CLI's loop over `backends()`.
     let want: &[(&str, &[&str])] = &[
-        ("c", &["vcm2012.h", "vcm2012.c"]),
+        ("c", &["vcm2012.h", "vcm2012.c", "vcm2012.mk"]),
         ("rust", &["vcm2012.rs"]),
     ];
     assert_eq!(backends().len(), want.len());

@@ -1,5 +1,6 @@
 //! The C99 backend: `<prefix>.h` and `<prefix>.c` (templates/c/), MISRA-style explicit
-//! precedence, `HUGE_VAL` for infinities.
+//! precedence, `HUGE_VAL` for infinities, and `<prefix>.mk`, the build flags that reproduce the
+//! verified arithmetic as a Makefile include.
 
 use super::{Backend, finish};
 use crate::CodegenError;
@@ -25,6 +26,12 @@ struct Source<'a> {
     v: &'a View,
     /// The finiteness test of every input, one `&&` term a line.
     finite_inputs: String,
+}
+
+#[derive(Template)]
+#[template(path = "c/controller.mk")]
+struct Build<'a> {
+    v: &'a View,
 }
 
 impl Backend for C {
@@ -117,6 +124,7 @@ impl Backend for C {
                 format!("{}.c", v.prefix),
                 finish(Source { v, finite_inputs }.render())?,
             ),
+            GeneratedFile::new(format!("{}.mk", v.prefix), finish(Build { v }.render())?),
         ])
     }
 }
