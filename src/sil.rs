@@ -94,19 +94,30 @@ fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> SilError {
 /// Runs the C compiler with `args` in `dir`; the error carries its diagnostics.
 pub fn run_cc(dir: &Path, args: &[String]) -> Result<(), SilError> {
     let cc = compiler();
-    let out = Command::new(&cc)
+    run_program(dir, &cc, &cc, args).map(|_| ())
+}
+
+/// Runs `program` with `args` in `dir` and returns what it printed on stdout; the error names
+/// it as `label` (where to get it) or carries its diagnostics.
+pub(crate) fn run_program(
+    dir: &Path,
+    program: &str,
+    label: &str,
+    args: &[String],
+) -> Result<String, SilError> {
+    let out = Command::new(program)
         .args(args)
         .current_dir(dir)
         .output()
         .map_err(|source| SilError::NoCompiler {
-            compiler: cc.clone(),
+            compiler: label.to_owned(),
             source,
         })?;
     if out.status.success() {
-        Ok(())
+        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
     } else {
         Err(SilError::Compile {
-            command: format!("{cc} {}", args.join(" ")),
+            command: format!("{program} {}", args.join(" ")),
             output: format!(
                 "{}{}",
                 String::from_utf8_lossy(&out.stdout),

@@ -148,28 +148,11 @@ fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> SilError {
     move |source| SilError::Io { what, source }
 }
 
-/// Runs a tool in `dir`; its output, or the error with its diagnostics.
+/// Runs a tool in `dir`; its output, or the error with its diagnostics (or the packages that
+/// provide it).
 fn tool(dir: &Path, program: &str, args: &[String], packages: &str) -> Result<String, SilError> {
-    let out = Command::new(program)
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .map_err(|source| SilError::NoCompiler {
-            compiler: format!("{program} (Debian packages: {packages})"),
-            source,
-        })?;
-    if out.status.success() {
-        Ok(String::from_utf8_lossy(&out.stdout).into_owned())
-    } else {
-        Err(SilError::Compile {
-            command: format!("{program} {}", args.join(" ")),
-            output: format!(
-                "{}{}",
-                String::from_utf8_lossy(&out.stdout),
-                String::from_utf8_lossy(&out.stderr)
-            ),
-        })
-    }
+    let label = format!("{program} (Debian packages: {packages})");
+    crate::sil::run_program(dir, program, &label, args)
 }
 
 /// The linker script for `t`'s memory map.
