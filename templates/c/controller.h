@@ -30,7 +30,7 @@
 {%- endfor %}
 {%- endif %}
  * Compile without floating-point contraction (e.g. -ffp-contract=off; the default for -std=c99)
- * to reproduce the reference controller bit for bit.
+ * to reproduce the reference controller bit for bit: {{ v.prefix }}.mk has the flags.
  */
 #ifndef {{ v.upper }}_CONTROLLER_H
 #define {{ v.upper }}_CONTROLLER_H
