@@ -20,6 +20,7 @@ pub use gearforge_core as core;
 pub use gearforge_core::{CheckReport, Project, Stage, StageError};
 pub use gearforge_macros::controller;
 
+pub mod fmu;
 mod pipeline;
 pub mod sil;
 pub mod target;

@@ -132,12 +132,16 @@ fn target_names() -> clap::builder::PossibleValuesParser {
     )
 }
 
-/// The `--lang` values: the names of the code generation backends.
+/// The `--lang` values: the names of the code generation backends, and `fmu`.
 fn backend_names() -> clap::builder::PossibleValuesParser {
     clap::builder::PossibleValuesParser::new(
         codegen::backends()
             .iter()
-            .map(|b| clap::builder::PossibleValue::new(b.name()).help(b.description())),
+            .map(|b| clap::builder::PossibleValue::new(b.name()).help(b.description()))
+            .chain(std::iter::once(
+                clap::builder::PossibleValue::new("fmu")
+                    .help("an FMI 2.0 Co-Simulation FMU of the controller (f64, built with cc)"),
+            )),
     )
 }
 
@@ -405,6 +409,19 @@ fn run(cli: Cli) -> Result<String, Failure> {
                 PrecisionArg::F32 => Precision::F32,
                 PrecisionArg::F64 => Precision::F64,
             };
+            if lang == "fmu" {
+                let project = load(&model)?;
+                if precision == Precision::F32 {
+                    return Err(Failure::new(
+                        "an FMU computes in FMI's Real, a double: leave out `--precision f32`"
+                            .to_owned(),
+                    ));
+                }
+                let design = project.design()?;
+                let path = gearforge::fmu::export(design, &gearforge::provenance(&project), &out)
+                    .map_err(|e| Failure::new(format!("cannot build the FMU: {e}")))?;
+                return Ok(format!("wrote {}\n", path.display()));
+            }
             let backend: &dyn Backend = codegen::backend(&lang)
                 .ok_or_else(|| Failure::new(format!("no backend `{lang}`")))?;
             let files = gearforge::generate(&load(&model)?, backend, precision)?;
