@@ -621,11 +621,11 @@ impl std::fmt::Display for TargetVerification {
             }
         }
         if self.passed() {
-            write!(f, "  verdict: ok")
+            writeln!(f, "  verdict: ok")
         } else {
-            write!(f, "  verdict: FAILED")?;
+            writeln!(f, "  verdict: FAILED")?;
             for line in self.failures() {
-                write!(f, "\n    - {line}")?;
+                writeln!(f, "    - {line}")?;
             }
             Ok(())
         }
