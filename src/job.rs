@@ -101,6 +101,44 @@ pub struct Job {
     pub summary: String,
     /// The verification of the generated C and of the design; the files record it either way.
     pub verification: Verification,
+    /// The first scenario replayed on the emulated Cortex-M4F when its tools are installed
+    /// (`None` without them): `Err` with the reason when it could not be built or run.
+    pub target: Option<Result<crate::target::TargetVerification, String>>,
+}
+
+impl Job {
+    /// The target replay's failures that fail the job: a replay that differs from the host,
+    /// or one that could not be built or run. A step over the chip's budget is reported, not
+    /// failed: `run` names no chip (`verify --target` does, and refuses it).
+    pub fn target_failures(&self) -> Vec<String> {
+        match &self.target {
+            None => Vec::new(),
+            Some(Err(e)) => vec![format!("the replay on the Cortex-M4F: {e}")],
+            Some(Ok(tv)) => tv.mismatches(),
+        }
+    }
+
+    /// Whether the verification passed and the target replay, when run, matched.
+    pub fn passed(&self) -> bool {
+        self.verification.passed() && self.target_failures().is_empty()
+    }
+}
+
+/// The first scenario of `project` replayed on the Cortex-M4F, when `arm-none-eabi-gcc` and
+/// `qemu-system-arm` answer `--version`.
+fn target_replay(project: &Project) -> Option<Result<crate::target::TargetVerification, String>> {
+    let t = crate::target::find("cortex-m4f")?;
+    let answers = |program: &str| {
+        std::process::Command::new(program)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !(answers(t.cc) && answers(t.qemu)) {
+        return None;
+    }
+    let first = project.scenario_names().into_iter().next()?;
+    Some(crate::target::verify(project, Some(&first), t).map_err(|e| e.to_string()))
 }
 
 /// Builds every artefact of `project` in memory. The stages `check` runs come first; code
@@ -135,6 +173,12 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     }
     let verification = crate::verify::verify(project, None)?;
     file("verify.txt".into(), verification.to_string());
+    let target = target_replay(project);
+    match &target {
+        Some(Ok(tv)) => file("target_cortex-m4f.txt".into(), tv.to_string()),
+        Some(Err(e)) => file("target_cortex-m4f.txt".into(), format!("{e}\n")),
+        None => {}
+    }
     let scenarios: Vec<serde_json::Value> = runs
         .iter()
         .map(|(name, trace, verdict)| {
@@ -155,6 +199,18 @@ pub fn run(project: &Project) -> Result<Job, Error> {
         "estimates": design.estimates.iter().map(|e| e.name.clone()).collect::<Vec<_>>(),
         "scenarios": scenarios,
         "verification": if verification.passed() { "ok" } else { "failed" },
+        "target_cortex_m4f": match &target {
+            None => json!("not run"),
+            Some(Err(e)) => json!({ "error": e }),
+            Some(Ok(tv)) => json!({
+                "bit_identical": tv.mismatches().is_empty(),
+                "fits_sample_time": tv.over_budget().is_empty(),
+                "instructions_per_step": tv.replays.iter().map(|r| json!({
+                    "precision": r.report.precision.name(),
+                    "instructions": r.report.instructions,
+                })).collect::<Vec<_>>(),
+            }),
+        },
     });
     file("summary.json".into(), pretty(&summary));
     let mut text = check;
@@ -189,10 +245,67 @@ pub fn run(project: &Project) -> Result<Job, Error> {
             text.push_str(&format!("  - {f}\n"));
         }
     }
+    text.push_str(&target_summary(&target));
     file("summary.txt".into(), text.clone());
     Ok(Job {
         files,
         summary: text,
         verification,
+        target,
     })
+}
+
+/// The summary's lines on the target replay.
+fn target_summary(target: &Option<Result<crate::target::TargetVerification, String>>) -> String {
+    let Some(t) = crate::target::find("cortex-m4f") else {
+        return String::new();
+    };
+    match target {
+        None => format!(
+            "target {}: not run ({} or {} missing; Debian packages: {})\n",
+            t.name, t.cc, t.qemu, t.packages
+        ),
+        Some(Err(e)) => format!("target {}: FAILED: {e}\n", t.name),
+        Some(Ok(tv)) => {
+            let mut out = String::new();
+            let scenario = tv.replays.first().map_or("", |r| r.scenario.as_str());
+            let identical = tv
+                .replays
+                .iter()
+                .all(|r| r.differ == 0 && r.fault_mismatches == 0);
+            out.push_str(&format!(
+                "target {} (scenario {scenario}): {}\n",
+                t.name,
+                if identical {
+                    "bit-identical to the host"
+                } else {
+                    "FAILED: the replay differs from the host"
+                }
+            ));
+            for r in &tv.replays {
+                let p = &r.report;
+                out.push_str(&format!(
+                    "  {} {:.0} instructions per step, {:.1} % of the sample time on {}{}\n",
+                    p.precision.name(),
+                    p.instructions,
+                    100.0 * p.step_time(t) / tv.sample_time,
+                    t.part,
+                    if p.soft_float {
+                        " (f64 in software)"
+                    } else {
+                        ""
+                    }
+                ));
+            }
+            for p in tv.over_budget() {
+                out.push_str(&format!(
+                    "  warning: {} does not fit the sample time on {} (`gearforge verify MODEL --target {}` refuses it)\n",
+                    p.precision.name(),
+                    t.part,
+                    t.name
+                ));
+            }
+            out
+        }
+    }
 }

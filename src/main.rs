@@ -475,7 +475,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
         Command::Run { model, out } => {
             let job = job::run(&load(&model)?)?;
             let written = codegen::replace_dir(&out, &job.files)?.written;
-            let mut report = job.summary;
+            let mut report = job.summary.clone();
             report.push_str(&format!(
                 "\nwrote {} files into {}\n",
                 written.len(),
@@ -484,11 +484,17 @@ fn run(cli: Cli) -> Result<String, Failure> {
             for f in &written {
                 report.push_str(&format!("  {}\n", f.display()));
             }
-            if job.verification.passed() {
+            if job.passed() {
                 Ok(report)
-            } else {
+            } else if !job.verification.passed() {
                 // Everything is written, the failure included, for the user to look at.
                 Err(verification_failed(&job.verification).after(report))
+            } else {
+                Err(Failure::from(gearforge::Error::Failed {
+                    model: job.verification.model.clone(),
+                    failures: job.target_failures(),
+                })
+                .after(report))
             }
         }
         Command::Derive { model, format } => {

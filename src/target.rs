@@ -510,7 +510,28 @@ impl TargetVerification {
         out
     }
 
-    /// The failures, one line each.
+    /// The replays that differ from what they were compared with, one line each.
+    pub fn mismatches(&self) -> Vec<String> {
+        self.replays
+            .iter()
+            .filter(|r| r.differ != 0 || r.fault_mismatches != 0)
+            .map(|r| {
+                format!(
+                    "scenario {}: {} {} on {} differs from {} in {} of {} samples ({} fault-flag mismatches)",
+                    r.scenario,
+                    self.model,
+                    r.report.precision.name(),
+                    self.target.name,
+                    r.against,
+                    r.differ,
+                    r.samples,
+                    r.fault_mismatches
+                )
+            })
+            .collect()
+    }
+
+    /// The failures, one line each: the mismatches, then each precision over the budget.
     pub fn failures(&self) -> Vec<String> {
         let budget = self.over_budget().into_iter().map(|p| {
             format!(
@@ -528,24 +549,9 @@ impl TargetVerification {
                 self.sample_time * 1e6
             )
         });
-        self.replays
-            .iter()
-            .filter(|r| r.differ != 0 || r.fault_mismatches != 0)
-            .map(|r| {
-                format!(
-                    "scenario {}: {} {} on {} differs from {} in {} of {} samples ({} fault-flag mismatches)",
-                    r.scenario,
-                    self.model,
-                    r.report.precision.name(),
-                    self.target.name,
-                    r.against,
-                    r.differ,
-                    r.samples,
-                    r.fault_mismatches
-                )
-            })
-            .chain(budget)
-            .collect()
+        let mut out = self.mismatches();
+        out.extend(budget);
+        out
     }
 }
 

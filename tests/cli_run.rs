@@ -37,6 +37,7 @@ fn run_writes_every_artefact() {
         "design.txt",
         "c/f64/two_wheel.h",
         "c/f64/two_wheel.c",
+        "c/f64/two_wheel.mk",
         "c/f32/two_wheel.c",
         "rust/f64/two_wheel.rs",
         "scenarios/rough_sine.csv",
@@ -51,6 +52,17 @@ fn run_writes_every_artefact() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["verification"], "ok");
     assert_eq!(summary["lumped"][0]["name"], "kappa");
+    // With the cross tools installed (.ci/run installs them), the first scenario replayed on
+    // the emulated Cortex-M4F.
+    assert!(out.join("target_cortex-m4f.txt").is_file());
+    let target = &summary["target_cortex_m4f"];
+    assert_eq!(target["bit_identical"], true, "{target}");
+    assert_eq!(target["fits_sample_time"], true, "{target}");
+    assert!(
+        stdout.contains("target cortex-m4f (scenario ")
+            && stdout.contains("bit-identical to the host"),
+        "{stdout}"
+    );
     let design = std::fs::read_to_string(out.join("design.txt")).unwrap();
     assert!(
         design.contains("boundary layer phi") && design.contains("controller.bandwidth"),

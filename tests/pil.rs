@@ -203,3 +203,28 @@ fn the_cortex_m7_runs_the_f64_estimators_in_hardware_within_the_budget() {
         );
     }
 }
+
+#[test]
+fn run_reports_a_step_over_the_budget_without_failing_the_job() {
+    // `run` names no chip: the Cortex-M4F replay of three_body_encoder is bit-identical, and
+    // its f64 step over the 100 us budget is a warning in the summary, not a failure (`verify
+    // --target cortex-m4f` refuses it).
+    let l = common::load(&common::root().join("models/three_body_encoder.yaml"));
+    let job = gearforge::job::run(&l.project).unwrap();
+    let Some(Ok(tv)) = &job.target else {
+        panic!(
+            "the target replay did not run: {:?}",
+            job.target.as_ref().map(|r| r.as_ref().err())
+        );
+    };
+    assert!(tv.mismatches().is_empty());
+    assert_eq!(tv.over_budget().len(), 1);
+    assert!(job.passed());
+    assert!(
+        job.summary
+            .contains("warning: f64 does not fit the sample time"),
+        "{}",
+        job.summary
+    );
+    assert!(job.files.iter().any(|f| f.name == "target_cortex-m4f.txt"));
+}
