@@ -261,3 +261,22 @@ fn a_train_with_more_monomials_than_coefficients_gets_one_estimate_per_direction
         .collect();
     assert!(names.contains(&"theta_g"), "{names:?}");
 }
+
+#[test]
+fn a_badly_scaled_train_with_a_dependent_row_gets_the_fewest() {
+    // Found by the property test: a shaft then a mesh, b0, b1 and k0 unknown. b0 k0 and b1 k0
+    // always enter with the same weight, so six monomials span five directions; the rows are
+    // scaled so unevenly (k0 ~ 50, b0 b1 ~ 2e-3) that Gram-Schmidt took the dependent row for
+    // an independent one.
+    let t = Train {
+        bodies: vec![
+            (0.9007520237567495, 0.02161431609181487, false, true),
+            (0.932011910248713, 0.07182941243236216, false, true),
+            (1.1970240317266518, 0.21368595085917363, false, false),
+        ],
+        links: vec![(false, 39.47464534576551, true), (true, 5.0, false)],
+    };
+    check(&t).unwrap();
+    let d = derive(&load_str(&yaml(&t), "three.yaml").unwrap()).unwrap();
+    assert_eq!(d.normal_form.lumped.len(), 5);
+}

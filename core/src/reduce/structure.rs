@@ -497,9 +497,9 @@ fn finish(
     })
 }
 
-/// The relative size below which a coefficient's row of the coefficient-by-monomial matrix
-/// counts as a combination of the rows chosen before it (the rows are scaled to a largest
-/// entry of 1; a structural dependency leaves a residual of rounding size, 1e-15).
+/// The singular value, relative to the largest of the coefficient-by-monomial matrix (rows
+/// scaled to a largest entry of 1), below which a set of rows counts as dependent (a
+/// structural dependency leaves one of rounding size, about 1e-16).
 pub const RANK_TOLERANCE: f64 = 1e-9;
 
 /// The name of coefficient `i` of the rows [`minimal_basis`] orders: `theta_f1 .. theta_fn`
@@ -535,8 +535,8 @@ fn decimal_expr(v: f64) -> Expr {
 /// r of the unknown coefficients themselves, those whose rows of K are independent (theta_g
 /// first, then theta_f1 .. theta_fn), and every other coefficient an affine combination of
 /// them, `theta_i = c_i0 + sum_a c_ia theta_a`. Each estimate is then a coefficient, named
-/// after it, with the coefficient's own (tight) interval and sign. The rank is found by
-/// Gram-Schmidt on the rows scaled by the monomials' magnitudes over the box, and the
+/// after it, with the coefficient's own (tight) interval and sign. The ranks are counted by
+/// singular values of the rows scaled by the monomials' magnitudes over the box, and the
 /// combinations by least squares on the chosen rows; the k_ij are numbers (they involve known
 /// parameters only), so the new c are printed as decimals.
 fn minimal_basis(
@@ -579,30 +579,43 @@ fn minimal_basis(
         }
         (r, s)
     };
-    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    let mut chosen: Vec<usize> = Vec::new();
-    for &i in &order {
-        let c = coef(i, theta_f, theta_g);
-        if c.known || c.lumped.is_empty() {
-            continue;
-        }
-        let (r, s) = row(&c);
-        if !(s.is_finite() && s > 0.0) {
-            continue;
-        }
-        let mut v = r.clone();
-        for _ in 0..2 {
-            for q in &basis {
-                let p = dot(q, &v);
-                v.iter_mut().zip(q).for_each(|(x, y)| *x -= p * y);
+    // The candidate rows (unknown coefficients with a unknown part), in the order of preference.
+    let candidates: Vec<(usize, Vec<f64>)> = order
+        .iter()
+        .filter_map(|&i| {
+            let c = coef(i, theta_f, theta_g);
+            if c.known || c.lumped.is_empty() {
+                return None;
             }
-        }
-        let norm = dot(&v, &v).sqrt();
-        if norm > RANK_TOLERANCE {
-            v.iter_mut().for_each(|x| *x /= norm);
-            basis.push(v);
-            chosen.push(i);
+            let (r, s) = row(&c);
+            (s.is_finite() && s > 0.0).then_some((i, r))
+        })
+        .collect();
+    let singular = |rows: &[&Vec<f64>]| -> Vec<f64> {
+        let a = nalgebra::DMatrix::from_fn(rows.len(), m, |i, j| rows[i][j]);
+        a.singular_values().iter().copied().collect()
+    };
+    // Ranks by singular values against the whole matrix's largest (Gram-Schmidt on rows this
+    // unevenly scaled left a dependent row a residual of 1e-9 and counted it independent).
+    let all: Vec<&Vec<f64>> = candidates.iter().map(|c| &c.1).collect();
+    if all.is_empty() {
+        return;
+    }
+    let top = singular(&all).iter().copied().fold(0.0f64, f64::max);
+    let rank = |rows: &[&Vec<f64>]| {
+        singular(rows)
+            .iter()
+            .filter(|v| **v > RANK_TOLERANCE * top)
+            .count()
+    };
+    let mut chosen: Vec<usize> = Vec::new();
+    let mut kept: Vec<&Vec<f64>> = Vec::new();
+    for (i, r) in &candidates {
+        kept.push(r);
+        if rank(&kept) == kept.len() {
+            chosen.push(*i);
+        } else {
+            kept.pop();
         }
     }
     if chosen.len() >= m || chosen.is_empty() {
@@ -614,9 +627,20 @@ fn minimal_basis(
         .map(|&a| row(&coef(a, theta_f, theta_g)))
         .collect();
     let a_mat = nalgebra::DMatrix::from_fn(m, r, |j, a| rows[a].0[j]);
-    let Some(svd) = nalgebra::linalg::SVD::try_new(a_mat.clone(), true, true, f64::EPSILON, 0)
-    else {
+    // Least squares by the normal equations with iterative refinement: the chosen rows can be
+    // badly conditioned (the SVD's solve left a residual of 1e-4 where the row lies in their
+    // span to 1e-12), and each refinement step corrects with the true residual.
+    let gram = a_mat.transpose() * &a_mat;
+    let Some(lu) = Some(gram.lu()).filter(|l| l.is_invertible()) else {
         return;
+    };
+    let solve = |b: &nalgebra::DVector<f64>| -> Option<nalgebra::DVector<f64>> {
+        let mut x = lu.solve(&(a_mat.transpose() * b))?;
+        for _ in 0..4 {
+            let r = b - &a_mat * &x;
+            x += lu.solve(&(a_mat.transpose() * r))?;
+        }
+        Some(x)
     };
     // The combinations, before anything is changed: c_i (r) and the new constant.
     let mut updates: Vec<(usize, Vec<f64>)> = Vec::new();
@@ -630,7 +654,7 @@ fn minimal_basis(
             None => {
                 let (ri, si) = row(&c);
                 let b = nalgebra::DVector::from_vec(ri.clone());
-                let Ok(x) = svd.solve(&b, f64::EPSILON) else {
+                let Some(x) = solve(&b) else {
                     return;
                 };
                 let residual = (&a_mat * &x - &b).norm();
