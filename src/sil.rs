@@ -489,6 +489,32 @@ int main(int argc, char **argv)
     )
 }
 
+/// The replay drivers' input file: (w[n+1], x[nx]) as native-endian doubles per sample, for
+/// the first `samples` of `rec`.
+pub(crate) fn replay_input(rec: &Recording, samples: usize) -> Vec<u8> {
+    let mut b = Vec::with_capacity(samples * (rec.n + 1 + rec.nx) * 8);
+    for k in 0..samples {
+        for v in rec.w(k).iter().chain(rec.x(k)) {
+            b.extend_from_slice(&v.to_ne_bytes());
+        }
+    }
+    b
+}
+
+/// The replay drivers' output file read back: u, s, the `m` estimates and the faults as
+/// native-endian doubles per sample (`capacity` samples expected).
+pub(crate) fn replay_output(bytes: &[u8], capacity: usize, m: usize) -> Outputs {
+    let vals: Vec<f64> = bytes
+        .chunks_exact(8)
+        .map(|c| f64::from_ne_bytes(c.try_into().unwrap_or([0; 8])))
+        .collect();
+    let mut o = Outputs::with_capacity(capacity, m);
+    for row in vals.chunks_exact(m + 3) {
+        o.push(row[0], row[1], &row[2..2 + m], row[2 + m] as u32);
+    }
+    o
+}
+
 /// Generates the C of `design`, builds it with a standalone replay driver
 /// (`cc -std=c99 -O2 <extra>`, e.g. sanitizer flags), replays `rec`'s inputs through it and
 /// returns the outputs. The driver's stderr (sanitizer reports) makes the run fail.
@@ -519,12 +545,7 @@ pub fn run_driver(
         "-lm".to_owned(),
     ]);
     run_cc(dir.path(), &args)?;
-    let mut input = Vec::with_capacity(rec.len() * (n + 1 + rec.nx) * 8);
-    for k in 0..rec.len() {
-        for v in rec.w(k).iter().chain(rec.x(k)) {
-            input.extend_from_slice(&v.to_ne_bytes());
-        }
-    }
+    let input = replay_input(rec, rec.len());
     let (fin, fout) = (dir.path().join("in.bin"), dir.path().join("out.bin"));
     std::fs::write(&fin, input).map_err(io("cannot write the replay input"))?;
     let out = Command::new(&exe)
@@ -542,14 +563,7 @@ pub fn run_driver(
         )));
     }
     let bytes = std::fs::read(&fout).map_err(io("cannot read the replay output"))?;
-    let vals: Vec<f64> = bytes
-        .chunks_exact(8)
-        .map(|c| f64::from_ne_bytes(c.try_into().unwrap_or([0; 8])))
-        .collect();
-    let mut o = Outputs::with_capacity(rec.len(), m);
-    for row in vals.chunks_exact(m + 3) {
-        o.push(row[0], row[1], &row[2..2 + m], row[2 + m] as u32);
-    }
+    let o = replay_output(&bytes, rec.len(), m);
     if o.len() != rec.len() {
         return Err(SilError::Driver(format!(
             "the driver replayed {} of {} samples",

@@ -359,26 +359,11 @@ pub fn run(
             "cannot read the sizes from `size`: {size}"
         )));
     };
-    let inputs = |samples: usize| {
-        let mut b = Vec::with_capacity(samples * (n + 1 + rec.nx) * 8);
-        for k in 0..samples {
-            for v in rec.w(k).iter().chain(rec.x(k)) {
-                b.extend_from_slice(&v.to_ne_bytes());
-            }
-        }
-        b
-    };
-    std::fs::write(d.join("in.bin"), inputs(rec.len())).map_err(io("cannot write in.bin"))?;
+    let input = |samples: usize| crate::sil::replay_input(rec, samples);
+    std::fs::write(d.join("in.bin"), input(rec.len())).map_err(io("cannot write in.bin"))?;
     emulate(t, d, "harness.elf", &[])?;
     let bytes = std::fs::read(d.join("out.bin")).map_err(io("cannot read out.bin"))?;
-    let mut outputs = Outputs::with_capacity(rec.len(), m);
-    for row in bytes.chunks_exact((m + 3) * 8) {
-        let v: Vec<f64> = row
-            .chunks_exact(8)
-            .map(|c| f64::from_ne_bytes(c.try_into().unwrap_or([0; 8])))
-            .collect();
-        outputs.push(v[0], v[1], &v[2..2 + m], v[2 + m] as u32);
-    }
+    let outputs = crate::sil::replay_output(&bytes, rec.len(), m);
     if outputs.len() != rec.len() {
         return Err(SilError::Driver(format!(
             "the target replayed {} of {} samples",
@@ -395,7 +380,7 @@ pub fn run(
     ));
     // The instruction count: the first samples again, traced one instruction per block.
     let counted = COUNTED_SAMPLES.min(rec.len());
-    std::fs::write(d.join("in.bin"), inputs(counted)).map_err(io("cannot write in.bin"))?;
+    std::fs::write(d.join("in.bin"), input(counted)).map_err(io("cannot write in.bin"))?;
     emulate(
         t,
         d,
