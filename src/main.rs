@@ -8,6 +8,7 @@ use gearforge::Project;
 use gearforge::codegen::{self, Backend, GeneratedFile, Precision};
 use gearforge::core::model::Projection;
 use gearforge::core::reduce;
+use gearforge::core::timing;
 use gearforge::job;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -43,6 +44,9 @@ enum Command {
         /// Output format.
         #[arg(long, value_enum, default_value_t = DeriveFormat::Text)]
         format: DeriveFormat,
+        /// Also print where the time went, stage by stage, on standard error.
+        #[arg(long)]
+        timings: bool,
     },
     /// The main job, end to end: check, derivation report, design, C and Rust sources,
     /// simulations with CSV and SVG for every scenario, SIL verification, a summary.
@@ -497,14 +501,27 @@ fn run(cli: Cli) -> Result<String, Failure> {
                 .after(report))
             }
         }
-        Command::Derive { model, format } => {
-            let project = load(&model)?;
-            let d = project.derivation()?;
-            Ok(match format {
-                DeriveFormat::Text => reduce::to_text(d),
-                DeriveFormat::Json => reduce::to_json(d),
-                DeriveFormat::Latex => reduce::to_latex(d),
-            })
+        Command::Derive {
+            model,
+            format,
+            timings,
+        } => {
+            let derive = || -> Result<String, Failure> {
+                let project = load(&model)?;
+                let d = project.derivation()?;
+                Ok(timing::span(timing::Stage::Printing, || match format {
+                    DeriveFormat::Text => reduce::to_text(d),
+                    DeriveFormat::Json => reduce::to_json(d),
+                    DeriveFormat::Latex => reduce::to_latex(d),
+                }))
+            };
+            if timings {
+                let (out, t) = timing::record(derive);
+                eprint!("{}", t.table());
+                out
+            } else {
+                derive()
+            }
         }
     }
 }

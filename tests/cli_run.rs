@@ -186,3 +186,39 @@ fn failures_have_a_cause_line_and_located_details() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no/such/model.yaml"));
 }
+
+#[test]
+fn derive_timings_break_the_time_down_by_stage_on_stderr() {
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/three_body.yaml");
+    let plain = gearforge(&["derive", model, "--format", "json"]);
+    let timed = gearforge(&["derive", model, "--format", "json", "--timings"]);
+    assert!(plain.status.success() && timed.status.success());
+    // The report is the same; the breakdown goes to standard error only.
+    assert_eq!(plain.stdout, timed.stdout);
+    assert!(plain.stderr.is_empty());
+    let table = String::from_utf8_lossy(&timed.stderr);
+    let rows: Vec<&str> = table.lines().collect();
+    for stage in [
+        "load",
+        "lagrangian",
+        "elimination",
+        "structure",
+        "simplification",
+        "intervals",
+        "printing",
+        "total",
+    ] {
+        let row = rows
+            .iter()
+            .find(|l| l.split_whitespace().next() == Some(stage))
+            .unwrap_or_else(|| panic!("no `{stage}` row in\n{table}"));
+        let ms: f64 = row.split_whitespace().nth(1).unwrap().parse().unwrap();
+        assert!(ms >= 0.0, "{row}");
+    }
+    // Every stage ran at least once on a train (spans column).
+    for stage in ["load", "lagrangian", "elimination", "structure", "printing"] {
+        let row = rows.iter().find(|l| l.starts_with(stage)).unwrap();
+        let spans: u64 = row.split_whitespace().last().unwrap().parse().unwrap();
+        assert!(spans >= 1, "{row}");
+    }
+}

@@ -8,5 +8,6 @@ mod project;
 pub mod reduce;
 pub mod scenario;
 pub mod sim;
+pub mod timing;
 
 pub use project::{CheckReport, ControllerSummary, PlantSummary, Project, Stage, StageError};

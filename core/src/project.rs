@@ -86,7 +86,10 @@ pub struct Project {
 impl Project {
     /// Reads and validates the model file at `path` (named in messages as given).
     pub fn from_path(path: impl AsRef<Path>) -> Result<Project, StageError> {
-        let path = path.as_ref();
+        crate::timing::span(crate::timing::Stage::Load, || Project::read(path.as_ref()))
+    }
+
+    fn read(path: &Path) -> Result<Project, StageError> {
         let file = path.display().to_string();
         match std::fs::read(path) {
             Ok(bytes) => Project::from_bytes(&bytes, &file),

@@ -219,6 +219,30 @@ impl Expr {
 }
 
 /// Appends `src` to `dst`, returning the id of `src`'s root in `dst`.
+/// An expression built node by node, children before parents, in one buffer (no copy of the
+/// growing expression per operation, as [`Expr::binary`] makes).
+#[derive(Debug, Default)]
+pub struct Builder(RecExpr<Math>);
+
+impl Builder {
+    /// A node whose children are already in the builder.
+    pub fn push(&mut self, node: Math) -> Id {
+        self.0.add(node)
+    }
+    /// A copy of `e`; its root's id.
+    pub fn append(&mut self, e: &Expr) -> Id {
+        append(&mut self.0, e)
+    }
+    /// The expression (rooted at the last node); 0 when empty.
+    pub fn finish(self) -> Expr {
+        if self.0.as_ref().is_empty() {
+            Expr::num(Number::zero())
+        } else {
+            Expr(self.0)
+        }
+    }
+}
+
 pub(crate) fn append(dst: &mut RecExpr<Math>, src: &Expr) -> Id {
     let offset = dst.as_ref().len();
     for node in src.0.as_ref() {

@@ -19,7 +19,7 @@ mod print;
 
 pub use eval::EvalError;
 pub use interval::Interval;
-pub use language::{Expr, Math};
+pub use language::{Builder, Expr, Math};
 pub use number::Number;
 pub use parse::ParseError;
 pub use print::latex_symbol;

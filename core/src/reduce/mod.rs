@@ -16,6 +16,7 @@
 //! ```
 
 mod chain;
+mod factor;
 mod frac;
 mod lagrange;
 mod linear;
@@ -159,14 +160,19 @@ pub(crate) fn located(
 ///
 /// Errors carry the location of the body, coupling or equation they concern.
 pub fn derive(model: &Model) -> Result<Derivation, ModelErrors> {
+    use crate::timing::{Stage, span};
     let (source, system, train) = match &model.plant {
         Plant::Train(t) => {
-            let (sys, reduced) = lagrange::from_train(model, t)?;
+            let (sys, reduced) = span(Stage::Lagrangian, || lagrange::from_train(model, t))?;
             ("train", sys, Some(reduced))
         }
-        Plant::Equations(eqs) => ("equations", linear::from_equations(model, eqs)?, None),
+        Plant::Equations(eqs) => (
+            "equations",
+            span(Stage::Lagrangian, || linear::from_equations(model, eqs))?,
+            None,
+        ),
         Plant::NormalForm(nf) => {
-            let normal_form = structure::from_spec(model, nf)?;
+            let normal_form = span(Stage::Structure, || structure::from_spec(model, nf))?;
             return Ok(Derivation {
                 model: model.name.value.clone(),
                 source: "normal_form",
@@ -178,10 +184,11 @@ pub fn derive(model: &Model) -> Result<Derivation, ModelErrors> {
             });
         }
     };
-    let equations = system.equations_text();
-    let linear = system.matrices();
-    let elim = chain::eliminate(model, &system)?;
-    let normal_form = structure::build(model, &system, &elim)?;
+    let (equations, linear) = span(Stage::Lagrangian, || {
+        (system.equations_text(), system.matrices())
+    });
+    let elim = span(Stage::Elimination, || chain::eliminate(model, &system))?;
+    let normal_form = span(Stage::Structure, || structure::build(model, &system, &elim))?;
     Ok(Derivation {
         model: model.name.value.clone(),
         source,

@@ -1,12 +1,19 @@
-//! Simplification of coefficients with egg: factoring, cancellation, constant folding.
+//! Simplification of coefficients: factoring, cancellation, constant folding.
 //!
-//! The exact form (a [`Frac`]) is printed with its monomial content factored out, every atom
-//! replaced by a placeholder symbol, and handed to an e-graph with [`rules`]; the smallest
-//! equivalent expression is extracted. The e-graph is bounded by [`NODE_LIMIT`] and
-//! [`ITER_LIMIT`] (never by time, which would make results machine-dependent), and coefficients
-//! with more than [`MAX_TERMS_FOR_EGG`] terms keep the factored exact form. Every extracted
-//! expression is converted back to a fraction and checked equal to the exact one; a form
-//! that cannot be verified is an error, never a silent wrong answer.
+//! A coefficient's exact form (a [`Frac`]) is printed over placeholder atoms (so that nothing
+//! looks inside an opaque atom, and the printing order is the atoms' own) and factored by the
+//! greedy multivariate Horner scheme of [`super::factor`]: monomial content, then the atom
+//! whose common factor saves the most, then shared sum factors. Every factored form is
+//! converted back to a fraction and checked equal to the exact one; a form that cannot be
+//! verified is an error, never a silent wrong answer. Coefficients with more than
+//! [`MAX_TERMS_FOR_FACTORING`] terms keep the exact form with its monomial content factored.
+//!
+//! egg (an e-graph over [`rules`], bounded by [`NODE_LIMIT`] and [`ITER_LIMIT`], never by
+//! time) simplifies standalone expressions ([`simplify_expr`]). It used to factor the
+//! coefficients too: on the 777 coefficients of the shipped models and of chains of 2-8 bodies
+//! its forms are 0.35 % smaller in total than the greedy ones (52 smaller by 2-6 nodes, 23
+//! larger), at 1-7 ms a coefficient against microseconds; `tests/simplify.rs` keeps the
+//! comparison.
 //!
 //! ```
 //! use gearforge_core::expr::Expr;
@@ -25,9 +32,12 @@ use egg::{Analysis, DidMerge, EGraph, Extractor, Id, Rewrite, Runner, rewrite};
 pub const NODE_LIMIT: usize = 4_000;
 /// ... or after this many iterations.
 pub const ITER_LIMIT: usize = 10;
-/// Coefficients with more terms than this are not given to egg (the e-graph of a long sum under
-/// associativity and commutativity grows exponentially; the factored exact form is kept).
-pub const MAX_TERMS_FOR_EGG: usize = 10;
+/// Coefficients with more terms than this are not factored (the factoring's cost grows with the
+/// square of the terms; the exact form with its monomial content factored is kept).
+pub const MAX_TERMS_FOR_FACTORING: usize = 40;
+/// Expressions with more nodes than this are not given to egg by [`egg_form`] (the e-graph of
+/// a long sum under associativity and commutativity grows exponentially).
+pub const MAX_NODES_FOR_EGG: usize = 64;
 
 /// Constant folding: the exact value of an e-class, when it is a number.
 #[derive(Default, Debug, Clone, Copy)]
@@ -97,6 +107,11 @@ pub fn rules() -> Vec<Rewrite<Math, ConstantFold>> {
     ]
 }
 
+thread_local! {
+    /// The rules, built once per thread (their patterns are parsed when built).
+    static RULES: std::rc::Rc<Vec<Rewrite<Math, ConstantFold>>> = std::rc::Rc::new(rules());
+}
+
 /// Simplifies a standalone expression (no verification; for display only).
 pub fn simplify_expr(e: &Expr) -> Expr {
     run_egg(e).unwrap_or_else(|| e.clone())
@@ -108,7 +123,7 @@ fn run_egg(e: &Expr) -> Option<Expr> {
         .with_iter_limit(ITER_LIMIT)
         .with_time_limit(std::time::Duration::from_secs(3600))
         .with_expr(e.rec())
-        .run(&rules());
+        .run(RULES.with(|r| r.clone()).iter());
     let root = *runner.roots.first()?;
     let extractor = Extractor::new(&runner.egraph, Readable);
     let (_, best) = extractor.find_best(root);
@@ -174,9 +189,36 @@ impl egg::CostFunction<Math> for Readable {
     }
 }
 
-/// The simplified expression of `f`, verified equal to it.
+/// The simplified expression of `f` (the greedy factored form), verified equal to it.
 pub fn simplify(f: &Frac, atoms: &Atoms) -> Result<Expr, ReduceError> {
-    // Work on placeholders so that egg never looks inside an opaque atom.
+    crate::timing::span(crate::timing::Stage::Simplification, || {
+        if f.num.0.len() + f.den.0.len() > MAX_TERMS_FOR_FACTORING {
+            // The printed exact form (what the placeholders would give, without them).
+            return Ok(f.to_expr(atoms));
+        }
+        verified(f, atoms, &|pf, ph| {
+            Some(super::factor::factored(&pf.num, &pf.den, ph))
+        })
+    })
+}
+
+/// egg's simplified expression of `f`, verified equal to it (the method [`simplify`] replaced,
+/// kept for comparison): `f` as printed when it has more than [`MAX_NODES_FOR_EGG`] nodes.
+pub fn egg_form(f: &Frac, atoms: &Atoms) -> Result<Expr, ReduceError> {
+    verified(f, atoms, &|pf, ph| {
+        let start = pf.to_expr(ph);
+        (start.rec().as_ref().len() <= MAX_NODES_FOR_EGG).then(|| run_egg(&start))?
+    })
+}
+
+/// `method`'s form of `f` over placeholder atoms, products sorted, verified equal to `f`, the
+/// atoms put back; the printed exact form where `method` gives none.
+fn verified(
+    f: &Frac,
+    atoms: &Atoms,
+    method: &dyn Fn(&Frac, &Atoms) -> Option<Expr>,
+) -> Result<Expr, ReduceError> {
+    // Work on placeholders so that nothing looks inside an opaque atom.
     let mut ph = Atoms::default();
     let mut map: Vec<(AtomId, AtomId)> = Vec::new();
     // Placeholder names sort like the atoms' own names, so printing order is kept.
@@ -202,28 +244,28 @@ pub fn simplify(f: &Frac, atoms: &Atoms) -> Result<Expr, ReduceError> {
         out
     };
     let pf = Frac::new(remap(&f.num), remap(&f.den))?;
-    let start = pf.to_expr(&ph);
-    let best = if f.num.0.len() + f.den.0.len() <= MAX_TERMS_FOR_EGG {
-        let best = sorted_products(&run_egg(&start).unwrap_or_else(|| start.clone()));
-        // Verify: the extracted form, read back exactly, equals the input.
-        let back = frac_from_expr(&best, &ph)?;
-        if !back.same_as(&pf)? {
-            return Err(ReduceError::Arithmetic(format!(
-                "the simplified form `{best}` of `{start}` could not be verified equal to it"
-            )));
+    let best = match method(&pf, &ph) {
+        Some(e) => {
+            let best = sorted_products(&e);
+            // Verify: the form, read back exactly, equals the input.
+            let back = frac_from_expr(&best, &ph)?;
+            if !back.same_as(&pf)? {
+                return Err(ReduceError::Arithmetic(format!(
+                    "the simplified form `{best}` of `{}` could not be verified equal to it",
+                    pf.to_expr(&ph)
+                )));
+            }
+            best
         }
-        best
-    } else {
-        // Too long for egg: the exact form, factored by its monomial content, as it is.
-        start
+        // The exact form, factored by its monomial content, as it is.
+        None => pf.to_expr(&ph),
     };
     // Put the atoms back.
-    let out = best.substitute(&|s: &str| {
+    Ok(best.substitute(&|s: &str| {
         let id = ph.get(s)?;
         let orig = map.iter().find(|x| x.1 == id)?.0;
         Some(atom_expr(atoms, orig))
-    });
-    Ok(out)
+    }))
 }
 
 /// The same expression with the factors of every product in a canonical order (numbers first,

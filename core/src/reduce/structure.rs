@@ -188,6 +188,17 @@ pub(crate) fn subdivided(
     uses: &std::collections::BTreeSet<AtomId>,
     f: &dyn Fn(AtomIntervals<'_>) -> Interval,
 ) -> Interval {
+    crate::timing::span(crate::timing::Stage::Intervals, || {
+        subdivided_untimed(model, atoms, uses, f)
+    })
+}
+
+fn subdivided_untimed(
+    model: &Model,
+    atoms: &Atoms,
+    uses: &std::collections::BTreeSet<AtomId>,
+    f: &dyn Fn(AtomIntervals<'_>) -> Interval,
+) -> Interval {
     let mut names = std::collections::BTreeSet::new();
     for a in uses {
         match atoms.kind(*a) {
@@ -430,7 +441,7 @@ fn finish(
                 let idx = monos.iter().position(|x| *x == unk);
                 let term = Poly::monomial(kn, *c);
                 match parts.iter_mut().find(|(i, _)| *i == idx) {
-                    Some((_, p)) => *p = p.add(&term)?,
+                    Some((_, p)) => p.add_assign(&term)?,
                     None => parts.push((idx, term)),
                 }
             }
@@ -565,9 +576,9 @@ fn minimal_basis(
         .collect();
     // Rows in the order of preference: theta_g, then theta_f1 .. theta_fn.
     let order: Vec<usize> = std::iter::once(n).chain(0..n).collect();
-    let coef = |i: usize, f: &[Coefficient], g: &Coefficient| -> Coefficient {
-        if i == n { g.clone() } else { f[i].clone() }
-    };
+    fn coef<'a>(i: usize, f: &'a [Coefficient], g: &'a Coefficient) -> &'a Coefficient {
+        if i == f.len() { g } else { &f[i] }
+    }
     let row = |c: &Coefficient| -> (Vec<f64>, f64) {
         let mut r = vec![0.0; m];
         for (j, _, k) in &c.lumped {
@@ -587,7 +598,7 @@ fn minimal_basis(
             if c.known || c.lumped.is_empty() {
                 return None;
             }
-            let (r, s) = row(&c);
+            let (r, s) = row(c);
             (s.is_finite() && s > 0.0).then_some((i, r))
         })
         .collect();
@@ -624,7 +635,7 @@ fn minimal_basis(
     let r = chosen.len();
     let rows: Vec<(Vec<f64>, f64)> = chosen
         .iter()
-        .map(|&a| row(&coef(a, theta_f, theta_g)))
+        .map(|&a| row(coef(a, theta_f, theta_g)))
         .collect();
     let a_mat = nalgebra::DMatrix::from_fn(m, r, |j, a| rows[a].0[j]);
     // Least squares by the normal equations with iterative refinement: the chosen rows can be
@@ -652,7 +663,7 @@ fn minimal_basis(
         let combination = match chosen.iter().position(|&a| a == i) {
             Some(p) => (0..r).map(|a| if a == p { 1.0 } else { 0.0 }).collect(),
             None => {
-                let (ri, si) = row(&c);
+                let (ri, si) = row(c);
                 let b = nalgebra::DVector::from_vec(ri.clone());
                 let Some(x) = solve(&b) else {
                     return;

@@ -3,43 +3,60 @@
 
 use super::*;
 
-/// `mag * prod(atom^e)` with negative exponents as a denominator.
-pub(super) fn monomial_expr(atoms: &Atoms, factors: &[(AtomId, i32)], mag: Number) -> Expr {
-    let product = |fs: &mut dyn Iterator<Item = (AtomId, i32)>| -> Option<Expr> {
-        let mut acc: Option<Expr> = None;
+/// `mag * prod(atom^e)` with negative exponents as a denominator, written into `b` (the
+/// nodes in the order `Expr`'s operations would give them); `atom` gives each atom's
+/// expression (cached by the caller). Returns the root.
+pub(super) fn monomial_into(
+    b: &mut Builder,
+    atom: &mut dyn FnMut(AtomId) -> Expr,
+    factors: &[(AtomId, i32)],
+    mag: Number,
+) -> Id {
+    let mut product = |b: &mut Builder, fs: &mut dyn Iterator<Item = (AtomId, i32)>| {
+        let mut acc: Option<Id> = None;
         for (a, e) in fs {
-            let base = atom_expr(atoms, a);
+            let base = b.append(&atom(a));
             let f = if e == 1 {
                 base
             } else {
-                base.pow(&Expr::num(Number::int(i128::from(e))))
+                let k = b.push(Math::Num(Number::int(i128::from(e))));
+                b.push(Math::Pow([base, k]))
             };
             acc = Some(match acc {
                 None => f,
-                Some(x) => x.mul(&f),
+                Some(x) => b.push(Math::Mul([x, f])),
             });
         }
         acc
     };
-    let num = product(&mut factors.iter().filter(|x| x.1 > 0).copied());
-    let den = product(&mut factors.iter().filter(|x| x.1 < 0).map(|(a, e)| (*a, -e)));
     // Integer coefficient in front; a fractional one p/q puts p in front and q below.
     let (p, q) = (Number::int(*mag.0.numer()), Number::int(*mag.0.denom()));
-    let num = match num {
-        None => Expr::num(p),
-        Some(n) if p.is_one() => n,
-        Some(n) => Expr::num(p).mul(&n),
+    let has_num = factors.iter().any(|x| x.1 > 0);
+    let lead = (!p.is_one() || !has_num).then(|| b.push(Math::Num(p)));
+    let num = product(b, &mut factors.iter().filter(|x| x.1 > 0).copied());
+    let num = match (lead, num) {
+        (Some(l), Some(n)) => b.push(Math::Mul([l, n])),
+        (Some(l), None) => l,
+        (None, Some(n)) => n,
+        (None, None) => b.push(Math::Num(p)),
     };
-    let den = match (den, q.is_one()) {
-        (None, true) => None,
-        (None, false) => Some(Expr::num(q)),
-        (Some(d), true) => Some(d),
-        (Some(d), false) => Some(Expr::num(q).mul(&d)),
-    };
-    match den {
-        None => num,
-        Some(d) => num.div(&d),
+    let has_den = factors.iter().any(|x| x.1 < 0);
+    if !has_den && q.is_one() {
+        return num;
     }
+    let ql = (!q.is_one()).then(|| b.push(Math::Num(q)));
+    let den = product(
+        b,
+        &mut factors.iter().filter(|x| x.1 < 0).map(|(a, e)| (*a, -e)),
+    );
+    let den = match (ql, den) {
+        (Some(l), Some(d)) => b.push(Math::Mul([l, d])),
+        (Some(l), None) => l,
+        (None, Some(d)) => d,
+        // Not reached: without atoms below, q is not 1.
+        (None, None) => b.push(Math::Num(Number::one())),
+    };
+    b.push(Math::Div([num, den]))
 }
 
 /// An atom as an expression: a symbol, a derivative, or the opaque expression itself.

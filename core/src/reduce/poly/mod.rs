@@ -6,7 +6,7 @@
 //! is decided exactly. Atom ids are given in order of first use, which is deterministic.
 
 use super::ReduceError;
-use crate::expr::{Expr, Interval, Math, Number};
+use crate::expr::{Builder, Expr, Interval, Math, Number};
 use egg::Id;
 use std::collections::{BTreeMap, HashMap};
 
@@ -423,28 +423,36 @@ impl Poly {
             })
             .collect();
         // Higher total degree first, then by names; stable and independent of atom ids.
-        terms.sort_by(|a, b| {
-            let da: i32 = a.0.iter().map(|x| x.1.abs()).sum();
-            let db: i32 = b.0.iter().map(|x| x.1.abs()).sum();
-            db.cmp(&da).then_with(|| {
-                let ka: Vec<_> = a.0.iter().map(|x| (atoms.sort_key(x.0), -x.1)).collect();
-                let kb: Vec<_> = b.0.iter().map(|x| (atoms.sort_key(x.0), -x.1)).collect();
-                ka.cmp(&kb)
-            })
+        terms.sort_by_cached_key(|t| {
+            let degree: i32 = t.0.iter().map(|x| x.1.abs()).sum();
+            let names: Vec<_> = t.0.iter().map(|x| (atoms.sort_key(x.0), -x.1)).collect();
+            (std::cmp::Reverse(degree), names)
         });
-        let signed: Vec<(bool, Expr)> = terms
-            .into_iter()
-            .map(|(factors, c)| {
-                let neg = c.is_negative();
-                let mag = if neg { c.checked_neg().unwrap_or(c) } else { c };
-                (neg, monomial_expr(atoms, &factors, mag))
-            })
-            .collect();
-        Expr::signed_sum(&signed)
+        let mut cache: HashMap<AtomId, Expr> = HashMap::new();
+        let mut atom = |a: AtomId| {
+            cache
+                .entry(a)
+                .or_insert_with(|| atom_expr(atoms, a))
+                .clone()
+        };
+        let mut b = Builder::default();
+        let mut acc: Option<egg::Id> = None;
+        for (factors, c) in terms {
+            let neg = c.is_negative();
+            let mag = if neg { c.checked_neg().unwrap_or(c) } else { c };
+            let id = monomial_into(&mut b, &mut atom, &factors, mag);
+            acc = Some(match acc {
+                None if neg => b.push(Math::Neg([id])),
+                None => id,
+                Some(x) if neg => b.push(Math::Sub([x, id])),
+                Some(x) => b.push(Math::Add([x, id])),
+            });
+        }
+        b.finish()
     }
 }
 
 mod convert;
 pub(crate) use convert::fn_ctor;
-use convert::monomial_expr;
+use convert::monomial_into;
 pub use convert::{SymbolRole, atom_expr, from_expr};

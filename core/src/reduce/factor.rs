@@ -1,0 +1,342 @@
+//! The factored form of a coefficient without search: a greedy multivariate Horner scheme.
+//!
+//! A sum is factored by its monomial content, then by the atom that divides the most of its
+//! terms (the lowest in print order on a tie): `a^k (T / a^k) + R`, both parts in turn. A sum
+//! whose addends all share one sum factor has it pulled out, `a (c + d) + b (c + d)` ->
+//! `(a + b) (c + d)`. This is what egg's factoring rules find on the coefficients of a chain
+//! (sums of products of inertias, radii, dampings and stiffnesses), in microseconds instead of
+//! milliseconds; [`super::simplify`] verifies the result exactly like egg's.
+
+use super::poly::{AtomId, Atoms, Mono, Poly};
+use crate::expr::{Expr, Math, Number};
+
+/// A term of a sum: exact coefficient and monomial.
+type Term = (Mono, Number);
+
+/// An addend with its sign outside: `neg` means `-e`.
+#[derive(Clone, Debug)]
+struct Signed {
+    neg: bool,
+    e: Expr,
+}
+
+/// The factored form of `p / den` with `den` a polynomial (1 for none), in the shape egg's
+/// extraction gives: `P*(S)/N`, the sign outside the product (`-(P*(S))/N`) or, without a
+/// positive content, outside the quotient (`-((S)/N)`), N the denominator monomial and
+/// `den` (when not 1) its factored sum.
+pub fn factored(num: &Poly, den: &Poly, atoms: &Atoms) -> Expr {
+    let terms: Vec<Term> = num.0.iter().map(|(m, c)| (m.clone(), *c)).collect();
+    if terms.is_empty() {
+        return Expr::num(Number::zero());
+    }
+    let content = content_of(&terms);
+    let (pos, negm) = split_signs(&content);
+    let rest: Vec<Term> = divide(&terms, &content);
+    let negate = rest.iter().all(|(_, c)| c.is_negative());
+    let rest: Vec<Term> = if negate { negated(&rest) } else { rest };
+    let mut lower = mono(&negm.inv(), Number::one(), atoms);
+    if *den != Poly::one() {
+        let d: Vec<Term> = den.0.iter().map(|(m, c)| (m.clone(), *c)).collect();
+        let ds = horner(&d, atoms);
+        let de = if ds.neg { ds.e.neg() } else { ds.e };
+        lower = match lower {
+            Some(l) => Some(l.mul(&de)),
+            None => Some(de),
+        };
+    }
+    let upper_pos = mono(&pos, Number::one(), atoms);
+    if rest.len() == 1 {
+        // A monomial: its number and atoms, the sign outside, over the denominator.
+        let (m, c) = &rest[0];
+        let coef = mono(m, *c, atoms);
+        let upper = match (upper_pos, coef) {
+            (Some(p), Some(c)) => c.mul(&p),
+            (Some(p), None) => p,
+            (None, Some(c)) => c,
+            (None, None) => Expr::num(Number::one()),
+        };
+        let upper = match (negate, upper.node(upper.root())) {
+            (true, Math::Num(n)) => Expr::num(n.checked_neg().unwrap_or(*n)),
+            (true, _) => upper.neg(),
+            (false, _) => upper,
+        };
+        return match lower {
+            Some(l) => upper.div(&l),
+            None => upper,
+        };
+    }
+    let s = horner(&rest, atoms);
+    // The sum's own sign folds into the outer one.
+    let (negate, sum) = (negate ^ s.neg, s.e);
+    match (upper_pos, lower) {
+        (Some(p), Some(l)) => {
+            let u = p.mul(&sum);
+            (if negate { u.neg() } else { u }).div(&l)
+        }
+        (Some(p), None) => {
+            let u = p.mul(&sum);
+            if negate { u.neg() } else { u }
+        }
+        (None, Some(l)) => {
+            let q = sum.div(&l);
+            if negate { q.neg() } else { q }
+        }
+        (None, None) => {
+            if negate {
+                sum.neg()
+            } else {
+                sum
+            }
+        }
+    }
+}
+
+/// The gcd of the terms' monomials.
+fn content_of(terms: &[Term]) -> Mono {
+    let mut it = terms.iter();
+    let first = it.next().map_or_else(Mono::one, |t| t.0.clone());
+    it.fold(first, |g, t| g.gcd(&t.0))
+}
+
+/// The positive and the negative exponents of a monomial, apart.
+fn split_signs(m: &Mono) -> (Mono, Mono) {
+    let (p, n): (Vec<_>, Vec<_>) = m.0.iter().partition(|(_, e)| *e > 0);
+    (Mono(p), Mono(n))
+}
+
+fn divide(terms: &[Term], m: &Mono) -> Vec<Term> {
+    let inv = m.inv();
+    terms.iter().map(|(t, c)| (t.mul(&inv), *c)).collect()
+}
+
+fn negated(terms: &[Term]) -> Vec<Term> {
+    terms
+        .iter()
+        .map(|(m, c)| (m.clone(), c.checked_neg().unwrap_or(*c)))
+        .collect()
+}
+
+/// `c * m` printed (Laurent exponents as a quotient), `None` for 1.
+fn mono(m: &Mono, c: Number, atoms: &Atoms) -> Option<Expr> {
+    (*m != Mono::one() || c != Number::one()).then(|| Poly::monomial(m.clone(), c).to_expr(atoms))
+}
+
+/// The greedy factored form of a sum, its sign outside.
+fn horner(terms: &[Term], atoms: &Atoms) -> Signed {
+    if terms.len() == 1 {
+        let (m, c) = &terms[0];
+        let neg = c.is_negative();
+        let mag = if neg {
+            c.checked_neg().unwrap_or(*c)
+        } else {
+            *c
+        };
+        let e = mono(m, mag, atoms).unwrap_or_else(|| Expr::num(Number::one()));
+        return Signed { neg, e };
+    }
+    let content = content_of(terms);
+    if content != Mono::one() {
+        let inner = horner(&divide(terms, &content), atoms);
+        let (p, n) = split_signs(&content);
+        let mut e = inner.e;
+        if let Some(pe) = mono(&p, Number::one(), atoms) {
+            e = pe.mul(&e);
+        }
+        if let Some(ne) = mono(&n.inv(), Number::one(), atoms) {
+            e = e.div(&ne);
+        }
+        return Signed { neg: inner.neg, e };
+    }
+    if terms.iter().all(|(_, c)| c.is_negative()) {
+        let inner = horner(&negated(terms), atoms);
+        return Signed {
+            neg: !inner.neg,
+            e: inner.e,
+        };
+    }
+    let Some(a) = best_atom(terms, atoms) else {
+        return plain_sum(terms, atoms);
+    };
+    let (with, without): (Vec<Term>, Vec<Term>) =
+        terms.iter().cloned().partition(|(m, _)| m.exponent(a) > 0);
+    let (ak, _) = split_signs(&content_of(&with));
+    let inner = horner(&divide(&with, &ak), atoms);
+    let head = Signed {
+        neg: inner.neg,
+        e: mono(&ak, Number::one(), atoms)
+            .unwrap_or_else(|| Expr::num(Number::one()))
+            .mul(&inner.e),
+    };
+    let mut addends = vec![head];
+    addends.extend(addends_of(horner(&without, atoms)));
+    common_sum_factor(&addends).unwrap_or_else(|| signed_sum(&addends))
+}
+
+/// The atom whose terms' common factor saves the most (the factor's degree times the number
+/// of terms beyond the first), the first in print order on a tie; `None` when no atom divides
+/// two terms.
+fn best_atom(terms: &[Term], atoms: &Atoms) -> Option<AtomId> {
+    let mut candidates: Vec<AtomId> = Vec::new();
+    for (m, _) in terms {
+        for (a, e) in &m.0 {
+            if *e > 0 && !candidates.contains(a) {
+                candidates.push(*a);
+            }
+        }
+    }
+    let mut best: Option<(usize, AtomId)> = None;
+    for a in candidates {
+        let group: Vec<&Mono> = terms
+            .iter()
+            .map(|(m, _)| m)
+            .filter(|m| m.exponent(a) > 0)
+            .collect();
+        if group.len() < 2 {
+            continue;
+        }
+        let g = group[1..].iter().fold(group[0].clone(), |g, m| g.gcd(m));
+        let degree: usize = g.0.iter().map(|(_, e)| (*e).max(0) as usize).sum();
+        let saving = degree * (group.len() - 1);
+        let better = match best {
+            None => true,
+            Some((s, b)) => saving > s || (saving == s && atoms.sort_key(a) < atoms.sort_key(b)),
+        };
+        if better {
+            best = Some((saving, a));
+        }
+    }
+    best.map(|(_, a)| a)
+}
+
+/// A sum with no atom in common to two of its terms, in the polynomial's print order.
+fn plain_sum(terms: &[Term], atoms: &Atoms) -> Signed {
+    let p = Poly(terms.iter().cloned().collect());
+    Signed {
+        neg: false,
+        e: p.to_expr(atoms),
+    }
+}
+
+/// The addends of a sum expression (its top-level `+` and `-`), signs applied.
+fn addends_of(s: Signed) -> Vec<Signed> {
+    fn go(e: &Expr, id: egg::Id, neg: bool, out: &mut Vec<Signed>) {
+        match e.node(id) {
+            Math::Add([a, b]) => {
+                go(e, *a, neg, out);
+                go(e, *b, neg, out);
+            }
+            Math::Sub([a, b]) => {
+                go(e, *a, neg, out);
+                go(e, *b, !neg, out);
+            }
+            _ => out.push(Signed {
+                neg,
+                e: e.subexpr(id),
+            }),
+        }
+    }
+    let mut out = Vec::new();
+    go(&s.e, s.e.root(), s.neg, &mut out);
+    out
+}
+
+/// `a + b - c ..`, the first addend's sign outside when it is negative.
+fn signed_sum(addends: &[Signed]) -> Signed {
+    let neg = addends.first().is_some_and(|a| a.neg);
+    let terms: Vec<(bool, Expr)> = addends.iter().map(|a| (a.neg ^ neg, a.e.clone())).collect();
+    Signed {
+        neg,
+        e: Expr::signed_sum(&terms),
+    }
+}
+
+/// `m1 X + m2 X + r` -> `(m1 + m2) X + r`: addends that share a sum factor X are combined,
+/// the first X (in addend order) shared by two addends first, until no two share one;
+/// `None` when none do.
+fn common_sum_factor(addends: &[Signed]) -> Option<Signed> {
+    let mut current: Vec<Signed> = addends.to_vec();
+    let mut changed = false;
+    while let Some(next) = combine_once(&current) {
+        current = next;
+        changed = true;
+    }
+    match current.as_slice() {
+        [one] if changed => Some(one.clone()),
+        _ if changed => Some(signed_sum(&current)),
+        _ => None,
+    }
+}
+
+/// One step of [`common_sum_factor`].
+fn combine_once(addends: &[Signed]) -> Option<Vec<Signed>> {
+    let is_sum = |x: &Expr| matches!(x.node(x.root()), Math::Add(_) | Math::Sub(_));
+    let factors: Vec<Vec<String>> = addends
+        .iter()
+        .map(|a| product_factors(&a.e).iter().map(Expr::to_string).collect())
+        .collect();
+    let exprs: Vec<Vec<Expr>> = addends.iter().map(|a| product_factors(&a.e)).collect();
+    for (i, fs) in exprs.iter().enumerate() {
+        for (fi, x) in fs.iter().enumerate() {
+            if !is_sum(x) {
+                continue;
+            }
+            let text = &factors[i][fi];
+            // Addends with X exactly once among their factors.
+            let sharing: Vec<usize> = (0..addends.len())
+                .filter(|j| factors[*j].iter().filter(|f| *f == text).count() == 1)
+                .collect();
+            if sharing.len() < 2 || !sharing.contains(&i) {
+                continue;
+            }
+            let cofactors: Vec<Signed> = sharing
+                .iter()
+                .map(|j| {
+                    let mut rest = exprs[*j]
+                        .iter()
+                        .zip(&factors[*j])
+                        .filter(|(_, t)| *t != text)
+                        .map(|(e, _)| e);
+                    let e = match rest.next() {
+                        None => Expr::num(Number::one()),
+                        Some(first) => rest.fold(first.clone(), |acc, f| acc.mul(f)),
+                    };
+                    Signed {
+                        neg: addends[*j].neg,
+                        e,
+                    }
+                })
+                .collect();
+            let sum = common_sum_factor(&cofactors).unwrap_or_else(|| signed_sum(&cofactors));
+            let combined = Signed {
+                neg: sum.neg,
+                e: sum.e.mul(x),
+            };
+            let mut out = Vec::with_capacity(addends.len());
+            for (j, a) in addends.iter().enumerate() {
+                if j == sharing[0] {
+                    out.push(combined.clone());
+                } else if !sharing.contains(&j) {
+                    out.push(a.clone());
+                }
+            }
+            return Some(out);
+        }
+    }
+    None
+}
+
+/// The factors of a product, nested products flattened.
+fn product_factors(e: &Expr) -> Vec<Expr> {
+    let mut out = Vec::new();
+    let mut stack = vec![e.root()];
+    while let Some(id) = stack.pop() {
+        match e.node(id) {
+            Math::Mul([a, b]) => {
+                stack.push(*b);
+                stack.push(*a);
+            }
+            _ => out.push(e.subexpr(id)),
+        }
+    }
+    out
+}

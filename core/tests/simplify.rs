@@ -1,0 +1,142 @@
+//! The printed coefficients: the greedy factored forms ([`simplify`]) against egg's
+//! ([`egg_form`]) on every coefficient and elimination term of the shipped models and of
+//! chains of 2 to 5 bodies, and both against the exact value at the nominal parameters.
+
+use gearforge_core::model::{Model, load_str};
+use gearforge_core::reduce::simplify::{egg_form, simplify};
+use gearforge_core::reduce::{Frac, derive};
+
+fn shipped() -> Vec<Model> {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../models");
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .expect("models folder")
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "yaml"))
+        .collect();
+    files.sort();
+    files
+        .iter()
+        .map(|p| {
+            let text = std::fs::read_to_string(p).expect("model");
+            load_str(&text, &p.display().to_string()).expect("shipped model loads")
+        })
+        .collect()
+}
+
+/// A chain of `n` bodies, meshes and damped shafts alternating, the stiffnesses unknown.
+fn chain(n: usize) -> Model {
+    let mut s = format!("name: chain{n}\ndescription: \"chain\"\nparameters:\n");
+    for i in 0..n {
+        s += &format!(
+            "  J{i}: {{ value: {} }}\n  b{i}: {{ value: 0.0{} }}\n",
+            1.0 + 0.1 * i as f64,
+            i + 1
+        );
+    }
+    for i in 0..n - 1 {
+        s += &format!(
+            "  r{i}: {{ value: 0.{} }}\n  k{i}: {{ nominal: {}, range: [{}, {}] }}\n",
+            i + 2,
+            10 + i,
+            5 + i,
+            20 + i
+        );
+    }
+    s += "train:\n  bodies:\n";
+    for i in 0..n {
+        s += &format!("    - {{ name: body{i}, inertia: J{i}, damping: b{i} }}\n");
+    }
+    s += "  couplings:\n";
+    for i in 0..n - 1 {
+        s += &if i % 2 == 0 {
+            format!(
+                "    - {{ kind: mesh, from: body{i}, to: body{}, radii: [r{i}, r{i}], stiffness: k{i} }}\n",
+                i + 1
+            )
+        } else {
+            format!(
+                "    - {{ kind: shaft, from: body{i}, to: body{}, stiffness: k{i} }}\n",
+                i + 1
+            )
+        };
+    }
+    s += &format!("  input: body0\n  output: body{}\n", n - 1);
+    load_str(&s, "chain.yaml").expect("chain loads")
+}
+
+/// Every exact fraction the derivation prints.
+fn printed(d: &gearforge_core::reduce::Derivation) -> Vec<Frac> {
+    let nf = &d.normal_form;
+    let mut out: Vec<Frac> = nf.theta_f.iter().map(|c| c.exact.clone()).collect();
+    out.push(nf.theta_g.exact.clone());
+    out.extend(nf.lumped.iter().map(|l| l.exact.clone()));
+    out.extend(nf.zeros.iter().map(|z| z.exact.clone()));
+    for s in &d.steps {
+        out.extend(s.terms.iter().map(|(_, f)| f.clone()));
+    }
+    out
+}
+
+#[test]
+fn greedy_forms_are_exact_and_as_small_as_eggs() {
+    let mut models = shipped();
+    models.extend((2..=5).map(chain));
+    let (mut greedy_nodes, mut egg_nodes, mut compared) = (0usize, 0usize, 0usize);
+    for m in &models {
+        let d = derive(m).expect("derives");
+        let atoms = &d.normal_form.atoms;
+        let nominal = |s: &str| m.parameters.get(s).map(|p| p.nominal());
+        for f in printed(&d) {
+            let g = simplify(&f, atoms).expect("factored form verifies");
+            // Independently of the verification inside: the value at the nominal point.
+            let exact = f.eval(&|a| {
+                gearforge_core::reduce::poly::atom_expr(atoms, a)
+                    .eval(&nominal)
+                    .unwrap_or(f64::NAN)
+            });
+            if exact.is_finite() {
+                let v = g.eval(&nominal).expect("evaluates");
+                assert!(
+                    (v - exact).abs() <= 1e-9 * exact.abs().max(1e-300),
+                    "{}: `{g}` = {v}, exact {exact}",
+                    m.name.value
+                );
+            }
+            let e = egg_form(&f, atoms).expect("egg's form verifies");
+            let (gn, en) = (g.rec().as_ref().len(), e.rec().as_ref().len());
+            assert!(
+                gn <= en + 6,
+                "{}: greedy `{g}` ({gn} nodes) against egg's `{e}` ({en})",
+                m.name.value
+            );
+            greedy_nodes += gn;
+            egg_nodes += en;
+            compared += 1;
+        }
+    }
+    eprintln!("{compared} forms compared: greedy {greedy_nodes} nodes, egg {egg_nodes}");
+    assert!(compared > 200, "{compared} coefficients compared");
+    let ratio = greedy_nodes as f64 / egg_nodes as f64;
+    assert!(ratio < 1.02, "greedy forms {ratio:.4} times egg's in total");
+}
+
+#[test]
+fn the_paper_closed_forms_are_printed_factored() {
+    let m = load_str(
+        include_str!("../../models/two_wheel.yaml"),
+        "two_wheel.yaml",
+    )
+    .expect("loads");
+    let d = derive(&m).expect("derives");
+    let nf = &d.normal_form;
+    assert_eq!(
+        nf.theta_f[2].expr.to_string(),
+        "-((c*cos(delta)^2*(J1*r2^2 + J2*r1^2) + b1*b2)/(J1*J2))"
+    );
+    assert_eq!(
+        nf.theta_f[1].expr.to_string(),
+        "-(c*cos(delta)^2*(b1*r2^2 + b2*r1^2))/(J1*J2)"
+    );
+    assert_eq!(nf.theta_g.expr.to_string(), "c*r1*r2*cos(delta)^2/(J1*J2)");
+}
