@@ -94,22 +94,28 @@ impl Frac {
         let content = self.num.monomial_content();
         let lead = self.num.0.values().next().copied().unwrap_or(Number::one());
         let negate = lead.is_negative() && self.num.0.values().all(Number::is_negative);
-        let rest = self
-            .num
-            .mul_monomial(&content.inv(), &Number::int(if negate { -1 } else { 1 }));
+        let rest = (self.num.0.len() > 1 && content != Mono::one()).then(|| {
+            self.num
+                .mul_monomial(&content.inv(), &Number::int(if negate { -1 } else { 1 }))
+        });
+        let mut b = crate::expr::Builder::default();
         let num = match rest {
-            Ok(rest) if self.num.0.len() > 1 && content != Mono::one() => {
-                let c = Poly::monomial(content, Number::one()).to_expr(atoms);
-                let r = rest.to_expr(atoms);
-                let e = c.mul(&r);
-                if negate { e.neg() } else { e }
+            Some(Ok(rest)) => {
+                let c = Poly::monomial(content, Number::one()).write(&mut b, atoms);
+                let r = rest.write(&mut b, atoms);
+                let e = b.push(crate::expr::Math::Mul([c, r]));
+                if negate {
+                    b.push(crate::expr::Math::Neg([e]))
+                } else {
+                    e
+                }
             }
-            _ => self.num.to_expr(atoms),
+            _ => self.num.write(&mut b, atoms),
         };
-        if self.den == Poly::one() {
-            num
-        } else {
-            num.div(&self.den.to_expr(atoms))
+        if self.den != Poly::one() {
+            let d = self.den.write(&mut b, atoms);
+            b.push(crate::expr::Math::Div([num, d]));
         }
+        b.finish()
     }
 }

@@ -162,15 +162,35 @@ impl Mono {
         let (a, b): (Vec<_>, Vec<_>) = self.0.iter().partition(|(x, _)| f(*x));
         (Mono(a), Mono(b))
     }
-    /// The element-wise minimum of exponents (the gcd of two Laurent monomials).
+    /// The element-wise minimum of exponents (the gcd of two Laurent monomials; an atom absent
+    /// from one has exponent 0 there).
     pub fn gcd(&self, o: &Mono) -> Mono {
         let mut out = Vec::new();
-        let atoms: std::collections::BTreeSet<AtomId> =
-            self.0.iter().chain(o.0.iter()).map(|(a, _)| *a).collect();
-        for a in atoms {
-            let e = self.exponent(a).min(o.exponent(a));
+        let (mut i, mut j) = (0, 0);
+        loop {
+            let (a, b) = (self.0.get(i), o.0.get(j));
+            let (atom, e) = match (a, b) {
+                (Some(x), Some(y)) if x.0 == y.0 => {
+                    i += 1;
+                    j += 1;
+                    (x.0, x.1.min(y.1))
+                }
+                (Some(x), Some(y)) if x.0 < y.0 => {
+                    i += 1;
+                    (x.0, x.1.min(0))
+                }
+                (Some(x), None) => {
+                    i += 1;
+                    (x.0, x.1.min(0))
+                }
+                (_, Some(y)) => {
+                    j += 1;
+                    (y.0, y.1.min(0))
+                }
+                (None, None) => break,
+            };
             if e != 0 {
-                out.push((a, e));
+                out.push((atom, e));
             }
         }
         Mono(out)
@@ -413,6 +433,13 @@ impl Poly {
 
     /// The polynomial as an expression: terms sorted by atom names, negative terms subtracted.
     pub fn to_expr(&self, atoms: &Atoms) -> Expr {
+        let mut b = Builder::default();
+        self.write(&mut b, atoms);
+        b.finish()
+    }
+
+    /// [`Poly::to_expr`] written into `b`; returns its root.
+    pub fn write(&self, b: &mut Builder, atoms: &Atoms) -> Id {
         let mut terms: Vec<(Vec<(AtomId, i32)>, Number)> = self
             .0
             .iter()
@@ -435,12 +462,11 @@ impl Poly {
                 .or_insert_with(|| atom_expr(atoms, a))
                 .clone()
         };
-        let mut b = Builder::default();
-        let mut acc: Option<egg::Id> = None;
+        let mut acc: Option<Id> = None;
         for (factors, c) in terms {
             let neg = c.is_negative();
             let mag = if neg { c.checked_neg().unwrap_or(c) } else { c };
-            let id = monomial_into(&mut b, &mut atom, &factors, mag);
+            let id = monomial_into(b, &mut atom, &factors, mag);
             acc = Some(match acc {
                 None if neg => b.push(Math::Neg([id])),
                 None => id,
@@ -448,7 +474,7 @@ impl Poly {
                 Some(x) => b.push(Math::Add([x, id])),
             });
         }
-        b.finish()
+        acc.unwrap_or_else(|| b.push(Math::Num(Number::zero())))
     }
 }
 
