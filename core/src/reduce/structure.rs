@@ -383,11 +383,13 @@ fn finish(
     }
     // Lumped unknowns: distinct unknown monomials, in order of first appearance.
     let mut monos: Vec<Mono> = Vec::new();
+    let mut mono_index: std::collections::HashMap<Mono, usize> = std::collections::HashMap::new();
     let split = |atoms: &Atoms, m: &Mono| m.split(|a| atoms.is_known(a));
     for f in &affine_src {
         for m in f.num.0.keys() {
             let (_, unknown) = split(&atoms, m);
-            if unknown != Mono::one() && !monos.contains(&unknown) {
+            if unknown != Mono::one() && !mono_index.contains_key(&unknown) {
+                mono_index.insert(unknown.clone(), monos.len());
                 monos.push(unknown);
             }
         }
@@ -436,13 +438,18 @@ fn finish(
             let expr = simplify::simplify(exact, atoms)?;
             // k_0 + sum k_j lambda_j, each k a known fraction over the same denominator.
             let mut parts: Vec<(Option<usize>, Poly)> = Vec::new();
+            let mut part_of: std::collections::HashMap<Option<usize>, usize> =
+                std::collections::HashMap::new();
             for (m, c) in &src.num.0 {
                 let (kn, unk) = split(atoms, m);
-                let idx = monos.iter().position(|x| *x == unk);
+                let idx = mono_index.get(&unk).copied();
                 let term = Poly::monomial(kn, *c);
-                match parts.iter_mut().find(|(i, _)| *i == idx) {
-                    Some((_, p)) => p.add_assign(&term)?,
-                    None => parts.push((idx, term)),
+                match part_of.get(&idx) {
+                    Some(&p) => parts[p].1.add_assign(&term)?,
+                    None => {
+                        part_of.insert(idx, parts.len());
+                        parts.push((idx, term));
+                    }
                 }
             }
             let mut constant = (Expr::num(crate::expr::Number::zero()), 0.0);

@@ -197,6 +197,25 @@ impl Mono {
     }
 }
 
+/// Values of atoms, each computed once per evaluation.
+struct AtomCache<T>(Vec<Option<T>>);
+
+impl<T> Default for AtomCache<T> {
+    fn default() -> Self {
+        AtomCache(Vec::new())
+    }
+}
+
+impl<T: Copy> AtomCache<T> {
+    fn get(&mut self, a: AtomId, value: &dyn Fn(AtomId) -> T) -> T {
+        let i = a as usize;
+        if i >= self.0.len() {
+            self.0.resize_with(i + 1, || None);
+        }
+        *self.0[i].get_or_insert_with(|| value(a))
+    }
+}
+
 /// Terms past this count are refused, so that no model can exhaust memory.
 pub const MAX_TERMS: usize = 200_000;
 
@@ -403,11 +422,13 @@ impl Poly {
     }
     /// Evaluates with a value per atom.
     pub fn eval(&self, value: &dyn Fn(AtomId) -> f64) -> f64 {
+        // Each atom's value once (an opaque atom's is an expression of its own).
+        let mut cache = AtomCache::default();
         let mut sum = 0.0;
         for (m, c) in &self.0 {
             let mut p = c.to_f64();
             for (a, e) in &m.0 {
-                p *= value(*a).powi(*e);
+                p *= cache.get(*a, value).powi(*e);
             }
             sum += p;
         }
@@ -415,6 +436,7 @@ impl Poly {
     }
     /// Encloses the value when each atom lies in its interval.
     pub fn eval_interval(&self, value: &dyn Fn(AtomId) -> Interval) -> Interval {
+        let mut cache = AtomCache::default();
         let mut sum = Interval::point(0.0);
         for (m, c) in &self.0 {
             let cn = c.to_f64();
@@ -424,7 +446,7 @@ impl Poly {
                 Interval::new(cn.next_down(), cn.next_up())
             };
             for (a, e) in &m.0 {
-                p = p * value(*a).powi(*e);
+                p = p * cache.get(*a, value).powi(*e);
             }
             sum = sum + p;
         }
