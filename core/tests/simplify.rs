@@ -140,3 +140,69 @@ fn the_paper_closed_forms_are_printed_factored() {
     );
     assert_eq!(nf.theta_g.expr.to_string(), "c*r1*r2*cos(delta)^2/(J1*J2)");
 }
+
+mod random {
+    use gearforge_core::expr::Number;
+    use gearforge_core::reduce::Frac;
+    use gearforge_core::reduce::poly::{AtomKind, Atoms, Mono, Poly};
+    use gearforge_core::reduce::simplify::simplify;
+    use proptest::prelude::*;
+
+    const NAMES: [&str; 5] = ["a", "b", "c", "d", "e"];
+    const VALUES: [f64; 5] = [1.3, 0.7, 2.1, 0.45, 1.9];
+
+    /// A term: a coefficient p/q and exponents of the five atoms in -2..=3.
+    fn term() -> impl Strategy<Value = (i128, i128, Vec<i32>)> {
+        (
+            -6i128..=6,
+            1i128..=4,
+            proptest::collection::vec(-2i32..=3, NAMES.len()),
+        )
+    }
+
+    fn poly(atoms: &Atoms, terms: &[(i128, i128, Vec<i32>)]) -> Poly {
+        let mut p = Poly::zero();
+        for (num, den, exps) in terms {
+            let c = Number::int(*num)
+                .checked_div(&Number::int(*den))
+                .expect("den > 0");
+            let mut m: Vec<(u32, i32)> = exps
+                .iter()
+                .enumerate()
+                .filter(|(_, e)| **e != 0)
+                .map(|(i, e)| (atoms.get(NAMES[i]).expect("atom"), *e))
+                .collect();
+            m.sort();
+            p = p.add(&Poly::monomial(Mono(m), c)).expect("small");
+        }
+        p
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(256))]
+
+        /// Any Laurent polynomial over a sum (or over 1) is factored, verified, and evaluates
+        /// to the exact value.
+        #[test]
+        fn every_fraction_factors_to_its_value(
+            num in proptest::collection::vec(term(), 0..14),
+            den in proptest::collection::vec(term(), 0..3),
+        ) {
+            let mut atoms = Atoms::default();
+            for n in NAMES {
+                atoms.intern(n, AtomKind::Param { known: true });
+            }
+            let n = poly(&atoms, &num);
+            let d = poly(&atoms, &den);
+            let f = if d.is_zero() { Frac::poly(n) } else { Frac::new(n, d).expect("non-zero") };
+            let e = simplify(&f, &atoms).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            let value = |s: &str| NAMES.iter().position(|n| *n == s).map(|i| VALUES[i]);
+            let exact = f.eval(&|a| value(atoms.name(a)).unwrap_or(f64::NAN));
+            let got = e.eval(&value).map_err(|e| TestCaseError::fail(format!("{e:?}")))?;
+            prop_assert!(
+                (got - exact).abs() <= 1e-9 * exact.abs().max(1.0),
+                "`{e}` = {got}, exact {exact}"
+            );
+        }
+    }
+}
