@@ -206,3 +206,34 @@ mod random {
         }
     }
 }
+
+#[test]
+fn a_sum_factor_shared_with_the_denominator_cancels() {
+    // conveyor4: theta_f[6] is (J_g i^2 + J_d)(J_m b_t + J_t b_m) / (J_m J_t (J_g i^2 + J_d))
+    // exactly (the fraction has no polynomial gcd); the printed form cancels the factor.
+    let m = load_str(
+        include_str!("../../models/conveyor4.yaml"),
+        "conveyor4.yaml",
+    )
+    .expect("loads");
+    let d = derive(&m).expect("derives");
+    let c = &d.normal_form.theta_f[5];
+    assert_eq!(c.expr.to_string(), "-((J_m*b_t + J_t*b_m)/(J_m*J_t))");
+    assert!(
+        !c.exact.den.0.is_empty() && c.exact.den.0.len() > 1,
+        "the exact form keeps it"
+    );
+    // robot_joint's affine form no longer reads (..)(J_f + J_m n^2)/(J_f + J_m n^2).
+    let m = load_str(
+        include_str!("../../models/robot_joint.yaml"),
+        "robot_joint.yaml",
+    )
+    .expect("loads");
+    let d = derive(&m).expect("derives");
+    for c in d.normal_form.theta_f.iter() {
+        for (_, e, _) in &c.lumped {
+            let t = e.to_string();
+            assert!(!t.contains("n_hd^2 + J_f)/(J_m*n_hd^2 + J_f)"), "{t}");
+        }
+    }
+}

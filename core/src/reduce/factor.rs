@@ -34,16 +34,17 @@ pub fn factored(num: &Poly, den: &Poly, atoms: &Atoms) -> Expr {
     let rest: Vec<Term> = divide(&terms, &content);
     let negate = rest.iter().all(|(_, c)| c.is_negative());
     let rest: Vec<Term> = if negate { negated(&rest) } else { rest };
-    let mut lower = mono(&negm.inv(), Number::one(), atoms);
-    if *den != Poly::one() {
+    let lower_mono = mono(&negm.inv(), Number::one(), atoms);
+    let den_sum = (*den != Poly::one()).then(|| {
         let d: Vec<Term> = den.0.iter().map(|(m, c)| (m.clone(), *c)).collect();
         let ds = horner(&d, atoms);
-        let de = if ds.neg { ds.e.neg() } else { ds.e };
-        lower = match lower {
-            Some(l) => Some(l.mul(&de)),
-            None => Some(de),
-        };
-    }
+        if ds.neg { ds.e.neg() } else { ds.e }
+    });
+    let with_den = |lower: Option<Expr>, de: Option<Expr>| match (lower, de) {
+        (Some(l), Some(d)) => Some(l.mul(&d)),
+        (l, None) => l,
+        (None, d) => d,
+    };
     let upper_pos = mono(&pos, Number::one(), atoms);
     if rest.len() == 1 {
         // A monomial: its number and atoms, the sign outside, over the denominator.
@@ -60,21 +61,42 @@ pub fn factored(num: &Poly, den: &Poly, atoms: &Atoms) -> Expr {
             (true, _) => upper.neg(),
             (false, _) => upper,
         };
-        return match lower {
+        return match with_den(lower_mono, den_sum) {
             Some(l) => upper.div(&l),
             None => upper,
         };
     }
     let s = horner(&rest, atoms);
     // The sum's own sign folds into the outer one.
-    let (negate, sum) = (negate ^ s.neg, s.e);
+    let (negate, mut sum) = (negate ^ s.neg, s.e);
+    // A sum factor of the numerator that is also one of the denominator cancels (the exact
+    // fraction keeps it: it has no polynomial gcd; the verification checks the quotient).
+    let mut den_sum = den_sum;
+    while let Some(d) = &den_sum {
+        match cancel_common(&sum, d) {
+            Some((n, rest)) => {
+                sum = n;
+                den_sum = rest;
+            }
+            None => break,
+        }
+    }
+    let lower = with_den(lower_mono, den_sum);
+    // The content times what is left of the sum (1 when the whole sum cancelled).
+    let times = |p: Expr| {
+        if sum.to_string() == "1" {
+            p
+        } else {
+            p.mul(&sum)
+        }
+    };
     match (upper_pos, lower) {
         (Some(p), Some(l)) => {
-            let u = p.mul(&sum);
+            let u = times(p);
             (if negate { u.neg() } else { u }).div(&l)
         }
         (Some(p), None) => {
-            let u = p.mul(&sum);
+            let u = times(p);
             if negate { u.neg() } else { u }
         }
         (None, Some(l)) => {
@@ -89,6 +111,33 @@ pub fn factored(num: &Poly, den: &Poly, atoms: &Atoms) -> Expr {
             }
         }
     }
+}
+
+/// `num` and `den` without a sum factor they share (by printed form), `den` `None` when
+/// nothing of it is left; `None` when they share none.
+fn cancel_common(num: &Expr, den: &Expr) -> Option<(Expr, Option<Expr>)> {
+    let is_sum = |x: &Expr| matches!(x.node(x.root()), Math::Add(_) | Math::Sub(_));
+    let nf = product_factors(num);
+    let df = product_factors(den);
+    let dt: Vec<String> = df.iter().map(Expr::to_string).collect();
+    let (ni, di) = nf.iter().enumerate().find_map(|(i, f)| {
+        if !is_sum(f) {
+            return None;
+        }
+        let t = f.to_string();
+        dt.iter().position(|d| *d == t).map(|j| (i, j))
+    })?;
+    let product = |fs: &[Expr], skip: usize| -> Option<Expr> {
+        let mut it = fs
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != skip)
+            .map(|(_, f)| f);
+        let first = it.next()?.clone();
+        Some(it.fold(first, |acc, f| acc.mul(f)))
+    };
+    let n = product(&nf, ni).unwrap_or_else(|| Expr::num(Number::one()));
+    Some((n, product(&df, di)))
 }
 
 /// The gcd of the terms' monomials.
