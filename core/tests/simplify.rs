@@ -24,45 +24,12 @@ fn shipped() -> Vec<Model> {
         .collect()
 }
 
-/// A chain of `n` bodies, meshes and damped shafts alternating, the stiffnesses unknown.
+#[path = "common/chain.rs"]
+mod chain;
+
+/// The chain of the derivation benchmark with `n` bodies.
 fn chain(n: usize) -> Model {
-    let mut s = format!("name: chain{n}\ndescription: \"chain\"\nparameters:\n");
-    for i in 0..n {
-        s += &format!(
-            "  J{i}: {{ value: {} }}\n  b{i}: {{ value: 0.0{} }}\n",
-            1.0 + 0.1 * i as f64,
-            i + 1
-        );
-    }
-    for i in 0..n - 1 {
-        s += &format!(
-            "  r{i}: {{ value: 0.{} }}\n  k{i}: {{ nominal: {}, range: [{}, {}] }}\n",
-            i + 2,
-            10 + i,
-            5 + i,
-            20 + i
-        );
-    }
-    s += "train:\n  bodies:\n";
-    for i in 0..n {
-        s += &format!("    - {{ name: body{i}, inertia: J{i}, damping: b{i} }}\n");
-    }
-    s += "  couplings:\n";
-    for i in 0..n - 1 {
-        s += &if i % 2 == 0 {
-            format!(
-                "    - {{ kind: mesh, from: body{i}, to: body{}, radii: [r{i}, r{i}], stiffness: k{i} }}\n",
-                i + 1
-            )
-        } else {
-            format!(
-                "    - {{ kind: shaft, from: body{i}, to: body{}, stiffness: k{i} }}\n",
-                i + 1
-            )
-        };
-    }
-    s += &format!("  input: body0\n  output: body{}\n", n - 1);
-    load_str(&s, "chain.yaml").expect("chain loads")
+    load_str(&chain::chain_yaml(n), "chain.yaml").expect("chain loads")
 }
 
 /// Every exact fraction the derivation prints.
