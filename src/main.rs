@@ -10,6 +10,7 @@ use gearforge::core::model::Projection;
 use gearforge::core::reduce;
 use gearforge::core::timing;
 use gearforge::job;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -517,7 +518,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
             };
             if timings {
                 let (out, t) = timing::record(derive);
-                eprint!("{}", t.table());
+                let _ = write!(std::io::stderr().lock(), "{}", t.table());
                 out
             } else {
                 derive()
@@ -543,17 +544,37 @@ fn main() -> ExitCode {
         }
     };
     match run(cli) {
-        Ok(out) => {
-            print!("{out}");
-            ExitCode::SUCCESS
-        }
+        Ok(out) => match write_stdout(&out) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(code) => code,
+        },
         Err(f) => {
-            print!("{}", f.output);
-            eprintln!("error: {}", f.cause);
+            // The failure is reported whether or not its partial output could be written.
+            let _ = write_stdout(&f.output);
+            let mut err = std::io::stderr().lock();
+            let _ = writeln!(err, "error: {}", f.cause);
             for d in f.details {
-                eprintln!("  {d}");
+                let _ = writeln!(err, "  {d}");
             }
             ExitCode::from(1)
+        }
+    }
+}
+
+/// Writes the command's output. A reader that went away (`| head -1`) ends the command
+/// quietly with exit 1; any other write error (a full disk, `> /dev/full`) is reported on
+/// standard error, exit 1. Never a panic.
+fn write_stdout(text: &str) -> Result<(), ExitCode> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Err(ExitCode::from(1)),
+        Err(e) => {
+            let _ = writeln!(
+                std::io::stderr().lock(),
+                "error: cannot write the output: {e}"
+            );
+            Err(ExitCode::from(1))
         }
     }
 }

@@ -96,3 +96,46 @@ fn codegen_refuses_non_finite_constants_and_bad_provenance() {
         Err(CodegenError::BadProvenance(_))
     ));
 }
+
+/// A write error on standard output is an error message and exit 1, never a panic (exit 101):
+/// a full device, and a reader that closes the pipe at once.
+#[test]
+fn write_errors_on_stdout_do_not_panic() {
+    use std::process::{Command, Stdio};
+    let exe = env!("CARGO_BIN_EXE_gearforge");
+    let model = common::root().join("models/three_body.yaml");
+    if let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") {
+        let o = Command::new(exe)
+            .args(["derive".as_ref(), model.as_os_str()])
+            .stdout(full)
+            .output()
+            .expect("runs");
+        assert_eq!(o.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("cannot write the output"), "{err}");
+    }
+    let mut child = Command::new(exe)
+        .args([
+            "derive".as_ref(),
+            model.as_os_str(),
+            "--format".as_ref(),
+            "json".as_ref(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("runs");
+    drop(child.stdout.take());
+    let o = child.wait_with_output().expect("waits");
+    assert_ne!(
+        o.status.code(),
+        Some(101),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        !String::from_utf8_lossy(&o.stderr).contains("panicked"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
