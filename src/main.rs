@@ -66,8 +66,9 @@ enum Command {
         /// The scenario.
         #[arg(long)]
         scenario: String,
-        /// Number of runs (run 0 is the scenario as written).
-        #[arg(long, default_value_t = 64)]
+        /// Number of runs (run 0 is the scenario as written), 1 to 100000.
+        #[arg(long, default_value_t = 64,
+              value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_SWEEP_RUNS))]
         runs: usize,
         /// Seed of the parameter samples.
         #[arg(long, default_value_t = 1)]
@@ -89,8 +90,9 @@ enum Command {
         /// Write SVG plots of error, reference and output, and estimates (one scenario only).
         #[arg(long)]
         plot: Option<PathBuf>,
-        /// Keep every k-th sample in the CSV and plots (default: at most about 20000 rows).
-        #[arg(long)]
+        /// Keep every k-th sample in the CSV and plots, k >= 1 (default: at most about 20000
+        /// rows).
+        #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
         every: Option<usize>,
         /// Override the projection of every scenario (`none` is the printed law).
         #[arg(long, value_enum)]
@@ -533,6 +535,9 @@ fn verification_failed(v: &gearforge::verify::Verification) -> Failure {
         failures: v.failures(),
     })
 }
+
+/// The most runs `sweep` takes (each keeps its statistics in memory).
+const MAX_SWEEP_RUNS: u64 = 100_000;
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {

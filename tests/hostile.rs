@@ -139,3 +139,31 @@ fn write_errors_on_stdout_do_not_panic() {
         String::from_utf8_lossy(&o.stderr)
     );
 }
+
+/// Counts on the command line are bounded before anything is allocated: `sweep --runs` 0 or
+/// past 100000 and `simulate --every 0` are usage errors (exit 2), not a panic, an abort on an
+/// allocation or NaN statistics.
+#[test]
+fn counts_on_the_command_line_are_bounded() {
+    let exe = env!("CARGO_BIN_EXE_gearforge");
+    let model = common::root().join("models/two_wheel.yaml");
+    let run = |args: &[&str]| {
+        std::process::Command::new(exe)
+            .arg(args[0])
+            .arg(&model)
+            .args(&args[1..])
+            .output()
+            .expect("runs")
+    };
+    for runs in ["0", "100001", "1000000000000", "18446744073709551615"] {
+        let o = run(&["sweep", "--scenario", "sine", "--runs", runs]);
+        assert_eq!(o.status.code(), Some(2), "--runs {runs}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains("1..=100000"));
+    }
+    let o = run(&["simulate", "--scenario", "sine", "--every", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    // The smallest valid count still runs.
+    let o = run(&["sweep", "--scenario", "sine", "--runs", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("NaN"));
+}
