@@ -272,3 +272,52 @@ proptest! {
         let _ = Expr::parse(&text);
     }
 }
+
+/// A sum of 300,000 terms (the expanded coefficients of long chains) prints without
+/// exhausting the stack (its left spine is 300,000 deep), in text and in LaTeX.
+#[test]
+fn very_long_sums_print_without_deep_recursion() {
+    let terms: Vec<(bool, gearforge_core::expr::Expr)> = (0..300_000)
+        .map(|i| {
+            (
+                i % 3 == 1,
+                gearforge_core::expr::Expr::sym(if i % 2 == 0 { "a" } else { "b" }),
+            )
+        })
+        .collect();
+    let e = gearforge_core::expr::Expr::signed_sum(&terms);
+    let run = std::thread::Builder::new()
+        .stack_size(1 << 20)
+        .spawn(move || (e.to_string(), e.to_latex()))
+        .expect("thread");
+    let (text, latex) = run.join().expect("prints within a 1 MiB stack");
+    assert!(text.starts_with("a - b + a + b - a + b"), "{}", &text[..40]);
+    assert_eq!(text.matches(" - ").count(), 100_000);
+    assert_eq!(
+        latex.matches(" + ").count() + latex.matches(" - ").count(),
+        299_999
+    );
+}
+
+/// Integer powers of intervals at the extremes of i32 (|i32::MIN| is no i32) return at once.
+#[test]
+fn interval_powers_at_the_i32_extremes() {
+    use gearforge_core::expr::Interval;
+    // [2, 3]^(-2^31) is 0 to within an outward rounding; [0.5, 2] straddles 1 and gives an
+    // enclosure of (0, inf).
+    let tiny = Interval::new(2.0, 3.0).powi(i32::MIN);
+    assert!(
+        tiny.lo() <= 0.0 && tiny.hi() >= 0.0 && tiny.hi() < 1e-300,
+        "{tiny:?}"
+    );
+    let wide = Interval::new(0.5, 2.0).powi(i32::MIN);
+    assert!(wide.lo() <= 0.0 && wide.hi() == f64::INFINITY, "{wide:?}");
+    let big = Interval::new(2.0, 3.0).powi(i32::MAX);
+    assert!(big.lo().is_infinite() || big.lo() > 1e300, "{big:?}");
+    // An ordinary negative power still encloses its value tightly.
+    let inv = Interval::new(2.0, 3.0).powi(-2);
+    assert!(
+        inv.lo() <= 1.0 / 9.0 && inv.hi() >= 0.25 && inv.hi() - 0.25 < 1e-15,
+        "{inv:?}"
+    );
+}

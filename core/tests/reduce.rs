@@ -644,3 +644,36 @@ fn intervals_enclose_the_box_and_are_at_most_twice_its_sampled_span() {
         }
     }
 }
+
+/// Expressions whose expansion is out of reach are refused quickly with their location, never
+/// wrapped around or computed for minutes: nested powers past the exponent limit (their
+/// exponents multiply: 64^5 would wrap an i32 to a wrong answer or recurse), and a stiffness
+/// whose square needs more term products than the product budget.
+#[test]
+fn expansions_out_of_reach_are_refused_with_a_location() {
+    let base = include_str!("../../models/two_wheel.yaml")
+        .replace("parameters:\n", "parameters:\n  one: { value: 1.0 }\n");
+    for (stiffness, says) in [
+        ("c*(((((one^64)^64)^64)^64)^64)^2", "exponent limit 1024"),
+        ("c*(((((one^64)^64)^64)^64)^64)^4", "exponent limit 1024"),
+        ("c*(J1+J2+r1+r2+b1+b2)^12", "term products"),
+    ] {
+        let text = base.replace("\"c*cos(delta)^2\"", &format!("\"{stiffness}\""));
+        assert_ne!(text, base);
+        let m = gearforge_core::model::load_str(&text, "big.yaml").expect("loads");
+        let start = std::time::Instant::now();
+        let e = gearforge_core::reduce::derive(&m)
+            .expect_err(stiffness)
+            .to_string();
+        assert!(
+            e.contains(says) && e.contains("big.yaml:"),
+            "{stiffness}: {e}"
+        );
+        // Not a timing assertion on the machine: minutes against a budget of about a second.
+        assert!(
+            start.elapsed().as_secs() < 30,
+            "{stiffness} took {:?}",
+            start.elapsed()
+        );
+    }
+}

@@ -83,16 +83,25 @@ impl Interval {
     }
     /// `self^k` for an integer `k`.
     pub fn powi(&self, k: i32) -> Interval {
+        if k < 0 {
+            // |i32::MIN| is no i32: the magnitude is taken unsigned.
+            return Interval::point(1.0) / self.powu(k.unsigned_abs());
+        }
+        self.powu(k.unsigned_abs())
+    }
+    /// `self^k` for `k >= 0`.
+    fn powu(&self, k: u32) -> Interval {
         if k == 0 {
             return Interval::point(1.0);
-        }
-        if k < 0 {
-            return Interval::point(1.0) / self.powi(-k);
         }
         if k == 1 {
             return *self;
         }
-        let (a, b) = (self.lo.powi(k), self.hi.powi(k));
+        let pow = |x: f64| match i32::try_from(k) {
+            Ok(k) => x.powi(k),
+            Err(_) => x.powf(f64::from(k)),
+        };
+        let (a, b) = (pow(self.lo), pow(self.hi));
         if k % 2 == 1 || self.lo >= 0.0 {
             Interval::out(a, b)
         } else if self.hi <= 0.0 {

@@ -33,6 +33,26 @@ impl fmt::Display for Expr {
     }
 }
 
+/// The left spine of a sum `((t0 ± t1) ± t2) ..`: t0, and the operators and terms after it,
+/// last first.
+fn sum_spine(e: &Expr, id: Id) -> (Id, Vec<(&'static str, Id)>) {
+    let mut rest = Vec::new();
+    let mut cur = id;
+    loop {
+        match e.node(cur) {
+            Math::Add([a, b]) => {
+                rest.push((" + ", *b));
+                cur = *a;
+            }
+            Math::Sub([a, b]) => {
+                rest.push((" - ", *b));
+                cur = *a;
+            }
+            _ => return (cur, rest),
+        }
+    }
+}
+
 fn infix(e: &Expr, id: Id, need: u8, out: &mut String) {
     let node = e.node(id);
     let paren = strength(node) < need;
@@ -40,14 +60,14 @@ fn infix(e: &Expr, id: Id, need: u8, out: &mut String) {
         out.push('(');
     }
     match node {
-        Math::Add([a, b]) | Math::Sub([a, b]) => {
-            infix(e, *a, SUM, out);
-            out.push_str(if matches!(node, Math::Add(_)) {
-                " + "
-            } else {
-                " - "
-            });
-            infix(e, *b, PRODUCT, out);
+        Math::Add(_) | Math::Sub(_) => {
+            // The left spine of a long sum iteratively (a sum of 10^5 terms is 10^5 deep).
+            let (first, rest) = sum_spine(e, id);
+            infix(e, first, SUM, out);
+            for (op, b) in rest.iter().rev() {
+                out.push_str(op);
+                infix(e, *b, PRODUCT, out);
+            }
         }
         Math::Mul([a, b]) | Math::Div([a, b]) => {
             infix(e, *a, PRODUCT, out);
@@ -145,14 +165,13 @@ fn latex(e: &Expr, id: Id, need: u8, out: &mut String) {
         out.push_str(r"\left(");
     }
     match node {
-        Math::Add([a, b]) | Math::Sub([a, b]) => {
-            latex(e, *a, SUM, out);
-            out.push_str(if matches!(node, Math::Add(_)) {
-                " + "
-            } else {
-                " - "
-            });
-            latex(e, *b, PRODUCT, out);
+        Math::Add(_) | Math::Sub(_) => {
+            let (first, rest) = sum_spine(e, id);
+            latex(e, first, SUM, out);
+            for (op, b) in rest.iter().rev() {
+                out.push_str(op);
+                latex(e, *b, PRODUCT, out);
+            }
         }
         Math::Mul([a, b]) => {
             latex(e, *a, PRODUCT, out);

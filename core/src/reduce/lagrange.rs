@@ -151,8 +151,12 @@ pub(crate) fn from_train(
         if let Some(b) = &body.damping {
             damping[k] = add_expr(&damping[k], &b.value.mul(&g2));
         }
-        t_energy = t_energy.add(&t).map_err(|e| conv_err(body.loc, &key, e))?;
-        d_energy = d_energy.add(&d).map_err(|e| conv_err(body.loc, &key, e))?;
+        t_energy
+            .add_assign(&t)
+            .map_err(|e| conv_err(body.loc, &key, e))?;
+        d_energy
+            .add_assign(&d)
+            .map_err(|e| conv_err(body.loc, &key, e))?;
     }
     let mut links = Vec::new();
     let mut link_origin = BTreeMap::new();
@@ -220,8 +224,12 @@ pub(crate) fn from_train(
             Ok((v, d))
         };
         let (v, d) = go(&mut atoms).map_err(|e| conv_err(c.loc, &key, e))?;
-        v_energy = v_energy.add(&v).map_err(|e| conv_err(c.loc, &key, e))?;
-        d_energy = d_energy.add(&d).map_err(|e| conv_err(c.loc, &key, e))?;
+        v_energy
+            .add_assign(&v)
+            .map_err(|e| conv_err(c.loc, &key, e))?;
+        d_energy
+            .add_assign(&d)
+            .map_err(|e| conv_err(c.loc, &key, e))?;
         link_origin.insert(
             (kf.min(kt), kf.max(kt)),
             Origin {
@@ -278,7 +286,7 @@ pub(crate) fn from_train(
                 .add(&v_energy.diff(q)?)?
                 .add(&d_energy.diff(qd)?)?;
             if k == kin {
-                e = e.sub(&q_force)?;
+                e.sub_assign(&q_force)?;
             }
             sys.row_from(&e)
         };

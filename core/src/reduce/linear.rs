@@ -131,10 +131,10 @@ impl System {
                         if p[k].len() <= order {
                             p[k].resize(order + 1, Poly::zero());
                         }
-                        p[k][order] = p[k][order].add(&term)?;
+                        p[k][order].add_assign(&term)?;
                         lhs.0.insert(m.clone(), *c);
                     }
-                    None => b = b.sub(&term)?,
+                    None => b.sub_assign(&term)?,
                 },
                 _ => {
                     return Err(ReduceError::Nonlinear(format!(

@@ -145,6 +145,15 @@ impl Mono {
         }
         Mono(out)
     }
+    /// The product, refused when an exponent would pass [`MAX_EXPONENT`] (nested powers such
+    /// as `((p^64)^64)^64` would otherwise wrap the exponent around).
+    pub fn checked_mul(&self, o: &Mono) -> Result<Mono, ReduceError> {
+        let m = self.mul(o);
+        if m.0.iter().any(|(_, e)| e.unsigned_abs() > MAX_EXPONENT) {
+            return Err(exponent_error());
+        }
+        Ok(m)
+    }
     /// The inverse monomial (exponents negated).
     pub fn inv(&self) -> Mono {
         Mono(self.0.iter().map(|(a, e)| (*a, -e)).collect())
@@ -215,6 +224,21 @@ impl<T: Copy> AtomCache<T> {
         *self.0[i].get_or_insert_with(|| value(a))
     }
 }
+
+/// The largest exponent of an atom in any term: an expression whose expansion needs a larger
+/// one is refused.
+pub const MAX_EXPONENT: u32 = 1024;
+
+fn exponent_error() -> ReduceError {
+    ReduceError::Arithmetic(format!(
+        "a power of a parameter exceeds the exponent limit {MAX_EXPONENT} (nested powers \
+         multiply their exponents)"
+    ))
+}
+
+/// The most term products one polynomial product may take (about a second of work): past
+/// it the product is refused before it is computed.
+pub const MAX_PRODUCT_WORK: usize = 16_000_000;
 
 /// Terms past this count are refused, so that no model can exhaust memory.
 pub const MAX_TERMS: usize = 200_000;
@@ -317,6 +341,14 @@ impl Poly {
     pub fn sub(&self, o: &Poly) -> Result<Poly, ReduceError> {
         self.add(&o.neg()?)
     }
+    /// `self -= o`, in place.
+    pub fn sub_assign(&mut self, o: &Poly) -> Result<(), ReduceError> {
+        for (m, n) in &o.0 {
+            let neg = n.checked_neg().ok_or_else(overflow)?;
+            self.add_term(m.clone(), neg)?;
+        }
+        Ok(())
+    }
     /// `-self`.
     pub fn neg(&self) -> Result<Poly, ReduceError> {
         self.scale(&Number::int(-1))
@@ -334,10 +366,23 @@ impl Poly {
     }
     /// `self * o`.
     pub fn mul(&self, o: &Poly) -> Result<Poly, ReduceError> {
+        let work = self.0.len().saturating_mul(o.0.len());
+        if work > MAX_PRODUCT_WORK {
+            return Err(ReduceError::Arithmetic(format!(
+                "a product of expressions of {} and {} terms ({work} term products) exceeds the \
+                 limit of {MAX_PRODUCT_WORK}: the expanded train is too large (simplify the \
+                 parameter expressions, or lump them into one parameter)",
+                self.0.len(),
+                o.0.len()
+            )));
+        }
         let mut out = Poly::zero();
         for (ma, ca) in &self.0 {
             for (mb, cb) in &o.0 {
-                out.add_term(ma.mul(mb), ca.checked_mul(cb).ok_or_else(overflow)?)?;
+                out.add_term(
+                    ma.checked_mul(mb)?,
+                    ca.checked_mul(cb).ok_or_else(overflow)?,
+                )?;
             }
         }
         Ok(out)
@@ -346,15 +391,34 @@ impl Poly {
     pub fn mul_monomial(&self, m: &Mono, n: &Number) -> Result<Poly, ReduceError> {
         let mut out = BTreeMap::new();
         for (ma, ca) in &self.0 {
-            out.insert(ma.mul(m), ca.checked_mul(n).ok_or_else(overflow)?);
+            out.insert(ma.checked_mul(m)?, ca.checked_mul(n).ok_or_else(overflow)?);
         }
         Ok(Poly(out))
     }
     /// `self^k`, k >= 0.
     pub fn powi(&self, k: u32) -> Result<Poly, ReduceError> {
+        // Refused before any work when the result's exponents would pass the limit.
+        let top = self
+            .0
+            .keys()
+            .flat_map(|m| m.0.iter().map(|(_, e)| e.unsigned_abs()))
+            .max()
+            .unwrap_or(0);
+        if top.checked_mul(k).is_none_or(|d| d > MAX_EXPONENT) {
+            return Err(exponent_error());
+        }
+        // By squaring: log2(k) products, not k.
         let mut acc = Poly::one();
-        for _ in 0..k {
-            acc = acc.mul(self)?;
+        let mut base = self.clone();
+        let mut k = k;
+        while k > 0 {
+            if k & 1 == 1 {
+                acc = acc.mul(&base)?;
+            }
+            k >>= 1;
+            if k > 0 {
+                base = base.mul(&base)?;
+            }
         }
         Ok(acc)
     }
@@ -396,7 +460,7 @@ impl Poly {
             if let AtomKind::Coord { coord, order } = *atoms.kind(a) {
                 let next = atoms.coord(&coord_names[coord], coord, order + 1);
                 let term = self.diff(a)?.mul(&Poly::atom(next))?;
-                out = out.add(&term)?;
+                out.add_assign(&term)?;
             } else if matches!(atoms.kind(a), AtomKind::Input) {
                 return Err(ReduceError::Nonlinear(
                     "the input appears inside a term that must be differentiated".into(),
