@@ -196,3 +196,43 @@ fn set_ups_are_shared_across_threads() {
         }
     });
 }
+
+/// Divergence is judged on the tracking error: the paper's scenario shifted by 2e6 rad (the
+/// reference and the initial state) tracks as it does at 0, and the same start left at 0
+/// against the shifted reference is reported diverged at once.
+#[test]
+fn tracking_far_from_zero_is_not_divergence() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/vcm2012.yaml"),
+    )
+    .unwrap();
+    let shifted = text
+        .replacen(
+            "    reference: { kind: sine, amplitude: 1, frequency: 0.1 }\n    initial_state: [0.2, 0, 0, 0]\n    noise: { kind: uniform, bound: 0.1, seed: 1 }\n    projection: none",
+            "    reference: { kind: expression, expr: \"2000000 + sin(0.1*t)\" }\n    initial_state: [2000000.2, 0, 0, 0]\n    noise: { kind: uniform, bound: 0.1, seed: 1 }\n    projection: none",
+            1,
+        );
+    assert_ne!(shifted, text);
+    let m = gearforge_core::model::load_str(&shifted, "shifted.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let far = run(&short(&m, &d, "paper", 20.0));
+    let (m0, d0) = model("vcm2012.yaml");
+    let near = run(&short(&m0, &d0, "paper", 20.0));
+    assert!(far.diverged_at.is_none(), "{:?}", far.diverged_at);
+    assert!(near.diverged_at.is_none());
+    // The same tracking to within the rounding of positions near 2e6 (ulp 2.3e-10).
+    let (a, b) = (
+        far.metrics.max_abs_e_after_settle,
+        near.metrics.max_abs_e_after_settle,
+    );
+    assert!((a - b).abs() < 1e-6 + 1e-3 * b, "{a} against {b}");
+    // Started at 0 against the shifted reference: an error of 2e6 is divergence.
+    let lost = shifted.replacen(
+        "initial_state: [2000000.2, 0, 0, 0]",
+        "initial_state: [0, 0, 0, 0]",
+        1,
+    );
+    let m = gearforge_core::model::load_str(&lost, "lost.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    assert_eq!(run(&short(&m, &d, "paper", 20.0)).diverged_at, Some(0.0));
+}

@@ -100,7 +100,7 @@ pub fn judge(expect: &Expect, after: f64, trace: &Trace) -> Judgement {
     };
     let lost = if let Some(t) = trace.diverged_at {
         Some(format!(
-            "the run diverged at t = {t:.4} s (the state became non-finite or |y| left 1e6)"
+            "the run diverged at t = {t:.4} s (the state became non-finite or |y - w| exceeded 1e6)"
         ))
     } else if scale > 0.0 && m.max_abs_e > RUNAWAY_FACTOR * scale {
         Some(format!(

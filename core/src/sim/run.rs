@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::io;
 
-/// A run stops as diverged when |y| exceeds this bound.
+/// A run stops as diverged when the tracking error |y - w| exceeds this bound (the error, not
+/// y itself: a drive that tracks a multi-turn reference around 1e6 rad has not diverged).
 pub const DIVERGENCE_BOUND: f64 = 1e6;
 
 /// The largest number of samples (round(duration / sample_time)) and of integration substeps
@@ -137,7 +138,7 @@ pub struct Trace {
     pub state_error: Vec<Vec<f64>>,
     /// The metrics over all samples.
     pub metrics: Metrics,
-    /// `Some(t)` if the run stopped because the state or u became non-finite or |y| exceeded
+    /// `Some(t)` if the run stopped because the state or u became non-finite or |y - w| exceeded
     /// [`DIVERGENCE_BOUND`]; t is the sample time at which it was detected.
     pub diverged_at: Option<f64>,
 }
@@ -274,9 +275,9 @@ impl Accumulator {
     }
 }
 
-/// `true` if every entry is finite and |y| <= [`DIVERGENCE_BOUND`].
-fn healthy(x: &[f64], y: f64) -> bool {
-    x.iter().all(|v| v.is_finite()) && y.abs() <= DIVERGENCE_BOUND
+/// `true` if every entry is finite and |y - w| <= [`DIVERGENCE_BOUND`].
+fn healthy(x: &[f64], y: f64, w: f64) -> bool {
+    x.iter().all(|v| v.is_finite()) && (y - w).abs() <= DIVERGENCE_BOUND
 }
 
 /// A closed-loop simulation run, built by value: a plant, a reference and a timing, then
@@ -296,7 +297,7 @@ fn healthy(x: &[f64], y: f64) -> bool {
 /// 5. draw d from the disturbance noise (0 without), hold u and d, and take Ts/step RK4 steps.
 ///
 /// The run stops early, with [`Trace::diverged_at`] set (not an error), when at a sample time
-/// the state is non-finite or |y| > [`DIVERGENCE_BOUND`], or u is non-finite; the final state
+/// the state is non-finite or |y - w| > [`DIVERGENCE_BOUND`], or u is non-finite; the final state
 /// at t = N Ts is checked too. The loop does not allocate except to grow the trace.
 ///
 /// ```
@@ -586,7 +587,10 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                 k as f64 * ts
             };
             let y = plant.output(&x);
-            if !healthy(&x, y) {
+            // The firmware's set-point goes by the sample count (k Ts, also under jitter).
+            let t_reference = if filter.is_some() { k as f64 * ts } else { t };
+            super::reference::sample(reference, filter.as_mut(), t_reference, &mut wbuf);
+            if !healthy(&x, y, wbuf[0]) {
                 trace.diverged_at = Some(t);
                 break;
             }
@@ -599,9 +603,6 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                     *m += noise.sample();
                 }
             }
-            // The firmware's set-point goes by the sample count (k Ts, also under jitter).
-            let t_reference = if filter.is_some() { k as f64 * ts } else { t };
-            super::reference::sample(reference, filter.as_mut(), t_reference, &mut wbuf);
             let u = match sensor {
                 Some((q, delay)) => {
                     let reading = if q > 0.0 {
@@ -663,7 +664,8 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                 rk.step_unchecked(plant, t + j as f64 * h, &mut x, u, d, h);
             }
         }
-        if trace.diverged_at.is_none() && !healthy(&x, plant.output(&x)) {
+        // The final state against the last reference sampled.
+        if trace.diverged_at.is_none() && !healthy(&x, plant.output(&x), wbuf[0]) {
             trace.diverged_at = Some(samples as f64 * ts);
         }
         trace.metrics = acc.finish();
