@@ -159,21 +159,13 @@ impl Expr {
     /// `t0 ± t1 ± t2 ...` (left-nested), built into one expression in linear time; `negate[0]`
     /// makes the first term `-t0`. Empty: 0.
     pub fn signed_sum(terms: &[(bool, Expr)]) -> Expr {
-        let mut rec = RecExpr::default();
+        let mut b = Builder::default();
         let mut acc: Option<Id> = None;
         for (neg, t) in terms {
-            let id = append(&mut rec, t);
-            acc = Some(match acc {
-                None if *neg => rec.add(Math::Neg([id])),
-                None => id,
-                Some(a) if *neg => rec.add(Math::Sub([a, id])),
-                Some(a) => rec.add(Math::Add([a, id])),
-            });
+            let id = b.append(t);
+            acc = Some(b.signed(acc, *neg, id));
         }
-        match acc {
-            Some(_) => Expr(rec),
-            None => Expr::num(Number::zero()),
-        }
+        b.finish()
     }
 
     /// Every symbol that occurs, sorted (a symbol under a derivative counts).
@@ -218,7 +210,6 @@ impl Expr {
     }
 }
 
-/// Appends `src` to `dst`, returning the id of `src`'s root in `dst`.
 /// An expression built node by node, children before parents, in one buffer (no copy of the
 /// growing expression per operation, as [`Expr::binary`] makes).
 #[derive(Debug, Default)]
@@ -233,6 +224,15 @@ impl Builder {
     pub fn append(&mut self, e: &Expr) -> Id {
         append(&mut self.0, e)
     }
+    /// The running sum `acc ± term` (`±term` for the first term, `acc` `None`).
+    pub fn signed(&mut self, acc: Option<Id>, neg: bool, term: Id) -> Id {
+        match acc {
+            None if neg => self.push(Math::Neg([term])),
+            None => term,
+            Some(a) if neg => self.push(Math::Sub([a, term])),
+            Some(a) => self.push(Math::Add([a, term])),
+        }
+    }
     /// The expression (rooted at the last node); 0 when empty.
     pub fn finish(self) -> Expr {
         if self.0.as_ref().is_empty() {
@@ -243,6 +243,7 @@ impl Builder {
     }
 }
 
+/// Appends `src` to `dst`, returning the id of `src`'s root in `dst`.
 pub(crate) fn append(dst: &mut RecExpr<Math>, src: &Expr) -> Id {
     let offset = dst.as_ref().len();
     for node in src.0.as_ref() {

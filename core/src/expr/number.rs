@@ -70,6 +70,14 @@ impl Number {
         }
         num_traits::CheckedDiv::checked_div(&self.0, &o.0).map(Number)
     }
+    /// `|self|` (`self` itself in the one case |self| overflows, i128::MIN / 1).
+    pub fn abs(&self) -> Number {
+        if self.is_negative() {
+            self.checked_neg().unwrap_or(*self)
+        } else {
+            *self
+        }
+    }
     /// `-self`, or `None` on overflow.
     pub fn checked_neg(&self) -> Option<Number> {
         Number::zero().checked_sub(self)

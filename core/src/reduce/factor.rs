@@ -1,9 +1,9 @@
 //! The factored form of a coefficient without search: a greedy multivariate Horner scheme.
 //!
-//! A sum is factored by its monomial content, then by the atom that divides the most of its
-//! terms (the lowest in print order on a tie): `a^k (T / a^k) + R`, both parts in turn. A sum
-//! whose addends all share one sum factor has it pulled out, `a (c + d) + b (c + d)` ->
-//! `(a + b) (c + d)`. This is what egg's factoring rules find on the coefficients of a chain
+//! A sum is factored by its monomial content, then split by the atom whose terms share the
+//! common factor g that saves the most (g's degree times the terms beyond the first; the first
+//! atom in print order on a tie): `g (T / g) + R`, both parts in turn. Addends that share a
+//! sum factor are combined, `a (c + d) + b (c + d)` -> `(a + b) (c + d)`. This is what egg's factoring rules find on the coefficients of a chain
 //! (sums of products of inertias, radii, dampings and stiffnesses), in microseconds instead of
 //! milliseconds; [`super::simplify`] verifies the result exactly like egg's.
 
@@ -25,7 +25,7 @@ struct Signed {
 /// positive content, outside the quotient (`-((S)/N)`), N the denominator monomial and
 /// `den` (when not 1) its factored sum.
 pub fn factored(num: &Poly, den: &Poly, atoms: &Atoms) -> Expr {
-    let terms: Vec<Term> = num.0.iter().map(|(m, c)| (m.clone(), *c)).collect();
+    let terms = terms_of(num);
     if terms.is_empty() {
         return Expr::num(Number::zero());
     }
@@ -36,8 +36,7 @@ pub fn factored(num: &Poly, den: &Poly, atoms: &Atoms) -> Expr {
     let rest: Vec<Term> = if negate { negated(&rest) } else { rest };
     let lower_mono = mono(&negm.inv(), Number::one(), atoms);
     let den_sum = (*den != Poly::one()).then(|| {
-        let d: Vec<Term> = den.0.iter().map(|(m, c)| (m.clone(), *c)).collect();
-        let ds = horner(&d, atoms);
+        let ds = horner(&terms_of(den), atoms);
         if ds.neg { ds.e.neg() } else { ds.e }
     });
     let with_den = |lower: Option<Expr>, de: Option<Expr>| match (lower, de) {
@@ -84,7 +83,7 @@ pub fn factored(num: &Poly, den: &Poly, atoms: &Atoms) -> Expr {
     let lower = with_den(lower_mono, den_sum);
     // The content times what is left of the sum (1 when the whole sum cancelled).
     let times = |p: Expr| {
-        if sum.to_string() == "1" {
+        if matches!(sum.node(sum.root()), Math::Num(n) if n.is_one()) {
             p
         } else {
             p.mul(&sum)
@@ -116,7 +115,6 @@ pub fn factored(num: &Poly, den: &Poly, atoms: &Atoms) -> Expr {
 /// `num` and `den` without a sum factor they share (by printed form), `den` `None` when
 /// nothing of it is left; `None` when they share none.
 fn cancel_common(num: &Expr, den: &Expr) -> Option<(Expr, Option<Expr>)> {
-    let is_sum = |x: &Expr| matches!(x.node(x.root()), Math::Add(_) | Math::Sub(_));
     let nf = product_factors(num);
     let df = product_factors(den);
     let dt: Vec<String> = df.iter().map(Expr::to_string).collect();
@@ -127,17 +125,32 @@ fn cancel_common(num: &Expr, den: &Expr) -> Option<(Expr, Option<Expr>)> {
         let t = f.to_string();
         dt.iter().position(|d| *d == t).map(|j| (i, j))
     })?;
-    let product = |fs: &[Expr], skip: usize| -> Option<Expr> {
-        let mut it = fs
-            .iter()
-            .enumerate()
-            .filter(|(k, _)| *k != skip)
-            .map(|(_, f)| f);
-        let first = it.next()?.clone();
-        Some(it.fold(first, |acc, f| acc.mul(f)))
+    let without = |fs: &[Expr], skip: usize| {
+        product_of(
+            fs.iter()
+                .enumerate()
+                .filter(|(k, _)| *k != skip)
+                .map(|(_, f)| f),
+        )
     };
-    let n = product(&nf, ni).unwrap_or_else(|| Expr::num(Number::one()));
-    Some((n, product(&df, di)))
+    let n = without(&nf, ni).unwrap_or_else(|| Expr::num(Number::one()));
+    Some((n, without(&df, di)))
+}
+
+/// Whether the expression is a sum (or difference) at its root.
+fn is_sum(x: &Expr) -> bool {
+    matches!(x.node(x.root()), Math::Add(_) | Math::Sub(_))
+}
+
+/// The product of the factors, left to right; `None` for none.
+fn product_of<'a>(mut fs: impl Iterator<Item = &'a Expr>) -> Option<Expr> {
+    let first = fs.next()?.clone();
+    Some(fs.fold(first, |acc, f| acc.mul(f)))
+}
+
+/// The terms of a polynomial.
+fn terms_of(p: &Poly) -> Vec<Term> {
+    p.0.iter().map(|(m, c)| (m.clone(), *c)).collect()
 }
 
 /// The gcd of the terms' monomials.
@@ -174,14 +187,11 @@ fn mono(m: &Mono, c: Number, atoms: &Atoms) -> Option<Expr> {
 fn horner(terms: &[Term], atoms: &Atoms) -> Signed {
     if terms.len() == 1 {
         let (m, c) = &terms[0];
-        let neg = c.is_negative();
-        let mag = if neg {
-            c.checked_neg().unwrap_or(*c)
-        } else {
-            *c
+        let e = mono(m, c.abs(), atoms).unwrap_or_else(|| Expr::num(Number::one()));
+        return Signed {
+            neg: c.is_negative(),
+            e,
         };
-        let e = mono(m, mag, atoms).unwrap_or_else(|| Expr::num(Number::one()));
-        return Signed { neg, e };
     }
     let content = content_of(terms);
     if content != Mono::one() {
@@ -318,12 +328,11 @@ fn common_sum_factor(addends: &[Signed]) -> Option<Signed> {
 
 /// One step of [`common_sum_factor`].
 fn combine_once(addends: &[Signed]) -> Option<Vec<Signed>> {
-    let is_sum = |x: &Expr| matches!(x.node(x.root()), Math::Add(_) | Math::Sub(_));
-    let factors: Vec<Vec<String>> = addends
-        .iter()
-        .map(|a| product_factors(&a.e).iter().map(Expr::to_string).collect())
-        .collect();
     let exprs: Vec<Vec<Expr>> = addends.iter().map(|a| product_factors(&a.e)).collect();
+    let factors: Vec<Vec<String>> = exprs
+        .iter()
+        .map(|fs| fs.iter().map(Expr::to_string).collect())
+        .collect();
     for (i, fs) in exprs.iter().enumerate() {
         for (fi, x) in fs.iter().enumerate() {
             if !is_sum(x) {
@@ -340,18 +349,14 @@ fn combine_once(addends: &[Signed]) -> Option<Vec<Signed>> {
             let cofactors: Vec<Signed> = sharing
                 .iter()
                 .map(|j| {
-                    let mut rest = exprs[*j]
+                    let rest = exprs[*j]
                         .iter()
                         .zip(&factors[*j])
                         .filter(|(_, t)| *t != text)
                         .map(|(e, _)| e);
-                    let e = match rest.next() {
-                        None => Expr::num(Number::one()),
-                        Some(first) => rest.fold(first.clone(), |acc, f| acc.mul(f)),
-                    };
                     Signed {
                         neg: addends[*j].neg,
-                        e,
+                        e: product_of(rest).unwrap_or_else(|| Expr::num(Number::one())),
                     }
                 })
                 .collect();

@@ -343,11 +343,7 @@ impl Poly {
     }
     /// `self -= o`, in place.
     pub fn sub_assign(&mut self, o: &Poly) -> Result<(), ReduceError> {
-        for (m, n) in &o.0 {
-            let neg = n.checked_neg().ok_or_else(overflow)?;
-            self.add_term(m.clone(), neg)?;
-        }
-        Ok(())
+        self.add_assign(&o.neg()?)
     }
     /// `-self`.
     pub fn neg(&self) -> Result<Poly, ReduceError> {
@@ -550,15 +546,8 @@ impl Poly {
         };
         let mut acc: Option<Id> = None;
         for (factors, c) in terms {
-            let neg = c.is_negative();
-            let mag = if neg { c.checked_neg().unwrap_or(c) } else { c };
-            let id = monomial_into(b, &mut atom, &factors, mag);
-            acc = Some(match acc {
-                None if neg => b.push(Math::Neg([id])),
-                None => id,
-                Some(x) if neg => b.push(Math::Sub([x, id])),
-                Some(x) => b.push(Math::Add([x, id])),
-            });
+            let id = monomial_into(b, &mut atom, &factors, c.abs());
+            acc = Some(b.signed(acc, c.is_negative(), id));
         }
         acc.unwrap_or_else(|| b.push(Math::Num(Number::zero())))
     }
