@@ -167,3 +167,49 @@ fn counts_on_the_command_line_are_bounded() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(!String::from_utf8_lossy(&o.stdout).contains("NaN"));
 }
+
+/// Input size is bounded before parsing: an expression over 10000 characters is refused at
+/// its location with a short excerpt (not the whole text), a file over 1 MiB or an endless
+/// device is refused after reading at most 1 MiB + 1 byte, and a file that is not UTF-8 is
+/// refused at the line and column of its first bad byte.
+#[test]
+fn oversized_and_undecodable_input_is_refused_with_a_location() {
+    let text = std::fs::read_to_string(common::root().join("models/two_wheel.yaml")).unwrap();
+    let long = vec!["c"; 5001].join("+");
+    assert!(long.len() > gearforge::core::expr::MAX_LEN);
+    let yaml = text.replacen("stiffness: \"c*", &format!("stiffness: \"({long})*"), 1);
+    assert_ne!(yaml, text);
+    let msg = model::load_str(&yaml, "long.yaml").unwrap_err().to_string();
+    assert!(msg.contains("longer than 10000 characters"), "{msg}");
+    assert!(msg.contains("long.yaml:30:"), "{msg}");
+    assert!(
+        msg.len() < 400,
+        "the message quotes an excerpt: {} bytes",
+        msg.len()
+    );
+    // Just under the bound: a sum of 4980 terms is accepted (it is c times 4980).
+    let ok = vec!["c"; 4980].join("+");
+    let yaml = text.replacen("stiffness: \"c*", &format!("stiffness: \"({ok})/4980*"), 1);
+    model::load_str(&yaml, "ok.yaml").expect("a 9979-character expression loads");
+
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big.yaml");
+    std::fs::write(&big, format!("{text}\n#{}\n", "x".repeat(1 << 20))).unwrap();
+    for path in [big.as_path(), std::path::Path::new("/dev/zero")] {
+        if !path.exists() {
+            continue;
+        }
+        let msg = model::load(path).unwrap_err().to_string();
+        assert!(msg.contains("larger than 1024 KiB"), "{msg}");
+    }
+    let bad = dir.path().join("latin1.yaml");
+    std::fs::write(&bad, b"name: x\ndescription: \"caf\xe9\"\n").unwrap();
+    let Err(e) = gearforge::core::Project::from_path(&bad) else {
+        panic!("a Latin-1 file is refused");
+    };
+    let msg = e.errors.to_string();
+    assert!(
+        msg.contains("latin1.yaml:2:18: the file is not UTF-8"),
+        "{msg}"
+    );
+}

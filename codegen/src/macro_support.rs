@@ -170,15 +170,15 @@ pub fn expand(
         ));
     };
     // Read the bytes once: the text that is validated is the text that is hashed.
-    let yaml = match std::fs::read(&path) {
+    let yaml = match gearforge_core::model::read_bounded(&path) {
         Ok(b) => b,
         Err(e) => {
             return Err(MacroError::single(
                 "the model file cannot be read",
                 file,
                 format!(
-                    "cannot read the model file: {e}; a relative path is resolved against \
-                     CARGO_MANIFEST_DIR (the folder of the using crate's Cargo.toml)"
+                    "{e}; a relative path is resolved against CARGO_MANIFEST_DIR (the folder \
+                     of the using crate's Cargo.toml)"
                 ),
             ));
         }

@@ -91,22 +91,18 @@ impl Project {
 
     fn read(path: &Path) -> Result<Project, StageError> {
         let file = path.display().to_string();
-        match std::fs::read(path) {
+        match model::read_bounded(path) {
             Ok(bytes) => Project::from_bytes(&bytes, &file),
-            Err(e) => Err(load_error(
-                &file,
-                format!("cannot read the model file: {e}"),
-            )),
+            Err(e) => Err(load_error(&file, e)),
         }
     }
 
     /// Validates model text; `file` names it in messages and in the provenance of generated code.
     pub fn from_bytes(bytes: &[u8], file: &str) -> Result<Project, StageError> {
-        let text = std::str::from_utf8(bytes).map_err(|_| {
-            load_error(
-                file,
-                "cannot read the model file: stream did not contain valid UTF-8",
-            )
+        let text = model::utf8(bytes, file).map_err(|e| StageError {
+            stage: Stage::Load,
+            subject: file.to_owned(),
+            errors: ModelErrors::from(e),
         })?;
         let model = model::load_str(text, file).map_err(|errors| StageError {
             stage: Stage::Load,

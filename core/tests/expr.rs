@@ -87,13 +87,29 @@ fn errors_name_the_column() {
 
 #[test]
 fn deep_nesting_is_refused_not_overflowed() {
-    let deep = format!("{}x{}", "(".repeat(100_000), ")".repeat(100_000));
+    // Within the length bound, so that the depth bound is what refuses them.
+    let deep = format!("{}x{}", "(".repeat(4_000), ")".repeat(4_000));
     let err = Expr::parse(&deep).unwrap_err();
     assert!(err.message.contains("nested deeper"), "{err}");
-    let minus = format!("{}x", "-".repeat(100_000));
-    assert!(Expr::parse(&minus).is_err());
-    let powers = format!("x{}", "^x".repeat(100_000));
-    assert!(Expr::parse(&powers).is_err());
+    let minus = format!("{}x", "-".repeat(9_000));
+    assert!(
+        Expr::parse(&minus)
+            .unwrap_err()
+            .message
+            .contains("nested deeper")
+    );
+    let powers = format!("x{}", "^x".repeat(4_000));
+    assert!(
+        Expr::parse(&powers)
+            .unwrap_err()
+            .message
+            .contains("nested deeper")
+    );
+    // Past it, the length bound refuses before any parsing.
+    let long = format!("{}x{}", "(".repeat(100_000), ")".repeat(100_000));
+    let err = Expr::parse(&long).unwrap_err();
+    assert_eq!(err.column, gearforge_core::expr::MAX_LEN + 1);
+    assert!(err.message.contains("longer than"), "{err}");
 }
 
 fn env(s: &str) -> Option<f64> {

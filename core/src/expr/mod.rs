@@ -21,5 +21,5 @@ pub use eval::EvalError;
 pub use interval::Interval;
 pub use language::{Builder, Expr, Math};
 pub use number::Number;
-pub use parse::ParseError;
+pub use parse::{MAX_DEPTH, MAX_LEN, ParseError};
 pub use print::latex_symbol;

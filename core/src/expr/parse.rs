@@ -6,6 +6,11 @@ use std::fmt;
 /// Nesting deeper than this is refused (it bounds every recursive walk of a parsed expression).
 pub const MAX_DEPTH: usize = 200;
 
+/// Expressions longer than this many characters are refused before they are parsed: a model's
+/// expressions are tens of characters, and the bound keeps every later stage's memory (about
+/// 60 bytes a character) and time proportionate to a real model.
+pub const MAX_LEN: usize = 10_000;
+
 /// A syntax error in an expression: the 1-based column (in characters) and what was expected.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ParseError {
@@ -38,6 +43,12 @@ impl Expr {
     /// assert_eq!(err.column, 10);
     /// ```
     pub fn parse(text: &str) -> Result<Expr, ParseError> {
+        if text.chars().nth(MAX_LEN).is_some() {
+            return Err(ParseError {
+                column: MAX_LEN + 1,
+                message: format!("the expression is longer than {MAX_LEN} characters"),
+            });
+        }
         let chars: Vec<char> = text.chars().collect();
         let mut p = Parser {
             chars: &chars,

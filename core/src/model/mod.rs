@@ -69,16 +69,50 @@ use std::path::Path;
 /// Reads and validates the model file at `path`; `Model::file` is `path` as given.
 pub fn load(path: &Path) -> Result<Model, ModelErrors> {
     let file = path.display().to_string();
-    match std::fs::read_to_string(path) {
-        Ok(text) => load_str(&text, &file),
-        Err(e) => Err(ModelError::new(
-            file,
-            Loc::default(),
-            "",
-            format!("cannot read the model file: {e}"),
-        )
-        .into()),
+    match read_bounded(path) {
+        Ok(bytes) => load_str(utf8(&bytes, &file)?, &file),
+        Err(e) => Err(ModelError::new(file, Loc::default(), "", e).into()),
     }
+}
+
+/// A model file larger than this is refused before it is parsed (the shipped models are 2-5
+/// KB; the bound keeps a mistaken path such as a log or a device from filling memory).
+pub const MAX_FILE_BYTES: u64 = 1024 * 1024;
+
+/// Reads the file at `path` once (a pipe or `/dev/stdin` works), refusing more than
+/// [`MAX_FILE_BYTES`]; the error is a one-line message.
+pub fn read_bounded(path: &Path) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes))
+        .map_err(|e| format!("cannot read the model file: {e}"))?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(format!(
+            "the model file is larger than {} KiB; a model is a few KiB of YAML",
+            MAX_FILE_BYTES / 1024
+        ));
+    }
+    Ok(bytes)
+}
+
+/// The model text, or an error at the line and column of the first byte that is not UTF-8.
+pub fn utf8<'a>(bytes: &'a [u8], file: &str) -> Result<&'a str, ModelError> {
+    std::str::from_utf8(bytes).map_err(|e| {
+        let good = &bytes[..e.valid_up_to()];
+        let line = good.iter().filter(|&&b| b == b'\n').count() + 1;
+        let start = good.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        let column = String::from_utf8_lossy(&good[start..]).chars().count() + 1;
+        ModelError::new(
+            file,
+            Loc {
+                line: u32::try_from(line).unwrap_or(u32::MAX),
+                column: u32::try_from(column).unwrap_or(u32::MAX),
+            },
+            "",
+            "the file is not UTF-8 text: a model is YAML in UTF-8",
+        )
+    })
 }
 
 /// Validates model text; `file` names it in messages and becomes `Model::file`.
@@ -134,7 +168,7 @@ fn options(for_paths: bool) -> Options {
     budget.max_nodes = 100_000;
     budget.max_depth = 64;
     budget.max_documents = 1;
-    budget.max_total_scalar_bytes = 16 * 1024 * 1024;
+    budget.max_total_scalar_bytes = MAX_FILE_BYTES as usize;
     budget.max_recorded_anchor_events = 20_000;
     budget.max_recorded_anchor_bytes = 1024 * 1024;
     let mut o = Options::default();

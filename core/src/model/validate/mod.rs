@@ -270,7 +270,11 @@ impl<'a> Ctx<'a> {
                 self.err(
                     at,
                     key,
-                    format!("cannot parse expression `{}`: {}", text.trim(), pe.message),
+                    format!(
+                        "cannot parse expression `{}`: {}",
+                        excerpt(text.trim()),
+                        pe.message
+                    ),
                 );
                 None
             }
@@ -557,4 +561,14 @@ fn missing_sections(disturbance: bool, controller: bool) -> Vec<&'static str> {
         v.push("`controller`");
     }
     v
+}
+
+/// At most 60 characters of user text for a message: longer text is cut with `...` (the
+/// location already points into the file).
+pub(crate) fn excerpt(text: &str) -> std::borrow::Cow<'_, str> {
+    const SHOWN: usize = 60;
+    match text.char_indices().nth(SHOWN) {
+        Some((cut, _)) => format!("{}...", &text[..cut]).into(),
+        None => text.into(),
+    }
 }

@@ -96,99 +96,149 @@ pub fn from_expr(
     coord_names: &[String],
     role: &dyn Fn(&str) -> Option<SymbolRole>,
 ) -> Result<Poly, ReduceError> {
+    use egg::Language;
     let nodes = e.rec().as_ref();
+    // How many parents still need each node's value: a value is moved into its last user (a
+    // sum grows in place) and dropped once used, so memory follows the live frontier of the
+    // walk, not the whole expression.
+    let mut uses = vec![0u32; nodes.len()];
+    for node in nodes {
+        for c in node.children() {
+            uses[usize::from(*c)] += 1;
+        }
+    }
     let mut vals: Vec<Poly> = Vec::with_capacity(nodes.len());
     for (i, node) in nodes.iter().enumerate() {
-        let v = |id: &Id| &vals[usize::from(*id)];
-        let p = match node {
-            Math::Num(n) => Poly::constant(*n),
-            Math::Symbol(s) => match role(s.as_str()) {
-                Some(SymbolRole::Param(known)) => {
-                    Poly::atom(atoms.intern(s.as_str(), AtomKind::Param { known }))
-                }
-                Some(SymbolRole::Coord(c)) => Poly::atom(atoms.coord(&coord_names[c], c, 0)),
-                Some(SymbolRole::Input) => Poly::atom(atoms.intern(s.as_str(), AtomKind::Input)),
-                None => return Err(ReduceError::UnknownSymbol(s.as_str().to_owned())),
-            },
-            Math::Add([a, b]) => v(a).add(v(b))?,
-            Math::Sub([a, b]) => v(a).sub(v(b))?,
-            Math::Mul([a, b]) => v(a).mul(v(b))?,
-            Math::Neg([a]) => v(a).neg()?,
-            Math::Div([a, b]) => {
-                let den = v(b);
-                if den.is_zero() {
-                    return Err(ReduceError::Arithmetic("division by zero".into()));
-                }
-                match den.as_monomial() {
-                    Some((m, c)) => {
-                        let inv = Number::one().checked_div(c).ok_or_else(overflow)?;
-                        v(a).mul_monomial(&m.inv(), &inv)?
-                    }
-                    None => {
-                        let r = opaque(
-                            atoms,
-                            &Expr::num(Number::one()).div(&den.to_expr(atoms)),
-                            den,
-                        )?;
-                        v(a).mul(&Poly::atom(r))?
-                    }
-                }
-            }
-            Math::Pow([a, b]) => {
-                let base = v(a);
-                match v(b).as_constant().and_then(|n| n.to_integer()) {
-                    Some(k) if (0..=64).contains(&k) => base.powi(k as u32)?,
-                    Some(k) if (-64..0).contains(&k) => match base.as_monomial() {
-                        Some((m, c)) => {
-                            let inv = Number::one().checked_div(c).ok_or_else(overflow)?;
-                            let one = Poly::monomial(m.inv(), inv);
-                            one.powi(k.unsigned_abs() as u32)?
-                        }
-                        None => {
-                            let r = opaque(
-                                atoms,
-                                &Expr::num(Number::one()).div(&base.to_expr(atoms)),
-                                base,
-                            )?;
-                            Poly::atom(r).powi(k.unsigned_abs() as u32)?
-                        }
-                    },
-                    _ => {
-                        let whole = base.to_expr(atoms).pow(&v(b).to_expr(atoms));
-                        let both = base.add(v(b))?;
-                        Poly::atom(opaque(atoms, &whole, &both)?)
-                    }
-                }
-            }
-            Math::Dt([a]) => {
-                let inner = v(a);
-                match inner.as_monomial() {
-                    Some((m, c)) if c.is_one() && m.0.len() == 1 && m.0[0].1 == 1 => {
-                        match *atoms.kind(m.0[0].0) {
-                            AtomKind::Coord { coord, order } => {
-                                Poly::atom(atoms.coord(&coord_names[coord], coord, order + 1))
-                            }
-                            _ => {
-                                return Err(ReduceError::Nonlinear(format!(
-                                    "`{}` is differentiated, but only coordinates have derivatives",
-                                    e.subexpr(Id::from(i))
-                                )));
-                            }
-                        }
-                    }
-                    _ => inner.time_derivative(atoms, coord_names)?,
-                }
-            }
-            f => {
-                let arg = v(&f.children_first());
-                let call = arg.to_expr(atoms).unary(fn_ctor(f));
-                Poly::atom(opaque(atoms, &call, arg)?)
+        let owned = |vals: &mut Vec<Poly>, uses: &[u32], id: &Id| {
+            let k = usize::from(*id);
+            if uses[k] == 1 {
+                std::mem::take(&mut vals[k])
+            } else {
+                vals[k].clone()
             }
         };
+        let p = match node {
+            Math::Add([a, b]) if a != b => {
+                let mut s = owned(&mut vals, &uses, a);
+                s.add_assign(&vals[usize::from(*b)])?;
+                s
+            }
+            Math::Sub([a, b]) if a != b => {
+                let mut s = owned(&mut vals, &uses, a);
+                s.sub_assign(&vals[usize::from(*b)])?;
+                s
+            }
+            _ => convert_node(e, i, node, &vals, atoms, coord_names, role)?,
+        };
+        for c in node.children() {
+            let k = usize::from(*c);
+            uses[k] -= 1;
+            if uses[k] == 0 {
+                vals[k] = Poly::default();
+            }
+        }
         vals.push(p);
     }
     vals.pop()
         .ok_or_else(|| ReduceError::Arithmetic("empty expression".into()))
+}
+
+/// The value of one node from its children's values.
+fn convert_node(
+    e: &Expr,
+    i: usize,
+    node: &Math,
+    vals: &[Poly],
+    atoms: &mut Atoms,
+    coord_names: &[String],
+    role: &dyn Fn(&str) -> Option<SymbolRole>,
+) -> Result<Poly, ReduceError> {
+    let v = |id: &Id| &vals[usize::from(*id)];
+    Ok(match node {
+        Math::Num(n) => Poly::constant(*n),
+        Math::Symbol(s) => match role(s.as_str()) {
+            Some(SymbolRole::Param(known)) => {
+                Poly::atom(atoms.intern(s.as_str(), AtomKind::Param { known }))
+            }
+            Some(SymbolRole::Coord(c)) => Poly::atom(atoms.coord(&coord_names[c], c, 0)),
+            Some(SymbolRole::Input) => Poly::atom(atoms.intern(s.as_str(), AtomKind::Input)),
+            None => return Err(ReduceError::UnknownSymbol(s.as_str().to_owned())),
+        },
+        Math::Add([a, b]) => v(a).add(v(b))?,
+        Math::Sub([a, b]) => v(a).sub(v(b))?,
+        Math::Mul([a, b]) => v(a).mul(v(b))?,
+        Math::Neg([a]) => v(a).neg()?,
+        Math::Div([a, b]) => {
+            let den = v(b);
+            if den.is_zero() {
+                return Err(ReduceError::Arithmetic("division by zero".into()));
+            }
+            match den.as_monomial() {
+                Some((m, c)) => {
+                    let inv = Number::one().checked_div(c).ok_or_else(overflow)?;
+                    v(a).mul_monomial(&m.inv(), &inv)?
+                }
+                None => {
+                    let r = opaque(
+                        atoms,
+                        &Expr::num(Number::one()).div(&den.to_expr(atoms)),
+                        den,
+                    )?;
+                    v(a).mul(&Poly::atom(r))?
+                }
+            }
+        }
+        Math::Pow([a, b]) => {
+            let base = v(a);
+            match v(b).as_constant().and_then(|n| n.to_integer()) {
+                Some(k) if (0..=64).contains(&k) => base.powi(k as u32)?,
+                Some(k) if (-64..0).contains(&k) => match base.as_monomial() {
+                    Some((m, c)) => {
+                        let inv = Number::one().checked_div(c).ok_or_else(overflow)?;
+                        let one = Poly::monomial(m.inv(), inv);
+                        one.powi(k.unsigned_abs() as u32)?
+                    }
+                    None => {
+                        let r = opaque(
+                            atoms,
+                            &Expr::num(Number::one()).div(&base.to_expr(atoms)),
+                            base,
+                        )?;
+                        Poly::atom(r).powi(k.unsigned_abs() as u32)?
+                    }
+                },
+                _ => {
+                    let whole = base.to_expr(atoms).pow(&v(b).to_expr(atoms));
+                    let both = base.add(v(b))?;
+                    Poly::atom(opaque(atoms, &whole, &both)?)
+                }
+            }
+        }
+        Math::Dt([a]) => {
+            let inner = v(a);
+            match inner.as_monomial() {
+                Some((m, c)) if c.is_one() && m.0.len() == 1 && m.0[0].1 == 1 => {
+                    match *atoms.kind(m.0[0].0) {
+                        AtomKind::Coord { coord, order } => {
+                            Poly::atom(atoms.coord(&coord_names[coord], coord, order + 1))
+                        }
+                        _ => {
+                            return Err(ReduceError::Nonlinear(format!(
+                                "`{}` is differentiated, but only coordinates have derivatives",
+                                e.subexpr(Id::from(i))
+                            )));
+                        }
+                    }
+                }
+                _ => inner.time_derivative(atoms, coord_names)?,
+            }
+        }
+        f => {
+            let arg = v(&f.children_first());
+            let call = arg.to_expr(atoms).unary(fn_ctor(f));
+            Poly::atom(opaque(atoms, &call, arg)?)
+        }
+    })
 }
 
 trait FirstChild {
