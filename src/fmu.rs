@@ -200,10 +200,18 @@ pub fn export(
     entries.push((format!("binaries/{}/{lib}", platform()), binary));
     std::fs::create_dir_all(dir).map_err(io(format!("cannot make {}", dir.display())))?;
     let path = dir.join(format!("{prefix}.fmu"));
-    let tmp = dir.join(format!(".{prefix}.fmu.tmp"));
+    // A fresh temporary (an unpredictable name, created exclusively: a planted link is never
+    // followed), renamed over the FMU once complete.
+    let stem = format!(".{prefix}.fmu-");
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&stem).suffix(".tmp");
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    let tmp = builder
+        .tempfile_in(dir)
+        .map_err(io("cannot write the FMU"))?;
     {
-        let file = std::fs::File::create(&tmp).map_err(io("cannot write the FMU"))?;
-        let mut zip = zip::ZipWriter::new(file);
+        let mut zip = zip::ZipWriter::new(tmp.as_file());
         let options = zip::write::SimpleFileOptions::default()
             .compression_method(zip::CompressionMethod::Deflated)
             .last_modified_time(zip::DateTime::default());
@@ -215,6 +223,8 @@ pub fn export(
         zip.finish()
             .map_err(|e| SilError::Driver(format!("cannot write the FMU: {e}")))?;
     }
-    std::fs::rename(&tmp, &path).map_err(io("cannot write the FMU"))?;
+    tmp.persist(&path)
+        .map_err(|e| e.error)
+        .map_err(io("cannot write the FMU"))?;
     Ok(path)
 }

@@ -391,7 +391,34 @@ fn sweep_cmd(
 }
 
 /// Writes one file (its folder must exist) through the library's writer.
+/// Writes one output file named on the command line. A regular file is replaced all or
+/// nothing (through a temporary beside it); a symbolic link is followed, so the file it points
+/// to is replaced and the link stays; a FIFO or device (`/dev/stdout`) is written to as it is,
+/// never replaced.
 fn write_one(path: &Path, contents: String) -> Result<(), Failure> {
+    let cannot = |e: std::io::Error| Failure::new(format!("cannot write {}: {e}", path.display()));
+    if let Ok(m) = std::fs::metadata(path)
+        && !m.is_file()
+        && !m.is_dir()
+    {
+        let mut out = std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)
+            .map_err(cannot)?;
+        return out
+            .write_all(contents.as_bytes())
+            .and_then(|()| out.flush())
+            .map_err(cannot);
+    }
+    let resolved;
+    let path = match std::fs::symlink_metadata(path) {
+        // A dangling link is refused (canonicalize fails), not replaced by a file.
+        Ok(m) if m.file_type().is_symlink() => {
+            resolved = std::fs::canonicalize(path).map_err(cannot)?;
+            resolved.as_path()
+        }
+        _ => path,
+    };
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())

@@ -213,3 +213,61 @@ fn oversized_and_undecodable_input_is_refused_with_a_location() {
         "{msg}"
     );
 }
+
+/// `simulate --csv` names one file: a symbolic link is followed (the file it points to is
+/// replaced, the link stays), a FIFO is written into as it is (a reader gets the CSV, the FIFO
+/// stays a FIFO), a dangling link is an error, never a new file.
+#[cfg(unix)]
+#[test]
+fn csv_targets_that_are_links_or_fifos_are_kept() {
+    use std::process::Command;
+    let exe = env!("CARGO_BIN_EXE_gearforge");
+    let model = common::root().join("models/vcm2012.yaml");
+    let dir = tempfile::tempdir().unwrap();
+    let csv = |target: &std::path::Path| {
+        Command::new(exe)
+            .arg("simulate")
+            .arg(&model)
+            .args(["--scenario", "paper", "--every", "100", "--csv"])
+            .arg(target)
+            .output()
+            .expect("runs")
+    };
+    let file = dir.path().join("trace.csv");
+    std::fs::write(&file, "old\n").unwrap();
+    let link = dir.path().join("link.csv");
+    std::os::unix::fs::symlink(&file, &link).unwrap();
+    assert!(csv(&link).status.success());
+    assert!(
+        std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    let written = std::fs::read_to_string(&file).unwrap();
+    assert!(written.starts_with("t,w,y,e,s,u,"), "{written:.80}");
+
+    let dangling = dir.path().join("dangling.csv");
+    std::os::unix::fs::symlink(dir.path().join("missing/x.csv"), &dangling).unwrap();
+    let o = csv(&dangling);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cannot write"));
+    assert!(!dir.path().join("missing").exists());
+
+    let fifo = dir.path().join("fifo.csv");
+    if Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .is_ok_and(|s| s.success())
+    {
+        let reader = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+        };
+        assert!(csv(&fifo).status.success());
+        let got = reader.join().unwrap();
+        assert_eq!(got, written, "the FIFO's reader gets the same CSV");
+        let kind = std::fs::symlink_metadata(&fifo).unwrap().file_type();
+        assert!(std::os::unix::fs::FileTypeExt::is_fifo(&kind));
+    }
+}

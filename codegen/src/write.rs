@@ -186,6 +186,16 @@ fn remove_created(created: &[PathBuf]) {
     }
 }
 
+/// Whether the regular file at `path` holds exactly `contents` (read no further than one byte
+/// past their length, so a large file costs no more than the comparison).
+fn same_bytes(path: &Path, contents: &[u8]) -> bool {
+    use std::io::Read;
+    let mut held = Vec::with_capacity(contents.len() + 1);
+    std::fs::File::open(path)
+        .and_then(|f| f.take(contents.len() as u64 + 1).read_to_end(&mut held))
+        .is_ok_and(|_| held == contents)
+}
+
 /// `contents` in a new temporary file in `folder` (deleted again when dropped).
 fn temporary(
     folder: &Path,
@@ -196,11 +206,20 @@ fn temporary(
         path: target.to_owned(),
         source,
     };
-    let mut file = tempfile::Builder::new()
-        .prefix(".gearforge-")
-        .suffix(".tmp")
-        .tempfile_in(folder)
-        .map_err(fail)?;
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".gearforge-").suffix(".tmp");
+    // A new file gets the usual mode (0666 less the umask), not a temporary's 0600; a
+    // replaced regular file keeps its own.
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    let mut file = builder.tempfile_in(folder).map_err(fail)?;
+    if let Ok(m) = std::fs::symlink_metadata(target)
+        && m.is_file()
+    {
+        file.as_file()
+            .set_permissions(m.permissions())
+            .map_err(fail)?;
+    }
     file.write_all(contents.as_bytes()).map_err(fail)?;
     file.as_file().sync_all().map_err(fail)?;
     Ok(file.into_temp_path())
@@ -241,7 +260,16 @@ pub fn write_files(dir: &Path, files: &[GeneratedFile]) -> Result<WriteReport, W
                     what: "it is a folder",
                 });
             }
-            Ok(_) if std::fs::read(&target).is_ok_and(|b| b == f.contents.as_bytes()) => {
+            // A FIFO, device or socket is neither read (a FIFO would block) nor replaced.
+            Ok(m) if !m.is_file() && !m.file_type().is_symlink() => {
+                return Err(WriteError::InTheWay {
+                    path: target,
+                    what: "it is not a regular file (a device, FIFO or socket)",
+                });
+            }
+            // Only a regular file is compared; a symbolic link is replaced by the file itself
+            // (the rename never writes through it to a file elsewhere).
+            Ok(m) if m.is_file() && same_bytes(&target, f.contents.as_bytes()) => {
                 report.unchanged.push(target);
             }
             _ => changed.push((f, target)),

@@ -274,3 +274,57 @@ fn replace_dir_failure_while_staging_keeps_the_old_folder() {
     assert!(replace_dir(&fresh, &[file(&long, "b\n")]).is_err());
     assert_eq!(tree(root.path()), ["out/", "out/keep.txt"]);
 }
+
+/// A FIFO among the targets is refused without being opened (opening it to compare would block
+/// until a writer came); nothing is written.
+#[cfg(unix)]
+#[test]
+fn a_fifo_in_the_way_is_refused_without_blocking() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let fifo = dir.path().join("m.c");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    if !made.is_ok_and(|s| s.success()) {
+        return; // no mkfifo on this system
+    }
+    let e = write_files(dir.path(), &[file("a.h", "a\n"), file("m.c", "m\n")]).unwrap_err();
+    assert!(e.to_string().contains("not a regular file"), "{e}");
+    assert_eq!(tree(dir.path()), ["m.c"]);
+}
+
+/// A symbolic link among the targets is replaced by the new file; the file it pointed to, here
+/// outside the folder, is neither read as the old contents nor written.
+#[cfg(unix)]
+#[test]
+fn a_symbolic_link_is_replaced_not_written_through() {
+    let outside = tempfile::tempdir().expect("tempdir");
+    let victim = outside.path().join("victim.txt");
+    std::fs::write(&victim, "m\n").expect("write");
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::os::unix::fs::symlink(&victim, dir.path().join("m.c")).expect("symlink");
+    let r = write_files(dir.path(), &[file("m.c", "m\n")]).expect("written");
+    // Same bytes behind the link, yet written: a link is never taken as the file.
+    assert_eq!(r.written, [dir.path().join("m.c")]);
+    let meta = std::fs::symlink_metadata(dir.path().join("m.c")).expect("meta");
+    assert!(meta.is_file());
+    assert_eq!(std::fs::read_to_string(&victim).expect("read"), "m\n");
+}
+
+/// New files get the mode an ordinary `create` gives (0666 less the umask), not a temporary's
+/// 0600; a replaced file keeps its own mode.
+#[cfg(unix)]
+#[test]
+fn written_files_get_ordinary_permissions() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let reference = dir.path().join("reference");
+    std::fs::File::create(&reference).expect("create");
+    let mode = |p: &Path| std::fs::metadata(p).expect("meta").permissions().mode() & 0o777;
+    write_files(dir.path(), &[file("new.h", "n\n")]).expect("written");
+    assert_eq!(mode(&dir.path().join("new.h")), mode(&reference));
+    let kept = dir.path().join("kept.h");
+    std::fs::write(&kept, "old\n").expect("write");
+    std::fs::set_permissions(&kept, std::fs::Permissions::from_mode(0o640)).expect("chmod");
+    write_files(dir.path(), &[file("kept.h", "new\n")]).expect("written");
+    assert_eq!(mode(&kept), 0o640);
+    assert_eq!(std::fs::read_to_string(&kept).expect("read"), "new\n");
+}
