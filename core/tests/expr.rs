@@ -337,3 +337,120 @@ fn interval_powers_at_the_i32_extremes() {
         "{inv:?}"
     );
 }
+
+/// Taylor-mode derivatives against closed forms: the Leibniz rule for sin(2t)/(1+t) up to
+/// order 16 (its symbolic derivatives swell to gigabytes), and elementary functions up to 8.
+#[test]
+fn taylor_derivatives_match_closed_forms() {
+    let e = Expr::parse("sin(2*t)/(1+t)").unwrap();
+    let t = 0.3f64;
+    let d = e.derivatives("t", t, 16, &|_| None).unwrap();
+    let binom = |n: u64, k: u64| (0..k).fold(1.0, |acc, i| acc * (n - i) as f64 / (i + 1) as f64);
+    let fact = |n: u64| (1..=n).fold(1.0, |acc, i| acc * i as f64);
+    for (k, got) in d.iter().enumerate() {
+        let k = k as u64;
+        let exact: f64 = (0..=k)
+            .map(|j| {
+                let sin_j =
+                    2f64.powi(j as i32) * (2.0 * t + j as f64 * std::f64::consts::FRAC_PI_2).sin();
+                let inv =
+                    (-1f64).powi((k - j) as i32) * fact(k - j) / (1.0 + t).powi((k - j + 1) as i32);
+                binom(k, j) * sin_j * inv
+            })
+            .sum();
+        let scale = exact.abs().max(1.0);
+        assert!(
+            (got - exact).abs() <= 1e-12 * scale,
+            "order {k}: {got} vs {exact}"
+        );
+    }
+    let x = 0.7f64;
+    type Exact = Box<dyn Fn(usize) -> f64>;
+    let table: [(&str, Exact); 6] = [
+        (
+            "exp(3*t)",
+            Box::new(move |k| 3f64.powi(k as i32) * (3.0 * x).exp()),
+        ),
+        (
+            "cos(t)",
+            Box::new(move |k| (x + k as f64 * std::f64::consts::FRAC_PI_2).cos()),
+        ),
+        (
+            "log(t)",
+            Box::new(move |k| match k {
+                0 => x.ln(),
+                k => (-1f64).powi(k as i32 - 1) * fact(k as u64 - 1) / x.powi(k as i32),
+            }),
+        ),
+        (
+            "t^5",
+            Box::new(move |k| {
+                if k <= 5 {
+                    fact(5) / fact(5 - k as u64) * x.powi(5 - k as i32)
+                } else {
+                    0.0
+                }
+            }),
+        ),
+        (
+            "sqrt(t)",
+            Box::new(move |k| {
+                // d^k t^(1/2) = (1/2)(1/2 - 1)..(1/2 - k + 1) t^(1/2 - k)
+                (0..k).fold(1.0, |acc, i| acc * (0.5 - i as f64)) * x.powf(0.5 - k as f64)
+            }),
+        ),
+        (
+            "t^2.5",
+            Box::new(move |k| {
+                (0..k).fold(1.0, |acc, i| acc * (2.5 - i as f64)) * x.powf(2.5 - k as f64)
+            }),
+        ),
+    ];
+    for (text, exact) in table {
+        let d = Expr::parse(text)
+            .unwrap()
+            .derivatives("t", x, 8, &|_| None)
+            .unwrap();
+        for (k, got) in d.iter().enumerate() {
+            let want = exact(k);
+            assert!(
+                (got - want).abs() <= 1e-11 * want.abs().max(1.0),
+                "{text} order {k}: {got} vs {want}"
+            );
+        }
+    }
+}
+
+/// Taylor-mode and symbolic derivatives agree on expressions mixing every operation (order 5),
+/// and a constant is padded with zero derivatives.
+#[test]
+fn taylor_derivatives_match_symbolic_ones() {
+    for text in [
+        "tan(0.3*t) * exp(-t^2) + 2/(3 + cos(t))",
+        "sqrt(1 + t^2) * log(2 + sin(t)) - t^3/7",
+        "(1 + t)^(0.5*t) + a*t",
+    ] {
+        let e = Expr::parse(text).unwrap();
+        let env = |s: &str| match s {
+            "a" => Some(1.7),
+            _ => None,
+        };
+        let d = e.derivatives("t", 0.4, 5, &env).unwrap();
+        let mut cur = e.clone();
+        for (k, got) in d.iter().enumerate() {
+            let want = cur
+                .eval(&|s: &str| if s == "t" { Some(0.4) } else { env(s) })
+                .unwrap();
+            assert!(
+                (got - want).abs() <= 1e-10 * want.abs().max(1.0),
+                "{text} order {k}: {got} vs {want}"
+            );
+            cur = cur.diff("t");
+        }
+    }
+    let c = Expr::parse("2*a")
+        .unwrap()
+        .derivatives("t", 1.0, 3, &|_| Some(3.0))
+        .unwrap();
+    assert_eq!(c, [6.0, 0.0, 0.0, 0.0]);
+}

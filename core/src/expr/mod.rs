@@ -16,6 +16,7 @@ mod language;
 mod number;
 mod parse;
 mod print;
+mod taylor;
 
 pub use eval::EvalError;
 pub use interval::Interval;

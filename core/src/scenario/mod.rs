@@ -33,8 +33,7 @@ use crate::control::{Design, ReferenceController, design};
 use crate::model::{Expect, Loc, Model, ModelError, ModelErrors, Reference as RefSpec, Scenario};
 use crate::reduce::Derivation;
 use crate::sim::{
-    Controller, FnReference, Noise, Plant, Reference, SimConfig, Simulation, Sine, SmoothStep,
-    Steps, Trace,
+    Controller, Noise, Plant, Reference, SimConfig, Simulation, Sine, SmoothStep, Steps, Trace,
 };
 use plant::PlantRecipe;
 use std::collections::BTreeMap;
@@ -166,19 +165,7 @@ fn reference(spec: &RefSpec, n: usize) -> Result<SharedReference, String> {
             Arc::new(SmoothStep::new(*distance, *start, rise, n.max(3)).map_err(|e| e.to_string())?)
         }
         RefSpec::Steps(steps) => Arc::new(Steps::new(steps.clone())),
-        RefSpec::Expression(e) => {
-            let mut derivs: Vec<Box<dyn Fn(f64) -> f64 + Send + Sync>> = Vec::new();
-            let mut cur = e.clone();
-            for _ in 0..=n {
-                let this = cur.clone();
-                derivs.push(Box::new(move |t| {
-                    this.eval(&|s: &str| (s == "t").then_some(t))
-                        .unwrap_or(f64::NAN)
-                }));
-                cur = crate::reduce::simplify::simplify_expr(&cur.time_derivative(|_| false));
-            }
-            Arc::new(FnReference::new(derivs))
-        }
+        RefSpec::Expression(e) => Arc::new(ExprReference(e.clone())),
     })
 }
 
@@ -556,5 +543,23 @@ impl Setup {
             *n = n.reseeded(n.seed().wrapping_add(offset));
         }
         self
+    }
+}
+
+/// A reference given by an expression of t: w and its derivatives by Taylor-mode
+/// differentiation ([`Expr::derivatives`]), not by differentiating the expression
+/// symbolically (whose size can grow exponentially with the order).
+#[derive(Debug)]
+struct ExprReference(crate::expr::Expr);
+
+impl Reference for ExprReference {
+    fn eval(&self, t: f64, out: &mut [f64]) {
+        let Some(order) = out.len().checked_sub(1) else {
+            return;
+        };
+        match crate::expr::Expr::derivatives(&self.0, "t", t, order, &|_| None) {
+            Ok(d) => out.copy_from_slice(&d),
+            Err(_) => out.fill(f64::NAN),
+        }
     }
 }
