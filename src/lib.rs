@@ -26,7 +26,7 @@ pub mod sil;
 pub mod target;
 pub mod verify;
 
-pub use pipeline::{Error, check, generate, provenance, simulate};
+pub use pipeline::{Error, MAX_TRACE_ROWS, check, generate, provenance, simulate};
 
 #[cfg(feature = "cli")]
 pub mod job;

@@ -106,8 +106,13 @@ pub fn generate(
     })
 }
 
+/// A simulated trace keeps at most this many rows (about 80 bytes each for an order-4 train:
+/// 160 MB); a smaller `every` is refused before the run.
+pub const MAX_TRACE_ROWS: usize = 2_000_000;
+
 /// Runs scenario `name` of `project` with the reference controller, keeping every
-/// `every`-th sample in the trace (default: at most about 20,000 rows).
+/// `every`-th sample in the trace (default: at most about 20,000 rows; at most
+/// [`MAX_TRACE_ROWS`]).
 pub fn simulate(
     project: &Project,
     name: &str,
@@ -116,6 +121,17 @@ pub fn simulate(
     let mut setup = project.scenario(name)?;
     let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
     let every = every.unwrap_or_else(|| samples.div_ceil(20_000).max(1));
+    let rows = samples.div_ceil(every.max(1));
+    if rows > MAX_TRACE_ROWS {
+        return Err(Error::Run {
+            scenario: name.to_owned(),
+            message: format!(
+                "--every {every} would keep {rows} of the {samples} samples, more than the \
+                 {MAX_TRACE_ROWS} rows a trace holds; pass --every {} or more",
+                samples.div_ceil(MAX_TRACE_ROWS)
+            ),
+        });
+    }
     let trace = setup.run_reference(every).map_err(|message| Error::Run {
         scenario: name.to_owned(),
         message,

@@ -271,3 +271,73 @@ fn csv_targets_that_are_links_or_fifos_are_kept() {
         assert!(std::os::unix::fs::FileTypeExt::is_fifo(&kind));
     }
 }
+
+/// Verification's memory is bounded: a scenario longer than the replay bound is replayed bit
+/// for bit over its first `MAX_REPLAY_SAMPLES` samples and run in closed loop over the whole.
+#[test]
+fn verification_replays_a_bounded_prefix_of_a_long_scenario() {
+    use gearforge::verify::MAX_REPLAY_SAMPLES;
+    let text = vcm();
+    let yaml = text.replacen(
+        "  paper:\n    duration: 70\n",
+        "  paper:\n    duration: 120\n",
+        1,
+    );
+    assert_ne!(yaml, text);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("vcm2012.yaml");
+    std::fs::write(&path, yaml).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gearforge"))
+        .arg("verify")
+        .arg(&path)
+        .args(["--scenario", "paper"])
+        .output()
+        .expect("runs");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // 120 s at the model's 0.1 ms sample time.
+    assert!(out.contains("scenario paper: 1200000 samples"), "{out}");
+    assert!(
+        out.contains(&format!("replay C f64: {MAX_REPLAY_SAMPLES} samples")),
+        "{out}"
+    );
+    assert!(out.contains("bit-identical"), "{out}");
+}
+
+/// A simulated trace is bounded: `--every 1` on a 3-million-sample scenario is refused before
+/// the run with the smallest `--every` that fits, and that one runs.
+#[test]
+fn simulate_refuses_a_trace_past_its_row_bound() {
+    use gearforge::MAX_TRACE_ROWS;
+    let text = vcm();
+    let yaml = text.replacen("    duration: 70\n", "    duration: 300\n", 1);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("vcm2012.yaml");
+    std::fs::write(&path, yaml).unwrap();
+    let run = |every: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_gearforge"))
+            .arg("simulate")
+            .arg(&path)
+            .args(["--scenario", "paper", "--every", every])
+            .output()
+            .expect("runs")
+    };
+    let o = run("1");
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&format!("more than the {MAX_TRACE_ROWS} rows")),
+        "{err}"
+    );
+    let smallest = 3_000_000usize.div_ceil(MAX_TRACE_ROWS);
+    assert!(
+        err.contains(&format!("pass --every {smallest} or more")),
+        "{err}"
+    );
+    let o = run(&smallest.to_string());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

@@ -223,7 +223,17 @@ pub struct Recording {
     pub x: Vec<f64>,
     /// What the reference returned.
     pub out: Outputs,
+    /// Samples the reference ran, recorded or not (the recording keeps at most
+    /// [`MAX_REPLAY_SAMPLES`]).
+    pub total: usize,
 }
+
+/// The replay compares the generated code with the reference over at most this many samples
+/// of a scenario (100 s at a 0.1 ms sample time, every shipped scenario whole; at most about
+/// 170 MB of recording, for an order-8 train); the closed loop of the generated code is still
+/// run and compared over the whole scenario. This bounds verification's memory however long a
+/// scenario is.
+pub const MAX_REPLAY_SAMPLES: usize = 1_000_000;
 
 impl Recording {
     /// The number of samples.
@@ -301,16 +311,19 @@ impl Controller for Recorder {
         };
     }
     fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
-        let (n, nx) = (self.rec.n, self.rec.nx);
-        self.rec.w.extend_from_slice(&w[..=n]);
-        self.rec.x.extend_from_slice(&x[..nx]);
         let u = self.inner.step(w, x);
-        self.rec.out.push(
-            u,
-            self.inner.surface(),
-            self.inner.estimates(),
-            self.inner.faults(),
-        );
+        self.rec.total += 1;
+        if self.rec.len() < MAX_REPLAY_SAMPLES {
+            let (n, nx) = (self.rec.n, self.rec.nx);
+            self.rec.w.extend_from_slice(&w[..=n]);
+            self.rec.x.extend_from_slice(&x[..nx]);
+            self.rec.out.push(
+                u,
+                self.inner.surface(),
+                self.inner.estimates(),
+                self.inner.faults(),
+            );
+        }
         u
     }
     fn surface(&self) -> f64 {

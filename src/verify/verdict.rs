@@ -78,7 +78,8 @@ impl From<&Trace> for RunResult {
 pub struct ScenarioVerdict {
     /// The scenario.
     pub scenario: String,
-    /// Recorded samples.
+    /// Samples of the scenario (the replays compare at most the first
+    /// [`MAX_REPLAY_SAMPLES`](super::MAX_REPLAY_SAMPLES); each [`Deviation`] says how many).
     pub samples: usize,
     /// Number of estimates.
     pub estimates: usize,
@@ -188,7 +189,7 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
     let faults = |c: &CController| c.faults();
     let mut c64 = lib64.controller();
     let d64 = compare(&replay(&mut c64, &rec, &faults), &rec.out);
-    let every = (rec.len() / ref_trace.t.len().max(1)).max(1);
+    let every = (rec.total / ref_trace.t.len().max(1)).max(1);
     let t64 = setup.run(&mut c64, every).map_err(run_fail)?;
     let mut f32_failures = Vec::new();
     let (d32, f32_s_rounding, t32) = match &lib32 {
@@ -253,7 +254,7 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
     }
     Ok(ScenarioVerdict {
         scenario: name,
-        samples: rec.len(),
+        samples: rec.total,
         estimates: rec.m,
         replay_f64: d64,
         replay_f32: d32,
