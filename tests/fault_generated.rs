@@ -14,8 +14,8 @@ mod common;
 use gearforge::codegen::Precision;
 use gearforge::codegen::backend::C;
 use gearforge::core::control::{
-    self, Design, FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED,
-    ReferenceController,
+    self, Design, FAULT_NONFINITE_ESTIMATE, FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT,
+    FAULT_SATURATED, ReferenceController,
 };
 use gearforge::core::model::{FaultOutput, Projection};
 use gearforge::core::sim::Controller;
@@ -411,4 +411,57 @@ fn an_overflowing_surface_is_a_fault_and_updates_nothing() {
     assert_eq!(r.step(&w, &x).to_bits(), 0f64.to_bits());
     assert_eq!(r.faults(), FAULT_NONFINITE_OUTPUT);
     assert!(same_bits(r.estimates(), &est));
+}
+
+/// Without projection, one finite reading large enough to overflow the adaptation gradient
+/// (1e20 in f32, 1e160 in f64) leaves the estimates as they were and raises
+/// `FAULT_NONFINITE_ESTIMATE`, instead of committing an infinite estimate that would fault
+/// every later step; the next good sample is served normally. The f64 code agrees with the
+/// reference controller bit for bit through the spike.
+#[test]
+fn an_overflowing_update_is_not_committed_without_projection() {
+    let l = common::models()
+        .into_iter()
+        .find(|l| l.name() == "vcm2012")
+        .expect("vcm2012 is shipped");
+    let design = control::design(&l.model, &l.derivation.normal_form, Some(Projection::None))
+        .expect("design");
+    assert!(!design.projection);
+    let n = design.order;
+    for p in common::PRECISIONS {
+        let spike = match p {
+            Precision::F64 => 1e160,
+            Precision::F32 => 1e20,
+        };
+        let lib = CLibrary::build(&design, p, &[]).expect("build");
+        let mut c = lib.controller();
+        let mut r = ReferenceController::new(design.clone());
+        for k in 0..50 {
+            let (w, x) = good(n, k);
+            c.step(&w, &x);
+            r.step(&w, &x);
+        }
+        let (w, mut x) = good(n, 50);
+        x[1] = spike;
+        let before = c.estimates().to_vec();
+        let u = c.step(&w, &x);
+        assert!(u.is_finite(), "{}: u {u}", p.name());
+        assert_eq!(c.faults(), FAULT_NONFINITE_ESTIMATE, "{}", p.name());
+        assert!(same_bits(c.estimates(), &before), "{}", p.name());
+        let (w2, x2) = good(n, 51);
+        let u2 = c.step(&w2, &x2);
+        assert!(
+            u2.is_finite() && c.faults() == 0,
+            "{}: u {u2}, faults {}",
+            p.name(),
+            c.faults()
+        );
+        assert!(c.estimates().iter().all(|e| e.is_finite()), "{}", p.name());
+        if p == Precision::F64 {
+            assert_eq!(r.step(&w, &x).to_bits(), u.to_bits());
+            assert_eq!(r.faults(), FAULT_NONFINITE_ESTIMATE);
+            assert_eq!(r.step(&w2, &x2).to_bits(), u2.to_bits());
+            assert!(same_bits(r.estimates(), c.estimates()));
+        }
+    }
 }

@@ -3,7 +3,7 @@
 
 use crate::CodegenError;
 use crate::backend::Backend;
-use crate::ir::{ControllerIr, Func, Precision};
+use crate::ir::{ControllerIr, Func, Local, Place, Precision};
 use crate::print::Printer;
 use sha2::{Digest, Sha256};
 
@@ -154,6 +154,10 @@ pub struct View {
     pub adaptation: Vec<String>,
     /// Whether there is an adaptation at all.
     pub has_adaptation: bool,
+    /// The commit of the updated estimates (`rho[j] = rho_next_j`), without indentation.
+    pub commit: Vec<String>,
+    /// The updated estimates' locals, each checked finite before the commit.
+    pub commit_checked: Vec<String>,
     /// The symmetric actuator limit, a literal.
     pub limit: Option<String>,
     /// On a faulted sample, hold the last good u (else output 0).
@@ -257,6 +261,15 @@ impl View {
             law: ir.law.iter().map(|a| p.stmt(a)).collect(),
             adaptation: ir.adaptation.iter().map(|a| p.stmt(a)).collect(),
             has_adaptation: !ir.adaptation.is_empty(),
+            commit: ir.commit.iter().map(|a| p.stmt(a)).collect(),
+            commit_checked: ir
+                .commit
+                .iter()
+                .filter_map(|a| match a.dst {
+                    Place::Rho(j) => Some(Local::RhoNext(j).name()),
+                    _ => None,
+                })
+                .collect(),
             limit: ir.actuator_limit.map(|l| p.lit(l)),
             fault_hold: ir.fault_hold,
             saturation_samples: ir.saturation_fault_samples,

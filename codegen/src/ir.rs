@@ -71,6 +71,8 @@ pub enum Local {
     QNext(usize),
     /// The zero compensation's wz^(i), the reference the law tracks.
     Wz(usize),
+    /// The updated estimate rho_j, committed only when every update is finite.
+    RhoNext(usize),
 }
 
 impl Local {
@@ -95,6 +97,7 @@ impl Local {
             Local::Xhat(i) => format!("xhat{i}"),
             Local::QNext(i) => format!("q_next{i}"),
             Local::Wz(i) => format!("wz{i}"),
+            Local::RhoNext(j) => format!("rho_next{j}"),
         }
     }
 }
@@ -325,9 +328,12 @@ pub struct ControllerIr {
     pub fault_hold: bool,
     /// Raise the long-saturation fault after this many consecutive clamped samples.
     pub saturation_fault_samples: Option<u32>,
-    /// The adaptation (gradients, then estimate updates with their projection), run unless the
-    /// output saturated.
+    /// The adaptation (gradients, then the updated estimates with their projection, into
+    /// [`Local::RhoNext`]), run unless the output saturated.
     pub adaptation: Vec<Assign>,
+    /// The updated estimates' commit, `rho[j] = rho_next_j`, run only when every updated
+    /// estimate is finite (else the estimates are kept and a fault is raised).
+    pub commit: Vec<Assign>,
     /// The switching function (documentation).
     pub switching: SwitchFunction,
     /// The design's numbers as `quantity: value` lines (documentation, printable ASCII without
@@ -387,7 +393,8 @@ impl ControllerIr {
             a.expr.count(&mut c);
         }
         c.div += 1; // u = num / den
-        c.finite_checks = self.n + 1 + self.inputs() + 2; // the inputs, u and s
+        // The inputs, u and s, and the updated estimates before their commit.
+        c.finite_checks = self.n + 1 + self.inputs() + 2 + self.commit.len();
         if self.actuator_limit.is_some() {
             c.compare += 2;
         }
@@ -405,6 +412,7 @@ impl ControllerIr {
         zf.chain(est)
             .chain(&self.law)
             .chain(&self.adaptation)
+            .chain(&self.commit)
             .chain(rf)
     }
 

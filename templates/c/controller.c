@@ -128,11 +128,33 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- for line in v.adaptation %}
         {{ line }}
 {%- endfor %}
+{%- if !v.commit.is_empty() %}
+        /* The updated estimates are committed only when all are finite. */
+        if ({% for c in v.commit_checked %}{% if !loop.first %}
+            && {% endif %}({{ v.prefix }}_finite({{ c }}) != 0){% endfor %}) {
+{%- for line in v.commit %}
+            {{ line }}
+{%- endfor %}
+        } else {
+            st->faults |= {{ v.upper }}_FAULT_NONFINITE_ESTIMATE;
+        }
+{%- endif %}
     }
 {%- else %}
 {%- for line in v.adaptation %}
     {{ line }}
 {%- endfor %}
+{%- if !v.commit.is_empty() %}
+    /* The updated estimates are committed only when all are finite. */
+    if ({% for c in v.commit_checked %}{% if !loop.first %}
+        && {% endif %}({{ v.prefix }}_finite({{ c }}) != 0){% endfor %}) {
+{%- for line in v.commit %}
+        {{ line }}
+{%- endfor %}
+    } else {
+        st->faults |= {{ v.upper }}_FAULT_NONFINITE_ESTIMATE;
+    }
+{%- endif %}
 {%- endif %}
 {%- endif %}
     return u;

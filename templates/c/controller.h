@@ -53,6 +53,10 @@ extern "C" {
 #define {{ v.upper }}_FAULT_NONFINITE_OUTPUT 2u
 /* Status flag: u was clamped to the actuator limit; the adaptation was frozen. */
 #define {{ v.upper }}_FAULT_SATURATED 4u
+{%- if !v.commit.is_empty() %}
+/* Fault flag: an updated estimate was not finite; u was applied, the estimates were kept. */
+#define {{ v.upper }}_FAULT_NONFINITE_ESTIMATE 16u
+{%- endif %}
 {%- if let Some(n) = v.saturation_samples %}
 /* Fault flag: u has been clamped on more than {{ n }} consecutive samples. */
 #define {{ v.upper }}_FAULT_SATURATED_LONG 8u

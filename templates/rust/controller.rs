@@ -36,6 +36,10 @@ pub const FAULT_NONFINITE_INPUT: u32 = 1;
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
 /// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
 pub const FAULT_SATURATED: u32 = 4;
+{%- if !v.commit.is_empty() %}
+/// Fault flag: an updated estimate was not finite; u was applied, the estimates were kept.
+pub const FAULT_NONFINITE_ESTIMATE: u32 = 16;
+{%- endif %}
 {%- if let Some(n) = v.saturation_samples %}
 /// Fault flag: u has been clamped on more than {{ n }} consecutive samples.
 pub const FAULT_SATURATED_LONG: u32 = 8;
@@ -192,11 +196,35 @@ impl {{ v.struct_name }} {
 {%- for line in v.adaptation %}
             {{ line }}
 {%- endfor %}
+{%- if !v.commit.is_empty() %}
+            // The updated estimates are committed only when all are finite.
+            if {% for c in v.commit_checked %}{% if !loop.first %}
+                && {% endif %}{{ c }}.is_finite(){% endfor %}{% if v.commit_checked.len() > 1 %}
+            {% else %} {% endif %}{
+{%- for line in v.commit %}
+                {{ line }}
+{%- endfor %}
+            } else {
+                self.faults |= FAULT_NONFINITE_ESTIMATE;
+            }
+{%- endif %}
         }
 {%- else %}
 {%- for line in v.adaptation %}
         {{ line }}
 {%- endfor %}
+{%- if !v.commit.is_empty() %}
+        // The updated estimates are committed only when all are finite.
+        if {% for c in v.commit_checked %}{% if !loop.first %}
+            && {% endif %}{{ c }}.is_finite(){% endfor %}{% if v.commit_checked.len() > 1 %}
+        {% else %} {% endif %}{
+{%- for line in v.commit %}
+            {{ line }}
+{%- endfor %}
+        } else {
+            self.faults |= FAULT_NONFINITE_ESTIMATE;
+        }
+{%- endif %}
 {%- endif %}
 {%- endif %}
         u

@@ -92,7 +92,12 @@ fn bounds(precision: Precision, what: &str, lo: f64, hi: f64) -> Result<(f64, f6
 
 /// Removes locals that are never read (s is kept: the state stores it), so that generated code
 /// has no unused variables whatever the design's zeros.
-fn prune(estimator: Option<&mut EstimatorIr>, law: &mut Vec<Assign>, adaptation: &mut Vec<Assign>) {
+fn prune(
+    estimator: Option<&mut EstimatorIr>,
+    law: &mut Vec<Assign>,
+    adaptation: &mut Vec<Assign>,
+    commit: &[Assign],
+) {
     fn reads(e: &Expr, out: &mut Vec<Local>) {
         match e {
             Expr::Op(Operand::Local(l)) => out.push(*l),
@@ -112,7 +117,12 @@ fn prune(estimator: Option<&mut EstimatorIr>, law: &mut Vec<Assign>, adaptation:
     };
     loop {
         let mut used = vec![Local::S, Local::Num, Local::Den];
-        for a in update.iter().chain(law.iter()).chain(adaptation.iter()) {
+        for a in update
+            .iter()
+            .chain(law.iter())
+            .chain(adaptation.iter())
+            .chain(commit)
+        {
             reads(&a.expr, &mut used);
         }
         let keep = |a: &Assign| match a.dst {
@@ -370,6 +380,7 @@ impl ControllerIr {
         }
         let ts = c("sample time", d.sample_time)?;
         let mut estimates = Vec::new();
+        let mut commit = Vec::new();
         for j in 0..m {
             let est = &d.estimates[j];
             check_name(&est.name)?;
@@ -399,14 +410,15 @@ impl ControllerIr {
                 next
             };
             if expr != Expr::op(Operand::Rho(j)) {
-                adaptation.push(Assign {
+                adaptation.push(let_(Local::RhoNext(j), expr));
+                commit.push(Assign {
                     dst: Place::Rho(j),
-                    expr,
+                    expr: Expr::op(Operand::Local(Local::RhoNext(j))),
                 });
             }
         }
         let mut estimator = estimator;
-        prune(estimator.as_mut(), &mut law, &mut adaptation);
+        prune(estimator.as_mut(), &mut law, &mut adaptation, &commit);
         let reference_filter = match &d.reference_filter {
             Some(rf) => Some(lower_reference_filter(rf, precision)?),
             None => None,
@@ -445,6 +457,7 @@ impl ControllerIr {
                 .saturation_fault_samples
                 .filter(|_| d.actuator_limit.is_some()),
             adaptation,
+            commit,
             switching: d.switching,
             estimator,
             reference_filter,

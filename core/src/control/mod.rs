@@ -64,8 +64,8 @@ use physical::{round3, sig};
 use rules::Notes;
 
 pub use reference::{
-    FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED, FAULT_SATURATED_LONG,
-    ReferenceController, project,
+    FAULT_NONFINITE_ESTIMATE, FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED,
+    FAULT_SATURATED_LONG, ReferenceController, project,
 };
 pub use surface::{coefficients_from_poles, eigenvalues, is_hurwitz, roots};
 

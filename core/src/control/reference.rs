@@ -15,6 +15,9 @@ pub const FAULT_SATURATED: u32 = 4;
 /// Fault flag: u has been clamped on more consecutive samples than
 /// `controller.saturation_fault_after` allows (the actuator cannot follow the law).
 pub const FAULT_SATURATED_LONG: u32 = 8;
+/// Fault flag: an updated estimate was not finite (a finite but huge reading can overflow the
+/// gradient); u was applied, the estimates were kept as they were.
+pub const FAULT_NONFINITE_ESTIMATE: u32 = 16;
 
 /// The reference implementation of a design, in f64.
 ///
@@ -38,6 +41,8 @@ pub struct ReferenceController {
     saturated: u32,
     // Scratch, so that a step does not allocate.
     phi: Vec<f64>,
+    /// Scratch: the updated estimates before their commit.
+    next: Vec<f64>,
     est: EstimatorState,
     // `controller.zeros: compensate`: the law's reference w / q(s).
     wz: Vec<f64>,
@@ -74,6 +79,7 @@ impl ReferenceController {
             saturated: 0,
             est: EstimatorState::new(&d),
             phi: vec![0.0; m],
+            next: vec![0.0; m],
             wz: vec![0.0; d.order + 1],
             d,
         }
@@ -372,11 +378,18 @@ impl ReferenceController {
                     }
                 }
                 let next = self.rho[j] - d.sample_time * acc;
-                self.rho[j] = if d.projection {
+                self.next[j] = if d.projection {
                     project(next, d.estimates[j].lo, d.estimates[j].hi)
                 } else {
                     next
                 };
+            }
+            // Committed only when all are finite: one non-finite update would otherwise
+            // poison every later step.
+            if self.next.iter().all(|r| r.is_finite()) {
+                self.rho.copy_from_slice(&self.next);
+            } else {
+                self.faults |= FAULT_NONFINITE_ESTIMATE;
             }
         }
         u
