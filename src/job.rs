@@ -231,10 +231,9 @@ pub fn run(project: &Project) -> Result<Job, Error> {
         text.push_str(&format!("  {:<22} {verdict}\n", ""));
     }
     if verification.passed() {
-        let f32 = if codegen::precisions(design).contains(&codegen::Precision::F32) {
-            "f32 within its bounds"
-        } else {
-            "f32 not generated: the estimator needs f64"
+        let f32 = match codegen::f32_refusal(design) {
+            None => "f32 within its bounds".to_owned(),
+            Some(why) => format!("f32 not generated: {why}"),
         };
         text.push_str(&format!(
             "verification: ok (generated C f64 bit-identical, {f32}, every scenario meets its acceptance)\n"

@@ -504,7 +504,21 @@ fn run(cli: Cli) -> Result<String, Failure> {
             seed,
             format,
         } => sweep_cmd(&model, &scenario, runs, seed, format),
-        Command::Check { model } => Ok(gearforge::check(&load(&model)?)?.to_string()),
+        Command::Check { model } => {
+            let project = load(&model)?;
+            let mut text = gearforge::check(&project)?.to_string();
+            if let Ok(design) = project.design()
+                && let Some(why) = codegen::f32_refusal(design)
+            {
+                if !text.ends_with('\n') {
+                    text.push('\n');
+                }
+                text.push_str(&format!(
+                    "  generated code: f64 only (f32 not generated: {why})\n"
+                ));
+            }
+            Ok(text)
+        }
         Command::Design { model } => Ok(load(&model)?.design()?.explain()),
         Command::Run { model, out } => {
             let job = job::run(&load(&model)?)?;

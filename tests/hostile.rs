@@ -341,3 +341,55 @@ fn simulate_refuses_a_trace_past_its_row_bound() {
     let o = run(&smallest.to_string());
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// A design constant that f32 cannot represent is refused in f32, never printed as
+/// `HUGE_VALF` / `f32::INFINITY` or flushed to zero: theta_g bounds beyond 3.4e38 or a
+/// sigma of 1e-50. Such a design is generated in f64 only, and `check` says why.
+#[test]
+fn constants_outside_f32_are_refused_in_f32_only() {
+    let l = common::load(&common::root().join("models/vcm2012.yaml"));
+    let base = l.design.clone();
+    assert_eq!(codegen::precisions(&base), [Precision::F64, Precision::F32]);
+    assert_eq!(codegen::f32_refusal(&base), None);
+    let huge = gearforge::core::control::Design {
+        g_bounds: (0.2, 5e38),
+        ..base.clone()
+    };
+    let tiny = gearforge::core::control::Design {
+        sigma: 1e-50,
+        ..base.clone()
+    };
+    for (d, needle) in [(&huge, "theta_g bounds is 5e38"), (&tiny, "sigma is 1e-50")] {
+        let e = codegen::generate(d, &C, Precision::F32, &l.provenance).unwrap_err();
+        assert!(matches!(e, CodegenError::OutOfRange { .. }), "{e}");
+        assert!(e.to_string().contains(needle), "{e}");
+        assert!(e.to_string().contains("outside the range of f32"), "{e}");
+        assert_eq!(codegen::precisions(d), [Precision::F64]);
+        assert!(codegen::f32_refusal(d).is_some_and(|w| w.contains(needle)));
+        for backend in [&C as &dyn codegen::Backend, &Rust] {
+            let files = codegen::generate(d, backend, Precision::F64, &l.provenance)
+                .expect("f64 represents it");
+            assert!(files.iter().all(|f| !f.contents.contains("HUGE_VAL")));
+        }
+    }
+
+    let text = vcm().replacen(
+        "tg:  { nominal: 1.0, range: [0.2, 3.0] }",
+        "tg:  { nominal: 1.0e38, range: [2.0e37, 5.0e38] }",
+        1,
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("vcm2012.yaml");
+    std::fs::write(&path, text).unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gearforge"))
+        .arg("check")
+        .arg(&path)
+        .output()
+        .expect("runs");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.contains("generated code: f64 only (f32 not generated: the design's theta_g bounds"),
+        "{out}"
+    );
+}

@@ -56,6 +56,22 @@ pub enum CodegenError {
         /// Its value.
         value: f64,
     },
+    /// A finite design constant that the precision cannot represent (it would overflow to
+    /// infinity or flush to zero).
+    #[error(
+        "the design's {what} is {value:e}, outside the range of {}: it would become {} there; \
+         generate f64",
+        .precision.name(),
+        if .value.abs() > 1.0 { "infinite" } else { "zero" }
+    )]
+    OutOfRange {
+        /// Which constant.
+        what: String,
+        /// Its value.
+        value: f64,
+        /// The precision.
+        precision: Precision,
+    },
     /// The design's vectors and matrices do not fit its order and number of estimates.
     #[error("the design's dimensions do not match: {0}")]
     Dimension(String),
@@ -75,10 +91,22 @@ pub enum CodegenError {
 /// which f32 does not resolve: measured on two_wheel, the f32 closed loop loses the sine by
 /// 178 rad where f64 tracks to 2e-5).
 pub fn precisions(design: &Design) -> &'static [Precision] {
-    if design.estimator.is_some() {
+    if f32_refusal(design).is_some() {
         &[Precision::F64]
     } else {
         &[Precision::F64, Precision::F32]
+    }
+}
+
+/// Why `design` is generated in f64 only (`None` when f32 is generated too): an estimator, or
+/// a design constant outside f32's range (a stiff train's theta_g bounds beyond 3.4e38).
+pub fn f32_refusal(design: &Design) -> Option<String> {
+    if design.estimator.is_some() {
+        return Some("the estimator needs f64".to_owned());
+    }
+    match ControllerIr::new(design, Precision::F32) {
+        Err(e @ CodegenError::OutOfRange { .. }) => Some(e.to_string()),
+        _ => None,
     }
 }
 

@@ -60,7 +60,7 @@ impl Backend for Listing {
     }
     fn render(&self, v: &View) -> Result<Vec<GeneratedFile>, CodegenError> {
         let mut text = format!("# {}\n", v.provenance);
-        for line in v.law.iter().chain(&v.adaptation) {
+        for line in v.law.iter().chain(&v.adaptation).chain(&v.commit) {
             text.push_str(line);
             text.push('\n');
         }
@@ -82,11 +82,9 @@ fn an_outside_backend_runs_through_generate() {
     assert!(text.contains("den: f32 := rho3\n"), "{text}");
     assert!(text.contains(" · "), "{text}");
     println!("{text}");
-    // The default store: compound updates of the estimates.
-    assert!(
-        text.contains("rho0 = clamp(") || text.contains("rho0 -= "),
-        "{text}"
-    );
+    // The updated estimate into a local, then the default store commits it.
+    assert!(text.contains("rho_next0: f32 := clamp("), "{text}");
+    assert!(text.contains("rho0 = rho_next0"), "{text}");
 }
 
 #[test]

@@ -73,9 +73,24 @@ fn round(p: Precision, v: f64) -> f64 {
     }
 }
 
-/// A design constant in `precision`, refused when NaN or infinite.
+/// A design constant in `precision`, refused when NaN or infinite, or when `precision` cannot
+/// represent it ([`representable`]).
 fn constant(precision: Precision, what: &str, v: f64) -> Result<f64, CodegenError> {
-    finite(what, v).map(|v| round(precision, v))
+    representable(precision, what, finite(what, v)?)
+}
+
+/// A finite `v` rounded to `precision`, refused when the rounding overflows to infinity or
+/// flushes a nonzero value to zero (f32: beyond 3.4e38 or below 1.4e-45 in magnitude).
+fn representable(precision: Precision, what: &str, v: f64) -> Result<f64, CodegenError> {
+    let r = round(precision, v);
+    if r.is_infinite() || (r == 0.0 && v != 0.0) {
+        return Err(CodegenError::OutOfRange {
+            what: what.to_owned(),
+            value: v,
+            precision,
+        });
+    }
+    Ok(r)
 }
 
 /// An interval's bounds in `precision`, refused when NaN or reversed (infinite bounds are
@@ -87,7 +102,14 @@ fn bounds(precision: Precision, what: &str, lo: f64, hi: f64) -> Result<(f64, f6
             value: f64::NAN,
         });
     }
-    Ok((round(precision, lo), round(precision, hi)))
+    let one = |v: f64| {
+        if v.is_infinite() {
+            Ok(v)
+        } else {
+            representable(precision, what, v)
+        }
+    };
+    Ok((one(lo)?, one(hi)?))
 }
 
 /// Removes locals that are never read (s is kept: the state stores it), so that generated code
@@ -157,7 +179,7 @@ impl ControllerIr {
                 e.kind().keyword()
             )));
         }
-        if !crate::precisions(d).contains(&precision) {
+        if precision == Precision::F32 && d.estimator.is_some() {
             return Err(CodegenError::Unsupported(format!(
                 "model `{}` estimates its state with K-filters, which need f64: their sums cancel \
                  terms many orders of magnitude larger than the estimate, and in f32 the loop is \
@@ -190,7 +212,6 @@ impl ControllerIr {
             "gain needs m rows of m",
             d.gain.len() == m && d.gain.iter().all(|r| r.len() == m),
         )?;
-        let r = |v: f64| round(precision, v);
         let c = |what: &str, v: f64| constant(precision, what, v);
         let interval = |what: &str, lo: f64, hi: f64| bounds(precision, what, lo, hi);
 
@@ -334,7 +355,7 @@ impl ControllerIr {
                     value: l,
                 });
             }
-            Some(l) => Some(r(l)),
+            Some(l) => Some(representable(precision, "actuator limit", l)?),
             None => None,
         };
 
