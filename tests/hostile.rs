@@ -393,3 +393,54 @@ fn constants_outside_f32_are_refused_in_f32_only() {
         "{out}"
     );
 }
+
+/// A model file name with a bidirectional control character (or any non-ASCII letter) reaches
+/// the generated comments escaped, so gcc -Werror and rustc accept the code.
+#[test]
+fn a_hostile_file_name_is_escaped_in_generated_comments() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("vcm\u{202e}lmay.évil.yaml");
+    std::fs::write(&path, vcm()).unwrap();
+    let out = dir.path().join("out");
+    for lang in ["c", "rust"] {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_gearforge"))
+            .arg("generate")
+            .arg(&path)
+            .args(["--lang", lang, "--out"])
+            .arg(&out)
+            .output()
+            .expect("runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for name in ["vcm2012.c", "vcm2012.h", "vcm2012.mk", "vcm2012.rs"] {
+        let text = std::fs::read_to_string(out.join(name)).unwrap();
+        assert!(text.is_ascii(), "{name} holds non-ASCII text");
+        assert!(
+            text.contains("from vcm\\u{202e}lmay.\\u{e9}vil.yaml"),
+            "{name}"
+        );
+    }
+    let o = std::process::Command::new("cc")
+        .args(["-std=c99", "-Wall", "-Wextra", "-Werror", "-c", "-o"])
+        .arg(dir.path().join("vcm2012.o"))
+        .arg(out.join("vcm2012.c"))
+        .output()
+        .expect("cc runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".to_owned());
+    let o = std::process::Command::new(rustc)
+        .args([
+            "--crate-type",
+            "lib",
+            "--edition",
+            "2021",
+            "-D",
+            "warnings",
+            "--out-dir",
+        ])
+        .arg(dir.path())
+        .arg(out.join("vcm2012.rs"))
+        .output()
+        .expect("rustc runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
