@@ -444,3 +444,45 @@ fn a_hostile_file_name_is_escaped_in_generated_comments() {
         .expect("rustc runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// A train with more independent coordinates than derivation is sized for is refused up front,
+/// at its bodies, in milliseconds: a chain of ten elastic shafts took 41 s and 1.2 GB to check.
+#[test]
+fn a_train_past_the_coordinate_bound_is_refused_up_front() {
+    use gearforge::core::reduce::MAX_COORDINATES;
+    let n = MAX_COORDINATES + 1;
+    let mut s = String::from("name: shafts\ndescription: \"a chain of shafts\"\nparameters:\n");
+    for i in 0..n {
+        s += &format!("  J{i}: {{ value: {} }}\n", 1.0 + 0.1 * i as f64);
+    }
+    for i in 0..n - 1 {
+        s += &format!(
+            "  k{i}: {{ nominal: {}, range: [{}, {}] }}\n",
+            10 + i,
+            5 + i,
+            20 + i
+        );
+    }
+    s += "train:\n  bodies:\n";
+    for i in 0..n {
+        s += &format!("    - {{ name: body{i}, inertia: J{i} }}\n");
+    }
+    s += "  couplings:\n";
+    for i in 0..n - 1 {
+        s += &format!(
+            "    - {{ kind: shaft, from: body{i}, to: body{}, stiffness: k{i} }}\n",
+            i + 1
+        );
+    }
+    s += &format!("  input: body0\n  output: body{}\n", n - 1);
+    let model = model::load_str(&s, "shafts.yaml").expect("loads");
+    let e = gearforge::core::reduce::derive(&model)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("shafts.yaml:"), "{e}");
+    assert!(
+        e.contains(&format!("the train has {n} independent coordinates")),
+        "{e}"
+    );
+    assert!(e.contains(&format!("at most {MAX_COORDINATES}")), "{e}");
+}

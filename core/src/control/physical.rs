@@ -212,13 +212,16 @@ pub fn parameter_points(model: &Model) -> Vec<BTreeMap<String, f64>> {
 
 /// theta_f and theta_g at a parameter point (`None` if a coefficient does not evaluate).
 pub fn coefficients_at(nf: &NormalForm, point: &BTreeMap<String, f64>) -> Option<(Vec<f64>, f64)> {
-    let value = |s: &str| point.get(s).copied();
+    let point: Vec<(egg::Symbol, f64)> = point
+        .iter()
+        .map(|(k, v)| (egg::Symbol::from(k.as_str()), *v))
+        .collect();
     let f: Option<Vec<f64>> = nf
         .theta_f
         .iter()
-        .map(|c| c.expr.eval(&value).ok())
+        .map(|c| c.expr.eval_at(&point).ok())
         .collect();
-    let g = nf.theta_g.expr.eval(&value).ok()?;
+    let g = nf.theta_g.expr.eval_at(&point).ok()?;
     Some((f?, g))
 }
 

@@ -67,6 +67,14 @@ impl Value for f64 {
 
 /// Evaluates bottom-up (a [`egg::RecExpr`] lists children before parents: no recursion).
 pub(crate) fn fold<V: Value>(e: &Expr, env: &dyn Fn(&str) -> Option<V>) -> Result<V, EvalError> {
+    fold_symbols(e, &|s: egg::Symbol| env(s.as_str()))
+}
+
+/// [`fold`] with the symbols' values looked up by interned symbol (no string per lookup).
+pub(crate) fn fold_symbols<V: Value>(
+    e: &Expr,
+    env: &dyn Fn(egg::Symbol) -> Option<V>,
+) -> Result<V, EvalError> {
     let nodes = e.rec().as_ref();
     let mut vals: Vec<V> = Vec::with_capacity(nodes.len());
     for node in nodes {
@@ -74,7 +82,7 @@ pub(crate) fn fold<V: Value>(e: &Expr, env: &dyn Fn(&str) -> Option<V>) -> Resul
         let value = match node {
             Math::Num(n) => V::number(n),
             Math::Symbol(s) => {
-                env(s.as_str()).ok_or_else(|| EvalError::UnknownSymbol(s.as_str().to_owned()))?
+                env(*s).ok_or_else(|| EvalError::UnknownSymbol(s.as_str().to_owned()))?
             }
             Math::Add([a, b]) => v(a).add(v(b)),
             Math::Sub([a, b]) => v(a).sub(v(b)),
@@ -112,6 +120,22 @@ impl Expr {
     /// ```
     pub fn eval(&self, env: &dyn Fn(&str) -> Option<f64>) -> Result<f64, EvalError> {
         fold(self, env)
+    }
+
+    /// [`eval`](Expr::eval) with the values given as `(symbol, value)` pairs, looked up by
+    /// interned symbol: for evaluating many large expressions at one point (a model has tens of
+    /// parameters, so a scan of the pairs beats resolving or hashing a string per occurrence).
+    ///
+    /// ```
+    /// use gearforge_core::expr::Expr;
+    /// let e = Expr::parse("a*b + a").unwrap();
+    /// let point = [(egg::Symbol::from("a"), 2.0), (egg::Symbol::from("b"), 3.0)];
+    /// assert_eq!(e.eval_at(&point).unwrap(), 8.0);
+    /// ```
+    pub fn eval_at(&self, point: &[(egg::Symbol, f64)]) -> Result<f64, EvalError> {
+        fold_symbols(self, &|s| {
+            point.iter().find(|(k, _)| *k == s).map(|(_, v)| *v)
+        })
     }
 
     /// Encloses the expression's value when every symbol lies in the interval `env` gives.

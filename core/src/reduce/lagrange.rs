@@ -15,6 +15,12 @@ use crate::model::{CouplingKind, Model, ModelErrors, Train};
 use std::collections::BTreeMap;
 
 /// The Euler-Lagrange system of a train, and the train with rigid meshes eliminated.
+/// The most independent coordinates a train may have: derivation is refused up front beyond
+/// it, rather than running for minutes and gigabytes (measured on chains of elastic shafts,
+/// `check` as a whole: 9 coordinates 5.8 s and 0.3 GB, 10 41 s and 1.2 GB; derivation alone
+/// of 11 took 28 s).
+pub const MAX_COORDINATES: usize = 9;
+
 pub(crate) fn from_train(
     model: &Model,
     train: &Train,
@@ -109,6 +115,19 @@ pub(crate) fn from_train(
     }
     for b in 0..n {
         coord_of_body[b] = coord_of_body[rep[b].0];
+    }
+    if coords.len() > MAX_COORDINATES {
+        return Err(err(
+            train.bodies[0].name.loc,
+            "train.bodies",
+            format!(
+                "the train has {} independent coordinates (bodies not joined by a rigid mesh); \
+                 at most {MAX_COORDINATES} are designed: the normal form's coefficients grow \
+                 about 4x a body (9 take about 6 s to check, 10 about 40 s and 1.2 GB); join \
+                 bodies that move together with `rigid_mesh` or lump them",
+                coords.len()
+            ),
+        ));
     }
 
     let mut atoms = Atoms::default();

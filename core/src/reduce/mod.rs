@@ -26,6 +26,7 @@ pub mod simplify;
 mod structure;
 
 pub use frac::Frac;
+pub use lagrange::MAX_COORDINATES;
 pub use report::{to_json, to_latex, to_text};
 pub use structure::{Coefficient, InternalZeros, LumpedUnknown, NormalForm, Zero};
 
