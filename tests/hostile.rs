@@ -486,3 +486,63 @@ fn a_train_past_the_coordinate_bound_is_refused_up_front() {
     );
     assert!(e.contains(&format!("at most {MAX_COORDINATES}")), "{e}");
 }
+
+/// `run --out` naming an existing file is refused at once and leaves the file as it was; a
+/// model read from a pipe is read once, so the provenance hash is that of the bytes piped.
+#[test]
+fn an_out_file_is_kept_and_a_piped_model_is_read_once() {
+    use sha2::Digest;
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let exe = env!("CARGO_BIN_EXE_gearforge");
+    let dir = tempfile::tempdir().unwrap();
+    let notes = dir.path().join("notes.txt");
+    std::fs::write(&notes, "keep\n").unwrap();
+    let model = common::root().join("models/vcm2012.yaml");
+    let o = Command::new(exe)
+        .arg("run")
+        .arg(&model)
+        .arg("--out")
+        .arg(&notes)
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("it is not a folder"));
+    assert_eq!(std::fs::read_to_string(&notes).unwrap(), "keep\n");
+    // Refused before the stages ran (they take seconds): no verification output at all.
+    assert!(
+        o.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+
+    let yaml = vcm();
+    let out = dir.path().join("gen");
+    let mut child = Command::new(exe)
+        .args(["generate", "/dev/stdin", "--lang", "c", "--out"])
+        .arg(&out)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("runs");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(yaml.as_bytes())
+        .unwrap();
+    assert!(child.wait().unwrap().success());
+    let header = std::fs::read_to_string(out.join("vcm2012.h")).unwrap();
+    let sha: String = sha2::Sha256::digest(yaml.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    assert!(
+        header
+            .lines()
+            .next()
+            .unwrap()
+            .contains(&format!("(sha256 {sha})")),
+        "{header:.200}"
+    );
+}

@@ -328,3 +328,41 @@ fn written_files_get_ordinary_permissions() {
     assert_eq!(mode(&kept), 0o640);
     assert_eq!(std::fs::read_to_string(&kept).expect("read"), "new\n");
 }
+
+/// Two writers replacing the same folder at once (two `run --out` started together) each stage
+/// in a folder of their own: the folder ends up holding exactly one writer's files, complete,
+/// and no staging folder is left.
+#[test]
+fn concurrent_replacements_leave_one_complete_folder() {
+    let root = tempfile::tempdir().expect("tempdir");
+    let out = root.path().join("out");
+    let set = |tag: &str| -> Vec<GeneratedFile> {
+        (0..40)
+            .map(|i| file(&format!("d{}/f{i}.txt", i % 4), &format!("{tag} {i}\n")))
+            .collect()
+    };
+    for _ in 0..5 {
+        std::thread::scope(|s| {
+            for tag in ["a", "b"] {
+                let (out, files) = (&out, set(tag));
+                s.spawn(move || replace_dir(out, &files));
+            }
+        });
+        let names = tree(&out);
+        let files: Vec<&String> = names.iter().filter(|n| !n.ends_with('/')).collect();
+        assert_eq!(files.len(), 40, "{names:?}");
+        let first = std::fs::read_to_string(out.join("d0/f0.txt")).expect("read");
+        let tag = first.split(' ').next().expect("tag").to_owned();
+        for i in 0..40 {
+            let text = std::fs::read_to_string(out.join(format!("d{}/f{i}.txt", i % 4)));
+            assert_eq!(text.expect("read"), format!("{tag} {i}\n"));
+        }
+        assert_eq!(
+            tree(root.path())
+                .iter()
+                .filter(|n| !n.starts_with("out"))
+                .count(),
+            0
+        );
+    }
+}
