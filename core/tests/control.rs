@@ -274,18 +274,6 @@ controller:
 fn bad_designs_are_refused_with_locations() {
     let table = [
         (
-            "  surface: { coefficients: [1, -1] }\n  switching: { gain: 1 }\n  adaptation: { structure: per_coefficient, gain: 1, gamma: 1 }",
-            0.5,
-            "controller.surface.coefficients",
-            "not Hurwitz: its roots are",
-        ),
-        (
-            "  surface: { poles: [-1, 2] }\n  switching: { gain: 1 }\n  adaptation: { structure: per_coefficient, gain: 1, gamma: 1 }",
-            0.5,
-            "controller.surface.poles",
-            "pole 2 is not in the open left half-plane",
-        ),
-        (
             "  surface: { poles: [-1, -2] }\n  switching: { gain: 0.5 }\n  adaptation: { structure: per_coefficient, gain: 1, gamma: 1 }",
             0.5,
             "controller.switching.gain",
@@ -371,6 +359,21 @@ fn bad_timing_and_surface_size_are_refused_at_load() {
     assert!(
         e.contains("bad.yaml:11:") && e.contains("needs 2 poles"),
         "{e}"
+    );
+    // The surface alone decides these: refused at load, at the pole or the coefficients.
+    let unstable = ok.replace("poles: [-1, -2]", "poles: [-1, 2]");
+    let e = load_str(&unstable, "bad.yaml").unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "bad.yaml:11:26: controller.surface.poles[1]: pole 2 is not in the open left \
+         half-plane; every pole must be negative (give complex poles as coefficients)"
+    );
+    let unstable = ok.replace("poles: [-1, -2]", "coefficients: [1, -1]");
+    let e = load_str(&unstable, "bad.yaml").unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "bad.yaml:11:28: controller.surface.coefficients: p(lambda) is not Hurwitz: its roots \
+         are 0.500000-0.866025i, 0.500000+0.866025i; every root must have a negative real part"
     );
 }
 

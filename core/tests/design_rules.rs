@@ -314,11 +314,6 @@ fn extreme_specifications_are_refused_with_a_reason_not_a_panic() {
     for (from, to, key) in [
         (
             "bandwidth: 40 ",
-            "bandwidth: 1.0e300 ",
-            "controller.bandwidth",
-        ),
-        (
-            "bandwidth: 40 ",
             "bandwidth: 1.0e-300 ",
             "controller.bandwidth",
         ),
@@ -347,6 +342,18 @@ fn extreme_specifications_are_refused_with_a_reason_not_a_panic() {
             "{to}: unreadable number in {e}"
         );
     }
+    // A bandwidth beyond any sampled controller is refused at load, at its value.
+    let yaml = include_str!("../../models/two_wheel.yaml")
+        .replace("bandwidth: 40 ", "bandwidth: 1.0e300 ");
+    let Err(e) = Project::from_bytes(yaml.as_bytes(), "m.yaml") else {
+        panic!("loaded");
+    };
+    assert_eq!(
+        e.details(),
+        [
+            "m.yaml:39:14: controller.bandwidth: the bandwidth 1e300 rad/s is out of range: at most 1e9 rad/s"
+        ]
+    );
 }
 
 #[test]

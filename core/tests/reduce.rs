@@ -369,7 +369,7 @@ train:
   output: {output}
 disturbance: {{ bound: 0.1 }}
 controller:
-  surface: {{ coefficients: [1, 3, 3, 3, 1] }}
+  surface: {{ coefficients: [1, 5, 10, 10, 5] }}
   switching: {{ gain: 1 }}
   adaptation: {{ gain: 1 }}
   sample_time: 0.001

@@ -62,6 +62,7 @@ pub use physical::{
 };
 use physical::{round3, sig};
 use rules::Notes;
+pub(crate) use rules::hurwitz_problem;
 
 pub use reference::{
     FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED, FAULT_SATURATED_LONG,

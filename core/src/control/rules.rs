@@ -78,14 +78,10 @@ pub(super) fn surface(
                         a.len()
                     ),
                 ));
-            } else if !is_hurwitz(a) {
-                let r: Vec<String> = roots(a).iter().map(|&(re, im)| show_root(re, im)).collect();
-                notes.errors.push(err(
-                    model,
-                    spec.surface.loc,
-                    surface_key,
-                    format!("p(lambda) is not Hurwitz: its roots are {}; every root must have a negative real part", r.join(", ")),
-                ));
+            } else if let Some(why) = hurwitz_problem(a) {
+                notes
+                    .errors
+                    .push(err(model, spec.surface.loc, surface_key, why));
             }
             notes.rationale.push(Choice::new(
                 "surface coefficients",
@@ -650,6 +646,19 @@ fn disturbance_key(d: &Disturbance) -> &'static str {
 }
 
 /// A root as `re` or `re+imi`.
+/// Why the surface polynomial with lower coefficients `a` is not Hurwitz, if it is not (the
+/// loader and the design give the same message).
+pub(crate) fn hurwitz_problem(a: &[f64]) -> Option<String> {
+    if is_hurwitz(a) {
+        return None;
+    }
+    let r: Vec<String> = roots(a).iter().map(|&(re, im)| show_root(re, im)).collect();
+    Some(format!(
+        "p(lambda) is not Hurwitz: its roots are {}; every root must have a negative real part",
+        r.join(", ")
+    ))
+}
+
 pub(super) fn show_root(re: f64, im: f64) -> String {
     if im.abs() < 1e-12 {
         format!("{re:.6}")

@@ -42,6 +42,14 @@
 //! The parser refuses alias-expanded documents larger than a small budget (a "billion laughs"
 //! file is refused in microseconds), documents nested deeper than 64 levels and more than one
 //! YAML document per file.
+//!
+//! # Every error at once
+//!
+//! Unknown keys do not stop the parse: each is reported, and the rest of the file is still
+//! validated. A wrong number (`bandwidth: forty`) is reported and the file read again with a
+//! placeholder in its place, so that every wrong number is reported with the semantic errors
+//! of the rest; after a wrong whole number only the remaining YAML errors are reported. At
+//! most 100 unknown keys and wrong scalars are listed.
 
 mod error;
 #[macro_use]
@@ -62,7 +70,7 @@ pub use types::*;
 pub use validate::order_hint;
 pub use write::to_yaml;
 
-use raw::{Node, RawModel, S};
+use raw::{Node, RawModel, S, Shape, Ty};
 use serde_saphyr::{Budget, DuplicateKeyPolicy, NonFiniteFloatPolicy, Options, SnippetMode};
 use std::path::Path;
 
@@ -74,6 +82,11 @@ pub fn load(path: &Path) -> Result<Model, ModelErrors> {
         Err(e) => Err(ModelError::new(file, Loc::default(), "", e).into()),
     }
 }
+
+/// The largest surface pole magnitude and controller bandwidth accepted, in rad/s: far beyond
+/// any sampled gear-train controller (|p| Ts <= 0.5 would need Ts <= 0.5 ns), and small enough
+/// that the surface polynomial of a long train stays finite.
+pub const MAX_RATE: f64 = 1.0e9;
 
 /// A model file larger than this is refused before it is parsed (the shipped models are 2-5
 /// KB; the bound keeps a mistaken path such as a log or a device from filling memory).
@@ -130,23 +143,190 @@ pub fn load_str(text: &str, file: &str) -> Result<Model, ModelErrors> {
         )
         .into());
     }
-    let raw: S<RawModel> = match serde_saphyr::from_str_with_options(text, options(false)) {
-        Ok(raw) => raw,
-        Err(e) => return Err(yaml_error(&e, text, file).into()),
+    let mut errors = Vec::new();
+    if let Ok(root) = serde_saphyr::from_str_with_options::<S<Node>>(text, options(true)) {
+        unknown_keys(&root, Shape::Struct(Ty::Model), "", file, &mut errors);
+    }
+    // A wrong scalar stops serde: it is reported, replaced by a placeholder and the file read
+    // again, so that every wrong number is reported at once.
+    let mut work = Patched::new(text);
+    let mut validate = true;
+    let raw = loop {
+        match serde_saphyr::from_str_with_options::<S<RawModel>>(&work.text, options(false)) {
+            Ok(raw) => break Some(raw),
+            Err(e) => {
+                let mut err = yaml_error(&e, &work.text, file);
+                let at = err.loc;
+                err.loc = work.original(at);
+                let placeholder = if err.message.starts_with("expected a number") {
+                    // `.nan` is refused by validation at the same place, without consequences
+                    // elsewhere.
+                    Some(".nan")
+                } else if err.message.starts_with("expected a whole number") {
+                    validate = false;
+                    Some("0")
+                } else {
+                    None
+                };
+                let again = errors.contains(&err);
+                if !again {
+                    errors.push(err);
+                }
+                let patched = match placeholder {
+                    Some(p) if !again && errors.len() < MAX_ERRORS => work.replace(at, p),
+                    _ => false,
+                };
+                if !patched {
+                    break None;
+                }
+            }
+        }
     };
-    let mut ctx = validate::Ctx::new(file, text);
-    let model = ctx.model(&raw);
-    let errors = ctx.into_errors();
-    match model {
-        Some(m) if errors.is_empty() => Ok(m),
-        _ if errors.is_empty() => Err(ModelError::new(
+    if let (Some(raw), true) = (raw, validate) {
+        let mut ctx = validate::Ctx::new(file, &work.text);
+        let model = ctx.model(&raw);
+        let found = ctx.into_errors();
+        match model {
+            Some(m) if found.is_empty() && errors.is_empty() => return Ok(m),
+            _ => {}
+        }
+        for mut e in found {
+            e.loc = work.original(e.loc);
+            if !work.placeholders.contains(&e.loc) {
+                errors.push(e);
+            }
+        }
+    }
+    if errors.is_empty() {
+        errors.push(ModelError::new(
             file,
             Loc::default(),
             "",
             "the model is invalid (internal: no error was recorded)",
-        )
-        .into()),
-        _ => Err(ModelErrors::new(errors)),
+        ));
+    }
+    errors.sort_by_key(|e| e.loc);
+    Err(ModelErrors::new(errors))
+}
+
+/// At most this many unknown keys and wrong scalars are listed (a generated file could have
+/// thousands).
+const MAX_ERRORS: usize = 100;
+
+/// The model text with wrong scalars replaced by placeholders, and the way back to the
+/// locations of the original text.
+struct Patched {
+    text: String,
+    /// Each replacement in the order made: its line and column and the change in length, in
+    /// characters, of that line.
+    edits: Vec<(Loc, i64)>,
+    /// The original locations of the placeholders.
+    placeholders: Vec<Loc>,
+}
+
+impl Patched {
+    fn new(text: &str) -> Self {
+        Patched {
+            text: text.to_owned(),
+            edits: Vec::new(),
+            placeholders: Vec::new(),
+        }
+    }
+
+    /// Replaces the plain scalar at `at` with `placeholder`; false when there is none (a quoted
+    /// scalar, a collection, or a place off the text).
+    fn replace(&mut self, at: Loc, placeholder: &str) -> bool {
+        let old = scalar_at(&self.text, at);
+        if old.is_empty() || old.starts_with(['"', '\'', '|', '>', '&', '*', '!']) {
+            return false;
+        }
+        let Some(start) = line_start(&self.text, at.line) else {
+            return false;
+        };
+        let Some((col, _)) = self.text[start..]
+            .char_indices()
+            .nth((at.column as usize).saturating_sub(1))
+        else {
+            return false;
+        };
+        let from = start + col;
+        if !self.text[from..].starts_with(&old) {
+            return false;
+        }
+        self.placeholders.push(self.original(at));
+        self.text.replace_range(from..from + old.len(), placeholder);
+        let delta = placeholder.chars().count() as i64 - old.chars().count() as i64;
+        self.edits.push((at, delta));
+        true
+    }
+
+    /// The location in the original text of `loc` in the patched one.
+    fn original(&self, mut loc: Loc) -> Loc {
+        for (at, delta) in self.edits.iter().rev() {
+            if loc.line == at.line && loc.column > at.column {
+                let col = (i64::from(loc.column) - delta).max(i64::from(at.column));
+                loc.column = u32::try_from(col).unwrap_or(at.column);
+            }
+        }
+        loc
+    }
+}
+
+/// The byte offset at which 1-based line `line` starts.
+fn line_start(text: &str, line: u32) -> Option<usize> {
+    if line == 0 {
+        return None;
+    }
+    if line == 1 {
+        return Some(0);
+    }
+    text.match_indices('\n')
+        .nth(line as usize - 2)
+        .map(|(i, _)| i + 1)
+}
+
+/// Reports every key of a mapping that its struct does not have (serde skips them), walking
+/// the plain YAML tree along the raw structs.
+fn unknown_keys(node: &S<Node>, shape: Shape, path: &str, file: &str, out: &mut Vec<ModelError>) {
+    let join = |k: &str| {
+        if path.is_empty() {
+            k.to_owned()
+        } else {
+            format!("{path}.{k}")
+        }
+    };
+    match (shape, &node.value) {
+        (Shape::Struct(ty), Node::Map(entries)) => {
+            for (k, v) in entries {
+                let name = k.value.0.as_str();
+                if ty.keys().contains(&name) {
+                    unknown_keys(v, ty.child(name), &join(name), file, out);
+                } else if out.len() < MAX_ERRORS {
+                    let keys = ty.keys();
+                    let expected = match keys {
+                        [one] => format!("expected `{one}`"),
+                        _ => format!("expected one of {}", validate::list(keys)),
+                    };
+                    out.push(ModelError::new(
+                        file,
+                        validate::loc_of(k),
+                        join(name),
+                        format!("unknown key `{name}`; {expected}"),
+                    ));
+                }
+            }
+        }
+        (Shape::Names(ty), Node::Map(entries)) => {
+            for (k, v) in entries {
+                unknown_keys(v, Shape::Struct(ty), &join(&k.value.0), file, out);
+            }
+        }
+        (Shape::List(ty), Node::Seq(items)) => {
+            for (i, x) in items.iter().enumerate() {
+                unknown_keys(x, Shape::Struct(ty), &format!("{path}[{i}]"), file, out);
+            }
+        }
+        _ => {}
     }
 }
 
@@ -224,11 +404,6 @@ fn rephrase(core: &str, found: &str) -> (String, Option<String>) {
         let name = between(rest);
         let shown = name.clone().unwrap_or_else(|| rest.to_owned());
         return (format!("missing key `{shown}`; it is required here"), name);
-    }
-    if let Some(rest) = core.strip_prefix("unknown field ") {
-        let msg = rest.replacen(", expected", "; expected", 1);
-        let msg = msg.replace("there are no fields", "no keys are allowed here");
-        return (format!("unknown key {msg}"), None);
     }
     if let Some(rest) = core.strip_prefix("duplicate mapping key: ") {
         let name = rest

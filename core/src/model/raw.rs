@@ -1,6 +1,10 @@
 //! The YAML language as serde types: what the file literally says, with the location of every
-//! node that validation may complain about. Nothing here is checked beyond YAML syntax, key
-//! names and scalar types; [`super::validate`] turns these into a [`super::Model`].
+//! node that validation may complain about. Nothing here is checked beyond YAML syntax and
+//! scalar types; [`super::validate`] turns these into a [`super::Model`].
+//!
+//! Unknown keys do not stop the parse (serde skips them): [`Ty`] names the struct each mapping
+//! of the file is read into, so that the loader reports every unknown key at once, with its
+//! location, and still validates the rest of the file.
 //!
 //! Enumerations (`kind:`, `function:`, `structure:` ...) are read as located strings and
 //! checked by hand: serde-saphyr loses locations inside untagged and internally tagged enums,
@@ -56,7 +60,6 @@ impl<'de, V: Deserialize<'de>> Deserialize<'de> for RawMap<V> {
 
 /// The whole file.
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawModel {
     pub name: S<String>,
     pub description: S<String>,
@@ -73,7 +76,6 @@ pub(crate) struct RawModel {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawSensor {
     pub body: S<String>,
     pub kind: S<String>,
@@ -81,13 +83,11 @@ pub(crate) struct RawSensor {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawReferenceFilter {
     pub bandwidth: S<f64>,
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawEstimator {
     pub kind: Option<S<String>>,
     pub bandwidth: Option<S<f64>>,
@@ -95,7 +95,6 @@ pub(crate) struct RawEstimator {
 
 /// `{ value: x, unit }` or `{ nominal: x, range: [lo, hi], unit }`.
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawParameter {
     pub value: Option<S<f64>>,
     pub nominal: Option<S<f64>>,
@@ -104,7 +103,6 @@ pub(crate) struct RawParameter {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawTrain {
     pub bodies: S<Vec<S<RawBody>>>,
     #[serde(default)]
@@ -114,7 +112,6 @@ pub(crate) struct RawTrain {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawBody {
     pub name: S<String>,
     pub inertia: ExprText,
@@ -123,7 +120,6 @@ pub(crate) struct RawBody {
 
 /// Every coupling kind's fields; which ones are required or allowed depends on `kind`.
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawCoupling {
     pub kind: S<String>,
     pub from: S<String>,
@@ -135,7 +131,6 @@ pub(crate) struct RawCoupling {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawEquations {
     pub coordinates: S<Vec<S<String>>>,
     pub input: S<String>,
@@ -144,7 +139,6 @@ pub(crate) struct RawEquations {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawNormalForm {
     pub order: S<i64>,
     pub theta_f: S<Vec<ExprText>>,
@@ -152,7 +146,6 @@ pub(crate) struct RawNormalForm {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawDisturbance {
     pub bound: Option<S<f64>>,
     pub torque: Option<S<f64>>,
@@ -161,14 +154,12 @@ pub(crate) struct RawDisturbance {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawTorque {
     pub torque: S<f64>,
     pub at: Option<S<String>>,
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawController {
     pub bandwidth: Option<S<f64>>,
     pub surface: Option<S<RawSurface>>,
@@ -184,14 +175,12 @@ pub(crate) struct RawController {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawSurface {
     pub poles: Option<S<Vec<S<f64>>>>,
     pub coefficients: Option<S<Vec<S<f64>>>>,
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawSwitching {
     pub gain: Option<S<f64>>,
     pub margin: Option<S<f64>>,
@@ -200,7 +189,6 @@ pub(crate) struct RawSwitching {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawAdaptation {
     pub structure: Option<S<String>>,
     pub gain: Option<S<RawGain>>,
@@ -287,7 +275,6 @@ impl<'de> Deserialize<'de> for RawGainRow {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawScenario {
     pub duration: S<f64>,
     pub step: Option<S<f64>>,
@@ -312,7 +299,6 @@ pub(crate) struct RawScenario {
 
 /// `expect: { max_error: 0.01, after: 2 }` or `expect: { diverges: true }`.
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawExpect {
     pub max_error: Option<S<f64>>,
     pub after: Option<S<f64>>,
@@ -324,7 +310,6 @@ pub(crate) type RawSteps = Vec<S<Vec<S<f64>>>>;
 
 /// Every reference kind's fields; which ones are required or allowed depends on `kind`.
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawReference {
     pub kind: S<String>,
     pub amplitude: Option<S<f64>>,
@@ -340,7 +325,6 @@ pub(crate) struct RawReference {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawNoise {
     pub kind: Option<S<String>>,
     pub bound: S<f64>,
@@ -349,17 +333,144 @@ pub(crate) struct RawNoise {
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawBacklash {
     pub coupling: S<i64>,
     pub width: S<f64>,
 }
 
 #[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawCoulomb {
     pub body: S<String>,
     pub torque: S<f64>,
+}
+
+/// The raw structs a mapping of the file can be read into, for the unknown-key check: each
+/// knows its keys (serde's own field list) and the shape of the value under each key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Ty {
+    Model,
+    Parameter,
+    Train,
+    Body,
+    Coupling,
+    Equations,
+    NormalForm,
+    Disturbance,
+    Torque,
+    Controller,
+    Surface,
+    Switching,
+    Adaptation,
+    Estimator,
+    ReferenceFilter,
+    Sensor,
+    Scenario,
+    Reference,
+    Noise,
+    Backlash,
+    Coulomb,
+    Expect,
+}
+
+/// What the value under a key is read into.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Shape {
+    /// One struct (a mapping with fixed keys).
+    Struct(Ty),
+    /// A mapping from names (`parameters:`, `scenarios:`) to structs.
+    Names(Ty),
+    /// A list of structs.
+    List(Ty),
+    /// A scalar, a list of numbers or a mapping with free keys (`truth:`, `initial:`).
+    Leaf,
+}
+
+impl Ty {
+    /// The keys the struct accepts, as serde reads them.
+    pub(crate) fn keys(self) -> &'static [&'static str] {
+        match self {
+            Ty::Model => fields::<RawModel>(),
+            Ty::Parameter => fields::<RawParameter>(),
+            Ty::Train => fields::<RawTrain>(),
+            Ty::Body => fields::<RawBody>(),
+            Ty::Coupling => fields::<RawCoupling>(),
+            Ty::Equations => fields::<RawEquations>(),
+            Ty::NormalForm => fields::<RawNormalForm>(),
+            Ty::Disturbance => fields::<RawDisturbance>(),
+            Ty::Torque => fields::<RawTorque>(),
+            Ty::Controller => fields::<RawController>(),
+            Ty::Surface => fields::<RawSurface>(),
+            Ty::Switching => fields::<RawSwitching>(),
+            Ty::Adaptation => fields::<RawAdaptation>(),
+            Ty::Estimator => fields::<RawEstimator>(),
+            Ty::ReferenceFilter => fields::<RawReferenceFilter>(),
+            Ty::Sensor => fields::<RawSensor>(),
+            Ty::Scenario => fields::<RawScenario>(),
+            Ty::Reference => fields::<RawReference>(),
+            Ty::Noise => fields::<RawNoise>(),
+            Ty::Backlash => fields::<RawBacklash>(),
+            Ty::Coulomb => fields::<RawCoulomb>(),
+            Ty::Expect => fields::<RawExpect>(),
+        }
+    }
+
+    /// The shape of the value under `key` (one of [`Ty::keys`]).
+    pub(crate) fn child(self, key: &str) -> Shape {
+        use Shape::{List, Names, Struct};
+        match (self, key) {
+            (Ty::Model, "parameters") => Names(Ty::Parameter),
+            (Ty::Model, "train") => Struct(Ty::Train),
+            (Ty::Model, "equations") => Struct(Ty::Equations),
+            (Ty::Model, "normal_form") => Struct(Ty::NormalForm),
+            (Ty::Model, "disturbance") => Struct(Ty::Disturbance),
+            (Ty::Model, "controller") => Struct(Ty::Controller),
+            (Ty::Model, "sensors") => List(Ty::Sensor),
+            (Ty::Model, "scenarios") => Names(Ty::Scenario),
+            (Ty::Train, "bodies") => List(Ty::Body),
+            (Ty::Train, "couplings") => List(Ty::Coupling),
+            (Ty::Disturbance, "torques") => List(Ty::Torque),
+            (Ty::Controller, "surface") => Struct(Ty::Surface),
+            (Ty::Controller, "switching") => Struct(Ty::Switching),
+            (Ty::Controller, "adaptation") => Struct(Ty::Adaptation),
+            (Ty::Controller, "estimator") => Struct(Ty::Estimator),
+            (Ty::Controller, "reference_filter") => Struct(Ty::ReferenceFilter),
+            (Ty::Scenario, "reference") => Struct(Ty::Reference),
+            (Ty::Scenario, "noise" | "measurement_noise" | "jitter") => Struct(Ty::Noise),
+            (Ty::Scenario, "backlash") => List(Ty::Backlash),
+            (Ty::Scenario, "coulomb") => List(Ty::Coulomb),
+            (Ty::Scenario, "expect") => Struct(Ty::Expect),
+            _ => Shape::Leaf,
+        }
+    }
+}
+
+/// The field names serde's derive gives a struct (it passes them to `deserialize_struct`, where
+/// a probe deserializer records them).
+fn fields<'de, T: Deserialize<'de>>() -> &'static [&'static str] {
+    struct Probe<'a>(&'a std::cell::Cell<&'static [&'static str]>);
+    impl<'de> Deserializer<'de> for Probe<'_> {
+        type Error = de::value::Error;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Self::Error> {
+            Err(de::Error::custom("not a struct"))
+        }
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Self::Error> {
+            self.0.set(fields);
+            Err(de::Error::custom("probed"))
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf
+            option unit unit_struct newtype_struct seq tuple tuple_struct map enum identifier
+            ignored_any
+        }
+    }
+    let cell = std::cell::Cell::new(&[][..]);
+    let _ = T::deserialize(Probe(&cell));
+    cell.get()
 }
 
 /// Any YAML node, kept only to find the key path of a location (for messages of serde errors,

@@ -1,6 +1,8 @@
 //! `controller:`: sliding surface, switching term, adaptive law and sample time.
 
-use super::{Ctx, Rule, loc_of, located, spanned_like};
+use super::{Ctx, Rule, loc_of, located, show, spanned_like};
+use crate::control::hurwitz_problem;
+use crate::model::MAX_RATE;
 use crate::model::names::is_ident;
 use crate::model::raw::*;
 use crate::model::types::*;
@@ -209,6 +211,17 @@ impl Ctx<'_> {
         match (&c.bandwidth, &c.surface) {
             (Some(b), None) => {
                 let b = self.num(b, "controller.bandwidth", Rule::Positive)?;
+                if b.value > MAX_RATE {
+                    self.err(
+                        b.loc,
+                        "controller.bandwidth",
+                        format!(
+                            "the bandwidth {} rad/s is out of range: at most {MAX_RATE:e} rad/s",
+                            show(b.value)
+                        ),
+                    );
+                    return None;
+                }
                 Some(Located {
                     value: Surface::Bandwidth(b.value),
                     loc: b.loc,
@@ -276,8 +289,34 @@ impl Ctx<'_> {
             );
             return None;
         }
-        Some(Located {
-            value: make(v?),
+        let v = v?;
+        let mut ok = true;
+        if which == "poles" {
+            for (i, (p, raw)) in v.iter().zip(&values.value).enumerate() {
+                let why = if *p >= 0.0 {
+                    format!(
+                        "pole {} is not in the open left half-plane; every pole must be negative \
+                         (give complex poles as coefficients)",
+                        show(*p)
+                    )
+                } else if *p < -MAX_RATE {
+                    format!(
+                        "pole {} is out of range: a surface pole is at most {MAX_RATE:e} rad/s \
+                         in magnitude",
+                        show(*p)
+                    )
+                } else {
+                    continue;
+                };
+                self.err(loc_of(raw), format!("{k}[{i}]"), why);
+                ok = false;
+            }
+        } else if let Some(why) = hurwitz_problem(&v) {
+            self.err(loc_of(values), &k, why);
+            ok = false;
+        }
+        ok.then(|| Located {
+            value: make(v),
             loc: loc_of(s),
         })
     }

@@ -64,7 +64,7 @@ pub(crate) struct Ctx<'a> {
     has_sensors: bool,
 }
 
-fn list(names: impl IntoIterator<Item = impl AsRef<str>>) -> String {
+pub(crate) fn list(names: impl IntoIterator<Item = impl AsRef<str>>) -> String {
     let v: Vec<String> = names
         .into_iter()
         .map(|n| format!("`{}`", n.as_ref()))
@@ -81,11 +81,15 @@ fn keyword_list<T: KeywordSet>() -> String {
     list(T::ALL.iter().map(|k| k.keyword()))
 }
 
+/// A number for messages, as it could be written in the file.
 fn show(x: f64) -> String {
     if x.is_nan() {
         ".nan".to_owned()
     } else if x.is_infinite() {
         if x > 0.0 { ".inf" } else { "-.inf" }.to_owned()
+    } else if x != 0.0 && !(1e-6..1e15).contains(&x.abs()) {
+        // `{}` would print every digit of 1e200 or 1e-300.
+        format!("{x:e}")
     } else {
         format!("{x}")
     }

@@ -1,0 +1,214 @@
+//! Every error of a model is reported at once: several unknown keys, several wrong scalars, and
+//! the semantic errors of the rest of the file alongside them, each at its own location.
+#![allow(clippy::unwrap_used)]
+
+use gearforge_core::model::load_str;
+
+#[path = "model_bad/table.rs"]
+#[allow(dead_code)]
+mod table;
+
+use table::*;
+
+/// The errors of `yaml`, one displayed line each.
+fn errors(yaml: &str) -> Vec<String> {
+    match load_str(yaml, "bad.yaml") {
+        Ok(_) => panic!("loaded but should not:\n{yaml}"),
+        Err(e) => e.iter().map(ToString::to_string).collect(),
+    }
+}
+
+#[test]
+fn every_unknown_key_is_reported() {
+    let yaml = edit(
+        &edit(
+            &edit(NF, "description: d", "description: d\ncolour: red"),
+            "{ gain: 1 }, adaptation",
+            "{ gain: 1, shade: 2 }, adaptation",
+        ),
+        "a: { nominal: 1,",
+        "a: { nominal: 1, hue: 3,",
+    );
+    assert_eq!(
+        errors(&yaml),
+        [
+            "bad.yaml:3:1: colour: unknown key `colour`; expected one of `name`, `description`, \
+             `parameters`, `train`, `equations`, `normal_form`, `disturbance`, `controller`, \
+             `sensors`, `scenarios`",
+            "bad.yaml:5:20: parameters.a.hue: unknown key `hue`; expected one of `value`, \
+             `nominal`, `range`, `unit`",
+            "bad.yaml:8:68: controller.switching.shade: unknown key `shade`; expected one of \
+             `gain`, `margin`, `function`, `width`",
+        ]
+    );
+}
+
+#[test]
+fn an_unknown_key_does_not_hide_a_semantic_error() {
+    let yaml = edit(
+        &edit(TRAIN, "name: m", "name: m\ncolour: red"),
+        "surface: { poles: [-1, -1, -1] }",
+        "surface: { coefficients: [1, 1, 0.5] }",
+    );
+    assert_eq!(
+        errors(&yaml),
+        [
+            "bad.yaml:2:1: colour: unknown key `colour`; expected one of `name`, `description`, \
+             `parameters`, `train`, `equations`, `normal_form`, `disturbance`, `controller`, \
+             `sensors`, `scenarios`",
+            "bad.yaml:17:40: controller.surface.coefficients: p(lambda) is not Hurwitz: its \
+             roots are -0.803761, 0.151880-1.105026i, 0.151880+1.105026i; every root must have \
+             a negative real part",
+        ]
+    );
+    // Misspelling a required key reports both the unknown and the missing key.
+    let yaml = edit(NF, "sample_time:", "sample_tme:");
+    assert_eq!(
+        errors(&yaml),
+        [
+            "bad.yaml:7:13: controller.sample_time: missing key `sample_time`; it is required \
+             here",
+            "bad.yaml:7:95: controller.sample_tme: unknown key `sample_tme`; expected one of \
+             `bandwidth`, `surface`, `switching`, `adaptation`, `sample_time`, \
+             `actuator_limit`, `fault_output`, `saturation_fault_after`, `estimator`, \
+             `reference_filter`, `zeros`",
+        ]
+    );
+}
+
+#[test]
+fn every_wrong_number_is_reported_once() {
+    // Two on one line (the first replaced by a longer placeholder must not shift the second),
+    // one on another line, and a semantic error elsewhere: nothing follows from the wrong
+    // numbers themselves (the sample time is used by the scenario's checks).
+    let yaml = edit(
+        &edit(
+            &edit(
+                NF,
+                "{ gain: 1 }, adaptation",
+                "{ gain: x, width: yy }, adaptation",
+            ),
+            "bound: 0.1",
+            "bound: lots",
+        ),
+        "range: [0, 2]",
+        "range: [3, 2]",
+    );
+    let yaml = format!(
+        "{}scenarios:\n  s: {{ duration: 1, step: 0.0001, reference: {{ kind: sine, amplitude: 1, \
+         frequency: 1 }} }}\n",
+        edit(&yaml, "sample_time: 0.001", "sample_time: fast")
+    );
+    assert_eq!(
+        errors(&yaml),
+        [
+            "bad.yaml:4:27: parameters.a.range: the range is empty: lo = 3 > hi = 2; write \
+             `[lo, hi]` with lo <= hi",
+            "bad.yaml:6:23: disturbance.bound: expected a number, found `lots`",
+            "bad.yaml:7:65: controller.switching.gain: expected a number, found `x`",
+            "bad.yaml:7:75: controller.switching.width: expected a number, found `yy`",
+            "bad.yaml:7:119: controller.sample_time: expected a number, found `fast`",
+        ]
+    );
+}
+
+#[test]
+fn wrong_whole_numbers_are_all_reported() {
+    let yaml = format!(
+        "{}scenarios:\n  s: {{ duration: 1, reference: {{ kind: sine, amplitude: 1, frequency: 1 \
+         }}, noise: {{ bound: 0.1, seed: many }} }}\n",
+        edit(NF, "order: 1", "order: one")
+    );
+    assert_eq!(
+        errors(&yaml),
+        [
+            "bad.yaml:5:23: normal_form.order: expected a whole number, found `one`",
+            "bad.yaml:9:103: scenarios.s.noise.seed: expected a whole number, found `many`",
+        ]
+    );
+}
+
+/// An unknown key `zz` in every kind of mapping of the language is reported (the table of raw
+/// structs the loader walks is complete).
+#[test]
+fn unknown_keys_are_found_in_every_section() {
+    let yaml = "\
+name: m
+description: d
+zz: 0
+parameters:
+  J1: { value: 1, zz: 0 }
+train:
+  bodies: [{ name: w1, inertia: J1, zz: 0 }]
+  couplings: [{ kind: shaft, from: w1, to: w2, stiffness: J1, zz: 0 }]
+  input: w1
+  output: w1
+  zz: 0
+equations: { coordinates: [x], input: u, output: x, equations: [\"x'' = u\"], zz: 0 }
+normal_form: { order: 1, theta_f: [J1], theta_g: 1, zz: 0 }
+disturbance: { torques: [{ torque: 1, zz: 0 }], zz: 0 }
+sensors: [{ body: w1, kind: angle, zz: 0 }]
+controller:
+  surface: { poles: [-1], zz: 0 }
+  switching: { gain: 1, zz: 0 }
+  adaptation: { gain: 1, initial: { zz: 0 }, zz: 0 }
+  estimator: { bandwidth: 1, zz: 0 }
+  reference_filter: { bandwidth: 1, zz: 0 }
+  sample_time: 0.001
+  zz: 0
+scenarios:
+  s:
+    duration: 1
+    reference: { kind: sine, amplitude: 1, frequency: 1, zz: 0 }
+    truth: { zz: 0 }
+    noise: { bound: 0, zz: 0 }
+    measurement_noise: { bound: 0, zz: 0 }
+    jitter: { bound: 0, zz: 0 }
+    backlash: [{ coupling: 0, width: 0, zz: 0 }]
+    coulomb: [{ body: w1, torque: 0, zz: 0 }]
+    expect: { max_error: 1, zz: 0 }
+    zz: 0
+";
+    let unknown: Vec<String> = load_str(yaml, "bad.yaml")
+        .unwrap_err()
+        .iter()
+        .filter(|e| e.message.starts_with("unknown key `zz`"))
+        .map(|e| e.key.clone())
+        .collect();
+    assert_eq!(
+        unknown,
+        [
+            "zz",
+            "parameters.J1.zz",
+            "train.bodies[0].zz",
+            "train.couplings[0].zz",
+            "train.zz",
+            "equations.zz",
+            "normal_form.zz",
+            "disturbance.torques[0].zz",
+            "disturbance.zz",
+            "sensors[0].zz",
+            "controller.surface.zz",
+            "controller.switching.zz",
+            "controller.adaptation.zz",
+            "controller.estimator.zz",
+            "controller.reference_filter.zz",
+            "controller.zz",
+            "scenarios.s.reference.zz",
+            "scenarios.s.noise.zz",
+            "scenarios.s.measurement_noise.zz",
+            "scenarios.s.jitter.zz",
+            "scenarios.s.backlash[0].zz",
+            "scenarios.s.coulomb[0].zz",
+            "scenarios.s.expect.zz",
+            "scenarios.s.zz",
+        ]
+    );
+}
+
+#[test]
+fn the_number_of_listed_unknown_keys_is_bounded() {
+    let keys: String = (0..500).map(|i| format!("k{i}: 0\n")).collect();
+    let errs = load_str(&format!("{NF}{keys}"), "bad.yaml").unwrap_err();
+    assert_eq!(errs.len(), 100, "{errs}");
+}
