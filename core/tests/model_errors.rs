@@ -212,3 +212,35 @@ fn the_number_of_listed_unknown_keys_is_bounded() {
     let errs = load_str(&format!("{NF}{keys}"), "bad.yaml").unwrap_err();
     assert_eq!(errs.len(), 100, "{errs}");
 }
+
+#[test]
+fn each_parser_limit_is_named() {
+    let two = format!("{NF}---\n{NF}");
+    assert_eq!(
+        load_str(&two, "bad.yaml").unwrap_err().to_string(),
+        "bad.yaml:8:1: a model file holds one YAML document; this is the start of a second one \
+         (`---` or `...`): split the file or remove it"
+    );
+    let nodes = format!("{NF}bomb: [{}]\n", vec!["0"; 150_000].join(","));
+    assert_eq!(
+        load_str(&nodes, "bad.yaml").unwrap_err().to_string(),
+        "bad.yaml:8:199916: refused: the file has more than 100000 YAML nodes; a model has a few \
+         hundred"
+    );
+    let deep = format!("{NF}bomb: {}{}\n", "[".repeat(70), "]".repeat(70));
+    assert_eq!(
+        load_str(&deep, "bad.yaml").unwrap_err().to_string(),
+        "bad.yaml:8:70: refused: the file nests collections deeper than 64 levels; a model nests \
+         a few"
+    );
+}
+
+#[test]
+fn a_long_comment_block_is_accepted() {
+    let comments: String = (0..2000).map(|i| format!("  # note {i}\n")).collect();
+    let long = edit(TRAIN, "train:\n", &format!("train:\n{comments}"));
+    load_str(&long, "long.yaml").unwrap();
+    // Comments count towards nothing but the file size.
+    let comments: String = (0..60_000).map(|i| format!("# {i}\n")).collect();
+    load_str(&format!("{comments}{NF}{comments}"), "long.yaml").unwrap();
+}

@@ -40,8 +40,9 @@
 //! # Resource limits
 //!
 //! The parser refuses alias-expanded documents larger than a small budget (a "billion laughs"
-//! file is refused in microseconds), documents nested deeper than 64 levels and more than one
-//! YAML document per file.
+//! file is refused in microseconds), files of more than 200,000 YAML events or 100,000 nodes,
+//! documents nested deeper than 64 levels and more than one YAML document per file; each with
+//! a message naming the limit. Comments are not counted.
 //!
 //! # Every error at once
 //!
@@ -342,21 +343,23 @@ impl Model {
 /// variant used only to find the key path of an error).
 fn options(for_paths: bool) -> Options {
     let mut budget = Budget::default();
-    budget.max_events = 200_000;
-    budget.max_aliases = 1_000;
-    budget.max_anchors = 1_000;
-    budget.max_nodes = 100_000;
-    budget.max_depth = 64;
+    budget.max_events = MAX_EVENTS;
+    budget.max_aliases = MAX_ANCHORS;
+    budget.max_anchors = MAX_ANCHORS;
+    budget.max_nodes = MAX_NODES;
+    budget.max_depth = MAX_DEPTH;
     budget.max_documents = 1;
     budget.max_total_scalar_bytes = MAX_FILE_BYTES as usize;
     budget.max_recorded_anchor_events = 20_000;
     budget.max_recorded_anchor_bytes = 1024 * 1024;
     let mut o = Options::default();
     o.budget = Some(budget);
-    o.alias_limits.max_total_replayed_events = 20_000;
+    o.alias_limits.max_total_replayed_events = MAX_REPLAYED_EVENTS;
     o.alias_limits.max_replay_stack_depth = 16;
     o.alias_limits.max_alias_expansions_per_anchor = 1_000;
     o.non_finite_float_policy = NonFiniteFloatPolicy::PassThrough;
+    // Comments are read and checked as YAML, but not kept: a long comment block is no cost.
+    o.emit_comments = false;
     if for_paths {
         o.duplicate_keys = DuplicateKeyPolicy::PassThrough;
     }
@@ -383,13 +386,78 @@ fn yaml_error(e: &serde_saphyr::Error, text: &str, file: &str) -> ModelError {
         .filter_map(|p| first.find(p))
         .min()
         .map_or(first, |i| &first[..i]);
-    let (message, missing) = rephrase(core, &scalar_at(text, loc));
+    let (message, missing) = match limit_message(e) {
+        Some(m) => (m, None),
+        None => rephrase(core, &scalar_at(text, loc)),
+    };
     let key = if loc.line > 0 {
         key_path(text, loc, missing.as_deref())
     } else {
         String::new()
     };
     ModelError::new(file, loc, key, message)
+}
+
+/// The loader's limits (see [`options`]), as many as a model file of a few KiB never comes
+/// near.
+const MAX_EVENTS: usize = 200_000;
+const MAX_NODES: usize = 100_000;
+const MAX_DEPTH: usize = 64;
+const MAX_ANCHORS: usize = 1_000;
+const MAX_REPLAYED_EVENTS: usize = 20_000;
+
+/// Which of the parser's limits a file breached, in words, if it breached one.
+fn limit_message(e: &serde_saphyr::Error) -> Option<String> {
+    use serde_saphyr::Error as E;
+    use serde_saphyr::budget::BudgetBreach as B;
+    let mut e = e;
+    while let E::AliasError { error, .. } | E::WithSnippet { error, .. } = e {
+        e = error;
+    }
+    let aliases = || {
+        format!(
+            "refused: the aliases (`*name`) expand to more than {MAX_REPLAYED_EVENTS} YAML \
+             events; a model needs no large alias expansions"
+        )
+    };
+    Some(match e {
+        E::Budget { breach, .. } => match breach {
+            B::Documents { .. } => "a model file holds one YAML document; this is the start of \
+                                    a second one (`---` or `...`): split the file or remove it"
+                .to_owned(),
+            B::Events { .. } => format!(
+                "refused: the file has more than {MAX_EVENTS} YAML events (values, keys, \
+                 collections); a model has a few hundred"
+            ),
+            B::Nodes { .. } => format!(
+                "refused: the file has more than {MAX_NODES} YAML nodes; a model has a few \
+                 hundred"
+            ),
+            B::Depth { .. } => format!(
+                "refused: the file nests collections deeper than {MAX_DEPTH} levels; a model \
+                 nests a few"
+            ),
+            B::Aliases { .. } | B::Anchors { .. } | B::AliasAnchorRatio { .. } => format!(
+                "refused: the file has more than {MAX_ANCHORS} anchors (`&name`) or aliases \
+                 (`*name`), or many more aliases than anchors; a model needs few"
+            ),
+            B::RecordedAnchorEvents { .. } | B::RecordedAnchorBytes { .. } => {
+                "refused: the anchored (`&name`) collections are too large to be reused; a \
+                 model needs no large anchors"
+                    .to_owned()
+            }
+            B::ScalarBytes { .. } => format!(
+                "refused: the text of the values totals more than {} KiB",
+                MAX_FILE_BYTES / 1024
+            ),
+            other => format!("refused: the file exceeds a limit of the YAML parser ({other:?})"),
+        },
+        E::AliasReplayLimitExceeded { .. }
+        | E::AliasExpansionLimitExceeded { .. }
+        | E::AliasReplayStackDepthExceeded { .. }
+        | E::AliasReplayCounterOverflow { .. } => aliases(),
+        _ => return None,
+    })
 }
 
 /// Rewords serde-saphyr messages in the model's terms; returns the message and, for a missing
@@ -430,15 +498,6 @@ fn rephrase(core: &str, found: &str) -> (String, Option<String>) {
     }
     if core == "invalid floating point" || core == "invalid f64" || core == "invalid f32" {
         return (format!("expected a number{found}"), None);
-    }
-    if core.contains("alias replay") || core.contains("budget") || core.contains("limit exceeded") {
-        return (
-            format!(
-                "refused: the document expands beyond the loader's budget ({core}); a model \
-                 needs no large alias expansions"
-            ),
-            None,
-        );
     }
     let expected = [
         (
