@@ -244,3 +244,21 @@ fn a_long_comment_block_is_accepted() {
     let comments: String = (0..60_000).map(|i| format!("# {i}\n")).collect();
     load_str(&format!("{comments}{NF}{comments}"), "long.yaml").unwrap();
 }
+
+#[test]
+fn a_scenario_name_over_64_characters_is_refused_at_the_name() {
+    let name = "s".repeat(65);
+    let yaml = format!(
+        "{NF}scenarios:\n  {name}: {{ duration: 1, reference: {{ kind: sine, amplitude: 1, \
+         frequency: 1 }} }}\n"
+    );
+    assert_eq!(
+        errors(&yaml),
+        [format!(
+            "bad.yaml:9:3: scenarios.{name}: `{name}` is too long (65 characters); a name in \
+             generated code has at most 64 characters"
+        )]
+    );
+    let name = "s".repeat(64);
+    load_str(&yaml.replace(&"s".repeat(65), &name), "ok.yaml").unwrap();
+}

@@ -208,7 +208,7 @@ pub(crate) fn symbol_name_problem(name: &str) -> Option<String> {
     symbol_problem(name)
 }
 
-fn length_problem(name: &str) -> Option<String> {
+pub(crate) fn length_problem(name: &str) -> Option<String> {
     let n = name.chars().count();
     (n > MAX_NAME_LEN).then(|| {
         format!(

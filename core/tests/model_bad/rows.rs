@@ -126,6 +126,28 @@ pub(crate) fn rows_a() -> Vec<Row> {
             "the range is empty: lo = 2 > hi = 0",
         ),
         row(
+            "range too wide to sample",
+            edit(NF, "[0, 2]", "[-1.7e308, 1.7e308]"),
+            (4, "[-1.7e308"),
+            "parameters.a.range",
+            "the range [-1.7e308, 1.7e308] is too wide: hi - lo overflows a double, so the values \
+             a sweep samples over it cannot be represented; narrow the range",
+        ),
+        row(
+            "surface pole out of range",
+            edit(TRAIN, "poles: [-1, -1, -1]", "poles: [-1, -1e200, -1]"),
+            (16, "-1e200"),
+            "controller.surface.poles[1]",
+            "pole -1e200 is out of range: a surface pole is at most 1e9 rad/s in magnitude",
+        ),
+        row(
+            "bandwidth out of range",
+            edit(TRAIN, "surface: { poles: [-1, -1, -1] }", "bandwidth: 2e9"),
+            (16, "2e9"),
+            "controller.bandwidth",
+            "the bandwidth 2000000000 rad/s is out of range: at most 1e9 rad/s",
+        ),
+        row(
             "nominal outside range",
             edit(NF, "nominal: 1", "nominal: 3"),
             (4, "3,"),

@@ -8,7 +8,7 @@
 
 use super::error::ModelError;
 use super::keywords::KeywordSet;
-use super::names::{is_ident, prefix_problem, symbol_name_problem};
+use super::names::{is_ident, length_problem, prefix_problem, symbol_name_problem};
 use super::raw::*;
 use super::types::*;
 use crate::expr::{Expr, Interval};
@@ -461,6 +461,10 @@ impl<'a> Ctx<'a> {
                         k.value
                     ),
                 );
+                scenarios_ok = false;
+            } else if let Some(p) = length_problem(&k.value) {
+                // A scenario name becomes file names (`run` writes `<name>.csv`).
+                self.err(loc_of(k), &key, p);
                 scenarios_ok = false;
             }
             match self.scenario(k, v, &key, plant.as_ref(), order, spec) {

@@ -98,6 +98,19 @@ impl Ctx<'_> {
             );
             return None;
         }
+        if !(hi.value - lo.value).is_finite() {
+            self.err(
+                loc_of(range),
+                &rkey,
+                format!(
+                    "the range [{}, {}] is too wide: hi - lo overflows a double, so the values a \
+                     sweep samples over it cannot be represented; narrow the range",
+                    show(lo.value),
+                    show(hi.value)
+                ),
+            );
+            return None;
+        }
         if n.value < lo.value || n.value > hi.value {
             self.err(
                 n.loc,
