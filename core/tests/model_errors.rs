@@ -262,3 +262,41 @@ fn a_scenario_name_over_64_characters_is_refused_at_the_name() {
     let name = "s".repeat(64);
     load_str(&yaml.replace(&"s".repeat(65), &name), "ok.yaml").unwrap();
 }
+
+/// TRAIN with a third body and the couplings `couplings` (one list entry per line).
+fn three_bodies(couplings: &str) -> String {
+    edit(
+        &edit(
+            &edit(TRAIN, "  k: {", "  J3: { value: 3 }\n  k: {"),
+            "    - { name: w2, inertia: J2 }\n",
+            "    - { name: w2, inertia: J2 }\n    - { name: w3, inertia: J3 }\n",
+        ),
+        "    - { kind: shaft, from: w1, to: w2, stiffness: k }\n",
+        couplings,
+    )
+}
+
+#[test]
+fn a_cycle_of_couplings_is_refused_as_a_cycle() {
+    let yaml = three_bodies(
+        "    - { kind: shaft, from: w1, to: w2, stiffness: k }\n    \
+         - { kind: shaft, from: w2, to: w3, stiffness: k }\n    \
+         - { kind: shaft, from: w3, to: w1, stiffness: k }\n",
+    );
+    assert_eq!(
+        errors(&yaml),
+        [
+            "bad.yaml:16:7: train.couplings[2]: the couplings form a cycle: w3 -> w1 -> w2 -> w3; \
+          a train is a chain with the input at one end, so remove one of the couplings of the \
+          cycle"
+        ]
+    );
+    // Two couplings between the same bodies act in parallel: no cycle.
+    let yaml = three_bodies(
+        "    - { kind: shaft, from: w1, to: w2, stiffness: k }\n    \
+         - { kind: shaft, from: w2, to: w3, stiffness: k }\n    \
+         - { kind: shaft, from: w3, to: w2, stiffness: k }\n",
+    );
+    let yaml = edit(&yaml, "poles: [-1, -1, -1]", "poles: [-1, -1, -1, -1, -1]");
+    load_str(&yaml, "parallel.yaml").unwrap();
+}

@@ -5,6 +5,55 @@ use crate::expr::Interval;
 use crate::model::raw::*;
 use crate::model::types::*;
 
+/// The first coupling (by index) that closes a cycle through three or more bodies, and the
+/// cycle as bodies from its `from` end back to it. Couplings between the same two bodies are
+/// parallel, not a cycle.
+fn first_cycle(edges: &[(usize, usize)]) -> Option<(usize, Vec<usize>)> {
+    let mut seen: Vec<(usize, usize)> = Vec::new();
+    for (i, &(a, b)) in edges.iter().enumerate() {
+        if seen
+            .iter()
+            .any(|&(x, y)| (x, y) == (a, b) || (x, y) == (b, a))
+        {
+            continue;
+        }
+        if let Some(path) = path_between(&seen, b, a) {
+            let mut cycle = vec![a];
+            cycle.extend(path);
+            return Some((i, cycle));
+        }
+        seen.push((a, b));
+    }
+    None
+}
+
+/// The bodies from `from` to `to` along `edges` (a forest), both ends included.
+fn path_between(edges: &[(usize, usize)], from: usize, to: usize) -> Option<Vec<usize>> {
+    let mut parent: std::collections::BTreeMap<usize, usize> = [(from, from)].into();
+    let mut queue = std::collections::VecDeque::from([from]);
+    while let Some(n) = queue.pop_front() {
+        if n == to {
+            let mut path = vec![to];
+            let mut at = to;
+            while at != from {
+                at = parent[&at];
+                path.push(at);
+            }
+            path.reverse();
+            return Some(path);
+        }
+        for &(x, y) in edges {
+            for (p, q) in [(x, y), (y, x)] {
+                if p == n && !parent.contains_key(&q) {
+                    parent.insert(q, n);
+                    queue.push_back(q);
+                }
+            }
+        }
+    }
+    None
+}
+
 impl Ctx<'_> {
     pub(super) fn train(&mut self, raw: &S<RawTrain>) -> Option<Train> {
         let t = &raw.value;
@@ -123,6 +172,19 @@ impl Ctx<'_> {
                 );
                 ok = false;
             }
+        }
+        if ends_ok && let Some((i, cycle)) = first_cycle(&edges) {
+            let path: Vec<&str> = cycle.iter().map(|b| names[*b].as_str()).collect();
+            self.err(
+                loc_of(&t.couplings[i]),
+                format!("train.couplings[{i}]"),
+                format!(
+                    "the couplings form a cycle: {}; a train is a chain with the input at one \
+                     end, so remove one of the couplings of the cycle",
+                    path.join(" -> ")
+                ),
+            );
+            ok = false;
         }
         let start = names.iter().position(|b| *b == t.input.value);
         if let (Some(start), true) = (start, ends_ok) {
