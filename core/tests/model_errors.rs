@@ -300,3 +300,37 @@ fn a_cycle_of_couplings_is_refused_as_a_cycle() {
     let yaml = edit(&yaml, "poles: [-1, -1, -1]", "poles: [-1, -1, -1, -1, -1]");
     load_str(&yaml, "parallel.yaml").unwrap();
 }
+
+#[test]
+fn a_name_of_a_function_is_refused_where_it_is_declared() {
+    for f in ["exp", "sin", "cos", "tan", "log", "sqrt"] {
+        let yaml = edit(NF, "  a: {", &format!("  {f}: {{ value: 1 }}\n  a: {{"));
+        assert_eq!(
+            errors(&yaml),
+            [format!(
+                "bad.yaml:4:3: parameters.{f}: `{f}` is a function of expressions (`{f}(x)`), so \
+                 it cannot name a symbol in them; choose another name"
+            )]
+        );
+    }
+    let yaml = edit(EQ, "coordinates: [x]", "coordinates: [log]");
+    let yaml = edit(
+        &edit(&yaml, "output: x", "output: log"),
+        "x'' = u",
+        "log'' = u",
+    );
+    assert_eq!(
+        errors(&yaml)[0],
+        "bad.yaml:6:17: equations.coordinates[0]: `log` is a function of expressions \
+         (`log(x)`), so it cannot name a symbol in them; choose another name"
+    );
+    // `t` is time.
+    let yaml = edit(NF, "  a: {", "  t: { value: 1 }\n  a: {");
+    assert_eq!(
+        errors(&yaml),
+        [
+            "bad.yaml:4:3: parameters.t: `t` is reserved (`t` is time, `u` the input torque); \
+          choose another name"
+        ]
+    );
+}

@@ -19,7 +19,7 @@ mod print;
 
 pub use eval::EvalError;
 pub use interval::Interval;
-pub use language::{Builder, Expr, Math};
+pub use language::{Builder, Expr, FUNCTIONS, Math};
 pub use number::Number;
 pub use parse::{MAX_DEPTH, MAX_LEN, ParseError};
 pub use print::latex_symbol;

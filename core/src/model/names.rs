@@ -1,6 +1,8 @@
 //! Identifier rules: names reach generated C and Rust code, so they must be valid, non-keyword
 //! identifiers in both languages.
 
+use crate::expr::FUNCTIONS;
+
 /// C keywords: C99 and C11 (including the `_Xxx` ones), plus the C23 spellings (`bool`,
 /// `true`, `alignas` ...) that a C23 compiler also treats as keywords.
 pub const C_KEYWORDS: &[&str] = &[
@@ -198,11 +200,19 @@ pub fn symbol_problem(name: &str) -> Option<String> {
 }
 
 /// Why `name` is not a valid parameter, body or coordinate name, if it is not: a valid symbol
-/// ([`symbol_problem`]) other than the reserved `t` (time) and `u` (the input torque).
+/// ([`symbol_problem`]) other than the reserved `t` (time) and `u` (the input torque) and the
+/// functions of expressions (`sin`, `exp` ...: `exp` alone would not parse, and `exp(x)` is
+/// the function).
 pub(crate) fn symbol_name_problem(name: &str) -> Option<String> {
     if name == "t" || name == "u" {
         return Some(format!(
             "`{name}` is reserved (`t` is time, `u` the input torque); choose another name"
+        ));
+    }
+    if FUNCTIONS.contains(&name) {
+        return Some(format!(
+            "`{name}` is a function of expressions (`{name}(x)`), so it cannot name a symbol in \
+             them; choose another name"
         ));
     }
     symbol_problem(name)
@@ -248,6 +258,8 @@ mod tests {
             ("fn", false, false),
             ("Self", false, false),
             ("t", true, false),
+            ("exp", true, false),
+            ("sqrt", true, false),
             ("core", false, true),
             ("std", false, true),
             (long.as_str(), true, true),
