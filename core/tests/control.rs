@@ -454,3 +454,44 @@ fn fault_scenarios_stay_within_their_measured_bounds() {
     );
     assert!(max_abs_after(&t, 2.5) > 1.0);
 }
+
+#[test]
+fn initial_estimates_outside_their_box_are_refused_at_their_value() {
+    let yaml = bad(
+        "  surface: { poles: [-1, -2] }\n  switching: { gain: 1 }\n  adaptation: { structure: per_coefficient, gain: 1, gamma: 1, initial: { theta_f2: 5, theta_f3: 2, theta_g: -1 } }",
+        0.5,
+    );
+    let m = load_str(&yaml, "bad.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let errs = design(&m, &d.normal_form, None).unwrap_err();
+    assert_eq!(
+        errs.to_string(),
+        "bad.yaml:13:85: controller.adaptation.initial.theta_f2: the initial estimate theta_f2 = \
+         5 lies outside its box [0, 2] (where the parameter ranges put it); give a value inside \
+         the box\n\
+         bad.yaml:13:110: controller.adaptation.initial.theta_g: the initial estimate theta_g = \
+         -1 lies outside its box [0.5, 2] (where the parameter ranges put it); theta_g divides \
+         the control law and is positive over the ranges; give a value inside the box"
+    );
+    // A lumped estimate's box is a ratio to its nominal value.
+    let m = model("two_wheel.yaml");
+    let d = derive(&m).unwrap();
+    let mut m = m.clone();
+    m.controller.as_mut().unwrap().adaptation.initial.insert(
+        "kappa".into(),
+        gearforge_core::model::Located {
+            value: 5.0,
+            loc: gearforge_core::model::Loc { line: 3, column: 4 },
+        },
+    );
+    let errs = design(&m, &d.normal_form, None).unwrap_err();
+    assert_eq!(
+        errs.to_string(),
+        format!(
+            "{}:3:4: controller.adaptation.initial.kappa: the initial estimate kappa = 5 lies \
+             outside its box [0.57684, 1.448] (where the parameter ranges put it, as a ratio to \
+             its nominal value 882420); give a value inside the box",
+            m.file
+        )
+    );
+}

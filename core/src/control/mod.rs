@@ -208,6 +208,16 @@ fn missing_sections(model: &Model) -> ModelErrors {
     )
 }
 
+/// Five significant digits, without trailing zeros (`0.58`, `1.45`, `2.5e-9`).
+fn short(x: f64) -> String {
+    let r: f64 = format!("{x:.4e}").parse().unwrap_or(x);
+    if r == 0.0 || (1e-4..1e9).contains(&r.abs()) {
+        format!("{r}")
+    } else {
+        format!("{r:e}")
+    }
+}
+
 pub(super) fn err(model: &Model, loc: Loc, key: &str, msg: impl Into<String>) -> ModelError {
     ModelError::new(model.file.clone(), loc, key, msg)
 }
@@ -369,6 +379,35 @@ pub fn design(
     // Initial estimates.
     for (name, v) in &ad.initial {
         match estimates.iter_mut().find(|e| e.name == *name) {
+            // The box is where the parameter ranges put the estimate (and the projection keeps
+            // it): a start outside it contradicts the ranges, and the first projected update
+            // would move it.
+            Some(e) if !(e.lo..=e.hi).contains(&v.value) => {
+                let sign = if name == "theta_g" && e.lo > 0.0 {
+                    "; theta_g divides the control law and is positive over the ranges"
+                } else if name == "theta_g" && e.hi < 0.0 {
+                    "; theta_g divides the control law and is negative over the ranges"
+                } else {
+                    ""
+                };
+                errors.push(err(
+                    model,
+                    v.loc,
+                    &format!("controller.adaptation.initial.{name}"),
+                    format!(
+                        "the initial estimate {name} = {} lies outside its box [{}, {}] (where \
+                         the parameter ranges put it{}){sign}; give a value inside the box",
+                        short(v.value),
+                        short(e.lo),
+                        short(e.hi),
+                        if e.scale == 1.0 {
+                            String::new()
+                        } else {
+                            format!(", as a ratio to its nominal value {}", short(e.scale))
+                        }
+                    ),
+                ));
+            }
             Some(e) => e.initial = v.value,
             None => errors.push(err(
                 model,
