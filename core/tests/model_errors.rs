@@ -334,3 +334,46 @@ fn a_name_of_a_function_is_refused_where_it_is_declared() {
         ]
     );
 }
+
+#[test]
+fn a_scenario_of_too_many_integration_steps_is_refused_at_load() {
+    // 1000 samples of 1e8 substeps each: each count is allowed, the product is not.
+    let yaml = nf_with(
+        "{ duration: 1, step: 1.0e-11, reference: { kind: sine, amplitude: 1, frequency: 1 } }",
+    );
+    assert_eq!(
+        errors(&yaml),
+        [
+            "bad.yaml:9:27: scenarios.s.step: the run would take 1.000e11 integration steps (1000 \
+          samples of 100000000 steps), more than the 1e8 a scenario may take; use a longer step \
+          or a shorter duration"
+        ]
+    );
+    let yaml =
+        nf_with("{ duration: 1.0e6, reference: { kind: sine, amplitude: 1, frequency: 1 } }");
+    assert_eq!(
+        errors(&yaml),
+        [
+            "bad.yaml:9:18: scenarios.s.duration: the run would take 1.000e9 integration steps \
+          (1000000000 samples of 1 steps), more than the 1e8 a scenario may take; use a longer \
+          step or a shorter duration"
+        ]
+    );
+    // At the cap it loads.
+    let yaml = nf_with(
+        "{ duration: 1, step: 1.0e-8, reference: { kind: sine, amplitude: 1, frequency: 1 } }",
+    );
+    load_str(&yaml, "ok.yaml").unwrap();
+    // The simulator refuses such a run too: one sample of 1e9 substeps.
+    let cfg = gearforge_core::sim::SimConfig {
+        duration: 1.0e-3,
+        sample_time: 1.0e-3,
+        step: 1.0e-12,
+        record_every: 1,
+        settle_time: 0.0,
+    };
+    assert_eq!(
+        cfg.validate().unwrap_err().to_string(),
+        "1e9 integration steps requested (samples x substeps), at most 1e8 are allowed"
+    );
+}

@@ -77,6 +77,16 @@ pub enum SimError {
         /// The limit.
         max: usize,
     },
+    /// The run would take more integration steps than [`MAX_STEPS`](super::MAX_STEPS).
+    #[error(
+        "{steps:e} integration steps requested (samples x substeps), at most {max:e} are allowed"
+    )]
+    TooManySteps {
+        /// round(duration / sample_time) x round(sample_time / step).
+        steps: f64,
+        /// The limit.
+        max: f64,
+    },
 }
 
 impl SimError {

@@ -44,4 +44,4 @@ pub use plant::{COULOMB_V_EPS, Coef, Link, NormalFormPlant, PhysicalTrain, Plant
 pub(crate) use reference::sample as sample_reference;
 pub use reference::{FnReference, Reference, Sine, SmoothStep, Steps};
 pub use rk4::Rk4;
-pub use run::{DIVERGENCE_BOUND, MAX_SAMPLES, Metrics, SimConfig, Simulation, Trace};
+pub use run::{DIVERGENCE_BOUND, MAX_SAMPLES, MAX_STEPS, Metrics, SimConfig, Simulation, Trace};

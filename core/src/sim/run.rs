@@ -19,6 +19,11 @@ pub const DIVERGENCE_BOUND: f64 = 1e6;
 /// per sample a run accepts.
 pub const MAX_SAMPLES: usize = 1_000_000_000;
 
+/// The largest number of integration steps of a run, samples x substeps: one RK4 step takes
+/// tens of nanoseconds on a small train, so a run stays within minutes (each count alone is
+/// bounded by [`MAX_SAMPLES`], their product was not: 1 sample of 1e9 substeps took 64 s).
+pub const MAX_STEPS: f64 = 1.0e8;
+
 /// The timing of a simulation run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimConfig {
@@ -78,6 +83,12 @@ impl SimConfig {
                     max: MAX_SAMPLES,
                 });
             }
+        }
+        if samples * substeps > MAX_STEPS {
+            return Err(SimError::TooManySteps {
+                steps: samples * substeps,
+                max: MAX_STEPS,
+            });
         }
         Ok((samples as usize, substeps as usize))
     }

@@ -3,6 +3,7 @@
 use super::{Ctx, Rule, keyword_list, list, loc_of, located, show};
 use crate::model::raw::*;
 use crate::model::types::*;
+use crate::sim::MAX_STEPS;
 use std::collections::{BTreeMap, BTreeSet};
 
 impl Ctx<'_> {
@@ -70,6 +71,29 @@ impl Ctx<'_> {
             }
             None => None,
         };
+        if let (Some(d), Some(ts)) = (&duration, ts) {
+            let samples = (d.value / ts).round().max(1.0);
+            let substeps = step
+                .as_ref()
+                .map_or(1.0, |h| (ts / h.value).round().max(1.0));
+            let steps = samples * substeps;
+            if steps > MAX_STEPS {
+                let (loc, which) = match &step {
+                    Some(h) if substeps > 1.0 => (h.loc, "step"),
+                    _ => (d.loc, "duration"),
+                };
+                self.err(
+                    loc,
+                    format!("{key}.{which}"),
+                    format!(
+                        "the run would take {steps:.3e} integration steps ({samples:.0} \
+                         samples of {substeps:.0} steps), more than the {MAX_STEPS:e} a scenario \
+                         may take; use a longer step or a shorter duration"
+                    ),
+                );
+                ok = false;
+            }
+        }
         let reference = self.reference(&s.reference, &format!("{key}.reference"));
         let plant_kind = self.choice(
             s.plant.as_ref(),
