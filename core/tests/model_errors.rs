@@ -377,3 +377,25 @@ fn a_scenario_of_too_many_integration_steps_is_refused_at_load() {
         "1e9 integration steps requested (samples x substeps), at most 1e8 are allowed"
     );
 }
+
+/// Wrong numbers in a large file: the file is read again for each, within a bounded amount of
+/// text (a few readings of 1 MiB, not a hundred).
+#[test]
+fn rereading_a_large_file_is_bounded() {
+    let wrong: String = (0..100)
+        .map(|i| format!("  p{i}: {{ value: x }}\n"))
+        .collect();
+    let yaml = format!(
+        "{}description: \"{}\"\n",
+        edit(NF, "description: d\n", "").replace("parameters:\n", &format!("parameters:\n{wrong}")),
+        "d".repeat(1_000_000)
+    );
+    let start = std::time::Instant::now();
+    let errs = load_str(&yaml, "big.yaml").unwrap_err();
+    assert!(start.elapsed().as_secs() < 10, "took {:?}", start.elapsed());
+    assert!((2..=10).contains(&errs.len()), "{} errors", errs.len());
+    assert_eq!(
+        errs.errors[1].to_string(),
+        "big.yaml:4:16: parameters.p1.value: expected a number, found `x`"
+    );
+}

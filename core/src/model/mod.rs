@@ -152,6 +152,9 @@ pub fn load_str(text: &str, file: &str) -> Result<Model, ModelErrors> {
     // again, so that every wrong number is reported at once.
     let mut work = Patched::new(text);
     let mut validate = true;
+    // Each reading costs two parses (the model and the key path of its error): bounded to
+    // REREAD_BYTES of text in all, a few readings of a 1 MiB file, a hundred of a model.
+    let mut reread = REREAD_BYTES;
     let raw = loop {
         match serde_saphyr::from_str_with_options::<S<RawModel>>(&work.text, options(false)) {
             Ok(raw) => break Some(raw),
@@ -173,8 +176,11 @@ pub fn load_str(text: &str, file: &str) -> Result<Model, ModelErrors> {
                 if !again {
                     errors.push(err);
                 }
+                reread = reread.saturating_sub(2 * text.len());
                 let patched = match placeholder {
-                    Some(p) if !again && errors.len() < MAX_ERRORS => work.replace(at, p),
+                    Some(p) if !again && errors.len() < MAX_ERRORS && reread > 0 => {
+                        work.replace(at, p)
+                    }
                     _ => false,
                 };
                 if !patched {
@@ -213,6 +219,9 @@ pub fn load_str(text: &str, file: &str) -> Result<Model, ModelErrors> {
 /// At most this many unknown keys and wrong scalars are listed (a generated file could have
 /// thousands).
 const MAX_ERRORS: usize = 100;
+
+/// The text the loader parses again to find further wrong scalars, in bytes.
+const REREAD_BYTES: usize = 16 * MAX_FILE_BYTES as usize;
 
 /// The model text with wrong scalars replaced by placeholders, and the way back to the
 /// locations of the original text.
