@@ -20,7 +20,7 @@ mod taylor;
 
 pub use eval::EvalError;
 pub use interval::Interval;
-pub use language::{Builder, Expr, Math};
+pub use language::{Builder, Expr, FUNCTIONS, Math};
 pub use number::Number;
 pub use parse::{MAX_DEPTH, MAX_LEN, ParseError};
 pub use print::latex_symbol;

@@ -8,7 +8,7 @@
 
 use super::error::ModelError;
 use super::keywords::KeywordSet;
-use super::names::{is_ident, prefix_problem, symbol_name_problem};
+use super::names::{is_ident, length_problem, prefix_problem, symbol_name_problem};
 use super::raw::*;
 use super::types::*;
 use crate::expr::{Expr, Interval};
@@ -64,7 +64,7 @@ pub(crate) struct Ctx<'a> {
     has_sensors: bool,
 }
 
-fn list(names: impl IntoIterator<Item = impl AsRef<str>>) -> String {
+pub(crate) fn list(names: impl IntoIterator<Item = impl AsRef<str>>) -> String {
     let v: Vec<String> = names
         .into_iter()
         .map(|n| format!("`{}`", n.as_ref()))
@@ -81,11 +81,15 @@ fn keyword_list<T: KeywordSet>() -> String {
     list(T::ALL.iter().map(|k| k.keyword()))
 }
 
+/// A number for messages, as it could be written in the file.
 fn show(x: f64) -> String {
     if x.is_nan() {
         ".nan".to_owned()
     } else if x.is_infinite() {
         if x > 0.0 { ".inf" } else { "-.inf" }.to_owned()
+    } else if x != 0.0 && !(1e-6..1e15).contains(&x.abs()) {
+        // `{}` would print every digit of 1e200 or 1e-300.
+        format!("{x:e}")
     } else {
         format!("{x}")
     }
@@ -457,6 +461,10 @@ impl<'a> Ctx<'a> {
                         k.value
                     ),
                 );
+                scenarios_ok = false;
+            } else if let Some(p) = length_problem(&k.value) {
+                // A scenario name becomes file names (`run` writes `<name>.csv`).
+                self.err(loc_of(k), &key, p);
                 scenarios_ok = false;
             }
             match self.scenario(k, v, &key, plant.as_ref(), order, spec) {
