@@ -373,11 +373,13 @@ fn constants_outside_f32_are_refused_in_f32_only() {
         }
     }
 
-    let text = vcm().replacen(
-        "tg:  { nominal: 1.0, range: [0.2, 3.0] }",
-        "tg:  { nominal: 1.0e38, range: [2.0e37, 5.0e38] }",
-        1,
-    );
+    let text = vcm()
+        .replacen(
+            "tg:  { nominal: 1.0, range: [0.2, 3.0] }",
+            "tg:  { nominal: 1.0e38, range: [2.0e37, 5.0e38] }",
+            1,
+        )
+        .replacen("theta_g: 1 }", "theta_g: 1.0e38 }", 1);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("vcm2012.yaml");
     std::fs::write(&path, text).unwrap();
