@@ -1,3 +1,16 @@
+{%- macro commit(v, pad) %}
+{%- if !v.commit.is_empty() %}
+{{ pad }}/* The updated estimates are committed only when all are finite. */
+{{ pad }}if ({% for c in v.commit_checked %}{% if !loop.first %}
+{{ pad }}    && {% endif %}({{ v.prefix }}_finite({{ c }}) != 0){% endfor %}) {
+{%- for line in v.commit %}
+{{ pad }}    {{ line }}
+{%- endfor %}
+{{ pad }}} else {
+{{ pad }}    st->faults |= {{ v.upper }}_FAULT_NONFINITE_ESTIMATE;
+{{ pad }}}
+{%- endif %}
+{%- endmacro -%}
 /* {{ v.provenance }} */
 /* Adaptive sliding-mode tracking controller for model `{{ v.prefix }}` ({{ v.real }}); see {{ v.prefix }}.h. */
 #include "{{ v.prefix }}.h"
@@ -128,33 +141,13 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- for line in v.adaptation %}
         {{ line }}
 {%- endfor %}
-{%- if !v.commit.is_empty() %}
-        /* The updated estimates are committed only when all are finite. */
-        if ({% for c in v.commit_checked %}{% if !loop.first %}
-            && {% endif %}({{ v.prefix }}_finite({{ c }}) != 0){% endfor %}) {
-{%- for line in v.commit %}
-            {{ line }}
-{%- endfor %}
-        } else {
-            st->faults |= {{ v.upper }}_FAULT_NONFINITE_ESTIMATE;
-        }
-{%- endif %}
+{%- call commit(v, "        ") %}{% endcall %}
     }
 {%- else %}
 {%- for line in v.adaptation %}
     {{ line }}
 {%- endfor %}
-{%- if !v.commit.is_empty() %}
-    /* The updated estimates are committed only when all are finite. */
-    if ({% for c in v.commit_checked %}{% if !loop.first %}
-        && {% endif %}({{ v.prefix }}_finite({{ c }}) != 0){% endfor %}) {
-{%- for line in v.commit %}
-        {{ line }}
-{%- endfor %}
-    } else {
-        st->faults |= {{ v.upper }}_FAULT_NONFINITE_ESTIMATE;
-    }
-{%- endif %}
+{%- call commit(v, "    ") %}{% endcall %}
 {%- endif %}
 {%- endif %}
     return u;

@@ -1,3 +1,17 @@
+{%- macro commit(v, pad) %}
+{%- if !v.commit.is_empty() %}
+{{ pad }}// The updated estimates are committed only when all are finite.
+{{ pad }}if {% for c in v.commit_checked %}{% if !loop.first %}
+{{ pad }}    && {% endif %}{{ c }}.is_finite(){% endfor %}{% if v.commit_checked.len() > 1 %}
+{{ pad }}{% else %} {% endif %}{
+{%- for line in v.commit %}
+{{ pad }}    {{ line }}
+{%- endfor %}
+{{ pad }}} else {
+{{ pad }}    self.faults |= FAULT_NONFINITE_ESTIMATE;
+{{ pad }}}
+{%- endif %}
+{%- endmacro -%}
 // {{ v.provenance }}
 //
 // Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
@@ -196,35 +210,13 @@ impl {{ v.struct_name }} {
 {%- for line in v.adaptation %}
             {{ line }}
 {%- endfor %}
-{%- if !v.commit.is_empty() %}
-            // The updated estimates are committed only when all are finite.
-            if {% for c in v.commit_checked %}{% if !loop.first %}
-                && {% endif %}{{ c }}.is_finite(){% endfor %}{% if v.commit_checked.len() > 1 %}
-            {% else %} {% endif %}{
-{%- for line in v.commit %}
-                {{ line }}
-{%- endfor %}
-            } else {
-                self.faults |= FAULT_NONFINITE_ESTIMATE;
-            }
-{%- endif %}
+{%- call commit(v, "            ") %}{% endcall %}
         }
 {%- else %}
 {%- for line in v.adaptation %}
         {{ line }}
 {%- endfor %}
-{%- if !v.commit.is_empty() %}
-        // The updated estimates are committed only when all are finite.
-        if {% for c in v.commit_checked %}{% if !loop.first %}
-            && {% endif %}{{ c }}.is_finite(){% endfor %}{% if v.commit_checked.len() > 1 %}
-        {% else %} {% endif %}{
-{%- for line in v.commit %}
-            {{ line }}
-{%- endfor %}
-        } else {
-            self.faults |= FAULT_NONFINITE_ESTIMATE;
-        }
-{%- endif %}
+{%- call commit(v, "        ") %}{% endcall %}
 {%- endif %}
 {%- endif %}
         u
