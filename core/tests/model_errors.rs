@@ -399,3 +399,81 @@ fn rereading_a_large_file_is_bounded() {
         "big.yaml:4:16: parameters.p1.value: expected a number, found `x`"
     );
 }
+
+/// Every missing key is reported, not only the first: each is inserted with a placeholder so
+/// that the rest of the file is read (block and flow mappings, mappings in lists, an empty
+/// flow mapping), and the errors after an inserted line keep their own lines and columns.
+#[test]
+fn every_missing_key_is_reported() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../models/two_wheel.yaml"
+    ))
+    .unwrap();
+    let yaml = text
+        .replacen("description: \"two wheels", "descr: \"two wheels", 1)
+        .replacen(
+            "    - { name: wheel1, inertia: J1, damping: b1 }",
+            "    - { name: wheel1, damping: b1 }",
+            1,
+        )
+        .replacen("  output: wheel2\n", "", 1)
+        .replacen("  sample_time: 1.0e-4 ", "  sample_time: soon ", 1)
+        .replacen("  bandwidth: 40 ", "  bandwith: 40 ", 1);
+    let got = errors(&yaml);
+    let at = |needle: &str| {
+        let line = yaml.lines().position(|l| l.contains(needle)).unwrap() + 1;
+        let col = yaml
+            .lines()
+            .nth(line - 1)
+            .unwrap()
+            .find(|c: char| c != ' ' && c != '-')
+            .unwrap()
+            + 1;
+        format!("bad.yaml:{line}:{col}:")
+    };
+    let expected = [
+        format!(
+            "{} description: missing key `description`",
+            at("name: two_wheel")
+        ),
+        format!("{} descr: unknown key `descr`", at("descr:")),
+        format!("{} train.output: missing key `output`", at("  bodies:")),
+        format!(
+            "{} train.bodies[0].inertia: missing key `inertia`",
+            at("{ name: wheel1")
+        ),
+        format!(
+            "{} controller.bandwith: unknown key `bandwith`",
+            at("bandwith:")
+        ),
+    ];
+    for e in &expected {
+        assert!(
+            got.iter().any(|g| g.starts_with(e.as_str())),
+            "{e}\nnot in\n{got:#?}"
+        );
+    }
+    // The wrong number after the inserted lines is at its own place in the file.
+    let line = yaml
+        .lines()
+        .position(|l| l.contains("sample_time: soon"))
+        .unwrap()
+        + 1;
+    assert!(
+        got.iter().any(|g| g.starts_with(&format!(
+            "bad.yaml:{line}:16: controller.sample_time: expected a number"
+        ))),
+        "{got:#?}"
+    );
+
+    let empty = "name: x\ndescription: d\ntrain: {}\n";
+    assert_eq!(
+        errors(empty),
+        [
+            "bad.yaml:3:8: train.bodies: missing key `bodies`; it is required here",
+            "bad.yaml:3:8: train.input: missing key `input`; it is required here",
+            "bad.yaml:3:8: train.output: missing key `output`; it is required here",
+        ]
+    );
+}

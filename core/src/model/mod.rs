@@ -155,13 +155,51 @@ pub fn load_str(text: &str, file: &str) -> Result<Model, ModelErrors> {
     // Each reading costs two parses (the model and the key path of its error): bounded to
     // REREAD_BYTES of text in all, a few readings of a 1 MiB file, a hundred of a model.
     let mut reread = REREAD_BYTES;
+    // A missing key is inserted with a placeholder value (the first of MISSING_PLACEHOLDERS
+    // that its type reads) so that the rest of the file is read too: (the value's location and
+    // byte offset, the candidate tried).
+    let mut inserted: Option<(Loc, usize, usize)> = None;
     let raw = loop {
         match serde_saphyr::from_str_with_options::<S<RawModel>>(&work.text, options(false)) {
             Ok(raw) => break Some(raw),
             Err(e) => {
                 let mut err = yaml_error(&e, &work.text, file);
                 let at = err.loc;
+                reread = reread.saturating_sub(2 * text.len());
+                if let Some((vloc, from, tried)) = inserted
+                    && at.line == vloc.line
+                    && at.column >= vloc.column
+                {
+                    // The placeholder's type is wrong: the next one, or stop.
+                    let next = tried + 1;
+                    match MISSING_PLACEHOLDERS.get(next) {
+                        Some(value) if reread > 0 => {
+                            work.set(vloc, from, MISSING_PLACEHOLDERS[tried], value);
+                            inserted = Some((vloc, from, next));
+                            continue;
+                        }
+                        _ => break None,
+                    }
+                }
+                inserted = None;
                 err.loc = work.original(at);
+                if err.message.starts_with("missing key") {
+                    let key = err.key.rsplit('.').next().unwrap_or_default().to_owned();
+                    let again = errors.contains(&err);
+                    if !again {
+                        errors.push(err);
+                    }
+                    // The placeholder would only cause further, false errors in validation.
+                    validate = false;
+                    if again || key.is_empty() || errors.len() >= MAX_ERRORS || reread == 0 {
+                        break None;
+                    }
+                    match work.insert_key(at, &key, MISSING_PLACEHOLDERS[0]) {
+                        Some((vloc, from)) => inserted = Some((vloc, from, 0)),
+                        None => break None,
+                    }
+                    continue;
+                }
                 let placeholder = if err.message.starts_with("expected a number") {
                     // `.nan` is refused by validation at the same place, without consequences
                     // elsewhere.
@@ -176,7 +214,6 @@ pub fn load_str(text: &str, file: &str) -> Result<Model, ModelErrors> {
                 if !again {
                     errors.push(err);
                 }
-                reread = reread.saturating_sub(2 * text.len());
                 let patched = match placeholder {
                     Some(p) if !again && errors.len() < MAX_ERRORS && reread > 0 => {
                         work.replace(at, p)
@@ -216,6 +253,10 @@ pub fn load_str(text: &str, file: &str) -> Result<Model, ModelErrors> {
     Err(ModelErrors::new(errors))
 }
 
+/// The values tried, in turn, for a missing key inserted to read on: a number, a name, a
+/// list, a mapping, a pair (radii).
+const MISSING_PLACEHOLDERS: [&str; 5] = [".nan", "x", "[]", "{}", "[.nan, .nan]"];
+
 /// At most this many unknown keys and wrong scalars are listed (a generated file could have
 /// thousands).
 const MAX_ERRORS: usize = 100;
@@ -227,9 +268,8 @@ const REREAD_BYTES: usize = 16 * MAX_FILE_BYTES as usize;
 /// locations of the original text.
 struct Patched {
     text: String,
-    /// Each replacement in the order made: its line and column and the change in length, in
-    /// characters, of that line.
-    edits: Vec<(Loc, i64)>,
+    /// Each edit in the order made, in the locations of the text it was made in.
+    edits: Vec<Edit>,
     /// The original locations of the placeholders.
     placeholders: Vec<Loc>,
 }
@@ -266,20 +306,112 @@ impl Patched {
         self.placeholders.push(self.original(at));
         self.text.replace_range(from..from + old.len(), placeholder);
         let delta = placeholder.chars().count() as i64 - old.chars().count() as i64;
-        self.edits.push((at, delta));
+        self.edits.push(Edit::Column(at, delta));
         true
+    }
+
+    /// The byte offset of `loc` (1-based line and column in characters).
+    fn offset(&self, loc: Loc) -> Option<usize> {
+        let start = line_start(&self.text, loc.line)?;
+        let (col, _) = self.text[start..]
+            .char_indices()
+            .nth((loc.column as usize).checked_sub(1)?)?;
+        Some(start + col)
+    }
+
+    /// Inserts the entry `key: value` into the mapping whose first key (or `{`) is at `at`, where
+    /// serde found `key` missing: in a flow mapping before its first entry, in a block mapping
+    /// on a line of its own at the mapping's column. Returns the inserted value's location and
+    /// byte offset, for [`Patched::set`].
+    fn insert_key(&mut self, at: Loc, key: &str, value: &str) -> Option<(Loc, usize)> {
+        let from = self.offset(at)?;
+        let before = self.text[..from].trim_end_matches([' ', '\t']);
+        let line_start = self.text[..from].rfind('\n').map_or(0, |i| i + 1);
+        let entry = format!("{key}: ");
+        let width = entry.chars().count() as u32;
+        if self.text[from..].starts_with('{') {
+            // A flow mapping: the entry first after `{` (followed by `,` unless it is empty).
+            let inner = Loc {
+                line: at.line,
+                column: at.column + 1,
+            };
+            let empty = self.text[from + 1..].trim_start().starts_with('}');
+            let text = format!("{entry}{value}{}", if empty { "" } else { ", " });
+            self.text.insert_str(from + 1, &text);
+            self.edits
+                .push(Edit::Column(inner, text.chars().count() as i64));
+            return Some((
+                Loc {
+                    line: at.line,
+                    column: inner.column + width,
+                },
+                from + 1 + entry.len(),
+            ));
+        }
+        if before.ends_with(['{', ',']) {
+            let text = format!("{entry}{value}, ");
+            self.text.insert_str(from, &text);
+            self.edits
+                .push(Edit::Column(at, text.chars().count() as i64));
+        } else if before.len() >= line_start {
+            // A block mapping: the line is split at its first key, which moves to the next
+            // line at the same column.
+            let pad = " ".repeat((at.column as usize).saturating_sub(1));
+            self.text
+                .insert_str(from, &format!("{entry}{value}\n{pad}"));
+            self.edits.push(Edit::Split(at));
+        } else {
+            return None;
+        }
+        Some((
+            Loc {
+                line: at.line,
+                column: at.column + width,
+            },
+            from + entry.len(),
+        ))
+    }
+
+    /// Replaces the `old` text at byte offset `from` (location `at`) by `value`.
+    fn set(&mut self, at: Loc, from: usize, old: &str, value: &str) {
+        self.text.replace_range(from..from + old.len(), value);
+        let delta = value.chars().count() as i64 - old.chars().count() as i64;
+        self.edits.push(Edit::Column(at, delta));
     }
 
     /// The location in the original text of `loc` in the patched one.
     fn original(&self, mut loc: Loc) -> Loc {
-        for (at, delta) in self.edits.iter().rev() {
-            if loc.line == at.line && loc.column > at.column {
-                let col = (i64::from(loc.column) - delta).max(i64::from(at.column));
-                loc.column = u32::try_from(col).unwrap_or(at.column);
+        for edit in self.edits.iter().rev() {
+            match *edit {
+                Edit::Column(at, delta) => {
+                    if loc.line == at.line && loc.column > at.column {
+                        let col = (i64::from(loc.column) - delta).max(i64::from(at.column));
+                        loc.column = u32::try_from(col).unwrap_or(at.column);
+                    }
+                }
+                Edit::Split(at) => {
+                    if loc.line > at.line + 1 {
+                        loc.line -= 1;
+                    } else if loc.line == at.line + 1 {
+                        loc.line = at.line;
+                    } else if loc.line == at.line && loc.column >= at.column {
+                        loc = at;
+                    }
+                }
             }
         }
         loc
     }
+}
+
+/// One edit of [`Patched`].
+#[derive(Clone, Copy, Debug)]
+enum Edit {
+    /// The text after this place on its line changed length by so many characters.
+    Column(Loc, i64),
+    /// A line was inserted here: the text from this place on moved to the next line, at the
+    /// same column.
+    Split(Loc),
 }
 
 /// The byte offset at which 1-based line `line` starts.
