@@ -390,7 +390,6 @@ fn sweep_cmd(
     done(out)
 }
 
-/// Writes one file (its folder must exist) through the library's writer.
 /// Writes one output file named on the command line. A regular file is replaced all or
 /// nothing (through a temporary beside it); a symbolic link is followed, so the file it points
 /// to is replaced and the link stays; a FIFO or device (`/dev/stdout`) is written to as it is,
