@@ -467,6 +467,20 @@ fn every_missing_key_is_reported() {
         "{got:#?}"
     );
 
+    // With a second document the keys cannot be walked for their paths, but every missing
+    // key and the second document are still reported.
+    let two = "name: x\ntrain: { bodies: [] }\n---\nname: y\n";
+    assert_eq!(
+        errors(two),
+        [
+            "bad.yaml:1:1: missing key `description`; it is required here",
+            "bad.yaml:2:8: missing key `input`; it is required here",
+            "bad.yaml:2:8: missing key `output`; it is required here",
+            "bad.yaml:3:1: a model file holds one YAML document; this is the start of a second \
+             one (`---` or `...`): split the file or remove it",
+        ]
+    );
+
     let empty = "name: x\ndescription: d\ntrain: {}\n";
     assert_eq!(
         errors(empty),

@@ -184,7 +184,9 @@ pub fn load_str(text: &str, file: &str) -> Result<Model, ModelErrors> {
                 inserted = None;
                 err.loc = work.original(at);
                 if err.message.starts_with("missing key") {
-                    let key = err.key.rsplit('.').next().unwrap_or_default().to_owned();
+                    // The name from the message: the key path is empty when the file cannot
+                    // be walked (a second document, say).
+                    let key = err.message.split('`').nth(1).unwrap_or_default().to_owned();
                     let again = errors.contains(&err);
                     if !again {
                         errors.push(err);
