@@ -200,16 +200,8 @@ pub fn export(
     entries.push((format!("binaries/{}/{lib}", platform()), binary));
     std::fs::create_dir_all(dir).map_err(io(format!("cannot make {}", dir.display())))?;
     let path = dir.join(format!("{prefix}.fmu"));
-    // A fresh temporary (an unpredictable name, created exclusively: a planted link is never
-    // followed), renamed over the FMU once complete.
-    let stem = format!(".{prefix}.fmu-");
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(&stem).suffix(".tmp");
-    #[cfg(unix)]
-    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    let tmp = builder
-        .tempfile_in(dir)
-        .map_err(io("cannot write the FMU"))?;
+    // Staged in a fresh temporary, renamed over the FMU once complete.
+    let tmp = codegen::staging_file(dir, &path).map_err(io("cannot write the FMU"))?;
     {
         let mut zip = zip::ZipWriter::new(tmp.as_file());
         let options = zip::write::SimpleFileOptions::default()

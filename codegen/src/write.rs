@@ -196,6 +196,24 @@ fn same_bytes(path: &Path, contents: &[u8]) -> bool {
         .is_ok_and(|_| held == contents)
 }
 
+/// A new, empty temporary file in `folder` that will replace `target`: an unpredictable name
+/// created exclusively (a planted link is never followed), deleted again when dropped. It gets
+/// the mode an ordinary new file gets (0666 less the umask), not a temporary's 0600, or the
+/// mode of `target` when that is a regular file already.
+pub fn staging_file(folder: &Path, target: &Path) -> std::io::Result<tempfile::NamedTempFile> {
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".gearforge-").suffix(".tmp");
+    #[cfg(unix)]
+    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
+    let file = builder.tempfile_in(folder)?;
+    if let Ok(m) = std::fs::symlink_metadata(target)
+        && m.is_file()
+    {
+        file.as_file().set_permissions(m.permissions())?;
+    }
+    Ok(file)
+}
+
 /// `contents` in a new temporary file in `folder` (deleted again when dropped).
 fn temporary(
     folder: &Path,
@@ -206,20 +224,7 @@ fn temporary(
         path: target.to_owned(),
         source,
     };
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(".gearforge-").suffix(".tmp");
-    // A new file gets the usual mode (0666 less the umask), not a temporary's 0600; a
-    // replaced regular file keeps its own.
-    #[cfg(unix)]
-    builder.permissions(std::os::unix::fs::PermissionsExt::from_mode(0o666));
-    let mut file = builder.tempfile_in(folder).map_err(fail)?;
-    if let Ok(m) = std::fs::symlink_metadata(target)
-        && m.is_file()
-    {
-        file.as_file()
-            .set_permissions(m.permissions())
-            .map_err(fail)?;
-    }
+    let mut file = staging_file(folder, target).map_err(fail)?;
     file.write_all(contents.as_bytes()).map_err(fail)?;
     file.as_file().sync_all().map_err(fail)?;
     Ok(file.into_temp_path())
