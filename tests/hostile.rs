@@ -1,6 +1,8 @@
 //! Names that could inject code are refused before generation (by the model loader), and the
 //! code generator refuses a bad symbol prefix on its own (defence in depth).
 
+#[path = "../core/tests/common/chain.rs"]
+mod chain;
 mod common;
 
 use gearforge::codegen::backend::{C, Rust};
@@ -448,40 +450,18 @@ fn a_hostile_file_name_is_escaped_in_generated_comments() {
 }
 
 /// A train with more independent coordinates than derivation is sized for is refused up front,
-/// at its bodies, in milliseconds: a chain of ten elastic shafts took 41 s and 1.2 GB to check.
+/// at its bodies, in milliseconds (a chain of ten elastic shafts took 41 s and 1.2 GB to check):
+/// here a chain of meshes and shafts one body past the bound.
 #[test]
 fn a_train_past_the_coordinate_bound_is_refused_up_front() {
     use gearforge::core::reduce::MAX_COORDINATES;
     let n = MAX_COORDINATES + 1;
-    let mut s = String::from("name: shafts\ndescription: \"a chain of shafts\"\nparameters:\n");
-    for i in 0..n {
-        s += &format!("  J{i}: {{ value: {} }}\n", 1.0 + 0.1 * i as f64);
-    }
-    for i in 0..n - 1 {
-        s += &format!(
-            "  k{i}: {{ nominal: {}, range: [{}, {}] }}\n",
-            10 + i,
-            5 + i,
-            20 + i
-        );
-    }
-    s += "train:\n  bodies:\n";
-    for i in 0..n {
-        s += &format!("    - {{ name: body{i}, inertia: J{i} }}\n");
-    }
-    s += "  couplings:\n";
-    for i in 0..n - 1 {
-        s += &format!(
-            "    - {{ kind: shaft, from: body{i}, to: body{}, stiffness: k{i} }}\n",
-            i + 1
-        );
-    }
-    s += &format!("  input: body0\n  output: body{}\n", n - 1);
-    let model = model::load_str(&s, "shafts.yaml").expect("loads");
+    let s = chain::chain_yaml(n);
+    let model = model::load_str(&s, "chain.yaml").expect("loads");
     let e = gearforge::core::reduce::derive(&model)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("shafts.yaml:"), "{e}");
+    assert!(e.contains("chain.yaml:"), "{e}");
     assert!(
         e.contains(&format!("the train has {n} independent coordinates")),
         "{e}"
