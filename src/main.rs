@@ -521,12 +521,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
         Command::Design { model } => Ok(load(&model)?.design()?.explain()),
         Command::Run { model, out } => {
             // Refused before the work, not after it: the folder could not be replaced anyway.
-            if std::fs::symlink_metadata(&out).is_ok_and(|m| !m.is_dir()) {
-                return Err(Failure::new(format!(
-                    "cannot write {}: it is not a folder",
-                    out.display()
-                )));
-            }
+            codegen::replaceable_dir(&out)?;
             let job = job::run(&load(&model)?)?;
             let written = codegen::replace_dir(&out, &job.files)?.written;
             let mut report = job.summary.clone();

@@ -33,7 +33,7 @@ pub use ir::{
     Place, Precision, StateVar, check_prefix,
 };
 pub use print::{Printer, literal};
-pub use write::{WriteError, WriteReport, replace_dir, staging_file, write_files};
+pub use write::{WriteError, WriteReport, replace_dir, replaceable_dir, staging_file, write_files};
 
 use gearforge_core::control::Design;
 

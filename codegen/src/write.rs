@@ -306,6 +306,20 @@ pub fn write_files(dir: &Path, files: &[GeneratedFile]) -> Result<WriteReport, W
     Ok(report)
 }
 
+/// Whether `dir` exists as a folder that [`replace_dir`] can replace (`false`: it is absent);
+/// an error when something else is in its place. A caller can ask before doing the work whose
+/// results would go there.
+pub fn replaceable_dir(dir: &Path) -> Result<bool, WriteError> {
+    match std::fs::symlink_metadata(dir) {
+        Ok(m) if m.is_dir() => Ok(true),
+        Ok(_) => Err(WriteError::InTheWay {
+            path: dir.to_owned(),
+            what: "it is not a folder",
+        }),
+        Err(_) => Ok(false),
+    }
+}
+
 /// Replaces the folder `dir` by one holding exactly `files`, all or nothing: the new folder
 /// is built in a staging folder beside `dir` (a hidden `.<name>.*` sibling), then swapped into
 /// place; the old folder is deleted only after the swap. On any error `dir` is as it was
@@ -336,16 +350,7 @@ pub fn replace_dir(dir: &Path, files: &[GeneratedFile]) -> Result<WriteReport, W
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let exists = match std::fs::symlink_metadata(dir) {
-        Ok(m) if m.is_dir() => true,
-        Ok(_) => {
-            return Err(WriteError::InTheWay {
-                path: dir.to_owned(),
-                what: "it is not a folder",
-            });
-        }
-        Err(_) => false,
-    };
+    let exists = replaceable_dir(dir)?;
     let mut created = Vec::new();
     create_dirs(parent, &mut created)?;
     let hidden = |what: &str| {
