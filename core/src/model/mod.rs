@@ -328,7 +328,6 @@ impl Patched {
     fn insert_key(&mut self, at: Loc, key: &str, value: &str) -> Option<(Loc, usize)> {
         let from = self.offset(at)?;
         let before = self.text[..from].trim_end_matches([' ', '\t']);
-        let line_start = self.text[..from].rfind('\n').map_or(0, |i| i + 1);
         let entry = format!("{key}: ");
         let width = entry.chars().count() as u32;
         if self.text[from..].starts_with('{') {
@@ -355,15 +354,13 @@ impl Patched {
             self.text.insert_str(from, &text);
             self.edits
                 .push(Edit::Column(at, text.chars().count() as i64));
-        } else if before.len() >= line_start {
+        } else {
             // A block mapping: the line is split at its first key, which moves to the next
             // line at the same column.
             let pad = " ".repeat((at.column as usize).saturating_sub(1));
             self.text
                 .insert_str(from, &format!("{entry}{value}\n{pad}"));
             self.edits.push(Edit::Split(at));
-        } else {
-            return None;
         }
         Some((
             Loc {
