@@ -213,8 +213,11 @@ impl Failure {
     }
 }
 
-fn load(path: &Path) -> Result<Project, Failure> {
-    Ok(Project::from_path(path)?)
+/// The model at `path`, loaded for the rest of the process: it is never dropped, because
+/// freeing a long train's derivation (thousands of expressions) took a tenth of `derive`'s time
+/// at exit, and the process ends right after.
+fn load(path: &Path) -> Result<&'static mut Project, Failure> {
+    Ok(Box::leak(Box::new(Project::from_path(path)?)))
 }
 
 fn simulate_cmd(
@@ -226,7 +229,7 @@ fn simulate_cmd(
     projection: Option<ProjectionArg>,
     format: SimFormat,
 ) -> Result<String, Failure> {
-    let mut project = load(path)?;
+    let project = load(path)?;
     if let Some(p) = projection {
         project.set_projection(match p {
             ProjectionArg::Auto => Projection::Auto,
@@ -244,7 +247,7 @@ fn simulate_cmd(
     let mut text = String::new();
     let mut lost = Vec::new();
     for name in &names {
-        let (setup, trace) = gearforge::simulate(&project, name, every)?;
+        let (setup, trace) = gearforge::simulate(project, name, every)?;
         let verdict = setup.judge(&trace);
         if !verdict.passed() {
             lost.push((format!("scenario {name}"), verdict.to_string()));
@@ -253,7 +256,7 @@ fn simulate_cmd(
             write_one(p, job::csv(&trace))?;
         }
         if let Some(p) = &plot {
-            write_one(p, job::svg(&project, name, &trace))?;
+            write_one(p, job::svg(project, name, &trace))?;
         }
         text.push_str(&job::simulation_text(name, &setup, &trace));
         report.push(serde_json::json!({
@@ -451,13 +454,13 @@ fn run(cli: Cli) -> Result<String, Failure> {
                     ));
                 }
                 let design = project.design()?;
-                let path = gearforge::fmu::export(design, &gearforge::provenance(&project), &out)
+                let path = gearforge::fmu::export(design, &gearforge::provenance(project), &out)
                     .map_err(|e| Failure::new(format!("cannot build the FMU: {e}")))?;
                 return Ok(format!("wrote {}\n", path.display()));
             }
             let backend: &dyn Backend = codegen::backend(&lang)
                 .ok_or_else(|| Failure::new(format!("no backend `{lang}`")))?;
-            let files = gearforge::generate(&load(&model)?, backend, precision)?;
+            let files = gearforge::generate(load(&model)?, backend, precision)?;
             Ok(codegen::write_files(&out, &files)?.to_string())
         }
         Command::Verify {
@@ -466,7 +469,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
             target,
         } => {
             let project = load(&model)?;
-            let v = gearforge::verify::verify(&project, scenario.as_deref())?;
+            let v = gearforge::verify::verify(project, scenario.as_deref())?;
             if !v.passed() {
                 return Err(verification_failed(&v).after(v.to_string()));
             }
@@ -475,7 +478,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
             };
             let t = gearforge::target::find(&name)
                 .ok_or_else(|| Failure::new(format!("no target `{name}`")))?;
-            let tv = gearforge::target::verify(&project, scenario.as_deref(), t)?;
+            let tv = gearforge::target::verify(project, scenario.as_deref(), t)?;
             let text = format!("{v}\n{tv}");
             if tv.passed() {
                 Ok(text)
@@ -505,7 +508,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
         } => sweep_cmd(&model, &scenario, runs, seed, format),
         Command::Check { model } => {
             let project = load(&model)?;
-            let mut text = gearforge::check(&project)?.to_string();
+            let mut text = gearforge::check(project)?.to_string();
             if let Ok(design) = project.design()
                 && let Some(why) = codegen::f32_refusal(design)
             {
@@ -522,7 +525,7 @@ fn run(cli: Cli) -> Result<String, Failure> {
         Command::Run { model, out } => {
             // Refused before the work, not after it: the folder could not be replaced anyway.
             codegen::replaceable_dir(&out)?;
-            let job = job::run(&load(&model)?)?;
+            let job = job::run(load(&model)?)?;
             let written = codegen::replace_dir(&out, &job.files)?.written;
             let mut report = job.summary.clone();
             report.push_str(&format!(

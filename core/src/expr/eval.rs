@@ -138,6 +138,17 @@ impl Expr {
         })
     }
 
+    /// [`eval_interval`](Expr::eval_interval) with the intervals given as `(symbol, interval)`
+    /// pairs, looked up by interned symbol (as [`eval_at`](Expr::eval_at)).
+    pub fn eval_interval_at(
+        &self,
+        box_: &[(egg::Symbol, Interval)],
+    ) -> Result<Interval, EvalError> {
+        fold_symbols(self, &|s| {
+            box_.iter().find(|(k, _)| *k == s).map(|(_, v)| *v)
+        })
+    }
+
     /// Encloses the expression's value when every symbol lies in the interval `env` gives.
     ///
     /// ```

@@ -95,6 +95,10 @@ impl Number {
         }
     }
     /// Whether the value has a finite decimal expansion (denominator 2^a 5^b).
+    /// Whether it prints as `p/q`: neither an integer nor an exact decimal.
+    pub fn is_fraction(&self) -> bool {
+        !self.0.is_integer() && !self.is_decimal()
+    }
     fn is_decimal(&self) -> bool {
         let mut d = *self.0.denom();
         while d % 2 == 0 {

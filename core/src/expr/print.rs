@@ -19,7 +19,8 @@ fn strength(node: &Math) -> u8 {
         Math::Pow(_) => POWER,
         Math::Dt(_) => POSTFIX,
         Math::Num(n) if n.is_negative() => UNARY,
-        Math::Num(n) if n.to_string().contains('/') => PRODUCT,
+        // Printed as `p/q` (neither an integer nor an exact decimal).
+        Math::Num(n) if n.is_fraction() => PRODUCT,
         _ => ATOM,
     }
 }

@@ -129,14 +129,14 @@ fn sp_mul(a: &SPoly, b: &SPoly) -> Result<SPoly, ReduceError> {
     if a.is_empty() || b.is_empty() {
         return Ok(Vec::new());
     }
-    let mut out = vec![Poly::zero(); a.len() + b.len() - 1];
-    for (i, x) in a.iter().enumerate() {
-        if x.is_zero() {
-            continue;
-        }
-        for (j, y) in b.iter().enumerate() {
-            out[i + j].add_assign(&x.mul(y)?)?;
-        }
+    let mut out = Vec::with_capacity(a.len() + b.len() - 1);
+    for k in 0..a.len() + b.len() - 1 {
+        // The coefficient of s^k: every a_i b_(k-i).
+        let pairs: Vec<(&Poly, &Poly)> = (k.saturating_sub(b.len() - 1)..=k.min(a.len() - 1))
+            .map(|i| (&a[i], &b[k - i]))
+            .filter(|(x, y)| !x.is_zero() && !y.is_zero())
+            .collect();
+        out.push(Poly::sum_of_products(&pairs)?);
     }
     trim(&mut out);
     Ok(out)

@@ -31,9 +31,15 @@ impl Frac {
             ));
         }
         let content = den.monomial_content();
-        let inv = content.inv();
-        let mut num = num.mul_monomial(&inv, &Number::one())?;
-        let mut den = den.mul_monomial(&inv, &Number::one())?;
+        let (mut num, mut den) = if content == Mono::one() {
+            (num, den)
+        } else {
+            let inv = content.inv();
+            (
+                num.mul_monomial(&inv, &Number::one())?,
+                den.mul_monomial(&inv, &Number::one())?,
+            )
+        };
         if let Some((m, c)) = den.as_monomial() {
             // A monomial left over is a constant (the content took every atom).
             let (m, c) = (m.clone(), *c);

@@ -428,6 +428,14 @@ fn finish(
             exact: Frac::poly(p),
         });
     }
+    let parameter_box: Vec<(egg::Symbol, Interval)> = model
+        .parameters
+        .iter()
+        .map(|(name, p)| {
+            let (lo, hi) = p.range();
+            (egg::Symbol::from(name.as_str()), Interval::new(lo, hi))
+        })
+        .collect();
     let coefficient =
         |atoms: &Atoms, exact: &Frac, src: &Frac| -> Result<Coefficient, ReduceError> {
             // A zero is known whatever its (unknown) denominator.
@@ -473,12 +481,7 @@ fn finish(
             lumped_terms.sort_by_key(|t| t.0);
             let direct = subdivided(model, atoms, &exact.atoms(), &|v| exact.eval_interval(v));
             let simplified = expr
-                .eval_interval(&|s: &str| {
-                    model.parameters.get(s).map(|p| {
-                        let (lo, hi) = p.range();
-                        Interval::new(lo, hi)
-                    })
-                })
+                .eval_interval_at(&parameter_box)
                 .unwrap_or_else(|_| Interval::entire());
             let interval = direct.intersect(&affine_iv).intersect(&simplified);
             Ok(Coefficient {

@@ -4,18 +4,18 @@
 use super::*;
 
 /// `mag * prod(atom^e)` with negative exponents as a denominator, written into `b` (the
-/// nodes in the order `Expr`'s operations would give them); `atom` gives each atom's
-/// expression (cached by the caller). Returns the root.
+/// nodes in the order `Expr`'s operations would give them); a factor `(i, e)` is
+/// `exprs[i]^e`. Returns the root.
 pub(super) fn monomial_into(
     b: &mut Builder,
-    atom: &mut dyn FnMut(AtomId) -> Expr,
-    factors: &[(AtomId, i32)],
+    exprs: &[Expr],
+    factors: &[(u32, i32)],
     mag: Number,
 ) -> Id {
-    let mut product = |b: &mut Builder, fs: &mut dyn Iterator<Item = (AtomId, i32)>| {
+    let product = |b: &mut Builder, fs: &mut dyn Iterator<Item = (u32, i32)>| {
         let mut acc: Option<Id> = None;
         for (a, e) in fs {
-            let base = b.append(&atom(a));
+            let base = b.append(&exprs[a as usize]);
             let f = if e == 1 {
                 base
             } else {

@@ -240,6 +240,10 @@ fn exponent_error() -> ReduceError {
 /// it the product is refused before it is computed.
 pub const MAX_PRODUCT_WORK: usize = 16_000_000;
 
+/// Products of up to this many term products are formed all at once, sorted and merged;
+/// larger ones are summed term by term (bounded memory).
+const SORTED_PRODUCT_WORK: usize = 1 << 20;
+
 /// Terms past this count are refused, so that no model can exhaust memory.
 pub const MAX_TERMS: usize = 200_000;
 
@@ -304,30 +308,86 @@ impl Poly {
         if n.is_zero() {
             return Ok(());
         }
-        match self.0.get_mut(&m) {
-            Some(c) => {
-                let s = c.checked_add(&n).ok_or_else(overflow)?;
+        let full = self.0.len() >= MAX_TERMS;
+        match self.0.entry(m) {
+            std::collections::btree_map::Entry::Occupied(mut e) => {
+                let s = e.get().checked_add(&n).ok_or_else(overflow)?;
                 if s.is_zero() {
-                    self.0.remove(&m);
+                    e.remove();
                 } else {
-                    *c = s;
+                    *e.get_mut() = s;
                 }
             }
-            None => {
-                if self.0.len() >= MAX_TERMS {
+            std::collections::btree_map::Entry::Vacant(e) => {
+                if full {
                     return Err(ReduceError::TooLarge(MAX_TERMS));
                 }
-                self.0.insert(m, n);
+                e.insert(n);
             }
         }
         Ok(())
     }
     /// `self += o`, in place.
     pub fn add_assign(&mut self, o: &Poly) -> Result<(), ReduceError> {
-        for (m, n) in &o.0 {
-            self.add_term(m.clone(), *n)?;
+        if o.0.len() <= self.0.len() / 8 {
+            // A few terms into many: inserted one by one.
+            for (m, n) in &o.0 {
+                self.add_term(m.clone(), *n)?;
+            }
+            return Ok(());
         }
+        // Comparable sizes: the two sorted term lists merged in one pass.
+        let mine = std::mem::take(&mut self.0);
+        let mut theirs = o.0.iter().peekable();
+        let mut out: Vec<(Mono, Number)> = Vec::with_capacity(mine.len() + o.0.len());
+        for (m, c) in mine {
+            while let Some((om, oc)) = theirs.next_if(|(om, _)| **om < m) {
+                out.push((om.clone(), *oc));
+            }
+            match theirs.next_if(|(om, _)| **om == m) {
+                Some((_, oc)) => {
+                    let s = c.checked_add(oc).ok_or_else(overflow)?;
+                    if !s.is_zero() {
+                        out.push((m, s));
+                    }
+                }
+                None => out.push((m, c)),
+            }
+        }
+        out.extend(theirs.map(|(m, c)| (m.clone(), *c)));
+        if out.len() > MAX_TERMS {
+            return Err(ReduceError::TooLarge(MAX_TERMS));
+        }
+        self.0 = out.into_iter().collect();
         Ok(())
+    }
+    /// `sum a_i * b_i` over `pairs`, formed at once (one sort for all the term products).
+    pub fn sum_of_products(pairs: &[(&Poly, &Poly)]) -> Result<Poly, ReduceError> {
+        let work: usize = pairs
+            .iter()
+            .map(|(a, b)| a.0.len().saturating_mul(b.0.len()))
+            .fold(0, usize::saturating_add);
+        if work > SORTED_PRODUCT_WORK {
+            let mut out = Poly::zero();
+            for (a, b) in pairs {
+                out.add_assign(&a.mul(b)?)?;
+            }
+            return Ok(out);
+        }
+        // Every term product, then sorted and merged: one sort instead of a tree insertion
+        // per product.
+        let mut terms: Vec<(Mono, Number)> = Vec::with_capacity(work);
+        for (a, b) in pairs {
+            for (ma, ca) in &a.0 {
+                for (mb, cb) in &b.0 {
+                    terms.push((
+                        ma.checked_mul(mb)?,
+                        ca.checked_mul(cb).ok_or_else(overflow)?,
+                    ));
+                }
+            }
+        }
+        Poly::from_terms(terms)
     }
     /// `self + o`.
     pub fn add(&self, o: &Poly) -> Result<Poly, ReduceError> {
@@ -354,11 +414,13 @@ impl Poly {
         if n.is_zero() {
             return Ok(Poly::zero());
         }
-        let mut out = BTreeMap::new();
-        for (m, c) in &self.0 {
-            out.insert(m.clone(), c.checked_mul(n).ok_or_else(overflow)?);
+        let mut out = self.clone();
+        if !n.is_one() {
+            for c in out.0.values_mut() {
+                *c = c.checked_mul(n).ok_or_else(overflow)?;
+            }
         }
-        Ok(Poly(out))
+        Ok(out)
     }
     /// `self * o`.
     pub fn mul(&self, o: &Poly) -> Result<Poly, ReduceError> {
@@ -372,24 +434,61 @@ impl Poly {
                 o.0.len()
             )));
         }
-        let mut out = Poly::zero();
-        for (ma, ca) in &self.0 {
-            for (mb, cb) in &o.0 {
-                out.add_term(
-                    ma.checked_mul(mb)?,
-                    ca.checked_mul(cb).ok_or_else(overflow)?,
-                )?;
+        if work > SORTED_PRODUCT_WORK {
+            // Too many products to hold at once: summed into the tree as they come.
+            let mut out = Poly::zero();
+            for (ma, ca) in &self.0 {
+                for (mb, cb) in &o.0 {
+                    out.add_term(
+                        ma.checked_mul(mb)?,
+                        ca.checked_mul(cb).ok_or_else(overflow)?,
+                    )?;
+                }
+            }
+            return Ok(out);
+        }
+        Poly::sum_of_products(&[(self, o)])
+    }
+    /// The polynomial of `terms`, equal monomials summed.
+    fn from_terms(mut terms: Vec<(Mono, Number)>) -> Result<Poly, ReduceError> {
+        terms.sort_unstable_by(|a, b| a.0.cmp(&b.0));
+        let mut merged: Vec<(Mono, Number)> = Vec::with_capacity(terms.len());
+        for (m, c) in terms {
+            match merged.last_mut() {
+                Some(last) if last.0 == m => {
+                    last.1 = last.1.checked_add(&c).ok_or_else(overflow)?;
+                    if last.1.is_zero() {
+                        merged.pop();
+                    }
+                }
+                _ => merged.push((m, c)),
             }
         }
-        Ok(out)
+        if merged.len() > MAX_TERMS {
+            return Err(ReduceError::TooLarge(MAX_TERMS));
+        }
+        Ok(Poly(merged.into_iter().collect()))
     }
     /// `self * n * m`.
     pub fn mul_monomial(&self, m: &Mono, n: &Number) -> Result<Poly, ReduceError> {
-        let mut out = BTreeMap::new();
-        for (ma, ca) in &self.0 {
-            out.insert(ma.checked_mul(m)?, ca.checked_mul(n).ok_or_else(overflow)?);
+        if *m == Mono::one() {
+            return self.scale(n);
         }
-        Ok(Poly(out))
+        let one = n.is_one();
+        // Distinct monomials stay distinct; the tree is bulk-built from the sorted products.
+        let terms = self
+            .0
+            .iter()
+            .map(|(ma, ca)| {
+                let c = if one {
+                    *ca
+                } else {
+                    ca.checked_mul(n).ok_or_else(overflow)?
+                };
+                Ok((ma.checked_mul(m)?, c))
+            })
+            .collect::<Result<BTreeMap<_, _>, ReduceError>>()?;
+        Ok(Poly(terms))
     }
     /// `self^k`, k >= 0.
     pub fn powi(&self, k: u32) -> Result<Poly, ReduceError> {
@@ -522,31 +621,40 @@ impl Poly {
 
     /// [`Poly::to_expr`] written into `b`; returns its root.
     pub fn write(&self, b: &mut Builder, atoms: &Atoms) -> Id {
-        let mut terms: Vec<(Vec<(AtomId, i32)>, Number)> = self
+        // The atoms used, in name order: a factor is its atom's rank in that order, so that
+        // sorting compares integers, and each atom's expression is built once.
+        let mut used: Vec<AtomId> = self.atoms().into_iter().collect();
+        used.sort_by(|x, y| atoms.sort_key(*x).cmp(&atoms.sort_key(*y)));
+        let mut rank = vec![0u32; used.iter().max().map_or(0, |a| *a as usize + 1)];
+        for (r, a) in used.iter().enumerate() {
+            rank[*a as usize] = r as u32;
+        }
+        let exprs: Vec<Expr> = used.iter().map(|a| atom_expr(atoms, *a)).collect();
+        // (factors as (rank, exponent), total degree, coefficient)
+        type Term = (Vec<(u32, i32)>, i32, Number);
+        let mut terms: Vec<Term> = self
             .0
             .iter()
             .map(|(m, c)| {
-                let mut f = m.0.clone();
-                f.sort_by(|x, y| atoms.sort_key(x.0).cmp(&atoms.sort_key(y.0)));
-                (f, *c)
+                let mut f: Vec<(u32, i32)> =
+                    m.0.iter().map(|(a, e)| (rank[*a as usize], *e)).collect();
+                f.sort_unstable();
+                let degree = f.iter().map(|x| x.1.abs()).sum();
+                (f, degree, *c)
             })
             .collect();
-        // Higher total degree first, then by names; stable and independent of atom ids.
-        terms.sort_by_cached_key(|t| {
-            let degree: i32 = t.0.iter().map(|x| x.1.abs()).sum();
-            let names: Vec<_> = t.0.iter().map(|x| (atoms.sort_key(x.0), -x.1)).collect();
-            (std::cmp::Reverse(degree), names)
+        // Higher total degree first, then by names (higher exponents first); independent of
+        // atom ids. Monomials are distinct, so no two keys are equal.
+        terms.sort_unstable_by(|x, y| {
+            y.1.cmp(&x.1).then_with(|| {
+                x.0.iter()
+                    .map(|(r, e)| (*r, -*e))
+                    .cmp(y.0.iter().map(|(r, e)| (*r, -*e)))
+            })
         });
-        let mut cache: HashMap<AtomId, Expr> = HashMap::new();
-        let mut atom = |a: AtomId| {
-            cache
-                .entry(a)
-                .or_insert_with(|| atom_expr(atoms, a))
-                .clone()
-        };
         let mut acc: Option<Id> = None;
-        for (factors, c) in terms {
-            let id = monomial_into(b, &mut atom, &factors, c.abs());
+        for (factors, _, c) in terms {
+            let id = monomial_into(b, &exprs, &factors, c.abs());
             acc = Some(b.signed(acc, c.is_negative(), id));
         }
         acc.unwrap_or_else(|| b.push(Math::Num(Number::zero())))
