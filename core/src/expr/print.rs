@@ -92,7 +92,10 @@ fn infix(e: &Expr, id: Id, need: u8, out: &mut String) {
             infix(e, *a, POSTFIX, out);
             out.push('\'');
         }
-        Math::Num(n) => out.push_str(&n.to_string()),
+        Math::Num(n) => {
+            use std::fmt::Write;
+            let _ = write!(out, "{n}");
+        }
         Math::Symbol(s) => out.push_str(s.as_str()),
         f => {
             out.push_str(f.function_name().unwrap_or("?"));

@@ -286,7 +286,7 @@ fn sorted_products(e: &Expr) -> Expr {
                         _ => factors.push(go(e, i)),
                     }
                 }
-                factors.sort_by_key(|f| {
+                factors.sort_by_cached_key(|f| {
                     let rank = match f.node(f.root()) {
                         Math::Num(_) => 0,
                         Math::Add(_) | Math::Sub(_) => 2,
