@@ -209,7 +209,7 @@ fn an_f32_controller_that_tracks_passes_on_the_rounding_bound() {
         * (1.0 + setup.design.surface[0].abs());
     out.s[k] = rec.out.s[k] + 2.0 * 6.0 * verify::F32_UNIT_ROUNDOFF * scale;
     let d = verify::compare(&out, &rec.out);
-    let fails = verify::check_f32(&setup.design, &rec, &out, &d, false);
+    let fails = verify::check_f32(&setup.design, &rec, &out, &d, false, None);
     assert!(
         fails.iter().any(|f| f.contains("rounding-error bound")),
         "{fails:?}"

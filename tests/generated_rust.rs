@@ -29,6 +29,10 @@ gearforge::controller!(mod three_body_f64 = "models/three_body.yaml");
 gearforge::controller!(mod three_body_encoder_f64 = "models/three_body_encoder.yaml");
 gearforge::controller!(mod two_wheel_f32 = "models/two_wheel.yaml", precision = f32);
 gearforge::controller!(mod two_wheel_f64 = "models/two_wheel.yaml");
+gearforge::controller!(
+    mod two_wheel_encoder_f32 = "models/two_wheel_encoder.yaml",
+    precision = f32
+);
 gearforge::controller!(mod two_wheel_encoder_f64 = "models/two_wheel_encoder.yaml");
 gearforge::controller!(
     mod two_wheel_equations_f32 = "models/two_wheel_equations.yaml",
@@ -54,6 +58,7 @@ const MODULES: &[&str] = &[
     "three_body_encoder_f64",
     "two_wheel_f32",
     "two_wheel_f64",
+    "two_wheel_encoder_f32",
     "two_wheel_encoder_f64",
     "two_wheel_equations_f32",
     "two_wheel_equations_f64",
@@ -120,6 +125,9 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         }
         "two_wheel_f32" => replay_with!(two_wheel_f32, TwoWheelController, f32, rec),
         "two_wheel_f64" => replay_with!(two_wheel_f64, TwoWheelController, f64, rec),
+        "two_wheel_encoder_f32" => {
+            replay_with!(two_wheel_encoder_f32, TwoWheelEncoderController, f32, rec)
+        }
         "two_wheel_encoder_f64" => {
             replay_with!(two_wheel_encoder_f64, TwoWheelEncoderController, f64, rec)
         }
@@ -261,6 +269,7 @@ fn generated_rust_matches_the_reference_step_by_step() {
                         &out,
                         &d,
                         trace.diverged_at.is_some(),
+                        verify::sensor_scale(&setup.design, &rec).as_ref(),
                     ),
                 };
                 assert!(fails.is_empty(), "{module}/{name}: {fails:?}");

@@ -13,7 +13,9 @@ fn cortex_m4f() -> &'static Target {
 }
 
 /// The models whose K-filter estimator needs f64, which this chip computes in software.
-const F64_ONLY: [&str; 3] = ["three_body_encoder", "two_wheel_encoder", "vcm2012_output"];
+const F64_ONLY: [&str; 2] = ["three_body_encoder", "vcm2012_output"];
+/// The shipped models whose estimator is generated in f32 as well.
+const F32_ESTIMATOR: [&str; 1] = ["two_wheel_encoder"];
 
 #[test]
 fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
@@ -58,10 +60,16 @@ fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
             // The controller keeps everything in its state: no static data of its own.
             assert_eq!((p.data, p.bss), (0, 0), "{name}");
             if p.precision == Precision::F32 {
-                // Measured 126 .. 250 instructions and 0 .. 8 bytes of stack.
-                assert!(p.instructions < 400.0 && p.stack <= 64, "{name}: {p:?}");
+                // Measured 126 .. 250 instructions and 0 .. 8 bytes of stack for the full-state
+                // law; with two_wheel_encoder's f32 K-filters 502 and 56.
+                let limit = if F32_ESTIMATOR.contains(&name.as_str()) {
+                    1000.0
+                } else {
+                    400.0
+                };
+                assert!(p.instructions < limit && p.stack <= 64, "{name}: {p:?}");
             } else {
-                // Software floating point: thousands of instructions (measured 2748 .. 17923).
+                // Software floating point: thousands of instructions (measured 2748 .. 18025).
                 assert!(p.instructions > 1000.0, "{name}: {}", p.instructions);
             }
         }
@@ -133,12 +141,11 @@ fn contraction_on_the_target_is_caught_as_a_difference_from_the_host() {
 
 #[test]
 fn the_budget_refuses_a_step_that_cannot_fit_the_sample_time() {
-    // vcm2012_output's f64 K-filters in software: about 18,000 instructions on `paper`, more
-    // than the 16,800 cycles of a 100 us sample at 168 MHz even at one instruction per cycle.
-    // (Software floating point costs less on zeros: `zero_start`, whose first samples are
-    // counted, comes out below the budget.)
-    let l = common::load(&common::root().join("models/vcm2012_output.yaml"));
-    let v = target::verify(&l.project, Some("paper"), cortex_m4f()).unwrap();
+    // three_body_encoder's f64 K-filters in software (its estimator is not generated in f32):
+    // about 18,000 instructions per step, more than the 16,800 cycles of a 100 us sample at
+    // 168 MHz even at one instruction per cycle.
+    let l = common::load(&common::root().join("models/three_body_encoder.yaml"));
+    let v = target::verify(&l.project, Some("sine"), cortex_m4f()).unwrap();
     assert!(v.replays.iter().all(|r| r.differ == 0));
     assert!(!v.passed());
     let f = v.failures();

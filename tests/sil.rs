@@ -62,6 +62,7 @@ fn generated_c_matches_the_reference_for_every_model_and_scenario() {
                             &out,
                             &d,
                             trace.diverged_at.is_some(),
+                            verify::sensor_scale(&setup.design, &rec).as_ref(),
                         );
                         assert!(fails.is_empty(), "{}/{name}: {fails:?}", l.name());
                     }
@@ -142,7 +143,10 @@ fn generated_c_is_clean_under_address_and_undefined_behaviour_sanitizers() {
                 if p == Precision::F64 {
                     assert_eq!(d.bit_mismatches, 0, "{}/{name}: {d:?}", l.name());
                     assert_eq!(d.fault_mismatches, 0);
-                } else {
+                } else if setup.design.estimator.is_none() {
+                    // (With an estimator, f32 rounding moves u, and with it the saturation
+                    // flag near the actuator limit; verify holds that replay to the sensor's
+                    // noise instead.)
                     assert_eq!(d.fault_mismatches, 0, "{}/{name}: {d:?}", l.name());
                 }
             }

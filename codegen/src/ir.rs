@@ -63,10 +63,18 @@ pub enum Local {
     A0Lambda(usize),
     /// (A0^p eta)_i: `Power(p, i)`.
     Power(usize, usize),
-    /// The observer-form estimate zhat_i (zhat_n is the disturbance estimate).
+    /// The observer-form estimate zhat_i / omega^i (scaled; zhat_n is the disturbance's).
     Zhat(usize),
+    /// The estimated state entry y^(i) in the K-filter's scaled coordinates, y^(i) / omega^i.
+    XScaled(usize),
     /// The estimated state entry y^(i).
     Xhat(usize),
+    /// The disturbance estimate (normal-form units).
+    Dhat,
+    /// The scaled disturbance estimate, zs_n - theta_f[0] y.
+    Dz,
+    /// The reading's increment over the sample, y - y_prev.
+    Dy,
     /// The reference filter's updated state, entry i.
     QNext(usize),
     /// The zero compensation's wz^(i), the reference the law tracks.
@@ -94,7 +102,11 @@ impl Local {
             Local::A0Lambda(i) => format!("a0_lambda{i}"),
             Local::Power(p, i) => format!("pow{p}_{i}"),
             Local::Zhat(i) => format!("zhat{i}"),
+            Local::XScaled(i) => format!("xs{i}"),
             Local::Xhat(i) => format!("xhat{i}"),
+            Local::Dhat => "d_hat".into(),
+            Local::Dz => "d_scaled".into(),
+            Local::Dy => "dy".into(),
             Local::QNext(i) => format!("q_next{i}"),
             Local::Wz(i) => format!("wz{i}"),
             Local::RhoNext(j) => format!("rho_next{j}"),

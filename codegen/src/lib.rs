@@ -35,7 +35,7 @@ pub use ir::{
 pub use print::{Printer, literal};
 pub use write::{WriteError, WriteReport, replace_dir, replaceable_dir, staging_file, write_files};
 
-use gearforge_core::control::Design;
+use gearforge_core::control::{Design, EstimatorDesign};
 
 /// Why code cannot be generated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -101,8 +101,10 @@ pub fn precisions(design: &Design) -> &'static [Precision] {
 /// Why `design` is generated in f64 only (`None` when f32 is generated too): an estimator, or
 /// a design constant outside f32's range (a stiff train's theta_g bounds beyond 3.4e38).
 pub fn f32_refusal(design: &Design) -> Option<String> {
-    if design.estimator.is_some() {
-        return Some("the estimator needs f64".to_owned());
+    if let Some(EstimatorDesign::KFilter(kf)) = &design.estimator
+        && let Some(why) = gearforge_core::control::kfilter::f32_limit(kf)
+    {
+        return Some(why);
     }
     match ControllerIr::new(design, Precision::F32) {
         Err(e @ CodegenError::OutOfRange { .. }) => Some(e.to_string()),

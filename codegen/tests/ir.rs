@@ -117,9 +117,9 @@ fn prefixes() {
 }
 
 #[test]
-fn a_design_with_sensors_carries_the_estimator_in_f64_only() {
-    // The step takes the one reading and carries the K-filters; f32 is refused (the filters'
-    // sums need f64), and so is the observer, which runs in simulation only.
+fn a_design_with_sensors_carries_the_estimator() {
+    // The step takes the one reading and carries the K-filters, in f32 too when the sensor and
+    // the filter allow it; the observer, which runs in simulation only, is refused.
     let yaml = include_str!("../../models/two_wheel.yaml").replace(
         "disturbance:",
         "sensors:\n  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n\ndisturbance:",
@@ -137,11 +137,26 @@ fn a_design_with_sensors_carries_the_estimator_in_f64_only() {
         .collect();
     assert!(printed.iter().all(|l| !l.contains("x[")), "{printed:?}");
     assert!(printed.iter().any(|l| l.contains("xhat3")), "{printed:?}");
+    // A 2^17-count encoder on this order-4 train: the scaled filters hold in f32.
+    assert_eq!(
+        gearforge_codegen::precisions(d),
+        &[Precision::F64, Precision::F32]
+    );
+    assert!(ControllerIr::new(d, Precision::F32).is_ok());
+    // A 2^24-count encoder is finer than an f32 reading within one revolution resolves.
+    let fine = yaml.replace("counts_per_rev: 131072", "counts_per_rev: 16777216");
+    let p = gearforge_core::Project::from_bytes(fine.as_bytes(), "fine.yaml").expect("load");
+    let d = p.design().expect("design");
     assert_eq!(gearforge_codegen::precisions(d), &[Precision::F64]);
+    let why = gearforge_codegen::f32_refusal(d).expect("a reason");
+    assert!(
+        why.contains("needs f64") && why.contains("f32 steps of a position"),
+        "{why}"
+    );
     let e = ControllerIr::new(d, Precision::F32)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("need f64"), "{e}");
+    assert!(e.contains(&why) && e.contains("--precision f64"), "{e}");
     let observer = yaml.replace(
         "  actuator_limit: 5.0 ",
         "  estimator: { kind: observer }\n  actuator_limit: 5.0 ",

@@ -126,33 +126,95 @@ pub fn check_f32(
     got: &Outputs,
     d: &Deviation,
     reference_diverged: bool,
+    sensor: Option<&Deviation>,
 ) -> Vec<String> {
     let mut f = Vec::new();
     if reference_diverged {
         return f;
     }
+    let sensor_note = |what: f64| {
+        sensor.map_or(String::new(), |_| {
+            format!(" or {SENSOR_NOISE_MARGIN} x what half a sensor step of noise does, {what:.3e}")
+        })
+    };
+    let u_bound = sensor.map_or(F32_U_TOLERANCE, |s| {
+        (SENSOR_NOISE_MARGIN * s.u).max(F32_U_TOLERANCE)
+    });
+    let estimate_bound = sensor.map_or(F32_ESTIMATE_TOLERANCE, |s| {
+        (SENSOR_NOISE_MARGIN * s.estimates).max(F32_ESTIMATE_TOLERANCE)
+    });
     let ratio = s_rounding_ratio(design, rec, got);
     if let Some(ratio) = ratio.filter(|r| !within(*r, F32_S_TOLERANCE)) {
         f.push(format!(
             "C f32 replay deviates in s by {ratio:.3e} times its f32 rounding-error bound (bound {F32_S_TOLERANCE})"
         ));
     }
-    if !within(d.estimates, F32_ESTIMATE_TOLERANCE) {
+    if !within(d.estimates, estimate_bound) {
         f.push(format!(
-            "C f32 replay deviates in the estimates by {:.3e} (bound {F32_ESTIMATE_TOLERANCE:.0e})",
-            d.estimates
+            "C f32 replay deviates in the estimates by {:.3e} (bound {F32_ESTIMATE_TOLERANCE:.0e}{})",
+            d.estimates,
+            sensor_note(sensor.map_or(0.0, |s| s.estimates))
         ));
     }
     // A discontinuous switching function (no boundary layer) makes u jump where f32 rounding
     // flips the sign of a tiny s: u is then reported, not checked.
-    if design.switching.needs_width() && !within(d.u, F32_U_TOLERANCE) {
+    if design.switching.needs_width() && !within(d.u, u_bound) {
         f.push(format!(
-            "C f32 replay deviates in u by {:.3e} of max|u| (bound {F32_U_TOLERANCE:.0e})",
-            d.u
+            "C f32 replay deviates in u by {:.3e} of max|u| (bound {F32_U_TOLERANCE:.0e}{})",
+            d.u,
+            sensor_note(sensor.map_or(0.0, |s| s.u))
         ));
     }
     f
 }
+
+/// How far the reference controller's outputs move when each recorded reading is shifted by a
+/// deterministic pseudo-random fraction in [-1/2, 1/2) of the sensor's step `q`: the scale of
+/// what the sensor's own quantisation does to u and the estimates. With an estimator, the f32
+/// replay's filters accumulate their rounding over the run, and the fixed bounds of the
+/// full-state law do not apply; the f32 code passes when its deviation is within this scale
+/// (rounding below the sensor's resolution) or the fixed bound, whichever is larger. `None`
+/// without an estimator (the measurement is then the exact state) or for an ideal sensor.
+pub fn sensor_scale(design: &Design, rec: &Recording) -> Option<Deviation> {
+    let q = match design.estimator.as_ref()? {
+        crate::core::control::EstimatorDesign::KFilter(kf) => kf.resolution,
+        crate::core::control::EstimatorDesign::Observer(_) => return None,
+    };
+    if q <= 0.0 || rec.nx != 1 {
+        return None;
+    }
+    let mut worst = Deviation::default();
+    for seed in 1..=SENSOR_NOISE_RUNS {
+        let mut shifted = rec.clone();
+        // A 64-bit linear congruential sequence (Knuth's MMIX constants), top 53 bits as
+        // [0, 1).
+        let mut state: u64 = 0x9e37_79b9_7f4a_7c15_u64.wrapping_mul(seed);
+        for x in &mut shifted.x {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            let unit = (state >> 11) as f64 / (1u64 << 53) as f64;
+            *x += q * (unit - 0.5);
+        }
+        let mut reference = ReferenceController::new(design.clone());
+        let out = replay(&mut reference, &shifted, &|c: &ReferenceController| {
+            c.faults()
+        });
+        let d = compare(&out, &rec.out);
+        worst.u = worst.u.max(d.u);
+        worst.s = worst.s.max(d.s);
+        worst.estimates = worst.estimates.max(d.estimates);
+    }
+    Some(worst)
+}
+
+/// How many noise realisations [`sensor_scale`] takes the largest deviation of.
+pub const SENSOR_NOISE_RUNS: u64 = 3;
+
+/// The f32 replay of an estimator passes within this many times [`sensor_scale`]: the scale is
+/// itself one sample of a spread (on two_wheel_encoder's backlash scenario, 0.075 to 0.142 in
+/// the estimates over the three realisations, a factor 1.9).
+pub const SENSOR_NOISE_MARGIN: f64 = 2.0;
 
 /// Per-sample outputs of a controller.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -5,7 +5,7 @@
 
 use super::{
     Deviation, F64_TOLERANCE, Recording, check_f32, check_f64, compare, record, replay,
-    s_rounding_ratio,
+    s_rounding_ratio, sensor_scale,
 };
 use crate::codegen::Precision;
 use crate::core::control::FAULT_NONFINITE_INPUT;
@@ -91,6 +91,12 @@ pub struct ScenarioVerdict {
     /// The f32 replay's largest deviation in s over its rounding-error bound (`None` with an
     /// estimator, where s depends on the filters' state and the bound does not apply).
     pub f32_s_rounding: Option<f64>,
+    /// With an estimator and an f32 replay: how far the reference's outputs move under half a
+    /// sensor step of noise on the readings ([`super::sensor_scale`]), the scale the f32
+    /// replay is held to.
+    pub sensor_scale: Option<Deviation>,
+    /// Why the design is not generated in f32 (`None` when it is).
+    pub f32_refusal: Option<String>,
     /// With a scenario run through the reference filter: the set-points replayed into the
     /// generated C f64 reference filter, (samples, samples whose w .. w^(n) differ in any bit
     /// from what the reference filter gave the controller).
@@ -192,23 +198,32 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
     let every = (rec.total / ref_trace.t.len().max(1)).max(1);
     let t64 = setup.run(&mut c64, every).map_err(run_fail)?;
     let mut f32_failures = Vec::new();
+    let mut sensor = None;
     let (d32, f32_s_rounding, t32) = match &lib32 {
         Some(lib32) => {
             let mut c32 = lib32.controller();
             let out32 = replay(&mut c32, &rec, &faults);
             let d32 = compare(&out32, &rec.out);
             let ratio = s_rounding_ratio(&setup.design, &rec, &out32);
+            sensor = sensor_scale(&setup.design, &rec);
             f32_failures = check_f32(
                 &setup.design,
                 &rec,
                 &out32,
                 &d32,
                 ref_trace.diverged_at.is_some(),
+                sensor.as_ref(),
             );
             let t32 = setup.run(&mut c32, every).map_err(run_fail)?;
             if ref_trace.diverged_at.is_none() && t32.diverged_at.is_some() {
                 f32_failures
                     .push("the C f32 closed loop diverged where the reference did not".to_owned());
+            }
+            // With an estimator the f32 replay is held to the sensor's noise, not to a fixed
+            // bound: the f32 closed loop must then also meet the scenario's own acceptance.
+            let f32_tracking = setup.judge(&t32);
+            if sensor.is_some() && setup.judge(&ref_trace).passed() && !f32_tracking.passed() {
+                f32_failures.push(format!("the C f32 closed loop: {f32_tracking}"));
             }
             (Some(d32), ratio, Some(RunResult::from(&t32)))
         }
@@ -259,6 +274,8 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
         replay_f64: d64,
         replay_f32: d32,
         f32_s_rounding,
+        sensor_scale: sensor,
+        f32_refusal: crate::codegen::f32_refusal(&setup.design),
         reference_filter,
         nonfinite_inputs,
         reference: RunResult::from(&ref_trace),
@@ -340,8 +357,19 @@ impl fmt::Display for ScenarioVerdict {
                         "  f32 surface: no per-sample bound (s depends on the estimator's state)"
                     )?,
                 }
+                if let Some(sc) = &self.sensor_scale {
+                    writeln!(
+                        f,
+                        "  half a sensor step of noise moves the reference's u by {:.3e} of max|u|, the estimates by {:.3e}: twice that is the f32 bound where larger than the fixed one",
+                        sc.u, sc.estimates
+                    )?;
+                }
             }
-            None => writeln!(f, "  replay C f32: not generated (the estimator needs f64)")?,
+            None => writeln!(
+                f,
+                "  replay C f32: not generated ({})",
+                self.f32_refusal.as_deref().unwrap_or("f64 only")
+            )?,
         }
         if let Some((samples, differ)) = self.reference_filter {
             if differ == 0 {

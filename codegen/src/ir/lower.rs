@@ -179,12 +179,13 @@ impl ControllerIr {
                 e.kind().keyword()
             )));
         }
-        if precision == Precision::F32 && d.estimator.is_some() {
+        if precision == Precision::F32
+            && let Some(EstimatorDesign::KFilter(kf)) = &d.estimator
+            && let Some(why) = gearforge_core::control::kfilter::f32_limit(kf)
+        {
             return Err(CodegenError::Unsupported(format!(
-                "model `{}` estimates its state with K-filters, which need f64: their sums cancel \
-                 terms many orders of magnitude larger than the estimate, and in f32 the loop is \
-                 lost; generate it with `--precision f64` (on a target without a double-precision \
-                 FPU, f64 runs in software)",
+                "model `{}` in f32: {why}; generate it with `--precision f64` (on a target \
+                 without a double-precision FPU, f64 runs in software)",
                 d.model
             )));
         }
@@ -310,7 +311,7 @@ impl ControllerIr {
         let mut num = Chain::from(Expr::op(Operand::Local(Local::V)));
         if estimator.is_some() {
             // The disturbance estimate zhat_n.
-            num.push(Expr::op(Operand::Local(Local::Zhat(n))), true);
+            num.push(Expr::op(Operand::Local(Local::Dhat)), true);
         }
         for (i, kf) in d.known_f.iter().enumerate() {
             num.add_scaled(c("known theta_f", *kf)?, Expr::op(xop(i)), true);
@@ -576,27 +577,26 @@ fn lower_kfilter(
         expr: e,
     };
     let zero = || Expr::op(Operand::Const(0.0));
-    // Start at rest at the first reading: eta_0 = y / k_na, eta_i = k_i eta_0.
-    let mut start = vec![store(
-        StateVar::Eta(0),
-        Expr::bin(
-            BinOp::Div,
-            op(Operand::Meas(0)),
-            op(Operand::Const(c("filter coefficient", kf.k[na - 1])?)),
-        ),
-    )];
-    for i in 1..na {
-        let mut ch = Chain::new();
-        ch.add_scaled(
-            c("filter coefficient", kf.k[i - 1])?,
-            state(StateVar::Eta(0)),
-            false,
-        );
-        start.push(store(StateVar::Eta(i), ch.finish().unwrap_or_else(zero)));
-    }
+    // `v` times a scale (a copy for omega^0 = 1, which multiplies exactly).
+    let unscaled = |v: Local, scale: f64| -> Result<Expr, CodegenError> {
+        Ok(if scale == 1.0 {
+            local(v)
+        } else {
+            Expr::bin(
+                BinOp::Mul,
+                local(v),
+                op(Operand::Const(c("filter scale", scale)?)),
+            )
+        })
+    };
+    // Start at rest at the first reading: the deviation filter of y at 0.
+    let mut start: Vec<Assign> = (0..na).map(|i| store(StateVar::Eta(i), zero())).collect();
     start.push(store(StateVar::YPrev, op(Operand::Meas(0))));
-    // Advance: eta' = Phi eta + g_prev y_prev + g_now y, lambda' = Phi lambda + g_u u_prev.
-    let mut update = Vec::new();
+    // Advance: etad += phi etad + g_dy (y - y_prev), lambda += phi lambda + g_u u_prev.
+    let mut update = vec![let_(
+        Local::Dy,
+        Expr::bin(BinOp::Sub, op(Operand::Meas(0)), state(StateVar::YPrev)),
+    )];
     for i in 0..na {
         let mut e = Chain::new();
         let mut l = Chain::new();
@@ -605,15 +605,14 @@ fn lower_kfilter(
             e.add_scaled(p, state(StateVar::Eta(j)), false);
             l.add_scaled(p, state(StateVar::Lambda(j)), false);
         }
-        e.add_scaled(
-            c("filter input", kf.g_prev[i])?,
-            state(StateVar::YPrev),
-            false,
-        );
-        e.add_scaled(c("filter input", kf.g_now[i])?, op(Operand::Meas(0)), false);
+        e.add_scaled(c("filter input", kf.g_dy[i])?, local(Local::Dy), false);
         l.add_scaled(c("filter input", kf.g_u[i])?, state(StateVar::UPrev), false);
-        update.push(let_(Local::EtaNext(i), e.finish().unwrap_or_else(zero)));
-        update.push(let_(Local::LambdaNext(i), l.finish().unwrap_or_else(zero)));
+        // Delta form: x + (phi x + ..).
+        let plus = |x: StateVar, ch: Chain| {
+            Expr::bin(BinOp::Add, state(x), ch.finish().unwrap_or_else(zero))
+        };
+        update.push(let_(Local::EtaNext(i), plus(StateVar::Eta(i), e)));
+        update.push(let_(Local::LambdaNext(i), plus(StateVar::Lambda(i), l)));
     }
     for i in 0..na {
         update.push(store(StateVar::Eta(i), local(Local::EtaNext(i))));
@@ -626,7 +625,16 @@ fn lower_kfilter(
         for (l, row) in d.regressor.iter().enumerate() {
             t.add_scaled(c("regressor entry", row[i])?, op(Operand::Rho(l)), false);
         }
-        update.push(let_(Local::ThetaF(i), t.finish().unwrap_or_else(zero)));
+        // In the filters' scaled coordinates: theta_f[i] omega^(i-n) (a zero stays 0).
+        let t = match t.finish() {
+            Some(t) => Expr::bin(
+                BinOp::Mul,
+                t,
+                op(Operand::Const(c("filter scale", kf.f_scale[i])?)),
+            ),
+            None => zero(),
+        };
+        update.push(let_(Local::ThetaF(i), t));
     }
     let mut g = Chain::constant(c("known theta_g", d.known_g)?);
     for (l, ir) in d.input_regressor.iter().enumerate() {
@@ -637,6 +645,11 @@ fn lower_kfilter(
         let (lo, hi) = bounds(precision, "theta_g bounds", d.g_bounds.0, d.g_bounds.1)?;
         g = Expr::Call(Func::Clamp(lo, hi), Box::new(g));
     }
+    let g = Expr::bin(
+        BinOp::Mul,
+        g,
+        op(Operand::Const(c("filter scale", kf.g_scale)?)),
+    );
     update.push(let_(Local::ThetaG, g));
     // (A0 v)_i = v_(i+1) - k_i v_0, the last -(k v_0).
     let a0 = |v: &dyn Fn(usize) -> Expr, i: usize| -> Result<Expr, CodegenError> {
@@ -682,7 +695,7 @@ fn lower_kfilter(
         z.push(local(Local::Power(na, i)), true);
         update.push(let_(Local::Zhat(i), z.finish().unwrap_or_else(zero)));
     }
-    // xhat_i = zhat_i + sum_(j=1..i) theta_f[n-j] xhat_(i-j).
+    // xs_i = zs_i + sum_(j=1..i) theta_f[n-j] xs_(i-j) (scaled), xhat_i = omega^i xs_i.
     for i in 0..n {
         let mut x = Chain::from(local(Local::Zhat(i)));
         for j in 1..=i {
@@ -690,13 +703,28 @@ fn lower_kfilter(
                 Expr::bin(
                     BinOp::Mul,
                     local(Local::ThetaF(n - j)),
-                    local(Local::Xhat(i - j)),
+                    local(Local::XScaled(i - j)),
                 ),
                 false,
             );
         }
-        update.push(let_(Local::Xhat(i), x.finish().unwrap_or_else(zero)));
+        update.push(let_(Local::XScaled(i), x.finish().unwrap_or_else(zero)));
+        // y^(0) = y + xs_0 (the rest part), y^(i) = omega^i xs_i.
+        let xhat = if i == 0 {
+            Expr::bin(BinOp::Add, op(Operand::Meas(0)), local(Local::XScaled(0)))
+        } else {
+            unscaled(Local::XScaled(i), kf.x_scale[i])?
+        };
+        update.push(let_(Local::Xhat(i), xhat));
     }
+    // The disturbance estimate omega^n (zs_n - theta_f[0] y).
+    let mut dz = Chain::from(local(Local::Zhat(n)));
+    dz.push(
+        Expr::bin(BinOp::Mul, local(Local::ThetaF(0)), op(Operand::Meas(0))),
+        true,
+    );
+    update.push(let_(Local::Dz, dz.finish().unwrap_or_else(zero)));
+    update.push(let_(Local::Dhat, unscaled(Local::Dz, kf.x_scale[n])?));
     Ok(EstimatorIr {
         order: na,
         start,

@@ -28,6 +28,53 @@
 
 use nalgebra::DMatrix;
 
+/// The unit roundoff of f32, 2^-24.
+pub const F32_UNIT_ROUNDOFF: f64 = 5.960_464_477_539_063e-8;
+
+/// The least [`KFilter::f32_headroom`] for which the filters are generated in f32.
+pub const MIN_F32_HEADROOM: f64 = 100.0;
+
+/// The least number of f32 steps at one revolution (ulp(2 pi) = 2^-21 = 4.8e-7 rad) in the sensor's
+/// step for the filters to be generated in f32: a finer sensor's reading is not resolved.
+pub const MIN_F32_STEPS_PER_COUNT: f64 = 8.0;
+
+/// Why the K-filter `kf` is not generated in f32, or `None` when it is: the reading must be
+/// resolved by f32 within one revolution ([`MIN_F32_STEPS_PER_COUNT`]), and the filter state
+/// must carry the highest derivative the law needs above f32 rounding
+/// ([`MIN_F32_HEADROOM`]).
+pub fn f32_limit(kf: &KFilter) -> Option<String> {
+    let turn = (2.0 * std::f64::consts::PI) as f32;
+    let ulp = f64::from(f32::from_bits(turn.to_bits() + 1) - turn);
+    if kf.resolution < MIN_F32_STEPS_PER_COUNT * ulp {
+        let sensor = if kf.resolution > 0.0 {
+            format!(
+                "the sensor's step, {:.3e} rad, is {:.2} f32 steps of a position within one \
+                 revolution ({ulp:.3e} rad)",
+                kf.resolution,
+                kf.resolution / ulp
+            )
+        } else {
+            "the sensor is ideal (no step)".to_owned()
+        };
+        return Some(format!(
+            "the estimator needs f64: {sensor}, and an f32 reading needs at least \
+             {MIN_F32_STEPS_PER_COUNT} to resolve it"
+        ));
+    }
+    let h = kf.f32_headroom();
+    if h < MIN_F32_HEADROOM {
+        return Some(format!(
+            "the estimator needs f64: its filter state carries y^({}) of a motion at the \
+             bandwidth ({:.4e} rad/s) to {h:.3} f32 rounding steps (fastest filter pole {:.4e} \
+             rad/s), fewer than {MIN_F32_HEADROOM}",
+            kf.order() - 2,
+            kf.bandwidth,
+            kf.scale
+        ));
+    }
+    None
+}
+
 /// The disturbance pole, as a multiple of the tracking bandwidth.
 pub const DISTURBANCE_POLE_BANDWIDTHS: f64 = 5.0;
 
@@ -44,30 +91,77 @@ fn fastest_of(poles: &[(f64, f64)]) -> f64 {
     poles.iter().fold(0.0f64, |m, p| m.max(p.0.hypot(p.1)))
 }
 
-/// A designed K-filter.
+/// A designed K-filter, realised in time-scaled coordinates.
+///
+/// With the scale omega (the fastest filter pole, or the bandwidth when faster) and
+/// D = diag(1, omega, .., omega^(n_a-1)), A0 = omega D A0s D^-1 where A0s is the companion
+/// matrix of the scaled coefficients ks_i = k_i / omega^i, every one of order 1. The filters
+/// run on etas = omega^(n_a) D^-1 eta and lambdas = omega^(n_a) D^-1 lambda, whose entries
+/// are of the order of y and u, and the estimate is formed as zs = D^-1 zhat from the scaled
+/// coefficients f[m] omega^(m-n) and g omega^-n. In the original coordinates the sums cancel
+/// terms up to k_(n_a) ~ omega^(n_a) (3e12 for two_wheel) times smaller ones, which f32 does
+/// not resolve; scaled, no term exceeds the result by more than the train's own conditioning.
+/// The state the law needs is then y^(i) = omega^i xs_i, the disturbance omega^n zs_n.
+///
+/// The filter of y runs on the deviation from its rest state at the last reading,
+/// etad = etas - r y (r the rest state of a unit reading): it is driven by the reading's
+/// increment, etad' = Phis etad + g_dy (y_k - y_(k-1)), starts at 0, and holds the motion's
+/// recent history rather than the absolute position, whose f32 rounding (2^-24 of |y| per
+/// sample) would otherwise enter the estimate of y^(i) amplified by omega^i. The rest part
+/// r y contributes exactly y to xs_0 and -fs[0] y to zs_n (the spring to ground), and nothing
+/// else, so it is added there and the rest of the estimate is formed from etad alone.
 #[derive(Clone, Debug, PartialEq)]
 pub struct KFilter {
     /// The filter's poles (re, im), rad/s.
     pub poles: Vec<(f64, f64)>,
-    /// k_1 .. k_(n_a): A0 = A - k e_1^T.
+    /// The time scale omega (rad/s).
+    pub scale: f64,
+    /// Scaled ks_1 .. ks_(n_a) = k_i / omega^i, where A0 = A - k e_1^T.
     pub k: Vec<f64>,
-    /// exp(A0 T_s), n_a x n_a, row-major.
+    /// exp(A0s omega T_s) - I, n_a x n_a, row-major: the scaled filters' transition less the
+    /// identity (the update is `x + phi x + ..`, delta form: the poles near z = 1 of a fast
+    /// sample rate are kept in f32 by entries of the size of 1 - z, not by 1 - z's digits in
+    /// entries near 1).
     pub phi: Vec<Vec<f64>>,
-    /// The weights of y_(k-1) and y_k (first-order hold) and of u_(k-1) (zero-order hold) in
-    /// the filters' update: the input enters at e_(n_a).
-    pub g_prev: Vec<f64>,
-    /// See `g_prev`.
-    pub g_now: Vec<f64>,
-    /// See `g_prev`.
+    /// The weight of the reading's increment y_k - y_(k-1) in the update of the scaled
+    /// deviation filter of y: the first-order hold's weight of y_k less the rest state r.
+    pub g_dy: Vec<f64>,
+    /// The weight of u_(k-1) (zero-order hold) in the update of the scaled filter of u.
     pub g_u: Vec<f64>,
+    /// omega^(m-n) for m = 0 .. n-1: theta_f[m] in scaled coordinates is theta_f[m] times it.
+    pub f_scale: Vec<f64>,
+    /// omega^-n: theta_g in scaled coordinates is theta_g times it.
+    pub g_scale: f64,
+    /// omega^i for i = 0 .. n: y^(i) = xs_i times it, the disturbance zs_n times the last.
+    pub x_scale: Vec<f64>,
     /// The sensor's quantisation step (rad), 0 for an ideal angle sensor.
     pub resolution: f64,
+    /// The tracking bandwidth the filter was designed for (rad/s).
+    pub bandwidth: f64,
 }
 
 impl KFilter {
     /// The filter order n_a = n + 1.
     pub fn order(&self) -> usize {
         self.k.len()
+    }
+
+    /// How many f32 rounding steps the scaled filter of y carries of the highest derivative
+    /// the law needs, for a motion at the tracking bandwidth wb: y^(n-1) is (wb/omega)^(n-1)
+    /// of y in scaled coordinates, and the deviation state that holds it is of the order of
+    /// r_max wb/omega of y (r the rest state of a unit reading, the constant-velocity part);
+    /// their ratio over 2^-24. Far above 1, f32 rounding of the state is far below the
+    /// motion; near or below 1, the f32 estimate of y^(n-1) is rounding.
+    pub fn f32_headroom(&self) -> f64 {
+        let n = self.order() - 1;
+        if n < 2 {
+            return f64::INFINITY;
+        }
+        let r_max = rest_state(&self.k)
+            .iter()
+            .fold(0.0f64, |m, r| m.max(r.abs()));
+        let ratio = self.bandwidth / self.scale;
+        ratio.powi(n as i32 - 2) / r_max / F32_UNIT_ROUNDOFF
     }
 
     /// `out = A0 v` (a companion matrix: n_a multiplications): `v_(i+1) - k_i v_0`, the last
@@ -84,18 +178,16 @@ impl KFilter {
             };
         }
     }
+}
 
-    /// eta at rest for a constant y (eta' = 0): what the filter is started from, so that the
-    /// first samples do not see a step from 0 to y.
-    pub fn rest(&self, y: f64, eta: &mut [f64]) {
-        // A0 v = -e_na y: v_(i+1) = k_i v_1, k_na v_1 = y.
-        let na = self.k.len();
-        let v1 = y / self.k[na - 1];
-        eta[0] = v1;
-        for (e, k) in eta[1..na].iter_mut().zip(&self.k) {
-            *e = k * v1;
-        }
-    }
+/// The scaled filter's state at rest for a unit reading (etas' = 0): A0s r = -e_(n_a), so
+/// r_0 = 1 / ks_(n_a) and r_(i+1) = ks_i r_0.
+fn rest_state(ks: &[f64]) -> Vec<f64> {
+    let na = ks.len();
+    let r0 = 1.0 / ks[na - 1];
+    std::iter::once(r0)
+        .chain(ks[..na - 1].iter().map(|k| k * r0))
+        .collect()
 }
 
 /// Designs the K-filter of an n-th order normal form: `f`, `g` the nominal theta_f, theta_g,
@@ -163,29 +255,50 @@ pub fn design(
     m[(na - 1, na)] = ts / sc(na - 1);
     m[(na, na + 1)] = 1.0;
     let e = m.exp();
+    // The filters run in these coordinates, normalised by omega^(n_a) (entries of the order of
+    // their input): etas = omega^(n_a) D^-1 eta.
     let phi: Vec<Vec<f64>> = (0..na)
-        .map(|i| (0..na).map(|j| e[(i, j)] * sc(i) / sc(j)).collect())
+        .map(|i| {
+            (0..na)
+                .map(|j| e[(i, j)] - if i == j { 1.0 } else { 0.0 })
+                .collect()
+        })
         .collect();
-    let gamma1: Vec<f64> = (0..na).map(|i| e[(i, na)] * sc(i)).collect();
-    let gamma2: Vec<f64> = (0..na).map(|i| e[(i, na + 1)] * sc(i)).collect();
-    let g_prev: Vec<f64> = gamma1.iter().zip(&gamma2).map(|(a, b)| a - b).collect();
+    let top = sc(na);
+    let gamma1: Vec<f64> = (0..na).map(|i| e[(i, na)] * top).collect();
+    let gamma2: Vec<f64> = (0..na).map(|i| e[(i, na + 1)] * top).collect();
+    let ks: Vec<f64> = (0..na).map(|i| k[i] / sc(i + 1)).collect();
+    let rest = rest_state(&ks);
     let kf = KFilter {
         poles,
-        k,
+        scale: omega,
+        k: ks,
         phi,
-        g_prev,
-        g_now: gamma2,
+        g_dy: gamma2.iter().zip(&rest).map(|(g, r)| g - r).collect(),
         g_u: gamma1,
+        f_scale: (0..n).map(|m| omega.powi(m as i32 - n as i32)).collect(),
+        g_scale: omega.powi(-(n as i32)),
+        x_scale: (0..=n).map(sc).collect(),
         resolution,
+        bandwidth,
     };
     let finite = kf
         .phi
         .iter()
         .flatten()
-        .chain(&kf.g_prev)
-        .chain(&kf.g_now)
+        .chain(&kf.g_dy)
+        .chain(&kf.g_u)
         .chain(&kf.k)
-        .all(|v| v.is_finite());
+        .chain(&kf.f_scale)
+        .chain(&kf.x_scale)
+        .chain([&kf.g_scale])
+        .all(|v| v.is_finite())
+        && kf
+            .f_scale
+            .iter()
+            .chain(&kf.x_scale)
+            .chain([&kf.g_scale])
+            .all(|v| *v > 0.0);
     if finite {
         Ok(kf)
     } else {
@@ -313,9 +426,9 @@ fn dare(phi: &DMatrix<f64>, c: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Optio
 /// The filters' state and scratch: what a controller keeps between samples.
 #[derive(Clone, Debug, Default)]
 pub struct FilterState {
-    /// eta (n_a), the filter of y.
+    /// etad (n_a), the scaled filter of y, as its deviation from rest at the last reading.
     pub eta: Vec<f64>,
-    /// lambda (n_a), the filter of u.
+    /// lambdas (n_a), the scaled filter of u.
     pub lambda: Vec<f64>,
     /// The estimate zhat (n_a) of the last [`KFilter::estimate`].
     pub zhat: Vec<f64>,
@@ -327,6 +440,10 @@ pub struct FilterState {
     pub started: bool,
     pow: Vec<f64>,
     next: Vec<f64>,
+    /// theta_f in scaled coordinates, from the last [`KFilter::estimate`].
+    f: Vec<f64>,
+    /// The scaled state xs of the last [`KFilter::chain`].
+    xs: Vec<f64>,
 }
 
 impl FilterState {
@@ -338,6 +455,8 @@ impl FilterState {
             zhat: vec![0.0; na],
             pow: vec![0.0; na],
             next: vec![0.0; na],
+            f: vec![0.0; na.saturating_sub(1)],
+            xs: vec![0.0; na.saturating_sub(1)],
             ..Default::default()
         }
     }
@@ -345,20 +464,21 @@ impl FilterState {
 
 impl KFilter {
     /// The filters' update over one sample with this sample's reading `y`:
-    /// `eta = Phi eta + g_prev y_prev + g_now y`, `lambda = Phi lambda + g_u u_prev`.
+    /// `etad += phi etad + g_dy (y - y_prev)`, `lambdas += phi lambdas + g_u u_prev`. The
+    /// first reading starts the filter of y at rest there (etad = 0).
     pub fn advance(&self, st: &mut FilterState, y: f64) {
         if !st.started {
-            self.rest(y, &mut st.eta);
+            st.eta.fill(0.0);
             st.y_prev = y;
             st.started = true;
         }
-        let (y_prev, u_prev) = (st.y_prev, st.u_prev);
+        let dy = y - st.y_prev;
+        let u_prev = st.u_prev;
         for (i, row) in self.phi.iter().enumerate() {
             let eta = row.iter().zip(&st.eta).map(|(p, x)| (*p, *x));
-            let inputs = [(self.g_prev[i], y_prev), (self.g_now[i], y)];
-            st.pow[i] = chain_sum(eta.chain(inputs));
+            st.pow[i] = st.eta[i] + chain_sum(eta.chain([(self.g_dy[i], dy)]));
             let lambda = row.iter().zip(&st.lambda).map(|(p, x)| (*p, *x));
-            st.next[i] = chain_sum(lambda.chain([(self.g_u[i], u_prev)]));
+            st.next[i] = st.lambda[i] + chain_sum(lambda.chain([(self.g_u[i], u_prev)]));
         }
         std::mem::swap(&mut st.eta, &mut st.pow);
         std::mem::swap(&mut st.lambda, &mut st.next);
@@ -371,10 +491,15 @@ impl KFilter {
         st.u_prev = u;
     }
 
-    /// The estimate zhat = g A0 lambda - A0^n_a eta + sum_(i=1..n) f[i-1] A0^i eta (into
-    /// `st.zhat`) from the coefficient estimates `f`, `g`.
+    /// The scaled estimate zs = D^-1 zhat = gs A0s lambdas - A0s^n_a etas + sum_(i=1..n)
+    /// fs[i-1] A0s^i etas (into `st.zhat`) from the coefficient estimates `f`, `g`, scaled
+    /// (fs[m] = f[m] omega^(m-n), gs = g omega^-n) as the generated code scales them.
     pub fn estimate(&self, st: &mut FilterState, f: &[f64], g: f64) {
         let na = self.order();
+        for ((s, v), c) in st.f.iter_mut().zip(f).zip(&self.f_scale) {
+            *s = v * c;
+        }
+        let g = g * self.g_scale;
         self.apply_a0(&st.lambda, &mut st.next);
         for (z, v) in st.zhat.iter_mut().zip(&st.next) {
             *z = g * v;
@@ -383,11 +508,29 @@ impl KFilter {
         for i in 1..=na {
             self.apply_a0(&st.pow, &mut st.next);
             std::mem::swap(&mut st.pow, &mut st.next);
-            let c = if i == na { -1.0 } else { f[i - 1] };
+            let c = if i == na { -1.0 } else { st.f[i - 1] };
             for (z, p) in st.zhat.iter_mut().zip(&st.pow) {
                 *z += c * p;
             }
         }
+    }
+
+    /// The law's state y .. y^(n-1) (into `x`) from the last [`KFilter::estimate`] and the
+    /// last reading y: in scaled coordinates xs_i = zs_i + sum_(j=1..i) fs[n-j] xs_(i-j) of the
+    /// deviation's estimate, then y^(0) = y + xs_0 and y^(i) = omega^i xs_i. Returns the
+    /// disturbance estimate omega^n (zs_n - fs[0] y) (normal-form units).
+    pub fn chain(&self, st: &mut FilterState, x: &mut [f64]) -> f64 {
+        let n = st.f.len();
+        let y = st.y_prev;
+        for (i, xi) in x.iter_mut().enumerate().take(n) {
+            let mut v = st.zhat[i];
+            for j in 1..=i {
+                v += st.f[n - j] * st.xs[i - j];
+            }
+            st.xs[i] = v;
+            *xi = if i == 0 { y + v } else { v * self.x_scale[i] };
+        }
+        (st.zhat[n] - st.f[0] * y) * self.x_scale[n]
     }
 }
 
@@ -402,20 +545,6 @@ pub fn chain_sum(terms: impl IntoIterator<Item = (f64, f64)>) -> f64 {
         }
     }
     acc.unwrap_or(0.0)
-}
-
-/// The law's state y .. y^(n-1) from zhat and theta_f (see the module notes); returns the
-/// disturbance estimate zhat_(n+1).
-pub fn chain(zhat: &[f64], f: &[f64], x: &mut [f64]) -> f64 {
-    let n = f.len();
-    for i in 0..n {
-        let mut v = zhat[i];
-        for j in 1..=i {
-            v += f[n - j] * x[i - j];
-        }
-        x[i] = v;
-    }
-    zhat[n]
 }
 
 #[cfg(test)]
@@ -447,7 +576,7 @@ mod tests {
             kf.advance(&mut st, x[0]);
             kf.estimate(&mut st, &f, g);
             let mut xh = [0.0; 2];
-            let dh = chain(&st.zhat, &f, &mut xh);
+            let dh = kf.chain(&mut st, &mut xh);
             if k > steps / 2 {
                 err.0 = err.0.max((xh[0] - x[0]).abs());
                 err.1 = err.1.max((xh[1] - x[1]).abs());

@@ -137,7 +137,7 @@ impl ReferenceController {
             Some(EstimatorDesign::KFilter(kf)) => {
                 kf.advance(&mut est.filters, y);
                 kf.estimate(&mut est.filters, &est.f, g);
-                kfilter::chain(&est.filters.zhat, &est.f, &mut est.x)
+                kf.chain(&mut est.filters, &mut est.x)
             }
             Some(EstimatorDesign::Observer(o)) => {
                 if !est.started {

@@ -1,0 +1,90 @@
+//! The generated C f32 K-filters in closed loop: two_wheel from one 2^17-count load encoder,
+//! the f32 step (what a single-precision FPU such as the Cortex-M4F's runs) on the physical
+//! train at the nominal point and at every corner of the parameter box, within 20 counts after
+//! settling, as the f64 reference is. And the models whose estimator f32 cannot carry are
+//! refused in f32 with the reason.
+
+use gearforge::codegen::{self, Precision};
+use gearforge::core::model::load_str;
+use gearforge::core::reduce::derive;
+use gearforge::core::scenario::setup;
+use gearforge::sil::CLibrary;
+
+const COUNTS: f64 = 131_072.0;
+
+/// The parameter box's nominal point and its four corners (c, delta).
+const POINTS: [(f64, f64); 5] = [
+    (1.0e6, 0.35),
+    (6.0e5, 0.3),
+    (6.0e5, 0.4),
+    (1.4e6, 0.3),
+    (1.4e6, 0.4),
+];
+
+#[test]
+fn the_f32_k_filters_track_within_twenty_counts_over_the_box() {
+    let src = include_str!("../models/two_wheel_encoder.yaml");
+    let head = &src[..src.find("scenarios:").expect("scenarios")];
+    let mut scenarios = String::from("scenarios:\n");
+    for (i, (c, delta)) in POINTS.iter().enumerate() {
+        scenarios += &format!(
+            "  sine{i}:\n    duration: 5\n    reference: {{ kind: sine, amplitude: 1, frequency: 2 }}\n    plant: physical\n    truth: {{ c: {c}, delta: {delta} }}\n  \
+             step{i}:\n    duration: 3\n    step: 1.0e-5\n    reference: {{ kind: smooth_step, amplitude: 1, start: 0.1, rise_time: 0.5 }}\n    plant: physical\n    coulomb: [{{ body: wheel1, torque: 0.005 }}]\n    truth: {{ c: {c}, delta: {delta} }}\n"
+        );
+    }
+    let m = load_str(&format!("{head}{scenarios}"), "enc.yaml").expect("model");
+    let d = derive(&m).expect("derivation");
+    let count = std::f64::consts::TAU / COUNTS;
+    let mut lib = None;
+    for name in m.scenarios.keys() {
+        let mut s = setup(&m, &d, name).expect("setup");
+        assert_eq!(
+            codegen::precisions(&s.design),
+            &[Precision::F64, Precision::F32],
+            "{name}"
+        );
+        let lib = lib.get_or_insert_with(|| {
+            CLibrary::build(&s.design, Precision::F32, &[]).expect("build the f32 C")
+        });
+        let mut c = lib.controller();
+        let t = s.run(&mut c, 100).expect("run");
+        let reference = s.run_reference(100).expect("reference");
+        assert!(t.diverged_at.is_none(), "{name}");
+        let (late, late_ref) = (
+            t.metrics.max_abs_e_after_settle,
+            reference.metrics.max_abs_e_after_settle,
+        );
+        // Measured, f32 (f64 reference): sines 0.30 .. 0.63 counts (0.43 .. 0.62), steps
+        // 0.56 .. 1.70 (0.26 .. 0.73).
+        assert!(
+            late <= 20.0 * count,
+            "{name}: f32 |e| after settling {late:e} rad = {:.1} counts (f64 {:.1})",
+            late / count,
+            late_ref / count
+        );
+        assert!(t.metrics.max_abs_u <= 5.0, "{name}");
+    }
+}
+
+#[test]
+fn estimators_f32_cannot_carry_are_generated_in_f64_only_with_the_reason() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/models");
+    for (model, reason) in [
+        // y^(5) of a 60 rad/s motion is 0.25 f32 steps of the filter's state.
+        ("three_body_encoder", "f32 rounding steps"),
+        // A 2^24-count encoder's step is 0.79 f32 steps of a position within a revolution.
+        (
+            "vcm2012_output",
+            "f32 steps of a position within one revolution",
+        ),
+    ] {
+        let p = gearforge::core::Project::from_path(std::path::Path::new(&format!(
+            "{root}/{model}.yaml"
+        )))
+        .expect("load");
+        let d = p.design().expect("design");
+        assert_eq!(codegen::precisions(d), &[Precision::F64], "{model}");
+        let why = codegen::f32_refusal(d).expect("a reason");
+        assert!(why.contains(reason), "{model}: {why}");
+    }
+}
