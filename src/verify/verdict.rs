@@ -363,6 +363,12 @@ impl fmt::Display for ScenarioVerdict {
                         "  half a sensor step of noise moves the reference's u by {:.3e} of max|u|, the estimates by {:.3e}: twice that is the f32 bound where larger than the fixed one",
                         sc.u, sc.estimates
                     )?;
+                    if sc.u > 1.0 {
+                        writeln!(
+                            f,
+                            "  note: more than max|u| itself: replayed without the plant, this controller amplifies any change of its readings over the run, so the replay bounds nothing here; the f32 closed loop is judged by the scenario's acceptance"
+                        )?;
+                    }
                 }
             }
             None => writeln!(

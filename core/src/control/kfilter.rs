@@ -31,8 +31,10 @@ use nalgebra::DMatrix;
 /// The unit roundoff of f32, 2^-24.
 pub const F32_UNIT_ROUNDOFF: f64 = 5.960_464_477_539_063e-8;
 
-/// The least [`KFilter::f32_headroom`] for which the filters are generated in f32.
-pub const MIN_F32_HEADROOM: f64 = 100.0;
+/// The least [`KFilter::f32_headroom`] for which the filters are generated in f32. Measured:
+/// 2,626 (two_wheel_encoder) and 81 (a belt-driven pan axis, order 4, 25 rad/s against a
+/// 1,219 rad/s filter) track in f32 as in f64; 0.25 (three_body_encoder) lost a factor 20.
+pub const MIN_F32_HEADROOM: f64 = 10.0;
 
 /// The least number of f32 steps at one revolution (ulp(2 pi) = 2^-21 = 4.8e-7 rad) in the sensor's
 /// step for the filters to be generated in f32: a finer sensor's reading is not resolved.
