@@ -88,3 +88,47 @@ fn estimators_f32_cannot_carry_are_generated_in_f64_only_with_the_reason() {
         assert!(why.contains(reason), "{model}: {why}");
     }
 }
+
+/// `verify` holds an estimator's f32 replay to what half a sensor step of noise does to the
+/// reference: within twice that it passes, beyond it fails; a full-state design has no such
+/// scale (its measurement is the exact state) and keeps the fixed bounds.
+#[test]
+fn the_f32_replay_of_an_estimator_is_held_to_the_sensors_noise() {
+    use gearforge::verify;
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/models");
+    let project = gearforge::core::Project::from_path(std::path::Path::new(&format!(
+        "{root}/two_wheel_encoder.yaml"
+    )))
+    .expect("load");
+    let mut setup = project.scenario("sine").expect("setup");
+    verify::truncate(&mut setup, 20_000);
+    let (rec, _) = verify::record(&mut setup).expect("run");
+    let sensor = verify::sensor_scale(&setup.design, &rec).expect("an encoder's scale");
+    // Measured on the whole scenario: u 7.5e-2 of max|u|, the estimate 1.3e-3.
+    assert!(sensor.u > 1e-3 && sensor.u < 1.0, "{sensor:?}");
+    let lib = CLibrary::build(&setup.design, Precision::F32, &[]).expect("build");
+    let mut c = lib.controller();
+    let mut out = verify::replay(&mut c, &rec, &|c: &gearforge::sil::CController| c.faults());
+    let d = verify::compare(&out, &rec.out);
+    let fails = verify::check_f32(&setup.design, &rec, &out, &d, false, Some(&sensor));
+    assert!(fails.is_empty(), "{fails:?}");
+    // u moved at one sample by three times the noise's deviation fails.
+    let max_u = rec.out.u.iter().fold(0.0f64, |m, u| m.max(u.abs()));
+    let k = rec.len() / 2;
+    out.u[k] = rec.out.u[k] + 3.0 * verify::SENSOR_NOISE_MARGIN.max(1.0) * sensor.u * max_u;
+    let d = verify::compare(&out, &rec.out);
+    let fails = verify::check_f32(&setup.design, &rec, &out, &d, false, Some(&sensor));
+    assert!(
+        fails.iter().any(|f| f.contains("half a sensor step")),
+        "{fails:?}"
+    );
+    // The full-state law: no sensor, no scale.
+    let full = gearforge::core::Project::from_path(std::path::Path::new(&format!(
+        "{root}/two_wheel.yaml"
+    )))
+    .expect("load");
+    let mut setup = full.scenario("sine").expect("setup");
+    verify::truncate(&mut setup, 2_000);
+    let (rec, _) = verify::record(&mut setup).expect("run");
+    assert!(verify::sensor_scale(&setup.design, &rec).is_none());
+}
