@@ -23,7 +23,12 @@ pub fn csv(trace: &Trace) -> String {
 
 /// The SVG plots of a trace, titled `<model> / <scenario>`.
 pub fn svg(project: &Project, scenario: &str, trace: &Trace) -> String {
-    crate::plot::svg(trace, &format!("{} / {scenario}", project.name()))
+    // Each estimate's physical value of one unit (a lumped unknown's nominal value).
+    let scales: Vec<f64> = project
+        .scenario(scenario)
+        .map(|s| s.design.estimates.iter().map(|e| e.scale).collect())
+        .unwrap_or_default();
+    crate::plot::svg(trace, &format!("{} / {scenario}", project.name()), &scales)
 }
 
 /// The metrics of one scenario run as `gearforge simulate` prints them.
@@ -47,8 +52,22 @@ pub fn simulation_text(name: &str, setup: &Setup, trace: &Trace) -> String {
         mt.max_abs_u,
         mt.rms_u,
     );
-    for (nm, (lo, hi)) in trace.estimate_names.iter().zip(&mt.estimate_ranges) {
-        text.push_str(&format!("  hat_{nm} in [{lo:.4e}, {hi:.4e}]\n"));
+    for (i, (nm, (lo, hi))) in trace
+        .estimate_names
+        .iter()
+        .zip(&mt.estimate_ranges)
+        .enumerate()
+    {
+        text.push_str(&format!("  hat_{nm} in [{lo:.4e}, {hi:.4e}]"));
+        // A lumped unknown is estimated as a ratio to its nominal value: its physical range too.
+        match setup.design.estimates.get(i).map(|e| e.scale) {
+            Some(k) if k != 1.0 => text.push_str(&format!(
+                " x {k:.4e} (nominal) = [{:.4e}, {:.4e}]\n",
+                lo * k,
+                hi * k
+            )),
+            _ => text.push('\n'),
+        }
     }
     text.push_str(&format!("  verdict: {}\n", setup.judge(trace)));
     text

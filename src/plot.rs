@@ -101,11 +101,17 @@ fn draw(trace: &Trace, title: &str, panels: &[Panel<'_>], svg: &mut String) -> R
 
 /// The trace as one SVG document: error, reference and output, (if any) the estimates, and
 /// (with a sensor) the estimator's error in each derivative.
-pub fn svg(trace: &Trace, title: &str) -> String {
+/// `scales` is each estimate's physical value of one unit (a lumped unknown's nominal value,
+/// 1 for a coefficient), named in its panel's title.
+pub fn svg(trace: &Trace, title: &str, scales: &[f64]) -> String {
     let names: Vec<String> = trace
         .estimate_names
         .iter()
-        .map(|n| format!("hat {n}"))
+        .enumerate()
+        .map(|(i, n)| match scales.get(i) {
+            Some(k) if *k != 1.0 => format!("hat {n} (ratio to its nominal {k:.4e})"),
+            _ => format!("hat {n}"),
+        })
         .collect();
     let mut panels: Vec<Panel<'_>> = vec![
         ("tracking error e = w - y", vec![("e", &trace.e)]),
