@@ -516,9 +516,23 @@ impl TargetVerification {
             .collect()
     }
 
-    /// The failures, one line each: the mismatches, then each precision over the budget.
+    /// Whether some generated precision's step fits the sample time at one instruction per
+    /// cycle (then a precision over the budget is a warning: deploy the one that fits).
+    pub fn some_precision_fits(&self) -> bool {
+        self.replays
+            .iter()
+            .any(|r| r.report.step_time(self.target) <= self.sample_time)
+    }
+
+    /// The failures, one line each: the mismatches, then each precision over the budget when
+    /// no precision fits.
     pub fn failures(&self) -> Vec<String> {
-        let budget = self.over_budget().into_iter().map(|p| {
+        let over = if self.some_precision_fits() {
+            Vec::new()
+        } else {
+            self.over_budget()
+        };
+        let budget = over.into_iter().map(|p| {
             format!(
                 "{} {} needs at least {:.1} us per step on {} ({:.0} instructions at one per cycle{}), more than the sample time of {} us",
                 self.model,
@@ -608,6 +622,16 @@ impl std::fmt::Display for TargetVerification {
                     } else {
                         " (this model's estimator needs f64, so f32 is not generated)"
                     }
+                )?;
+            }
+            if time > self.sample_time && self.some_precision_fits() {
+                writeln!(
+                    f,
+                    "  warning: {} {} does not fit the {} us sample time on {} even at one instruction per cycle; deploy a precision that fits",
+                    self.model,
+                    p.precision.name(),
+                    self.sample_time * 1e6,
+                    t.part
                 )?;
             }
         }

@@ -1,8 +1,8 @@
 //! The generated C f32 K-filters in closed loop: two_wheel from one 2^17-count load encoder,
 //! the f32 step (what a single-precision FPU such as the Cortex-M4F's runs) on the physical
 //! train at the nominal point and at every corner of the parameter box, within 20 counts after
-//! settling, as the f64 reference is. And the models whose estimator f32 cannot carry are
-//! refused in f32 with the reason.
+//! settling, as the f64 reference is. And a model whose sensor an f32 reading cannot resolve
+//! is refused in f32 with the reason.
 
 use gearforge::codegen::{self, Precision};
 use gearforge::core::model::load_str;
@@ -67,26 +67,26 @@ fn the_f32_k_filters_track_within_twenty_counts_over_the_box() {
 }
 
 #[test]
-fn estimators_f32_cannot_carry_are_generated_in_f64_only_with_the_reason() {
+fn a_sensor_finer_than_an_f32_position_is_generated_in_f64_only_with_the_reason() {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/models");
-    for (model, reason) in [
-        // y^(5) of a 60 rad/s motion is 0.25 f32 steps of the filter's state.
-        ("three_body_encoder", "f32 rounding steps"),
-        // A 2^24-count encoder's step is 0.79 f32 steps of a position within a revolution.
-        (
-            "vcm2012_output",
-            "f32 steps of a position within one revolution",
-        ),
-    ] {
-        let p = gearforge::core::Project::from_path(std::path::Path::new(&format!(
-            "{root}/{model}.yaml"
-        )))
-        .expect("load");
-        let d = p.design().expect("design");
-        assert_eq!(codegen::precisions(d), &[Precision::F64], "{model}");
-        let why = codegen::f32_refusal(d).expect("a reason");
-        assert!(why.contains(reason), "{model}: {why}");
-    }
+    let load = |model: &str| {
+        gearforge::core::Project::from_path(std::path::Path::new(&format!("{root}/{model}.yaml")))
+            .expect("load")
+    };
+    // A 2^24-count encoder's step is 0.79 f32 steps of a position within a revolution.
+    let p = load("vcm2012_output");
+    let d = p.design().expect("design");
+    assert_eq!(codegen::precisions(d), &[Precision::F64]);
+    let why = codegen::f32_refusal(d).expect("a reason");
+    assert!(
+        why.contains("f32 steps of a position within one revolution"),
+        "{why}"
+    );
+    // The order-6 train with a lightly damped filter pair (damping 5e-4) holds in f32 in the
+    // modal realisation.
+    let p = load("three_body_encoder");
+    let d = p.design().expect("design");
+    assert_eq!(codegen::precisions(d), &[Precision::F64, Precision::F32]);
 }
 
 /// `verify` holds an estimator's f32 replay to what half a sensor step of noise does to the

@@ -26,6 +26,10 @@ gearforge::controller!(mod robot_joint_f32 = "models/robot_joint.yaml", precisio
 gearforge::controller!(mod robot_joint_f64 = "models/robot_joint.yaml");
 gearforge::controller!(mod three_body_f32 = "models/three_body.yaml", precision = f32);
 gearforge::controller!(mod three_body_f64 = "models/three_body.yaml");
+gearforge::controller!(
+    mod three_body_encoder_f32 = "models/three_body_encoder.yaml",
+    precision = f32
+);
 gearforge::controller!(mod three_body_encoder_f64 = "models/three_body_encoder.yaml");
 gearforge::controller!(mod two_wheel_f32 = "models/two_wheel.yaml", precision = f32);
 gearforge::controller!(mod two_wheel_f64 = "models/two_wheel.yaml");
@@ -55,6 +59,7 @@ const MODULES: &[&str] = &[
     "robot_joint_f64",
     "three_body_f32",
     "three_body_f64",
+    "three_body_encoder_f32",
     "three_body_encoder_f64",
     "two_wheel_f32",
     "two_wheel_f64",
@@ -120,6 +125,9 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         }
         "three_body_f32" => replay_with!(three_body_f32, ThreeBodyController, f32, rec),
         "three_body_f64" => replay_with!(three_body_f64, ThreeBodyController, f64, rec),
+        "three_body_encoder_f32" => {
+            replay_with!(three_body_encoder_f32, ThreeBodyEncoderController, f32, rec)
+        }
         "three_body_encoder_f64" => {
             replay_with!(three_body_encoder_f64, ThreeBodyEncoderController, f64, rec)
         }

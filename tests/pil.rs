@@ -12,10 +12,11 @@ fn cortex_m4f() -> &'static Target {
     target::find("cortex-m4f").expect("the Cortex-M4F target")
 }
 
-/// The models whose K-filter estimator needs f64, which this chip computes in software.
-const F64_ONLY: [&str; 2] = ["three_body_encoder", "vcm2012_output"];
+/// The models whose K-filter estimator needs f64 (a sensor finer than an f32 position), which
+/// this chip computes in software.
+const F64_ONLY: [&str; 1] = ["vcm2012_output"];
 /// The shipped models whose estimator is generated in f32 as well.
-const F32_ESTIMATOR: [&str; 1] = ["two_wheel_encoder"];
+const F32_ESTIMATOR: [&str; 2] = ["two_wheel_encoder", "three_body_encoder"];
 
 #[test]
 fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
@@ -61,23 +62,24 @@ fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
             assert_eq!((p.data, p.bss), (0, 0), "{name}");
             if p.precision == Precision::F32 {
                 // Measured 126 .. 250 instructions and 0 .. 8 bytes of stack for the full-state
-                // law; with two_wheel_encoder's f32 K-filters 502 and 56.
-                let limit = if F32_ESTIMATOR.contains(&name.as_str()) {
-                    1000.0
+                // law; with the f32 K-filters 489 and 56 (two_wheel_encoder), 829 and 108
+                // (three_body_encoder).
+                let (limit, stack) = if F32_ESTIMATOR.contains(&name.as_str()) {
+                    (1500.0, 256)
                 } else {
-                    400.0
+                    (400.0, 64)
                 };
-                assert!(p.instructions < limit && p.stack <= 64, "{name}: {p:?}");
+                assert!(p.instructions < limit && p.stack <= stack, "{name}: {p:?}");
             } else {
-                // Software floating point: thousands of instructions (measured 2748 .. 18025).
+                // Software floating point: thousands of instructions (measured 2748 .. 17391).
                 assert!(p.instructions > 1000.0, "{name}: {}", p.instructions);
             }
         }
-        // Only the f64-only estimator models at 10 kHz miss the budget, and they are refused
-        // for it rather than reported as fitting.
+        // Only f64 in software misses the budget at 10 kHz, and only beside an f32 that fits
+        // (three_body_encoder's K-filters): every shipped model is green on this chip.
         if !over.is_empty() {
             assert!(
-                F64_ONLY.contains(&name.as_str()) && over.iter().all(|p| *p == Precision::F64),
+                over.iter().all(|p| *p == Precision::F64) && precisions.contains(&Precision::F32),
                 "{name}: over budget in {over:?}"
             );
         }
@@ -141,20 +143,33 @@ fn contraction_on_the_target_is_caught_as_a_difference_from_the_host() {
 
 #[test]
 fn the_budget_refuses_a_step_that_cannot_fit_the_sample_time() {
-    // three_body_encoder's f64 K-filters in software (its estimator is not generated in f32):
-    // about 18,000 instructions per step, more than the 16,800 cycles of a 100 us sample at
-    // 168 MHz even at one instruction per cycle.
-    let l = common::load(&common::root().join("models/three_body_encoder.yaml"));
-    let v = target::verify(&l.project, Some("sine"), cortex_m4f()).unwrap();
+    // vcm2012_output's f64 K-filters in software (its 2^24-count sensor is finer than an f32
+    // position, so f32 is not generated): about 15,000 instructions per step, which fit a
+    // 100 us sample at 168 MHz (91 %) but not 50 us, even at one instruction per cycle.
+    let text = std::fs::read_to_string(common::root().join("models/vcm2012_output.yaml"))
+        .unwrap()
+        .replace("sample_time: 1.0e-4", "sample_time: 5.0e-5");
+    let project = gearforge::core::Project::from_bytes(text.as_bytes(), "fast.yaml").expect("load");
+    let v = target::verify(&project, Some("paper"), cortex_m4f()).unwrap();
     assert!(v.replays.iter().all(|r| r.differ == 0));
+    assert!(!v.some_precision_fits());
     assert!(!v.passed());
     let f = v.failures();
     assert!(
-        f.len() == 1 && f[0].contains("more than the sample time of 100 us"),
+        f.len() == 1 && f[0].contains("more than the sample time of 50 us"),
         "{f:?}"
     );
     assert!(v.to_string().contains("verdict: FAILED"));
     assert!(TARGETS.iter().all(|t| !t.name.is_empty()));
+    // three_body_encoder's f64 does not fit 100 us either, but its f32 does: a warning.
+    let l = common::load(&common::root().join("models/three_body_encoder.yaml"));
+    let v = target::verify(&l.project, Some("sine"), cortex_m4f()).unwrap();
+    assert_eq!(v.over_budget().len(), 1);
+    assert!(v.passed(), "{v}");
+    assert!(
+        v.to_string().contains("deploy a precision that fits"),
+        "{v}"
+    );
 }
 
 #[test]
@@ -191,7 +206,8 @@ fn the_generated_build_snippet_has_the_flags_every_verification_builds_with() {
 #[test]
 fn the_cortex_m7_runs_the_f64_estimators_in_hardware_within_the_budget() {
     // The same harness on a Cortex-M7 with a double-precision FPU (one more entry of
-    // TARGETS): the K-filter models, refused on the Cortex-M4F, fit with f64 in hardware.
+    // TARGETS): the K-filter models, whose f64 is software on the Cortex-M4F, fit with f64 in
+    // hardware.
     let t = target::find("cortex-m7").expect("the Cortex-M7 target");
     assert!(t.double_fpu);
     for (model, scenario) in [("vcm2012_output", "paper"), ("three_body_encoder", "sine")] {
@@ -201,7 +217,7 @@ fn the_cortex_m7_runs_the_f64_estimators_in_hardware_within_the_budget() {
         let r = &v.replays[0];
         assert_eq!(r.differ, 0);
         assert!(!r.report.soft_float);
-        // Measured 441 and 812 instructions, against 17,923 and 17,522 on the Cortex-M4F in
+        // Measured 497 and 830 instructions, against 15,264 and 17,391 on the Cortex-M4F in
         // software.
         assert!(
             r.report.instructions < 4000.0,

@@ -214,6 +214,8 @@ pub struct EstimatorView {
     pub start: Vec<String>,
     /// The filters' update and the estimate, without indentation.
     pub update: Vec<String>,
+    /// After the law, `u` the applied input: the filter of u's shift and `u_prev`.
+    pub applied: Vec<String>,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -304,6 +306,7 @@ impl View {
                 order: e.order,
                 start: e.start.iter().map(|a| p.stmt(a)).collect(),
                 update: e.update.iter().map(|a| p.stmt(a)).collect(),
+                applied: e.applied.iter().map(|a| p.stmt(a)).collect(),
             }),
         }
     }

@@ -65,6 +65,8 @@ pub enum Local {
     Power(usize, usize),
     /// The observer-form estimate zhat_i / omega^i (scaled; zhat_n is the disturbance's).
     Zhat(usize),
+    /// The K-filter's estimate in modal coordinates, entry i (zs = V w).
+    Wm(usize),
     /// The estimated state entry y^(i) in the K-filter's scaled coordinates, y^(i) / omega^i.
     XScaled(usize),
     /// The estimated state entry y^(i).
@@ -75,6 +77,10 @@ pub enum Local {
     Dz,
     /// The reading's increment over the sample, y - y_prev.
     Dy,
+    /// The applied input's change, u_prev - u.
+    Du,
+    /// The filter of u at rest at the applied u, entry i.
+    LambdaAtU(usize),
     /// The reference filter's updated state, entry i.
     QNext(usize),
     /// The zero compensation's wz^(i), the reference the law tracks.
@@ -102,11 +108,14 @@ impl Local {
             Local::A0Lambda(i) => format!("a0_lambda{i}"),
             Local::Power(p, i) => format!("pow{p}_{i}"),
             Local::Zhat(i) => format!("zhat{i}"),
+            Local::Wm(i) => format!("zm{i}"),
             Local::XScaled(i) => format!("xs{i}"),
             Local::Xhat(i) => format!("xhat{i}"),
             Local::Dhat => "d_hat".into(),
             Local::Dz => "d_scaled".into(),
             Local::Dy => "dy".into(),
+            Local::Du => "du".into(),
+            Local::LambdaAtU(i) => format!("lambda_at_u{i}"),
             Local::QNext(i) => format!("q_next{i}"),
             Local::Wz(i) => format!("wz{i}"),
             Local::RhoNext(j) => format!("rho_next{j}"),
@@ -279,6 +288,9 @@ pub struct EstimatorIr {
     /// The filters' update, the coefficients at the current estimates, the estimate zhat and the
     /// state estimate xhat (at the start of the law).
     pub update: Vec<Assign>,
+    /// After the law, with `u` the applied input: the filter of u moved to rest at it, and
+    /// `u_prev`.
+    pub applied: Vec<Assign>,
 }
 
 /// The zero compensation of `controller.zeros: compensate`: w in, the law's reference

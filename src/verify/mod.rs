@@ -169,8 +169,9 @@ pub fn check_f32(
 }
 
 /// How far the reference controller's outputs move when each recorded reading is shifted by a
-/// deterministic pseudo-random fraction in [-1/2, 1/2) of the sensor's step `q`: the scale of
-/// what the sensor's own quantisation does to u and the estimates. With an estimator, the f32
+/// deterministic pseudo-random fraction in [-1/2, 1/2) of the sensor's step `q` (noise,
+/// [`SENSOR_NOISE_RUNS`] realisations) or by a constant half step either way (an offset): the
+/// scale of what the sensor's own quantisation does to u and the estimates. With an estimator, the f32
 /// replay's filters accumulate their rounding over the run, and the fixed bounds of the
 /// full-state law do not apply; the f32 code passes when its deviation is within this scale
 /// (rounding below the sensor's resolution) or the fixed bound, whichever is larger. `None`
@@ -184,17 +185,24 @@ pub fn sensor_scale(design: &Design, rec: &Recording) -> Option<Deviation> {
         return None;
     }
     let mut worst = Deviation::default();
-    for seed in 1..=SENSOR_NOISE_RUNS {
+    // Noise realisations, then a constant offset of half a step either way: f32 rounding of
+    // a position at rest is systematic, and the controller's disturbance estimate integrates
+    // it as it integrates an encoder's offset.
+    for run in 1..=SENSOR_NOISE_RUNS + 2 {
         let mut shifted = rec.clone();
         // A 64-bit linear congruential sequence (Knuth's MMIX constants), top 53 bits as
         // [0, 1).
-        let mut state: u64 = 0x9e37_79b9_7f4a_7c15_u64.wrapping_mul(seed);
+        let mut state: u64 = 0x9e37_79b9_7f4a_7c15_u64.wrapping_mul(run);
         for x in &mut shifted.x {
             state = state
                 .wrapping_mul(6_364_136_223_846_793_005)
                 .wrapping_add(1_442_695_040_888_963_407);
             let unit = (state >> 11) as f64 / (1u64 << 53) as f64;
-            *x += q * (unit - 0.5);
+            *x += match run.saturating_sub(SENSOR_NOISE_RUNS) {
+                0 => q * (unit - 0.5),
+                1 => 0.5 * q,
+                _ => -0.5 * q,
+            };
         }
         let mut reference = ReferenceController::new(design.clone());
         let out = replay(&mut reference, &shifted, &|c: &ReferenceController| {

@@ -100,11 +100,16 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
     {{ v.real }} u = num / den;
     if (!({{ v.prefix }}_finite(u) && {{ v.prefix }}_finite(s))) {
         st->faults |= {{ v.upper }}_FAULT_NONFINITE_OUTPUT;
-{%- if v.estimator.is_some() %}
+{%- if let Some(e) = v.estimator %}
         /* The filter of u takes the u applied. */
-        st->u_prev = {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
-{%- endif %}
+        u = {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
+{%- for line in e.applied %}
+        {{ line }}
+{%- endfor %}
+        return u;
+{%- else %}
         return {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
+{%- endif %}
     }
 {%- match v.limit %}
 {%- when Some(limit) %}
@@ -132,8 +137,10 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- endmatch %}
     st->s = s;
     st->u_last = u;
-{%- if v.estimator.is_some() %}
-    st->u_prev = u;
+{%- if let Some(e) = v.estimator %}
+{%- for line in e.applied %}
+    {{ line }}
+{%- endfor %}
 {%- endif %}
 {%- if v.has_adaptation %}
 {%- if v.limit.is_some() %}

@@ -171,14 +171,19 @@ impl {{ v.struct_name }} {
 {%- for line in v.law %}
         {{ line }}
 {%- endfor %}
-        let {% if v.limit.is_some() %}mut {% endif %}u = num / den;
+        let {% if v.limit.is_some() || v.estimator.is_some() %}mut {% endif %}u = num / den;
         if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
-{%- if v.estimator.is_some() %}
+{%- if let Some(e) = v.estimator %}
             // The filter of u takes the u applied.
-            self.u_prev = {% if v.fault_hold %}self.u_last{% else %}{{ v.zero }}{% endif %};
-{%- endif %}
+            u = {% if v.fault_hold %}self.u_last{% else %}{{ v.zero }}{% endif %};
+{%- for line in e.applied %}
+            {{ line }}
+{%- endfor %}
+            return u;
+{%- else %}
             return {% if v.fault_hold %}self.u_last{% else %}{{ v.zero }}{% endif %};
+{%- endif %}
         }
 {%- match v.limit %}
 {%- when Some(limit) %}
@@ -201,8 +206,10 @@ impl {{ v.struct_name }} {
 {%- endmatch %}
         self.s = s;
         self.u_last = u;
-{%- if v.estimator.is_some() %}
-        self.u_prev = u;
+{%- if let Some(e) = v.estimator %}
+{%- for line in e.applied %}
+        {{ line }}
+{%- endfor %}
 {%- endif %}
 {%- if v.has_adaptation %}
 {%- if v.limit.is_some() %}

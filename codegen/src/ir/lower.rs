@@ -606,10 +606,11 @@ fn lower_kfilter(
             l.add_scaled(p, state(StateVar::Lambda(j)), false);
         }
         e.add_scaled(c("filter input", kf.g_dy[i])?, local(Local::Dy), false);
-        l.add_scaled(c("filter input", kf.g_u[i])?, state(StateVar::UPrev), false);
         // Delta form: x + (phi x + ..).
-        let plus = |x: StateVar, ch: Chain| {
-            Expr::bin(BinOp::Add, state(x), ch.finish().unwrap_or_else(zero))
+        // (x + -t is printed x - t: the same IEEE result.)
+        let plus = |x: StateVar, ch: Chain| match ch.finish().unwrap_or_else(zero) {
+            Expr::Neg(t) => Expr::bin(BinOp::Sub, state(x), *t),
+            e => Expr::bin(BinOp::Add, state(x), e),
         };
         update.push(let_(Local::EtaNext(i), plus(StateVar::Eta(i), e)));
         update.push(let_(Local::LambdaNext(i), plus(StateVar::Lambda(i), l)));
@@ -652,13 +653,12 @@ fn lower_kfilter(
     );
     update.push(let_(Local::ThetaG, g));
     // (A0 v)_i = v_(i+1) - k_i v_0, the last -(k v_0).
+    // (modes v)_i, the row's nonzero entries left to right (block diagonal: one or two).
     let a0 = |v: &dyn Fn(usize) -> Expr, i: usize| -> Result<Expr, CodegenError> {
-        let mut ch = if i + 1 < na {
-            Chain::from(v(i + 1))
-        } else {
-            Chain::new()
-        };
-        ch.add_scaled(c("filter coefficient", kf.k[i])?, v(0), true);
+        let mut ch = Chain::new();
+        for (j, m) in kf.modes[i].iter().enumerate() {
+            ch.add_scaled(c("filter mode", *m)?, v(j), false);
+        }
         Ok(ch.finish().unwrap_or_else(zero))
     };
     for i in 0..na {
@@ -693,6 +693,14 @@ fn lower_kfilter(
             );
         }
         z.push(local(Local::Power(na, i)), true);
+        update.push(let_(Local::Wm(i), z.finish().unwrap_or_else(zero)));
+    }
+    // zs = V w: back from the modal coordinates.
+    for (i, row) in kf.basis.iter().enumerate() {
+        let mut z = Chain::new();
+        for (j, b) in row.iter().enumerate() {
+            z.add_scaled(c("filter basis", *b)?, local(Local::Wm(j)), false);
+        }
         update.push(let_(Local::Zhat(i), z.finish().unwrap_or_else(zero)));
     }
     // xs_i = zs_i + sum_(j=1..i) theta_f[n-j] xs_(i-j) (scaled), xhat_i = omega^i xs_i.
@@ -723,11 +731,30 @@ fn lower_kfilter(
         Expr::bin(BinOp::Mul, local(Local::ThetaF(0)), op(Operand::Meas(0))),
         true,
     );
+    dz.push(
+        Expr::bin(BinOp::Mul, local(Local::ThetaG), state(StateVar::UPrev)),
+        true,
+    );
     update.push(let_(Local::Dz, dz.finish().unwrap_or_else(zero)));
     update.push(let_(Local::Dhat, unscaled(Local::Dz, kf.x_scale[n])?));
+    // After the law: the filter of u moved to rest at the applied u.
+    let mut applied = vec![let_(
+        Local::Du,
+        Expr::bin(BinOp::Sub, state(StateVar::UPrev), op(Operand::U)),
+    )];
+    for (i, r) in kf.u_rest.iter().enumerate() {
+        let mut l = Chain::from(state(StateVar::Lambda(i)));
+        l.add_scaled(c("filter rest state", *r)?, local(Local::Du), false);
+        if *r != 0.0 {
+            applied.push(let_(Local::LambdaAtU(i), l.finish().unwrap_or_else(zero)));
+            applied.push(store(StateVar::Lambda(i), local(Local::LambdaAtU(i))));
+        }
+    }
+    applied.push(store(StateVar::UPrev, op(Operand::U)));
     Ok(EstimatorIr {
         order: na,
         start,
         update,
+        applied,
     })
 }

@@ -28,22 +28,13 @@
 
 use nalgebra::DMatrix;
 
-/// The unit roundoff of f32, 2^-24.
-pub const F32_UNIT_ROUNDOFF: f64 = 5.960_464_477_539_063e-8;
-
-/// The least [`KFilter::f32_headroom`] for which the filters are generated in f32. Measured:
-/// 2,626 (two_wheel_encoder) and 81 (a belt-driven pan axis, order 4, 25 rad/s against a
-/// 1,219 rad/s filter) track in f32 as in f64; 0.25 (three_body_encoder) lost a factor 20.
-pub const MIN_F32_HEADROOM: f64 = 10.0;
-
 /// The least number of f32 steps at one revolution (ulp(2 pi) = 2^-21 = 4.8e-7 rad) in the sensor's
 /// step for the filters to be generated in f32: a finer sensor's reading is not resolved.
 pub const MIN_F32_STEPS_PER_COUNT: f64 = 8.0;
 
 /// Why the K-filter `kf` is not generated in f32, or `None` when it is: the reading must be
-/// resolved by f32 within one revolution ([`MIN_F32_STEPS_PER_COUNT`]), and the filter state
-/// must carry the highest derivative the law needs above f32 rounding
-/// ([`MIN_F32_HEADROOM`]).
+/// resolved by f32 within one revolution ([`MIN_F32_STEPS_PER_COUNT`]). Beyond that, the f32
+/// code is judged by `verify` against the sensor's own noise and the scenarios' acceptance.
 pub fn f32_limit(kf: &KFilter) -> Option<String> {
     let turn = (2.0 * std::f64::consts::PI) as f32;
     let ulp = f64::from(f32::from_bits(turn.to_bits() + 1) - turn);
@@ -61,17 +52,6 @@ pub fn f32_limit(kf: &KFilter) -> Option<String> {
         return Some(format!(
             "the estimator needs f64: {sensor}, and an f32 reading needs at least \
              {MIN_F32_STEPS_PER_COUNT} to resolve it"
-        ));
-    }
-    let h = kf.f32_headroom();
-    if h < MIN_F32_HEADROOM {
-        return Some(format!(
-            "the estimator needs f64: its filter state carries y^({}) of a motion at the \
-             bandwidth ({:.4e} rad/s) to {h:.3} f32 rounding steps (fastest filter pole {:.4e} \
-             rad/s), fewer than {MIN_F32_HEADROOM}",
-            kf.order() - 2,
-            kf.bandwidth,
-            kf.scale
         ));
     }
     None
@@ -93,25 +73,28 @@ fn fastest_of(poles: &[(f64, f64)]) -> f64 {
     poles.iter().fold(0.0f64, |m, p| m.max(p.0.hypot(p.1)))
 }
 
-/// A designed K-filter, realised in time-scaled coordinates.
+/// A designed K-filter, realised in time-scaled, modal, deviation coordinates, in delta form.
 ///
-/// With the scale omega (the fastest filter pole, or the bandwidth when faster) and
-/// D = diag(1, omega, .., omega^(n_a-1)), A0 = omega D A0s D^-1 where A0s is the companion
-/// matrix of the scaled coefficients ks_i = k_i / omega^i, every one of order 1. The filters
-/// run on etas = omega^(n_a) D^-1 eta and lambdas = omega^(n_a) D^-1 lambda, whose entries
-/// are of the order of y and u, and the estimate is formed as zs = D^-1 zhat from the scaled
-/// coefficients f[m] omega^(m-n) and g omega^-n. In the original coordinates the sums cancel
-/// terms up to k_(n_a) ~ omega^(n_a) (3e12 for two_wheel) times smaller ones, which f32 does
-/// not resolve; scaled, no term exceeds the result by more than the train's own conditioning.
-/// The state the law needs is then y^(i) = omega^i xs_i, the disturbance omega^n zs_n.
-///
-/// The filter of y runs on the deviation from its rest state at the last reading,
-/// etad = etas - r y (r the rest state of a unit reading): it is driven by the reading's
-/// increment, etad' = Phis etad + g_dy (y_k - y_(k-1)), starts at 0, and holds the motion's
-/// recent history rather than the absolute position, whose f32 rounding (2^-24 of |y| per
-/// sample) would otherwise enter the estimate of y^(i) amplified by omega^i. The rest part
-/// r y contributes exactly y to xs_0 and -fs[0] y to zs_n (the spring to ground), and nothing
-/// else, so it is added there and the rest of the estimate is formed from etad alone.
+/// - *Scaled.* With the scale omega (the fastest filter pole, or the bandwidth when faster) and
+///   D = diag(1, omega, .., omega^(n_a-1)), A0 = omega D A0s D^-1 where A0s is the companion
+///   matrix of the scaled coefficients ks_i = k_i / omega^i, every one of order 1, and
+///   etas = omega^(n_a) D^-1 eta is of the order of y. The estimate is formed as
+///   zs = D^-1 zhat from the scaled coefficients f[m] omega^(m-n) and g omega^-n; the law's
+///   state is y^(i) = omega^i xs_i, the disturbance omega^n zs_n. Unscaled, the sums cancel
+///   terms up to k_(n_a) ~ omega^(n_a) (3e12 for two_wheel).
+/// - *Modal.* The filters run in the coordinates w of etas = V w where A0s = V M V^-1, M block
+///   diagonal (`modes`, `basis`): each mode is updated alone, so rounding of a slow, large
+///   mode does not feed a lightly damped one (three_body's filter has a pole pair at damping
+///   5e-4, which integrates whatever enters it for 2.5 s). A0s^i etas is V M^i w; the estimate
+///   is formed in modal coordinates and mapped back by V once per sample.
+/// - *Deviation.* The filter of y runs on its deviation from rest at the last reading,
+///   etad = etas - r y (r the rest state of a unit reading, A0s r = -e_(n_a)), driven by the
+///   reading's increment; the filter of u on its deviation from rest at the last applied u,
+///   shifted when u is applied. Both hold the motion's recent history, not the absolute
+///   position and torque; their rest parts contribute exactly y to xs_0, and -fs[0] y and
+///   -gs u_prev to zs_n, and nothing else, so they are added there.
+/// - *Delta form.* The update is x + (Phi - I) x: the poles near z = 1 of a fast sample rate
+///   are kept in the digits of 1 - z.
 #[derive(Clone, Debug, PartialEq)]
 pub struct KFilter {
     /// The filter's poles (re, im), rad/s.
@@ -120,16 +103,16 @@ pub struct KFilter {
     pub scale: f64,
     /// Scaled ks_1 .. ks_(n_a) = k_i / omega^i, where A0 = A - k e_1^T.
     pub k: Vec<f64>,
-    /// exp(A0s omega T_s) - I, n_a x n_a, row-major: the scaled filters' transition less the
-    /// identity (the update is `x + phi x + ..`, delta form: the poles near z = 1 of a fast
-    /// sample rate are kept in f32 by entries of the size of 1 - z, not by 1 - z's digits in
-    /// entries near 1).
+    /// exp(M omega T_s) - I, n_a x n_a, row-major, block diagonal: the modal filters'
+    /// transition less the identity (computed per block without cancellation).
     pub phi: Vec<Vec<f64>>,
-    /// The weight of the reading's increment y_k - y_(k-1) in the update of the scaled
-    /// deviation filter of y: the first-order hold's weight of y_k less the rest state r.
+    /// The weight of the reading's increment y_k - y_(k-1) in the update of the modal deviation
+    /// filter of y: V^-1 (the first-order hold's weight of y_k less the rest state r).
     pub g_dy: Vec<f64>,
-    /// The weight of u_(k-1) (zero-order hold) in the update of the scaled filter of u.
-    pub g_u: Vec<f64>,
+    /// The scaled filter of u's rest state for a unit u, in modal coordinates: the filter of u
+    /// runs on its deviation from rest at the last applied u, which the update leaves to decay
+    /// (`lambdad += phi lambdad`) and the applied u shifts (`lambdad += u_rest (u_prev - u)`).
+    pub u_rest: Vec<f64>,
     /// omega^(m-n) for m = 0 .. n-1: theta_f[m] in scaled coordinates is theta_f[m] times it.
     pub f_scale: Vec<f64>,
     /// omega^-n: theta_g in scaled coordinates is theta_g times it.
@@ -140,45 +123,18 @@ pub struct KFilter {
     pub resolution: f64,
     /// The tracking bandwidth the filter was designed for (rad/s).
     pub bandwidth: f64,
+    /// A0s in modal coordinates, n_a x n_a, row-major: block diagonal, a real pole mu on the
+    /// diagonal, a pair a +- ib as [[a, b], [-b, a]] (exact zeros elsewhere).
+    pub modes: Vec<Vec<f64>>,
+    /// The modal basis: the filter states are the coordinates w of etas = V w; the estimate is
+    /// formed in them and mapped back by V once per sample.
+    pub basis: Vec<Vec<f64>>,
 }
 
 impl KFilter {
     /// The filter order n_a = n + 1.
     pub fn order(&self) -> usize {
         self.k.len()
-    }
-
-    /// How many f32 rounding steps the scaled filter of y carries of the highest derivative
-    /// the law needs, for a motion at the tracking bandwidth wb: y^(n-1) is (wb/omega)^(n-1)
-    /// of y in scaled coordinates, and the deviation state that holds it is of the order of
-    /// r_max wb/omega of y (r the rest state of a unit reading, the constant-velocity part);
-    /// their ratio over 2^-24. Far above 1, f32 rounding of the state is far below the
-    /// motion; near or below 1, the f32 estimate of y^(n-1) is rounding.
-    pub fn f32_headroom(&self) -> f64 {
-        let n = self.order() - 1;
-        if n < 2 {
-            return f64::INFINITY;
-        }
-        let r_max = rest_state(&self.k)
-            .iter()
-            .fold(0.0f64, |m, r| m.max(r.abs()));
-        let ratio = self.bandwidth / self.scale;
-        ratio.powi(n as i32 - 2) / r_max / F32_UNIT_ROUNDOFF
-    }
-
-    /// `out = A0 v` (a companion matrix: n_a multiplications): `v_(i+1) - k_i v_0`, the last
-    /// `-(k v_0)`, a zero k skipped (the generated code's order of evaluation).
-    pub fn apply_a0(&self, v: &[f64], out: &mut [f64]) {
-        let na = self.k.len();
-        for i in 0..na {
-            let k = self.k[i];
-            out[i] = match (i + 1 < na, k != 0.0) {
-                (true, true) => v[i + 1] - k * v[0],
-                (true, false) => v[i + 1],
-                (false, true) => -(k * v[0]),
-                (false, false) => 0.0,
-            };
-        }
     }
 }
 
@@ -190,6 +146,55 @@ fn rest_state(ks: &[f64]) -> Vec<f64> {
     std::iter::once(r0)
         .chain(ks[..na - 1].iter().map(|k| k * r0))
         .collect()
+}
+
+/// A dense row-major matrix.
+type Matrix = Vec<Vec<f64>>;
+
+/// The real modal form of A0s (the companion matrix of `ks`) from its roots, the filter poles
+/// over `omega`: (the block-diagonal modes, the basis V with A0s V = V modes). A real root mu
+/// has the eigenvector v_0 = 1, v_(i+1) = mu v_i + ks_i (A0s v = mu v row by row); a pair
+/// a + ib contributes the real and imaginary parts of its eigenvector.
+fn modal_basis(poles: &[(f64, f64)], ks: &[f64], omega: f64) -> Result<(Matrix, Matrix), String> {
+    let na = ks.len();
+    let mut modes = vec![vec![0.0; na]; na];
+    let mut cols: Vec<Vec<f64>> = Vec::new();
+    for &(re, im) in poles {
+        if im < 0.0 {
+            continue;
+        }
+        let (a, b) = (re / omega, im / omega);
+        let (mut vr, mut vi) = (vec![1.0; na], vec![0.0; na]);
+        for i in 0..na - 1 {
+            vr[i + 1] = a * vr[i] - b * vi[i] + ks[i];
+            vi[i + 1] = a * vi[i] + b * vr[i];
+        }
+        let c = cols.len();
+        if im > 0.0 {
+            if c + 2 > na {
+                return Err("the estimator's poles do not match its order".to_owned());
+            }
+            modes[c][c] = a;
+            modes[c][c + 1] = b;
+            modes[c + 1][c] = -b;
+            modes[c + 1][c + 1] = a;
+            cols.push(vr);
+            cols.push(vi);
+        } else {
+            if c + 1 > na {
+                return Err("the estimator's poles do not match its order".to_owned());
+            }
+            modes[c][c] = a;
+            cols.push(vr);
+        }
+    }
+    if cols.len() != na {
+        return Err("the estimator's poles do not match its order".to_owned());
+    }
+    let basis = (0..na)
+        .map(|i| (0..na).map(|j| cols[j][i]).collect())
+        .collect();
+    Ok((modes, basis))
 }
 
 /// Designs the K-filter of an n-th order normal form: `f`, `g` the nominal theta_f, theta_g,
@@ -267,29 +272,67 @@ pub fn design(
         })
         .collect();
     let top = sc(na);
-    let gamma1: Vec<f64> = (0..na).map(|i| e[(i, na)] * top).collect();
     let gamma2: Vec<f64> = (0..na).map(|i| e[(i, na + 1)] * top).collect();
     let ks: Vec<f64> = (0..na).map(|i| k[i] / sc(i + 1)).collect();
     let rest = rest_state(&ks);
+    let g_dy: Vec<f64> = gamma2.iter().zip(&rest).map(|(g, r)| g - r).collect();
+    let (modes, basis) = modal_basis(&poles, &ks, omega)?;
+    let vm = DMatrix::from_fn(na, na, |i, j| basis[i][j]);
+    let inv = vm
+        .clone()
+        .try_inverse()
+        .ok_or_else(|| "the estimator's modal basis is singular".to_owned())?;
+    // In modal coordinates the transition is block diagonal: exactly, per block.
+    let tau = omega * ts;
+    let mut phi_m = vec![vec![0.0; na]; na];
+    let mut i = 0;
+    while i < na {
+        let a = modes[i][i];
+        if i + 1 < na && modes[i][i + 1] != 0.0 {
+            let b = modes[i][i + 1];
+            let (sn, cs) = (b * tau).sin_cos();
+            let ex = (a * tau).exp();
+            let em1 = (a * tau).exp_m1();
+            let half = (b * tau / 2.0).sin();
+            // e^(a tau) cos(b tau) - 1 without cancellation.
+            let d = em1 * cs - 2.0 * half * half;
+            phi_m[i][i] = d;
+            phi_m[i + 1][i + 1] = d;
+            phi_m[i][i + 1] = ex * sn;
+            phi_m[i + 1][i] = -ex * sn;
+            i += 2;
+        } else {
+            phi_m[i][i] = (a * tau).exp_m1();
+            i += 1;
+        }
+    }
+    let to_modal = |g: &[f64]| -> Vec<f64> {
+        (0..na)
+            .map(|r| (0..na).map(|c| inv[(r, c)] * g[c]).sum())
+            .collect()
+    };
+    let _ = &phi;
     let kf = KFilter {
         poles,
         scale: omega,
         k: ks,
-        phi,
-        g_dy: gamma2.iter().zip(&rest).map(|(g, r)| g - r).collect(),
-        g_u: gamma1,
+        phi: phi_m,
+        g_dy: to_modal(&g_dy),
+        u_rest: to_modal(&rest),
         f_scale: (0..n).map(|m| omega.powi(m as i32 - n as i32)).collect(),
         g_scale: omega.powi(-(n as i32)),
         x_scale: (0..=n).map(sc).collect(),
         resolution,
         bandwidth,
+        modes,
+        basis,
     };
     let finite = kf
         .phi
         .iter()
         .flatten()
         .chain(&kf.g_dy)
-        .chain(&kf.g_u)
+        .chain(&kf.u_rest)
         .chain(&kf.k)
         .chain(&kf.f_scale)
         .chain(&kf.x_scale)
@@ -428,9 +471,9 @@ fn dare(phi: &DMatrix<f64>, c: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Optio
 /// The filters' state and scratch: what a controller keeps between samples.
 #[derive(Clone, Debug, Default)]
 pub struct FilterState {
-    /// etad (n_a), the scaled filter of y, as its deviation from rest at the last reading.
+    /// The filter of y (n_a), modal, as its deviation from rest at the last reading.
     pub eta: Vec<f64>,
-    /// lambdas (n_a), the scaled filter of u.
+    /// The filter of u (n_a), modal, as its deviation from rest at the last applied u.
     pub lambda: Vec<f64>,
     /// The estimate zhat (n_a) of the last [`KFilter::estimate`].
     pub zhat: Vec<f64>,
@@ -446,6 +489,10 @@ pub struct FilterState {
     f: Vec<f64>,
     /// The scaled state xs of the last [`KFilter::chain`].
     xs: Vec<f64>,
+    /// The estimate in modal coordinates, zs = V w.
+    w: Vec<f64>,
+    /// theta_g in scaled coordinates, from the last [`KFilter::estimate`].
+    g: f64,
 }
 
 impl FilterState {
@@ -459,6 +506,7 @@ impl FilterState {
             next: vec![0.0; na],
             f: vec![0.0; na.saturating_sub(1)],
             xs: vec![0.0; na.saturating_sub(1)],
+            w: vec![0.0; na],
             ..Default::default()
         }
     }
@@ -466,7 +514,7 @@ impl FilterState {
 
 impl KFilter {
     /// The filters' update over one sample with this sample's reading `y`:
-    /// `etad += phi etad + g_dy (y - y_prev)`, `lambdas += phi lambdas + g_u u_prev`. The
+    /// `etad += phi etad + g_dy (y - y_prev)`, `lambdad += phi lambdad`. The
     /// first reading starts the filter of y at rest there (etad = 0).
     pub fn advance(&self, st: &mut FilterState, y: f64) {
         if !st.started {
@@ -475,12 +523,11 @@ impl KFilter {
             st.started = true;
         }
         let dy = y - st.y_prev;
-        let u_prev = st.u_prev;
         for (i, row) in self.phi.iter().enumerate() {
             let eta = row.iter().zip(&st.eta).map(|(p, x)| (*p, *x));
             st.pow[i] = st.eta[i] + chain_sum(eta.chain([(self.g_dy[i], dy)]));
             let lambda = row.iter().zip(&st.lambda).map(|(p, x)| (*p, *x));
-            st.next[i] = st.lambda[i] + chain_sum(lambda.chain([(self.g_u[i], u_prev)]));
+            st.next[i] = st.lambda[i] + chain_sum(lambda);
         }
         std::mem::swap(&mut st.eta, &mut st.pow);
         std::mem::swap(&mut st.lambda, &mut st.next);
@@ -490,37 +537,60 @@ impl KFilter {
     /// Records the u applied after this sample (the filter of u takes the applied u, clamped
     /// or faulted as it was).
     pub fn applied(&self, st: &mut FilterState, u: f64) {
+        // The filter of u at rest at u instead of u_prev.
+        let du = st.u_prev - u;
+        for (l, r) in st.lambda.iter_mut().zip(&self.u_rest) {
+            if *r != 0.0 {
+                *l += r * du;
+            }
+        }
         st.u_prev = u;
     }
 
-    /// The scaled estimate zs = D^-1 zhat = gs A0s lambdas - A0s^n_a etas + sum_(i=1..n)
-    /// fs[i-1] A0s^i etas (into `st.zhat`) from the coefficient estimates `f`, `g`, scaled
-    /// (fs[m] = f[m] omega^(m-n), gs = g omega^-n) as the generated code scales them.
+    /// The scaled estimate of the deviation, zs = V w with w = gs M lambdad - M^n_a etad +
+    /// sum_(i=1..n) fs[i-1] M^i etad (into `st.zhat`), from the coefficient estimates `f`, `g`
+    /// scaled (fs[m] = f[m] omega^(m-n), gs = g omega^-n) as the generated code scales them;
+    /// the rest parts are added by [`KFilter::chain`].
     pub fn estimate(&self, st: &mut FilterState, f: &[f64], g: f64) {
         let na = self.order();
         for ((s, v), c) in st.f.iter_mut().zip(f).zip(&self.f_scale) {
             *s = v * c;
         }
         let g = g * self.g_scale;
-        self.apply_a0(&st.lambda, &mut st.next);
-        for (z, v) in st.zhat.iter_mut().zip(&st.next) {
+        st.g = g;
+        // In modal coordinates: w = gs modes lambda + sum fs[i-1] modes^i eta - modes^n_a eta.
+        self.apply_modes(&st.lambda, &mut st.next);
+        for (z, v) in st.w.iter_mut().zip(&st.next) {
             *z = g * v;
         }
         st.pow.copy_from_slice(&st.eta);
         for i in 1..=na {
-            self.apply_a0(&st.pow, &mut st.next);
+            self.apply_modes(&st.pow, &mut st.next);
             std::mem::swap(&mut st.pow, &mut st.next);
             let c = if i == na { -1.0 } else { st.f[i - 1] };
-            for (z, p) in st.zhat.iter_mut().zip(&st.pow) {
+            for (z, p) in st.w.iter_mut().zip(&st.pow) {
                 *z += c * p;
             }
+        }
+        // zs = V w.
+        for (z, row) in st.zhat.iter_mut().zip(&self.basis) {
+            *z = chain_sum(row.iter().zip(&st.w).map(|(b, w)| (*b, *w)));
+        }
+    }
+
+    /// `out = modes v`, each row's sum left to right, a zero entry skipped (the generated
+    /// code's order of evaluation).
+    pub fn apply_modes(&self, v: &[f64], out: &mut [f64]) {
+        for (o, row) in out.iter_mut().zip(&self.modes) {
+            *o = chain_sum(row.iter().zip(v).map(|(m, x)| (*m, *x)));
         }
     }
 
     /// The law's state y .. y^(n-1) (into `x`) from the last [`KFilter::estimate`] and the
     /// last reading y: in scaled coordinates xs_i = zs_i + sum_(j=1..i) fs[n-j] xs_(i-j) of the
     /// deviation's estimate, then y^(0) = y + xs_0 and y^(i) = omega^i xs_i. Returns the
-    /// disturbance estimate omega^n (zs_n - fs[0] y) (normal-form units).
+    /// disturbance estimate omega^n (zs_n - fs[0] y - gs u_prev) (normal-form units): the
+    /// filters' rest parts, y's and u's, enter zs_n alone and are added there exactly.
     pub fn chain(&self, st: &mut FilterState, x: &mut [f64]) -> f64 {
         let n = st.f.len();
         let y = st.y_prev;
@@ -532,7 +602,7 @@ impl KFilter {
             st.xs[i] = v;
             *xi = if i == 0 { y + v } else { v * self.x_scale[i] };
         }
-        (st.zhat[n] - st.f[0] * y) * self.x_scale[n]
+        (st.zhat[n] - st.f[0] * y - st.g * st.u_prev) * self.x_scale[n]
     }
 }
 
