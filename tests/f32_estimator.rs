@@ -12,26 +12,20 @@ use gearforge::sil::CLibrary;
 
 const COUNTS: f64 = 131_072.0;
 
-/// The parameter box's nominal point and its four corners (c, delta).
-const POINTS: [(f64, f64); 5] = [
-    (1.0e6, 0.35),
-    (6.0e5, 0.3),
-    (6.0e5, 0.4),
-    (1.4e6, 0.3),
-    (1.4e6, 0.4),
-];
+#[path = "../core/tests/common/two_wheel_box.rs"]
+mod two_wheel_box;
+
+/// The shipped model `name`.
+fn shipped(name: &str) -> gearforge::core::Project {
+    let path = format!("{}/models/{name}.yaml", env!("CARGO_MANIFEST_DIR"));
+    gearforge::core::Project::from_path(std::path::Path::new(&path)).expect("load")
+}
 
 #[test]
 fn the_f32_k_filters_track_within_twenty_counts_over_the_box() {
     let src = include_str!("../models/two_wheel_encoder.yaml");
     let head = &src[..src.find("scenarios:").expect("scenarios")];
-    let mut scenarios = String::from("scenarios:\n");
-    for (i, (c, delta)) in POINTS.iter().enumerate() {
-        scenarios += &format!(
-            "  sine{i}:\n    duration: 5\n    reference: {{ kind: sine, amplitude: 1, frequency: 2 }}\n    plant: physical\n    truth: {{ c: {c}, delta: {delta} }}\n  \
-             step{i}:\n    duration: 3\n    step: 1.0e-5\n    reference: {{ kind: smooth_step, amplitude: 1, start: 0.1, rise_time: 0.5 }}\n    plant: physical\n    coulomb: [{{ body: wheel1, torque: 0.005 }}]\n    truth: {{ c: {c}, delta: {delta} }}\n"
-        );
-    }
+    let scenarios = format!("scenarios:\n{}", two_wheel_box::scenarios());
     let m = load_str(&format!("{head}{scenarios}"), "enc.yaml").expect("model");
     let d = derive(&m).expect("derivation");
     let count = std::f64::consts::TAU / COUNTS;
@@ -95,11 +89,7 @@ fn a_sensor_finer_than_an_f32_position_is_generated_in_f64_only_with_the_reason(
 #[test]
 fn the_f32_replay_of_an_estimator_is_held_to_the_sensors_noise() {
     use gearforge::verify;
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/models");
-    let project = gearforge::core::Project::from_path(std::path::Path::new(&format!(
-        "{root}/two_wheel_encoder.yaml"
-    )))
-    .expect("load");
+    let project = shipped("two_wheel_encoder");
     let mut setup = project.scenario("sine").expect("setup");
     verify::truncate(&mut setup, 20_000);
     let (rec, _) = verify::record(&mut setup).expect("run");
@@ -123,10 +113,7 @@ fn the_f32_replay_of_an_estimator_is_held_to_the_sensors_noise() {
         "{fails:?}"
     );
     // The full-state law: no sensor, no scale.
-    let full = gearforge::core::Project::from_path(std::path::Path::new(&format!(
-        "{root}/two_wheel.yaml"
-    )))
-    .expect("load");
+    let full = shipped("two_wheel");
     let mut setup = full.scenario("sine").expect("setup");
     verify::truncate(&mut setup, 2_000);
     let (rec, _) = verify::record(&mut setup).expect("run");

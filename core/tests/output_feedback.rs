@@ -24,27 +24,15 @@ fn two_wheel_from_encoder(extra_controller: &str, scenarios: &str) -> String {
     format!("{head}scenarios:\n{scenarios}")
 }
 
-/// The parameter box's nominal point and its four corners (c, delta).
-const POINTS: [(f64, f64); 5] = [
-    (1.0e6, 0.35),
-    (6.0e5, 0.3),
-    (6.0e5, 0.4),
-    (1.4e6, 0.3),
-    (1.4e6, 0.4),
-];
+#[path = "common/two_wheel_box.rs"]
+mod two_wheel_box;
 
 #[test]
 fn two_wheel_tracks_within_twenty_counts_from_one_load_encoder_over_the_box() {
     // A 1 rad sine on the elastic train, and a smooth 1 rad step against 5 mN m of Coulomb
     // friction on the motor, with the truth at the nominal point and at every corner; the
     // controller sees only the quantised load angle and designs at nominal.
-    let mut scenarios = String::new();
-    for (i, (c, delta)) in POINTS.iter().enumerate() {
-        scenarios += &format!(
-            "  sine{i}:\n    duration: 5\n    reference: {{ kind: sine, amplitude: 1, frequency: 2 }}\n    plant: physical\n    truth: {{ c: {c}, delta: {delta} }}\n  \
-             step{i}:\n    duration: 3\n    step: 1.0e-5\n    reference: {{ kind: smooth_step, amplitude: 1, start: 0.1, rise_time: 0.5 }}\n    plant: physical\n    coulomb: [{{ body: wheel1, torque: 0.005 }}]\n    truth: {{ c: {c}, delta: {delta} }}\n"
-        );
-    }
+    let scenarios = two_wheel_box::scenarios();
     let m = load_str(&two_wheel_from_encoder("", &scenarios), "enc.yaml").unwrap();
     let d = derive(&m).unwrap();
     let count = std::f64::consts::TAU / COUNTS;
