@@ -25,7 +25,7 @@ train:
 # The controller sees only this encoder (quantised to 2^17 counts per revolution in
 # simulation, 1 count = 4.79e-5 rad) and estimates the derivatives y' .. y^(3) with K-filters
 # fed with y and the applied u (docs/method.md, section 3.6). The generated step is
-# `step(st, w, meas)`, in f64 and in f32 (the scaled filters hold in single precision here).
+# `step(st, w, meas)`, in f64 and in f32.
 sensors:
   - { body: wheel2, kind: encoder, counts_per_rev: 131072 }
 
