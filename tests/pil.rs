@@ -31,6 +31,8 @@ fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
         for s in scenarios.iter().take(2) {
             let v =
                 target::verify(&l.project, Some(s), t).unwrap_or_else(|e| panic!("{name}: {e}"));
+            // Green on every shipped model: bit-identical, and some precision fits the budget.
+            assert!(v.passed(), "{name}/{s}: {v}");
             over.extend(v.over_budget().iter().map(|p| p.precision));
             replays.extend(v.replays.clone());
             for r in &v.replays {
