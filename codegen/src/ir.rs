@@ -51,7 +51,7 @@ pub enum Local {
     Den,
     /// The adaptation gradient of estimate l: Phi_l s + sigma (rho_l - nominal_l).
     G(usize),
-    /// K-filter: the updated filter of y, entry i.
+    /// K-filter: the updated (modal, deviation) filter of y, entry i.
     EtaNext(usize),
     /// K-filter: the updated filter of u, entry i.
     LambdaNext(usize),
@@ -59,9 +59,9 @@ pub enum Local {
     ThetaF(usize),
     /// theta_g at the current estimates (projected like the law's denominator).
     ThetaG,
-    /// (A0 lambda)_i.
+    /// (M lambda)_i, M the K-filter's modal dynamics.
     A0Lambda(usize),
-    /// (A0^p eta)_i: `Power(p, i)`.
+    /// (M^p eta)_i: `Power(p, i)`.
     Power(usize, usize),
     /// The observer-form estimate zhat_i / omega^i (scaled; zhat_n is the disturbance's).
     Zhat(usize),

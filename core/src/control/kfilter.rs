@@ -262,15 +262,8 @@ pub fn design(
     m[(na - 1, na)] = ts / sc(na - 1);
     m[(na, na + 1)] = 1.0;
     let e = m.exp();
-    // The filters run in these coordinates, normalised by omega^(n_a) (entries of the order of
-    // their input): etas = omega^(n_a) D^-1 eta.
-    let phi: Vec<Vec<f64>> = (0..na)
-        .map(|i| {
-            (0..na)
-                .map(|j| e[(i, j)] - if i == j { 1.0 } else { 0.0 })
-                .collect()
-        })
-        .collect();
+    // The hold's weights in these coordinates, normalised by omega^(n_a) (entries of the order
+    // of their input): etas = omega^(n_a) D^-1 eta.
     let top = sc(na);
     let gamma2: Vec<f64> = (0..na).map(|i| e[(i, na + 1)] * top).collect();
     let ks: Vec<f64> = (0..na).map(|i| k[i] / sc(i + 1)).collect();
@@ -311,7 +304,6 @@ pub fn design(
             .map(|r| (0..na).map(|c| inv[(r, c)] * g[c]).sum())
             .collect()
     };
-    let _ = &phi;
     let kf = KFilter {
         poles,
         scale: omega,
@@ -337,6 +329,7 @@ pub fn design(
         .chain(&kf.f_scale)
         .chain(&kf.x_scale)
         .chain([&kf.g_scale])
+        .chain(kf.basis.iter().flatten())
         .all(|v| v.is_finite())
         && kf
             .f_scale
