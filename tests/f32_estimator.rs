@@ -83,9 +83,9 @@ fn a_sensor_finer_than_an_f32_position_is_generated_in_f64_only_with_the_reason(
     assert_eq!(codegen::precisions(d), &[Precision::F64, Precision::F32]);
 }
 
-/// `verify` holds an estimator's f32 replay to what half a sensor step of noise does to the
-/// reference: within twice that it passes, beyond it fails; a full-state design has no such
-/// scale (its measurement is the exact state) and keeps the fixed bounds.
+/// `verify` holds an estimator's f32 replay to what half a sensor step of error (noise or an
+/// offset) does to the reference: within twice that it passes, beyond it fails; a full-state
+/// design has no such scale (its measurement is the exact state) and keeps the fixed bounds.
 #[test]
 fn the_f32_replay_of_an_estimator_is_held_to_the_sensors_noise() {
     use gearforge::verify;

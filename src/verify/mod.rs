@@ -134,7 +134,7 @@ pub fn check_f32(
     }
     let sensor_note = |what: f64| {
         sensor.map_or(String::new(), |_| {
-            format!(" or {SENSOR_NOISE_MARGIN} x what half a sensor step of noise does, {what:.3e}")
+            format!(" or {SENSOR_NOISE_MARGIN} x what half a sensor step of error does, {what:.3e}")
         })
     };
     let u_bound = sensor.map_or(F32_U_TOLERANCE, |s| {

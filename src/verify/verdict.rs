@@ -92,8 +92,8 @@ pub struct ScenarioVerdict {
     /// estimator, where s depends on the filters' state and the bound does not apply).
     pub f32_s_rounding: Option<f64>,
     /// With an estimator and an f32 replay: how far the reference's outputs move under half a
-    /// sensor step of noise on the readings ([`super::sensor_scale`]), the scale the f32
-    /// replay is held to.
+    /// sensor step of error on the readings, as noise or as an offset
+    /// ([`super::sensor_scale`]), the scale the f32 replay is held to.
     pub sensor_scale: Option<Deviation>,
     /// Why the design is not generated in f32 (`None` when it is).
     pub f32_refusal: Option<String>,
@@ -360,7 +360,7 @@ impl fmt::Display for ScenarioVerdict {
                 if let Some(sc) = &self.sensor_scale {
                     writeln!(
                         f,
-                        "  half a sensor step of noise moves the reference's u by {:.3e} of max|u|, the estimates by {:.3e}: twice that is the f32 bound where larger than the fixed one",
+                        "  half a sensor step of error (noise or offset) moves the reference's u by {:.3e} of max|u|, the estimates by {:.3e}: twice that is the f32 bound where larger than the fixed one",
                         sc.u, sc.estimates
                     )?;
                     if sc.u > 1.0 {
