@@ -13,6 +13,24 @@ fn vcm() -> String {
     std::fs::read_to_string(common::root().join("models/vcm2012.yaml")).expect("vcm2012.yaml")
 }
 
+/// `yaml` written as `vcm2012.yaml` in a fresh temporary folder (kept while the guard lives).
+fn model_file(yaml: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let path = dir.path().join("vcm2012.yaml");
+    std::fs::write(&path, yaml).expect("write the model");
+    (dir, path)
+}
+
+/// `gearforge COMMAND PATH ARGS..`.
+fn gearforge(command: &str, path: &std::path::Path, args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_gearforge"))
+        .arg(command)
+        .arg(path)
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
 #[test]
 fn hostile_model_names_are_refused_by_the_loader() {
     let text = vcm();
@@ -286,15 +304,8 @@ fn verification_replays_a_bounded_prefix_of_a_long_scenario() {
         1,
     );
     assert_ne!(yaml, text);
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("vcm2012.yaml");
-    std::fs::write(&path, yaml).unwrap();
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gearforge"))
-        .arg("verify")
-        .arg(&path)
-        .args(["--scenario", "paper"])
-        .output()
-        .expect("runs");
+    let (_dir, path) = model_file(&yaml);
+    let o = gearforge("verify", &path, &["--scenario", "paper"]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),
@@ -317,16 +328,13 @@ fn simulate_refuses_a_trace_past_its_row_bound() {
     use gearforge::MAX_TRACE_ROWS;
     let text = vcm();
     let yaml = text.replacen("    duration: 70\n", "    duration: 300\n", 1);
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("vcm2012.yaml");
-    std::fs::write(&path, yaml).unwrap();
+    let (_dir, path) = model_file(&yaml);
     let run = |every: &str| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_gearforge"))
-            .arg("simulate")
-            .arg(&path)
-            .args(["--scenario", "paper", "--every", every])
-            .output()
-            .expect("runs")
+        gearforge(
+            "simulate",
+            &path,
+            &["--scenario", "paper", "--every", every],
+        )
     };
     let o = run("1");
     assert_eq!(o.status.code(), Some(1));
@@ -382,14 +390,8 @@ fn constants_outside_f32_are_refused_in_f32_only() {
             1,
         )
         .replacen("theta_g: 1 }", "theta_g: 1.0e38 }", 1);
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("vcm2012.yaml");
-    std::fs::write(&path, text).unwrap();
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gearforge"))
-        .arg("check")
-        .arg(&path)
-        .output()
-        .expect("runs");
+    let (_dir, path) = model_file(&text);
+    let o = gearforge("check", &path, &[]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(
