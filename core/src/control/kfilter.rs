@@ -101,8 +101,6 @@ pub struct KFilter {
     pub poles: Vec<(f64, f64)>,
     /// The time scale omega (rad/s).
     pub scale: f64,
-    /// Scaled ks_1 .. ks_(n_a) = k_i / omega^i, where A0 = A - k e_1^T.
-    pub k: Vec<f64>,
     /// exp(M omega T_s) - I, n_a x n_a, row-major, block diagonal: the modal filters'
     /// transition less the identity (computed per block without cancellation).
     pub phi: Vec<Vec<f64>>,
@@ -134,7 +132,7 @@ pub struct KFilter {
 impl KFilter {
     /// The filter order n_a = n + 1.
     pub fn order(&self) -> usize {
-        self.k.len()
+        self.modes.len()
     }
 }
 
@@ -307,7 +305,6 @@ pub fn design(
     let kf = KFilter {
         poles,
         scale: omega,
-        k: ks,
         phi: phi_m,
         g_dy: to_modal(&g_dy),
         u_rest: to_modal(&rest),
@@ -325,7 +322,6 @@ pub fn design(
         .flatten()
         .chain(&kf.g_dy)
         .chain(&kf.u_rest)
-        .chain(&kf.k)
         .chain(&kf.f_scale)
         .chain(&kf.x_scale)
         .chain([&kf.g_scale])

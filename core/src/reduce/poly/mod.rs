@@ -392,9 +392,7 @@ impl Poly {
     /// `self + o`.
     pub fn add(&self, o: &Poly) -> Result<Poly, ReduceError> {
         let mut out = self.clone();
-        for (m, n) in &o.0 {
-            out.add_term(m.clone(), *n)?;
-        }
+        out.add_assign(o)?;
         Ok(out)
     }
     /// `self - o`.
