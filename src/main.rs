@@ -58,8 +58,9 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Run one scenario many times, sampling the unknown parameters over their ranges, on all
-    /// cores; report the spread of the tracking error and the throughput.
+    /// Run one scenario many times, sampling the unknown parameters over their ranges (or at
+    /// every corner of their box), on all cores; report the spread of the tracking error and
+    /// the throughput.
     Sweep {
         /// The model file (YAML).
         model: PathBuf,
@@ -73,6 +74,10 @@ enum Command {
         /// Seed of the parameter samples.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Run the scenario as written and at every corner of the box of the unknown parameters
+        /// it gives no true value (2^p runs for p of them, up to 10), instead of sampling.
+        #[arg(long, conflicts_with_all = ["runs", "seed"])]
+        corners: bool,
         /// Output format.
         #[arg(long, value_enum, default_value_t = SimFormat::Text)]
         format: SimFormat,
@@ -292,12 +297,17 @@ fn json_text(v: &impl serde::Serialize) -> String {
 fn sweep_cmd(
     path: &Path,
     scenario: &str,
-    runs: usize,
-    seed: u64,
+    sampling: gearforge::sweep::Sampling,
     format: SimFormat,
 ) -> Result<String, Failure> {
     let project = load(path)?;
     let (m, d) = (project.model(), project.derivation()?);
+    let failed = |e: String| Failure {
+        cause: format!("the sweep of scenario `{scenario}` failed"),
+        details: e.lines().map(str::to_owned).collect(),
+        output: String::new(),
+    };
+    let runs = gearforge::sweep::planned_runs(m, scenario, sampling).map_err(failed)?;
     let bar = indicatif::ProgressBar::new(runs as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -307,13 +317,7 @@ fn sweep_cmd(
     );
     let progress = |k: usize| bar.set_position(k as u64);
     let report =
-        gearforge::sweep::sweep(m, d, scenario, runs, seed, Some(&progress)).map_err(|e| {
-            Failure {
-                cause: format!("the sweep of scenario `{scenario}` failed"),
-                details: e.lines().map(str::to_owned).collect(),
-                output: String::new(),
-            }
-        })?;
+        gearforge::sweep::sweep(m, d, scenario, sampling, Some(&progress)).map_err(failed)?;
     bar.finish_and_clear();
     let params = |r: &gearforge::sweep::SweepRun| {
         r.parameters
@@ -322,18 +326,20 @@ fn sweep_cmd(
             .collect::<Vec<_>>()
             .join(", ")
     };
+    let at = |r: &gearforge::sweep::SweepRun| {
+        if r.parameters.is_empty() {
+            "as written".to_owned()
+        } else {
+            params(r)
+        }
+    };
     let lost: Vec<(String, String)> = report
         .runs
         .iter()
         .filter(|r| !r.passed)
         .map(|r| {
-            let at = if r.parameters.is_empty() {
-                "as written".to_owned()
-            } else {
-                params(r)
-            };
             (
-                format!("scenario {scenario}, run {} ({at})", r.index),
+                format!("scenario {scenario}, run {} ({})", r.index, at(r)),
                 r.verdict.clone(),
             )
         })
@@ -388,7 +394,13 @@ fn sweep_cmd(
         a.max_abs_e_after_settle
             .total_cmp(&b.max_abs_e_after_settle)
     }) {
-        out.push_str(&format!("  worst run {}: {}\n", worst.index, params(worst)));
+        out.push_str(&format!("  worst run {}: {}\n", worst.index, at(worst)));
+    }
+    if sampling == gearforge::sweep::Sampling::Corners {
+        // A handful of runs: each one, with its verdict.
+        for r in &report.runs {
+            out.push_str(&format!("  run {} ({}): {}\n", r.index, at(r), r.verdict));
+        }
     }
     done(out)
 }
@@ -504,8 +516,16 @@ fn run(cli: Cli) -> Result<String, Failure> {
             scenario,
             runs,
             seed,
+            corners,
             format,
-        } => sweep_cmd(&model, &scenario, runs, seed, format),
+        } => {
+            let sampling = if corners {
+                gearforge::sweep::Sampling::Corners
+            } else {
+                gearforge::sweep::Sampling::Uniform { runs, seed }
+            };
+            sweep_cmd(&model, &scenario, sampling, format)
+        }
         Command::Check { model } => {
             let project = load(&model)?;
             let mut text = gearforge::check(project)?.to_string();

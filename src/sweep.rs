@@ -1,11 +1,14 @@
 //! Parallel scenario runs: one scenario over many samples of the unknown parameters (uniform
-//! over their ranges) and noise seeds, on all cores.
+//! over their ranges, or every corner of their box) and noise seeds, on all cores.
 //!
 //! ```no_run
 //! # let m = gearforge::core::model::load(std::path::Path::new("models/two_wheel.yaml")).unwrap();
 //! # let d = gearforge::core::reduce::derive(&m).unwrap();
-//! let report = gearforge::sweep::sweep(&m, &d, "sine", 64, 1, None).unwrap();
+//! use gearforge::sweep::{Sampling, sweep};
+//! let report = sweep(&m, &d, "sine", Sampling::Uniform { runs: 64, seed: 1 }, None).unwrap();
 //! assert_eq!(report.runs.len(), 64);
+//! // The scenario as written, then the 2^p corners of the p unknown parameters it leaves free.
+//! let corners = sweep(&m, &d, "sine", Sampling::Corners, None).unwrap();
 //! ```
 
 use gearforge_core::model::Model;
@@ -51,6 +54,26 @@ pub struct SweepReport {
     pub threads: usize,
 }
 
+/// How a sweep chooses the true parameter values of its runs (run 0 is always the scenario as
+/// written).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sampling {
+    /// `runs` runs, each unknown parameter drawn uniformly over its range from `seed`.
+    Uniform {
+        /// The number of runs, run 0 included.
+        runs: usize,
+        /// The seed of the draws.
+        seed: u64,
+    },
+    /// Every corner of the box of the unknown parameters the scenario does not give a true
+    /// value: 2^p runs after run 0 for p > 0 such parameters ([`MAX_CORNER_PARAMETERS`] at most),
+    /// run 0 alone for none.
+    Corners,
+}
+
+/// The most free unknown parameters a corner sweep takes (2^10 = 1024 corners).
+pub const MAX_CORNER_PARAMETERS: usize = 10;
+
 /// SplitMix64: the run's parameter sample is a function of (seed, index) only, so a sweep is
 /// reproducible whatever the number of threads.
 fn unit(seed: u64, index: u64, k: u64) -> f64 {
@@ -63,34 +86,63 @@ fn unit(seed: u64, index: u64, k: u64) -> f64 {
     (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
-/// Runs scenario `name` `runs` times with the unknown parameters drawn uniformly over their
-/// ranges (run 0 uses the scenario as written) and the noise seeds offset by the run index.
-/// `progress` is called after each finished run with the number finished so far.
-pub fn sweep(
-    m: &Model,
-    d: &Derivation,
-    name: &str,
-    runs: usize,
-    seed: u64,
-    progress: Option<&(dyn Fn(usize) + Sync)>,
-) -> Result<SweepReport, String> {
-    // The design is computed once, here (failing early with the scenario's own error); each
-    // run only rebuilds the plant at its true parameter values.
-    let base = scenario::setup(m, d, name).map_err(|e| e.to_string())?;
+/// The number of runs a sweep of a scenario that leaves `free` unknown parameters free makes:
+/// `Err` when a corner sweep has more than [`MAX_CORNER_PARAMETERS`].
+pub fn run_count(sampling: Sampling, free: usize) -> Result<usize, String> {
+    match sampling {
+        Sampling::Uniform { runs, .. } => Ok(runs),
+        Sampling::Corners if free > MAX_CORNER_PARAMETERS => Err(format!(
+            "{free} unknown parameters are free in this scenario: their box has 2^{free} corners, \
+             more than a corner sweep takes (2^{MAX_CORNER_PARAMETERS}); sample it with `--runs`"
+        )),
+        // With every unknown given, the box is the point written.
+        Sampling::Corners if free == 0 => Ok(1),
+        Sampling::Corners => Ok(1 + (1usize << free)),
+    }
+}
+
+/// The unknown parameters scenario `name` leaves free (gives no true value), in draw order:
+/// (draw index among all unknown parameters, name, lower bound, upper bound).
+fn free_unknowns(m: &Model, name: &str) -> Result<Vec<(usize, String, f64, f64)>, String> {
     let written = &m
         .scenarios
         .get(name)
         .ok_or_else(|| format!("no scenario `{name}`"))?
         .truth;
-    let unknown: Vec<(String, f64, f64)> = m
-        .parameters
+    // A parameter the scenario gives a true value keeps it (and, in a uniform sweep, its draw
+    // index, so that the other draws do not depend on it).
+    Ok(m.parameters
         .values()
         .filter(|p| !p.is_known())
-        .map(|p| {
+        .enumerate()
+        .filter(|(_, p)| !written.contains_key(&p.name.value))
+        .map(|(k, p)| {
             let (lo, hi) = p.range();
-            (p.name.value.clone(), lo, hi)
+            (k, p.name.value.clone(), lo, hi)
         })
-        .collect();
+        .collect())
+}
+
+/// The number of runs [`sweep`] makes of scenario `name`, or why it cannot.
+pub fn planned_runs(m: &Model, name: &str, sampling: Sampling) -> Result<usize, String> {
+    run_count(sampling, free_unknowns(m, name)?.len())
+}
+
+/// Runs scenario `name` with the unknown parameters the scenario does not give a true value
+/// drawn as `sampling` says (run 0 uses the scenario as written), and the noise seeds offset by
+/// the run index. `progress` is called after each finished run with the number finished so far.
+pub fn sweep(
+    m: &Model,
+    d: &Derivation,
+    name: &str,
+    sampling: Sampling,
+    progress: Option<&(dyn Fn(usize) + Sync)>,
+) -> Result<SweepReport, String> {
+    // The design is computed once, here (failing early with the scenario's own error); each
+    // run only rebuilds the plant at its true parameter values.
+    let base = scenario::setup(m, d, name).map_err(|e| e.to_string())?;
+    let unknown = free_unknowns(m, name)?;
+    let runs = run_count(sampling, unknown.len())?;
     let done = std::sync::atomic::AtomicUsize::new(0);
     let start = Instant::now();
     let results: Vec<Result<(SweepRun, f64), String>> = (0..runs)
@@ -101,12 +153,15 @@ pub fn sweep(
                 base.clone()
             } else {
                 let mut overrides = BTreeMap::new();
-                for (k, (p, lo, hi)) in unknown.iter().enumerate() {
-                    // A parameter the scenario gives a true value keeps it (and its draw index).
-                    if written.contains_key(p) {
-                        continue;
-                    }
-                    let x = lo + (hi - lo) * unit(seed, i as u64, k as u64);
+                for (bit, (k, p, lo, hi)) in unknown.iter().enumerate() {
+                    let x = match sampling {
+                        Sampling::Uniform { seed, .. } => {
+                            lo + (hi - lo) * unit(seed, i as u64, *k as u64)
+                        }
+                        // Run i is corner i - 1: bit j of it picks the j-th free parameter's end.
+                        Sampling::Corners if (i - 1) >> bit & 1 == 1 => *hi,
+                        Sampling::Corners => *lo,
+                    };
                     overrides.insert(p.clone(), x);
                     parameters.push((p.clone(), x));
                 }

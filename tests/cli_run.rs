@@ -114,8 +114,22 @@ fn sweep_samples_the_ranges_in_parallel_reproducibly() {
     )
     .unwrap();
     let (m, d) = (p.model(), p.derivation().unwrap());
-    let a = gearforge::sweep::sweep(m, d, "nominal", 6, 9, None).unwrap();
-    let b = gearforge::sweep::sweep(m, d, "nominal", 6, 9, None).unwrap();
+    let a = gearforge::sweep::sweep(
+        m,
+        d,
+        "nominal",
+        gearforge::sweep::Sampling::Uniform { runs: 6, seed: 9 },
+        None,
+    )
+    .unwrap();
+    let b = gearforge::sweep::sweep(
+        m,
+        d,
+        "nominal",
+        gearforge::sweep::Sampling::Uniform { runs: 6, seed: 9 },
+        None,
+    )
+    .unwrap();
     assert_eq!(a.runs.len(), 6);
     assert!(
         a.runs[0].parameters.is_empty(),
@@ -221,4 +235,75 @@ fn derive_timings_break_the_time_down_by_stage_on_stderr() {
         let spans: u64 = row.split_whitespace().last().unwrap().parse().unwrap();
         assert!(spans >= 1, "{row}");
     }
+}
+
+#[test]
+fn a_corner_sweep_runs_every_corner_of_the_parameters_the_scenario_leaves_free() {
+    use gearforge::sweep::{Sampling, sweep};
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel.yaml");
+    let p = gearforge::Project::from_path(&model).expect("two_wheel loads");
+    let (m, d) = (p.model(), p.derivation().expect("two_wheel derives"));
+    let r = sweep(m, d, "nominal", Sampling::Corners, None).expect("the sweep runs");
+    assert_eq!(
+        r.runs.len(),
+        5,
+        "as written, then 2^2 corners of (c, delta)"
+    );
+    assert!(r.runs[0].parameters.is_empty());
+    let mut corners = std::collections::BTreeSet::new();
+    for run in &r.runs[1..] {
+        let mut bits = Vec::new();
+        let mut truth = std::collections::BTreeMap::new();
+        for (name, v) in &run.parameters {
+            let (lo, hi) = m.parameters[name].range();
+            assert!(
+                *v == lo || *v == hi,
+                "{name} = {v} is not an end of [{lo}, {hi}]"
+            );
+            bits.push((name.clone(), *v == hi));
+            truth.insert(name.clone(), *v);
+        }
+        assert_eq!(truth.len(), 2, "{:?}", run.parameters);
+        corners.insert(bits);
+        // The same corner simulated directly gives the same run.
+        let mut direct = gearforge::core::scenario::setup(m, d, "nominal")
+            .expect("setup")
+            .with_truth(&truth)
+            .expect("truth")
+            .with_seed_offset(run.index as u64);
+        let samples = (direct.cfg.duration / direct.cfg.sample_time).round() as usize;
+        let t = direct.run_reference(samples).expect("runs");
+        assert_eq!(t.metrics.max_abs_e_after_settle, run.max_abs_e_after_settle);
+    }
+    assert_eq!(corners.len(), 4, "every corner once: {corners:?}");
+    // `stiffness_loss` gives c a true value (a function of t): only delta's two ends are left.
+    let s = sweep(m, d, "stiffness_loss", Sampling::Corners, None).expect("the sweep runs");
+    let ends: Vec<_> = s.runs[1..].iter().map(|r| r.parameters.clone()).collect();
+    assert_eq!(
+        ends,
+        [
+            vec![("delta".to_owned(), 0.3)],
+            vec![("delta".to_owned(), 0.4)]
+        ]
+    );
+    // The command lists every run with its verdict, and refuses a run count beside --corners.
+    let model = model.to_str().expect("a UTF-8 path");
+    let o = gearforge(&["sweep", model, "--scenario", "nominal", "--corners"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains("5 runs"), "{out}");
+    assert!(
+        out.contains("run 4 (c = 1.400000e6, delta = 4.000000e-1): tracks"),
+        "{out}"
+    );
+    let o = gearforge(&[
+        "sweep",
+        model,
+        "--scenario",
+        "nominal",
+        "--corners",
+        "--runs",
+        "3",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
 }
