@@ -2,6 +2,10 @@
 //! derivation reports, design, generated C and Rust, scenario traces and plots, verification)
 //! as a list of files, built in memory and written by the caller in one go; and the
 //! scenario runs and their text shared with `gearforge simulate`.
+//!
+//! Each scenario also runs at every corner of the box of the unknown parameters it leaves
+//! free ([`crate::sweep::Sampling::Corners`]): a scenario's verdict is for its parameters as
+//! written, and the summary says where over the box the design stops tracking.
 
 use crate::codegen::{self, GeneratedFile};
 use crate::core::control::Design;
@@ -123,6 +127,58 @@ pub struct Job {
     /// The first scenario replayed on the emulated Cortex-M4F when its tools are installed
     /// (`None` without them): `Err` with the reason when it could not be built or run.
     pub target: Option<Result<crate::target::TargetVerification, String>>,
+    /// Each scenario at the corners of the box of its free unknown parameters, in scenario
+    /// order.
+    pub corners: Vec<Corners>,
+}
+
+/// One scenario run at every corner of the box of the unknown parameters it leaves free.
+#[derive(Debug)]
+pub struct Corners {
+    /// The scenario.
+    pub scenario: String,
+    /// The corner runs (the scenario as written left out), or why there are none: every
+    /// unknown parameter given by the scenario, or too many free for a corner sweep.
+    pub runs: Result<Vec<crate::sweep::SweepRun>, String>,
+}
+
+impl Corners {
+    /// The corner runs that miss the scenario's acceptance.
+    pub fn lost(&self) -> usize {
+        self.runs
+            .as_ref()
+            .map_or(0, |r| r.iter().filter(|r| !r.passed).count())
+    }
+
+    /// The summary's line: how many corners track, and the worst.
+    fn line(&self) -> String {
+        let runs = match &self.runs {
+            Err(why) => return why.clone(),
+            Ok(r) => r,
+        };
+        let at = |r: &crate::sweep::SweepRun| {
+            r.parameters
+                .iter()
+                .map(|(p, v)| format!("{p} = {v:.4e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let worst = runs.iter().max_by(|a, b| {
+            // A diverged run is the worst whatever its error before it diverged.
+            (a.diverged_at.is_some(), a.max_abs_e_after_settle)
+                .partial_cmp(&(b.diverged_at.is_some(), b.max_abs_e_after_settle))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        let mut line = format!(
+            "{} of {} corners meet the acceptance",
+            runs.len() - self.lost(),
+            runs.len()
+        );
+        if let Some(w) = worst {
+            line.push_str(&format!("; worst at {}: {}", at(w), w.verdict));
+        }
+        line
+    }
 }
 
 impl Job {
@@ -190,6 +246,24 @@ pub fn run(project: &Project) -> Result<Job, Error> {
         let verdict = setup.judge(&trace);
         runs.push((name, trace, verdict));
     }
+    let corners: Vec<Corners> = project
+        .scenario_names()
+        .into_iter()
+        .map(|name| {
+            let m = project.model();
+            let runs = match crate::sweep::planned_runs(m, &name, crate::sweep::Sampling::Corners) {
+                Err(why) => Err(format!("not run: {why}")),
+                Ok(1) => Err("every unknown parameter given by the scenario".to_owned()),
+                Ok(_) => crate::sweep::sweep(m, d, &name, crate::sweep::Sampling::Corners, None)
+                    .map(|r| r.runs.into_iter().skip(1).collect())
+                    .map_err(|e| format!("not run: {e}")),
+            };
+            Corners {
+                scenario: name,
+                runs,
+            }
+        })
+        .collect();
     let verification = crate::verify::verify(project, None)?;
     file("verify.txt".into(), verification.to_string());
     let target = target_replay(project);
@@ -200,13 +274,18 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     }
     let scenarios: Vec<serde_json::Value> = runs
         .iter()
-        .map(|(name, trace, verdict)| {
+        .zip(&corners)
+        .map(|((name, trace, verdict), c)| {
             json!({
                 "scenario": name,
                 "diverged_at": trace.diverged_at,
                 "metrics": trace.metrics,
                 "passed": verdict.passed(),
                 "verdict": verdict.to_string(),
+                "corners": match &c.runs {
+                    Ok(r) => json!(r),
+                    Err(why) => json!({ "not_run": why }),
+                },
             })
         })
         .collect();
@@ -249,6 +328,26 @@ pub fn run(project: &Project) -> Result<Job, Error> {
         ));
         text.push_str(&format!("  {:<22} {verdict}\n", ""));
     }
+    text.push_str(
+        "at the corners of the parameter box (each scenario with the unknown parameters it \
+         leaves free at the ends of their ranges; `gearforge sweep --corners`):\n",
+    );
+    for c in &corners {
+        text.push_str(&format!("  {:<22} {}\n", c.scenario, c.line()));
+    }
+    let lost: Vec<&str> = corners
+        .iter()
+        .filter(|c| c.lost() > 0)
+        .map(|c| c.scenario.as_str())
+        .collect();
+    if !lost.is_empty() {
+        text.push_str(&format!(
+            "warning: tracking is lost at a corner of the parameter box in {}: {} (the verdicts \
+             above are for each scenario's parameters as written)\n",
+            crate::pipeline::plural_scenarios(lost.len()),
+            lost.join(", ")
+        ));
+    }
     if verification.passed() {
         let f32 = match codegen::f32_refusal(design) {
             None => "f32 within its bounds".to_owned(),
@@ -270,6 +369,7 @@ pub fn run(project: &Project) -> Result<Job, Error> {
         summary: text,
         verification,
         target,
+        corners,
     })
 }
 

@@ -78,7 +78,7 @@ impl Error {
     }
 }
 
-fn plural_scenarios(n: usize) -> String {
+pub(crate) fn plural_scenarios(n: usize) -> String {
     if n == 1 {
         "1 scenario".to_owned()
     } else {

@@ -52,6 +52,25 @@ fn run_writes_every_artefact() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["verification"], "ok");
     assert_eq!(summary["lumped"][0]["name"], "kappa");
+    // Each scenario also ran at the corners of the box its truth leaves free.
+    let scenario = |name: &str| {
+        summary["scenarios"]
+            .as_array()
+            .and_then(|a| a.iter().find(|s| s["scenario"] == name))
+            .unwrap_or_else(|| panic!("{name} in the summary"))
+            .clone()
+    };
+    let sine = scenario("sine")["corners"].clone();
+    assert_eq!(sine.as_array().map(Vec::len), Some(4), "{sine}");
+    assert!(sine.as_array().unwrap().iter().all(|r| r["passed"] == true));
+    assert_eq!(
+        scenario("stiffness_loss")["corners"]
+            .as_array()
+            .map(Vec::len),
+        Some(2),
+        "c is given as a function of t: delta's two ends"
+    );
+    assert!(scenario("soft_mesh")["corners"]["not_run"].is_string());
     // With the cross tools installed (.ci/run installs them), the first scenario replayed on
     // the emulated Cortex-M4F.
     assert!(out.join("target_cortex-m4f.txt").is_file());
@@ -306,4 +325,62 @@ fn a_corner_sweep_runs_every_corner_of_the_parameters_the_scenario_leaves_free()
         "3",
     ]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn run_warns_of_the_corners_where_a_scenario_stops_tracking() {
+    // two_wheel_encoder's `rough_step` (the mesh's 1e-4 m backlash, one load encoder) tracks
+    // as written and is lost at three corners of the box (measured with `sweep --corners`).
+    let p = gearforge::Project::from_path(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel_encoder.yaml"),
+    )
+    .expect("loads");
+    let job = gearforge::job::run(&p).expect("runs");
+    assert!(
+        job.passed(),
+        "the verdicts as written stand: {}",
+        job.summary
+    );
+    let lost: Vec<(&str, usize)> = job
+        .corners
+        .iter()
+        .map(|c| (c.scenario.as_str(), c.lost()))
+        .filter(|(_, n)| *n > 0)
+        .collect();
+    assert_eq!(lost, [("rough_step", 3)], "{}", job.summary);
+    // Each corner run is the scenario simulated at that corner.
+    let rough = job
+        .corners
+        .iter()
+        .find(|c| c.scenario == "rough_step")
+        .and_then(|c| c.runs.as_ref().ok())
+        .expect("rough_step ran at its corners");
+    let d = p.derivation().expect("derives");
+    for r in rough {
+        let truth = r.parameters.iter().cloned().collect();
+        let mut s = gearforge::core::scenario::setup(p.model(), d, "rough_step")
+            .expect("setup")
+            .with_truth(&truth)
+            .expect("truth")
+            .with_seed_offset(r.index as u64);
+        let samples = (s.cfg.duration / s.cfg.sample_time).round() as usize;
+        let t = s.run_reference(samples).expect("runs");
+        assert_eq!(t.metrics.max_abs_e_after_settle, r.max_abs_e_after_settle);
+        assert_eq!(s.judge(&t).passed(), r.passed);
+    }
+    assert!(
+        job.summary.contains(
+            "rough_step             1 of 4 corners meet the acceptance; worst at c = 6.0000e5, \
+             delta = 3.0000e-1: tracking lost"
+        ),
+        "{}",
+        job.summary
+    );
+    assert!(
+        job.summary.contains(
+            "warning: tracking is lost at a corner of the parameter box in 1 scenario: rough_step"
+        ),
+        "{}",
+        job.summary
+    );
 }
