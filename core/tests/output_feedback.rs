@@ -402,3 +402,122 @@ fn the_papers_example_converges_from_a_quantised_y_alone() {
     let t = s.run_reference(10).unwrap();
     assert!(t.diverged_at.is_some());
 }
+
+/// A tool-changer carousel: a light servo with Coulomb friction behind a torsionally soft
+/// elastomer coupling, the carousel's inertia and the coupling's stiffness unknown, and a
+/// 20-bit encoder on the carousel. `ESTIMATOR` is replaced by the estimator line under test.
+const CAROUSEL: &str = r#"
+name: carousel
+description: "servo, elastomer coupling, carousel"
+parameters:
+  J_m: { value: 2.0e-4, unit: "kg m^2" }
+  J_c: { nominal: 0.02, range: [0.015, 0.03], unit: "kg m^2" }
+  b_m: { value: 2.0e-4, unit: "N m s/rad" }
+  b_c: { value: 5.0e-3, unit: "N m s/rad" }
+  k_c: { nominal: 900.0, range: [600.0, 1200.0], unit: "N m/rad" }
+train:
+  bodies:
+    - { name: servo, inertia: J_m, damping: b_m }
+    - { name: carousel, inertia: J_c, damping: b_c }
+  couplings:
+    - { kind: shaft, from: servo, to: carousel, stiffness: k_c }
+  input: servo
+  output: carousel
+sensors:
+  - { body: carousel, kind: encoder, counts_per_rev: 1048576 }
+disturbance: { torque: 0.01, at: servo }
+controller:
+  bandwidth: 30
+  sample_time: 2.5e-5
+  actuator_limit: 3.0
+ESTIMATOR
+"#;
+
+/// The carousel's scenarios: a 45-degree index against 10 mN m of Coulomb friction on the
+/// servo, then standstill (`index<i>`), and a 0.3 rad sine (`sine<i>`), at the nominal point
+/// (i = 0) and at the four corners of the box.
+fn carousel(estimator: &str) -> String {
+    let mut scenarios = String::from("scenarios:\n");
+    let corners = [
+        None,
+        Some((0.015, 600.0)),
+        Some((0.03, 600.0)),
+        Some((0.015, 1200.0)),
+        Some((0.03, 1200.0)),
+    ];
+    for (i, c) in corners.iter().enumerate() {
+        let truth = c.map_or(String::new(), |(j, k)| {
+            format!("    truth: {{ J_c: {j}, k_c: {k} }}\n")
+        });
+        scenarios.push_str(&format!(
+            "  index{i}:\n    duration: 3\n    step: 5.0e-6\n    reference: {{ kind: move, distance: 0.7854, max_velocity: 3.0, max_acceleration: 30.0, start: 0.1 }}\n    plant: physical\n    coulomb: [{{ body: servo, torque: 0.01 }}]\n    expect: {{ max_error: 1.0e-4, after: 1.5 }}\n{truth}"
+        ));
+        scenarios.push_str(&format!(
+            "  sine{i}:\n    duration: 4\n    reference: {{ kind: sine, amplitude: 0.3, frequency: 3 }}\n    plant: physical\n    expect: {{ max_error: 2.0e-4 }}\n{truth}"
+        ));
+    }
+    format!("{}{scenarios}", CAROUSEL.replace("ESTIMATOR", estimator))
+}
+
+#[test]
+fn a_faster_disturbance_pole_stops_friction_hunting_at_standstill() {
+    // At the default disturbance pole (5 bandwidths, 150 rad/s, slower than every Kalman
+    // pole) the index hunts at standstill: measured 2e-3 rad as written, and lost at the heavy
+    // corners (0.47 rad; the sine 3.2 rad). At 700 rad/s, about the slowest Kalman pole
+    // (707), measured 3.9e-5 .. 5.6e-5 and 4.0e-6 .. 8.8e-5.
+    let m = load_str(&carousel(""), "carousel.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let mut s = setup(&m, &d, "index0").unwrap();
+    let t = s.run_reference(100).unwrap();
+    assert!(!s.judge(&t).passed(), "{}", s.judge(&t));
+    let m = load_str(
+        &carousel("  estimator: { disturbance_bandwidth: 700 }"),
+        "carousel.yaml",
+    )
+    .unwrap();
+    let d = derive(&m).unwrap();
+    let des = design(&m, &d.normal_form, None).unwrap();
+    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
+        panic!("K-filters expected");
+    };
+    assert!(kf.poles.contains(&(-700.0, 0.0)), "{:?}", kf.poles);
+    for name in m.scenarios.keys() {
+        let mut s = setup(&m, &d, name).unwrap();
+        let t = s.run_reference(100).unwrap();
+        let verdict = s.judge(&t);
+        assert!(verdict.passed(), "{name}: {verdict}");
+    }
+}
+
+#[test]
+fn each_estimator_key_is_refused_where_the_method_has_no_use_for_it() {
+    let errors = |estimator: &str| {
+        load_str(&carousel(estimator), "carousel.yaml")
+            .and_then(|m| {
+                let d = derive(&m)?;
+                design(&m, &d.normal_form, None).map(|_| ())
+            })
+            .map_or_else(|e| e.to_string(), |()| String::new())
+    };
+    let e = errors("  estimator: { bandwidth: 700 }");
+    assert!(
+        e.contains("carousel.yaml:25:27:") && e.contains("`bandwidth` is the observer's"),
+        "{e}"
+    );
+    let e = errors("  estimator: { kind: observer, disturbance_bandwidth: 700 }");
+    assert!(
+        e.contains("controller.estimator.disturbance_bandwidth")
+            && e.contains("the observer has no disturbance state"),
+        "{e}"
+    );
+    let e = errors("  estimator: { disturbance_bandwidth: 0 }");
+    assert!(e.contains("must be > 0"), "{e}");
+    // Too fast for the sample time: the key and the largest value that fits are named.
+    let e = errors("  estimator: { disturbance_bandwidth: 1.0e5 }");
+    assert!(
+        e.contains("give `controller.estimator.disturbance_bandwidth` below 1.2000e4 rad/s"),
+        "{e}"
+    );
+    assert!(errors("").is_empty());
+    assert!(errors("  estimator: { kind: observer, bandwidth: 90 }").is_empty());
+}

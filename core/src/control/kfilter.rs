@@ -57,8 +57,13 @@ pub fn f32_limit(kf: &KFilter) -> Option<String> {
     None
 }
 
-/// The disturbance pole, as a multiple of the tracking bandwidth.
+/// The disturbance pole, as a multiple of the tracking bandwidth, when
+/// `controller.estimator.disturbance_bandwidth` does not give it.
 pub const DISTURBANCE_POLE_BANDWIDTHS: f64 = 5.0;
+
+/// The least relative distance between a given disturbance pole and a real Kalman pole: the
+/// filter's modal realisation needs distinct modes.
+pub const DISTINCT_POLE_MARGIN: f64 = 0.05;
 
 /// The largest |p| T_s of a filter pole: faster poles make the first-order hold of y a poor
 /// interpolation (the estimate then carries the hold error amplified by p^i).
@@ -197,13 +202,16 @@ fn modal_basis(poles: &[(f64, f64)], ks: &[f64], omega: f64) -> Result<(Matrix, 
 
 /// Designs the K-filter of an n-th order normal form: `f`, `g` the nominal theta_f, theta_g,
 /// `disturbance` the disturbance bound (normal-form units), `resolution` the sensor's step (rad,
-/// 0 for an ideal sensor), `bandwidth` the tracking bandwidth (rad/s). `Err` with the reason.
+/// 0 for an ideal sensor), `bandwidth` the tracking bandwidth (rad/s), `disturbance_pole` the
+/// disturbance pole's magnitude (rad/s; `None`: [`DISTURBANCE_POLE_BANDWIDTHS`] x bandwidth).
+/// `Err` with the reason.
 pub fn design(
     f: &[f64],
     g: f64,
     disturbance: f64,
     resolution: f64,
     bandwidth: f64,
+    disturbance_pole: Option<f64>,
     ts: f64,
 ) -> Result<KFilter, String> {
     let n = f.len();
@@ -233,14 +241,35 @@ pub fn design(
             Err(e) => return Err(e),
         }
     };
-    poles.push((-DISTURBANCE_POLE_BANDWIDTHS * bandwidth, 0.0));
+    let d = disturbance_pole.unwrap_or(DISTURBANCE_POLE_BANDWIDTHS * bandwidth);
+    if let Some(&(re, _)) = poles
+        .iter()
+        .find(|(re, im)| *im == 0.0 && (re.abs() - d).abs() < DISTINCT_POLE_MARGIN * d)
+    {
+        return Err(format!(
+            "the disturbance pole, {d:.4e} rad/s, is within {} % of the Kalman pole at \
+             {:.4e} rad/s: the filter's modes must be distinct; move \
+             `controller.estimator.disturbance_bandwidth` away from it",
+            DISTINCT_POLE_MARGIN * 100.0,
+            re.abs()
+        ));
+    }
+    poles.push((-d, 0.0));
     poles.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
     let fastest = fastest_of(&poles);
     if fastest * ts > MAX_FILTER_POLE_SAMPLE_PRODUCT {
         return Err(format!(
             "the estimator's fastest pole, {fastest:.4e} rad/s, times the sample time is {:.3}, \
-             above {MAX_FILTER_POLE_SAMPLE_PRODUCT}: sample faster",
-            fastest * ts
+             above {MAX_FILTER_POLE_SAMPLE_PRODUCT}: sample faster{}",
+            fastest * ts,
+            if disturbance_pole.is_some() && d >= fastest {
+                format!(
+                    ", or give `controller.estimator.disturbance_bandwidth` below {:.4e} rad/s",
+                    MAX_FILTER_POLE_SAMPLE_PRODUCT / ts
+                )
+            } else {
+                String::new()
+            }
         ));
     }
     let na = n + 1;
@@ -626,7 +655,7 @@ mod tests {
         let f = [-4.0, -0.4];
         let g = 2.0;
         let ts = 1e-4;
-        let kf = design(&f, g, 0.3, 0.0, 10.0, ts).unwrap();
+        let kf = design(&f, g, 0.3, 0.0, 10.0, None, ts).unwrap();
         let mut st = FilterState::new(kf.order());
         let mut x = [0.1, 0.0];
         let d = 0.3;

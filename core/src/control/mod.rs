@@ -628,7 +628,8 @@ pub fn design(
             let designed = match spec.estimator.kind {
                 EstimatorKind::KFilter => {
                     let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
-                    kfilter::design(&f, nf.theta_g.nominal, delta, q, bandwidth, ts).map(|k| {
+                    let given = spec.estimator.disturbance_bandwidth;
+                    kfilter::design(&f, nf.theta_g.nominal, delta, q, bandwidth, given, ts).map(|k| {
                         let poles: Vec<String> = k
                             .poles
                             .iter()
@@ -640,8 +641,14 @@ pub fn design(
                             format!(
                                 "from `{from}` alone: the steady-state Kalman poles of the nominal \
                                  train (input torque of intensity delta_d against the sensor's \
-                                 step^2 / 12) and {} x the bandwidth for the absorbed disturbance",
-                                kfilter::DISTURBANCE_POLE_BANDWIDTHS
+                                 step^2 / 12) and, for the absorbed disturbance, {}",
+                                match given {
+                                    Some(_) => "the pole given (controller.estimator.disturbance_bandwidth)".to_owned(),
+                                    None => format!(
+                                        "{} x the bandwidth (controller.estimator.disturbance_bandwidth)",
+                                        kfilter::DISTURBANCE_POLE_BANDWIDTHS
+                                    ),
+                                }
                             ),
                         ));
                         EstimatorDesign::KFilter(k)

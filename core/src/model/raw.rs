@@ -91,6 +91,7 @@ pub(crate) struct RawReferenceFilter {
 pub(crate) struct RawEstimator {
     pub kind: Option<S<String>>,
     pub bandwidth: Option<S<f64>>,
+    pub disturbance_bandwidth: Option<S<f64>>,
 }
 
 /// `{ value: x, unit }` or `{ nominal: x, range: [lo, hi], unit }`.

@@ -277,8 +277,15 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     let bandwidth = est
         .bandwidth
         .map(|b| format!(", bandwidth: {}", f(b)))
-        .unwrap_or_default();
-    if est.kind != EstimatorKind::KFilter || est.bandwidth.is_some() {
+        .unwrap_or_default()
+        + &est
+            .disturbance_bandwidth
+            .map(|b| format!(", disturbance_bandwidth: {}", f(b)))
+            .unwrap_or_default();
+    if est.kind != EstimatorKind::KFilter
+        || est.bandwidth.is_some()
+        || est.disturbance_bandwidth.is_some()
+    {
         let _ = writeln!(
             w,
             "  estimator: {{ kind: {}{bandwidth} }}",

@@ -422,8 +422,10 @@ keywords!(SensorKind {
 pub struct EstimatorSpec {
     /// The method.
     pub kind: EstimatorKind,
-    /// The estimator's bandwidth (rad/s); `None`: 3 times the tracking bandwidth.
+    /// The observer's bandwidth (rad/s); `None`: 3 times the tracking bandwidth.
     pub bandwidth: Option<f64>,
+    /// The K-filters' disturbance pole (rad/s); `None`: 5 times the tracking bandwidth.
+    pub disturbance_bandwidth: Option<f64>,
 }
 
 /// `controller.estimator.kind`.

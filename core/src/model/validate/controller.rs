@@ -110,11 +110,47 @@ impl Ctx<'_> {
                         &mut limit_ok,
                     )
                     .map(|b| b.value);
-                kind.map(|kind| EstimatorSpec { kind, bandwidth })
+                let disturbance_bandwidth = self
+                    .opt_num(
+                        e.value.disturbance_bandwidth.as_ref(),
+                        "controller.estimator.disturbance_bandwidth",
+                        Rule::Positive,
+                        &mut limit_ok,
+                    )
+                    .map(|b| b.value);
+                // Each key belongs to one method: given to the other, it would be ignored.
+                match (kind, &e.value.bandwidth, &e.value.disturbance_bandwidth) {
+                    (Some(EstimatorKind::KFilter), Some(b), _) => {
+                        self.err(
+                            loc_of(b),
+                            "controller.estimator.bandwidth",
+                            "`bandwidth` is the observer's (`kind: observer`); the K-filters' \
+                             poles come from the Kalman filter of the train and the sensor, and \
+                             their disturbance pole is `disturbance_bandwidth`",
+                        );
+                        limit_ok = false;
+                    }
+                    (Some(EstimatorKind::Observer), _, Some(b)) => {
+                        self.err(
+                            loc_of(b),
+                            "controller.estimator.disturbance_bandwidth",
+                            "`disturbance_bandwidth` is the K-filters' (`kind: kfilter`); the \
+                             observer has no disturbance state",
+                        );
+                        limit_ok = false;
+                    }
+                    _ => {}
+                }
+                kind.map(|kind| EstimatorSpec {
+                    kind,
+                    bandwidth,
+                    disturbance_bandwidth,
+                })
             }
             None => Some(EstimatorSpec {
                 kind: EstimatorKind::KFilter,
                 bandwidth: None,
+                disturbance_bandwidth: None,
             }),
         };
         if !limit_ok {
