@@ -256,6 +256,25 @@ fn derive_timings_break_the_time_down_by_stage_on_stderr() {
     }
 }
 
+/// Scenario `name` simulated directly with `truth` and the noise seeds of sweep run `index`:
+/// max |e| after settling, and whether it meets the scenario's acceptance.
+fn at_corner(
+    m: &gearforge::core::model::Model,
+    d: &gearforge::core::reduce::Derivation,
+    name: &str,
+    truth: &std::collections::BTreeMap<String, f64>,
+    index: usize,
+) -> (f64, bool) {
+    let mut s = gearforge::core::scenario::setup(m, d, name)
+        .expect("setup")
+        .with_truth(truth)
+        .expect("truth")
+        .with_seed_offset(index as u64);
+    let samples = (s.cfg.duration / s.cfg.sample_time).round() as usize;
+    let t = s.run_reference(samples).expect("runs");
+    (t.metrics.max_abs_e_after_settle, s.judge(&t).passed())
+}
+
 #[test]
 fn a_corner_sweep_runs_every_corner_of_the_parameters_the_scenario_leaves_free() {
     use gearforge::sweep::{Sampling, sweep};
@@ -285,14 +304,8 @@ fn a_corner_sweep_runs_every_corner_of_the_parameters_the_scenario_leaves_free()
         assert_eq!(truth.len(), 2, "{:?}", run.parameters);
         corners.insert(bits);
         // The same corner simulated directly gives the same run.
-        let mut direct = gearforge::core::scenario::setup(m, d, "nominal")
-            .expect("setup")
-            .with_truth(&truth)
-            .expect("truth")
-            .with_seed_offset(run.index as u64);
-        let samples = (direct.cfg.duration / direct.cfg.sample_time).round() as usize;
-        let t = direct.run_reference(samples).expect("runs");
-        assert_eq!(t.metrics.max_abs_e_after_settle, run.max_abs_e_after_settle);
+        let (late, _) = at_corner(m, d, "nominal", &truth, run.index);
+        assert_eq!(late, run.max_abs_e_after_settle);
     }
     assert_eq!(corners.len(), 4, "every corner once: {corners:?}");
     // `stiffness_loss` gives c a true value (a function of t): only delta's two ends are left.
@@ -358,15 +371,8 @@ fn run_warns_of_the_corners_where_a_scenario_stops_tracking() {
     let d = p.derivation().expect("derives");
     for r in rough {
         let truth = r.parameters.iter().cloned().collect();
-        let mut s = gearforge::core::scenario::setup(p.model(), d, "rough_step")
-            .expect("setup")
-            .with_truth(&truth)
-            .expect("truth")
-            .with_seed_offset(r.index as u64);
-        let samples = (s.cfg.duration / s.cfg.sample_time).round() as usize;
-        let t = s.run_reference(samples).expect("runs");
-        assert_eq!(t.metrics.max_abs_e_after_settle, r.max_abs_e_after_settle);
-        assert_eq!(s.judge(&t).passed(), r.passed);
+        let (late, passed) = at_corner(p.model(), d, "rough_step", &truth, r.index);
+        assert_eq!((late, passed), (r.max_abs_e_after_settle, r.passed));
     }
     assert!(
         job.summary.contains(
