@@ -132,13 +132,17 @@ pub struct Job {
     pub corners: Vec<Corners>,
 }
 
+/// The most corners `run` checks a scenario at (six free unknown parameters); `sweep
+/// --corners` takes up to [`crate::sweep::MAX_CORNER_PARAMETERS`].
+pub const RUN_CORNERS: usize = 64;
+
 /// One scenario run at every corner of the box of the unknown parameters it leaves free.
 #[derive(Debug)]
 pub struct Corners {
     /// The scenario.
     pub scenario: String,
     /// The corner runs (the scenario as written left out), or why there are none: every
-    /// unknown parameter given by the scenario, or too many free for a corner sweep.
+    /// unknown parameter given by the scenario, or more than [`RUN_CORNERS`] corners.
     pub runs: Result<Vec<crate::sweep::SweepRun>, String>,
 }
 
@@ -216,6 +220,28 @@ fn target_replay(project: &Project) -> Option<Result<crate::target::TargetVerifi
     Some(crate::target::verify(project, Some(&first), t).map_err(|e| e.to_string()))
 }
 
+/// Scenario `name` at every corner of the box of the unknown parameters it leaves free (the
+/// run as written left out), or why not.
+fn corner_runs(
+    project: &Project,
+    d: &reduce::Derivation,
+    name: &str,
+) -> Result<Vec<crate::sweep::SweepRun>, String> {
+    let m = project.model();
+    match crate::sweep::planned_runs(m, name, crate::sweep::Sampling::Corners) {
+        Err(why) => Err(format!("not run: {why}")),
+        Ok(1) => Err("every unknown parameter given by the scenario".to_owned()),
+        Ok(n) if n > 1 + RUN_CORNERS => Err(format!(
+            "not run: {} corners, more than `run` takes ({RUN_CORNERS}); `gearforge sweep \
+             --corners` runs them",
+            n - 1
+        )),
+        Ok(_) => crate::sweep::sweep(m, d, name, crate::sweep::Sampling::Corners, None)
+            .map(|r| r.runs.into_iter().skip(1).collect())
+            .map_err(|e| format!("not run: {e}")),
+    }
+}
+
 /// Builds every artefact of `project` in memory. The stages `check` runs come first; code
 /// generation's checks are the generation of the files themselves.
 pub fn run(project: &Project) -> Result<Job, Error> {
@@ -249,19 +275,9 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     let corners: Vec<Corners> = project
         .scenario_names()
         .into_iter()
-        .map(|name| {
-            let m = project.model();
-            let runs = match crate::sweep::planned_runs(m, &name, crate::sweep::Sampling::Corners) {
-                Err(why) => Err(format!("not run: {why}")),
-                Ok(1) => Err("every unknown parameter given by the scenario".to_owned()),
-                Ok(_) => crate::sweep::sweep(m, d, &name, crate::sweep::Sampling::Corners, None)
-                    .map(|r| r.runs.into_iter().skip(1).collect())
-                    .map_err(|e| format!("not run: {e}")),
-            };
-            Corners {
-                scenario: name,
-                runs,
-            }
+        .map(|name| Corners {
+            runs: corner_runs(project, d, &name),
+            scenario: name,
         })
         .collect();
     let verification = crate::verify::verify(project, None)?;
@@ -425,5 +441,37 @@ fn target_summary(target: &Option<Result<crate::target::TargetVerification, Stri
             }
             out
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn run_leaves_a_box_of_more_than_64_corners_to_sweep() {
+        // Seven unknown coefficients: 128 corners, named and not run.
+        let yaml = r#"
+name: wide
+description: "seven unknowns"
+parameters:
+  a0: { nominal: 0, range: [-1, 1] }
+  a1: { nominal: 0, range: [-1, 1] }
+  a2: { nominal: 0, range: [-1, 1] }
+  a3: { nominal: 0, range: [-1, 1] }
+  a4: { nominal: 0, range: [-1, 1] }
+  a5: { nominal: 0, range: [-1, 1] }
+  g: { nominal: 1, range: [0.5, 2] }
+normal_form: { order: 6, theta_f: [a0, a1, a2, a3, a4, a5], theta_g: g }
+disturbance: { bound: 0.1 }
+controller: { bandwidth: 5, sample_time: 1.0e-3 }
+scenarios:
+  s: { duration: 1, reference: { kind: sine, amplitude: 1, frequency: 1 } }
+"#;
+        let p = crate::Project::from_bytes(yaml.as_bytes(), "wide.yaml").expect("loads");
+        let d = p.derivation().expect("derives");
+        let e = super::corner_runs(&p, d, "s").expect_err("not run");
+        assert_eq!(
+            e,
+            "not run: 128 corners, more than `run` takes (64); `gearforge sweep --corners` runs them"
+        );
     }
 }
