@@ -307,7 +307,9 @@ fn sweep_cmd(
         details: e.lines().map(str::to_owned).collect(),
         output: String::new(),
     };
-    let runs = gearforge::sweep::planned_runs(m, scenario, sampling).map_err(failed)?;
+    // The bar's length; a scenario that does not exist or cannot be swept is refused by the
+    // sweep itself, with the scenario's located error.
+    let runs = gearforge::sweep::planned_runs(m, scenario, sampling).unwrap_or(0);
     let bar = indicatif::ProgressBar::new(runs as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(

@@ -338,6 +338,14 @@ fn a_corner_sweep_runs_every_corner_of_the_parameters_the_scenario_leaves_free()
         "3",
     ]);
     assert_eq!(o.status.code(), Some(2));
+    // A scenario that does not exist is named with its location and the list, as elsewhere.
+    let o = gearforge(&["sweep", model, "--scenario", "nope", "--corners"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("no scenario `nope`; the scenarios are: jitter,"),
+        "{err}"
+    );
 }
 
 #[test]
