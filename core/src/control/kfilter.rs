@@ -242,10 +242,11 @@ pub fn design(
         }
     };
     let d = disturbance_pole.unwrap_or(DISTURBANCE_POLE_BANDWIDTHS * bandwidth);
-    if let Some(&(re, _)) = poles
-        .iter()
-        .find(|(re, im)| *im == 0.0 && (re.abs() - d).abs() < DISTINCT_POLE_MARGIN * d)
-    {
+    // A given pole on a real Kalman pole is refused (the default keeps its old behaviour: the
+    // modal basis itself refuses a repeated mode).
+    if let Some(&(re, _)) = poles.iter().find(|(re, im)| {
+        disturbance_pole.is_some() && *im == 0.0 && (re.abs() - d).abs() < DISTINCT_POLE_MARGIN * d
+    }) {
         return Err(format!(
             "the disturbance pole, {d:.4e} rad/s, is within {} % of the Kalman pole at \
              {:.4e} rad/s: the filter's modes must be distinct; move \
@@ -688,5 +689,26 @@ mod tests {
             }
         }
         assert!(err.0 < 1e-8 && err.1 < 1e-6 && err.2 < 1e-5, "{err:?}");
+    }
+
+    #[test]
+    fn a_given_disturbance_pole_on_a_real_kalman_pole_is_refused() {
+        // First order: the Kalman pole is real. Away from it the pole given is used as it is.
+        let (f, g, ts) = ([-2.0], 1.0, 1e-4);
+        let kf = design(&f, g, 0.3, 1e-4, 10.0, None, ts).unwrap();
+        let kalman = kf
+            .poles
+            .iter()
+            .map(|p| -p.0)
+            .find(|p| (*p - 50.0).abs() > 1e-9)
+            .expect("the Kalman pole");
+        let e = design(&f, g, 0.3, 1e-4, 10.0, Some(kalman * 1.01), ts).unwrap_err();
+        assert!(e.contains("within 5 % of the Kalman pole"), "{e}");
+        let away = design(&f, g, 0.3, 1e-4, 10.0, Some(kalman * 1.2), ts).unwrap();
+        assert!(
+            away.poles.contains(&(-kalman * 1.2, 0.0)),
+            "{:?}",
+            away.poles
+        );
     }
 }
