@@ -160,13 +160,6 @@ impl Corners {
             Err(why) => return why.clone(),
             Ok(r) => r,
         };
-        let at = |r: &crate::sweep::SweepRun| {
-            r.parameters
-                .iter()
-                .map(|(p, v)| format!("{p} = {v:.4e}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
         let worst = runs.iter().max_by(|a, b| {
             // A diverged run is the worst whatever its error before it diverged.
             (a.diverged_at.is_some(), a.max_abs_e_after_settle)
@@ -179,7 +172,11 @@ impl Corners {
             runs.len()
         );
         if let Some(w) = worst {
-            line.push_str(&format!("; worst at {}: {}", at(w), w.verdict));
+            line.push_str(&format!(
+                "; worst at {}: {}",
+                w.parameters_text(4),
+                w.verdict
+            ));
         }
         line
     }

@@ -321,20 +321,7 @@ fn sweep_cmd(
     let report =
         gearforge::sweep::sweep(m, d, scenario, sampling, Some(&progress)).map_err(failed)?;
     bar.finish_and_clear();
-    let params = |r: &gearforge::sweep::SweepRun| {
-        r.parameters
-            .iter()
-            .map(|(p, v)| format!("{p} = {v:.6e}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    let at = |r: &gearforge::sweep::SweepRun| {
-        if r.parameters.is_empty() {
-            "as written".to_owned()
-        } else {
-            params(r)
-        }
-    };
+    let at = |r: &gearforge::sweep::SweepRun| r.parameters_text(6);
     let lost: Vec<(String, String)> = report
         .runs
         .iter()

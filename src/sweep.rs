@@ -39,6 +39,21 @@ pub struct SweepRun {
     pub verdict: String,
 }
 
+impl SweepRun {
+    /// The run's true parameters as `name = value` with `digits` digits after the point, or
+    /// "as written" for run 0.
+    pub fn parameters_text(&self, digits: usize) -> String {
+        if self.parameters.is_empty() {
+            return "as written".to_owned();
+        }
+        self.parameters
+            .iter()
+            .map(|(p, v)| format!("{p} = {v:.digits$e}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
 /// The whole sweep.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct SweepReport {
