@@ -461,15 +461,47 @@ fn carousel(estimator: &str) -> String {
 
 #[test]
 fn a_faster_disturbance_pole_stops_friction_hunting_at_standstill() {
-    // At the default disturbance pole (5 bandwidths, 150 rad/s, slower than every Kalman
-    // pole) the index hunts at standstill: measured 2e-3 rad as written, and lost at the heavy
-    // corners (0.47 rad; the sine 3.2 rad). At 700 rad/s, about the slowest Kalman pole
-    // (707), measured 3.9e-5 .. 5.6e-5 and 4.0e-6 .. 8.8e-5.
+    // At 5 bandwidths (150 rad/s, slower than every Kalman pole) the index hunted at
+    // standstill: measured 2e-3 rad as written, and lost at the heavy corners (0.47 rad; the
+    // sine 3.2 rad), where the loop with the filters is unstable. The design sees it and takes
+    // 20 bandwidths (600 rad/s): measured 5.0e-5 .. 8.7e-5 on the index, 4.6e-6 .. 1.5e-4 on
+    // the sine.
     let m = load_str(&carousel(""), "carousel.yaml").unwrap();
     let d = derive(&m).unwrap();
-    let mut s = setup(&m, &d, "index0").unwrap();
-    let t = s.run_reference(100).unwrap();
-    assert!(!s.judge(&t).passed(), "{}", s.judge(&t));
+    let des = design(&m, &d.normal_form, None).unwrap();
+    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
+        panic!("K-filters expected");
+    };
+    assert!(kf.poles.contains(&(-600.0, 0.0)), "{:?}", kf.poles);
+    assert!(
+        des.explain()
+            .contains("unstable at the corner J_c = 0.03, k_c = 600"),
+        "{}",
+        des.explain()
+    );
+    for name in m.scenarios.keys() {
+        let mut s = setup(&m, &d, name).unwrap();
+        let t = s.run_reference(100).unwrap();
+        let verdict = s.judge(&t);
+        assert!(verdict.passed(), "{name}: {verdict}");
+    }
+    // Given, the old default is refused; 700 rad/s, about the slowest Kalman pole (707), is
+    // taken as given and tracks at the heaviest corner (measured 5.6e-5 and 8.8e-5).
+    let e = load_str(
+        &carousel("  estimator: { disturbance_bandwidth: 150 }"),
+        "carousel.yaml",
+    )
+    .and_then(|m| {
+        let d = derive(&m)?;
+        design(&m, &d.normal_form, None).map(|_| ())
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("unstable at the corner J_c = 0.03, k_c = 600")
+            && e.contains("disturbance poles that pass: 600"),
+        "{e}"
+    );
     let m = load_str(
         &carousel("  estimator: { disturbance_bandwidth: 700 }"),
         "carousel.yaml",
@@ -481,7 +513,7 @@ fn a_faster_disturbance_pole_stops_friction_hunting_at_standstill() {
         panic!("K-filters expected");
     };
     assert!(kf.poles.contains(&(-700.0, 0.0)), "{:?}", kf.poles);
-    for name in m.scenarios.keys() {
+    for name in ["index4", "sine4"] {
         let mut s = setup(&m, &d, name).unwrap();
         let t = s.run_reference(100).unwrap();
         let verdict = s.judge(&t);
@@ -520,4 +552,210 @@ fn each_estimator_key_is_refused_where_the_method_has_no_use_for_it() {
     );
     assert!(errors("").is_empty());
     assert!(errors("  estimator: { kind: observer, bandwidth: 90 }").is_empty());
+}
+
+/// A new user's rotary stage: a 6e-4 kg m^2 servo, a bellows coupling of 2000 .. 3000 N m/rad
+/// and a 0.04 .. 0.07 kg m^2 stage on an 18-bit encoder, 49 rad/s at 50 us. At the default
+/// disturbance pole (5 bandwidths, 245 rad/s) the heavy corners lost the loop in simulation
+/// (a limit cycle of 6e-3 rad at the actuator limit; without the limit it diverged).
+const STAGE: &str = r#"
+name: rotary_stage
+description: "servo, bellows coupling, rotary stage"
+parameters:
+  J_m: { value: 6.0e-4, unit: "kg m^2" }
+  J_s: { nominal: 0.055, range: [0.04, 0.07], unit: "kg m^2" }
+  b_m: { value: 5.0e-4, unit: "N m s/rad" }
+  b_s: { value: 2.0e-2, unit: "N m s/rad" }
+  k_b: { nominal: 2500.0, range: [2000.0, 3000.0], unit: "N m/rad" }
+train:
+  bodies:
+    - { name: servo, inertia: J_m, damping: b_m }
+    - { name: stage, inertia: J_s, damping: b_s }
+  couplings:
+    - { kind: shaft, from: servo, to: stage, stiffness: k_b }
+  input: servo
+  output: stage
+sensors:
+  - { body: stage, kind: encoder, counts_per_rev: 262144 }
+disturbance: { torque: 0.02, at: servo }
+controller:
+  bandwidth: 49
+  sample_time: 5.0e-5
+  actuator_limit: 4.0
+ESTIMATOR
+"#;
+
+/// The stage's scenarios: a 1 rad move against 20 mN m of Coulomb friction on the servo
+/// (`move<i>`) and a 0.5 rad sine (`sine<i>`), at the nominal point (i = 0) and the corners.
+fn stage(estimator: &str) -> String {
+    let mut scenarios = String::from("scenarios:\n");
+    let corners = [
+        None,
+        Some((0.04, 2000.0)),
+        Some((0.07, 2000.0)),
+        Some((0.04, 3000.0)),
+        Some((0.07, 3000.0)),
+    ];
+    for (i, c) in corners.iter().enumerate() {
+        let truth = c.map_or(String::new(), |(j, k)| {
+            format!("    truth: {{ J_s: {j}, k_b: {k} }}\n")
+        });
+        scenarios.push_str(&format!(
+            "  move{i}:\n    duration: 3\n    step: 1.0e-5\n    reference: {{ kind: move, distance: 1.0, max_velocity: 2.0, max_acceleration: 20.0, start: 0.1 }}\n    plant: physical\n    coulomb: [{{ body: servo, torque: 0.02 }}]\n    expect: {{ max_error: 2.0e-4, after: 1.5 }}\n{truth}"
+        ));
+        scenarios.push_str(&format!(
+            "  sine{i}:\n    duration: 4\n    reference: {{ kind: sine, amplitude: 0.5, frequency: 1 }}\n    plant: physical\n    expect: {{ max_error: 2.0e-4 }}\n{truth}"
+        ));
+    }
+    format!("{}{scenarios}", STAGE.replace("ESTIMATOR", estimator))
+}
+
+#[test]
+fn the_disturbance_pole_moves_where_the_default_leaves_the_loop_unstable_in_the_box() {
+    let m = load_str(&stage(""), "stage.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let des = design(&m, &d.normal_form, None).unwrap();
+    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
+        panic!("K-filters expected");
+    };
+    // 7 x 49 rad/s, the first candidate after the default that is stable everywhere.
+    assert!(kf.poles.contains(&(-343.0, 0.0)), "{:?}", kf.poles);
+    let why = des.explain();
+    assert!(
+        why.contains("at the default 5 x the sampled loop with the filters is unstable at the corner J_s = 0.07, k_b = 3000"),
+        "{why}"
+    );
+    // With it, every corner tracks (measured 1.3e-4 .. 2.0e-4 rad on the move after 1.5 s,
+    // 1.8e-5 .. 4.4e-5 on the sine).
+    for name in m.scenarios.keys() {
+        let mut s = setup(&m, &d, name).unwrap();
+        let t = s.run_reference(100).unwrap();
+        let verdict = s.judge(&t);
+        assert!(verdict.passed(), "{name}: {verdict}");
+    }
+    // The default pole, given, is refused at its key, with the poles that pass.
+    let e = load_str(
+        &stage("  estimator: { disturbance_bandwidth: 245 }"),
+        "stage.yaml",
+    )
+    .and_then(|m| {
+        let d = derive(&m)?;
+        design(&m, &d.normal_form, None).map(|_| ())
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("stage.yaml:25:39: controller.estimator.disturbance_bandwidth")
+            && e.contains("unstable at the corner J_s = 0.07, k_b = 3000")
+            && e.contains("disturbance poles that pass: 343, 490"),
+        "{e}"
+    );
+}
+
+/// The growth rate (1/s) of the loop of the reference controller (adaptation off, no actuator
+/// limit, inside the layer) on the normal form at `point`, fed exact readings: from the
+/// envelope of y over [1, 1.1] s and [2, 2.1] s.
+fn linear_loop_rate(
+    nf: &gearforge_core::reduce::NormalForm,
+    des: &gearforge_core::control::Design,
+    point: &std::collections::BTreeMap<String, f64>,
+) -> f64 {
+    use nalgebra::DMatrix;
+    let (f, g) = gearforge_core::control::coefficients_at(nf, point).expect("coefficients");
+    let n = f.len();
+    let ts = des.sample_time;
+    let mut c = DMatrix::<f64>::zeros(n + 1, n + 1);
+    for k in 0..n - 1 {
+        c[(k, k + 1)] = 1.0;
+    }
+    for (k, fk) in f.iter().enumerate() {
+        c[(n - 1, k)] = *fk;
+    }
+    c[(n - 1, n)] = g;
+    let e = (c * ts).exp();
+    let mut d = des.clone();
+    d.gain = vec![vec![0.0; d.gain.len()]; d.gain.len()];
+    d.actuator_limit = None;
+    let mut ctrl = ReferenceController::new(d);
+    let w = vec![0.0; n + 1];
+    let mut x = vec![0.0; n];
+    x[1] = 1e-9;
+    let steps = |t: f64| (t / ts).round() as usize;
+    let (mut a1, mut a2) = (0.0f64, 0.0f64);
+    for k in 0..steps(2.1) {
+        let u = ctrl.step(&w, &[x[0]]);
+        let next: Vec<f64> = (0..n)
+            .map(|i| (0..n).map(|j| e[(i, j)] * x[j]).sum::<f64>() + e[(i, n)] * u)
+            .collect();
+        x = next;
+        let t = k as f64 * ts;
+        if (1.0..1.1).contains(&t) {
+            a1 = a1.max(x[0].abs());
+        }
+        if t >= 2.0 {
+            a2 = a2.max(x[0].abs());
+        }
+    }
+    assert!(
+        ctrl.surface().abs() < des.width,
+        "left the layer: s = {}",
+        ctrl.surface()
+    );
+    (a2 / a1).ln()
+}
+
+#[test]
+fn the_estimated_loop_radius_is_the_growth_rate_of_the_reference_controllers_loop() {
+    // The design's loop matrix is formed from the filters' update; the reference controller,
+    // run sample by sample on the sampled normal form, must grow or decay at ln(radius) / Ts.
+    use gearforge_core::control::{coefficients_at, estimated_loop_radius, mode_frequencies};
+    let m = load_str(&stage(""), "stage.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let nf = &d.normal_form;
+    let des = design(&m, nf, None).unwrap();
+    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
+        panic!("K-filters expected");
+    };
+    let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
+    let omega = mode_frequencies(&m, nf).unwrap().1.max(49.0);
+    let mut point: std::collections::BTreeMap<String, f64> = m
+        .parameters
+        .iter()
+        .map(|(k, p)| (k.clone(), p.nominal()))
+        .collect();
+    let radius = |point: &std::collections::BTreeMap<String, f64>| {
+        let (f, g) = coefficients_at(nf, point).unwrap();
+        estimated_loop_radius(
+            kf,
+            &des.surface,
+            des.beta / des.width,
+            des.sample_time,
+            &f,
+            g,
+            &est_f,
+            nf.theta_g.nominal,
+            omega,
+        )
+    };
+    point.insert("k_b".into(), 3000.0);
+    // The heavy corner (stable with the chosen pole), and the first stage beyond the box, in
+    // steps of 5e-3 kg m^2, where the loop is unstable.
+    let beyond = (1..40)
+        .map(|i| 0.07 + 5e-3 * f64::from(i))
+        .find(|j| {
+            point.insert("J_s".into(), *j);
+            radius(&point) > 1.0
+        })
+        .expect("an unstable stage beyond the box");
+    for (j_s, unstable) in [(0.07, false), (beyond, true)] {
+        point.insert("J_s".into(), j_s);
+        let r = radius(&point);
+        assert_eq!(r > 1.0, unstable, "J_s = {j_s}: radius {r}");
+        let predicted = r.ln() / des.sample_time;
+        let measured = linear_loop_rate(nf, &des, &point);
+        assert!(
+            (measured - predicted).abs() < 0.05 * predicted.abs() + 0.5,
+            "J_s = {j_s}: measured {measured} 1/s, predicted {predicted} 1/s (radius {r})"
+        );
+    }
 }

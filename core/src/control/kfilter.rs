@@ -61,6 +61,12 @@ pub fn f32_limit(kf: &KFilter) -> Option<String> {
 /// `controller.estimator.disturbance_bandwidth` does not give it.
 pub const DISTURBANCE_POLE_BANDWIDTHS: f64 = 5.0;
 
+/// The disturbance poles the design tries, as multiples of the tracking bandwidth, when the
+/// default leaves the sampled loop with the filters unstable somewhere in the box: the first
+/// that keeps it stable at every point is taken (a faster pole follows a friction reversal
+/// sooner, but passes more of the sensor's steps to the law: the default stays where it holds).
+pub const DISTURBANCE_POLE_CANDIDATES: [f64; 6] = [5.0, 7.0, 10.0, 14.0, 20.0, 28.0];
+
 /// The least relative distance between a given disturbance pole and a real Kalman pole: the
 /// filter's modal realisation needs distinct modes.
 pub const DISTINCT_POLE_MARGIN: f64 = 0.05;

@@ -54,11 +54,12 @@ pub mod zero_filter;
 
 pub use estimator::{EstimatorDesign, Observer, design_observer, error_radius};
 
+use kfilter::KFilter;
 pub use physical::{
     CONVERGENCE_TIME_CONSTANTS, Choice, LAYER_SAMPLES, MIN_POLE_SAMPLE_PRODUCT,
     OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS, SWITCHING_MARGIN, coefficients_at,
-    disturbance_bound, kinematic_gain, mode_frequencies, parameter_points, regressor_amplitude,
-    sampled_loop_radius,
+    disturbance_bound, estimated_loop_radius, kinematic_gain, mode_frequencies, parameter_points,
+    regressor_amplitude, sampled_loop_radius,
 };
 use physical::{round3, sig};
 use rules::Notes;
@@ -628,31 +629,136 @@ pub fn design(
             let designed = match spec.estimator.kind {
                 EstimatorKind::KFilter => {
                     let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
-                    let given = spec.estimator.disturbance_bandwidth;
-                    kfilter::design(&f, nf.theta_g.nominal, delta, q, bandwidth, given, ts).map(|k| {
-                        let poles: Vec<String> = k
-                            .poles
+                    let given = spec.estimator.disturbance_bandwidth.as_ref();
+                    let filter = |pole: Option<f64>| {
+                        kfilter::design(&f, nf.theta_g.nominal, delta, q, bandwidth, pole, ts)
+                    };
+                    // The loop with the filters in it, inside the layer over the box (only
+                    // where the law has a layer and the rest of the design holds).
+                    let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+                    let layer = (errors.is_empty() && sw.function.needs_width())
+                        .then_some((&surface[..], beta / width));
+                    let worst = |k: &KFilter| {
+                        layer.and_then(|l| rules::estimated_loop_worst(model, nf, k, l, ts, omega))
+                    };
+                    let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
+                    // The disturbance poles tried, as multiples of the bandwidth: the default
+                    // first, faster ones where it leaves the loop unstable somewhere.
+                    let tried = |skip: Option<f64>| -> Vec<(f64, KFilter)> {
+                        kfilter::DISTURBANCE_POLE_CANDIDATES
                             .iter()
-                            .map(|&(re, im)| rules::show_root(re, im))
+                            .map(|m| m * bandwidth)
+                            .filter(|p| skip.is_none_or(|s| (p - s).abs() > 1e-9 * s))
+                            .filter_map(|p| filter(Some(p)).ok().map(|k| (p, k)))
+                            .filter(|(_, k)| stable(k))
+                            .collect()
+                    };
+                    let passing = |skip: Option<f64>| -> String {
+                        let p: Vec<String> = tried(skip)
+                            .iter()
+                            .map(|(p, _)| round3(*p).to_string())
                             .collect();
-                        rationale.push(Choice::new(
-                            "estimator",
-                            format!("kfilter, poles {}", poles.join(", ")),
+                        if p.is_empty() {
                             format!(
-                                "from `{from}` alone: the steady-state Kalman poles of the nominal \
-                                 train (input torque of intensity delta_d against the sensor's \
-                                 step^2 / 12) and, for the absorbed disturbance, {}",
-                                match given {
-                                    Some(_) => "the pole given (controller.estimator.disturbance_bandwidth)".to_owned(),
-                                    None => format!(
-                                        "{} x the bandwidth (controller.estimator.disturbance_bandwidth)",
-                                        kfilter::DISTURBANCE_POLE_BANDWIDTHS
-                                    ),
+                                "no disturbance pole of {} x the bandwidth passes: lower the \
+                                 bandwidth, shorten the sample time or narrow the ranges",
+                                kfilter::DISTURBANCE_POLE_CANDIDATES
+                                    .iter()
+                                    .map(|m| m.to_string())
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            )
+                        } else {
+                            format!("disturbance poles that pass: {} rad/s", p.join(", "))
+                        }
+                    };
+                    let unstable = |k: &KFilter, pole: f64| {
+                        let (place, r) = worst(k).unwrap_or_default();
+                        format!(
+                            "with the K-filters' disturbance pole at {} rad/s the sampled loop is \
+                             unstable {place}: inside the boundary layer, with the estimates at \
+                             nominal and the filters estimating the state from y, it has an \
+                             eigenvalue of modulus {r:.6} >= 1 (growth rate {} 1/s)",
+                            round3(pole),
+                            round3(r.ln() / ts)
+                        )
+                    };
+                    let chosen = match (filter(given.map(|b| b.value)), given) {
+                        (Ok(k), _) if stable(&k) => Ok((k, None)),
+                        (Ok(k), Some(b)) => {
+                            errors.push(err(
+                                model,
+                                b.loc,
+                                "controller.estimator.disturbance_bandwidth",
+                                format!("{}; {}", unstable(&k, b.value), passing(Some(b.value))),
+                            ));
+                            Err(None)
+                        }
+                        (Ok(k), None) => {
+                            let default = kfilter::DISTURBANCE_POLE_BANDWIDTHS * bandwidth;
+                            match tried(Some(default)).into_iter().next() {
+                                Some((p, faster)) => {
+                                    let (place, r) = worst(&k).unwrap_or_default();
+                                    Ok((faster, Some((p, place, r))))
                                 }
-                            ),
-                        ));
-                        EstimatorDesign::KFilter(k)
-                    })
+                                None => {
+                                    errors.push(err(
+                                        model,
+                                        sensor.body.loc,
+                                        "sensors",
+                                        format!("{}; {}", unstable(&k, default), passing(None)),
+                                    ));
+                                    Err(None)
+                                }
+                            }
+                        }
+                        (Err(e), _) => Err(Some(e)),
+                    };
+                    match chosen {
+                        Err(e) => Err(e),
+                        Ok((k, moved)) => {
+                            let poles: Vec<String> = k
+                                .poles
+                                .iter()
+                                .map(|&(re, im)| rules::show_root(re, im))
+                                .collect();
+                            rationale.push(Choice::new(
+                                "estimator",
+                                format!("kfilter, poles {}", poles.join(", ")),
+                                format!(
+                                    "from `{from}` alone: the steady-state Kalman poles of the nominal \
+                                     train (input torque of intensity delta_d against the sensor's \
+                                     step^2 / 12) and, for the absorbed disturbance, {}",
+                                    match (given, moved) {
+                                        (Some(_), _) => "the pole given (controller.estimator.disturbance_bandwidth)".to_owned(),
+                                        (None, Some((p, place, r))) => format!(
+                                            "{} rad/s, {} x the bandwidth: at the default {} x the sampled loop with the filters is unstable {place} (modulus {r:.6}), and this is the first of {} x that keeps it stable at every point of the box (controller.estimator.disturbance_bandwidth)",
+                                            round3(p),
+                                            p / bandwidth,
+                                            kfilter::DISTURBANCE_POLE_BANDWIDTHS,
+                                            kfilter::DISTURBANCE_POLE_CANDIDATES
+                                                .iter()
+                                                .map(|m| m.to_string())
+                                                .collect::<Vec<_>>()
+                                                .join(", "),
+                                        ),
+                                        (None, None) => format!(
+                                            "{} x the bandwidth (controller.estimator.disturbance_bandwidth)",
+                                            kfilter::DISTURBANCE_POLE_BANDWIDTHS
+                                        ),
+                                    }
+                                ),
+                            ));
+                            if let Some((_, r)) = worst(&k) {
+                                rationale.push(Choice::new(
+                                    "estimated loop",
+                                    format!("largest spectral radius {r:.6}"),
+                                    "the sampled loop with the K-filters in it (inside the layer, estimates at nominal, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable",
+                                ));
+                            }
+                            Ok(EstimatorDesign::KFilter(k))
+                        }
+                    }
                 }
                 EstimatorKind::Observer => {
                     let bw = spec
@@ -676,12 +782,14 @@ pub fn design(
                             ));
                             EstimatorDesign::Observer(o)
                         })
-                        .ok_or_else(|| "the observer's numbers overflow f64".to_owned())
+                        .ok_or_else(|| Some("the observer's numbers overflow f64".to_owned()))
                 }
             };
             match designed {
                 Ok(e) => Some(e),
-                Err(reason) => {
+                // Refused with its own error already.
+                Err(None) => None,
+                Err(Some(reason)) => {
                     errors.push(err(
                         model,
                         sensor.body.loc,

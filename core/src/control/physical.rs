@@ -305,6 +305,72 @@ pub fn sampled_loop_radius(
     }
 }
 
+/// The spectral radius of the sampled loop with the K-filters in it: the law of
+/// [`sampled_loop_radius`] evaluated at the filters' estimate (x-hat, and the disturbance
+/// estimate it compensates), the filters fed with y = x1 and the applied u, the estimates at
+/// nominal (`est_f`, `est_g`) and the train at (`f`, `g`). The loop is linear there and its
+/// state is the train's (scaled by omega^(k-1)), the two filters' and the last reading and u;
+/// its matrix is formed column by column from the filters' own update, so it is the loop the
+/// reference controller runs. Below 1 the sampled loop is stable at that point.
+#[allow(clippy::too_many_arguments)]
+pub fn estimated_loop_radius(
+    kf: &super::kfilter::KFilter,
+    surface: &[f64],
+    slope: f64,
+    ts: f64,
+    f: &[f64],
+    g: f64,
+    est_f: &[f64],
+    est_g: f64,
+    omega: f64,
+) -> f64 {
+    let n = f.len();
+    let na = kf.order();
+    let mut a = surface.to_vec();
+    a.push(1.0);
+    let k_gain: Vec<f64> = (0..n)
+        .map(|j| {
+            let shift = if j > 0 { a[j - 1] } else { 0.0 };
+            (-shift - slope * a[j] - est_f[j]) / est_g
+        })
+        .collect();
+    let e = (scaled_companion(f, g, omega) * ts).exp();
+    let dim = n + 2 * na + 2;
+    let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);
+    let mut xhat = vec![0.0; n];
+    for col in 0..dim {
+        let z: Vec<f64> = (0..dim).map(|i| if i == col { 1.0 } else { 0.0 }).collect();
+        let mut st = super::kfilter::FilterState::new(na);
+        st.eta.copy_from_slice(&z[n..n + na]);
+        st.lambda.copy_from_slice(&z[n + na..n + 2 * na]);
+        st.y_prev = z[n + 2 * na];
+        st.u_prev = z[n + 2 * na + 1];
+        st.started = true;
+        kf.advance(&mut st, z[0]);
+        kf.estimate(&mut st, est_f, est_g);
+        let d_hat = kf.chain(&mut st, &mut xhat);
+        let u = k_gain.iter().zip(&xhat).map(|(k, x)| k * x).sum::<f64>() - d_hat / est_g;
+        kf.applied(&mut st, u);
+        for i in 0..n {
+            let mut v = e[(i, n)] * u;
+            for (j, zj) in z.iter().enumerate().take(n) {
+                v += e[(i, j)] * zj;
+            }
+            closed[(i, col)] = v;
+        }
+        for i in 0..na {
+            closed[(n + i, col)] = st.eta[i];
+            closed[(n + na + i, col)] = st.lambda[i];
+        }
+        closed[(n + 2 * na, col)] = st.y_prev;
+        closed[(n + 2 * na + 1, col)] = st.u_prev;
+    }
+    match super::eigenvalues(closed.clone()) {
+        Some(ev) => ev.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max),
+        None => gelfand_radius(closed),
+    }
+}
+
 /// The spectral radius as the limit of ||A^k||^(1/k) (Gelfand), by repeated squaring with
 /// rescaling: the fallback where the Schur iteration does not converge. Not finite when `a` is
 /// not (the loop is then refused as unstable).

@@ -3,14 +3,16 @@
 //! elastic modes, the switching term from the disturbance, and the sampled loop over the
 //! parameter box. Each pushes located errors, warnings and the rationale of what it chose.
 
+use super::kfilter::KFilter;
 use super::physical::{round3, sig};
 use super::{
     Choice, LAYER_SAMPLES, MAX_POLE_SAMPLE_PRODUCT, MIN_POLE_SAMPLE_PRODUCT, SWITCHING_MARGIN,
-    coefficients_at, coefficients_from_poles, disturbance_bound, err, is_hurwitz, parameter_points,
-    roots, sampled_loop_radius,
+    coefficients_at, coefficients_from_poles, disturbance_bound, err, estimated_loop_radius,
+    is_hurwitz, parameter_points, roots, sampled_loop_radius,
 };
 use crate::model::{ControllerSpec, Disturbance, Model, ModelError, Surface};
 use crate::reduce::NormalForm;
+use std::collections::BTreeMap;
 
 /// What the design's parts report: located errors and warnings, and the rationale.
 pub(super) struct Notes {
@@ -581,21 +583,7 @@ pub(super) fn sampled_loop_check(
     if radius < 1.0 {
         return;
     }
-    let unknown: Vec<&String> = model
-        .parameters
-        .iter()
-        .filter(|(_, p)| !p.is_known())
-        .map(|(k, _)| k)
-        .collect();
-    let place = if at == 0 {
-        "on the nominal train".to_owned()
-    } else {
-        let v: Vec<String> = unknown
-            .iter()
-            .map(|k| format!("{k} = {}", points[at][*k]))
-            .collect();
-        format!("at the corner {} of the parameter box", v.join(", "))
-    };
+    let place = point_place(model, &points[at], at);
     // What would pass: other bandwidths at this sample time (when the design places the
     // poles), or shorter sample times (when it also chooses the layer, slope = 1 / (2 Ts)).
     let chosen_layer = spec.switching.width.is_none();
@@ -635,6 +623,48 @@ pub(super) fn sampled_loop_check(
             hints.join("; ")
         ),
     ));
+}
+
+/// Where a [`parameter_points`] point is, for messages: the nominal train (index 0) or the
+/// corner with its values of the unknown parameters.
+pub(super) fn point_place(model: &Model, point: &BTreeMap<String, f64>, index: usize) -> String {
+    if index == 0 {
+        return "on the nominal train".to_owned();
+    }
+    let v: Vec<String> = model
+        .parameters
+        .iter()
+        .filter(|(_, p)| !p.is_known())
+        .map(|(k, _)| format!("{k} = {}", point[k]))
+        .collect();
+    format!("at the corner {} of the parameter box", v.join(", "))
+}
+
+/// The sampled loop with the K-filters in it ([`estimated_loop_radius`]) at the nominal
+/// parameters and every corner of the box: the worst point (its index among
+/// [`parameter_points`], its place for messages, the spectral radius). `None` when a
+/// coefficient does not evaluate at some point (the other checks say why).
+pub(super) fn estimated_loop_worst(
+    model: &Model,
+    nf: &NormalForm,
+    kf: &KFilter,
+    (surface, slope): (&[f64], f64),
+    ts: f64,
+    omega: f64,
+) -> Option<(String, f64)> {
+    let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
+    let est_g = nf.theta_g.nominal;
+    let points = parameter_points(model);
+    let mut worst = (0, 0.0);
+    for (i, p) in points.iter().enumerate() {
+        let (f, g) = coefficients_at(nf, p)?;
+        let r = estimated_loop_radius(kf, surface, slope, ts, &f, g, &est_f, est_g, omega);
+        let r = if r.is_nan() { f64::INFINITY } else { r };
+        if r > worst.1 {
+            worst = (i, r);
+        }
+    }
+    Some((point_place(model, &points[worst.0], worst.0), worst.1))
 }
 
 /// The key that gave delta_d, for messages.

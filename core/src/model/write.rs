@@ -280,7 +280,8 @@ fn controller(w: &mut String, c: &ControllerSpec) {
         .unwrap_or_default()
         + &est
             .disturbance_bandwidth
-            .map(|b| format!(", disturbance_bandwidth: {}", f(b)))
+            .as_ref()
+            .map(|b| format!(", disturbance_bandwidth: {}", f(b.value)))
             .unwrap_or_default();
     if est.kind != EstimatorKind::KFilter
         || est.bandwidth.is_some()

@@ -25,7 +25,7 @@ impl fmt::Display for Loc {
 }
 
 /// A value with the location of the YAML node it came from.
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 pub struct Located<T> {
     /// The value.
     pub value: T,
@@ -424,8 +424,9 @@ pub struct EstimatorSpec {
     pub kind: EstimatorKind,
     /// The observer's bandwidth (rad/s); `None`: 3 times the tracking bandwidth.
     pub bandwidth: Option<f64>,
-    /// The K-filters' disturbance pole (rad/s); `None`: 5 times the tracking bandwidth.
-    pub disturbance_bandwidth: Option<f64>,
+    /// The K-filters' disturbance pole (rad/s); `None`: the design's choice (5 times the
+    /// tracking bandwidth, or faster where that leaves the sampled loop unstable in the box).
+    pub disturbance_bandwidth: Option<Located<f64>>,
 }
 
 /// `controller.estimator.kind`.

@@ -110,14 +110,12 @@ impl Ctx<'_> {
                         &mut limit_ok,
                     )
                     .map(|b| b.value);
-                let disturbance_bandwidth = self
-                    .opt_num(
-                        e.value.disturbance_bandwidth.as_ref(),
-                        "controller.estimator.disturbance_bandwidth",
-                        Rule::Positive,
-                        &mut limit_ok,
-                    )
-                    .map(|b| b.value);
+                let disturbance_bandwidth = self.opt_num(
+                    e.value.disturbance_bandwidth.as_ref(),
+                    "controller.estimator.disturbance_bandwidth",
+                    Rule::Positive,
+                    &mut limit_ok,
+                );
                 // Each key belongs to one method: given to the other, it would be ignored.
                 match (kind, &e.value.bandwidth, &e.value.disturbance_bandwidth) {
                     (Some(EstimatorKind::KFilter), Some(b), _) => {
