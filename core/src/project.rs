@@ -15,7 +15,7 @@
 //! assert_eq!(setup.design.order, 4);
 //! ```
 
-use crate::control::{self, Design};
+use crate::control::{self, Design, EstimatorDesign};
 use crate::model::{self, Model, ModelError, ModelErrors, Plant, Projection};
 use crate::reduce::{self, Derivation};
 use crate::scenario::{self, Setup};
@@ -284,9 +284,13 @@ impl Project {
                         "`{}` alone ({what}), the state estimated by the {}; observable for every \
                          parameter in the box (the state is y and its derivatives)",
                         sensor.body.value,
-                        match e.kind() {
-                            crate::model::EstimatorKind::KFilter => "K-filters",
-                            crate::model::EstimatorKind::Observer => "nominal observer",
+                        match e {
+                            EstimatorDesign::KFilter(k) => format!(
+                                "K-filters (disturbance pole {} rad/s, {} x the bandwidth)",
+                                control::round3(k.disturbance_pole),
+                                control::round3(k.disturbance_pole / k.bandwidth)
+                            ),
+                            EstimatorDesign::Observer(_) => "nominal observer".to_owned(),
                         }
                     )
                 }),

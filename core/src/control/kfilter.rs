@@ -132,6 +132,8 @@ pub struct KFilter {
     pub resolution: f64,
     /// The tracking bandwidth the filter was designed for (rad/s).
     pub bandwidth: f64,
+    /// The magnitude of the absorbed disturbance's pole (rad/s), one of `poles`.
+    pub disturbance_pole: f64,
     /// A0s in modal coordinates, n_a x n_a, row-major: block diagonal, a real pole mu on the
     /// diagonal, a pair a +- ib as [[a, b], [-b, a]] (exact zeros elsewhere).
     pub modes: Vec<Vec<f64>>,
@@ -349,6 +351,7 @@ pub fn design(
         x_scale: (0..=n).map(sc).collect(),
         resolution,
         bandwidth,
+        disturbance_pole: d,
         modes,
         basis,
     };

@@ -55,13 +55,14 @@ pub mod zero_filter;
 pub use estimator::{EstimatorDesign, Observer, design_observer, error_radius};
 
 use kfilter::KFilter;
+pub(crate) use physical::round3;
+use physical::sig;
 pub use physical::{
     CONVERGENCE_TIME_CONSTANTS, Choice, LAYER_SAMPLES, MIN_POLE_SAMPLE_PRODUCT,
     OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS, SWITCHING_MARGIN, coefficients_at,
     disturbance_bound, estimated_loop_radius, kinematic_gain, mode_frequencies, parameter_points,
     regressor_amplitude, sampled_loop_radius,
 };
-use physical::{round3, sig};
 use rules::Notes;
 pub(crate) use rules::hurwitz_problem;
 
