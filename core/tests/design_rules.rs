@@ -371,3 +371,70 @@ fn poles_too_slow_for_the_sample_time_are_refused_at_the_surface() {
         "{e}"
     );
 }
+
+/// A new user's winch axis: servo - gear mesh - drum shaft - drum, one 16-bit drum encoder,
+/// the drum's inertia and its shaft's stiffness within +-17 %; `BANDWIDTH` in rad/s.
+const WINCH: &str = r#"
+name: winch
+description: "servo - gear mesh - shaft - drum"
+parameters:
+  J_m: { value: 4.0e-4, unit: "kg m^2" }
+  J_g: { value: 2.0e-3, unit: "kg m^2" }
+  J_d: { nominal: 0.3, range: [0.25, 0.35], unit: "kg m^2" }
+  r_m: { value: 0.01, unit: "m" }
+  r_g: { value: 0.05, unit: "m" }
+  k_m: { value: 5.0e5, unit: "N/m" }
+  b_m: { value: 2.0e-4, unit: "N m s/rad" }
+  b_g: { value: 1.0e-3, unit: "N m s/rad" }
+  b_d: { value: 5.0e-2, unit: "N m s/rad" }
+  k_s: { nominal: 4000.0, range: [3500.0, 4500.0], unit: "N m/rad" }
+train:
+  bodies:
+    - { name: servo, inertia: J_m, damping: b_m }
+    - { name: gear, inertia: J_g, damping: b_g }
+    - { name: drum, inertia: J_d, damping: b_d }
+  couplings:
+    - { kind: mesh, from: servo, to: gear, radii: [r_m, r_g], stiffness: k_m }
+    - { kind: shaft, from: gear, to: drum, stiffness: k_s }
+  input: servo
+  output: drum
+sensors:
+  - { body: drum, kind: encoder, counts_per_rev: 65536 }
+disturbance:
+  torques: [{ torque: 0.05, at: servo }]
+controller:
+  bandwidth: BANDWIDTH
+  sample_time: 1.0e-4
+  actuator_limit: 3.0
+scenarios:
+  sway_corner:
+    duration: 6
+    reference: { kind: sine, amplitude: 0.5, frequency: 0.5 }
+    plant: physical
+    truth: { J_d: 0.25, k_s: 4500 }
+    expect: { max_error: 1.0e-3 }
+"#;
+
+#[test]
+fn the_bandwidth_hint_looks_faster_too_and_what_it_names_tracks() {
+    // At 15 rad/s the in-layer loop is unstable at the light, stiff corner whatever the
+    // sample time down to Ts / 256, and no slower bandwidth passes: the nominal estimates'
+    // mismatch there needs a faster loop. The hint used to try up to 4 x (60 rad/s) and then
+    // said "lower the bandwidth"; it now names the faster ones, and the first of them designs
+    // and tracks at that corner (measured at 120 rad/s over the nominal point and the four corners:
+    // 7.3e-5 .. 1.4e-4 rad on this sine, 2.1e-4 .. 6.2e-4 on a 3 rad move against friction).
+    let e = refused(&WINCH.replace("BANDWIDTH", "15"));
+    assert!(
+        e.contains("unstable at the corner J_d = 0.25, k_s = 4500")
+            && e.contains("bandwidths that pass: 120, "),
+        "{e}"
+    );
+    assert!(!e.contains("lower the bandwidth"), "{e}");
+    let yaml = WINCH.replace("BANDWIDTH", "120");
+    let m = load_str(&yaml, "winch.yaml").unwrap();
+    let d = gearforge_core::reduce::derive(&m).unwrap();
+    let mut s = gearforge_core::scenario::setup(&m, &d, "sway_corner").unwrap();
+    let t = s.run_reference(100).unwrap();
+    let verdict = s.judge(&t);
+    assert!(verdict.passed(), "{verdict}");
+}

@@ -589,7 +589,9 @@ pub(super) fn sampled_loop_check(
     let chosen_layer = spec.switching.width.is_none();
     let mut hints = Vec::new();
     if matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1 {
-        let passing: Vec<String> = [0.125, 0.25, 0.35, 0.5, 0.7, 1.4, 2.0, 2.8, 4.0]
+        // Slower and faster, up to what the sample time allows: a faster loop can dominate
+        // the nominal estimates' mismatch that a slower one cannot.
+        let passing: Vec<String> = BANDWIDTH_HINTS
             .iter()
             .map(|k| round3(bandwidth * k))
             .filter(|b| *b * ts <= MAX_POLE_SAMPLE_PRODUCT)
@@ -610,7 +612,7 @@ pub(super) fn sampled_loop_check(
         hints.push(format!("a sample time of {t:.3e} s passes"));
     }
     if hints.is_empty() {
-        hints.push("narrow the parameter ranges, or lower the bandwidth".to_owned());
+        hints.push("narrow the parameter ranges".to_owned());
     }
     notes.errors.push(err(
         model,
@@ -624,6 +626,12 @@ pub(super) fn sampled_loop_check(
         ),
     ));
 }
+
+/// The bandwidths, as multiples of the given one, that a refused sampled loop tries for its
+/// hint (those whose poles fit the sample time).
+const BANDWIDTH_HINTS: [f64; 15] = [
+    0.125, 0.25, 0.35, 0.5, 0.7, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.0, 16.0, 22.0, 32.0,
+];
 
 /// Where a [`parameter_points`] point is, for messages: the nominal train (index 0) or the
 /// corner with its values of the unknown parameters.
