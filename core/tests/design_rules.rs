@@ -438,3 +438,27 @@ fn the_bandwidth_hint_looks_faster_too_and_what_it_names_tracks() {
     let verdict = s.judge(&t);
     assert!(verdict.passed(), "{verdict}");
 }
+
+#[test]
+fn a_bandwidth_too_fast_for_the_filters_names_the_bandwidths_at_which_both_loops_pass() {
+    // At 480 rad/s the winch's loop on the exact state passes, but with the K-filters it is
+    // unstable for every candidate disturbance pole: the error names the bandwidths at which
+    // both checks pass, and each of them designs.
+    let e = refused(&WINCH.replace("BANDWIDTH", "480"));
+    let hint = "bandwidths at which both loops pass: ";
+    assert!(
+        e.contains("sensors: with the K-filters' disturbance pole at 2400 rad/s the sampled loop is unstable")
+            && e.contains("no disturbance pole of 5, 7, 10, 14, 20, 28 x the bandwidth passes; ")
+            && e.contains(hint),
+        "{e}"
+    );
+    let listed = &e[e.find(hint).unwrap() + hint.len()..];
+    let listed = &listed[..listed.find(" rad/s").unwrap()];
+    let bandwidths: Vec<&str> = listed.split(", ").collect();
+    assert!(bandwidths.contains(&"120"), "{listed}");
+    // 60 rad/s passes with the filters but not on the exact state (the first test): left out.
+    assert!(!bandwidths.contains(&"60"), "{listed}");
+    for b in bandwidths {
+        design(&WINCH.replace("BANDWIDTH", b));
+    }
+}

@@ -654,20 +654,64 @@ pub fn design(
                             .filter(|(_, k)| stable(k))
                             .collect()
                     };
+                    // With a bandwidth surface: the other bandwidths (the sampled loop's hint
+                    // list) at which the loop on the exact state is stable and some candidate
+                    // pole keeps the loop with the filters stable too.
+                    let other_bandwidths = || -> Vec<String> {
+                        let Some((_, slope)) = layer else {
+                            return Vec::new();
+                        };
+                        if !matches!(spec.surface.value, Surface::Bandwidth(_)) || n < 2 {
+                            return Vec::new();
+                        }
+                        rules::BANDWIDTH_HINTS
+                            .iter()
+                            .map(|k| round3(bandwidth * k))
+                            .filter(|b| *b != bandwidth && b * ts <= MAX_POLE_SAMPLE_PRODUCT)
+                            .filter(|b| {
+                                let surface = coefficients_from_poles(&vec![-b; n - 1]);
+                                let omega = modes.map_or(*b, |(_, hi)| hi.max(*b));
+                                let on_state = (&surface[..], slope);
+                                rules::state_loop_worst(model, nf, on_state, ts, omega)
+                                    .is_some_and(|r| r < 1.0)
+                                    && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
+                                        let g = nf.theta_g.nominal;
+                                        kfilter::design(&f, g, delta, q, *b, Some(m * b), ts)
+                                            .ok()
+                                            .and_then(|k| {
+                                                let l = (&surface[..], slope);
+                                                rules::estimated_loop_worst(
+                                                    model, nf, &k, l, ts, omega,
+                                                )
+                                            })
+                                            .is_some_and(|(_, r)| r < 1.0)
+                                    })
+                            })
+                            .map(|b| b.to_string())
+                            .collect()
+                    };
                     let passing = |skip: Option<f64>| -> String {
                         let p: Vec<String> = tried(skip)
                             .iter()
                             .map(|(p, _)| round3(*p).to_string())
                             .collect();
                         if p.is_empty() {
+                            let others = other_bandwidths();
                             format!(
-                                "no disturbance pole of {} x the bandwidth passes: lower the \
-                                 bandwidth, shorten the sample time or narrow the ranges",
+                                "no disturbance pole of {} x the bandwidth passes; {}",
                                 kfilter::DISTURBANCE_POLE_CANDIDATES
                                     .iter()
                                     .map(|m| m.to_string())
                                     .collect::<Vec<_>>()
-                                    .join(", ")
+                                    .join(", "),
+                                if others.is_empty() {
+                                    "shorten the sample time or narrow the ranges".to_owned()
+                                } else {
+                                    format!(
+                                        "bandwidths at which both loops pass: {} rad/s",
+                                        others.join(", ")
+                                    )
+                                }
                             )
                         } else {
                             format!("disturbance poles that pass: {} rad/s", p.join(", "))

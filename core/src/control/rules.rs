@@ -629,7 +629,7 @@ pub(super) fn sampled_loop_check(
 
 /// The bandwidths, as multiples of the given one, that a refused sampled loop tries for its
 /// hint (those whose poles fit the sample time).
-const BANDWIDTH_HINTS: [f64; 15] = [
+pub(super) const BANDWIDTH_HINTS: [f64; 15] = [
     0.125, 0.25, 0.35, 0.5, 0.7, 1.4, 2.0, 2.8, 4.0, 5.6, 8.0, 11.0, 16.0, 22.0, 32.0,
 ];
 
@@ -646,6 +646,27 @@ pub(super) fn point_place(model: &Model, point: &BTreeMap<String, f64>, index: u
         .map(|(k, _)| format!("{k} = {}", point[k]))
         .collect();
     format!("at the corner {} of the parameter box", v.join(", "))
+}
+
+/// The largest spectral radius of the sampled loop on the exact state ([`sampled_loop_radius`])
+/// over the nominal point and every corner of the box, estimates at nominal; `None` when a
+/// coefficient does not evaluate.
+pub(super) fn state_loop_worst(
+    model: &Model,
+    nf: &NormalForm,
+    (surface, slope): (&[f64], f64),
+    ts: f64,
+    omega: f64,
+) -> Option<f64> {
+    let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
+    let est_g = nf.theta_g.nominal;
+    let mut worst = 0.0f64;
+    for p in parameter_points(model) {
+        let (f, g) = coefficients_at(nf, &p)?;
+        let r = sampled_loop_radius(surface, slope, ts, &f, g, &est_f, est_g, omega);
+        worst = worst.max(if r.is_nan() { f64::INFINITY } else { r });
+    }
+    Some(worst)
 }
 
 /// The sampled loop with the K-filters in it ([`estimated_loop_radius`]) at the nominal
