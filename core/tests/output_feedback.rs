@@ -653,12 +653,13 @@ fn the_disturbance_pole_moves_where_the_default_leaves_the_loop_unstable_in_the_
 }
 
 /// The growth rate (1/s) of the loop of the reference controller (adaptation off, no actuator
-/// limit, inside the layer) on the normal form at `point`, fed exact readings: from the
-/// envelope of y over [1, 1.1] s and [2, 2.1] s.
+/// limit, inside the layer) on the normal form at `point`, fed exact readings, started from
+/// y' = `start`: from the envelope of y over [t1, t1 + t1 / 10] and [2 t1, 2.1 t1].
 fn linear_loop_rate(
     nf: &gearforge_core::reduce::NormalForm,
     des: &gearforge_core::control::Design,
     point: &std::collections::BTreeMap<String, f64>,
+    (start, t1): (f64, f64),
 ) -> f64 {
     use nalgebra::DMatrix;
     let (f, g) = gearforge_core::control::coefficients_at(nf, point).expect("coefficients");
@@ -679,20 +680,20 @@ fn linear_loop_rate(
     let mut ctrl = ReferenceController::new(d);
     let w = vec![0.0; n + 1];
     let mut x = vec![0.0; n];
-    x[1] = 1e-9;
+    x[1] = start;
     let steps = |t: f64| (t / ts).round() as usize;
     let (mut a1, mut a2) = (0.0f64, 0.0f64);
-    for k in 0..steps(2.1) {
+    for k in 0..steps(2.1 * t1) {
         let u = ctrl.step(&w, &[x[0]]);
         let next: Vec<f64> = (0..n)
             .map(|i| (0..n).map(|j| e[(i, j)] * x[j]).sum::<f64>() + e[(i, n)] * u)
             .collect();
         x = next;
         let t = k as f64 * ts;
-        if (1.0..1.1).contains(&t) {
+        if (t1..1.1 * t1).contains(&t) {
             a1 = a1.max(x[0].abs());
         }
-        if t >= 2.0 {
+        if t >= 2.0 * t1 {
             a2 = a2.max(x[0].abs());
         }
     }
@@ -701,7 +702,7 @@ fn linear_loop_rate(
         "left the layer: s = {}",
         ctrl.surface()
     );
-    (a2 / a1).ln()
+    (a2 / a1).ln() / t1
 }
 
 #[test]
@@ -752,10 +753,89 @@ fn the_estimated_loop_radius_is_the_growth_rate_of_the_reference_controllers_loo
         let r = radius(&point);
         assert_eq!(r > 1.0, unstable, "J_s = {j_s}: radius {r}");
         let predicted = r.ln() / des.sample_time;
-        let measured = linear_loop_rate(nf, &des, &point);
+        let measured = linear_loop_rate(nf, &des, &point, (1e-9, 1.0));
         assert!(
             (measured - predicted).abs() < 0.05 * predicted.abs() + 0.5,
             "J_s = {j_s}: measured {measured} 1/s, predicted {predicted} 1/s (radius {r})"
         );
     }
+}
+
+#[test]
+fn estimates_started_away_from_nominal_are_checked_where_they_start() {
+    // The stage's kappa1 = k_b / J_s and k_b barely adapt (gains about 2e-17): started at the
+    // box's ends they stay there, and the loop with the filters evaluated there is unstable.
+    // In simulation that start lost the 0.5 rad sine at the nominal train (0.43 rad) and at
+    // both corners tried (0.56 and 1.3 rad); kappa2 alone at either end tracks (2e-5 rad).
+    let errors = |adaptation: &str| {
+        load_str(&stage(adaptation), "stage.yaml")
+            .and_then(|m| {
+                let d = derive(&m)?;
+                design(&m, &d.normal_form, None).map(|_| ())
+            })
+            .map_or_else(|e| e.to_string(), |()| String::new())
+    };
+    let e = errors("  adaptation: { initial: { kappa1: 1.65, kappa2: 1.375, k_b: 1.2 } }");
+    assert!(
+        e.contains("with the estimates at their initial values")
+            && e.contains("start them nearer their nominal values (controller.adaptation.initial)"),
+        "{e}"
+    );
+    assert_eq!(errors("  adaptation: { initial: { kappa2: 1.375 } }"), "");
+    // The reference controller started there grows where the check said: the default design
+    // with its estimates moved to that start, at the worst point of the box.
+    use gearforge_core::control::{coefficients_at, estimated_loop_radius, mode_frequencies};
+    let m = load_str(&stage(""), "stage.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let nf = &d.normal_form;
+    let mut des = design(&m, nf, None).unwrap();
+    for (e, v) in des.estimates.iter_mut().zip([1.65, 1.375, 1.2]) {
+        e.initial = v;
+    }
+    let mut est_f = des.known_f.clone();
+    let mut est_g = des.known_g;
+    for ((e, row), ir) in des
+        .estimates
+        .iter()
+        .zip(&des.regressor)
+        .zip(&des.input_regressor)
+    {
+        for (f, r) in est_f.iter_mut().zip(row) {
+            *f += e.initial * r;
+        }
+        est_g += e.initial * ir;
+    }
+    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
+        panic!("K-filters expected");
+    };
+    let omega = mode_frequencies(&m, nf).unwrap().1.max(49.0);
+    let (point, r) = gearforge_core::control::parameter_points(&m)
+        .into_iter()
+        .map(|p| {
+            let (f, g) = coefficients_at(nf, &p).expect("coefficients");
+            let slope = des.beta / des.width;
+            let r = estimated_loop_radius(
+                kf,
+                &des.surface,
+                slope,
+                des.sample_time,
+                &f,
+                g,
+                &est_f,
+                est_g,
+                omega,
+            );
+            (p, r)
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    assert!(r > 1.0, "{r}");
+    let predicted = r.ln() / des.sample_time;
+    // Fast (hundreds per second): a short run from a tiny start (measured 413.5 1/s against
+    // 409.8 predicted, radius 1.0207).
+    let measured = linear_loop_rate(nf, &des, &point, (1e-30, 5.0 / predicted));
+    assert!(
+        (measured - predicted).abs() < 0.05 * predicted.abs() + 0.5,
+        "measured {measured} 1/s, predicted {predicted} 1/s (radius {r} at {point:?})"
+    );
 }

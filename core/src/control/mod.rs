@@ -639,8 +639,22 @@ pub fn design(
                     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
                     let layer = (errors.is_empty() && sw.function.needs_width())
                         .then_some((&surface[..], beta / width));
+                    // The coefficients the controller starts from (the initial estimates,
+                    // nominal unless `adaptation.initial` moves them).
+                    let mut start_f = known_f.clone();
+                    let mut start_g = known_g;
+                    for ((e, row), ir) in estimates.iter().zip(&regressor).zip(&input_regressor) {
+                        for (sf, r) in start_f.iter_mut().zip(row) {
+                            *sf += e.initial * r;
+                        }
+                        start_g += e.initial * ir;
+                    }
+                    let start = (&start_f[..], start_g);
+                    let moved_start = estimates.iter().any(|e| e.initial != e.nominal);
                     let worst = |k: &KFilter| {
-                        layer.and_then(|l| rules::estimated_loop_worst(model, nf, k, l, ts, omega))
+                        layer.and_then(|l| {
+                            rules::estimated_loop_worst(model, nf, k, l, start, ts, omega)
+                        })
                     };
                     let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
                     // The disturbance poles tried, as multiples of the bandwidth: the default
@@ -681,7 +695,7 @@ pub fn design(
                                             .and_then(|k| {
                                                 let l = (&surface[..], slope);
                                                 rules::estimated_loop_worst(
-                                                    model, nf, &k, l, ts, omega,
+                                                    model, nf, &k, l, start, ts, omega,
                                                 )
                                             })
                                             .is_some_and(|(_, r)| r < 1.0)
@@ -704,7 +718,11 @@ pub fn design(
                                     .map(|m| m.to_string())
                                     .collect::<Vec<_>>()
                                     .join(", "),
-                                if others.is_empty() {
+                                if moved_start {
+                                    "the estimates start away from nominal: start them nearer \
+                                     their nominal values (controller.adaptation.initial)"
+                                        .to_owned()
+                                } else if others.is_empty() {
                                     "shorten the sample time or narrow the ranges".to_owned()
                                 } else {
                                     format!(
@@ -722,7 +740,7 @@ pub fn design(
                         format!(
                             "with the K-filters' disturbance pole at {} rad/s the sampled loop is \
                              unstable {place}: inside the boundary layer, with the estimates at \
-                             nominal and the filters estimating the state from y, it has an \
+                             their initial values and the filters estimating the state from y, it has an \
                              eigenvalue of modulus {r:.6} >= 1 (growth rate {} 1/s)",
                             round3(pole),
                             round3(r.ln() / ts)
@@ -798,7 +816,7 @@ pub fn design(
                                 rationale.push(Choice::new(
                                     "estimated loop",
                                     format!("largest spectral radius {r:.6}"),
-                                    "the sampled loop with the K-filters in it (inside the layer, estimates at nominal, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable",
+                                    "the sampled loop with the K-filters in it (inside the layer, estimates at their initial values, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable",
                                 ));
                             }
                             Ok(EstimatorDesign::KFilter(k))

@@ -669,8 +669,9 @@ pub(super) fn state_loop_worst(
     Some(worst)
 }
 
-/// The sampled loop with the K-filters in it ([`estimated_loop_radius`]) at the nominal
-/// parameters and every corner of the box: the worst point (its index among
+/// The sampled loop with the K-filters in it ([`estimated_loop_radius`]), the estimates at
+/// `est` (theta_f, theta_g: the controller's start), at the nominal parameters and every corner
+/// of the box: the worst point (its index among
 /// [`parameter_points`], its place for messages, the spectral radius). `None` when a
 /// coefficient does not evaluate at some point (the other checks say why).
 pub(super) fn estimated_loop_worst(
@@ -678,16 +679,15 @@ pub(super) fn estimated_loop_worst(
     nf: &NormalForm,
     kf: &KFilter,
     (surface, slope): (&[f64], f64),
+    (est_f, est_g): (&[f64], f64),
     ts: f64,
     omega: f64,
 ) -> Option<(String, f64)> {
-    let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
-    let est_g = nf.theta_g.nominal;
     let points = parameter_points(model);
     let mut worst = (0, 0.0);
     for (i, p) in points.iter().enumerate() {
         let (f, g) = coefficients_at(nf, p)?;
-        let r = estimated_loop_radius(kf, surface, slope, ts, &f, g, &est_f, est_g, omega);
+        let r = estimated_loop_radius(kf, surface, slope, ts, &f, g, est_f, est_g, omega);
         let r = if r.is_nan() { f64::INFINITY } else { r };
         if r > worst.1 {
             worst = (i, r);
