@@ -489,8 +489,14 @@ pub fn design(
             names.join(", "),
             format!(
                 "Gamma_jj = beta / (phi T_a Phi_j^2), Phi_j the regressor's amplitude when the nominal train \
-                 follows sin({} t) rad: each estimate's error then decays with time constant T_a inside the layer",
-                sig(bandwidth)
+                 follows sin({} t) rad: each estimate's error then decays with time constant T_a inside the layer{}",
+                sig(bandwidth),
+                if model.sensors.is_empty() || spec.estimator.kind != EstimatorKind::KFilter {
+                    ""
+                } else {
+                    " on the exact state; from the sensor the K-filters' disturbance estimate absorbs most of \
+                     the parameter error first, and the estimates barely move (docs/method.md 3.6)"
+                }
             ),
         ));
         if !(beta.is_finite() && layer.is_finite() && layer > 0.0) {
