@@ -433,30 +433,54 @@ controller:
 ESTIMATOR
 "#;
 
+/// `model` with its `ESTIMATOR` line replaced by `estimator`, and each scenario of `scenarios`
+/// (its name and its body's lines) at the nominal point (name suffix 0) and at each corner of
+/// the box of the two unknowns `names` (suffixes 1 .., their truth given).
+fn at_corners(
+    model: &str,
+    estimator: &str,
+    names: [&str; 2],
+    corners: [(f64, f64); 4],
+    scenarios: &[(&str, &str)],
+) -> String {
+    let mut out = String::from("scenarios:\n");
+    let points = std::iter::once(None).chain(corners.map(Some));
+    for (i, c) in points.enumerate() {
+        let truth = c.map_or(String::new(), |(a, b)| {
+            format!("    truth: {{ {}: {a}, {}: {b} }}\n", names[0], names[1])
+        });
+        for (name, body) in scenarios {
+            out.push_str(&format!("  {name}{i}:\n{body}{truth}"));
+        }
+    }
+    format!("{}{out}", model.replace("ESTIMATOR", estimator))
+}
+
 /// The carousel's scenarios: a 45-degree index against 10 mN m of Coulomb friction on the
 /// servo, then standstill (`index<i>`), and a 0.3 rad sine (`sine<i>`), at the nominal point
 /// (i = 0) and at the four corners of the box.
 fn carousel(estimator: &str) -> String {
-    let mut scenarios = String::from("scenarios:\n");
-    let corners = [
-        None,
-        Some((0.015, 600.0)),
-        Some((0.03, 600.0)),
-        Some((0.015, 1200.0)),
-        Some((0.03, 1200.0)),
-    ];
-    for (i, c) in corners.iter().enumerate() {
-        let truth = c.map_or(String::new(), |(j, k)| {
-            format!("    truth: {{ J_c: {j}, k_c: {k} }}\n")
-        });
-        scenarios.push_str(&format!(
-            "  index{i}:\n    duration: 3\n    step: 5.0e-6\n    reference: {{ kind: move, distance: 0.7854, max_velocity: 3.0, max_acceleration: 30.0, start: 0.1 }}\n    plant: physical\n    coulomb: [{{ body: servo, torque: 0.01 }}]\n    expect: {{ max_error: 1.0e-4, after: 1.5 }}\n{truth}"
-        ));
-        scenarios.push_str(&format!(
-            "  sine{i}:\n    duration: 4\n    reference: {{ kind: sine, amplitude: 0.3, frequency: 3 }}\n    plant: physical\n    expect: {{ max_error: 2.0e-4 }}\n{truth}"
-        ));
-    }
-    format!("{}{scenarios}", CAROUSEL.replace("ESTIMATOR", estimator))
+    at_corners(
+        CAROUSEL,
+        estimator,
+        ["J_c", "k_c"],
+        [
+            (0.015, 600.0),
+            (0.03, 600.0),
+            (0.015, 1200.0),
+            (0.03, 1200.0),
+        ],
+        &[
+            (
+                "index",
+                "    duration: 3\n    step: 5.0e-6\n    reference: { kind: move, distance: 0.7854, max_velocity: 3.0, max_acceleration: 30.0, start: 0.1 }\n    plant: physical\n    coulomb: [{ body: servo, torque: 0.01 }]\n    expect: { max_error: 1.0e-4, after: 1.5 }\n",
+            ),
+            (
+                "sine",
+                "    duration: 4\n    reference: { kind: sine, amplitude: 0.3, frequency: 3 }\n    plant: physical\n    expect: { max_error: 2.0e-4 }\n",
+            ),
+        ],
+    )
 }
 
 #[test]
@@ -588,26 +612,27 @@ ESTIMATOR
 /// The stage's scenarios: a 1 rad move against 20 mN m of Coulomb friction on the servo
 /// (`move<i>`) and a 0.5 rad sine (`sine<i>`), at the nominal point (i = 0) and the corners.
 fn stage(estimator: &str) -> String {
-    let mut scenarios = String::from("scenarios:\n");
-    let corners = [
-        None,
-        Some((0.04, 2000.0)),
-        Some((0.07, 2000.0)),
-        Some((0.04, 3000.0)),
-        Some((0.07, 3000.0)),
-    ];
-    for (i, c) in corners.iter().enumerate() {
-        let truth = c.map_or(String::new(), |(j, k)| {
-            format!("    truth: {{ J_s: {j}, k_b: {k} }}\n")
-        });
-        scenarios.push_str(&format!(
-            "  move{i}:\n    duration: 3\n    step: 1.0e-5\n    reference: {{ kind: move, distance: 1.0, max_velocity: 2.0, max_acceleration: 20.0, start: 0.1 }}\n    plant: physical\n    coulomb: [{{ body: servo, torque: 0.02 }}]\n    expect: {{ max_error: 2.0e-4, after: 1.5 }}\n{truth}"
-        ));
-        scenarios.push_str(&format!(
-            "  sine{i}:\n    duration: 4\n    reference: {{ kind: sine, amplitude: 0.5, frequency: 1 }}\n    plant: physical\n    expect: {{ max_error: 2.0e-4 }}\n{truth}"
-        ));
-    }
-    format!("{}{scenarios}", STAGE.replace("ESTIMATOR", estimator))
+    at_corners(
+        STAGE,
+        estimator,
+        ["J_s", "k_b"],
+        [
+            (0.04, 2000.0),
+            (0.07, 2000.0),
+            (0.04, 3000.0),
+            (0.07, 3000.0),
+        ],
+        &[
+            (
+                "move",
+                "    duration: 3\n    step: 1.0e-5\n    reference: { kind: move, distance: 1.0, max_velocity: 2.0, max_acceleration: 20.0, start: 0.1 }\n    plant: physical\n    coulomb: [{ body: servo, torque: 0.02 }]\n    expect: { max_error: 2.0e-4, after: 1.5 }\n",
+            ),
+            (
+                "sine",
+                "    duration: 4\n    reference: { kind: sine, amplitude: 0.5, frequency: 1 }\n    plant: physical\n    expect: { max_error: 2.0e-4 }\n",
+            ),
+        ],
+    )
 }
 
 #[test]

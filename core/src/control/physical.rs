@@ -284,16 +284,7 @@ pub fn sampled_loop_radius(
 ) -> f64 {
     let n = f.len();
     let scale = |k: usize| omega.powi(k as i32);
-    // a = (a1 .. a(n-1), 1) over x1..xn.
-    let mut a = surface.to_vec();
-    a.push(1.0);
-    // u = K x.
-    let k_gain: Vec<f64> = (0..n)
-        .map(|j| {
-            let shift = if j > 0 { a[j - 1] } else { 0.0 };
-            (-shift - slope * a[j] - est_f[j]) / est_g
-        })
-        .collect();
+    let k_gain = layer_gain(surface, slope, est_f, est_g);
     let e = (scaled_companion(f, g, omega) * ts).exp();
     let phi = e.view((0, 0), (n, n)).into_owned();
     let gamma = e.view((0, n), (n, 1)).into_owned();
@@ -305,10 +296,23 @@ pub fn sampled_loop_radius(
     }
 }
 
+/// The law inside the layer for w = 0 as u = K x (unscaled): with a = (a1 .. a(n-1), 1) over
+/// x1..xn, K_j = -(a_(j-1) + slope a_j + est_f_j) / est_g.
+fn layer_gain(surface: &[f64], slope: f64, est_f: &[f64], est_g: f64) -> Vec<f64> {
+    let mut a = surface.to_vec();
+    a.push(1.0);
+    (0..a.len())
+        .map(|j| {
+            let shift = if j > 0 { a[j - 1] } else { 0.0 };
+            (-shift - slope * a[j] - est_f[j]) / est_g
+        })
+        .collect()
+}
+
 /// The spectral radius of the sampled loop with the K-filters in it: the law of
 /// [`sampled_loop_radius`] evaluated at the filters' estimate (x-hat, and the disturbance
 /// estimate it compensates), the filters fed with y = x1 and the applied u, the estimates at
-/// nominal (`est_f`, `est_g`) and the train at (`f`, `g`). The loop is linear there and its
+/// (`est_f`, `est_g`) and the train at (`f`, `g`). The loop is linear there and its
 /// state is the train's (scaled by omega^(k-1)), the two filters' and the last reading and u;
 /// its matrix is formed column by column from the filters' own update, so it is the loop the
 /// reference controller runs. Below 1 the sampled loop is stable at that point.
@@ -326,14 +330,7 @@ pub fn estimated_loop_radius(
 ) -> f64 {
     let n = f.len();
     let na = kf.order();
-    let mut a = surface.to_vec();
-    a.push(1.0);
-    let k_gain: Vec<f64> = (0..n)
-        .map(|j| {
-            let shift = if j > 0 { a[j - 1] } else { 0.0 };
-            (-shift - slope * a[j] - est_f[j]) / est_g
-        })
-        .collect();
+    let k_gain = layer_gain(surface, slope, est_f, est_g);
     let e = (scaled_companion(f, g, omega) * ts).exp();
     let dim = n + 2 * na + 2;
     let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);
