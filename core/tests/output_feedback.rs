@@ -678,7 +678,8 @@ fn the_disturbance_pole_moves_where_the_default_leaves_the_loop_unstable_in_the_
 }
 
 /// The growth rate (1/s) of the loop of the reference controller (adaptation off, no actuator
-/// limit, inside the layer) on the normal form at `point`, fed exact readings, started from
+/// limit, inside the layer) on the normal form at `point`, fed exact readings (the exact state
+/// without an estimator), started from
 /// y' = `start`: from the envelope of y over [t1, t1 + t1 / 10] and [2 t1, 2.1 t1].
 fn linear_loop_rate(
     nf: &gearforge_core::reduce::NormalForm,
@@ -709,7 +710,12 @@ fn linear_loop_rate(
     let steps = |t: f64| (t / ts).round() as usize;
     let (mut a1, mut a2) = (0.0f64, 0.0f64);
     for k in 0..steps(2.1 * t1) {
-        let u = ctrl.step(&w, &[x[0]]);
+        // The reading, or without an estimator the exact state.
+        let u = if des.estimator.is_some() {
+            ctrl.step(&w, &[x[0]])
+        } else {
+            ctrl.step(&w, &x)
+        };
         let next: Vec<f64> = (0..n)
             .map(|i| (0..n).map(|j| e[(i, j)] * x[j]).sum::<f64>() + e[(i, n)] * u)
             .collect();
@@ -862,5 +868,92 @@ fn estimates_started_away_from_nominal_are_checked_where_they_start() {
     assert!(
         (measured - predicted).abs() < 0.05 * predicted.abs() + 0.5,
         "measured {measured} 1/s, predicted {predicted} 1/s (radius {r} at {point:?})"
+    );
+}
+
+#[test]
+fn the_state_loop_is_checked_at_the_estimates_it_starts_from_too() {
+    // The stage on the exact state (no sensors), its estimates started at the low ends of
+    // their boxes: the in-layer loop is unstable at the light, soft corner there (it is stable
+    // from nominal), and the reference controller started there grows at the predicted rate
+    // (measured 5.74 1/s against 5.76, radius 1.000288).
+    use gearforge_core::control::{coefficients_at, mode_frequencies, sampled_loop_radius};
+    let state_only = |adaptation: &str| {
+        let model = STAGE.replace(
+            "sensors:\n  - { body: stage, kind: encoder, counts_per_rev: 262144 }\n",
+            "",
+        );
+        let sine = "    duration: 1\n    reference: { kind: sine, amplitude: 0.5, frequency: 1 }\n";
+        at_corners(
+            &model,
+            adaptation,
+            ["J_s", "k_b"],
+            [(0.04, 2000.0); 4],
+            &[("sine", sine)],
+        )
+    };
+    let start = [0.6286, 0.7858, 0.8];
+    let e = load_str(
+        &state_only("  adaptation: { initial: { kappa1: 0.6286, kappa2: 0.7858, k_b: 0.8 } }"),
+        "stage.yaml",
+    )
+    .and_then(|m| {
+        let d = derive(&m)?;
+        design(&m, &d.normal_form, None).map(|_| ())
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("the sampled loop is unstable at the corner J_s = 0.04, k_b = 2000")
+            && e.contains("with the estimates at their initial values"),
+        "{e}"
+    );
+    let m = load_str(&state_only(""), "stage.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let nf = &d.normal_form;
+    let mut des = design(&m, nf, None).unwrap();
+    assert!(des.estimator.is_none());
+    for (e, v) in des.estimates.iter_mut().zip(start) {
+        e.initial = v;
+    }
+    let mut est_f = des.known_f.clone();
+    let mut est_g = des.known_g;
+    for ((e, row), ir) in des
+        .estimates
+        .iter()
+        .zip(&des.regressor)
+        .zip(&des.input_regressor)
+    {
+        for (f, r) in est_f.iter_mut().zip(row) {
+            *f += e.initial * r;
+        }
+        est_g += e.initial * ir;
+    }
+    let mut point: std::collections::BTreeMap<String, f64> = m
+        .parameters
+        .iter()
+        .map(|(k, p)| (k.clone(), p.nominal()))
+        .collect();
+    point.insert("J_s".into(), 0.04);
+    point.insert("k_b".into(), 2000.0);
+    let (f, g) = coefficients_at(nf, &point).expect("coefficients");
+    let omega = mode_frequencies(&m, nf).unwrap().1.max(49.0);
+    let slope = des.beta / des.width;
+    let r = sampled_loop_radius(
+        &des.surface,
+        slope,
+        des.sample_time,
+        &f,
+        g,
+        &est_f,
+        est_g,
+        omega,
+    );
+    assert!(r > 1.0, "{r}");
+    let predicted = r.ln() / des.sample_time;
+    let measured = linear_loop_rate(nf, &des, &point, (1e-9, 5.0 / predicted));
+    assert!(
+        (measured - predicted).abs() < 0.05 * predicted.abs() + 0.5,
+        "measured {measured} 1/s, predicted {predicted} 1/s (radius {r})"
     );
 }

@@ -596,6 +596,23 @@ pub fn design(
         }
     }
     let sigma = ad.sigma.as_ref().map_or(0.0, |s| s.value);
+    // The coefficients the controller starts from (the initial estimates, nominal unless
+    // `adaptation.initial` moves them): the linear checks of the loop are made there.
+    let mut start_f = known_f.clone();
+    let mut start_g = known_g;
+    for ((e, row), ir) in estimates.iter().zip(&regressor).zip(&input_regressor) {
+        for (sf, r) in start_f.iter_mut().zip(row) {
+            *sf += e.initial * r;
+        }
+        start_g += e.initial * ir;
+    }
+    let start = (&start_f[..], start_g);
+    let moved_start = estimates.iter().any(|e| e.initial != e.nominal);
+    let estimates_at = if moved_start {
+        "at their initial values"
+    } else {
+        "at nominal"
+    };
     if errors.is_empty() && sw.function.needs_width() {
         let mut sampled = Notes {
             errors: Vec::new(),
@@ -607,6 +624,7 @@ pub fn design(
             nf,
             spec,
             (&surface, beta / width, bandwidth),
+            start,
             modes,
             &mut sampled,
         );
@@ -645,18 +663,6 @@ pub fn design(
                     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
                     let layer = (errors.is_empty() && sw.function.needs_width())
                         .then_some((&surface[..], beta / width));
-                    // The coefficients the controller starts from (the initial estimates,
-                    // nominal unless `adaptation.initial` moves them).
-                    let mut start_f = known_f.clone();
-                    let mut start_g = known_g;
-                    for ((e, row), ir) in estimates.iter().zip(&regressor).zip(&input_regressor) {
-                        for (sf, r) in start_f.iter_mut().zip(row) {
-                            *sf += e.initial * r;
-                        }
-                        start_g += e.initial * ir;
-                    }
-                    let start = (&start_f[..], start_g);
-                    let moved_start = estimates.iter().any(|e| e.initial != e.nominal);
                     let worst = |k: &KFilter| {
                         layer.and_then(|l| {
                             rules::estimated_loop_worst(model, nf, k, l, start, ts, omega)
@@ -692,7 +698,7 @@ pub fn design(
                                 let surface = coefficients_from_poles(&vec![-b; n - 1]);
                                 let omega = modes.map_or(*b, |(_, hi)| hi.max(*b));
                                 let on_state = (&surface[..], slope);
-                                rules::state_loop_worst(model, nf, on_state, ts, omega)
+                                rules::state_loop_worst(model, nf, on_state, start, ts, omega)
                                     .is_some_and(|r| r < 1.0)
                                     && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
                                         let g = nf.theta_g.nominal;
@@ -745,9 +751,9 @@ pub fn design(
                         let (place, r) = worst(k).unwrap_or_default();
                         format!(
                             "with the K-filters' disturbance pole at {} rad/s the sampled loop is \
-                             unstable {place}: inside the boundary layer, with the estimates at \
-                             their initial values and the filters estimating the state from y, it has an \
-                             eigenvalue of modulus {r:.6} >= 1 (growth rate {} 1/s)",
+                             unstable {place}: inside the boundary layer, with the estimates \
+                             {estimates_at} and the filters estimating the state from y, it has \
+                             an eigenvalue of modulus {r:.6} >= 1 (growth rate {} 1/s)",
                             round3(pole),
                             round3(r.ln() / ts)
                         )
@@ -822,7 +828,7 @@ pub fn design(
                                 rationale.push(Choice::new(
                                     "estimated loop",
                                     format!("largest spectral radius {r:.6}"),
-                                    "the sampled loop with the K-filters in it (inside the layer, estimates at their initial values, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable",
+                                    format!("the sampled loop with the K-filters in it (inside the layer, estimates {estimates_at}, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable"),
                                 ));
                             }
                             Ok(EstimatorDesign::KFilter(k))

@@ -547,13 +547,12 @@ pub(super) fn sampled_loop_check(
     nf: &NormalForm,
     spec: &crate::model::ControllerSpec,
     (surface, slope, bandwidth): (&[f64], f64, f64),
+    (est_f, est_g): (&[f64], f64),
     modes: Option<(f64, f64)>,
     notes: &mut Notes,
 ) {
     let ts = spec.sample_time.value;
     let n = nf.order;
-    let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
-    let est_g = nf.theta_g.nominal;
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
     let points = parameter_points(model);
     let coefficients: Vec<(Vec<f64>, f64)> = points
@@ -569,16 +568,28 @@ pub(super) fn sampled_loop_check(
             .iter()
             .enumerate()
             .map(|(i, (f, g))| {
-                let r = sampled_loop_radius(surface, slope, ts, f, *g, &est_f, est_g, omega);
+                let r = sampled_loop_radius(surface, slope, ts, f, *g, est_f, est_g, omega);
                 (i, if r.is_nan() { f64::INFINITY } else { r })
             })
             .fold((0, 0.0), |acc, x| if x.1 > acc.1 { x } else { acc })
     };
     let (at, radius) = worst(surface, slope, ts);
+    // Where the estimates are (the controller's start): nominal unless `adaptation.initial`.
+    let near = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(f64::MIN_POSITIVE);
+    let nominal = near(est_g, nf.theta_g.nominal)
+        && est_f
+            .iter()
+            .zip(&nf.theta_f)
+            .all(|(e, c)| near(*e, c.nominal));
+    let estimates = if nominal {
+        "at nominal"
+    } else {
+        "at their initial values"
+    };
     notes.rationale.push(Choice::new(
         "sampled loop",
         format!("largest spectral radius {radius:.6} over {} points", points.len()),
-        "inside the layer, estimates at nominal, u held over Ts, at the nominal parameters and every corner of the box: below 1 is stable",
+        format!("inside the layer, estimates {estimates}, u held over Ts, at the nominal parameters and every corner of the box: below 1 is stable"),
     ));
     if radius < 1.0 {
         return;
@@ -619,8 +630,8 @@ pub(super) fn sampled_loop_check(
         spec.sample_time.loc,
         "controller.sample_time",
         format!(
-            "the sampled loop is unstable {place}: inside the boundary layer, with the estimates at \
-             nominal and u held over Ts = {ts} s, it has an eigenvalue of modulus {radius:.4} >= 1, \
+            "the sampled loop is unstable {place}: inside the boundary layer, with the estimates \
+             {estimates} and u held over Ts = {ts} s, it has an eigenvalue of modulus {radius:.4} >= 1, \
              so the design does not hold there (the train's modes reach {omega:.4e} rad/s); {}",
             hints.join("; ")
         ),
@@ -649,21 +660,20 @@ pub(super) fn point_place(model: &Model, point: &BTreeMap<String, f64>, index: u
 }
 
 /// The largest spectral radius of the sampled loop on the exact state ([`sampled_loop_radius`])
-/// over the nominal point and every corner of the box, estimates at nominal; `None` when a
-/// coefficient does not evaluate.
+/// over the nominal point and every corner of the box, the estimates at `est` (the controller's
+/// start); `None` when a coefficient does not evaluate.
 pub(super) fn state_loop_worst(
     model: &Model,
     nf: &NormalForm,
     (surface, slope): (&[f64], f64),
+    (est_f, est_g): (&[f64], f64),
     ts: f64,
     omega: f64,
 ) -> Option<f64> {
-    let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
-    let est_g = nf.theta_g.nominal;
     let mut worst = 0.0f64;
     for p in parameter_points(model) {
         let (f, g) = coefficients_at(nf, &p)?;
-        let r = sampled_loop_radius(surface, slope, ts, &f, g, &est_f, est_g, omega);
+        let r = sampled_loop_radius(surface, slope, ts, &f, g, est_f, est_g, omega);
         worst = worst.max(if r.is_nan() { f64::INFINITY } else { r });
     }
     Some(worst)
