@@ -957,3 +957,56 @@ fn the_state_loop_is_checked_at_the_estimates_it_starts_from_too() {
         "measured {measured} 1/s, predicted {predicted} 1/s (radius {r})"
     );
 }
+
+#[test]
+fn the_observer_loop_radius_is_the_growth_rate_of_the_reference_controllers_loop() {
+    // The nominal observer's loop matrix, against the reference controller run on the sampled
+    // normal form, at every point of the stage's box (measured: -40.41 1/s at nominal against
+    // -40.41 predicted; 962 .. 1388 1/s at the corners against 1005 .. 1358). In simulation the
+    // observer loses the stage's sine at J_s = 0.07 (0.74 rad).
+    use gearforge_core::control::{coefficients_at, mode_frequencies, observer_loop_radius};
+    let m = load_str(&stage("  estimator: { kind: observer }"), "stage.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let nf = &d.normal_form;
+    let des = design(&m, nf, None).unwrap();
+    let Some(gearforge_core::control::EstimatorDesign::Observer(o)) = &des.estimator else {
+        panic!("the observer expected");
+    };
+    let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
+    let omega = mode_frequencies(&m, nf).unwrap().1.max(49.0);
+    let zero = vec![0.0; est_f.len()];
+    for p in gearforge_core::control::parameter_points(&m) {
+        let (f, g) = coefficients_at(nf, &p).expect("coefficients");
+        let r = observer_loop_radius(
+            o,
+            (&des.surface, des.beta / des.width),
+            des.sample_time,
+            &f,
+            g,
+            (&est_f, nf.theta_g.nominal),
+            (&zero, 0.0),
+            omega,
+        );
+        let predicted = r.ln() / des.sample_time;
+        // Decaying: a second's run; growing (about 1000 1/s at the corners): e^5 of it.
+        let t1 = if predicted < 0.0 {
+            1.0
+        } else {
+            5.0 / predicted
+        };
+        let measured = linear_loop_rate(nf, &des, &p, (1e-12, t1));
+        assert!(
+            (measured - predicted).abs() < 0.05 * predicted.abs() + 0.5,
+            "{p:?}: measured {measured} 1/s, predicted {predicted} 1/s (radius {r})"
+        );
+    }
+    // Unstable at the corners, so the design warns (the observer is the comparison method).
+    let warned: Vec<String> = des.warnings.iter().map(ToString::to_string).collect();
+    assert!(
+        warned
+            .iter()
+            .any(|w| w
+                .contains("the sampled loop with the nominal observer is unstable at the corner")),
+        "{warned:?}"
+    );
+}

@@ -60,8 +60,8 @@ use physical::sig;
 pub use physical::{
     CONVERGENCE_TIME_CONSTANTS, Choice, LAYER_SAMPLES, MIN_POLE_SAMPLE_PRODUCT,
     OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS, SWITCHING_MARGIN, coefficients_at,
-    disturbance_bound, estimated_loop_radius, kinematic_gain, mode_frequencies, parameter_points,
-    regressor_amplitude, sampled_loop_radius,
+    disturbance_bound, estimated_loop_radius, kinematic_gain, mode_frequencies,
+    observer_loop_radius, parameter_points, regressor_amplitude, sampled_loop_radius,
 };
 use rules::Notes;
 pub(crate) use rules::hurwitz_problem;
@@ -261,7 +261,7 @@ pub fn design(
     let sw = &spec.switching;
     let Notes {
         mut errors,
-        warnings,
+        mut warnings,
         mut rationale,
     } = notes;
     if !(ts > 0.0 && ts.is_finite()) {
@@ -842,6 +842,53 @@ pub fn design(
                         .unwrap_or(ESTIMATOR_BANDWIDTHS * bandwidth);
                     design_observer(nf, bw, ts, q)
                         .map(|o| {
+                            // The loop with the observer over the box: a warning (the observer is
+                            // the comparison method, simulated to show where it fails).
+                            if errors.is_empty() && sw.function.needs_width() {
+                                let mut c = vec![0.0; n];
+                                let mut c_u = 0.0;
+                                for ((e, row), ir) in
+                                    estimates.iter().zip(&regressor).zip(&input_regressor)
+                                {
+                                    for (ci, r) in c.iter_mut().zip(row) {
+                                        *ci += (e.initial - e.nominal) * r;
+                                    }
+                                    c_u += (e.initial - e.nominal) * ir;
+                                }
+                                let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+                                let layer = (&surface[..], beta / width);
+                                let points = parameter_points(model);
+                                let worst = points
+                                    .iter()
+                                    .enumerate()
+                                    .filter_map(|(i, p)| {
+                                        let (f, g) = coefficients_at(nf, p)?;
+                                        let r = observer_loop_radius(
+                                            &o, layer, ts, &f, g, start, (&c, c_u), omega,
+                                        );
+                                        Some((i, if r.is_nan() { f64::INFINITY } else { r }))
+                                    })
+                                    .fold((0, 0.0), |a, x| if x.1 > a.1 { x } else { a });
+                                if worst.1 >= 1.0 {
+                                    let place =
+                                        rules::point_place(model, &points[worst.0], worst.0);
+                                    warnings.push(err(
+                                        model,
+                                        sensor.body.loc,
+                                        "controller.estimator",
+                                        format!(
+                                            "the sampled loop with the nominal observer is unstable \
+                                             {place}: inside the boundary layer, with the estimates \
+                                             {estimates_at}, it has an eigenvalue of modulus {:.6} >= 1 \
+                                             (growth rate {} 1/s); the observer's error equation \
+                                             holds only on the nominal train (the K-filters, the \
+                                             default, are checked over the box)",
+                                            worst.1,
+                                            round3(worst.1.ln() / ts)
+                                        ),
+                                    ));
+                                }
+                            }
                             rationale.push(Choice::new(
                                 "estimator",
                                 format!(
