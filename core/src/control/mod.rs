@@ -43,6 +43,7 @@
 //! the estimates untouched. Terms whose design constant is exactly 0 are skipped, as the
 //! generated code omits them.
 
+mod estimated_loop;
 mod estimator;
 pub mod kfilter;
 mod physical;
@@ -54,14 +55,14 @@ pub mod zero_filter;
 
 pub use estimator::{EstimatorDesign, Observer, design_observer, error_radius};
 
-use kfilter::KFilter;
+pub use estimated_loop::{estimated_loop_radius, observer_loop_radius};
 pub(crate) use physical::round3;
 use physical::sig;
 pub use physical::{
     CONVERGENCE_TIME_CONSTANTS, Choice, LAYER_SAMPLES, MIN_POLE_SAMPLE_PRODUCT,
     OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS, SWITCHING_MARGIN, coefficients_at,
-    disturbance_bound, estimated_loop_radius, kinematic_gain, mode_frequencies,
-    observer_loop_radius, parameter_points, regressor_amplitude, sampled_loop_radius,
+    disturbance_bound, kinematic_gain, mode_frequencies, parameter_points, regressor_amplitude,
+    sampled_loop_radius,
 };
 use rules::Notes;
 pub(crate) use rules::hurwitz_problem;
@@ -607,12 +608,6 @@ pub fn design(
         start_g += e.initial * ir;
     }
     let start = (&start_f[..], start_g);
-    let moved_start = estimates.iter().any(|e| e.initial != e.nominal);
-    let estimates_at = if moved_start {
-        "at their initial values"
-    } else {
-        "at nominal"
-    };
     if errors.is_empty() && sw.function.needs_width() {
         let mut sampled = Notes {
             errors: Vec::new(),
@@ -651,189 +646,27 @@ pub fn design(
         Some(sensor) => {
             let q = sensor.resolution();
             let from = &sensor.body.value;
+            let loop_cx = estimated_loop::LoopContext {
+                model,
+                nf,
+                spec,
+                layer: (errors.is_empty() && sw.function.needs_width())
+                    .then_some((&surface[..], beta / width)),
+                bandwidth,
+                modes,
+                ts,
+                estimates: &estimates,
+                regressor: &regressor,
+                input_regressor: &input_regressor,
+                start,
+            };
             let designed = match spec.estimator.kind {
                 EstimatorKind::KFilter => {
-                    let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
-                    let given = spec.estimator.disturbance_bandwidth.as_ref();
-                    let filter = |pole: Option<f64>| {
-                        kfilter::design(&f, nf.theta_g.nominal, delta, q, bandwidth, pole, ts)
-                    };
-                    // The loop with the filters in it, inside the layer over the box (only
-                    // where the law has a layer and the rest of the design holds).
-                    let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
-                    let layer = (errors.is_empty() && sw.function.needs_width())
-                        .then_some((&surface[..], beta / width));
-                    let worst = |k: &KFilter| {
-                        layer.and_then(|l| {
-                            rules::estimated_loop_worst(model, nf, k, l, start, ts, omega)
-                        })
-                    };
-                    let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
-                    // The disturbance poles tried, as multiples of the bandwidth: the default
-                    // first, faster ones where it leaves the loop unstable somewhere.
-                    let tried = |skip: Option<f64>| -> Vec<(f64, KFilter)> {
-                        kfilter::DISTURBANCE_POLE_CANDIDATES
-                            .iter()
-                            .map(|m| m * bandwidth)
-                            .filter(|p| skip.is_none_or(|s| (p - s).abs() > 1e-9 * s))
-                            .filter_map(|p| filter(Some(p)).ok().map(|k| (p, k)))
-                            .filter(|(_, k)| stable(k))
-                            .collect()
-                    };
-                    // With a bandwidth surface: the other bandwidths (the sampled loop's hint
-                    // list) at which the loop on the exact state is stable and some candidate
-                    // pole keeps the loop with the filters stable too.
-                    let other_bandwidths = || -> Vec<String> {
-                        let Some((_, slope)) = layer else {
-                            return Vec::new();
-                        };
-                        if !matches!(spec.surface.value, Surface::Bandwidth(_)) || n < 2 {
-                            return Vec::new();
-                        }
-                        rules::BANDWIDTH_HINTS
-                            .iter()
-                            .map(|k| round3(bandwidth * k))
-                            .filter(|b| *b != bandwidth && b * ts <= MAX_POLE_SAMPLE_PRODUCT)
-                            .filter(|b| {
-                                let surface = coefficients_from_poles(&vec![-b; n - 1]);
-                                let omega = modes.map_or(*b, |(_, hi)| hi.max(*b));
-                                let on_state = (&surface[..], slope);
-                                rules::state_loop_worst(model, nf, on_state, start, ts, omega)
-                                    .is_some_and(|r| r < 1.0)
-                                    && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
-                                        let g = nf.theta_g.nominal;
-                                        kfilter::design(&f, g, delta, q, *b, Some(m * b), ts)
-                                            .ok()
-                                            .and_then(|k| {
-                                                let l = (&surface[..], slope);
-                                                rules::estimated_loop_worst(
-                                                    model, nf, &k, l, start, ts, omega,
-                                                )
-                                            })
-                                            .is_some_and(|(_, r)| r < 1.0)
-                                    })
-                            })
-                            .map(|b| b.to_string())
-                            .collect()
-                    };
-                    let passing = |skip: Option<f64>| -> String {
-                        let p: Vec<String> = tried(skip)
-                            .iter()
-                            .map(|(p, _)| round3(*p).to_string())
-                            .collect();
-                        if p.is_empty() {
-                            let others = other_bandwidths();
-                            format!(
-                                "no disturbance pole of {} x the bandwidth passes; {}",
-                                kfilter::DISTURBANCE_POLE_CANDIDATES
-                                    .iter()
-                                    .map(|m| m.to_string())
-                                    .collect::<Vec<_>>()
-                                    .join(", "),
-                                if moved_start {
-                                    "the estimates start away from nominal: start them nearer \
-                                     their nominal values (controller.adaptation.initial)"
-                                        .to_owned()
-                                } else if others.is_empty() {
-                                    "shorten the sample time or narrow the ranges".to_owned()
-                                } else {
-                                    format!(
-                                        "bandwidths at which both loops pass: {} rad/s",
-                                        others.join(", ")
-                                    )
-                                }
-                            )
-                        } else {
-                            format!("disturbance poles that pass: {} rad/s", p.join(", "))
-                        }
-                    };
-                    let unstable = |k: &KFilter, pole: f64| {
-                        let (place, r) = worst(k).unwrap_or_default();
-                        format!(
-                            "with the K-filters' disturbance pole at {} rad/s the sampled loop is \
-                             unstable {place}: inside the boundary layer, with the estimates \
-                             {estimates_at} and the filters estimating the state from y, it has \
-                             an eigenvalue of modulus {r:.6} >= 1 (growth rate {} 1/s)",
-                            round3(pole),
-                            round3(r.ln() / ts)
-                        )
-                    };
-                    let chosen = match (filter(given.map(|b| b.value)), given) {
-                        (Ok(k), _) if stable(&k) => Ok((k, None)),
-                        (Ok(k), Some(b)) => {
-                            errors.push(err(
-                                model,
-                                b.loc,
-                                "controller.estimator.disturbance_bandwidth",
-                                format!("{}; {}", unstable(&k, b.value), passing(Some(b.value))),
-                            ));
-                            Err(None)
-                        }
-                        (Ok(k), None) => {
-                            let default = kfilter::DISTURBANCE_POLE_BANDWIDTHS * bandwidth;
-                            match tried(Some(default)).into_iter().next() {
-                                Some((p, faster)) => {
-                                    let (place, r) = worst(&k).unwrap_or_default();
-                                    Ok((faster, Some((p, place, r))))
-                                }
-                                None => {
-                                    errors.push(err(
-                                        model,
-                                        sensor.body.loc,
-                                        "sensors",
-                                        format!("{}; {}", unstable(&k, default), passing(None)),
-                                    ));
-                                    Err(None)
-                                }
-                            }
-                        }
-                        (Err(e), _) => Err(Some(e)),
-                    };
-                    match chosen {
-                        Err(e) => Err(e),
-                        Ok((k, moved)) => {
-                            let poles: Vec<String> = k
-                                .poles
-                                .iter()
-                                .map(|&(re, im)| rules::show_root(re, im))
-                                .collect();
-                            rationale.push(Choice::new(
-                                "estimator",
-                                format!("kfilter, poles {}", poles.join(", ")),
-                                format!(
-                                    "from `{from}` alone: the steady-state Kalman poles of the nominal \
-                                     train (input torque of intensity delta_d against the sensor's \
-                                     step^2 / 12) and, for the absorbed disturbance, {}",
-                                    match (given, moved) {
-                                        (Some(_), _) => "the pole given (controller.estimator.disturbance_bandwidth)".to_owned(),
-                                        (None, Some((p, place, r))) => format!(
-                                            "{} rad/s, {} x the bandwidth: at the default {} x the sampled loop with the filters is unstable {place} (modulus {r:.6}), and this is the first of {} x that keeps it stable at every point of the box (controller.estimator.disturbance_bandwidth)",
-                                            round3(p),
-                                            p / bandwidth,
-                                            kfilter::DISTURBANCE_POLE_BANDWIDTHS,
-                                            kfilter::DISTURBANCE_POLE_CANDIDATES
-                                                .iter()
-                                                .map(|m| m.to_string())
-                                                .collect::<Vec<_>>()
-                                                .join(", "),
-                                        ),
-                                        (None, None) => format!(
-                                            "{} x the bandwidth (controller.estimator.disturbance_bandwidth)",
-                                            kfilter::DISTURBANCE_POLE_BANDWIDTHS
-                                        ),
-                                    }
-                                ),
-                            ));
-                            if let Some((_, r)) = worst(&k) {
-                                rationale.push(Choice::new(
-                                    "estimated loop",
-                                    format!("largest spectral radius {r:.6}"),
-                                    format!("the sampled loop with the K-filters in it (inside the layer, estimates {estimates_at}, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable"),
-                                ));
-                            }
-                            Ok(EstimatorDesign::KFilter(k))
-                        }
-                    }
+                    let mut loop_notes = Notes::default();
+                    let k = estimated_loop::kfilter(&loop_cx, sensor, (delta, q), &mut loop_notes);
+                    errors.append(&mut loop_notes.errors);
+                    rationale.append(&mut loop_notes.rationale);
+                    k.map(EstimatorDesign::KFilter)
                 }
                 EstimatorKind::Observer => {
                     let bw = spec
@@ -842,53 +675,9 @@ pub fn design(
                         .unwrap_or(ESTIMATOR_BANDWIDTHS * bandwidth);
                     design_observer(nf, bw, ts, q)
                         .map(|o| {
-                            // The loop with the observer over the box: a warning (the observer is
-                            // the comparison method, simulated to show where it fails).
-                            if errors.is_empty() && sw.function.needs_width() {
-                                let mut c = vec![0.0; n];
-                                let mut c_u = 0.0;
-                                for ((e, row), ir) in
-                                    estimates.iter().zip(&regressor).zip(&input_regressor)
-                                {
-                                    for (ci, r) in c.iter_mut().zip(row) {
-                                        *ci += (e.initial - e.nominal) * r;
-                                    }
-                                    c_u += (e.initial - e.nominal) * ir;
-                                }
-                                let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
-                                let layer = (&surface[..], beta / width);
-                                let points = parameter_points(model);
-                                let worst = points
-                                    .iter()
-                                    .enumerate()
-                                    .filter_map(|(i, p)| {
-                                        let (f, g) = coefficients_at(nf, p)?;
-                                        let r = observer_loop_radius(
-                                            &o, layer, ts, &f, g, start, (&c, c_u), omega,
-                                        );
-                                        Some((i, if r.is_nan() { f64::INFINITY } else { r }))
-                                    })
-                                    .fold((0, 0.0), |a, x| if x.1 > a.1 { x } else { a });
-                                if worst.1 >= 1.0 {
-                                    let place =
-                                        rules::point_place(model, &points[worst.0], worst.0);
-                                    warnings.push(err(
-                                        model,
-                                        sensor.body.loc,
-                                        "controller.estimator",
-                                        format!(
-                                            "the sampled loop with the nominal observer is unstable \
-                                             {place}: inside the boundary layer, with the estimates \
-                                             {estimates_at}, it has an eigenvalue of modulus {:.6} >= 1 \
-                                             (growth rate {} 1/s); the observer's error equation \
-                                             holds only on the nominal train (the K-filters, the \
-                                             default, are checked over the box)",
-                                            worst.1,
-                                            round3(worst.1.ln() / ts)
-                                        ),
-                                    ));
-                                }
-                            }
+                            let mut loop_notes = Notes::default();
+                            estimated_loop::observer_check(&loop_cx, &o, sensor, &mut loop_notes);
+                            warnings.append(&mut loop_notes.warnings);
                             rationale.push(Choice::new(
                                 "estimator",
                                 format!(

@@ -298,7 +298,7 @@ pub fn sampled_loop_radius(
 
 /// The law inside the layer for w = 0 as u = K x (unscaled): with a = (a1 .. a(n-1), 1) over
 /// x1..xn, K_j = -(a_(j-1) + slope a_j + est_f_j) / est_g.
-fn layer_gain(surface: &[f64], slope: f64, est_f: &[f64], est_g: f64) -> Vec<f64> {
+pub(super) fn layer_gain(surface: &[f64], slope: f64, est_f: &[f64], est_g: f64) -> Vec<f64> {
     let mut a = surface.to_vec();
     a.push(1.0);
     (0..a.len())
@@ -309,123 +309,10 @@ fn layer_gain(surface: &[f64], slope: f64, est_f: &[f64], est_g: f64) -> Vec<f64
         .collect()
 }
 
-/// The spectral radius of the sampled loop with the K-filters in it: the law of
-/// [`sampled_loop_radius`] evaluated at the filters' estimate (x-hat, and the disturbance
-/// estimate it compensates), the filters fed with y = x1 and the applied u, the estimates at
-/// (`est_f`, `est_g`) and the train at (`f`, `g`). The loop is linear there and its
-/// state is the train's (scaled by omega^(k-1)), the two filters' and the last reading and u;
-/// its matrix is formed column by column from the filters' own update, so it is the loop the
-/// reference controller runs. Below 1 the sampled loop is stable at that point.
-#[allow(clippy::too_many_arguments)]
-pub fn estimated_loop_radius(
-    kf: &super::kfilter::KFilter,
-    surface: &[f64],
-    slope: f64,
-    ts: f64,
-    f: &[f64],
-    g: f64,
-    est_f: &[f64],
-    est_g: f64,
-    omega: f64,
-) -> f64 {
-    let n = f.len();
-    let na = kf.order();
-    let k_gain = layer_gain(surface, slope, est_f, est_g);
-    let e = (scaled_companion(f, g, omega) * ts).exp();
-    let dim = n + 2 * na + 2;
-    let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);
-    let mut xhat = vec![0.0; n];
-    for col in 0..dim {
-        let z: Vec<f64> = (0..dim).map(|i| if i == col { 1.0 } else { 0.0 }).collect();
-        let mut st = super::kfilter::FilterState::new(na);
-        st.eta.copy_from_slice(&z[n..n + na]);
-        st.lambda.copy_from_slice(&z[n + na..n + 2 * na]);
-        st.y_prev = z[n + 2 * na];
-        st.u_prev = z[n + 2 * na + 1];
-        st.started = true;
-        kf.advance(&mut st, z[0]);
-        kf.estimate(&mut st, est_f, est_g);
-        let d_hat = kf.chain(&mut st, &mut xhat);
-        let u = k_gain.iter().zip(&xhat).map(|(k, x)| k * x).sum::<f64>() - d_hat / est_g;
-        kf.applied(&mut st, u);
-        for i in 0..n {
-            let mut v = e[(i, n)] * u;
-            for (j, zj) in z.iter().enumerate().take(n) {
-                v += e[(i, j)] * zj;
-            }
-            closed[(i, col)] = v;
-        }
-        for i in 0..na {
-            closed[(n + i, col)] = st.eta[i];
-            closed[(n + na + i, col)] = st.lambda[i];
-        }
-        closed[(n + 2 * na, col)] = st.y_prev;
-        closed[(n + 2 * na + 1, col)] = st.u_prev;
-    }
-    match super::eigenvalues(closed.clone()) {
-        Some(ev) => ev.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max),
-        None => gelfand_radius(closed),
-    }
-}
-
-/// The spectral radius of the sampled loop with the nominal observer in it: the law of
-/// [`sampled_loop_radius`] at the corrected estimate x-bar = x-hat + L (y - x-hat_1), the
-/// prediction x-hat' = Phi x-bar + Gamma u + T_s e_n (c . x-bar + c_u u) with `correction`
-/// = (c, c_u) the adapted estimates' first-order correction at the controller's start (zero at
-/// nominal), the estimates at (`est_f`, `est_g`) and the train at (`f`, `g`). Its state is the
-/// train's and the prediction's, both scaled by omega^(k-1); its matrix is formed column by
-/// column from the reference controller's own update. Below 1 the loop is stable there.
-#[allow(clippy::too_many_arguments)]
-pub fn observer_loop_radius(
-    o: &super::Observer,
-    (surface, slope): (&[f64], f64),
-    ts: f64,
-    f: &[f64],
-    g: f64,
-    (est_f, est_g): (&[f64], f64),
-    correction: (&[f64], f64),
-    omega: f64,
-) -> f64 {
-    let n = f.len();
-    let scale = |k: usize| omega.powi(k as i32);
-    let k_gain = layer_gain(surface, slope, est_f, est_g);
-    let e = (scaled_companion(f, g, omega) * ts).exp();
-    let dim = 2 * n;
-    let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);
-    for col in 0..dim {
-        let z: Vec<f64> = (0..dim).map(|i| if i == col { 1.0 } else { 0.0 }).collect();
-        let y = z[0];
-        let xh: Vec<f64> = (0..n).map(|i| z[n + i] * scale(i)).collect();
-        let innovation = y - xh[0];
-        let xbar: Vec<f64> = (0..n).map(|i| xh[i] + o.gain[i] * innovation).collect();
-        let u: f64 = k_gain.iter().zip(&xbar).map(|(k, x)| k * x).sum();
-        for i in 0..n {
-            let mut v = e[(i, n)] * u;
-            for (j, zj) in z.iter().enumerate().take(n) {
-                v += e[(i, j)] * zj;
-            }
-            closed[(i, col)] = v;
-            let mut p = o.gamma[i] * u;
-            for (phi, xj) in o.phi[i].iter().zip(&xbar) {
-                p += phi * xj;
-            }
-            if i == n - 1 {
-                let c: f64 = correction.0.iter().zip(&xbar).map(|(c, x)| c * x).sum();
-                p += ts * (c + correction.1 * u);
-            }
-            closed[(n + i, col)] = p / scale(i);
-        }
-    }
-    match super::eigenvalues(closed.clone()) {
-        Some(ev) => ev.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max),
-        None => gelfand_radius(closed),
-    }
-}
-
 /// The spectral radius as the limit of ||A^k||^(1/k) (Gelfand), by repeated squaring with
 /// rescaling: the fallback where the Schur iteration does not converge. Not finite when `a` is
 /// not (the loop is then refused as unstable).
-fn gelfand_radius(mut a: nalgebra::DMatrix<f64>) -> f64 {
+pub(super) fn gelfand_radius(mut a: nalgebra::DMatrix<f64>) -> f64 {
     // radius(A) = exp(log_scale) * radius(A / exp(log_scale)); after j squarings the estimate
     // is ||A^(2^j)||^(2^-j).
     let mut log_scale = 0.0f64;

@@ -15,6 +15,7 @@ use crate::reduce::NormalForm;
 use std::collections::BTreeMap;
 
 /// What the design's parts report: located errors and warnings, and the rationale.
+#[derive(Default)]
 pub(super) struct Notes {
     pub(super) errors: Vec<ModelError>,
     pub(super) warnings: Vec<ModelError>,

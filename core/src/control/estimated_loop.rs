@@ -1,0 +1,435 @@
+//! The sampled loop with the state estimator in it (docs/method.md, section 3.6): the linear
+//! check of 3.5 closes the loop on the exact state; with sensors the law runs on the
+//! estimator's x-hat, exact only at the true coefficients while the estimator runs at the
+//! estimates. Inside the layer the loop of train, estimator and law is linear; its matrix is
+//! formed column by column from the estimator's own update, at the nominal parameters and every
+//! corner of the box, the estimates where the controller starts them.
+//!
+//! - K-filters: the default disturbance pole moves to the first faster candidate that keeps the
+//!   loop stable everywhere; a given one that does not is refused, with the poles (or the
+//!   bandwidths) that pass.
+//! - The nominal observer: a warning where its loop is unstable (it is the comparison method).
+
+use super::kfilter::{self, KFilter};
+use super::physical::{gelfand_radius, layer_gain, round3, scaled_companion};
+use super::rules::{self, Notes};
+use super::{
+    Choice, Estimate, MAX_POLE_SAMPLE_PRODUCT, Observer, coefficients_at, coefficients_from_poles,
+    err, parameter_points,
+};
+use crate::model::{ControllerSpec, Model, Sensor, Surface};
+use crate::reduce::NormalForm;
+
+/// What the loop checks need of the design so far.
+pub(super) struct LoopContext<'a> {
+    pub(super) model: &'a Model,
+    pub(super) nf: &'a NormalForm,
+    pub(super) spec: &'a ControllerSpec,
+    /// The surface and the layer's slope beta / phi; `None` without a layer (sign switching) or
+    /// where the design already failed: nothing is then checked.
+    pub(super) layer: Option<(&'a [f64], f64)>,
+    /// The tracking bandwidth (rad/s).
+    pub(super) bandwidth: f64,
+    /// The train's elastic modes over the box (lowest, highest; rad/s).
+    pub(super) modes: Option<(f64, f64)>,
+    /// The sample time (s).
+    pub(super) ts: f64,
+    /// The estimates and their regressors: where the controller starts.
+    pub(super) estimates: &'a [Estimate],
+    pub(super) regressor: &'a [Vec<f64>],
+    pub(super) input_regressor: &'a [f64],
+    /// theta_f, theta_g at those estimates.
+    pub(super) start: (&'a [f64], f64),
+}
+
+impl LoopContext<'_> {
+    /// Whether `adaptation.initial` moves an estimate away from nominal.
+    fn moved_start(&self) -> bool {
+        self.estimates.iter().any(|e| e.initial != e.nominal)
+    }
+
+    /// Where the estimates are, for messages.
+    fn estimates_at(&self) -> &'static str {
+        if self.moved_start() {
+            "at their initial values"
+        } else {
+            "at nominal"
+        }
+    }
+}
+
+/// Designs the K-filters from `sensor` (its step `q`, rad) with the disturbance bound `delta`
+/// (normal-form units), the loop with them checked over the box. `Err(None)` when refused with
+/// an error already in `notes`, `Err(Some(reason))` when the filter itself cannot be designed.
+pub(super) fn kfilter(
+    cx: &LoopContext,
+    sensor: &Sensor,
+    (delta, q): (f64, f64),
+    notes: &mut Notes,
+) -> Result<KFilter, Option<String>> {
+    let LoopContext {
+        model,
+        nf,
+        spec,
+        layer,
+        bandwidth,
+        modes,
+        ts,
+        start,
+        ..
+    } = *cx;
+    let n = nf.order;
+    let from = &sensor.body.value;
+    let moved_start = cx.moved_start();
+    let estimates_at = cx.estimates_at();
+    let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
+    let given = spec.estimator.disturbance_bandwidth.as_ref();
+    let filter =
+        |pole: Option<f64>| kfilter::design(&f, nf.theta_g.nominal, delta, q, bandwidth, pole, ts);
+    // The loop with the filters in it, inside the layer over the box (only
+    // where the law has a layer and the rest of the design holds).
+    let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+    let worst = |k: &KFilter| {
+        layer.and_then(|l| rules::estimated_loop_worst(model, nf, k, l, start, ts, omega))
+    };
+    let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
+    // The disturbance poles tried, as multiples of the bandwidth: the default
+    // first, faster ones where it leaves the loop unstable somewhere.
+    let tried = |skip: Option<f64>| -> Vec<(f64, KFilter)> {
+        kfilter::DISTURBANCE_POLE_CANDIDATES
+            .iter()
+            .map(|m| m * bandwidth)
+            .filter(|p| skip.is_none_or(|s| (p - s).abs() > 1e-9 * s))
+            .filter_map(|p| filter(Some(p)).ok().map(|k| (p, k)))
+            .filter(|(_, k)| stable(k))
+            .collect()
+    };
+    // With a bandwidth surface: the other bandwidths (the sampled loop's hint
+    // list) at which the loop on the exact state is stable and some candidate
+    // pole keeps the loop with the filters stable too.
+    let other_bandwidths = || -> Vec<String> {
+        let Some((_, slope)) = layer else {
+            return Vec::new();
+        };
+        if !matches!(spec.surface.value, Surface::Bandwidth(_)) || n < 2 {
+            return Vec::new();
+        }
+        rules::BANDWIDTH_HINTS
+            .iter()
+            .map(|k| round3(bandwidth * k))
+            .filter(|b| *b != bandwidth && b * ts <= MAX_POLE_SAMPLE_PRODUCT)
+            .filter(|b| {
+                let surface = coefficients_from_poles(&vec![-b; n - 1]);
+                let omega = modes.map_or(*b, |(_, hi)| hi.max(*b));
+                let on_state = (&surface[..], slope);
+                rules::state_loop_worst(model, nf, on_state, start, ts, omega)
+                    .is_some_and(|r| r < 1.0)
+                    && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
+                        let g = nf.theta_g.nominal;
+                        kfilter::design(&f, g, delta, q, *b, Some(m * b), ts)
+                            .ok()
+                            .and_then(|k| {
+                                let l = (&surface[..], slope);
+                                rules::estimated_loop_worst(model, nf, &k, l, start, ts, omega)
+                            })
+                            .is_some_and(|(_, r)| r < 1.0)
+                    })
+            })
+            .map(|b| b.to_string())
+            .collect()
+    };
+    let passing = |skip: Option<f64>| -> String {
+        let p: Vec<String> = tried(skip)
+            .iter()
+            .map(|(p, _)| round3(*p).to_string())
+            .collect();
+        if p.is_empty() {
+            let others = other_bandwidths();
+            format!(
+                "no disturbance pole of {} x the bandwidth passes; {}",
+                kfilter::DISTURBANCE_POLE_CANDIDATES
+                    .iter()
+                    .map(|m| m.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                if moved_start {
+                    "the estimates start away from nominal: start them nearer \
+                     their nominal values (controller.adaptation.initial)"
+                        .to_owned()
+                } else if others.is_empty() {
+                    "shorten the sample time or narrow the ranges".to_owned()
+                } else {
+                    format!(
+                        "bandwidths at which both loops pass: {} rad/s",
+                        others.join(", ")
+                    )
+                }
+            )
+        } else {
+            format!("disturbance poles that pass: {} rad/s", p.join(", "))
+        }
+    };
+    let unstable = |k: &KFilter, pole: f64| {
+        let (place, r) = worst(k).unwrap_or_default();
+        format!(
+            "with the K-filters' disturbance pole at {} rad/s the sampled loop is \
+             unstable {place}: inside the boundary layer, with the estimates \
+             {estimates_at} and the filters estimating the state from y, it has \
+             an eigenvalue of modulus {r:.6} >= 1 (growth rate {} 1/s)",
+            round3(pole),
+            round3(r.ln() / ts)
+        )
+    };
+    let chosen = match (filter(given.map(|b| b.value)), given) {
+        (Ok(k), _) if stable(&k) => Ok((k, None)),
+        (Ok(k), Some(b)) => {
+            notes.errors.push(err(
+                model,
+                b.loc,
+                "controller.estimator.disturbance_bandwidth",
+                format!("{}; {}", unstable(&k, b.value), passing(Some(b.value))),
+            ));
+            Err(None)
+        }
+        (Ok(k), None) => {
+            let default = kfilter::DISTURBANCE_POLE_BANDWIDTHS * bandwidth;
+            match tried(Some(default)).into_iter().next() {
+                Some((p, faster)) => {
+                    let (place, r) = worst(&k).unwrap_or_default();
+                    Ok((faster, Some((p, place, r))))
+                }
+                None => {
+                    notes.errors.push(err(
+                        model,
+                        sensor.body.loc,
+                        "sensors",
+                        format!("{}; {}", unstable(&k, default), passing(None)),
+                    ));
+                    Err(None)
+                }
+            }
+        }
+        (Err(e), _) => Err(Some(e)),
+    };
+    match chosen {
+        Err(e) => Err(e),
+        Ok((k, moved)) => {
+            let poles: Vec<String> = k
+                .poles
+                .iter()
+                .map(|&(re, im)| rules::show_root(re, im))
+                .collect();
+            notes.rationale.push(Choice::new(
+                "estimator",
+                format!("kfilter, poles {}", poles.join(", ")),
+                format!(
+                    "from `{from}` alone: the steady-state Kalman poles of the nominal \
+                     train (input torque of intensity delta_d against the sensor's \
+                     step^2 / 12) and, for the absorbed disturbance, {}",
+                    match (given, moved) {
+                        (Some(_), _) => "the pole given (controller.estimator.disturbance_bandwidth)".to_owned(),
+                        (None, Some((p, place, r))) => format!(
+                            "{} rad/s, {} x the bandwidth: at the default {} x the sampled loop with the filters is unstable {place} (modulus {r:.6}), and this is the first of {} x that keeps it stable at every point of the box (controller.estimator.disturbance_bandwidth)",
+                            round3(p),
+                            p / bandwidth,
+                            kfilter::DISTURBANCE_POLE_BANDWIDTHS,
+                            kfilter::DISTURBANCE_POLE_CANDIDATES
+                                .iter()
+                                .map(|m| m.to_string())
+                                .collect::<Vec<_>>()
+                                .join(", "),
+                        ),
+                        (None, None) => format!(
+                            "{} x the bandwidth (controller.estimator.disturbance_bandwidth)",
+                            kfilter::DISTURBANCE_POLE_BANDWIDTHS
+                        ),
+                    }
+                ),
+            ));
+            if let Some((_, r)) = worst(&k) {
+                notes.rationale.push(Choice::new(
+                    "estimated loop",
+                    format!("largest spectral radius {r:.6}"),
+                    format!("the sampled loop with the K-filters in it (inside the layer, estimates {estimates_at}, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable"),
+                ));
+            }
+            Ok(k)
+        }
+    }
+}
+
+/// Warns where the loop with the nominal observer `o` is unstable in the box.
+pub(super) fn observer_check(cx: &LoopContext, o: &Observer, sensor: &Sensor, notes: &mut Notes) {
+    let LoopContext {
+        model,
+        nf,
+        layer,
+        bandwidth,
+        modes,
+        ts,
+        start,
+        estimates,
+        regressor,
+        input_regressor,
+        ..
+    } = *cx;
+    let n = nf.order;
+    let estimates_at = cx.estimates_at();
+    // A warning, not a refusal: the observer is the comparison method, simulated to show
+    // where it fails.
+    let Some(layer) = layer else {
+        return;
+    };
+    {
+        let mut c = vec![0.0; n];
+        let mut c_u = 0.0;
+        for ((e, row), ir) in estimates.iter().zip(regressor).zip(input_regressor) {
+            for (ci, r) in c.iter_mut().zip(row) {
+                *ci += (e.initial - e.nominal) * r;
+            }
+            c_u += (e.initial - e.nominal) * ir;
+        }
+        let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+        let points = parameter_points(model);
+        let worst = points
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| {
+                let (f, g) = coefficients_at(nf, p)?;
+                let r = observer_loop_radius(o, layer, ts, &f, g, start, (&c, c_u), omega);
+                Some((i, if r.is_nan() { f64::INFINITY } else { r }))
+            })
+            .fold((0, 0.0), |a, x| if x.1 > a.1 { x } else { a });
+        if worst.1 >= 1.0 {
+            let place = rules::point_place(model, &points[worst.0], worst.0);
+            notes.warnings.push(err(
+                model,
+                sensor.body.loc,
+                "controller.estimator",
+                format!(
+                    "the sampled loop with the nominal observer is unstable \
+                     {place}: inside the boundary layer, with the estimates \
+                     {estimates_at}, it has an eigenvalue of modulus {:.6} >= 1 \
+                     (growth rate {} 1/s); the observer's error equation \
+                     holds only on the nominal train (the K-filters, the \
+                     default, are checked over the box)",
+                    worst.1,
+                    round3(worst.1.ln() / ts)
+                ),
+            ));
+        }
+    }
+}
+
+/// The spectral radius of the sampled loop with the K-filters in it: the law of
+/// [`sampled_loop_radius`] evaluated at the filters' estimate (x-hat, and the disturbance
+/// estimate it compensates), the filters fed with y = x1 and the applied u, the estimates at
+/// (`est_f`, `est_g`) and the train at (`f`, `g`). The loop is linear there and its
+/// state is the train's (scaled by omega^(k-1)), the two filters' and the last reading and u;
+/// its matrix is formed column by column from the filters' own update, so it is the loop the
+/// reference controller runs. Below 1 the sampled loop is stable at that point.
+#[allow(clippy::too_many_arguments)]
+pub fn estimated_loop_radius(
+    kf: &KFilter,
+    surface: &[f64],
+    slope: f64,
+    ts: f64,
+    f: &[f64],
+    g: f64,
+    est_f: &[f64],
+    est_g: f64,
+    omega: f64,
+) -> f64 {
+    let n = f.len();
+    let na = kf.order();
+    let k_gain = layer_gain(surface, slope, est_f, est_g);
+    let e = (scaled_companion(f, g, omega) * ts).exp();
+    let dim = n + 2 * na + 2;
+    let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);
+    let mut xhat = vec![0.0; n];
+    for col in 0..dim {
+        let z: Vec<f64> = (0..dim).map(|i| if i == col { 1.0 } else { 0.0 }).collect();
+        let mut st = kfilter::FilterState::new(na);
+        st.eta.copy_from_slice(&z[n..n + na]);
+        st.lambda.copy_from_slice(&z[n + na..n + 2 * na]);
+        st.y_prev = z[n + 2 * na];
+        st.u_prev = z[n + 2 * na + 1];
+        st.started = true;
+        kf.advance(&mut st, z[0]);
+        kf.estimate(&mut st, est_f, est_g);
+        let d_hat = kf.chain(&mut st, &mut xhat);
+        let u = k_gain.iter().zip(&xhat).map(|(k, x)| k * x).sum::<f64>() - d_hat / est_g;
+        kf.applied(&mut st, u);
+        for i in 0..n {
+            let mut v = e[(i, n)] * u;
+            for (j, zj) in z.iter().enumerate().take(n) {
+                v += e[(i, j)] * zj;
+            }
+            closed[(i, col)] = v;
+        }
+        for i in 0..na {
+            closed[(n + i, col)] = st.eta[i];
+            closed[(n + na + i, col)] = st.lambda[i];
+        }
+        closed[(n + 2 * na, col)] = st.y_prev;
+        closed[(n + 2 * na + 1, col)] = st.u_prev;
+    }
+    match super::eigenvalues(closed.clone()) {
+        Some(ev) => ev.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max),
+        None => gelfand_radius(closed),
+    }
+}
+
+/// The spectral radius of the sampled loop with the nominal observer in it: the law of
+/// [`sampled_loop_radius`] at the corrected estimate x-bar = x-hat + L (y - x-hat_1), the
+/// prediction x-hat' = Phi x-bar + Gamma u + T_s e_n (c . x-bar + c_u u) with `correction`
+/// = (c, c_u) the adapted estimates' first-order correction at the controller's start (zero at
+/// nominal), the estimates at (`est_f`, `est_g`) and the train at (`f`, `g`). Its state is the
+/// train's and the prediction's, both scaled by omega^(k-1); its matrix is formed column by
+/// column from the reference controller's own update. Below 1 the loop is stable there.
+#[allow(clippy::too_many_arguments)]
+pub fn observer_loop_radius(
+    o: &Observer,
+    (surface, slope): (&[f64], f64),
+    ts: f64,
+    f: &[f64],
+    g: f64,
+    (est_f, est_g): (&[f64], f64),
+    correction: (&[f64], f64),
+    omega: f64,
+) -> f64 {
+    let n = f.len();
+    let scale = |k: usize| omega.powi(k as i32);
+    let k_gain = layer_gain(surface, slope, est_f, est_g);
+    let e = (scaled_companion(f, g, omega) * ts).exp();
+    let dim = 2 * n;
+    let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);
+    for col in 0..dim {
+        let z: Vec<f64> = (0..dim).map(|i| if i == col { 1.0 } else { 0.0 }).collect();
+        let y = z[0];
+        let xh: Vec<f64> = (0..n).map(|i| z[n + i] * scale(i)).collect();
+        let innovation = y - xh[0];
+        let xbar: Vec<f64> = (0..n).map(|i| xh[i] + o.gain[i] * innovation).collect();
+        let u: f64 = k_gain.iter().zip(&xbar).map(|(k, x)| k * x).sum();
+        for i in 0..n {
+            let mut v = e[(i, n)] * u;
+            for (j, zj) in z.iter().enumerate().take(n) {
+                v += e[(i, j)] * zj;
+            }
+            closed[(i, col)] = v;
+            let mut p = o.gamma[i] * u;
+            for (phi, xj) in o.phi[i].iter().zip(&xbar) {
+                p += phi * xj;
+            }
+            if i == n - 1 {
+                let c: f64 = correction.0.iter().zip(&xbar).map(|(c, x)| c * x).sum();
+                p += ts * (c + correction.1 * u);
+            }
+            closed[(n + i, col)] = p / scale(i);
+        }
+    }
+    match super::eigenvalues(closed.clone()) {
+        Some(ev) => ev.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max),
+        None => gelfand_radius(closed),
+    }
+}
