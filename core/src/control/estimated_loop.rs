@@ -89,9 +89,8 @@ pub(super) fn kfilter(
     // The loop with the filters in it, inside the layer over the box (only
     // where the law has a layer and the rest of the design holds).
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
-    let worst = |k: &KFilter| {
-        layer.and_then(|l| rules::estimated_loop_worst(model, nf, k, l, start, ts, omega))
-    };
+    let worst =
+        |k: &KFilter| layer.and_then(|l| estimated_loop_worst(model, nf, k, l, start, ts, omega));
     let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
     // The disturbance poles tried, as multiples of the bandwidth: the default
     // first, faster ones where it leaves the loop unstable somewhere.
@@ -130,7 +129,7 @@ pub(super) fn kfilter(
                             .ok()
                             .and_then(|k| {
                                 let l = (&surface[..], slope);
-                                rules::estimated_loop_worst(model, nf, &k, l, start, ts, omega)
+                                estimated_loop_worst(model, nf, &k, l, start, ts, omega)
                             })
                             .is_some_and(|(_, r)| r < 1.0)
                     })
@@ -256,6 +255,36 @@ pub(super) fn kfilter(
             Ok(k)
         }
     }
+}
+
+/// The sampled loop with the K-filters in it ([`estimated_loop_radius`]), the estimates at
+/// `est` (theta_f, theta_g: the controller's start), at the nominal parameters and every corner
+/// of the box: the worst point (its index among
+/// [`parameter_points`], its place for messages, the spectral radius). `None` when a
+/// coefficient does not evaluate at some point (the other checks say why).
+fn estimated_loop_worst(
+    model: &Model,
+    nf: &NormalForm,
+    kf: &KFilter,
+    (surface, slope): (&[f64], f64),
+    (est_f, est_g): (&[f64], f64),
+    ts: f64,
+    omega: f64,
+) -> Option<(String, f64)> {
+    let points = parameter_points(model);
+    let mut worst = (0, 0.0);
+    for (i, p) in points.iter().enumerate() {
+        let (f, g) = coefficients_at(nf, p)?;
+        let r = estimated_loop_radius(kf, surface, slope, ts, &f, g, est_f, est_g, omega);
+        let r = if r.is_nan() { f64::INFINITY } else { r };
+        if r > worst.1 {
+            worst = (i, r);
+        }
+    }
+    Some((
+        rules::point_place(model, &points[worst.0], worst.0),
+        worst.1,
+    ))
 }
 
 /// Warns where the loop with the nominal observer `o` is unstable in the box.

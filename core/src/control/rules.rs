@@ -3,12 +3,11 @@
 //! elastic modes, the switching term from the disturbance, and the sampled loop over the
 //! parameter box. Each pushes located errors, warnings and the rationale of what it chose.
 
-use super::kfilter::KFilter;
 use super::physical::{round3, sig};
 use super::{
     Choice, LAYER_SAMPLES, MAX_POLE_SAMPLE_PRODUCT, MIN_POLE_SAMPLE_PRODUCT, SWITCHING_MARGIN,
-    coefficients_at, coefficients_from_poles, disturbance_bound, err, estimated_loop_radius,
-    is_hurwitz, parameter_points, roots, sampled_loop_radius,
+    coefficients_at, coefficients_from_poles, disturbance_bound, err, is_hurwitz, parameter_points,
+    roots, sampled_loop_radius,
 };
 use crate::model::{ControllerSpec, Disturbance, Model, ModelError, Surface};
 use crate::reduce::NormalForm;
@@ -678,33 +677,6 @@ pub(super) fn state_loop_worst(
         worst = worst.max(if r.is_nan() { f64::INFINITY } else { r });
     }
     Some(worst)
-}
-
-/// The sampled loop with the K-filters in it ([`estimated_loop_radius`]), the estimates at
-/// `est` (theta_f, theta_g: the controller's start), at the nominal parameters and every corner
-/// of the box: the worst point (its index among
-/// [`parameter_points`], its place for messages, the spectral radius). `None` when a
-/// coefficient does not evaluate at some point (the other checks say why).
-pub(super) fn estimated_loop_worst(
-    model: &Model,
-    nf: &NormalForm,
-    kf: &KFilter,
-    (surface, slope): (&[f64], f64),
-    (est_f, est_g): (&[f64], f64),
-    ts: f64,
-    omega: f64,
-) -> Option<(String, f64)> {
-    let points = parameter_points(model);
-    let mut worst = (0, 0.0);
-    for (i, p) in points.iter().enumerate() {
-        let (f, g) = coefficients_at(nf, p)?;
-        let r = estimated_loop_radius(kf, surface, slope, ts, &f, g, est_f, est_g, omega);
-        let r = if r.is_nan() { f64::INFINITY } else { r };
-        if r > worst.1 {
-            worst = (i, r);
-        }
-    }
-    Some((point_place(model, &points[worst.0], worst.0), worst.1))
 }
 
 /// The key that gave delta_d, for messages.
