@@ -259,8 +259,7 @@ pub(super) fn kfilter(
 
 /// The sampled loop with the K-filters in it ([`estimated_loop_radius`]), the estimates at
 /// `est` (theta_f, theta_g: the controller's start), at the nominal parameters and every corner
-/// of the box: the worst point (its index among
-/// [`parameter_points`], its place for messages, the spectral radius). `None` when a
+/// of the box: the worst point's place (for messages) and its spectral radius. `None` when a
 /// coefficient does not evaluate at some point (the other checks say why).
 fn estimated_loop_worst(
     model: &Model,
@@ -309,44 +308,42 @@ pub(super) fn observer_check(cx: &LoopContext, o: &Observer, sensor: &Sensor, no
     let Some(layer) = layer else {
         return;
     };
-    {
-        let mut c = vec![0.0; n];
-        let mut c_u = 0.0;
-        for ((e, row), ir) in estimates.iter().zip(regressor).zip(input_regressor) {
-            for (ci, r) in c.iter_mut().zip(row) {
-                *ci += (e.initial - e.nominal) * r;
-            }
-            c_u += (e.initial - e.nominal) * ir;
+    let mut c = vec![0.0; n];
+    let mut c_u = 0.0;
+    for ((e, row), ir) in estimates.iter().zip(regressor).zip(input_regressor) {
+        for (ci, r) in c.iter_mut().zip(row) {
+            *ci += (e.initial - e.nominal) * r;
         }
-        let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
-        let points = parameter_points(model);
-        let worst = points
-            .iter()
-            .enumerate()
-            .filter_map(|(i, p)| {
-                let (f, g) = coefficients_at(nf, p)?;
-                let r = observer_loop_radius(o, layer, ts, &f, g, start, (&c, c_u), omega);
-                Some((i, if r.is_nan() { f64::INFINITY } else { r }))
-            })
-            .fold((0, 0.0), |a, x| if x.1 > a.1 { x } else { a });
-        if worst.1 >= 1.0 {
-            let place = rules::point_place(model, &points[worst.0], worst.0);
-            notes.warnings.push(err(
-                model,
-                sensor.body.loc,
-                "controller.estimator",
-                format!(
-                    "the sampled loop with the nominal observer is unstable \
-                     {place}: inside the boundary layer, with the estimates \
-                     {estimates_at}, it has an eigenvalue of modulus {:.6} >= 1 \
-                     (growth rate {} 1/s); the observer's error equation \
-                     holds only on the nominal train (the K-filters, the \
-                     default, are checked over the box)",
-                    worst.1,
-                    round3(worst.1.ln() / ts)
-                ),
-            ));
-        }
+        c_u += (e.initial - e.nominal) * ir;
+    }
+    let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+    let points = parameter_points(model);
+    let worst = points
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| {
+            let (f, g) = coefficients_at(nf, p)?;
+            let r = observer_loop_radius(o, layer, ts, &f, g, start, (&c, c_u), omega);
+            Some((i, if r.is_nan() { f64::INFINITY } else { r }))
+        })
+        .fold((0, 0.0), |a, x| if x.1 > a.1 { x } else { a });
+    if worst.1 >= 1.0 {
+        let place = rules::point_place(model, &points[worst.0], worst.0);
+        notes.warnings.push(err(
+            model,
+            sensor.body.loc,
+            "controller.estimator",
+            format!(
+                "the sampled loop with the nominal observer is unstable \
+                 {place}: inside the boundary layer, with the estimates \
+                 {estimates_at}, it has an eigenvalue of modulus {:.6} >= 1 \
+                 (growth rate {} 1/s); the observer's error equation \
+                 holds only on the nominal train (the K-filters, the \
+                 default, are checked over the box)",
+                worst.1,
+                round3(worst.1.ln() / ts)
+            ),
+        ));
     }
 }
 
