@@ -24,6 +24,42 @@ fn two_wheel_from_encoder(extra_controller: &str, scenarios: &str) -> String {
     format!("{head}scenarios:\n{scenarios}")
 }
 
+/// What the design says of `yaml`: its located errors, or "" when it designs.
+fn design_errors(yaml: &str, file: &str) -> String {
+    load_str(yaml, file)
+        .and_then(|m| {
+            let d = derive(&m)?;
+            design(&m, &d.normal_form, None).map(|_| ())
+        })
+        .map_or_else(|e| e.to_string(), |()| String::new())
+}
+
+/// The design's K-filters.
+fn kfilter_of(des: &gearforge_core::control::Design) -> &kfilter::KFilter {
+    match &des.estimator {
+        Some(gearforge_core::control::EstimatorDesign::KFilter(k)) => k,
+        other => panic!("K-filters expected, not {other:?}"),
+    }
+}
+
+/// theta_f and theta_g at the design's initial estimates (the controller's start).
+fn start_coefficients(des: &gearforge_core::control::Design) -> (Vec<f64>, f64) {
+    let mut f = des.known_f.clone();
+    let mut g = des.known_g;
+    for ((e, row), ir) in des
+        .estimates
+        .iter()
+        .zip(&des.regressor)
+        .zip(&des.input_regressor)
+    {
+        for (fi, r) in f.iter_mut().zip(row) {
+            *fi += e.initial * r;
+        }
+        g += e.initial * ir;
+    }
+    (f, g)
+}
+
 #[path = "common/two_wheel_box.rs"]
 mod two_wheel_box;
 
@@ -493,9 +529,7 @@ fn a_faster_disturbance_pole_stops_friction_hunting_at_standstill() {
     let m = load_str(&carousel(""), "carousel.yaml").unwrap();
     let d = derive(&m).unwrap();
     let des = design(&m, &d.normal_form, None).unwrap();
-    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
-        panic!("K-filters expected");
-    };
+    let kf = kfilter_of(&des);
     assert!(kf.poles.contains(&(-600.0, 0.0)), "{:?}", kf.poles);
     assert!(
         des.explain()
@@ -511,16 +545,10 @@ fn a_faster_disturbance_pole_stops_friction_hunting_at_standstill() {
     }
     // Given, the old default is refused; 700 rad/s, about the slowest Kalman pole (707), is
     // taken as given and tracks at the heaviest corner (measured 5.6e-5 and 8.8e-5).
-    let e = load_str(
+    let e = design_errors(
         &carousel("  estimator: { disturbance_bandwidth: 150 }"),
         "carousel.yaml",
-    )
-    .and_then(|m| {
-        let d = derive(&m)?;
-        design(&m, &d.normal_form, None).map(|_| ())
-    })
-    .unwrap_err()
-    .to_string();
+    );
     assert!(
         e.contains("unstable at the corner J_c = 0.03, k_c = 600")
             && e.contains("disturbance poles that pass: 600"),
@@ -533,9 +561,7 @@ fn a_faster_disturbance_pole_stops_friction_hunting_at_standstill() {
     .unwrap();
     let d = derive(&m).unwrap();
     let des = design(&m, &d.normal_form, None).unwrap();
-    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
-        panic!("K-filters expected");
-    };
+    let kf = kfilter_of(&des);
     assert!(kf.poles.contains(&(-700.0, 0.0)), "{:?}", kf.poles);
     for name in ["index4", "sine4"] {
         let mut s = setup(&m, &d, name).unwrap();
@@ -547,14 +573,7 @@ fn a_faster_disturbance_pole_stops_friction_hunting_at_standstill() {
 
 #[test]
 fn each_estimator_key_is_refused_where_the_method_has_no_use_for_it() {
-    let errors = |estimator: &str| {
-        load_str(&carousel(estimator), "carousel.yaml")
-            .and_then(|m| {
-                let d = derive(&m)?;
-                design(&m, &d.normal_form, None).map(|_| ())
-            })
-            .map_or_else(|e| e.to_string(), |()| String::new())
-    };
+    let errors = |estimator: &str| design_errors(&carousel(estimator), "carousel.yaml");
     let e = errors("  estimator: { bandwidth: 700 }");
     assert!(
         e.contains("carousel.yaml:25:27:") && e.contains("`bandwidth` is the observer's"),
@@ -640,9 +659,7 @@ fn the_disturbance_pole_moves_where_the_default_leaves_the_loop_unstable_in_the_
     let m = load_str(&stage(""), "stage.yaml").unwrap();
     let d = derive(&m).unwrap();
     let des = design(&m, &d.normal_form, None).unwrap();
-    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
-        panic!("K-filters expected");
-    };
+    let kf = kfilter_of(&des);
     // 7 x 49 rad/s, the first candidate after the default that is stable everywhere.
     assert!(kf.poles.contains(&(-343.0, 0.0)), "{:?}", kf.poles);
     let why = des.explain();
@@ -659,16 +676,10 @@ fn the_disturbance_pole_moves_where_the_default_leaves_the_loop_unstable_in_the_
         assert!(verdict.passed(), "{name}: {verdict}");
     }
     // The default pole, given, is refused at its key, with the poles that pass.
-    let e = load_str(
+    let e = design_errors(
         &stage("  estimator: { disturbance_bandwidth: 245 }"),
         "stage.yaml",
-    )
-    .and_then(|m| {
-        let d = derive(&m)?;
-        design(&m, &d.normal_form, None).map(|_| ())
-    })
-    .unwrap_err()
-    .to_string();
+    );
     assert!(
         e.contains("stage.yaml:25:39: controller.estimator.disturbance_bandwidth")
             && e.contains("unstable at the corner J_s = 0.07, k_b = 3000")
@@ -745,9 +756,7 @@ fn the_estimated_loop_radius_is_the_growth_rate_of_the_reference_controllers_loo
     let d = derive(&m).unwrap();
     let nf = &d.normal_form;
     let des = design(&m, nf, None).unwrap();
-    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
-        panic!("K-filters expected");
-    };
+    let kf = kfilter_of(&des);
     let est_f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
     let omega = mode_frequencies(&m, nf).unwrap().1.max(49.0);
     let mut point: std::collections::BTreeMap<String, f64> = m
@@ -798,14 +807,7 @@ fn estimates_started_away_from_nominal_are_checked_where_they_start() {
     // box's ends they stay there, and the loop with the filters evaluated there is unstable.
     // In simulation that start lost the 0.5 rad sine at the nominal train (0.43 rad) and at
     // both corners tried (0.56 and 1.3 rad); kappa2 alone at either end tracks (2e-5 rad).
-    let errors = |adaptation: &str| {
-        load_str(&stage(adaptation), "stage.yaml")
-            .and_then(|m| {
-                let d = derive(&m)?;
-                design(&m, &d.normal_form, None).map(|_| ())
-            })
-            .map_or_else(|e| e.to_string(), |()| String::new())
-    };
+    let errors = |adaptation: &str| design_errors(&stage(adaptation), "stage.yaml");
     let e = errors("  adaptation: { initial: { kappa1: 1.65, kappa2: 1.375, k_b: 1.2 } }");
     assert!(
         e.contains("with the estimates at their initial values")
@@ -823,22 +825,8 @@ fn estimates_started_away_from_nominal_are_checked_where_they_start() {
     for (e, v) in des.estimates.iter_mut().zip([1.65, 1.375, 1.2]) {
         e.initial = v;
     }
-    let mut est_f = des.known_f.clone();
-    let mut est_g = des.known_g;
-    for ((e, row), ir) in des
-        .estimates
-        .iter()
-        .zip(&des.regressor)
-        .zip(&des.input_regressor)
-    {
-        for (f, r) in est_f.iter_mut().zip(row) {
-            *f += e.initial * r;
-        }
-        est_g += e.initial * ir;
-    }
-    let Some(gearforge_core::control::EstimatorDesign::KFilter(kf)) = &des.estimator else {
-        panic!("K-filters expected");
-    };
+    let (est_f, est_g) = start_coefficients(&des);
+    let kf = kfilter_of(&des);
     let omega = mode_frequencies(&m, nf).unwrap().1.max(49.0);
     let (point, r) = gearforge_core::control::parameter_points(&m)
         .into_iter()
@@ -893,16 +881,10 @@ fn the_state_loop_is_checked_at_the_estimates_it_starts_from_too() {
         )
     };
     let start = [0.6286, 0.7858, 0.8];
-    let e = load_str(
+    let e = design_errors(
         &state_only("  adaptation: { initial: { kappa1: 0.6286, kappa2: 0.7858, k_b: 0.8 } }"),
         "stage.yaml",
-    )
-    .and_then(|m| {
-        let d = derive(&m)?;
-        design(&m, &d.normal_form, None).map(|_| ())
-    })
-    .unwrap_err()
-    .to_string();
+    );
     assert!(
         e.contains("the sampled loop is unstable at the corner J_s = 0.04, k_b = 2000")
             && e.contains("with the estimates at their initial values"),
@@ -916,19 +898,7 @@ fn the_state_loop_is_checked_at_the_estimates_it_starts_from_too() {
     for (e, v) in des.estimates.iter_mut().zip(start) {
         e.initial = v;
     }
-    let mut est_f = des.known_f.clone();
-    let mut est_g = des.known_g;
-    for ((e, row), ir) in des
-        .estimates
-        .iter()
-        .zip(&des.regressor)
-        .zip(&des.input_regressor)
-    {
-        for (f, r) in est_f.iter_mut().zip(row) {
-            *f += e.initial * r;
-        }
-        est_g += e.initial * ir;
-    }
+    let (est_f, est_g) = start_coefficients(&des);
     let mut point: std::collections::BTreeMap<String, f64> = m
         .parameters
         .iter()
