@@ -19,6 +19,7 @@ use super::{
 };
 use crate::model::{ControllerSpec, Model, Sensor, Surface};
 use crate::reduce::NormalForm;
+use std::collections::BTreeMap;
 
 /// What the loop checks need of the design so far.
 pub(super) struct LoopContext<'a> {
@@ -42,19 +43,17 @@ pub(super) struct LoopContext<'a> {
     pub(super) start: (&'a [f64], f64),
 }
 
-impl LoopContext<'_> {
-    /// Whether `adaptation.initial` moves an estimate away from nominal.
-    fn moved_start(&self) -> bool {
-        self.estimates.iter().any(|e| e.initial != e.nominal)
-    }
+/// Whether `adaptation.initial` moves an estimate away from nominal.
+fn moved_start(estimates: &[Estimate]) -> bool {
+    estimates.iter().any(|e| e.initial != e.nominal)
+}
 
-    /// Where the estimates are, for messages.
-    fn estimates_at(&self) -> &'static str {
-        if self.moved_start() {
-            "at their initial values"
-        } else {
-            "at nominal"
-        }
+/// Where the estimates start, for messages: "at nominal" or "at their initial values".
+pub(super) fn estimates_at(estimates: &[Estimate]) -> &'static str {
+    if moved_start(estimates) {
+        "at their initial values"
+    } else {
+        "at nominal"
     }
 }
 
@@ -80,8 +79,8 @@ pub(super) fn kfilter(
     } = *cx;
     let n = nf.order;
     let from = &sensor.body.value;
-    let moved_start = cx.moved_start();
-    let estimates_at = cx.estimates_at();
+    let moved_start = moved_start(cx.estimates);
+    let estimates_at = estimates_at(cx.estimates);
     let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
     let given = spec.estimator.disturbance_bandwidth.as_ref();
     let filter =
@@ -89,8 +88,17 @@ pub(super) fn kfilter(
     // The loop with the filters in it, inside the layer over the box (only
     // where the law has a layer and the rest of the design holds).
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
-    let worst =
-        |k: &KFilter| layer.and_then(|l| estimated_loop_worst(model, nf, k, l, start, ts, omega));
+    // The train's coefficients at each point, once for every candidate (`None` when one does
+    // not evaluate: the other checks say why, and nothing is checked here).
+    let points = parameter_points(model);
+    let coefficients: Option<Vec<(Vec<f64>, f64)>> =
+        points.iter().map(|p| coefficients_at(nf, p)).collect();
+    let at_points = coefficients.as_deref().map(|c| (&points[..], c));
+    let worst = |k: &KFilter| {
+        layer
+            .zip(at_points)
+            .map(|(l, b)| estimated_loop_worst(model, b, k, l, start, ts, omega))
+    };
     let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
     // The disturbance poles tried, as multiples of the bandwidth: the default
     // first, faster ones where it leaves the loop unstable somewhere.
@@ -121,18 +129,19 @@ pub(super) fn kfilter(
                 let surface = coefficients_from_poles(&vec![-b; n - 1]);
                 let omega = modes.map_or(*b, |(_, hi)| hi.max(*b));
                 let on_state = (&surface[..], slope);
-                rules::state_loop_worst(model, nf, on_state, start, ts, omega)
-                    .is_some_and(|r| r < 1.0)
-                    && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
-                        let g = nf.theta_g.nominal;
-                        kfilter::design(&f, g, delta, q, *b, Some(m * b), ts)
-                            .ok()
-                            .and_then(|k| {
-                                let l = (&surface[..], slope);
-                                estimated_loop_worst(model, nf, &k, l, start, ts, omega)
-                            })
-                            .is_some_and(|(_, r)| r < 1.0)
-                    })
+                at_points.is_some_and(|(_, c)| {
+                    rules::state_loop_worst(c, on_state, start, ts, omega) < 1.0
+                }) && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
+                    let g = nf.theta_g.nominal;
+                    kfilter::design(&f, g, delta, q, *b, Some(m * b), ts)
+                        .ok()
+                        .and_then(|k| {
+                            let l = (&surface[..], slope);
+                            at_points
+                                .map(|b| estimated_loop_worst(model, b, &k, l, start, ts, omega))
+                        })
+                        .is_some_and(|(_, r)| r < 1.0)
+                })
             })
             .map(|b| b.to_string())
             .collect()
@@ -257,33 +266,33 @@ pub(super) fn kfilter(
     }
 }
 
+/// The [`parameter_points`] and the train's theta_f, theta_g at each.
+type AtPoints<'a> = (&'a [BTreeMap<String, f64>], &'a [(Vec<f64>, f64)]);
+
 /// The sampled loop with the K-filters in it ([`estimated_loop_radius`]), the estimates at
-/// `est` (theta_f, theta_g: the controller's start), at the nominal parameters and every corner
-/// of the box: the worst point's place (for messages) and its spectral radius. `None` when a
-/// coefficient does not evaluate at some point (the other checks say why).
+/// `est` (theta_f, theta_g: the controller's start), at the [`parameter_points`] and the train's
+/// coefficients there: the worst point's place (for messages) and its spectral radius.
 fn estimated_loop_worst(
     model: &Model,
-    nf: &NormalForm,
+    (points, coefficients): AtPoints,
     kf: &KFilter,
     (surface, slope): (&[f64], f64),
     (est_f, est_g): (&[f64], f64),
     ts: f64,
     omega: f64,
-) -> Option<(String, f64)> {
-    let points = parameter_points(model);
+) -> (String, f64) {
     let mut worst = (0, 0.0);
-    for (i, p) in points.iter().enumerate() {
-        let (f, g) = coefficients_at(nf, p)?;
-        let r = estimated_loop_radius(kf, surface, slope, ts, &f, g, est_f, est_g, omega);
+    for (i, (f, g)) in coefficients.iter().enumerate() {
+        let r = estimated_loop_radius(kf, surface, slope, ts, f, *g, est_f, est_g, omega);
         let r = if r.is_nan() { f64::INFINITY } else { r };
         if r > worst.1 {
             worst = (i, r);
         }
     }
-    Some((
+    (
         rules::point_place(model, &points[worst.0], worst.0),
         worst.1,
-    ))
+    )
 }
 
 /// Warns where the loop with the nominal observer `o` is unstable in the box.
@@ -302,7 +311,7 @@ pub(super) fn observer_check(cx: &LoopContext, o: &Observer, sensor: &Sensor, no
         ..
     } = *cx;
     let n = nf.order;
-    let estimates_at = cx.estimates_at();
+    let estimates_at = estimates_at(cx.estimates);
     // A warning, not a refusal: the observer is the comparison method, simulated to show
     // where it fails.
     let Some(layer) = layer else {

@@ -619,7 +619,11 @@ pub fn design(
             nf,
             spec,
             (&surface, beta / width, bandwidth),
-            start,
+            (
+                start_f.as_slice(),
+                start_g,
+                estimated_loop::estimates_at(&estimates),
+            ),
             modes,
             &mut sampled,
         );

@@ -537,7 +537,8 @@ pub(super) fn switching(
     }
 }
 
-/// The sampled loop inside the boundary layer (estimates at nominal, u held over T_s) must be
+/// The sampled loop inside the boundary layer (estimates where the controller starts them, u
+/// held over T_s) must be
 /// stable on the nominal train and at every corner of the parameter box: a loop that is
 /// unstable with frozen estimates somewhere in the box diverges there (the adaptation is far too
 /// slow to rescue it), so the design does not hold over the box. The error names the point and
@@ -547,7 +548,7 @@ pub(super) fn sampled_loop_check(
     nf: &NormalForm,
     spec: &crate::model::ControllerSpec,
     (surface, slope, bandwidth): (&[f64], f64, f64),
-    (est_f, est_g): (&[f64], f64),
+    (est_f, est_g, estimates): (&[f64], f64, &str),
     modes: Option<(f64, f64)>,
     notes: &mut Notes,
 ) {
@@ -574,18 +575,6 @@ pub(super) fn sampled_loop_check(
             .fold((0, 0.0), |acc, x| if x.1 > acc.1 { x } else { acc })
     };
     let (at, radius) = worst(surface, slope, ts);
-    // Where the estimates are (the controller's start): nominal unless `adaptation.initial`.
-    let near = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(f64::MIN_POSITIVE);
-    let nominal = near(est_g, nf.theta_g.nominal)
-        && est_f
-            .iter()
-            .zip(&nf.theta_f)
-            .all(|(e, c)| near(*e, c.nominal));
-    let estimates = if nominal {
-        "at nominal"
-    } else {
-        "at their initial values"
-    };
     notes.rationale.push(Choice::new(
         "sampled loop",
         format!("largest spectral radius {radius:.6} over {} points", points.len()),
@@ -660,23 +649,19 @@ pub(super) fn point_place(model: &Model, point: &BTreeMap<String, f64>, index: u
 }
 
 /// The largest spectral radius of the sampled loop on the exact state ([`sampled_loop_radius`])
-/// over the nominal point and every corner of the box, the estimates at `est` (the controller's
-/// start); `None` when a coefficient does not evaluate.
+/// over the train's `coefficients` at the nominal point and every corner of the box, the
+/// estimates at `est` (the controller's start).
 pub(super) fn state_loop_worst(
-    model: &Model,
-    nf: &NormalForm,
+    coefficients: &[(Vec<f64>, f64)],
     (surface, slope): (&[f64], f64),
     (est_f, est_g): (&[f64], f64),
     ts: f64,
     omega: f64,
-) -> Option<f64> {
-    let mut worst = 0.0f64;
-    for p in parameter_points(model) {
-        let (f, g) = coefficients_at(nf, &p)?;
-        let r = sampled_loop_radius(surface, slope, ts, &f, g, est_f, est_g, omega);
-        worst = worst.max(if r.is_nan() { f64::INFINITY } else { r });
-    }
-    Some(worst)
+) -> f64 {
+    coefficients.iter().fold(0.0, |worst, (f, g)| {
+        let r = sampled_loop_radius(surface, slope, ts, f, *g, est_f, est_g, omega);
+        worst.max(if r.is_nan() { f64::INFINITY } else { r })
+    })
 }
 
 /// The key that gave delta_d, for messages.
