@@ -42,24 +42,6 @@ fn kfilter_of(des: &gearforge_core::control::Design) -> &kfilter::KFilter {
     }
 }
 
-/// theta_f and theta_g at the design's initial estimates (the controller's start).
-fn start_coefficients(des: &gearforge_core::control::Design) -> (Vec<f64>, f64) {
-    let mut f = des.known_f.clone();
-    let mut g = des.known_g;
-    for ((e, row), ir) in des
-        .estimates
-        .iter()
-        .zip(&des.regressor)
-        .zip(&des.input_regressor)
-    {
-        for (fi, r) in f.iter_mut().zip(row) {
-            *fi += e.initial * r;
-        }
-        g += e.initial * ir;
-    }
-    (f, g)
-}
-
 #[path = "common/two_wheel_box.rs"]
 mod two_wheel_box;
 
@@ -825,7 +807,7 @@ fn estimates_started_away_from_nominal_are_checked_where_they_start() {
     for (e, v) in des.estimates.iter_mut().zip([1.65, 1.375, 1.2]) {
         e.initial = v;
     }
-    let (est_f, est_g) = start_coefficients(&des);
+    let (est_f, est_g) = des.start_coefficients();
     let kf = kfilter_of(&des);
     let omega = mode_frequencies(&m, nf).unwrap().1.max(49.0);
     let (point, r) = gearforge_core::control::parameter_points(&m)
@@ -898,7 +880,7 @@ fn the_state_loop_is_checked_at_the_estimates_it_starts_from_too() {
     for (e, v) in des.estimates.iter_mut().zip(start) {
         e.initial = v;
     }
-    let (est_f, est_g) = start_coefficients(&des);
+    let (est_f, est_g) = des.start_coefficients();
     let mut point: std::collections::BTreeMap<String, f64> = m
         .parameters
         .iter()

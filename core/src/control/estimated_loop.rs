@@ -14,10 +14,11 @@ use super::kfilter::{self, KFilter};
 use super::physical::{gelfand_radius, layer_gain, round3, scaled_companion};
 use super::rules::{self, Notes};
 use super::{
-    Choice, Estimate, MAX_POLE_SAMPLE_PRODUCT, Observer, coefficients_at, coefficients_from_poles,
-    err, parameter_points,
+    Choice, ESTIMATOR_BANDWIDTHS, Estimate, EstimatorDesign, MAX_POLE_SAMPLE_PRODUCT, Observer,
+    coefficients_at, coefficients_from_poles, design_observer, err, error_radius, parameter_points,
+    sig,
 };
-use crate::model::{ControllerSpec, Model, Sensor, Surface};
+use crate::model::{ControllerSpec, EstimatorKind, Model, Sensor, Surface};
 use crate::reduce::NormalForm;
 use std::collections::BTreeMap;
 
@@ -54,6 +55,80 @@ pub(super) fn estimates_at(estimates: &[Estimate]) -> &'static str {
         "at their initial values"
     } else {
         "at nominal"
+    }
+}
+
+/// The estimator of `sensor` (`controller.estimator.kind`), with the loop checks of this module;
+/// `delta` the disturbance bound (normal-form units). `None` when refused (the error is in
+/// `notes`).
+pub(super) fn estimator(
+    cx: &LoopContext,
+    sensor: &Sensor,
+    delta: f64,
+    notes: &mut Notes,
+) -> Option<EstimatorDesign> {
+    let (model, nf, spec) = (cx.model, cx.nf, cx.spec);
+    // The filters model a train without zeros; the anti-resonances of the part beyond an
+    // inner output dominate what its sensor reads (a motor encoder on a collocated train
+    // tracked this way lost its loop), so they are refused rather than left to mislead.
+    if let Some(z) = &nf.internal {
+        notes.errors.push(err(
+            model,
+            sensor.body.loc,
+            "sensors",
+            format!(
+                "the estimator models y / u without zeros, and `{}` inside the chain sees the anti-resonances of the part beyond it ({}): the K-filters would estimate the wrong state; measure the far end of the chain, or simulate without `sensors` (the state given)",
+                sensor.body.value,
+                z.bodies.join(", ")
+            ),
+        ));
+        return None;
+    }
+    let q = sensor.resolution();
+    let from = &sensor.body.value;
+    let designed = match spec.estimator.kind {
+        EstimatorKind::KFilter => {
+            kfilter(cx, sensor, (delta, q), notes).map(EstimatorDesign::KFilter)
+        }
+        EstimatorKind::Observer => {
+            let bw = spec
+                .estimator
+                .bandwidth
+                .unwrap_or(ESTIMATOR_BANDWIDTHS * cx.bandwidth);
+            design_observer(nf, bw, cx.ts, q)
+                .map(|o| {
+                    observer_check(cx, &o, sensor, notes);
+                    notes.rationale.push(Choice::new(
+                        "estimator",
+                        format!(
+                            "observer at {} rad/s, error radius {:.6}",
+                            sig(bw),
+                            error_radius(&o)
+                        ),
+                        format!(
+                            "from `{from}` alone; every eigenvalue of the nominal estimation \
+                             error at exp(-bandwidth Ts) (controller.estimator.bandwidth, \
+                             default {ESTIMATOR_BANDWIDTHS} x the tracking bandwidth)"
+                        ),
+                    ));
+                    EstimatorDesign::Observer(o)
+                })
+                .ok_or_else(|| Some("the observer's numbers overflow f64".to_owned()))
+        }
+    };
+    match designed {
+        Ok(e) => Some(e),
+        // Refused with its own error already.
+        Err(None) => None,
+        Err(Some(reason)) => {
+            notes.errors.push(err(
+                model,
+                sensor.body.loc,
+                "sensors",
+                format!("no estimator can be designed from `{from}`: {reason}"),
+            ));
+            None
+        }
     }
 }
 
@@ -130,7 +205,7 @@ pub(super) fn kfilter(
                 let omega = modes.map_or(*b, |(_, hi)| hi.max(*b));
                 let on_state = (&surface[..], slope);
                 at_points.is_some_and(|(_, c)| {
-                    rules::state_loop_worst(c, on_state, start, ts, omega) < 1.0
+                    rules::state_loop_worst(c, on_state, start, ts, omega).1 < 1.0
                 }) && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
                     let g = nf.theta_g.nominal;
                     kfilter::design(&f, g, delta, q, *b, Some(m * b), ts)

@@ -43,6 +43,7 @@
 //! the estimates untouched. Terms whose design constant is exactly 0 are skipped, as the
 //! generated code omits them.
 
+mod adaptation;
 mod estimated_loop;
 mod estimator;
 pub mod kfilter;
@@ -74,11 +75,10 @@ pub use reference::{
 pub use surface::{coefficients_from_poles, eigenvalues, is_hurwitz, roots};
 
 use crate::model::{
-    EstimatorKind, FaultOutput, Gain, Loc, Model, ModelError, ModelErrors, Projection, Structure,
-    Surface, SwitchFunction,
+    FaultOutput, Loc, Model, ModelError, ModelErrors, Projection, Structure, Surface,
+    SwitchFunction,
 };
 use crate::reduce::NormalForm;
-use nalgebra::DMatrix;
 
 /// One adapted estimate.
 #[derive(Clone, Debug, PartialEq)]
@@ -159,6 +159,28 @@ pub struct Design {
 }
 
 impl Design {
+    /// theta_f and theta_g at the initial estimates: the coefficients the controller starts
+    /// from (nominal unless `controller.adaptation.initial` moves an estimate), where the design
+    /// checks the sampled loop.
+    ///
+    /// ```
+    /// # let m = gearforge_core::model::load_str(include_str!("../../../models/vcm2012.yaml"), "vcm2012.yaml").unwrap();
+    /// # let d = gearforge_core::reduce::derive(&m).unwrap();
+    /// let design = gearforge_core::control::design(&m, &d.normal_form, None).unwrap();
+    /// let (f, g) = design.start_coefficients();
+    /// assert_eq!(f.len(), design.order);
+    /// assert!(g.is_finite());
+    /// ```
+    pub fn start_coefficients(&self) -> (Vec<f64>, f64) {
+        adaptation::start_coefficients(
+            &self.known_f,
+            self.known_g,
+            &self.estimates,
+            &self.regressor,
+            &self.input_regressor,
+        )
+    }
+
     /// The length of the controller's measurement: the state (n values), or with an estimator
     /// the one sensor reading.
     pub fn inputs(&self) -> usize {
@@ -293,320 +315,31 @@ pub fn design(
     };
     let _ = g_sign;
 
-    // Estimates and regressors.
+    // The estimates, where they start, and Gamma.
     let ad = &spec.adaptation;
-    let mut known_f = vec![0.0; n];
-    let mut known_g = 0.0;
-    let mut estimates = Vec::new();
-    let mut regressor: Vec<Vec<f64>> = Vec::new();
-    let mut input_regressor = Vec::new();
-    let mut f_count = 0usize;
-    match ad.structure {
-        Structure::PerCoefficient => {
-            for (i, c) in nf.theta_f.iter().enumerate() {
-                if c.known {
-                    known_f[i] = c.nominal;
-                } else {
-                    estimates.push(Estimate {
-                        name: format!("theta_f{}", i + 1),
-                        initial: c.nominal,
-                        nominal: c.nominal,
-                        lo: c.interval.lo(),
-                        hi: c.interval.hi(),
-                        scale: 1.0,
-                    });
-                    let mut phi = vec![0.0; n];
-                    phi[i] = 1.0;
-                    regressor.push(phi);
-                    input_regressor.push(0.0);
-                    f_count += 1;
-                }
-            }
-            if g.known {
-                known_g = g.nominal;
-            } else {
-                estimates.push(Estimate {
-                    name: "theta_g".into(),
-                    initial: g.nominal,
-                    nominal: g.nominal,
-                    lo: g.interval.lo(),
-                    hi: g.interval.hi(),
-                    scale: 1.0,
-                });
-                regressor.push(vec![0.0; n]);
-                input_regressor.push(1.0);
-            }
-        }
-        Structure::Lumped => {
-            for (i, c) in nf.theta_f.iter().enumerate() {
-                known_f[i] = c.constant.1;
-            }
-            known_g = g.constant.1;
-            for (j, l) in nf.lumped.iter().enumerate() {
-                let scale = l.nominal;
-                if !(scale.is_finite() && scale != 0.0) {
-                    errors.push(err(
-                        model,
-                        spec.loc,
-                        "controller.adaptation",
-                        format!("the lumped unknown {} = {} is 0 at the nominal parameters, so it cannot be normalised; use structure: per_coefficient", l.name, l.expr),
-                    ));
-                    continue;
-                }
-                let (a, b) = (l.interval.lo() / scale, l.interval.hi() / scale);
-                estimates.push(Estimate {
-                    name: l.name.clone(),
-                    initial: 1.0,
-                    nominal: 1.0,
-                    lo: a.min(b),
-                    hi: a.max(b),
-                    scale,
-                });
-                let mut phi = vec![0.0; n];
-                for (i, c) in nf.theta_f.iter().enumerate() {
-                    for (jj, _, k) in &c.lumped {
-                        if *jj == j {
-                            phi[i] = scale * k;
-                        }
-                    }
-                }
-                regressor.push(phi);
-                let gk = g.lumped.iter().find(|t| t.0 == j).map_or(0.0, |t| t.2);
-                input_regressor.push(scale * gk);
-                f_count += 1;
-            }
-        }
-    }
-    let m = estimates.len();
-
-    // Initial estimates.
-    for (name, v) in &ad.initial {
-        match estimates.iter_mut().find(|e| e.name == *name) {
-            // The box is where the parameter ranges put the estimate (and the projection keeps
-            // it): a start outside it contradicts the ranges, and the first projected update
-            // would move it.
-            Some(e) if !(e.lo..=e.hi).contains(&v.value) => {
-                let sign = if name == "theta_g" && e.lo > 0.0 {
-                    "; theta_g divides the control law and is positive over the ranges"
-                } else if name == "theta_g" && e.hi < 0.0 {
-                    "; theta_g divides the control law and is negative over the ranges"
-                } else {
-                    ""
-                };
-                errors.push(err(
-                    model,
-                    v.loc,
-                    &format!("controller.adaptation.initial.{name}"),
-                    format!(
-                        "the initial estimate {name} = {} lies outside its box [{}, {}] (where \
-                         the parameter ranges put it{}){sign}; give a value inside the box",
-                        short(v.value),
-                        short(e.lo),
-                        short(e.hi),
-                        if e.scale == 1.0 {
-                            String::new()
-                        } else {
-                            format!(", as a ratio to its nominal value {}", short(e.scale))
-                        }
-                    ),
-                ));
-            }
-            Some(e) => e.initial = v.value,
-            None => errors.push(err(
-                model,
-                v.loc,
-                &format!("controller.adaptation.initial.{name}"),
-                format!(
-                    "`{name}` is not an estimate of this design; the estimates are: {}",
-                    if m == 0 {
-                        "none".to_owned()
-                    } else {
-                        estimates
-                            .iter()
-                            .map(|e| e.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    }
-                ),
-            )),
-        }
-    }
-
-    // Gains: given, or chosen from the convergence time on the design motion.
-    let constants = if model.sensors.is_empty() {
-        CONVERGENCE_TIME_CONSTANTS
-    } else {
-        OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS
-    };
-    let ta = ad
-        .convergence_time
-        .as_ref()
-        .map_or(constants / bandwidth, |t| t.value);
-    if let Some(t) = &ad.convergence_time
-        && t.value < 10.0 * ts
-    {
-        errors.push(err(
-            model,
-            t.loc,
-            "controller.adaptation.convergence_time",
-            format!(
-                "a convergence time of {} s is shorter than 10 sample times ({} s): the estimates \
-                 cannot settle faster than the sampled boundary layer, and the update would overshoot",
-                sig(t.value),
-                sig(10.0 * ts)
-            ),
-        ));
-    }
-    let chosen: Vec<f64> = (0..m)
-        .map(|j| {
-            let amp = regressor_amplitude(nf, bandwidth, &regressor[j], input_regressor[j]);
-            round3(beta / (layer * ta * amp * amp))
-        })
-        .collect();
-    if (ad.gain.is_none() || (ad.structure == Structure::PerCoefficient && ad.gamma.is_none()))
-        && m > 0
-    {
-        let names: Vec<String> = estimates
-            .iter()
-            .zip(&chosen)
-            .map(|(e, g)| format!("{} {}", e.name, sig(*g)))
-            .collect();
-        rationale.push(Choice::new(
-            "adaptation time T_a",
-            format!("{} s", sig(ta)),
-            match &ad.convergence_time {
-                Some(_) => "given (controller.adaptation.convergence_time)".to_owned(),
-                None if model.sensors.is_empty() => {
-                    format!("{CONVERGENCE_TIME_CONSTANTS} / bandwidth")
-                }
-                None => format!(
-                    "{OUTPUT_FEEDBACK_CONVERGENCE_TIME_CONSTANTS} / bandwidth: ten times the \
-                     full-state default, the gradient running on the estimated state"
-                ),
-            },
-        ));
-        rationale.push(Choice::new(
-            "adaptation gains (chosen)",
-            names.join(", "),
-            format!(
-                "Gamma_jj = beta / (phi T_a Phi_j^2), Phi_j the regressor's amplitude when the nominal train \
-                 follows sin({} t) rad: each estimate's error then decays with time constant T_a inside the layer{}",
-                sig(bandwidth),
-                if model.sensors.is_empty() || spec.estimator.kind != EstimatorKind::KFilter {
-                    ""
-                } else {
-                    " on the exact state; from the sensor the K-filters' disturbance estimate absorbs most of \
-                     the parameter error first, and the estimates barely move (docs/method.md 3.6)"
-                }
-            ),
-        ));
-        if !(beta.is_finite() && layer.is_finite() && layer > 0.0) {
-            // Reported where beta or the layer was chosen; no gain follows from them.
-        } else if let Some(j) = chosen.iter().position(|g| !(g.is_finite() && *g > 0.0)) {
-            errors.push(err(
-                model,
-                spec.loc,
-                "controller.adaptation.gain",
-                format!(
-                    "no usable adaptation gain for `{}` follows from a convergence time of {} s (it \
-                     comes out as {}); give `adaptation.gain`",
-                    estimates[j].name,
-                    sig(ta),
-                    sig(chosen[j])
-                ),
-            ));
-        }
-    }
-    let gain_key = "controller.adaptation.gain";
-    let gl = ad.gain.as_ref().map_or(spec.loc, |g| g.loc);
-    let fmat: Option<DMatrix<f64>> = match ad.gain.as_ref().map(|g| &g.value) {
-        None if chosen.iter().any(|g| !(g.is_finite() && *g > 0.0)) => None,
-        None => Some(DMatrix::from_fn(f_count, f_count, |i, j| {
-            if i == j { chosen[i] } else { 0.0 }
-        })),
-        Some(Gain::Scalar(x)) => Some(DMatrix::identity(f_count, f_count) * *x),
-        Some(Gain::Diagonal(d)) if d.len() == f_count => Some(DMatrix::from_diagonal(
-            &nalgebra::DVector::from_vec(d.clone()),
-        )),
-        Some(Gain::Matrix(rows))
-            if rows.len() == f_count && rows.iter().all(|r| r.len() == f_count) =>
-        {
-            Some(DMatrix::from_fn(f_count, f_count, |i, j| rows[i][j]))
-        }
-        Some(other) => {
-            let got = match other {
-                Gain::Diagonal(d) => format!("{} diagonal entries", d.len()),
-                Gain::Matrix(r) => format!("a {}-row matrix", r.len()),
-                Gain::Scalar(_) => String::new(),
-            };
-            errors.push(err(
-                model,
-                gl,
-                gain_key,
-                format!("the gain must be a scalar, {f_count} diagonal entries or a {f_count}x{f_count} matrix (one per adapted coefficient), not {got}"),
-            ));
-            None
-        }
-    };
-    if ad.gain.is_some() {
-        rationale.push(Choice::new(
-            "adaptation gain",
-            "as given",
-            "given (controller.adaptation.gain)",
-        ));
-    }
-    let mut gain = vec![vec![0.0; m]; m];
-    if let Some(f) = fmat {
-        let sym = (0..f_count).all(|i| {
-            (0..f_count).all(|j| (f[(i, j)] - f[(j, i)]).abs() <= 1e-12 * f[(i, j)].abs().max(1.0))
-        });
-        if !sym {
-            errors.push(err(model, gl, gain_key, "the gain matrix is not symmetric"));
-        } else if f_count > 0 && f.clone().cholesky().is_none() {
-            let mut ev: Vec<f64> = f.symmetric_eigenvalues().iter().copied().collect();
-            ev.sort_by(f64::total_cmp);
-            errors.push(err(
-                model,
-                gl,
-                gain_key,
-                format!(
-                    "the gain matrix is not positive definite: its eigenvalues are {}",
-                    ev.iter()
-                        .map(|x| format!("{x:.6}"))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            ));
-        }
-        for i in 0..f_count {
-            for j in 0..f_count {
-                gain[i][j] = f[(i, j)];
-            }
-        }
-    }
-    if ad.structure == Structure::PerCoefficient && !g.known {
-        match &ad.gamma {
-            Some(gm) if gm.value > 0.0 && gm.value.is_finite() => gain[m - 1][m - 1] = gm.value,
-            Some(gm) => errors.push(err(
-                model,
-                gm.loc,
-                "controller.adaptation.gamma",
-                format!("gamma must be positive, not {}", gm.value),
-            )),
-            None => gain[m - 1][m - 1] = chosen[m - 1],
-        }
-    }
+    let mut reg = adaptation::regression(model, nf, spec, &mut errors);
+    adaptation::initial(model, spec, &mut reg.estimates, &mut errors);
+    let gain = adaptation::gain(
+        model,
+        nf,
+        spec,
+        &reg,
+        (beta, layer, bandwidth, ts),
+        &mut errors,
+        &mut rationale,
+    );
+    let adaptation::Regression {
+        known_f,
+        known_g,
+        estimates,
+        regressor,
+        input_regressor,
+        ..
+    } = reg;
     let sigma = ad.sigma.as_ref().map_or(0.0, |s| s.value);
-    // The coefficients the controller starts from (the initial estimates, nominal unless
-    // `adaptation.initial` moves them): the linear checks of the loop are made there.
-    let mut start_f = known_f.clone();
-    let mut start_g = known_g;
-    for ((e, row), ir) in estimates.iter().zip(&regressor).zip(&input_regressor) {
-        for (sf, r) in start_f.iter_mut().zip(row) {
-            *sf += e.initial * r;
-        }
-        start_g += e.initial * ir;
-    }
+    // The coefficients the controller starts from: the linear checks of the loop are made there.
+    let (start_f, start_g) =
+        adaptation::start_coefficients(&known_f, known_g, &estimates, &regressor, &input_regressor);
     let start = (&start_f[..], start_g);
     if errors.is_empty() && sw.function.needs_width() {
         let mut sampled = Notes {
@@ -630,141 +363,30 @@ pub fn design(
         errors.append(&mut sampled.errors);
         rationale.append(&mut sampled.rationale);
     }
-    let estimator = match model.sensors.first() {
-        // The filters model a train without zeros; the anti-resonances of the part beyond an
-        // inner output dominate what its sensor reads (a motor encoder on a collocated train
-        // tracked this way lost its loop), so they are refused rather than left to mislead.
-        Some(sensor) if nf.internal.is_some() => {
-            errors.push(err(
-                model,
-                sensor.body.loc,
-                "sensors",
-                format!(
-                    "the estimator models y / u without zeros, and `{}` inside the chain sees the anti-resonances of the part beyond it ({}): the K-filters would estimate the wrong state; measure the far end of the chain, or simulate without `sensors` (the state given)",
-                    sensor.body.value,
-                    nf.internal.as_ref().map_or(String::new(), |z| z.bodies.join(", "))
-                ),
-            ));
-            None
-        }
-        Some(sensor) => {
-            let q = sensor.resolution();
-            let from = &sensor.body.value;
-            let loop_cx = estimated_loop::LoopContext {
-                model,
-                nf,
-                spec,
-                layer: (errors.is_empty() && sw.function.needs_width())
-                    .then_some((&surface[..], beta / width)),
-                bandwidth,
-                modes,
-                ts,
-                estimates: &estimates,
-                regressor: &regressor,
-                input_regressor: &input_regressor,
-                start,
-            };
-            let designed = match spec.estimator.kind {
-                EstimatorKind::KFilter => {
-                    let mut loop_notes = Notes::default();
-                    let k = estimated_loop::kfilter(&loop_cx, sensor, (delta, q), &mut loop_notes);
-                    errors.append(&mut loop_notes.errors);
-                    rationale.append(&mut loop_notes.rationale);
-                    k.map(EstimatorDesign::KFilter)
-                }
-                EstimatorKind::Observer => {
-                    let bw = spec
-                        .estimator
-                        .bandwidth
-                        .unwrap_or(ESTIMATOR_BANDWIDTHS * bandwidth);
-                    design_observer(nf, bw, ts, q)
-                        .map(|o| {
-                            let mut loop_notes = Notes::default();
-                            estimated_loop::observer_check(&loop_cx, &o, sensor, &mut loop_notes);
-                            warnings.append(&mut loop_notes.warnings);
-                            rationale.push(Choice::new(
-                                "estimator",
-                                format!(
-                                    "observer at {} rad/s, error radius {:.6}",
-                                    sig(bw),
-                                    error_radius(&o)
-                                ),
-                                format!(
-                                    "from `{from}` alone; every eigenvalue of the nominal estimation \
-                                     error at exp(-bandwidth Ts) (controller.estimator.bandwidth, \
-                                     default {ESTIMATOR_BANDWIDTHS} x the tracking bandwidth)"
-                                ),
-                            ));
-                            EstimatorDesign::Observer(o)
-                        })
-                        .ok_or_else(|| Some("the observer's numbers overflow f64".to_owned()))
-                }
-            };
-            match designed {
-                Ok(e) => Some(e),
-                // Refused with its own error already.
-                Err(None) => None,
-                Err(Some(reason)) => {
-                    errors.push(err(
-                        model,
-                        sensor.body.loc,
-                        "sensors",
-                        format!("no estimator can be designed from `{from}`: {reason}"),
-                    ));
-                    None
-                }
-            }
-        }
-        None => None,
-    };
-    let reference_filter = match &spec.reference_filter {
-        Some(b) if b.value * ts > MAX_POLE_SAMPLE_PRODUCT => {
-            errors.push(err(
-                model,
-                b.loc,
-                "controller.reference_filter.bandwidth",
-                format!(
-                    "a reference filter at {} rad/s is too fast for the sample time {} s: keep \
-                     bandwidth x Ts at or below {MAX_POLE_SAMPLE_PRODUCT}",
-                    sig(b.value),
-                    sig(ts)
-                ),
-            ));
-            None
-        }
-        Some(b) => match reference_filter::design(n, b.value, ts) {
-            Ok(f) => {
-                rationale.push(Choice::new(
-                    "reference filter",
-                    format!("{} poles at -{} rad/s", n + 1, sig(b.value)),
-                    "given (controller.reference_filter): the set-point's w .. w^(n)".to_owned(),
-                ));
-                Some(f)
-            }
-            Err(reason) => {
-                errors.push(err(
-                    model,
-                    b.loc,
-                    "controller.reference_filter.bandwidth",
-                    reason,
-                ));
-                None
-            }
-        },
-        None => None,
-    };
-    let zero_filter = match &spec.zeros {
-        Some(z) if z.value == crate::model::ZeroHandling::Compensate && nf.zero_count() > 0 => {
-            match zero_filter::design(n, &zero_polynomial(nf)) {
-                Ok(f) => Some(f),
-                Err(reason) => {
-                    errors.push(err(model, z.loc, "controller.zeros", reason));
-                    None
-                }
-            }
-        }
-        _ => None,
-    };
+    let estimator = model.sensors.first().and_then(|sensor| {
+        let loop_cx = estimated_loop::LoopContext {
+            model,
+            nf,
+            spec,
+            layer: (errors.is_empty() && sw.function.needs_width())
+                .then_some((&surface[..], beta / width)),
+            bandwidth,
+            modes,
+            ts,
+            estimates: &estimates,
+            regressor: &regressor,
+            input_regressor: &input_regressor,
+            start,
+        };
+        let mut est_notes = Notes::default();
+        let e = estimated_loop::estimator(&loop_cx, sensor, delta, &mut est_notes);
+        errors.append(&mut est_notes.errors);
+        warnings.append(&mut est_notes.warnings);
+        rationale.append(&mut est_notes.rationale);
+        e
+    });
+    let reference_filter = reference_filter::from_spec(model, spec, n, &mut errors, &mut rationale);
+    let zero_filter = zero_filter::from_spec(model, nf, spec, &mut errors);
     if !errors.is_empty() {
         return Err(ModelErrors::new(errors));
     }
@@ -799,32 +421,4 @@ pub fn design(
         zero_filter,
         relative_degree: nf.relative_degree(),
     })
-}
-
-/// q(s) = N(s) / N(0) at the nominal parameters, lowest degree first (q_0 = 1): the factors
-/// 1 - s / z of the damped couplings' zeros times the polynomial of the part beyond an inner
-/// output, divided by its value at 0.
-fn zero_polynomial(nf: &NormalForm) -> Vec<f64> {
-    let mul = |a: &[f64], b: &[f64]| {
-        let mut out = vec![0.0; a.len() + b.len() - 1];
-        for (i, x) in a.iter().enumerate() {
-            for (j, y) in b.iter().enumerate() {
-                out[i + j] += x * y;
-            }
-        }
-        out
-    };
-    let mut q = vec![1.0];
-    for z in &nf.zeros {
-        q = mul(&q, &[1.0, -1.0 / z.nominal]);
-    }
-    if let Some(internal) = &nf.internal {
-        let c: Vec<f64> = internal.coefficients.iter().map(|c| c.1).collect();
-        if let Some(c0) = c.first().copied().filter(|c0| *c0 != 0.0) {
-            let normalised: Vec<f64> = c.iter().map(|v| v / c0).collect();
-            q = mul(&q, &normalised);
-        }
-    }
-    q[0] = 1.0;
-    q
 }

@@ -8,6 +8,8 @@
 //! before it.
 
 use super::kfilter::chain_sum;
+use super::{Choice, MAX_POLE_SAMPLE_PRODUCT, err, sig};
+use crate::model::{ControllerSpec, Model, ModelError};
 use nalgebra::DMatrix;
 
 /// A designed reference filter.
@@ -109,5 +111,53 @@ impl ReferenceFilter {
             self.next[i] = chain_sum(terms.chain([(self.d.gamma[i], r)]));
         }
         std::mem::swap(&mut self.q, &mut self.next);
+    }
+}
+
+/// The filter of `controller.reference_filter` (`None` without it), the error at its key when
+/// it is too fast for the sample time, and its line of the rationale.
+pub(super) fn from_spec(
+    model: &Model,
+    spec: &ControllerSpec,
+    n: usize,
+    errors: &mut Vec<ModelError>,
+    rationale: &mut Vec<Choice>,
+) -> Option<ReferenceFilterDesign> {
+    let ts = spec.sample_time.value;
+    match &spec.reference_filter {
+        Some(b) if b.value * ts > MAX_POLE_SAMPLE_PRODUCT => {
+            errors.push(err(
+                model,
+                b.loc,
+                "controller.reference_filter.bandwidth",
+                format!(
+                    "a reference filter at {} rad/s is too fast for the sample time {} s: keep \
+                     bandwidth x Ts at or below {MAX_POLE_SAMPLE_PRODUCT}",
+                    sig(b.value),
+                    sig(ts)
+                ),
+            ));
+            None
+        }
+        Some(b) => match design(n, b.value, ts) {
+            Ok(f) => {
+                rationale.push(Choice::new(
+                    "reference filter",
+                    format!("{} poles at -{} rad/s", n + 1, sig(b.value)),
+                    "given (controller.reference_filter): the set-point's w .. w^(n)".to_owned(),
+                ));
+                Some(f)
+            }
+            Err(reason) => {
+                errors.push(err(
+                    model,
+                    b.loc,
+                    "controller.reference_filter.bandwidth",
+                    reason,
+                ));
+                None
+            }
+        },
+        None => None,
     }
 }

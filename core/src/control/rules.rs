@@ -565,14 +565,7 @@ pub(super) fn sampled_loop_check(
     }
     // The worst point (index, spectral radius) for a surface, layer slope and sample time.
     let worst = |surface: &[f64], slope: f64, ts: f64| {
-        coefficients
-            .iter()
-            .enumerate()
-            .map(|(i, (f, g))| {
-                let r = sampled_loop_radius(surface, slope, ts, f, *g, est_f, est_g, omega);
-                (i, if r.is_nan() { f64::INFINITY } else { r })
-            })
-            .fold((0, 0.0), |acc, x| if x.1 > acc.1 { x } else { acc })
+        state_loop_worst(&coefficients, (surface, slope), (est_f, est_g), ts, omega)
     };
     let (at, radius) = worst(surface, slope, ts);
     notes.rationale.push(Choice::new(
@@ -648,20 +641,24 @@ pub(super) fn point_place(model: &Model, point: &BTreeMap<String, f64>, index: u
     format!("at the corner {} of the parameter box", v.join(", "))
 }
 
-/// The largest spectral radius of the sampled loop on the exact state ([`sampled_loop_radius`])
-/// over the train's `coefficients` at the nominal point and every corner of the box, the
-/// estimates at `est` (the controller's start).
+/// The worst point of the sampled loop on the exact state ([`sampled_loop_radius`]) over the
+/// train's `coefficients` at the nominal point and every corner of the box, the estimates at
+/// `est` (the controller's start): (its index, its spectral radius; a NaN counts as infinite).
 pub(super) fn state_loop_worst(
     coefficients: &[(Vec<f64>, f64)],
     (surface, slope): (&[f64], f64),
     (est_f, est_g): (&[f64], f64),
     ts: f64,
     omega: f64,
-) -> f64 {
-    coefficients.iter().fold(0.0, |worst, (f, g)| {
-        let r = sampled_loop_radius(surface, slope, ts, f, *g, est_f, est_g, omega);
-        worst.max(if r.is_nan() { f64::INFINITY } else { r })
-    })
+) -> (usize, f64) {
+    coefficients
+        .iter()
+        .enumerate()
+        .map(|(i, (f, g))| {
+            let r = sampled_loop_radius(surface, slope, ts, f, *g, est_f, est_g, omega);
+            (i, if r.is_nan() { f64::INFINITY } else { r })
+        })
+        .fold((0, 0.0), |acc, x| if x.1 > acc.1 { x } else { acc })
 }
 
 /// The key that gave delta_d, for messages.

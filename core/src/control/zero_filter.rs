@@ -22,7 +22,10 @@
 //! q_m cancels terms |z|^j larger than the result (in f32 the loop was lost that way). The
 //! series has no such cancellation.
 
+use super::err;
 use super::kfilter::chain_sum;
+use crate::model::{ControllerSpec, Model, ModelError};
+use crate::reduce::NormalForm;
 
 /// A designed zero compensation.
 #[derive(Clone, Debug, PartialEq)]
@@ -72,6 +75,57 @@ pub fn design(n: usize, q: &[f64]) -> Result<ZeroFilterDesign, String> {
     } else {
         Err("the series of 1 / q(s) overflows f64".to_owned())
     }
+}
+
+/// The compensation of `controller.zeros: compensate` (`None` otherwise, or for a train
+/// without zeros), the error at the key when it cannot be designed.
+pub(super) fn from_spec(
+    model: &Model,
+    nf: &NormalForm,
+    spec: &ControllerSpec,
+    errors: &mut Vec<ModelError>,
+) -> Option<ZeroFilterDesign> {
+    let n = nf.order;
+    match &spec.zeros {
+        Some(z) if z.value == crate::model::ZeroHandling::Compensate && nf.zero_count() > 0 => {
+            match design(n, &zero_polynomial(nf)) {
+                Ok(f) => Some(f),
+                Err(reason) => {
+                    errors.push(err(model, z.loc, "controller.zeros", reason));
+                    None
+                }
+            }
+        }
+        _ => None,
+    }
+}
+
+/// q(s) = N(s) / N(0) at the nominal parameters, lowest degree first (q_0 = 1): the factors
+/// 1 - s / z of the damped couplings' zeros times the polynomial of the part beyond an inner
+/// output, divided by its value at 0.
+fn zero_polynomial(nf: &NormalForm) -> Vec<f64> {
+    let mul = |a: &[f64], b: &[f64]| {
+        let mut out = vec![0.0; a.len() + b.len() - 1];
+        for (i, x) in a.iter().enumerate() {
+            for (j, y) in b.iter().enumerate() {
+                out[i + j] += x * y;
+            }
+        }
+        out
+    };
+    let mut q = vec![1.0];
+    for z in &nf.zeros {
+        q = mul(&q, &[1.0, -1.0 / z.nominal]);
+    }
+    if let Some(internal) = &nf.internal {
+        let c: Vec<f64> = internal.coefficients.iter().map(|c| c.1).collect();
+        if let Some(c0) = c.first().copied().filter(|c0| *c0 != 0.0) {
+            let normalised: Vec<f64> = c.iter().map(|v| v / c0).collect();
+            q = mul(&q, &normalised);
+        }
+    }
+    q[0] = 1.0;
+    q
 }
 
 #[cfg(test)]
