@@ -462,3 +462,68 @@ fn a_bandwidth_too_fast_for_the_filters_names_the_bandwidths_at_which_both_loops
         design(&WINCH.replace("BANDWIDTH", b));
     }
 }
+
+/// A camera pan axis: a servo, a 10:1 gearhead, an elastic output shaft and a payload that
+/// varies with the camera, read by a 20-bit payload encoder (a train written for these tests).
+const PAN: &str = r#"
+name: pan_axis
+description: "servo, 10:1 gearhead, elastic output shaft, payload; 20-bit payload encoder"
+parameters:
+  Jm: { value: 8.0e-5, unit: "kg m^2" }
+  Jg: { value: 2.0e-5, unit: "kg m^2" }
+  Jp: { nominal: 0.03, range: [0.02, 0.04], unit: "kg m^2" }
+  bm: { value: 2.0e-5, unit: "N m s/rad" }
+  bp: { value: 5.0e-3, unit: "N m s/rad" }
+  k:  { nominal: 200, range: [150, 250], unit: "N m/rad" }
+train:
+  bodies:
+    - { name: motor, inertia: Jm, damping: bm }
+    - { name: gear, inertia: Jg }
+    - { name: payload, inertia: Jp, damping: bp }
+  couplings:
+    - { kind: rigid_mesh, from: motor, to: gear, ratio: 10 }
+    - { kind: shaft, from: gear, to: payload, stiffness: k }
+  input: motor
+  output: payload
+sensors:
+  - { body: payload, kind: encoder, counts_per_rev: 1048576 }
+disturbance: { torque: 8.0e-3, at: motor }
+controller:
+  bandwidth: 25
+  sample_time: SAMPLE_TIME
+  actuator_limit: 0.6
+scenarios:
+  pan_corner:
+    duration: 4
+    step: 2.0e-5
+    reference: { kind: move, distance: 1.5, max_velocity: 2.0, max_acceleration: 8.0, start: 0.2 }
+    plant: physical
+    coulomb: [{ body: motor, torque: 0.008 }]
+    truth: { Jp: 0.02, k: 250 }
+    expect: { max_error: 1.0e-3 }
+"#;
+
+#[test]
+fn a_loop_with_the_filters_unstable_at_every_pole_names_the_sample_time_that_passes() {
+    // At 25 rad/s and 0.2 ms the loop with the K-filters is unstable at the light, stiff corner
+    // for every candidate disturbance pole. Slower bandwidths pass, and so does the same
+    // bandwidth sampled twice as fast: the error names both, and at the sample time it names
+    // the design holds and the move tracks at that corner (measured 9.3e-4 rad after settling;
+    // 7.8e-4 .. 9.8e-4 over the nominal point and the four corners).
+    let e = refused(&PAN.replace("SAMPLE_TIME", "2.0e-4"));
+    assert!(
+        e.contains("unstable at the corner Jp = 0.02, k = 250")
+            && e.contains("no disturbance pole of 5, 7, 10, 14, 20, 28 x the bandwidth passes; ")
+            && e.contains("bandwidths at which both loops pass: ")
+            && e.contains("at this bandwidth a sample time of 1.000e-4 s passes"),
+        "{e}"
+    );
+    let yaml = PAN.replace("SAMPLE_TIME", "1.0e-4");
+    design(&yaml);
+    let m = load_str(&yaml, "pan.yaml").unwrap();
+    let d = gearforge_core::reduce::derive(&m).unwrap();
+    let mut s = gearforge_core::scenario::setup(&m, &d, "pan_corner").unwrap();
+    let t = s.run_reference(100).unwrap();
+    let verdict = s.judge(&t);
+    assert!(verdict.passed(), "{verdict}");
+}

@@ -221,6 +221,28 @@ pub(super) fn kfilter(
             .map(|b| b.to_string())
             .collect()
     };
+    // At this bandwidth: the first shorter sample time (T_s / 2 .. T_s / 256, the layer's slope
+    // scaled with it where the design chose the layer) at which the loop on the exact state and,
+    // for some candidate pole, the loop with the filters pass.
+    let shorter_sample_time = || -> Option<f64> {
+        let (surface, slope) = layer?;
+        let (_, c) = at_points?;
+        let chosen_layer = spec.switching.width.is_none();
+        (1..=8).map(|k| ts / f64::from(1u32 << k)).find(|t| {
+            let l = (surface, if chosen_layer { slope * ts / t } else { slope });
+            rules::state_loop_worst(c, l, start, *t, omega).1 < 1.0
+                && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
+                    let g = nf.theta_g.nominal;
+                    kfilter::design(&f, g, delta, q, bandwidth, Some(m * bandwidth), *t)
+                        .ok()
+                        .and_then(|k| {
+                            at_points
+                                .map(|b| estimated_loop_worst(model, b, &k, l, start, *t, omega))
+                        })
+                        .is_some_and(|(_, r)| r < 1.0)
+                })
+        })
+    };
     let passing = |skip: Option<f64>| -> String {
         let p: Vec<String> = tried(skip)
             .iter()
@@ -239,13 +261,24 @@ pub(super) fn kfilter(
                     "the estimates start away from nominal: start them nearer \
                      their nominal values (controller.adaptation.initial)"
                         .to_owned()
-                } else if others.is_empty() {
-                    "shorten the sample time or narrow the ranges".to_owned()
                 } else {
-                    format!(
-                        "bandwidths at which both loops pass: {} rad/s",
-                        others.join(", ")
-                    )
+                    let mut hints = Vec::new();
+                    if !others.is_empty() {
+                        hints.push(format!(
+                            "bandwidths at which both loops pass: {} rad/s",
+                            others.join(", ")
+                        ));
+                    }
+                    if let Some(t) = shorter_sample_time() {
+                        hints.push(format!(
+                            "at this bandwidth a sample time of {t:.3e} s passes"
+                        ));
+                    }
+                    if hints.is_empty() {
+                        "narrow the parameter ranges".to_owned()
+                    } else {
+                        hints.join("; ")
+                    }
                 }
             )
         } else {
