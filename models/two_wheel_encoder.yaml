@@ -62,7 +62,7 @@ scenarios:
     plant: physical
     coulomb: [{ body: wheel1, torque: 0.005 }]
     expect: { max_error: 1.0e-3 }
-  # With tooth backlash too, the linear filters meet a limit cycle of about 5e-3 rad.
+  # With tooth backlash too, the linear filters meet a limit cycle of about 9e-3 rad.
   rough_step:
     duration: 3
     step: 1.0e-5

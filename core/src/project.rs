@@ -280,9 +280,17 @@ impl Project {
                         Some(c) => format!("an encoder of {} counts per revolution", c.value),
                         None => "an ideal angle sensor".to_owned(),
                     };
+                    // Where the loop with the filters narrowed the estimates' box.
+                    let narrowed = design
+                        .rationale
+                        .iter()
+                        .find(|c| c.quantity == control::NARROWED_ESTIMATE_BOX)
+                        .map_or(String::new(), |c| {
+                            format!("; the estimates' box narrowed: {}", c.value)
+                        });
                     format!(
                         "`{}` alone ({what}), the state estimated by the {}; observable for every \
-                         parameter in the box (the state is y and its derivatives)",
+                         parameter in the box (the state is y and its derivatives){narrowed}",
                         sensor.body.value,
                         match e {
                             EstimatorDesign::KFilter(k) => format!(

@@ -804,8 +804,11 @@ fn estimates_started_away_from_nominal_are_checked_where_they_start() {
     let d = derive(&m).unwrap();
     let nf = &d.normal_form;
     let mut des = design(&m, nf, None).unwrap();
+    // (the projection box widened to take the start: the design narrows it)
     for (e, v) in des.estimates.iter_mut().zip([1.65, 1.375, 1.2]) {
         e.initial = v;
+        e.lo = e.lo.min(v);
+        e.hi = e.hi.max(v);
     }
     let (est_f, est_g) = des.start_coefficients();
     let kf = kfilter_of(&des);
@@ -960,5 +963,64 @@ fn the_observer_loop_radius_is_the_growth_rate_of_the_reference_controllers_loop
             .any(|w| w
                 .contains("the sampled loop with the nominal observer is unstable at the corner")),
         "{warned:?}"
+    );
+}
+
+#[test]
+fn the_estimates_projection_box_is_narrowed_to_where_the_loop_with_the_filters_holds() {
+    // From one encoder the estimates do not identify the train, and they drift. two_wheel's
+    // loop with the K-filters is stable with kappa at nominal, but unstable at the corner
+    // c = 6e5, delta = 0.4 with kappa at the upper end of its box: the design narrows the
+    // projection box to a quarter of the way to each end (kappa in [0.894, 1.112]).
+    let src = include_str!("../../models/two_wheel_encoder.yaml").to_owned()
+        + "  edge:\n    duration: 3\n    reference: { kind: sine, amplitude: 1, frequency: 2 }\n    \
+           plant: physical\n    truth: { c: 6.0e5, delta: 0.4 }\n";
+    let m = load_str(&src, "tw.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let des = design(&m, &d.normal_form, None).unwrap();
+    let lumped = &d.normal_form.lumped[0];
+    let (full_lo, full_hi) = (
+        lumped.interval.lo() / lumped.nominal,
+        lumped.interval.hi() / lumped.nominal,
+    );
+    let e = &des.estimates[0];
+    let quarter = |end: f64| 1.0 + 0.25 * (end - 1.0);
+    assert!(
+        (e.lo - quarter(full_lo)).abs() < 1e-12 && (e.hi - quarter(full_hi)).abs() < 1e-12,
+        "{e:?}, full box [{full_lo}, {full_hi}]"
+    );
+    let choice = des
+        .rationale
+        .iter()
+        .find(|c| c.quantity == "estimate box (narrowed)")
+        .expect("the rationale says why");
+    assert!(
+        choice
+            .rule
+            .contains("at the corner c = 600000, delta = 0.4"),
+        "{choice:?}"
+    );
+    // What the narrowing prevents, in simulation: the same controller with kappa started at the
+    // end of the full box (and the full box restored) loses the sine at that corner, and at the
+    // end of the narrowed box it tracks.
+    // (passed, max |e| after the settling time)
+    let run_from = |kappa: f64| {
+        let mut s = setup(&m, &d, "edge").unwrap();
+        s.design.estimates[0].hi = full_hi;
+        s.design.estimates[0].initial = kappa;
+        let t = s.run_reference(1).unwrap();
+        let late =
+            t.t.iter()
+                .zip(&t.e)
+                .filter(|(t, _)| **t >= s.cfg.settle_time)
+                .fold(0.0f64, |a, (_, v)| a.max(v.abs()));
+        (s.judge(&t).passed(), late)
+    };
+    let (passed, late) = run_from(full_hi * (1.0 - 1e-9));
+    assert!(!passed && late > 0.1, "{late}");
+    let (passed, late) = run_from(e.hi);
+    assert!(
+        passed && late < 20.0 * std::f64::consts::TAU / COUNTS,
+        "{late}"
     );
 }

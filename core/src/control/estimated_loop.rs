@@ -42,6 +42,8 @@ pub(super) struct LoopContext<'a> {
     pub(super) input_regressor: &'a [f64],
     /// theta_f, theta_g at those estimates.
     pub(super) start: (&'a [f64], f64),
+    /// Whether the estimates are projected onto their box.
+    pub(super) projection: bool,
 }
 
 /// Whether `adaptation.initial` moves an estimate away from nominal.
@@ -59,14 +61,15 @@ pub(super) fn estimates_at(estimates: &[Estimate]) -> &'static str {
 }
 
 /// The estimator of `sensor` (`controller.estimator.kind`), with the loop checks of this module;
-/// `delta` the disturbance bound (normal-form units). `None` when refused (the error is in
+/// `delta` the disturbance bound (normal-form units). With the K-filters, also the estimates'
+/// projection box where [`estimate_box`] narrows it. `None` when refused (the error is in
 /// `notes`).
 pub(super) fn estimator(
     cx: &LoopContext,
     sensor: &Sensor,
     delta: f64,
     notes: &mut Notes,
-) -> Option<EstimatorDesign> {
+) -> Option<(EstimatorDesign, Option<EstimateBox>)> {
     let (model, nf, spec) = (cx.model, cx.nf, cx.spec);
     // The filters model a train without zeros; the anti-resonances of the part beyond an
     // inner output dominate what its sensor reads (a motor encoder on a collocated train
@@ -87,9 +90,10 @@ pub(super) fn estimator(
     let q = sensor.resolution();
     let from = &sensor.body.value;
     let designed = match spec.estimator.kind {
-        EstimatorKind::KFilter => {
-            kfilter(cx, sensor, (delta, q), notes).map(EstimatorDesign::KFilter)
-        }
+        EstimatorKind::KFilter => kfilter(cx, sensor, (delta, q), notes).map(|k| {
+            let narrowed = estimate_box(cx, &k, notes);
+            (EstimatorDesign::KFilter(k), narrowed)
+        }),
         EstimatorKind::Observer => {
             let bw = spec
                 .estimator
@@ -111,7 +115,7 @@ pub(super) fn estimator(
                              default {ESTIMATOR_BANDWIDTHS} x the tracking bandwidth)"
                         ),
                     ));
-                    EstimatorDesign::Observer(o)
+                    (EstimatorDesign::Observer(o), None)
                 })
                 .ok_or_else(|| Some("the observer's numbers overflow f64".to_owned()))
         }
@@ -372,6 +376,161 @@ pub(super) fn kfilter(
             Ok(k)
         }
     }
+}
+
+/// The rationale's name for a projection box that [`estimate_box`] narrowed.
+pub const NARROWED_ESTIMATE_BOX: &str = "estimate box (narrowed)";
+
+/// The (lo, hi) of each estimate's projection box.
+pub(super) type EstimateBox = Vec<(f64, f64)>;
+
+/// How far the projection lets the estimates move from where they start, as fractions of the
+/// distance to each end of their box, tried in turn by [`estimate_box`] (0: held at the start).
+pub const ESTIMATE_BOX_FRACTIONS: [f64; 5] = [1.0, 0.5, 0.25, 0.125, 0.0];
+
+/// The most estimates whose box corners [`estimate_box`] checks (2^m of them).
+const MAX_BOX_ESTIMATES: usize = 10;
+
+/// The projection box of the estimates, with the K-filters `kf` in the loop. From an encoder the
+/// estimates do not identify the train, and they drift (a pan axis's 1/J estimate went from
+/// nominal to the end of its box in about a minute on a nominal train): the loop is checked with
+/// the estimates at every corner of their box as well as at the start, over the nominal point
+/// and every corner of the parameter box. Where it is unstable somewhere, the box is narrowed
+/// towards the start, to the first of [`ESTIMATE_BOX_FRACTIONS`] at which every corner passes,
+/// and the projection keeps the estimates there. Returns the narrowed (lo, hi) of each estimate,
+/// or `None` when the box stands (or nothing is checked: no layer, no projection, more than
+/// [`MAX_BOX_ESTIMATES`] estimates, or coefficients that do not evaluate).
+pub(super) fn estimate_box(
+    cx: &LoopContext,
+    kf: &KFilter,
+    notes: &mut Notes,
+) -> Option<EstimateBox> {
+    let LoopContext {
+        model,
+        nf,
+        layer,
+        bandwidth,
+        modes,
+        ts,
+        start,
+        estimates,
+        regressor,
+        input_regressor,
+        projection,
+        ..
+    } = *cx;
+    let layer = layer?;
+    let m = estimates.len();
+    if !projection || m == 0 || m > MAX_BOX_ESTIMATES {
+        return None;
+    }
+    let points = parameter_points(model);
+    let coefficients: Vec<(Vec<f64>, f64)> = points
+        .iter()
+        .map(|p| coefficients_at(nf, p))
+        .collect::<Option<_>>()?;
+    let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+    let bounds = |c: f64| -> Vec<(f64, f64)> {
+        estimates
+            .iter()
+            .map(|e| {
+                (
+                    e.initial - c * (e.initial - e.lo),
+                    e.initial + c * (e.hi - e.initial),
+                )
+            })
+            .collect()
+    };
+    // The worst corner of the box `b` of the estimates: (the estimates there, the place of the
+    // train's worst point, the spectral radius).
+    let worst = |b: &[(f64, f64)]| -> (Vec<f64>, String, f64) {
+        let mut out = (Vec::new(), String::new(), 0.0);
+        for corner in 0..1usize << m {
+            let v: Vec<f64> = b
+                .iter()
+                .enumerate()
+                .map(|(j, (lo, hi))| if corner >> j & 1 == 0 { *lo } else { *hi })
+                .collect();
+            let mut f = start.0.to_vec();
+            let mut g = start.1;
+            for (((vj, e), row), ir) in v.iter().zip(estimates).zip(regressor).zip(input_regressor)
+            {
+                for (fi, r) in f.iter_mut().zip(row) {
+                    *fi += (vj - e.initial) * r;
+                }
+                g += (vj - e.initial) * ir;
+            }
+            let (place, r) = estimated_loop_worst(
+                model,
+                (&points, &coefficients),
+                kf,
+                layer,
+                (&f, g),
+                ts,
+                omega,
+            );
+            if r > out.2 || out.0.is_empty() {
+                out = (v, place, r);
+            }
+        }
+        out
+    };
+    let show = |v: &[f64]| -> String {
+        estimates
+            .iter()
+            .zip(v)
+            .map(|(e, x)| format!("{} = {}", e.name, sig(*x)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let (at, place, r) = worst(&bounds(1.0));
+    if r < 1.0 {
+        notes.rationale.push(Choice::new(
+            "estimate box",
+            format!("as the parameter ranges give it (largest spectral radius {r:.6})"),
+            "the sampled loop with the K-filters in it, the estimates at every corner of their \
+             box, at the nominal parameters and every corner of the parameter box: below 1 \
+             is stable wherever the projection lets the estimates drift",
+        ));
+        return None;
+    }
+    let fraction = ESTIMATE_BOX_FRACTIONS[1..]
+        .iter()
+        .copied()
+        .find(|c| *c == 0.0 || worst(&bounds(*c)).2 < 1.0)
+        .unwrap_or(0.0);
+    let narrowed = bounds(fraction);
+    let value = if fraction == 0.0 {
+        "held at their initial values".to_owned()
+    } else {
+        format!(
+            "{} of the way to each end: {}",
+            fraction,
+            estimates
+                .iter()
+                .zip(&narrowed)
+                .map(|(e, (lo, hi))| format!("{} [{}, {}]", e.name, sig(*lo), sig(*hi)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    notes.rationale.push(Choice::new(
+        NARROWED_ESTIMATE_BOX,
+        value,
+        format!(
+            "with the estimates at {} the sampled loop with the K-filters is unstable {place} \
+             (modulus {r:.6}); from an encoder the estimates do not identify the train and can \
+             drift to the ends of their box, so the projection keeps them where the loop with \
+             the filters is stable at every corner ({} of the way tried in turn)",
+            show(&at),
+            ESTIMATE_BOX_FRACTIONS
+                .iter()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    ));
+    Some(narrowed)
 }
 
 /// The [`parameter_points`] and the train's theta_f, theta_g at each.

@@ -56,7 +56,9 @@ pub mod zero_filter;
 
 pub use estimator::{EstimatorDesign, Observer, design_observer, error_radius};
 
-pub use estimated_loop::{estimated_loop_radius, observer_loop_radius};
+pub use estimated_loop::{
+    ESTIMATE_BOX_FRACTIONS, NARROWED_ESTIMATE_BOX, estimated_loop_radius, observer_loop_radius,
+};
 pub(crate) use physical::round3;
 use physical::sig;
 pub use physical::{
@@ -331,7 +333,7 @@ pub fn design(
     let adaptation::Regression {
         known_f,
         known_g,
-        estimates,
+        mut estimates,
         regressor,
         input_regressor,
         ..
@@ -377,12 +379,21 @@ pub fn design(
             regressor: &regressor,
             input_regressor: &input_regressor,
             start,
+            projection,
         };
         let mut est_notes = Notes::default();
         let e = estimated_loop::estimator(&loop_cx, sensor, delta, &mut est_notes);
         errors.append(&mut est_notes.errors);
         warnings.append(&mut est_notes.warnings);
         rationale.append(&mut est_notes.rationale);
+        e
+    });
+    // The estimates' projection box, where the loop with the filters narrowed it.
+    let estimator = estimator.map(|(e, narrowed)| {
+        for (est, (lo, hi)) in estimates.iter_mut().zip(narrowed.into_iter().flatten()) {
+            est.lo = lo;
+            est.hi = hi;
+        }
         e
     });
     let reference_filter = reference_filter::from_spec(model, spec, n, &mut errors, &mut rationale);
