@@ -15,8 +15,7 @@ use super::physical::{gelfand_radius, layer_gain, round3, scaled_companion};
 use super::rules::{self, Notes};
 use super::{
     Choice, ESTIMATOR_BANDWIDTHS, Estimate, EstimatorDesign, MAX_POLE_SAMPLE_PRODUCT, Observer,
-    coefficients_at, coefficients_from_poles, design_observer, err, error_radius, parameter_points,
-    sig,
+    coefficients_from_poles, design_observer, err, error_radius, sig,
 };
 use crate::model::{ControllerSpec, EstimatorKind, Model, Sensor, Surface};
 use crate::reduce::NormalForm;
@@ -44,6 +43,9 @@ pub(super) struct LoopContext<'a> {
     pub(super) start: (&'a [f64], f64),
     /// Whether the estimates are projected onto their box.
     pub(super) projection: bool,
+    /// The nominal point and every corner of the box, with the train's coefficients at each
+    /// (`None` when one does not evaluate: the other checks say why, and nothing is checked).
+    pub(super) at_points: Option<AtPoints<'a>>,
 }
 
 /// Whether `adaptation.initial` moves an estimate away from nominal.
@@ -167,12 +169,7 @@ pub(super) fn kfilter(
     // The loop with the filters in it, inside the layer over the box (only
     // where the law has a layer and the rest of the design holds).
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
-    // The train's coefficients at each point, once for every candidate (`None` when one does
-    // not evaluate: the other checks say why, and nothing is checked here).
-    let points = parameter_points(model);
-    let coefficients: Option<Vec<(Vec<f64>, f64)>> =
-        points.iter().map(|p| coefficients_at(nf, p)).collect();
-    let at_points = coefficients.as_deref().map(|c| (&points[..], c));
+    let at_points = cx.at_points;
     let worst = |k: &KFilter| {
         layer
             .zip(at_points)
@@ -391,11 +388,11 @@ pub const ESTIMATE_BOX_FRACTIONS: [f64; 5] = [1.0, 0.5, 0.25, 0.125, 0.0];
 /// The most estimates whose box corners [`estimate_box`] checks (2^m of them).
 const MAX_BOX_ESTIMATES: usize = 10;
 
-/// The projection box of the estimates, with the K-filters `kf` in the loop. From an encoder the
-/// estimates do not identify the train, and they drift (a pan axis's 1/J estimate went from
-/// nominal to the end of its box in about a minute on a nominal train): the loop is checked with
-/// the estimates at every corner of their box as well as at the start, over the nominal point
-/// and every corner of the parameter box. Where it is unstable somewhere, the box is narrowed
+/// The projection box of the estimates, with the K-filters `kf` in the loop. From an encoder
+/// the estimates do not identify the train, and they drift (a pan axis's 1/J estimate went
+/// from nominal to 0.77 of it in 60 s on a nominal train, its box ending at 0.75): the loop is
+/// checked with the estimates at every corner of their box as well as at the start, over the
+/// nominal point and every corner of the parameter box. Where it is unstable somewhere, the box is narrowed
 /// towards the start, to the first of [`ESTIMATE_BOX_FRACTIONS`] at which every corner passes,
 /// and the projection keeps the estimates there. Returns the narrowed (lo, hi) of each estimate,
 /// or `None` when the box stands (or nothing is checked: no layer, no projection, more than
@@ -407,7 +404,6 @@ pub(super) fn estimate_box(
 ) -> Option<EstimateBox> {
     let LoopContext {
         model,
-        nf,
         layer,
         bandwidth,
         modes,
@@ -424,11 +420,7 @@ pub(super) fn estimate_box(
     if !projection || m == 0 || m > MAX_BOX_ESTIMATES {
         return None;
     }
-    let points = parameter_points(model);
-    let coefficients: Vec<(Vec<f64>, f64)> = points
-        .iter()
-        .map(|p| coefficients_at(nf, p))
-        .collect::<Option<_>>()?;
+    let at_points = cx.at_points?;
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
     let bounds = |c: f64| -> Vec<(f64, f64)> {
         estimates
@@ -460,15 +452,7 @@ pub(super) fn estimate_box(
                 }
                 g += (vj - e.initial) * ir;
             }
-            let (place, r) = estimated_loop_worst(
-                model,
-                (&points, &coefficients),
-                kf,
-                layer,
-                (&f, g),
-                ts,
-                omega,
-            );
+            let (place, r) = estimated_loop_worst(model, at_points, kf, layer, (&f, g), ts, omega);
             if r > out.2 || out.0.is_empty() {
                 out = (v, place, r);
             }
@@ -534,7 +518,7 @@ pub(super) fn estimate_box(
 }
 
 /// The [`parameter_points`] and the train's theta_f, theta_g at each.
-type AtPoints<'a> = (&'a [BTreeMap<String, f64>], &'a [(Vec<f64>, f64)]);
+pub(super) type AtPoints<'a> = (&'a [BTreeMap<String, f64>], &'a [(Vec<f64>, f64)]);
 
 /// The sampled loop with the K-filters in it ([`estimated_loop_radius`]), the estimates at
 /// `est` (theta_f, theta_g: the controller's start), at the [`parameter_points`] and the train's
@@ -593,14 +577,15 @@ pub(super) fn observer_check(cx: &LoopContext, o: &Observer, sensor: &Sensor, no
         c_u += (e.initial - e.nominal) * ir;
     }
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
-    let points = parameter_points(model);
-    let worst = points
+    let Some((points, coefficients)) = cx.at_points else {
+        return;
+    };
+    let worst = coefficients
         .iter()
         .enumerate()
-        .filter_map(|(i, p)| {
-            let (f, g) = coefficients_at(nf, p)?;
-            let r = observer_loop_radius(o, layer, ts, &f, g, start, (&c, c_u), omega);
-            Some((i, if r.is_nan() { f64::INFINITY } else { r }))
+        .map(|(i, (f, g))| {
+            let r = observer_loop_radius(o, layer, ts, f, *g, start, (&c, c_u), omega);
+            (i, if r.is_nan() { f64::INFINITY } else { r })
         })
         .fold((0, 0.0), |a, x| if x.1 > a.1 { x } else { a });
     if worst.1 >= 1.0 {

@@ -343,7 +343,16 @@ pub fn design(
     let (start_f, start_g) =
         adaptation::start_coefficients(&known_f, known_g, &estimates, &regressor, &input_regressor);
     let start = (&start_f[..], start_g);
-    if errors.is_empty() && sw.function.needs_width() {
+    // The train's coefficients at the nominal point and every corner of the box, once for every
+    // linear check of the loop (`None` when one does not evaluate: the other checks say why).
+    let points = parameter_points(model);
+    let coefficients: Option<Vec<(Vec<f64>, f64)>> =
+        points.iter().map(|p| coefficients_at(nf, p)).collect();
+    let at_points = coefficients.as_deref().map(|c| (&points[..], c));
+    if let Some(at) = at_points
+        && errors.is_empty()
+        && sw.function.needs_width()
+    {
         let mut sampled = Notes {
             errors: Vec::new(),
             warnings: Vec::new(),
@@ -351,7 +360,7 @@ pub fn design(
         };
         rules::sampled_loop_check(
             model,
-            nf,
+            at,
             spec,
             (&surface, beta / width, bandwidth),
             (
@@ -380,6 +389,7 @@ pub fn design(
             input_regressor: &input_regressor,
             start,
             projection,
+            at_points,
         };
         let mut est_notes = Notes::default();
         let e = estimated_loop::estimator(&loop_cx, sensor, delta, &mut est_notes);

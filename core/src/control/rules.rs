@@ -6,8 +6,7 @@
 use super::physical::{round3, sig};
 use super::{
     Choice, LAYER_SAMPLES, MAX_POLE_SAMPLE_PRODUCT, MIN_POLE_SAMPLE_PRODUCT, SWITCHING_MARGIN,
-    coefficients_at, coefficients_from_poles, disturbance_bound, err, is_hurwitz, parameter_points,
-    roots, sampled_loop_radius,
+    coefficients_from_poles, disturbance_bound, err, is_hurwitz, roots, sampled_loop_radius,
 };
 use crate::model::{ControllerSpec, Disturbance, Model, ModelError, Surface};
 use crate::reduce::NormalForm;
@@ -545,7 +544,7 @@ pub(super) fn switching(
 /// the bandwidths (same sample time) or sample times that would pass.
 pub(super) fn sampled_loop_check(
     model: &Model,
-    nf: &NormalForm,
+    (points, coefficients): super::estimated_loop::AtPoints,
     spec: &crate::model::ControllerSpec,
     (surface, slope, bandwidth): (&[f64], f64, f64),
     (est_f, est_g, estimates): (&[f64], f64, &str),
@@ -553,19 +552,11 @@ pub(super) fn sampled_loop_check(
     notes: &mut Notes,
 ) {
     let ts = spec.sample_time.value;
-    let n = nf.order;
+    let n = surface.len() + 1;
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
-    let points = parameter_points(model);
-    let coefficients: Vec<(Vec<f64>, f64)> = points
-        .iter()
-        .filter_map(|p| coefficients_at(nf, p))
-        .collect();
-    if coefficients.len() != points.len() {
-        return;
-    }
     // The worst point (index, spectral radius) for a surface, layer slope and sample time.
     let worst = |surface: &[f64], slope: f64, ts: f64| {
-        state_loop_worst(&coefficients, (surface, slope), (est_f, est_g), ts, omega)
+        state_loop_worst(coefficients, (surface, slope), (est_f, est_g), ts, omega)
     };
     let (at, radius) = worst(surface, slope, ts);
     notes.rationale.push(Choice::new(
