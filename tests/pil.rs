@@ -64,7 +64,7 @@ fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
             assert_eq!((p.data, p.bss), (0, 0), "{name}");
             if p.precision == Precision::F32 {
                 // Measured 126 .. 250 instructions and 0 .. 8 bytes of stack for the full-state
-                // law; with the f32 K-filters 489 and 56 (two_wheel_encoder), 829 and 108
+                // law; with the f32 K-filters 489 and 56 (two_wheel_encoder), 804 and 108
                 // (three_body_encoder).
                 let (limit, stack) = if F32_ESTIMATOR.contains(&name.as_str()) {
                     (1500.0, 256)
@@ -73,7 +73,7 @@ fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
                 };
                 assert!(p.instructions < limit && p.stack <= stack, "{name}: {p:?}");
             } else {
-                // Software floating point: thousands of instructions (measured 2748 .. 17391).
+                // Software floating point: thousands of instructions (measured 2748 .. 17054).
                 assert!(p.instructions > 1000.0, "{name}: {}", p.instructions);
             }
         }
@@ -219,7 +219,7 @@ fn the_cortex_m7_runs_the_f64_estimators_in_hardware_within_the_budget() {
         let r = &v.replays[0];
         assert_eq!(r.differ, 0);
         assert!(!r.report.soft_float);
-        // Measured 497 and 830 instructions, against 15,264 and 17,391 on the Cortex-M4F in
+        // Measured 497 and 770 instructions, against 15,264 and 17,054 on the Cortex-M4F in
         // software.
         assert!(
             r.report.instructions < 4000.0,

@@ -406,9 +406,10 @@ impl ControllerIr {
         for j in 0..m {
             let est = &d.estimates[j];
             check_name(&est.name)?;
+            let initial = c("initial estimate", est.initial)?;
             estimates.push(EstimateIr {
                 name: est.name.clone(),
-                initial: c("initial estimate", est.initial)?,
+                initial,
             });
             let mut acc = Chain::new();
             for (l, gl) in g.iter().enumerate() {
@@ -427,7 +428,13 @@ impl ControllerIr {
             let next = next.finish().unwrap_or(Expr::op(Operand::Rho(j)));
             let expr = if d.projection {
                 let (lo, hi) = interval(&format!("bounds of {}", est.name), est.lo, est.hi)?;
-                Expr::Call(Func::Clamp(lo, hi), Box::new(next))
+                if lo == hi && lo == initial {
+                    // A box that is a point (the design holds the estimate at its start): the
+                    // clamp gives that point back whatever the update, so none is emitted.
+                    Expr::op(Operand::Rho(j))
+                } else {
+                    Expr::Call(Func::Clamp(lo, hi), Box::new(next))
+                }
             } else {
                 next
             };
