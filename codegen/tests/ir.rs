@@ -170,3 +170,22 @@ fn a_design_with_sensors_carries_the_estimator() {
         "{e}"
     );
 }
+
+#[test]
+fn an_estimate_held_by_its_box_gets_no_update() {
+    // three_body_encoder's design holds k_s at nominal (its box is the point 1): the clamp
+    // would give that point back whatever the update, so the IR has no adaptation at all. With
+    // the box widened again the update is there.
+    let yaml = include_bytes!("../../models/three_body_encoder.yaml");
+    let p = gearforge_core::Project::from_bytes(yaml, "three_body_encoder.yaml").expect("load");
+    let mut d = p.design().expect("design").clone();
+    let e = &d.estimates[0];
+    assert_eq!((e.lo, e.hi), (e.initial, e.initial), "{e:?}");
+    for precision in [Precision::F64, Precision::F32] {
+        let ir = ControllerIr::new(&d, precision).expect("ir");
+        assert!(ir.adaptation.is_empty() && ir.commit.is_empty());
+    }
+    d.estimates[0].hi = 1.3;
+    let ir = ControllerIr::new(&d, Precision::F64).expect("ir");
+    assert_eq!(ir.commit.len(), 1);
+}
