@@ -381,13 +381,26 @@ pub(super) fn start_coefficients(
     regressor: &[Vec<f64>],
     input_regressor: &[f64],
 ) -> (Vec<f64>, f64) {
-    let mut start_f = known_f.to_vec();
-    let mut start_g = known_g;
-    for ((e, row), ir) in estimates.iter().zip(regressor).zip(input_regressor) {
-        for (sf, r) in start_f.iter_mut().zip(row) {
-            *sf += e.initial * r;
+    let values = estimates.iter().map(|e| e.initial);
+    offset_coefficients((known_f, known_g), values, regressor, input_regressor)
+}
+
+/// theta_f, theta_g of `base` moved by each estimate's `moves` along its regressor:
+/// base + sum_j moves_j (regressor_j, input_regressor_j), the terms summed in the estimates'
+/// order.
+pub(super) fn offset_coefficients(
+    (base_f, base_g): (&[f64], f64),
+    moves: impl IntoIterator<Item = f64>,
+    regressor: &[Vec<f64>],
+    input_regressor: &[f64],
+) -> (Vec<f64>, f64) {
+    let mut f = base_f.to_vec();
+    let mut g = base_g;
+    for ((d, row), ir) in moves.into_iter().zip(regressor).zip(input_regressor) {
+        for (fi, r) in f.iter_mut().zip(row) {
+            *fi += d * r;
         }
-        start_g += e.initial * ir;
+        g += d * ir;
     }
-    (start_f, start_g)
+    (f, g)
 }

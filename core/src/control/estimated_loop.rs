@@ -10,6 +10,7 @@
 //!   bandwidths) that pass.
 //! - The nominal observer: a warning where its loop is unstable (it is the comparison method).
 
+use super::adaptation::offset_coefficients;
 use super::kfilter::{self, KFilter};
 use super::physical::{gelfand_radius, layer_gain, round3, scaled_companion};
 use super::rules::{self, Notes};
@@ -187,9 +188,22 @@ pub(super) fn kfilter(
             .filter(|(_, k)| stable(k))
             .collect()
     };
+    // Whether, at bandwidth `b` with the layer `l` (surface, slope), sample time `t` and the
+    // modes' scale `omega`, the loop on the exact state and, for some candidate disturbance pole,
+    // the loop with the filters are stable at every point of the box.
+    let both_pass = |b: f64, l: (&[f64], f64), t: f64, omega: f64| {
+        at_points.is_some_and(|at| {
+            rules::state_loop_worst(at.1, l, start, t, omega).1 < 1.0
+                && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
+                    let g = nf.theta_g.nominal;
+                    kfilter::design(&f, g, delta, q, b, Some(m * b), t).is_ok_and(|k| {
+                        estimated_loop_worst(model, at, &k, l, start, t, omega).1 < 1.0
+                    })
+                })
+        })
+    };
     // With a bandwidth surface: the other bandwidths (the sampled loop's hint
-    // list) at which the loop on the exact state is stable and some candidate
-    // pole keeps the loop with the filters stable too.
+    // list) at which both loops pass.
     let other_bandwidths = || -> Vec<String> {
         let Some((_, slope)) = layer else {
             return Vec::new();
@@ -204,44 +218,19 @@ pub(super) fn kfilter(
             .filter(|b| {
                 let surface = coefficients_from_poles(&vec![-b; n - 1]);
                 let omega = modes.map_or(*b, |(_, hi)| hi.max(*b));
-                let on_state = (&surface[..], slope);
-                at_points.is_some_and(|(_, c)| {
-                    rules::state_loop_worst(c, on_state, start, ts, omega).1 < 1.0
-                }) && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
-                    let g = nf.theta_g.nominal;
-                    kfilter::design(&f, g, delta, q, *b, Some(m * b), ts)
-                        .ok()
-                        .and_then(|k| {
-                            let l = (&surface[..], slope);
-                            at_points
-                                .map(|b| estimated_loop_worst(model, b, &k, l, start, ts, omega))
-                        })
-                        .is_some_and(|(_, r)| r < 1.0)
-                })
+                both_pass(*b, (&surface, slope), ts, omega)
             })
             .map(|b| b.to_string())
             .collect()
     };
     // At this bandwidth: the first shorter sample time (T_s / 2 .. T_s / 256, the layer's slope
-    // scaled with it where the design chose the layer) at which the loop on the exact state and,
-    // for some candidate pole, the loop with the filters pass.
+    // scaled with it where the design chose the layer) at which both loops pass.
     let shorter_sample_time = || -> Option<f64> {
         let (surface, slope) = layer?;
-        let (_, c) = at_points?;
         let chosen_layer = spec.switching.width.is_none();
         (1..=8).map(|k| ts / f64::from(1u32 << k)).find(|t| {
             let l = (surface, if chosen_layer { slope * ts / t } else { slope });
-            rules::state_loop_worst(c, l, start, *t, omega).1 < 1.0
-                && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
-                    let g = nf.theta_g.nominal;
-                    kfilter::design(&f, g, delta, q, bandwidth, Some(m * bandwidth), *t)
-                        .ok()
-                        .and_then(|k| {
-                            at_points
-                                .map(|b| estimated_loop_worst(model, b, &k, l, start, *t, omega))
-                        })
-                        .is_some_and(|(_, r)| r < 1.0)
-                })
+            both_pass(bandwidth, l, *t, omega)
         })
     };
     let passing = |skip: Option<f64>| -> String {
@@ -392,9 +381,9 @@ const MAX_BOX_ESTIMATES: usize = 10;
 /// the estimates do not identify the train, and they drift (a pan axis's 1/J estimate went
 /// from nominal to 0.77 of it in 60 s on a nominal train, its box ending at 0.75): the loop is
 /// checked with the estimates at every corner of their box as well as at the start, over the
-/// nominal point and every corner of the parameter box. Where it is unstable somewhere, the box is narrowed
-/// towards the start, to the first of [`ESTIMATE_BOX_FRACTIONS`] at which every corner passes,
-/// and the projection keeps the estimates there. Returns the narrowed (lo, hi) of each estimate,
+/// nominal point and every corner of the parameter box. Where it is unstable somewhere, the box
+/// is narrowed towards the start, to the first of [`ESTIMATE_BOX_FRACTIONS`] at which every
+/// corner passes, and the projection keeps the estimates there. Returns the narrowed (lo, hi) of each estimate,
 /// or `None` when the box stands (or nothing is checked: no layer, no projection, more than
 /// [`MAX_BOX_ESTIMATES`] estimates, or coefficients that do not evaluate).
 pub(super) fn estimate_box(
@@ -443,15 +432,8 @@ pub(super) fn estimate_box(
                 .enumerate()
                 .map(|(j, (lo, hi))| if corner >> j & 1 == 0 { *lo } else { *hi })
                 .collect();
-            let mut f = start.0.to_vec();
-            let mut g = start.1;
-            for (((vj, e), row), ir) in v.iter().zip(estimates).zip(regressor).zip(input_regressor)
-            {
-                for (fi, r) in f.iter_mut().zip(row) {
-                    *fi += (vj - e.initial) * r;
-                }
-                g += (vj - e.initial) * ir;
-            }
+            let moves = v.iter().zip(estimates).map(|(vj, e)| vj - e.initial);
+            let (f, g) = offset_coefficients(start, moves, regressor, input_regressor);
             let (place, r) = estimated_loop_worst(model, at_points, kf, layer, (&f, g), ts, omega);
             if r > out.2 || out.0.is_empty() {
                 out = (v, place, r);
@@ -568,14 +550,8 @@ pub(super) fn observer_check(cx: &LoopContext, o: &Observer, sensor: &Sensor, no
     let Some(layer) = layer else {
         return;
     };
-    let mut c = vec![0.0; n];
-    let mut c_u = 0.0;
-    for ((e, row), ir) in estimates.iter().zip(regressor).zip(input_regressor) {
-        for (ci, r) in c.iter_mut().zip(row) {
-            *ci += (e.initial - e.nominal) * r;
-        }
-        c_u += (e.initial - e.nominal) * ir;
-    }
+    let moves = estimates.iter().map(|e| e.initial - e.nominal);
+    let (c, c_u) = offset_coefficients((&vec![0.0; n], 0.0), moves, regressor, input_regressor);
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
     let Some((points, coefficients)) = cx.at_points else {
         return;
