@@ -344,10 +344,14 @@ pub fn design(
         adaptation::start_coefficients(&known_f, known_g, &estimates, &regressor, &input_regressor);
     let start = (&start_f[..], start_g);
     // The train's coefficients at the nominal point and every corner of the box, once for every
-    // linear check of the loop (`None` when one does not evaluate: the other checks say why).
+    // linear check of the loop, which all run inside the layer (`None` without one, or when a
+    // point does not evaluate: the other checks say why).
     let points = parameter_points(model);
-    let coefficients: Option<Vec<(Vec<f64>, f64)>> =
-        points.iter().map(|p| coefficients_at(nf, p)).collect();
+    let coefficients: Option<Vec<(Vec<f64>, f64)>> = if sw.function.needs_width() {
+        points.iter().map(|p| coefficients_at(nf, p)).collect()
+    } else {
+        None
+    };
     let at_points = coefficients.as_deref().map(|c| (&points[..], c));
     if let Some(at) = at_points
         && errors.is_empty()
