@@ -25,7 +25,13 @@ fn range(series: &[&[f64]]) -> (f64, f64) {
     if !lo.is_finite() || !hi.is_finite() {
         return (-1.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.05).max(1e-12 * hi.abs().max(lo.abs()).max(1e-300));
+    // A constant series (an estimate the design holds) gets an axis of 1 % of its value either
+    // side, not one of its last digits; one that moves, however little, is shown as it moves.
+    let pad = if hi == lo {
+        if hi == 0.0 { 1.0 } else { 0.01 * hi.abs() }
+    } else {
+        ((hi - lo) * 0.05).max(1e-12 * hi.abs().max(lo.abs()).max(1e-300))
+    };
     (lo - pad, hi + pad)
 }
 
@@ -160,7 +166,18 @@ pub fn svg(trace: &Trace, title: &str, scales: &[f64]) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::tick_label;
+    use super::{range, tick_label};
+
+    #[test]
+    fn a_constant_series_gets_an_axis_of_its_own_scale() {
+        // An estimate held at 1: 0.99 .. 1.01, readable with three digits.
+        let held = [1.0; 4];
+        assert_eq!(range(&[&held]), (0.99, 1.01));
+        assert_eq!(range(&[&[0.0; 3]]), (-1.0, 1.0));
+        // One that moves by 1e-6 keeps an axis of its motion (5 % margins).
+        let (lo, hi) = range(&[&[1.0, 1.0 + 1e-6]]);
+        assert!((lo - (1.0 - 5e-8)).abs() < 1e-15 && (hi - (1.0 + 1.05e-6)).abs() < 1e-15);
+    }
 
     #[test]
     fn tick_labels_resolve_the_axis() {
