@@ -216,6 +216,8 @@ pub struct EstimatorView {
     pub update: Vec<String>,
     /// After the law, `u` the applied input: the filter of u's shift and `u_prev`.
     pub applied: Vec<String>,
+    /// The stages of the reading's filter 1 / q(s) (0: none).
+    pub reading_stages: usize,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -307,6 +309,7 @@ impl View {
                 start: e.start.iter().map(|a| p.stmt(a)).collect(),
                 update: e.update.iter().map(|a| p.stmt(a)).collect(),
                 applied: e.applied.iter().map(|a| p.stmt(a)).collect(),
+                reading_stages: e.reading_stages,
             }),
         }
     }

@@ -87,6 +87,14 @@ pub enum Local {
     Wz(usize),
     /// The updated estimate rho_j, committed only when every update is finite.
     RhoNext(usize),
+    /// The raw reading's increment over the sample, meas - y_read.
+    Dr,
+    /// The reading's filter: stage j's updated deviation.
+    ZdNext(usize),
+    /// The reading's filter: the increment of stage j's input (j >= 1; stage 0's is `dr`).
+    ZIn(usize),
+    /// The reading through 1 / q(s), which the K-filters are fed.
+    Yz,
 }
 
 impl Local {
@@ -119,6 +127,10 @@ impl Local {
             Local::QNext(i) => format!("q_next{i}"),
             Local::Wz(i) => format!("wz{i}"),
             Local::RhoNext(j) => format!("rho_next{j}"),
+            Local::Dr => "dr".into(),
+            Local::ZdNext(j) => format!("zd_next{j}"),
+            Local::ZIn(j) => format!("zin{j}"),
+            Local::Yz => "yz".into(),
         }
     }
 }
@@ -159,6 +171,11 @@ pub enum StateVar {
     UPrev,
     /// The reference filter's state, entry i.
     Q(usize),
+    /// The reading's filter 1 / q(s) (`controller.zeros: compensate`): stage j's deviation from
+    /// its input.
+    Zd(usize),
+    /// The reading's filter: the last raw reading.
+    YRead,
 }
 
 impl StateVar {
@@ -170,6 +187,8 @@ impl StateVar {
             StateVar::YPrev => "y_prev".into(),
             StateVar::UPrev => "u_prev".into(),
             StateVar::Q(i) => format!("q[{i}]"),
+            StateVar::Zd(j) => format!("zd[{j}]"),
+            StateVar::YRead => "y_read".into(),
         }
     }
 }
@@ -291,6 +310,9 @@ pub struct EstimatorIr {
     /// After the law, with `u` the applied input: the filter of u moved to rest at it, and
     /// `u_prev`.
     pub applied: Vec<Assign>,
+    /// The stages of the reading's filter 1 / q(s) (`zd` and `y_read` in the state; 0 without
+    /// one).
+    pub reading_stages: usize,
 }
 
 /// The zero compensation of `controller.zeros: compensate`: w in, the law's reference

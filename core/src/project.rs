@@ -288,9 +288,21 @@ impl Project {
                         .map_or(String::new(), |c| {
                             format!("; the estimates' box narrowed: {}", c.value)
                         });
+                    // With a damper's zero the state is the reduced output's.
+                    let state = if design.relative_degree < design.order {
+                        match design.zero_filter.as_ref() {
+                            Some(z) if !z.reading.is_empty() => {
+                                "the reduced output y / q(s) and its derivatives, the reading \
+                                 fed through the nominal 1 / q(s)"
+                            }
+                            _ => "the reduced output and its derivatives, estimated from y",
+                        }
+                    } else {
+                        "y and its derivatives"
+                    };
                     format!(
                         "`{}` alone ({what}), the state estimated by the {}; observable for every \
-                         parameter in the box (the state is y and its derivatives){narrowed}",
+                         parameter in the box (the state is {state}){narrowed}",
                         sensor.body.value,
                         match e {
                             EstimatorDesign::KFilter(k) => format!(

@@ -758,6 +758,7 @@ fn the_estimated_loop_radius_is_the_growth_rate_of_the_reference_controllers_loo
             &est_f,
             nf.theta_g.nominal,
             omega,
+            (&[1.0], &[]),
         )
     };
     point.insert("k_b".into(), 3000.0);
@@ -828,6 +829,7 @@ fn estimates_started_away_from_nominal_are_checked_where_they_start() {
                 &est_f,
                 est_g,
                 omega,
+                (&[1.0], &[]),
             );
             (p, r)
         })
@@ -1023,4 +1025,119 @@ fn the_estimates_projection_box_is_narrowed_to_where_the_loop_with_the_filters_h
         passed && late < 20.0 * std::f64::consts::TAU / COUNTS,
         "{late}"
     );
+}
+
+/// A SCARA shoulder (a train written for these tests): a servo, a 50:1 harmonic drive, a
+/// flexspline of 3000-5000 N m/rad with 2 N m s/rad of internal damping, a 0.1-0.3 kg m^2 link,
+/// and a 20-bit encoder on the link. The damper puts a zero in y / u at -K/D (-1500 ..
+/// -2500 rad/s), and the design compensates it.
+const SCARA: &str = r#"
+name: scara
+description: "SCARA shoulder: servo, harmonic drive 50:1, flexspline with damping, link"
+parameters:
+  J_m: { value: 4.0e-5 }
+  J_f: { value: 5.0e-4 }
+  J_l: { nominal: 0.2, range: [0.1, 0.3] }
+  n:   { value: 50 }
+  K:   { nominal: 4.0e3, range: [3.0e3, 5.0e3] }
+  D:   { value: 2.0 }
+  b_l: { value: 0.02 }
+train:
+  bodies:
+    - { name: motor, inertia: J_m }
+    - { name: flange, inertia: J_f }
+    - { name: link, inertia: J_l, damping: b_l }
+  couplings:
+    - { kind: rigid_mesh, from: motor, to: flange, ratio: n }
+    - { kind: shaft, from: flange, to: link, stiffness: K, damping: D }
+  input: motor
+  output: link
+sensors:
+  - { body: link, kind: encoder, counts_per_rev: 1048576 }
+disturbance: { torques: [{ torque: 0.3, at: link }, { torque: 0.002, at: motor }] }
+controller:
+  bandwidth: 14
+  sample_time: 2.5e-4
+  actuator_limit: 0.64
+  zeros: compensate
+scenarios:
+  sine:
+    duration: 4
+    reference: { kind: sine, amplitude: 0.5, frequency: 1 }
+    plant: physical
+"#;
+
+/// The reference controller, with the readings it is given recorded.
+struct Recording {
+    inner: ReferenceController,
+    readings: Vec<f64>,
+}
+
+impl Controller for Recording {
+    fn order(&self) -> usize {
+        self.inner.order()
+    }
+    fn estimate_names(&self) -> Vec<String> {
+        self.inner.estimate_names()
+    }
+    fn reset(&mut self) {
+        self.inner.reset();
+        self.readings.clear();
+    }
+    fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
+        self.readings.extend_from_slice(x);
+        self.inner.step(w, x)
+    }
+    fn surface(&self) -> f64 {
+        self.inner.surface()
+    }
+    fn estimates(&self) -> &[f64] {
+        self.inner.estimates()
+    }
+    fn state_estimate(&self) -> Option<&[f64]> {
+        self.inner.state_estimate()
+    }
+}
+
+#[test]
+fn a_damped_train_is_read_at_its_output_and_the_filters_are_fed_the_reduced_output() {
+    // With a damper's zero the law's state is the reduced output y / q(s) and its derivatives,
+    // which no sensor reads: the encoder reads the link angle y. The simulated encoder must
+    // give exactly that, quantised, and the design feeds the filters y through the nominal
+    // 1 / q(s), so that they see the output they model.
+    let m = load_str(SCARA, "scara.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let mut s = setup(&m, &d, "sine").unwrap();
+    let stages = s.design.zero_filter.as_ref().map_or(0, |z| z.reading.len());
+    assert_eq!(
+        stages, 1,
+        "one damper, one stage of 1 / q(s) on the reading"
+    );
+    let mut rec = Recording {
+        inner: ReferenceController::new(s.design.clone()),
+        readings: Vec::new(),
+    };
+    let t = s.run(&mut rec, 1).unwrap();
+    let count = std::f64::consts::TAU / 1_048_576.0;
+    assert_eq!(rec.readings.len(), t.y.len());
+    for (k, (r, y)) in rec.readings.iter().zip(&t.y).enumerate() {
+        assert_eq!(*r, (y / count).round() * count, "sample {k}");
+    }
+    // The estimate of the reduced output stays within a count of the plant's, and the link
+    // tracks the sine within a count (measured 3.6e-6 and 1.6e-6 rad). The filters fed the raw
+    // reading instead estimate y, a lag of |w'| D / K (1.6e-3 rad here) off the reduced
+    // output, and left 2.5e-4 rad of tracking error.
+    let late = |col: &[f64]| {
+        t.t.iter()
+            .zip(col)
+            .filter(|(t, _)| **t >= s.cfg.settle_time)
+            .map(|(_, v)| v.abs())
+            .fold(0.0, f64::max)
+    };
+    assert!(
+        late(&t.state_error[0]) < count,
+        "{}",
+        late(&t.state_error[0])
+    );
+    assert!(late(&t.e) < count, "{}", late(&t.e));
 }

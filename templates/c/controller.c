@@ -60,6 +60,12 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- endfor %}
     st->y_prev = {{ v.zero }};
     st->u_prev = {{ v.zero }};
+{%- for j in 0..e.reading_stages %}
+    st->zd[{{ j }}] = {{ v.zero }};
+{%- endfor %}
+{%- if e.reading_stages > 0 %}
+    st->y_read = {{ v.zero }};
+{%- endif %}
     st->started = 0u;
 {%- endif %}
 }
@@ -89,7 +95,7 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- endfor %}
         st->started = 1u;
     }
-    /* The K-filters over the last sample, and the state estimate at the current estimates. */
+    /* The K-filters over the last sample{% if e.reading_stages > 0 %} (fed the reading through 1 / q(s), the compensated zeros){% endif %}, and the state estimate at the current estimates. */
 {%- for line in e.update %}
     {{ line }}
 {%- endfor %}

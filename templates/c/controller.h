@@ -83,6 +83,12 @@ typedef struct {{ v.prefix }}_state {
     /* The last reading and the last u applied. */
     {{ v.real }} y_prev;
     {{ v.real }} u_prev;
+{%- if e.reading_stages > 0 %}
+    /* The reading through 1 / q(s) (the compensated zeros): each stage's deviation from its
+       input, and the last raw reading. */
+    {{ v.real }} zd[{{ e.reading_stages }}];
+    {{ v.real }} y_read;
+{%- endif %}
     /* Nonzero once the filters have seen a reading. */
     uint32_t started;
 {%- endif %}

@@ -84,6 +84,10 @@ pub struct {{ v.struct_name }} {
     lambda: [{{ v.real }}; {{ e.order }}],
     y_prev: {{ v.real }},
     u_prev: {{ v.real }},
+{%- if e.reading_stages > 0 %}
+    zd: [{{ v.real }}; {{ e.reading_stages }}],
+    y_read: {{ v.real }},
+{%- endif %}
     started: bool,
 {%- endif %}
 }
@@ -110,6 +114,10 @@ impl {{ v.struct_name }} {
             lambda: [{{ v.zero }}; {{ e.order }}],
             y_prev: {{ v.zero }},
             u_prev: {{ v.zero }},
+{%- if e.reading_stages > 0 %}
+            zd: [{{ v.zero }}; {{ e.reading_stages }}],
+            y_read: {{ v.zero }},
+{%- endif %}
             started: false,
 {%- endif %}
         }
@@ -163,7 +171,7 @@ impl {{ v.struct_name }} {
 {%- endfor %}
             self.started = true;
         }
-        // The K-filters over the last sample, and the state estimate at the current estimates.
+        // The K-filters over the last sample{% if e.reading_stages > 0 %} (fed the reading through 1 / q(s), the compensated zeros){% endif %}, and the state estimate at the current estimates.
 {%- for line in e.update %}
         {{ line }}
 {%- endfor %}

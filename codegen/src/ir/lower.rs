@@ -596,14 +596,63 @@ fn lower_kfilter(
             )
         })
     };
+    // Delta form: x + (phi x + ..).
+    // (x + -t is printed x - t: the same IEEE result.)
+    let plus = |x: StateVar, ch: Chain| match ch.finish().unwrap_or_else(zero) {
+        Expr::Neg(t) => Expr::bin(BinOp::Sub, state(x), *t),
+        e => Expr::bin(BinOp::Add, state(x), e),
+    };
     // Start at rest at the first reading: the deviation filter of y at 0.
     let mut start: Vec<Assign> = (0..na).map(|i| store(StateVar::Eta(i), zero())).collect();
     start.push(store(StateVar::YPrev, op(Operand::Meas(0))));
+    let mut update = Vec::new();
+    // With the zeros compensated, the filters are fed the reading through 1 / q(s)
+    // (`gearforge_core::control::zero_filter::read`), each stage on its deviation from its input.
+    let stages = d.zero_filter.as_ref().map_or(&[][..], |z| &z.reading[..]);
+    let reading = if stages.is_empty() {
+        op(Operand::Meas(0))
+    } else {
+        for j in 0..stages.len() {
+            start.push(store(StateVar::Zd(j), zero()));
+        }
+        start.push(store(StateVar::YRead, op(Operand::Meas(0))));
+        update.push(let_(
+            Local::Dr,
+            Expr::bin(BinOp::Sub, op(Operand::Meas(0)), state(StateVar::YRead)),
+        ));
+        let mut out = Chain::from(op(Operand::Meas(0)));
+        for (j, st) in stages.iter().enumerate() {
+            let din = if j == 0 { Local::Dr } else { Local::ZIn(j) };
+            let mut ch = Chain::new();
+            ch.add_scaled(
+                c("reading filter pole", st.phi_m1)?,
+                state(StateVar::Zd(j)),
+                false,
+            );
+            ch.add_scaled(c("reading filter input", st.beta)?, local(din), true);
+            update.push(let_(Local::ZdNext(j), plus(StateVar::Zd(j), ch)));
+            if j + 1 < stages.len() {
+                // The next stage's input moves by this one's and by this stage's deviation.
+                let moved = Expr::bin(BinOp::Sub, local(Local::ZdNext(j)), state(StateVar::Zd(j)));
+                update.push(let_(
+                    Local::ZIn(j + 1),
+                    Expr::bin(BinOp::Add, local(din), moved),
+                ));
+            }
+            out.push(local(Local::ZdNext(j)), false);
+        }
+        update.push(let_(Local::Yz, out.finish().unwrap_or_else(zero)));
+        for j in 0..stages.len() {
+            update.push(store(StateVar::Zd(j), local(Local::ZdNext(j))));
+        }
+        update.push(store(StateVar::YRead, op(Operand::Meas(0))));
+        local(Local::Yz)
+    };
     // Advance: etad += phi etad + g_dy (y - y_prev), lambda += phi lambda + g_u u_prev.
-    let mut update = vec![let_(
+    update.push(let_(
         Local::Dy,
-        Expr::bin(BinOp::Sub, op(Operand::Meas(0)), state(StateVar::YPrev)),
-    )];
+        Expr::bin(BinOp::Sub, reading.clone(), state(StateVar::YPrev)),
+    ));
     for i in 0..na {
         let mut e = Chain::new();
         let mut l = Chain::new();
@@ -613,12 +662,6 @@ fn lower_kfilter(
             l.add_scaled(p, state(StateVar::Lambda(j)), false);
         }
         e.add_scaled(c("filter input", kf.g_dy[i])?, local(Local::Dy), false);
-        // Delta form: x + (phi x + ..).
-        // (x + -t is printed x - t: the same IEEE result.)
-        let plus = |x: StateVar, ch: Chain| match ch.finish().unwrap_or_else(zero) {
-            Expr::Neg(t) => Expr::bin(BinOp::Sub, state(x), *t),
-            e => Expr::bin(BinOp::Add, state(x), e),
-        };
         update.push(let_(Local::EtaNext(i), plus(StateVar::Eta(i), e)));
         update.push(let_(Local::LambdaNext(i), plus(StateVar::Lambda(i), l)));
     }
@@ -626,7 +669,7 @@ fn lower_kfilter(
         update.push(store(StateVar::Eta(i), local(Local::EtaNext(i))));
         update.push(store(StateVar::Lambda(i), local(Local::LambdaNext(i))));
     }
-    update.push(store(StateVar::YPrev, op(Operand::Meas(0))));
+    update.push(store(StateVar::YPrev, reading.clone()));
     // theta_f, theta_g at the current estimates.
     for i in 0..n {
         let mut t = Chain::constant(c("known theta_f", d.known_f[i])?);
@@ -726,7 +769,7 @@ fn lower_kfilter(
         update.push(let_(Local::XScaled(i), x.finish().unwrap_or_else(zero)));
         // y^(0) = y + xs_0 (the rest part), y^(i) = omega^i xs_i.
         let xhat = if i == 0 {
-            Expr::bin(BinOp::Add, op(Operand::Meas(0)), local(Local::XScaled(0)))
+            Expr::bin(BinOp::Add, reading.clone(), local(Local::XScaled(0)))
         } else {
             unscaled(Local::XScaled(i), kf.x_scale[i])?
         };
@@ -735,7 +778,7 @@ fn lower_kfilter(
     // The disturbance estimate omega^n (zs_n - theta_f[0] y).
     let mut dz = Chain::from(local(Local::Zhat(n)));
     dz.push(
-        Expr::bin(BinOp::Mul, local(Local::ThetaF(0)), op(Operand::Meas(0))),
+        Expr::bin(BinOp::Mul, local(Local::ThetaF(0)), reading.clone()),
         true,
     );
     dz.push(
@@ -763,5 +806,6 @@ fn lower_kfilter(
         start,
         update,
         applied,
+        reading_stages: stages.len(),
     })
 }

@@ -11,9 +11,10 @@
 //! - The nominal observer: a warning where its loop is unstable (it is the comparison method).
 
 use super::adaptation::offset_coefficients;
-use super::kfilter::{self, KFilter};
+use super::kfilter::{self, KFilter, chain_sum};
 use super::physical::{gelfand_radius, layer_gain, round3, scaled_companion};
 use super::rules::{self, Notes};
+use super::zero_filter::{ReadingStage, ReadingState, read};
 use super::{
     Choice, ESTIMATOR_BANDWIDTHS, Estimate, EstimatorDesign, MAX_POLE_SAMPLE_PRODUCT, Observer,
     coefficients_from_poles, design_observer, err, error_radius, sig,
@@ -47,6 +48,20 @@ pub(super) struct LoopContext<'a> {
     /// The nominal point and every corner of the box, with the train's coefficients at each
     /// (`None` when one does not evaluate: the other checks say why, and nothing is checked).
     pub(super) at_points: Option<AtPoints<'a>>,
+    /// What the sensor reads at those points, and how the estimator is fed it.
+    pub(super) reading: ReadingPath<'a>,
+}
+
+/// The reading the estimator is fed, for the loop checks: with a damper's zero the train's
+/// reading y is not the reduced state's first entry, and with `controller.zeros: compensate`
+/// it passes through 1 / q(s) at the nominal zeros first.
+#[derive(Clone, Copy)]
+pub(super) struct ReadingPath<'a> {
+    /// y = sum_i q_i x_i at each of the points of `at_points`, in the same order (empty: y = x1
+    /// everywhere).
+    pub(super) maps: &'a [Vec<f64>],
+    /// The nominal zeros whose lags 1 / (1 - s / z) filter the reading (empty: none).
+    pub(super) compensated: &'a [f64],
 }
 
 /// Whether `adaptation.initial` moves an estimate away from nominal.
@@ -174,7 +189,7 @@ pub(super) fn kfilter(
     let worst = |k: &KFilter| {
         layer
             .zip(at_points)
-            .map(|(l, b)| estimated_loop_worst(model, b, k, l, start, ts, omega))
+            .map(|(l, b)| estimated_loop_worst(model, b, cx.reading, k, l, start, ts, omega))
     };
     let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
     // The disturbance poles tried, as multiples of the bandwidth: the default
@@ -197,7 +212,7 @@ pub(super) fn kfilter(
                 && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
                     let g = nf.theta_g.nominal;
                     kfilter::design(&f, g, delta, q, b, Some(m * b), t).is_ok_and(|k| {
-                        estimated_loop_worst(model, at, &k, l, start, t, omega).1 < 1.0
+                        estimated_loop_worst(model, at, cx.reading, &k, l, start, t, omega).1 < 1.0
                     })
                 })
         })
@@ -434,7 +449,8 @@ pub(super) fn estimate_box(
                 .collect();
             let moves = v.iter().zip(estimates).map(|(vj, e)| vj - e.initial);
             let (f, g) = offset_coefficients(start, moves, regressor, input_regressor);
-            let (place, r) = estimated_loop_worst(model, at_points, kf, layer, (&f, g), ts, omega);
+            let (place, r) =
+                estimated_loop_worst(model, at_points, cx.reading, kf, layer, (&f, g), ts, omega);
             if r > out.2 || out.0.is_empty() {
                 out = (v, place, r);
             }
@@ -505,18 +521,37 @@ pub(super) type AtPoints<'a> = (&'a [BTreeMap<String, f64>], &'a [(Vec<f64>, f64
 /// The sampled loop with the K-filters in it ([`estimated_loop_radius`]), the estimates at
 /// `est` (theta_f, theta_g: the controller's start), at the [`parameter_points`] and the train's
 /// coefficients there: the worst point's place (for messages) and its spectral radius.
+#[allow(clippy::too_many_arguments)]
 fn estimated_loop_worst(
     model: &Model,
     (points, coefficients): AtPoints,
+    reading: ReadingPath,
     kf: &KFilter,
     (surface, slope): (&[f64], f64),
     (est_f, est_g): (&[f64], f64),
     ts: f64,
     omega: f64,
 ) -> (String, f64) {
+    let stages: Vec<ReadingStage> = reading
+        .compensated
+        .iter()
+        .map(|z| ReadingStage::new(*z, ts))
+        .collect();
     let mut worst = (0, 0.0);
     for (i, (f, g)) in coefficients.iter().enumerate() {
-        let r = estimated_loop_radius(kf, surface, slope, ts, f, *g, est_f, est_g, omega);
+        let q = reading.maps.get(i).map_or(&[1.0][..], |q| &q[..]);
+        let r = estimated_loop_radius(
+            kf,
+            surface,
+            slope,
+            ts,
+            f,
+            *g,
+            est_f,
+            est_g,
+            omega,
+            (q, &stages),
+        );
         let r = if r.is_nan() { f64::INFINITY } else { r };
         if r > worst.1 {
             worst = (i, r);
@@ -586,11 +621,15 @@ pub(super) fn observer_check(cx: &LoopContext, o: &Observer, sensor: &Sensor, no
 
 /// The spectral radius of the sampled loop with the K-filters in it: the law of
 /// [`sampled_loop_radius`] evaluated at the filters' estimate (x-hat, and the disturbance
-/// estimate it compensates), the filters fed with y = x1 and the applied u, the estimates at
-/// (`est_f`, `est_g`) and the train at (`f`, `g`). The loop is linear there and its
-/// state is the train's (scaled by omega^(k-1)), the two filters' and the last reading and u;
-/// its matrix is formed column by column from the filters' own update, so it is the loop the
-/// reference controller runs. Below 1 the sampled loop is stable at that point.
+/// estimate it compensates), the filters fed with the reading and the applied u, the estimates
+/// at (`est_f`, `est_g`) and the train at (`f`, `g`). `reading` = (q, stages): the train's
+/// reading is y = sum_i q_i x_i in its (reduced) state (`[1.0]`: y = x1; a damper's zero
+/// adds a term), and the filters are fed it through the `stages` of 1 / q(s) of
+/// `controller.zeros: compensate` (none: the reading itself). The loop is linear there and its
+/// state is the train's (scaled by omega^(k-1)), the two filters', the last reading and u, and
+/// the stages' deviations and their last reading; its matrix is formed column by column from
+/// the filters' own update, so it is the loop the reference controller runs. Below 1 the
+/// sampled loop is stable at that point.
 #[allow(clippy::too_many_arguments)]
 pub fn estimated_loop_radius(
     kf: &KFilter,
@@ -602,12 +641,15 @@ pub fn estimated_loop_radius(
     est_f: &[f64],
     est_g: f64,
     omega: f64,
+    (q, stages): (&[f64], &[ReadingStage]),
 ) -> f64 {
     let n = f.len();
     let na = kf.order();
     let k_gain = layer_gain(surface, slope, est_f, est_g);
     let e = (scaled_companion(f, g, omega) * ts).exp();
-    let dim = n + 2 * na + 2;
+    let m = stages.len();
+    let filtered = usize::from(m > 0) * (m + 1);
+    let dim = n + 2 * na + 2 + filtered;
     let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);
     let mut xhat = vec![0.0; n];
     for col in 0..dim {
@@ -618,7 +660,19 @@ pub fn estimated_loop_radius(
         st.y_prev = z[n + 2 * na];
         st.u_prev = z[n + 2 * na + 1];
         st.started = true;
-        kf.advance(&mut st, z[0]);
+        let mut y = chain_sum(
+            q.iter()
+                .enumerate()
+                .map(|(i, qi)| (*qi, z[i] * omega.powi(i as i32))),
+        );
+        let mut reading = None;
+        if m > 0 {
+            let base = n + 2 * na + 2;
+            let mut rs = ReadingState::started(z[base..base + m].to_vec(), z[base + m]);
+            y = read(stages, &mut rs, y);
+            reading = Some(rs);
+        }
+        kf.advance(&mut st, y);
         kf.estimate(&mut st, est_f, est_g);
         let d_hat = kf.chain(&mut st, &mut xhat);
         let u = k_gain.iter().zip(&xhat).map(|(k, x)| k * x).sum::<f64>() - d_hat / est_g;
@@ -636,6 +690,13 @@ pub fn estimated_loop_radius(
         }
         closed[(n + 2 * na, col)] = st.y_prev;
         closed[(n + 2 * na + 1, col)] = st.u_prev;
+        if let Some(rs) = reading {
+            let base = n + 2 * na + 2;
+            for (i, d) in rs.deviation.iter().enumerate() {
+                closed[(base + i, col)] = *d;
+            }
+            closed[(base + m, col)] = rs.last;
+        }
     }
     match super::eigenvalues(closed.clone()) {
         Some(ev) => ev.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max),

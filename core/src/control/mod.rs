@@ -378,6 +378,13 @@ pub fn design(
         errors.append(&mut sampled.errors);
         rationale.append(&mut sampled.rationale);
     }
+    // What the sensor reads at those points in the (reduced) state, and the zeros whose
+    // 1 / q(s) the estimator is fed it through.
+    let reading_maps: Vec<Vec<f64>> = points
+        .iter()
+        .map(|p| zero_filter::reading_map_at(nf, p).unwrap_or_else(|| vec![1.0]))
+        .collect();
+    let compensated = zero_filter::compensated_zeros(nf, spec);
     let estimator = model.sensors.first().and_then(|sensor| {
         let loop_cx = estimated_loop::LoopContext {
             model,
@@ -394,6 +401,10 @@ pub fn design(
             start,
             projection,
             at_points,
+            reading: estimated_loop::ReadingPath {
+                maps: &reading_maps,
+                compensated: &compensated,
+            },
         };
         let mut est_notes = Notes::default();
         let e = estimated_loop::estimator(&loop_cx, sensor, delta, &mut est_notes);
@@ -411,7 +422,8 @@ pub fn design(
         e
     });
     let reference_filter = reference_filter::from_spec(model, spec, n, &mut errors, &mut rationale);
-    let zero_filter = zero_filter::from_spec(model, nf, spec, &mut errors);
+    let zero_filter =
+        zero_filter::from_spec(model, nf, spec, (estimator.is_some(), ts), &mut errors);
     if !errors.is_empty() {
         return Err(ModelErrors::new(errors));
     }

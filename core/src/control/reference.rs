@@ -1,6 +1,6 @@
 //! The reference controller: the discrete-time semantics of [`super::Design`].
 
-use super::{Design, EstimatorDesign, kfilter};
+use super::{Design, EstimatorDesign, kfilter, zero_filter};
 use crate::model::FaultOutput;
 use crate::sim::Controller;
 
@@ -64,6 +64,8 @@ struct EstimatorState {
     f: Vec<f64>,
     // The estimates before this step's update (observer).
     rho: Vec<f64>,
+    // `controller.zeros: compensate`: the reading's filter 1 / q(s).
+    reading: zero_filter::ReadingState,
 }
 
 impl ReferenceController {
@@ -133,6 +135,11 @@ impl ReferenceController {
             _ => 0.0,
         };
         let mut est = std::mem::take(&mut self.est);
+        // With the zeros compensated, the estimator is fed the reduced output y / q(s).
+        let y = match &self.d.zero_filter {
+            Some(z) if !z.reading.is_empty() => z.read(&mut est.reading, y),
+            _ => y,
+        };
         let d_hat = match self.d.estimator.as_ref() {
             Some(EstimatorDesign::KFilter(kf)) => {
                 kf.advance(&mut est.filters, y);
@@ -158,7 +165,7 @@ impl ReferenceController {
         if observing {
             est.rho.clone_from(&self.rho);
         }
-        let u = self.law(w, &est.x, Some(d_hat));
+        let u = self.tracking_law(w, &est.x, Some(d_hat));
         // The filters take the applied u; the observer predicts the next sample.
         if let Some(EstimatorDesign::KFilter(kf)) = self.d.estimator.as_ref() {
             kf.applied(&mut est.filters, u);
@@ -258,14 +265,7 @@ impl Controller for ReferenceController {
             self.faults |= FAULT_NONFINITE_INPUT;
             return self.fault_u();
         }
-        if let Some(f) = &self.d.zero_filter {
-            let mut wz = std::mem::take(&mut self.wz);
-            f.apply(&w[..=n], &mut wz);
-            let u = self.law(&wz, x, None);
-            self.wz = wz;
-            return u;
-        }
-        self.law(w, x, None)
+        self.tracking_law(w, x, None)
     }
 
     fn surface(&self) -> f64 {
@@ -294,12 +294,28 @@ impl EstimatorState {
             xh: vec![0.0; n],
             f: vec![0.0; n],
             rho: vec![0.0; d.estimates.len()],
+            reading: zero_filter::ReadingState::new(
+                d.zero_filter.as_ref().map_or(0, |z| z.reading.len()),
+            ),
             ..Default::default()
         }
     }
 }
 
 impl ReferenceController {
+    /// The law of [`ReferenceController::law`] tracking w, or with the zeros compensated
+    /// w / q(s) (`controller.zeros: compensate`).
+    fn tracking_law(&mut self, w: &[f64], x: &[f64], d_hat: Option<f64>) -> f64 {
+        let Some(f) = &self.d.zero_filter else {
+            return self.law(w, x, d_hat);
+        };
+        let mut wz = std::mem::take(&mut self.wz);
+        f.apply(&w[..=self.d.order], &mut wz);
+        let u = self.law(&wz, x, d_hat);
+        self.wz = wz;
+        u
+    }
+
     /// One step of the law at the state `x` (measured, or estimated: the inputs are checked by
     /// the caller), with `d_hat` the estimated disturbance (normal-form units) the law
     /// compensates.

@@ -21,11 +21,28 @@
 //! series leaves out, and evaluating it as a recursion wz^(m+j) = (w^(j) - sum q_i wz^(i+j)) /
 //! q_m cancels terms |z|^j larger than the result (in f32 the loop was lost that way). The
 //! series has no such cancellation.
+//!
+//! With an estimator the law's state is the reduced output's, (N(0) / N(s)) y = y / q(s), and
+//! the sensor reads y: the estimator is fed the reading through the same nominal 1 / q(s), as a
+//! running filter this time (a reading has no derivatives to take a series of). The zeros of
+//! the damped couplings are real, so 1 / q(s) is a cascade of first-order lags
+//! 1 / (1 + s tau_k), tau_k = -1 / z_k, each discretised exactly for a reading that moves
+//! linearly over the sample (the first-order hold the K-filters assume) and run on its
+//! deviation from its input: d = x - in,
+//!
+//! ```text
+//! d_k+1 = d_k + (phi - 1) d_k - beta (in_k+1 - in_k),  phi = exp(-T_s / tau),
+//! beta = tau (1 - phi) / T_s,  x = in + d
+//! ```
+//!
+//! started at rest at the first reading (d = 0). The output is the reading plus the stages'
+//! deviations, of the order of tau times the output's velocity: no cancellation.
 
 use super::err;
 use super::kfilter::chain_sum;
 use crate::model::{ControllerSpec, Model, ModelError};
 use crate::reduce::NormalForm;
+use std::collections::BTreeMap;
 
 /// A designed zero compensation.
 #[derive(Clone, Debug, PartialEq)]
@@ -34,6 +51,61 @@ pub struct ZeroFilterDesign {
     pub q: Vec<f64>,
     /// a_0 = 1, a_1 .. a_n: the series of 1 / q(s).
     pub series: Vec<f64>,
+    /// With an estimator: 1 / q(s) on the sensor's reading, one first-order stage per zero
+    /// (empty when the law is given the state).
+    pub reading: Vec<ReadingStage>,
+}
+
+/// One first-order lag 1 / (1 + s tau) of the reading's filter, sampled at T_s.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReadingStage {
+    /// phi - 1 = exp(-T_s / tau) - 1 (computed without cancellation).
+    pub phi_m1: f64,
+    /// beta = tau (1 - phi) / T_s, the weight of the input's increment.
+    pub beta: f64,
+}
+
+impl ReadingStage {
+    /// The stage of the real zero `z` (< 0) at the sample time `ts`.
+    pub fn new(z: f64, ts: f64) -> ReadingStage {
+        let x = -z * ts;
+        let phi_m1 = (-x).exp_m1();
+        ReadingStage {
+            phi_m1,
+            beta: -phi_m1 / x,
+        }
+    }
+}
+
+/// The state of the reading's filter: each stage's deviation from its input, the last reading.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReadingState {
+    /// d_k per stage.
+    pub deviation: Vec<f64>,
+    /// The last reading.
+    pub last: f64,
+    started: bool,
+}
+
+impl ReadingState {
+    /// At rest, not started, for `stages` stages.
+    pub fn new(stages: usize) -> ReadingState {
+        ReadingState {
+            deviation: vec![0.0; stages],
+            last: 0.0,
+            started: false,
+        }
+    }
+
+    /// Started, with the stages' deviations and the last reading given (the loop checks form
+    /// the filter's update column by column).
+    pub fn started(deviation: Vec<f64>, last: f64) -> ReadingState {
+        ReadingState {
+            deviation,
+            last,
+            started: true,
+        }
+    }
 }
 
 impl ZeroFilterDesign {
@@ -50,6 +122,33 @@ impl ZeroFilterDesign {
             out[k] = chain_sum((0..n1 - k).map(|j| (self.series[j], w[k + j])));
         }
     }
+
+    /// The reading y through 1 / q(s) ([`ZeroFilterDesign::reading`]): the reduced output the
+    /// estimator is fed, in the generated code's order of evaluation. The first reading starts
+    /// the stages at rest (the output is then y itself).
+    pub fn read(&self, st: &mut ReadingState, y: f64) -> f64 {
+        read(&self.reading, st, y)
+    }
+}
+
+/// The reading `y` through the `stages` ([`ZeroFilterDesign::read`]).
+pub fn read(stages: &[ReadingStage], st: &mut ReadingState, y: f64) -> f64 {
+    if !st.started {
+        st.deviation.fill(0.0);
+        st.last = y;
+        st.started = true;
+    }
+    // The increment of each stage's input: the reading's, then the previous stage's output.
+    let mut din = y - st.last;
+    let mut out = y;
+    for (stage, d) in stages.iter().zip(st.deviation.iter_mut()) {
+        let next = *d + chain_sum([(stage.phi_m1, *d), (-stage.beta, din)]);
+        din += next - *d;
+        *d = next;
+        out += next;
+    }
+    st.last = y;
+    out
 }
 
 /// The compensation for a normal form of order `n` from the nominal zero polynomial `q` (q_0 =
@@ -71,6 +170,7 @@ pub fn design(n: usize, q: &[f64]) -> Result<ZeroFilterDesign, String> {
         Ok(ZeroFilterDesign {
             q: q.to_vec(),
             series,
+            reading: Vec::new(),
         })
     } else {
         Err("the series of 1 / q(s) overflows f64".to_owned())
@@ -78,18 +178,25 @@ pub fn design(n: usize, q: &[f64]) -> Result<ZeroFilterDesign, String> {
 }
 
 /// The compensation of `controller.zeros: compensate` (`None` otherwise, or for a train
-/// without zeros), the error at the key when it cannot be designed.
+/// without zeros), the error at the key when it cannot be designed. With an estimator
+/// (`estimated`) it also filters the reading, at the sample time `ts`.
 pub(super) fn from_spec(
     model: &Model,
     nf: &NormalForm,
     spec: &ControllerSpec,
+    (estimated, ts): (bool, f64),
     errors: &mut Vec<ModelError>,
 ) -> Option<ZeroFilterDesign> {
     let n = nf.order;
     match &spec.zeros {
         Some(z) if z.value == crate::model::ZeroHandling::Compensate && nf.zero_count() > 0 => {
             match design(n, &zero_polynomial(nf)) {
-                Ok(f) => Some(f),
+                Ok(mut f) => {
+                    if estimated {
+                        f.reading = reading_stages(nf, spec, ts);
+                    }
+                    Some(f)
+                }
                 Err(reason) => {
                     errors.push(err(model, z.loc, "controller.zeros", reason));
                     None
@@ -100,23 +207,70 @@ pub(super) fn from_spec(
     }
 }
 
+/// The nominal zeros whose 1 / q(s) filters the reading with `controller.zeros: compensate`
+/// (none otherwise): the dampers' zeros. The estimator is refused for a train with internal
+/// zeros (an output inside the chain), whose polynomial is not a product of real lags: none are
+/// given for it either.
+pub(super) fn compensated_zeros(nf: &NormalForm, spec: &ControllerSpec) -> Vec<f64> {
+    let compensate = spec
+        .zeros
+        .as_ref()
+        .is_some_and(|z| z.value == crate::model::ZeroHandling::Compensate);
+    if !compensate || nf.internal.is_some() {
+        return Vec::new();
+    }
+    nf.zeros.iter().map(|z| z.nominal).collect()
+}
+
+/// The stages of 1 / q(s) on the reading at the sample time `ts`, one per
+/// [`compensated_zeros`].
+fn reading_stages(nf: &NormalForm, spec: &ControllerSpec, ts: f64) -> Vec<ReadingStage> {
+    compensated_zeros(nf, spec)
+        .into_iter()
+        .map(|z| ReadingStage::new(z, ts))
+        .collect()
+}
+
+/// The product of the factors 1 - s / z, lowest degree first.
+fn factors(zeros: impl IntoIterator<Item = f64>) -> Vec<f64> {
+    let mut q = vec![1.0];
+    for z in zeros {
+        q = mul(&q, &[1.0, -1.0 / z]);
+    }
+    q
+}
+
+fn mul(a: &[f64], b: &[f64]) -> Vec<f64> {
+    let mut out = vec![0.0; a.len() + b.len() - 1];
+    for (i, x) in a.iter().enumerate() {
+        for (j, y) in b.iter().enumerate() {
+            out[i + j] += x * y;
+        }
+    }
+    out
+}
+
+/// y in the reduced form's state at a parameter point: y = sum_i q_i y~^(i) with q(s) the
+/// dampers' factors 1 - s / z_k there (`[1]` without zeros; `None` if a zero does not
+/// evaluate). The part beyond an inner output is left out: the estimator refuses it.
+pub fn reading_map_at(nf: &NormalForm, point: &BTreeMap<String, f64>) -> Option<Vec<f64>> {
+    let point: Vec<(egg::Symbol, f64)> = point
+        .iter()
+        .map(|(k, v)| (egg::Symbol::from(k.as_str()), *v))
+        .collect();
+    let zeros: Option<Vec<f64>> = nf
+        .zeros
+        .iter()
+        .map(|z| z.expr.eval_at(&point).ok())
+        .collect();
+    Some(factors(zeros?))
+}
+
 /// q(s) = N(s) / N(0) at the nominal parameters, lowest degree first (q_0 = 1): the factors
 /// 1 - s / z of the damped couplings' zeros times the polynomial of the part beyond an inner
 /// output, divided by its value at 0.
 fn zero_polynomial(nf: &NormalForm) -> Vec<f64> {
-    let mul = |a: &[f64], b: &[f64]| {
-        let mut out = vec![0.0; a.len() + b.len() - 1];
-        for (i, x) in a.iter().enumerate() {
-            for (j, y) in b.iter().enumerate() {
-                out[i + j] += x * y;
-            }
-        }
-        out
-    };
-    let mut q = vec![1.0];
-    for z in &nf.zeros {
-        q = mul(&q, &[1.0, -1.0 / z.nominal]);
-    }
+    let mut q = factors(nf.zeros.iter().map(|z| z.nominal));
     if let Some(internal) = &nf.internal {
         let c: Vec<f64> = internal.coefficients.iter().map(|c| c.1).collect();
         if let Some(c0) = c.first().copied().filter(|c0| *c0 != 0.0) {
@@ -205,6 +359,43 @@ mod tests {
             let back = out[0] + c1 * out[1] + c2 * out[2];
             assert!((back - t.powi(3)).abs() <= 1e-12 * (1.0 + t.powi(3)));
         }
+    }
+
+    #[test]
+    fn the_reading_filter_is_the_exact_lag_of_a_sampled_ramp_and_a_sine() {
+        // 1 / (1 + s tau), tau = 1 / 2000 s, at T_s = 2.5e-4 (T_s / tau = 0.5). On a ramp from
+        // rest, x(t) = t - tau (1 - exp(-t / tau)), exactly at every sample (the first-order
+        // hold is exact for a ramp).
+        let (z, ts) = (-2000.0f64, 2.5e-4);
+        let tau = -1.0 / z;
+        let stages = [ReadingStage::new(z, ts)];
+        let mut st = ReadingState::new(1);
+        for k in 0..40 {
+            let t = f64::from(k) * ts;
+            let x = read(&stages, &mut st, t);
+            let want = t - tau * (1.0 - (-t / tau).exp());
+            assert!((x - want).abs() <= 1e-15, "{k}: {x} vs {want}");
+        }
+        // Two stages on sin(200 t): the steady state is the closed-form gain and lag of
+        // 1 / ((1 + s tau1)(1 + s tau2)), to the first-order hold's error: the filters see the
+        // samples joined by straight lines, which fall short of the sine by (w T_s)^2 / 12 on
+        // average over a sample (2.1e-4 here) and by (w T_s)^2 / 8 at most; the bound is twice
+        // the larger. A wrong weight or pole is off by about w tau (0.1).
+        let (z2, w) = (-3000.0f64, 200.0f64);
+        let stages = [ReadingStage::new(z, ts), ReadingStage::new(z2, ts)];
+        let mut st = ReadingState::new(2);
+        let h = |tau: f64| (1.0f64 + (w * tau).powi(2)).sqrt();
+        let gain = 1.0 / (h(tau) * h(-1.0 / z2));
+        let lag = (w * tau).atan() + (-w / z2).atan();
+        let mut worst = 0.0f64;
+        for k in 0..4000 {
+            let t = f64::from(k) * ts;
+            let x = read(&stages, &mut st, (w * t).sin());
+            if t > 0.05 {
+                worst = worst.max((x - gain * (w * t - lag).sin()).abs());
+            }
+        }
+        assert!(worst < (w * ts).powi(2) / 4.0, "{worst}");
     }
 
     #[test]

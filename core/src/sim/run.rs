@@ -609,17 +609,26 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             if sensor.is_some() {
                 truth.copy_from_slice(&meas);
             }
+            // The noise on the state's entries; the sensor's is the first one's.
+            let mut noise_0 = 0.0;
             if let Some(noise) = measurement.as_deref_mut() {
-                for m in meas.iter_mut() {
-                    *m += noise.sample();
+                for (i, m) in meas.iter_mut().enumerate() {
+                    let v = noise.sample();
+                    if i == 0 {
+                        noise_0 = v;
+                    }
+                    *m += v;
                 }
             }
             let u = match sensor {
                 Some((q, delay)) => {
+                    // The sensor reads the output's angle y. With a damper's zero the state's
+                    // first entry is the reduced output y / q(s), which no sensor reads.
+                    let angle = y + noise_0;
                     let reading = if q > 0.0 {
-                        (meas[0] / q).round() * q
+                        (angle / q).round() * q
                     } else {
-                        meas[0]
+                        angle
                     };
                     pending.push_back(reading);
                     let seen = if pending.len() > delay as usize {
