@@ -24,6 +24,11 @@ gearforge::controller!(mod gearbox2_f32 = "models/gearbox2.yaml", precision = f3
 gearforge::controller!(mod gearbox2_f64 = "models/gearbox2.yaml");
 gearforge::controller!(mod robot_joint_f32 = "models/robot_joint.yaml", precision = f32);
 gearforge::controller!(mod robot_joint_f64 = "models/robot_joint.yaml");
+gearforge::controller!(
+    mod robot_joint_encoder_f32 = "models/robot_joint_encoder.yaml",
+    precision = f32
+);
+gearforge::controller!(mod robot_joint_encoder_f64 = "models/robot_joint_encoder.yaml");
 gearforge::controller!(mod three_body_f32 = "models/three_body.yaml", precision = f32);
 gearforge::controller!(mod three_body_f64 = "models/three_body.yaml");
 gearforge::controller!(
@@ -57,6 +62,8 @@ const MODULES: &[&str] = &[
     "gearbox2_f64",
     "robot_joint_f32",
     "robot_joint_f64",
+    "robot_joint_encoder_f32",
+    "robot_joint_encoder_f64",
     "three_body_f32",
     "three_body_f64",
     "three_body_encoder_f32",
@@ -125,6 +132,22 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         }
         "three_body_f32" => replay_with!(three_body_f32, ThreeBodyController, f32, rec),
         "three_body_f64" => replay_with!(three_body_f64, ThreeBodyController, f64, rec),
+        "robot_joint_encoder_f32" => {
+            replay_with!(
+                robot_joint_encoder_f32,
+                RobotJointEncoderController,
+                f32,
+                rec
+            )
+        }
+        "robot_joint_encoder_f64" => {
+            replay_with!(
+                robot_joint_encoder_f64,
+                RobotJointEncoderController,
+                f64,
+                rec
+            )
+        }
         "three_body_encoder_f32" => {
             replay_with!(three_body_encoder_f32, ThreeBodyEncoderController, f32, rec)
         }

@@ -18,8 +18,14 @@
 // Call `step` once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }})) and the
 {%- if let Some(e) = v.estimator %}
 // sensor reading meas[0] = y (rad); hold the returned u until the next sample. The state
+{%- if e.reading_stages > 0 %}
+// x = (y~, y~', ..., y~^({{ v.n_minus_1 }})) of the reduced output y~ = y / q(s) (the {% if e.reading_stages == 1 %}zero{% else %}{{ e.reading_stages }} zeros{% endif %} divided
+// out) is estimated inside the step by K-filters of order {{ e.order }} fed with y through the
+// nominal 1 / q(s) and the u applied (their poles are in the design below).
+{%- else %}
 // x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of order {{ e.order }}
 // fed with y and the u applied (their poles are in the design below).
+{%- endif %}
 {%- else if let Some(z) = v.zero_filter %}
 // measured x = (y~, y~', ..., y~^({{ v.n_minus_1 }})), the state of the reduced form this design is
 // made for: y~ = (N(0) / N(s)) y, the output with its {% if z.zeros == 1 %}zero{% else %}{{ z.zeros }} zeros{% endif %} divided out; not y's own
