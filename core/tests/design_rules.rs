@@ -448,7 +448,10 @@ fn a_bandwidth_too_fast_for_the_filters_names_the_bandwidths_at_which_both_loops
     let hint = "bandwidths at which both loops pass: ";
     assert!(
         e.contains("sensors: with the K-filters' disturbance pole at 2400 rad/s the sampled loop is unstable")
-            && e.contains("no disturbance pole of 5, 7, 10, 14, 20, 28 x the bandwidth passes; ")
+            && e.contains(
+                "no disturbance pole of 5, 7, 10, 14, 20, 28 x the bandwidth passes, with the \
+                 sensor's noise as it is or raised 4, 16, 64, 256, 1024 x; "
+            )
             && e.contains(hint),
         "{e}"
     );
@@ -504,26 +507,53 @@ scenarios:
 "#;
 
 #[test]
-fn a_loop_with_the_filters_unstable_at_every_pole_names_the_sample_time_that_passes() {
+fn a_loop_with_the_filters_unstable_at_every_pole_trusts_the_reading_less_or_names_the_sample_time()
+{
     // At 25 rad/s and 0.2 ms the loop with the K-filters is unstable at the light, stiff corner
-    // for every candidate disturbance pole. Slower bandwidths pass, and so does the same
-    // bandwidth sampled twice as fast: the error names both, and at the sample time it names
-    // the design holds and the move tracks at that corner (measured 9.3e-4 rad after settling;
-    // 7.8e-4 .. 9.8e-4 over the nominal point and the four corners).
-    let e = refused(&PAN.replace("SAMPLE_TIME", "2.0e-4"));
+    // for every candidate disturbance pole with the sensor's own noise. With the noise raised
+    // 4 x (the Kalman poles slower) it is stable everywhere, and the move tracks at that corner
+    // (measured 9.7e-4 rad after settling, 8.1e-4 .. 9.7e-4 over the nominal point and the four
+    // corners; the same at 0.1 ms with the sensor's own noise: 8.6e-4 .. 9.9e-4).
+    let run = |yaml: &str| {
+        let m = load_str(yaml, "pan.yaml").unwrap();
+        let d = gearforge_core::reduce::derive(&m).unwrap();
+        let mut s = gearforge_core::scenario::setup(&m, &d, "pan_corner").unwrap();
+        let t = s.run_reference(100).unwrap();
+        let verdict = s.judge(&t);
+        assert!(verdict.passed(), "{verdict}");
+    };
+    let yaml = PAN.replace("SAMPLE_TIME", "2.0e-4");
+    let des = design(&yaml);
+    match &des.estimator {
+        Some(gearforge_core::control::EstimatorDesign::KFilter(k)) => {
+            assert_eq!(k.noise_scale, 4.0, "{:?}", k.poles);
+        }
+        other => panic!("K-filters expected, not {other:?}"),
+    }
+    let why = des
+        .rationale
+        .iter()
+        .find(|c| c.quantity == "estimator")
+        .map(|c| c.rule.clone())
+        .unwrap_or_default();
     assert!(
-        e.contains("unstable at the corner Jp = 0.02, k = 250")
-            && e.contains("no disturbance pole of 5, 7, 10, 14, 20, 28 x the bandwidth passes; ")
+        why.contains("against 4 x the sensor's step^2 / 12")
+            && why.contains("unstable at the corner Jp = 0.02, k = 250"),
+        "{why}"
+    );
+    run(&yaml);
+    // At 60 rad/s no noise factor helps: the error names the bandwidths at which both loops pass
+    // and the sample time that does at 60 rad/s, and there the move tracks at that corner
+    // (measured 1.8e-4 rad after settling; 1.8e-4 .. 2.1e-4 over the box).
+    let fast = PAN.replace("bandwidth: 25", "bandwidth: 60");
+    let e = refused(&fast.replace("SAMPLE_TIME", "2.0e-4"));
+    assert!(
+        e.contains("raised 4, 16, 64, 256, 1024 x; ")
             && e.contains("bandwidths at which both loops pass: ")
             && e.contains("at this bandwidth a sample time of 1.000e-4 s passes"),
         "{e}"
     );
-    let yaml = PAN.replace("SAMPLE_TIME", "1.0e-4");
+    let yaml = fast.replace("SAMPLE_TIME", "1.0e-4");
     design(&yaml);
-    let m = load_str(&yaml, "pan.yaml").unwrap();
-    let d = gearforge_core::reduce::derive(&m).unwrap();
-    let mut s = gearforge_core::scenario::setup(&m, &d, "pan_corner").unwrap();
-    let t = s.run_reference(100).unwrap();
-    let verdict = s.judge(&t);
-    assert!(verdict.passed(), "{verdict}");
+    run(&yaml);
 }

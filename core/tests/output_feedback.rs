@@ -1141,3 +1141,77 @@ fn a_damped_train_is_read_at_its_output_and_the_filters_are_fed_the_reduced_outp
     );
     assert!(late(&t.e) < count, "{}", late(&t.e));
 }
+
+/// conveyor4.yaml read by a 2^16-count encoder on the tail drum at 50 us, its scenarios
+/// replaced by a ramp with the truth at the light, stiff corner; `ranges` in place of the box.
+fn conveyor_from_tail(j_t: &str, k_b: &str) -> String {
+    let src = include_str!("../../models/conveyor4.yaml");
+    let head = &src[..src.find("scenarios:").expect("scenarios")];
+    let head = head
+        .replace(
+            "disturbance:",
+            "sensors:\n  - { body: tail, kind: encoder, counts_per_rev: 65536 }\n\ndisturbance:",
+        )
+        .replace("sample_time: 1.0e-4", "sample_time: 5.0e-5")
+        .replace("range: [1.0, 2.5]", &format!("range: {j_t}"))
+        .replace("range: [1.4e5, 2.6e5]", &format!("range: {k_b}"));
+    format!(
+        "{head}scenarios:\n  corner:\n    duration: 4\n    reference: {{ kind: expression, expr: \
+         \"2*(t - 1 + exp(-t))\" }}\n    plant: physical\n    truth: {{ J_t: 1.0, k_b: 2.6e5 }}\n"
+    )
+}
+
+#[test]
+fn a_loop_whose_radius_two_scalings_disagree_on_is_not_passed_by_chance() {
+    // The conveyor's loop with the filters has nearly repeated eigenvalues (a belt mode at
+    // 1102 rad/s that the filters mirror at a damping of 1e-4), and its spectral radius is not
+    // resolved: at one disturbance pole and noise factor one scaling of the loop gave 0.999996
+    // and another 1.00035. The design counts the difference against the loop and refuses it.
+    let e = design_errors(
+        &conveyor_from_tail("[1.0, 2.5]", "[1.4e5, 2.6e5]"),
+        "c.yaml",
+    );
+    assert!(
+        e.contains("two scalings of the loop give") && e.contains("nearly repeated"),
+        "{e}"
+    );
+    // That loop, built by hand (the filters of 10 bandwidths and 64 x the sensor's noise, which
+    // one scaling passed), grows at the corner in simulation: the refusal was right. The
+    // design of a narrow box around nominal lends the rest of the controller.
+    let wide = load_str(
+        &conveyor_from_tail("[1.0, 2.5]", "[1.4e5, 2.6e5]"),
+        "c.yaml",
+    )
+    .unwrap();
+    let wide_nf = derive(&wide).unwrap().normal_form;
+    let disturbance = wide.disturbance.as_ref().unwrap();
+    let (delta, _) = gearforge_core::control::disturbance_bound(&wide, &wide_nf, disturbance);
+    let m = load_str(
+        &conveyor_from_tail("[1.45, 1.55]", "[1.95e5, 2.05e5]"),
+        "c.yaml",
+    )
+    .unwrap();
+    let d = derive(&m).unwrap();
+    let mut s = setup(&m, &d, "corner").unwrap();
+    let f: Vec<f64> = wide_nf.theta_f.iter().map(|c| c.nominal).collect();
+    let kf = kfilter_of(&s.design).clone();
+    let marginal = kfilter::design(
+        &f,
+        wide_nf.theta_g.nominal,
+        delta,
+        (kf.resolution, 64.0),
+        kf.bandwidth,
+        Some(10.0 * kf.bandwidth),
+        s.design.sample_time,
+    )
+    .unwrap();
+    s.design.estimator = Some(gearforge_core::control::EstimatorDesign::KFilter(marginal));
+    let t = s.run_reference(100).unwrap();
+    let early = t.e[..t.e.len() / 4]
+        .iter()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
+    let late = t.e[3 * t.e.len() / 4..]
+        .iter()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
+    assert!(late > 10.0 * early, "early {early}, late {late}");
+}

@@ -180,8 +180,17 @@ pub(super) fn kfilter(
     let estimates_at = estimates_at(cx.estimates);
     let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
     let given = spec.estimator.disturbance_bandwidth.as_ref();
-    let filter =
-        |pole: Option<f64>| kfilter::design(&f, nf.theta_g.nominal, delta, q, bandwidth, pole, ts);
+    let filter = |pole: Option<f64>, scale: f64| {
+        kfilter::design(
+            &f,
+            nf.theta_g.nominal,
+            delta,
+            (q, scale),
+            bandwidth,
+            pole,
+            ts,
+        )
+    };
     // The loop with the filters in it, inside the layer over the box (only
     // where the law has a layer and the rest of the design holds).
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
@@ -199,9 +208,24 @@ pub(super) fn kfilter(
             .iter()
             .map(|m| m * bandwidth)
             .filter(|p| skip.is_none_or(|s| (p - s).abs() > 1e-9 * s))
-            .filter_map(|p| filter(Some(p)).ok().map(|k| (p, k)))
+            .filter_map(|p| filter(Some(p), 1.0).ok().map(|k| (p, k)))
             .filter(|(_, k)| stable(k))
             .collect()
+    };
+    // Where no pole passes with the sensor's own noise: the first larger noise factor and pole
+    // at which the loop is stable everywhere (the reading trusted less).
+    let trusting_less = || -> Option<(f64, f64, KFilter)> {
+        kfilter::NOISE_SCALES[1..].iter().find_map(|sc| {
+            kfilter::DISTURBANCE_POLE_CANDIDATES
+                .iter()
+                .map(|m| m * bandwidth)
+                .find_map(|p| {
+                    filter(Some(p), *sc)
+                        .ok()
+                        .filter(stable)
+                        .map(|k| (p, *sc, k))
+                })
+        })
     };
     // Whether, at bandwidth `b` with the layer `l` (surface, slope), sample time `t` and the
     // modes' scale `omega`, the loop on the exact state and, for some candidate disturbance pole,
@@ -209,10 +233,13 @@ pub(super) fn kfilter(
     let both_pass = |b: f64, l: (&[f64], f64), t: f64, omega: f64| {
         at_points.is_some_and(|at| {
             rules::state_loop_worst(at.1, l, start, t, omega).1 < 1.0
-                && kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
-                    let g = nf.theta_g.nominal;
-                    kfilter::design(&f, g, delta, q, b, Some(m * b), t).is_ok_and(|k| {
-                        estimated_loop_worst(model, at, cx.reading, &k, l, start, t, omega).1 < 1.0
+                && kfilter::NOISE_SCALES.iter().any(|sc| {
+                    kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
+                        let g = nf.theta_g.nominal;
+                        kfilter::design(&f, g, delta, (q, *sc), b, Some(m * b), t).is_ok_and(|k| {
+                            estimated_loop_worst(model, at, cx.reading, &k, l, start, t, omega).1
+                                < 1.0
+                        })
                     })
                 })
         })
@@ -248,6 +275,13 @@ pub(super) fn kfilter(
             both_pass(bandwidth, l, *t, omega)
         })
     };
+    let show_scales = || {
+        kfilter::NOISE_SCALES[1..]
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let passing = |skip: Option<f64>| -> String {
         let p: Vec<String> = tried(skip)
             .iter()
@@ -256,12 +290,20 @@ pub(super) fn kfilter(
         if p.is_empty() {
             let others = other_bandwidths();
             format!(
-                "no disturbance pole of {} x the bandwidth passes; {}",
+                "no disturbance pole of {} x the bandwidth passes{}; {}",
                 kfilter::DISTURBANCE_POLE_CANDIDATES
                     .iter()
                     .map(|m| m.to_string())
                     .collect::<Vec<_>>()
                     .join(", "),
+                if skip.is_none() {
+                    format!(
+                        ", with the sensor's noise as it is or raised {} x",
+                        show_scales()
+                    )
+                } else {
+                    String::new()
+                },
                 if moved_start {
                     "the estimates start away from nominal: start them nearer \
                      their nominal values (controller.adaptation.initial)"
@@ -301,7 +343,7 @@ pub(super) fn kfilter(
             round3(r.ln() / ts)
         )
     };
-    let chosen = match (filter(given.map(|b| b.value)), given) {
+    let chosen = match (filter(given.map(|b| b.value), 1.0), given) {
         (Ok(k), _) if stable(&k) => Ok((k, None)),
         (Ok(k), Some(b)) => {
             notes.errors.push(err(
@@ -314,10 +356,15 @@ pub(super) fn kfilter(
         }
         (Ok(k), None) => {
             let default = kfilter::DISTURBANCE_POLE_BANDWIDTHS * bandwidth;
-            match tried(Some(default)).into_iter().next() {
-                Some((p, faster)) => {
+            let found = tried(Some(default))
+                .into_iter()
+                .next()
+                .map(|(p, k)| (p, 1.0, k))
+                .or_else(trusting_less);
+            match found {
+                Some((p, scale, faster)) => {
                     let (place, r) = worst(&k).unwrap_or_default();
-                    Ok((faster, Some((p, place, r))))
+                    Ok((faster, Some((p, scale, place, r))))
                 }
                 None => {
                     notes.errors.push(err(
@@ -345,11 +392,28 @@ pub(super) fn kfilter(
                 format!("kfilter, poles {}", poles.join(", ")),
                 format!(
                     "from `{from}` alone: the steady-state Kalman poles of the nominal \
-                     train (input torque of intensity delta_d against the sensor's \
+                     train (input torque of intensity delta_d against {}the sensor's \
                      step^2 / 12) and, for the absorbed disturbance, {}",
+                    if k.noise_scale == 1.0 {
+                        String::new()
+                    } else {
+                        format!("{} x ", k.noise_scale)
+                    },
                     match (given, moved) {
                         (Some(_), _) => "the pole given (controller.estimator.disturbance_bandwidth)".to_owned(),
-                        (None, Some((p, place, r))) => format!(
+                        (None, Some((p, scale, place, r))) if scale != 1.0 => format!(
+                            "{} rad/s, {} x the bandwidth: with the sensor's own noise the sampled loop with the filters is unstable {place} at the default {} x (modulus {r:.6}) and at every disturbance pole of {} x; with the noise raised {scale} x (the reading trusted less, the Kalman poles slower) this pole is the first that keeps it stable at every point of the box (noise factors {} tried in turn)",
+                            round3(p),
+                            p / bandwidth,
+                            kfilter::DISTURBANCE_POLE_BANDWIDTHS,
+                            kfilter::DISTURBANCE_POLE_CANDIDATES
+                                .iter()
+                                .map(|m| m.to_string())
+                                .collect::<Vec<_>>()
+                                .join(", "),
+                            show_scales(),
+                        ),
+                        (None, Some((p, _, place, r))) => format!(
                             "{} rad/s, {} x the bandwidth: at the default {} x the sampled loop with the filters is unstable {place} (modulus {r:.6}), and this is the first of {} x that keeps it stable at every point of the box (controller.estimator.disturbance_bandwidth)",
                             round3(p),
                             p / bandwidth,
@@ -515,6 +579,15 @@ pub(super) fn estimate_box(
     Some(narrowed)
 }
 
+/// The second time scale, as a factor on the first, at which [`estimated_loop_worst`] forms each
+/// loop again. The scaling is a similarity, so the two spectral radii differ only by rounding;
+/// where the loop's eigenvalues are nearly repeated, they can differ a lot. A 4-body belt
+/// conveyor's loop at 50 us, with a belt mode at 1102 rad/s that the filters mirror at a damping
+/// of 1e-4, gave 0.999996 in one scaling and 1.00035 in the other, and it grew in simulation.
+/// Counting the difference against the loop makes such a loop fail, not pass by chance; on the
+/// shipped trains the two agree to 1e-9.
+pub const RADIUS_PROBE_SCALE: f64 = 1.37;
+
 /// The [`parameter_points`] and the train's theta_f, theta_g at each.
 pub(super) type AtPoints<'a> = (&'a [BTreeMap<String, f64>], &'a [(Vec<f64>, f64)]);
 
@@ -537,30 +610,41 @@ fn estimated_loop_worst(
         .iter()
         .map(|z| ReadingStage::new(*z, ts))
         .collect();
-    let mut worst = (0, 0.0);
+    let mut worst = (0, 0.0, (0.0, 0.0));
     for (i, (f, g)) in coefficients.iter().enumerate() {
         let q = reading.maps.get(i).map_or(&[1.0][..], |q| &q[..]);
-        let r = estimated_loop_radius(
-            kf,
-            surface,
-            slope,
-            ts,
-            f,
-            *g,
-            est_f,
-            est_g,
-            omega,
-            (q, &stages),
-        );
-        let r = if r.is_nan() { f64::INFINITY } else { r };
+        let radius = |omega: f64| {
+            let r = estimated_loop_radius(
+                kf,
+                surface,
+                slope,
+                ts,
+                f,
+                *g,
+                est_f,
+                est_g,
+                omega,
+                (q, &stages),
+            );
+            if r.is_nan() { f64::INFINITY } else { r }
+        };
+        // The same loop in a second scaling of its state: the eigenvalues are the same, and
+        // what the two computations disagree by is counted against the loop.
+        let (a, b) = (radius(omega), radius(omega * RADIUS_PROBE_SCALE));
+        let r = a.max(b) + (a - b).abs();
         if r > worst.1 {
-            worst = (i, r);
+            worst = (i, r, (a, b));
         }
     }
-    (
-        rules::point_place(model, &points[worst.0], worst.0),
-        worst.1,
-    )
+    let (i, r, (a, b)) = worst;
+    let mut place = rules::point_place(model, &points[i], i);
+    if (a - b).abs() > 1e-6 {
+        place.push_str(&format!(
+            " (two scalings of the loop give {a:.6} and {b:.6}: its eigenvalues are nearly \
+             repeated and not resolved, so the larger plus their difference is taken)"
+        ));
+    }
+    (place, r)
 }
 
 /// Warns where the loop with the nominal observer `o` is unstable in the box.

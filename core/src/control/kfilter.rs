@@ -67,6 +67,14 @@ pub const DISTURBANCE_POLE_BANDWIDTHS: f64 = 5.0;
 /// sooner, but passes more of the sensor's steps to the law: the default stays where it holds).
 pub const DISTURBANCE_POLE_CANDIDATES: [f64; 6] = [5.0, 7.0, 10.0, 14.0, 20.0, 28.0];
 
+/// The factors on the sensor's measurement noise q^2 / 12 that the design tries, in turn, when
+/// at the sensor's own no disturbance pole keeps the sampled loop with the filters stable
+/// everywhere in the box: trusting the reading less slows the Kalman poles, and the filters'
+/// estimate then leans more on the model and less on the reading's steps (on a SCARA joint the
+/// loop at 20 rad/s was unstable at a light, stiff corner with the sensor's own noise and
+/// stable from 4 x on).
+pub const NOISE_SCALES: [f64; 6] = [1.0, 4.0, 16.0, 64.0, 256.0, 1024.0];
+
 /// The least relative distance between a given disturbance pole and a real Kalman pole: the
 /// filter's modal realisation needs distinct modes.
 pub const DISTINCT_POLE_MARGIN: f64 = 0.05;
@@ -130,6 +138,9 @@ pub struct KFilter {
     pub x_scale: Vec<f64>,
     /// The sensor's quantisation step (rad), 0 for an ideal angle sensor.
     pub resolution: f64,
+    /// The factor on the measurement noise q^2 / 12 the Kalman poles were designed with (1:
+    /// the sensor's own; one of [`NOISE_SCALES`]).
+    pub noise_scale: f64,
     /// The tracking bandwidth the filter was designed for (rad/s).
     pub bandwidth: f64,
     /// The magnitude of the absorbed disturbance's pole (rad/s), one of `poles`.
@@ -210,22 +221,24 @@ fn modal_basis(poles: &[(f64, f64)], ks: &[f64], omega: f64) -> Result<(Matrix, 
 
 /// Designs the K-filter of an n-th order normal form: `f`, `g` the nominal theta_f, theta_g,
 /// `disturbance` the disturbance bound (normal-form units), `resolution` the sensor's step (rad,
-/// 0 for an ideal sensor), `bandwidth` the tracking bandwidth (rad/s), `disturbance_pole` the
+/// 0 for an ideal sensor) and `noise_scale` a factor on its noise q^2 / 12 (1: as it is; see
+/// [`NOISE_SCALES`]), `bandwidth` the tracking bandwidth (rad/s), `disturbance_pole` the
 /// disturbance pole's magnitude (rad/s; `None`: [`DISTURBANCE_POLE_BANDWIDTHS`] x bandwidth).
 /// `Err` with the reason.
 pub fn design(
     f: &[f64],
     g: f64,
     disturbance: f64,
-    resolution: f64,
+    (resolution, noise_scale): (f64, f64),
     bandwidth: f64,
     disturbance_pole: Option<f64>,
     ts: f64,
 ) -> Result<KFilter, String> {
     let n = f.len();
-    // The measurement noise: the quantisation's q^2 / 12, raised (by factors of 4) until the
-    // Kalman poles are slow enough for the sample time; an ideal sensor starts from 1e-24 rad^2.
-    let mut r = (resolution * resolution / 12.0).max(1e-24);
+    // The measurement noise: the quantisation's q^2 / 12 (times the scale), raised (by factors
+    // of 4) until the Kalman poles are slow enough for the sample time; an ideal sensor starts
+    // from 1e-24 rad^2.
+    let mut r = (resolution * resolution / 12.0).max(1e-24) * noise_scale;
     let mut slowest_seen = f64::INFINITY;
     let mut poles = loop {
         // A Riccati solution that is inaccurate (an unstable filter) or poles too fast for the
@@ -350,6 +363,7 @@ pub fn design(
         g_scale: omega.powi(-(n as i32)),
         x_scale: (0..=n).map(sc).collect(),
         resolution,
+        noise_scale,
         bandwidth,
         disturbance_pole: d,
         modes,
@@ -665,7 +679,7 @@ mod tests {
         let f = [-4.0, -0.4];
         let g = 2.0;
         let ts = 1e-4;
-        let kf = design(&f, g, 0.3, 0.0, 10.0, None, ts).unwrap();
+        let kf = design(&f, g, 0.3, (0.0, 1.0), 10.0, None, ts).unwrap();
         let mut st = FilterState::new(kf.order());
         let mut x = [0.1, 0.0];
         let d = 0.3;
@@ -704,16 +718,16 @@ mod tests {
     fn a_given_disturbance_pole_on_a_real_kalman_pole_is_refused() {
         // First order: the Kalman pole is real. Away from it the pole given is used as it is.
         let (f, g, ts) = ([-2.0], 1.0, 1e-4);
-        let kf = design(&f, g, 0.3, 1e-4, 10.0, None, ts).unwrap();
+        let kf = design(&f, g, 0.3, (1e-4, 1.0), 10.0, None, ts).unwrap();
         let kalman = kf
             .poles
             .iter()
             .map(|p| -p.0)
             .find(|p| (*p - 50.0).abs() > 1e-9)
             .expect("the Kalman pole");
-        let e = design(&f, g, 0.3, 1e-4, 10.0, Some(kalman * 1.01), ts).unwrap_err();
+        let e = design(&f, g, 0.3, (1e-4, 1.0), 10.0, Some(kalman * 1.01), ts).unwrap_err();
         assert!(e.contains("within 5 % of the Kalman pole"), "{e}");
-        let away = design(&f, g, 0.3, 1e-4, 10.0, Some(kalman * 1.2), ts).unwrap();
+        let away = design(&f, g, 0.3, (1e-4, 1.0), 10.0, Some(kalman * 1.2), ts).unwrap();
         assert!(
             away.poles.contains(&(-kalman * 1.2, 0.0)),
             "{:?}",
