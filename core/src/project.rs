@@ -306,9 +306,17 @@ impl Project {
                         sensor.body.value,
                         match e {
                             EstimatorDesign::KFilter(k) => format!(
-                                "K-filters (disturbance pole {} rad/s, {} x the bandwidth)",
+                                "K-filters (disturbance pole {} rad/s, {} x the bandwidth{})",
                                 control::round3(k.disturbance_pole),
-                                control::round3(k.disturbance_pole / k.bandwidth)
+                                control::round3(k.disturbance_pole / k.bandwidth),
+                                if k.noise_scale == 1.0 {
+                                    String::new()
+                                } else {
+                                    format!(
+                                        "; the sensor's noise raised {} x in their Kalman poles",
+                                        k.noise_scale
+                                    )
+                                }
                             ),
                             EstimatorDesign::Observer(_) => "nominal observer".to_owned(),
                         }
