@@ -42,6 +42,15 @@ fn kfilter_of(des: &gearforge_core::control::Design) -> &kfilter::KFilter {
     }
 }
 
+/// The largest |v| of a column of the trace `t` from the time `settle` on.
+fn late_max(t: &gearforge_core::sim::Trace, col: &[f64], settle: f64) -> f64 {
+    t.t.iter()
+        .zip(col)
+        .filter(|(t, _)| **t >= settle)
+        .map(|(_, v)| v.abs())
+        .fold(0.0, f64::max)
+}
+
 #[path = "common/two_wheel_box.rs"]
 mod two_wheel_box;
 
@@ -223,13 +232,7 @@ fn the_trace_records_the_estimators_error_against_the_true_state() {
     let mut s = setup(&m, &d, "sine").unwrap();
     let t = s.run_reference(1).unwrap();
     assert_eq!(t.state_error.len(), 4);
-    let late = |col: &[f64]| {
-        t.t.iter()
-            .zip(col)
-            .filter(|(t, _)| **t >= s.cfg.settle_time)
-            .map(|(_, v)| v.abs())
-            .fold(0.0, f64::max)
-    };
+    let late = |col: &[f64]| late_max(&t, col, s.cfg.settle_time);
     // The angle's estimate stays within one encoder count of the true angle (measured 2.4e-5
     // rad, half a count); the derivatives' errors grow with the filter's poles.
     let count = std::f64::consts::TAU / COUNTS;
@@ -1127,13 +1130,7 @@ fn a_damped_train_is_read_at_its_output_and_the_filters_are_fed_the_reduced_outp
     // tracks the sine within a count (measured 3.6e-6 and 1.6e-6 rad). The filters fed the raw
     // reading instead estimate y, a lag of |w'| D / K (1.6e-3 rad here) off the reduced
     // output, and left 2.5e-4 rad of tracking error.
-    let late = |col: &[f64]| {
-        t.t.iter()
-            .zip(col)
-            .filter(|(t, _)| **t >= s.cfg.settle_time)
-            .map(|(_, v)| v.abs())
-            .fold(0.0, f64::max)
-    };
+    let late = |col: &[f64]| late_max(&t, col, s.cfg.settle_time);
     assert!(
         late(&t.state_error[0]) < count,
         "{}",

@@ -275,6 +275,13 @@ pub(super) fn kfilter(
             both_pass(bandwidth, l, *t, omega)
         })
     };
+    let show_poles = || {
+        kfilter::DISTURBANCE_POLE_CANDIDATES
+            .iter()
+            .map(|m| m.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let show_scales = || {
         kfilter::NOISE_SCALES[1..]
             .iter()
@@ -291,11 +298,7 @@ pub(super) fn kfilter(
             let others = other_bandwidths();
             format!(
                 "no disturbance pole of {} x the bandwidth passes{}; {}",
-                kfilter::DISTURBANCE_POLE_CANDIDATES
-                    .iter()
-                    .map(|m| m.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                show_poles(),
                 if skip.is_none() {
                     format!(
                         ", with the sensor's noise as it is or raised {} x",
@@ -406,11 +409,7 @@ pub(super) fn kfilter(
                             round3(p),
                             p / bandwidth,
                             kfilter::DISTURBANCE_POLE_BANDWIDTHS,
-                            kfilter::DISTURBANCE_POLE_CANDIDATES
-                                .iter()
-                                .map(|m| m.to_string())
-                                .collect::<Vec<_>>()
-                                .join(", "),
+                            show_poles(),
                             show_scales(),
                         ),
                         (None, Some((p, _, place, r))) => format!(
@@ -418,11 +417,7 @@ pub(super) fn kfilter(
                             round3(p),
                             p / bandwidth,
                             kfilter::DISTURBANCE_POLE_BANDWIDTHS,
-                            kfilter::DISTURBANCE_POLE_CANDIDATES
-                                .iter()
-                                .map(|m| m.to_string())
-                                .collect::<Vec<_>>()
-                                .join(", "),
+                            show_poles(),
                         ),
                         (None, None) => format!(
                             "{} x the bandwidth (controller.estimator.disturbance_bandwidth)",

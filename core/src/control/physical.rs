@@ -210,12 +210,17 @@ pub fn parameter_points(model: &Model) -> Vec<BTreeMap<String, f64>> {
     points
 }
 
-/// theta_f and theta_g at a parameter point (`None` if a coefficient does not evaluate).
-pub fn coefficients_at(nf: &NormalForm, point: &BTreeMap<String, f64>) -> Option<(Vec<f64>, f64)> {
-    let point: Vec<(egg::Symbol, f64)> = point
+/// A parameter point as the symbols and values an expression is evaluated at.
+pub(super) fn point_symbols(point: &BTreeMap<String, f64>) -> Vec<(egg::Symbol, f64)> {
+    point
         .iter()
         .map(|(k, v)| (egg::Symbol::from(k.as_str()), *v))
-        .collect();
+        .collect()
+}
+
+/// theta_f and theta_g at a parameter point (`None` if a coefficient does not evaluate).
+pub fn coefficients_at(nf: &NormalForm, point: &BTreeMap<String, f64>) -> Option<(Vec<f64>, f64)> {
+    let point = point_symbols(point);
     let f: Option<Vec<f64>> = nf
         .theta_f
         .iter()

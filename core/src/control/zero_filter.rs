@@ -254,10 +254,7 @@ fn mul(a: &[f64], b: &[f64]) -> Vec<f64> {
 /// dampers' factors 1 - s / z_k there (`[1]` without zeros; `None` if a zero does not
 /// evaluate). The part beyond an inner output is left out: the estimator refuses it.
 pub fn reading_map_at(nf: &NormalForm, point: &BTreeMap<String, f64>) -> Option<Vec<f64>> {
-    let point: Vec<(egg::Symbol, f64)> = point
-        .iter()
-        .map(|(k, v)| (egg::Symbol::from(k.as_str()), *v))
-        .collect();
+    let point = super::physical::point_symbols(point);
     let zeros: Option<Vec<f64>> = nf
         .zeros
         .iter()
