@@ -2,7 +2,8 @@
 //! (`expect:` in the model). A run tracks when it does not diverge, its error never runs away
 //! (|e| at most [`RUNAWAY_FACTOR`] times the larger of the reference's peak and the initial
 //! error), and after the settling time |e| stays within the bound: `max_error`, by default
-//! [`DEFAULT_RELATIVE_ERROR`] of that same scale.
+//! [`DEFAULT_RELATIVE_ERROR`] of that same scale, and with that default, u does not sit at the
+//! actuator limit for most of that time ([`SATURATED_FRACTION`]).
 
 use crate::model::Expect;
 use crate::sim::Trace;
@@ -14,6 +15,12 @@ pub const DEFAULT_RELATIVE_ERROR: f64 = 0.01;
 
 /// A run whose |e| ever exceeds this many times the reference's scale has run away.
 pub const RUNAWAY_FACTOR: f64 = 100.0;
+
+/// The largest fraction of the recorded samples after the settling time at which u may sit at
+/// the actuator limit in a run that tracks: beyond it the loop has no authority left, whatever
+/// the error (a default bound of 1 % of a long ramp's 10 rad lets a loop that is held at the
+/// limit pass on its error alone).
+pub const SATURATED_FRACTION: f64 = 0.5;
 
 /// The verdict on one closed-loop run.
 #[derive(Clone, Debug, PartialEq)]
@@ -84,6 +91,53 @@ impl fmt::Display for Judgement {
                 "expected to lose tracking, but tracked (max|e| after settling {error:.3e})"
             ),
         }
+    }
+}
+
+/// `judgement` (of [`judge`] on `trace` against `expect`, settling time `after`) with the
+/// actuator judged too: with the default bound, a run that tracks but holds |u| at `limit` in
+/// more than [`SATURATED_FRACTION`] of its recorded samples after the settling time has lost
+/// tracking. An explicit `max_error` is the user's own acceptance and stands alone, and so does
+/// the judgement without a limit or without recorded samples after the settling time.
+pub fn judge_saturation(
+    judgement: Judgement,
+    expect: &Expect,
+    after: f64,
+    trace: &Trace,
+    limit: Option<f64>,
+) -> Judgement {
+    let default_bound = matches!(
+        expect,
+        Expect::Track {
+            max_error: None,
+            ..
+        }
+    );
+    let (Judgement::Tracks { .. }, Some(limit), true) = (&judgement, limit, default_bound) else {
+        return judgement;
+    };
+    let late: Vec<f64> = trace
+        .t
+        .iter()
+        .zip(&trace.u)
+        .filter(|(t, _)| **t >= after)
+        .map(|(_, u)| u.abs())
+        .collect();
+    if late.is_empty() {
+        return judgement;
+    }
+    let pinned = late.iter().filter(|u| **u >= limit).count() as f64 / late.len() as f64;
+    if pinned > SATURATED_FRACTION {
+        Judgement::Lost {
+            reason: format!(
+                "u sat at the actuator limit {limit:.3e} in {:.0} % of the samples after {after:.3} s \
+                 (more than {:.0} %): the loop has no authority left",
+                100.0 * pinned,
+                100.0 * SATURATED_FRACTION
+            ),
+        }
+    } else {
+        judgement
     }
 }
 

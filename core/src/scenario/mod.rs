@@ -25,7 +25,9 @@ mod acceptance;
 mod plant;
 mod truth;
 
-pub use acceptance::{DEFAULT_RELATIVE_ERROR, Judgement, RUNAWAY_FACTOR, judge};
+pub use acceptance::{
+    DEFAULT_RELATIVE_ERROR, Judgement, RUNAWAY_FACTOR, SATURATED_FRACTION, judge, judge_saturation,
+};
 pub use plant::train_params;
 
 use crate::control::reference_filter::{self, ReferenceFilter, ReferenceFilterDesign};
@@ -385,9 +387,17 @@ fn peak_reference_torque(
 }
 
 impl Setup {
-    /// Judges a run of this set-up against the scenario's acceptance.
+    /// Judges a run of this set-up against the scenario's acceptance, the actuator limit included
+    /// ([`judge_saturation`]).
     pub fn judge(&self, trace: &Trace) -> Judgement {
-        judge(&self.expect, self.cfg.settle_time, trace)
+        let after = self.cfg.settle_time;
+        acceptance::judge_saturation(
+            judge(&self.expect, after, trace),
+            &self.expect,
+            after,
+            trace,
+            self.design.actuator_limit,
+        )
     }
 
     /// Runs the set-up with `ctrl`, keeping every `record_every`-th sample in the trace (0 is
