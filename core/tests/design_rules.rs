@@ -26,6 +26,16 @@ fn refused(yaml: &str) -> String {
     }
 }
 
+/// Runs `scenario` of `yaml` with the reference controller and asserts its acceptance.
+fn assert_scenario_passes(yaml: &str, scenario: &str) {
+    let m = load_str(yaml, "m.yaml").unwrap();
+    let d = gearforge_core::reduce::derive(&m).unwrap();
+    let mut s = gearforge_core::scenario::setup(&m, &d, scenario).unwrap();
+    let t = s.run_reference(100).unwrap();
+    let verdict = s.judge(&t);
+    assert!(verdict.passed(), "{scenario}: {verdict}");
+}
+
 fn relative(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
@@ -430,13 +440,7 @@ fn the_bandwidth_hint_looks_faster_too_and_what_it_names_tracks() {
         "{e}"
     );
     assert!(!e.contains("lower the bandwidth"), "{e}");
-    let yaml = WINCH.replace("BANDWIDTH", "120");
-    let m = load_str(&yaml, "winch.yaml").unwrap();
-    let d = gearforge_core::reduce::derive(&m).unwrap();
-    let mut s = gearforge_core::scenario::setup(&m, &d, "sway_corner").unwrap();
-    let t = s.run_reference(100).unwrap();
-    let verdict = s.judge(&t);
-    assert!(verdict.passed(), "{verdict}");
+    assert_scenario_passes(&WINCH.replace("BANDWIDTH", "120"), "sway_corner");
 }
 
 #[test]
@@ -514,14 +518,7 @@ fn a_loop_with_the_filters_unstable_at_every_pole_trusts_the_reading_less_or_nam
     // 4 x (the Kalman poles slower) it is stable everywhere, and the move tracks at that corner
     // (measured 9.7e-4 rad after settling, 8.1e-4 .. 9.7e-4 over the nominal point and the four
     // corners; the same at 0.1 ms with the sensor's own noise: 8.6e-4 .. 9.9e-4).
-    let run = |yaml: &str| {
-        let m = load_str(yaml, "pan.yaml").unwrap();
-        let d = gearforge_core::reduce::derive(&m).unwrap();
-        let mut s = gearforge_core::scenario::setup(&m, &d, "pan_corner").unwrap();
-        let t = s.run_reference(100).unwrap();
-        let verdict = s.judge(&t);
-        assert!(verdict.passed(), "{verdict}");
-    };
+    let run = |yaml: &str| assert_scenario_passes(yaml, "pan_corner");
     let yaml = PAN.replace("SAMPLE_TIME", "2.0e-4");
     let des = design(&yaml);
     match &des.estimator {

@@ -201,31 +201,24 @@ pub(super) fn kfilter(
             .map(|(l, b)| estimated_loop_worst(model, b, cx.reading, k, l, start, ts, omega))
     };
     let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
-    // The disturbance poles tried, as multiples of the bandwidth: the default
-    // first, faster ones where it leaves the loop unstable somewhere.
-    let tried = |skip: Option<f64>| -> Vec<(f64, KFilter)> {
+    // The disturbance poles, as multiples of the bandwidth, at which the loop with filters of
+    // the noise factor `scale` is stable everywhere, in the order tried (`skip` left out).
+    let passing_poles = |skip: Option<f64>, scale: f64| {
+        let (filter, stable) = (&filter, &stable);
         kfilter::DISTURBANCE_POLE_CANDIDATES
             .iter()
             .map(|m| m * bandwidth)
-            .filter(|p| skip.is_none_or(|s| (p - s).abs() > 1e-9 * s))
-            .filter_map(|p| filter(Some(p), 1.0).ok().map(|k| (p, k)))
-            .filter(|(_, k)| stable(k))
-            .collect()
+            .filter(move |p| skip.is_none_or(|s| (p - s).abs() > 1e-9 * s))
+            .filter_map(move |p| filter(Some(p), scale).ok().filter(stable).map(|k| (p, k)))
     };
+    // The default first, faster ones where it leaves the loop unstable somewhere.
+    let tried = |skip: Option<f64>| -> Vec<(f64, KFilter)> { passing_poles(skip, 1.0).collect() };
     // Where no pole passes with the sensor's own noise: the first larger noise factor and pole
     // at which the loop is stable everywhere (the reading trusted less).
     let trusting_less = || -> Option<(f64, f64, KFilter)> {
-        kfilter::NOISE_SCALES[1..].iter().find_map(|sc| {
-            kfilter::DISTURBANCE_POLE_CANDIDATES
-                .iter()
-                .map(|m| m * bandwidth)
-                .find_map(|p| {
-                    filter(Some(p), *sc)
-                        .ok()
-                        .filter(stable)
-                        .map(|k| (p, *sc, k))
-                })
-        })
+        kfilter::NOISE_SCALES[1..]
+            .iter()
+            .find_map(|sc| passing_poles(None, *sc).next().map(|(p, k)| (p, *sc, k)))
     };
     // Whether, at bandwidth `b` with the layer `l` (surface, slope), sample time `t` and the
     // modes' scale `omega`, the loop on the exact state and, for some candidate disturbance pole,
