@@ -116,7 +116,7 @@ fn judgement_table() {
         ),
     ];
     for (expect, w, e0, max_e, after, div, passed, says) in rows {
-        let j = judge(&expect, 2.5, &trace(w, e0, max_e, after, div));
+        let j = judge(&expect, 2.5, &trace(w, e0, max_e, after, div), None);
         assert_eq!(j.passed(), passed, "{j}");
         assert!(j.to_string().contains(says), "{j} should say {says}");
     }
@@ -126,7 +126,7 @@ fn judgement_table() {
 fn a_run_that_ends_before_settling_does_not_track() {
     let mut t = trace(1.0, 0.0, 0.1, 0.0, None);
     t.metrics.samples_after_settle = 0;
-    let j = judge(&track(None), 2.5, &t);
+    let j = judge(&track(None), 2.5, &t, None);
     assert!(matches!(j, Judgement::Lost { .. }), "{j}");
 }
 
@@ -135,7 +135,7 @@ fn a_run_that_holds_u_at_the_actuator_limit_has_lost_tracking_whatever_its_error
     // 100 samples, the second half after the settling time; u at the 2 N m limit in the last k
     // of those 50. With the default bound, above half of them the run is lost; at half, or
     // without a limit, the error decides.
-    use gearforge_core::scenario::{SATURATED_FRACTION, judge_saturation};
+    use gearforge_core::scenario::SATURATED_FRACTION;
     let run = |k: usize| {
         let mut t = trace(1.0, 0.0, 1e-3, 1e-3, None);
         t.t = (0..100).map(|i| f64::from(i) * 0.05).collect();
@@ -146,7 +146,7 @@ fn a_run_that_holds_u_at_the_actuator_limit_has_lost_tracking_whatever_its_error
     };
     let tracks = |k: usize, limit: Option<f64>| {
         let t = run(k);
-        judge_saturation(judge(&track(None), 2.5, &t), &track(None), 2.5, &t, limit)
+        judge(&track(None), 2.5, &t, limit)
     };
     assert!((SATURATED_FRACTION - 0.5).abs() < 1e-12);
     assert!(tracks(10, Some(2.0)).passed());
@@ -162,7 +162,7 @@ fn a_run_that_holds_u_at_the_actuator_limit_has_lost_tracking_whatever_its_error
     // A bound the user gave is their own acceptance: it stands alone.
     let t = run(50);
     let given = track(Some(0.5));
-    assert!(judge_saturation(judge(&given, 2.5, &t), &given, 2.5, &t, Some(2.0)).passed());
+    assert!(judge(&given, 2.5, &t, Some(2.0)).passed());
     assert!(
         tracks(50, Some(2.5)).passed(),
         "below the limit is not at it"
@@ -170,12 +170,6 @@ fn a_run_that_holds_u_at_the_actuator_limit_has_lost_tracking_whatever_its_error
     // A run already lost stays lost, with its own reason.
     let mut t = run(50);
     t.metrics.max_abs_e_after_settle = 1.0;
-    let j = judge_saturation(
-        judge(&track(None), 2.5, &t),
-        &track(None),
-        2.5,
-        &t,
-        Some(2.0),
-    );
+    let j = judge(&track(None), 2.5, &t, Some(2.0));
     assert!(j.to_string().contains("above the bound"), "{j}");
 }

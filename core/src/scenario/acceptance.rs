@@ -94,28 +94,10 @@ impl fmt::Display for Judgement {
     }
 }
 
-/// `judgement` (of [`judge`] on `trace` against `expect`, settling time `after`) with the
-/// actuator judged too: with the default bound, a run that tracks but holds |u| at `limit` in
-/// more than [`SATURATED_FRACTION`] of its recorded samples after the settling time has lost
-/// tracking. An explicit `max_error` is the user's own acceptance and stands alone, and so does
-/// the judgement without a limit or without recorded samples after the settling time.
-pub fn judge_saturation(
-    judgement: Judgement,
-    expect: &Expect,
-    after: f64,
-    trace: &Trace,
-    limit: Option<f64>,
-) -> Judgement {
-    let default_bound = matches!(
-        expect,
-        Expect::Track {
-            max_error: None,
-            ..
-        }
-    );
-    let (Judgement::Tracks { .. }, Some(limit), true) = (&judgement, limit, default_bound) else {
-        return judgement;
-    };
+/// Why the run lost tracking at the actuator, if it did: |u| at `limit` in more than
+/// [`SATURATED_FRACTION`] of the recorded samples after `after` (`None` without recorded
+/// samples there).
+fn saturated(after: f64, trace: &Trace, limit: f64) -> Option<String> {
     let late: Vec<f64> = trace
         .t
         .iter()
@@ -124,25 +106,24 @@ pub fn judge_saturation(
         .map(|(_, u)| u.abs())
         .collect();
     if late.is_empty() {
-        return judgement;
+        return None;
     }
     let pinned = late.iter().filter(|u| **u >= limit).count() as f64 / late.len() as f64;
-    if pinned > SATURATED_FRACTION {
-        Judgement::Lost {
-            reason: format!(
-                "u sat at the actuator limit {limit:.3e} in {:.0} % of the samples after {after:.3} s \
-                 (more than {:.0} %): the loop has no authority left",
-                100.0 * pinned,
-                100.0 * SATURATED_FRACTION
-            ),
-        }
-    } else {
-        judgement
-    }
+    (pinned > SATURATED_FRACTION).then(|| {
+        format!(
+            "u sat at the actuator limit {limit:.3e} in {:.0} % of the samples after {after:.3} s \
+             (more than {:.0} %): the loop has no authority left",
+            100.0 * pinned,
+            100.0 * SATURATED_FRACTION
+        )
+    })
 }
 
-/// Judges `trace`, run with settling time `after`, against `expect`.
-pub fn judge(expect: &Expect, after: f64, trace: &Trace) -> Judgement {
+/// Judges `trace`, run with settling time `after` and the actuator limit `limit`, against
+/// `expect`. With the default bound, a run that holds |u| at the limit in more than
+/// [`SATURATED_FRACTION`] of its recorded samples after the settling time has lost tracking; an
+/// explicit `max_error` is the user's own acceptance and is judged alone.
+pub fn judge(expect: &Expect, after: f64, trace: &Trace, limit: Option<f64>) -> Judgement {
     let m = &trace.metrics;
     let scale = m.max_abs_w.max(m.initial_abs_e);
     let bound = match expect {
@@ -164,6 +145,13 @@ pub fn judge(expect: &Expect, after: f64, trace: &Trace) -> Judgement {
     } else if m.samples_after_settle == 0 {
         Some(format!("the run ended before the settling time {after} s"))
     } else {
+        let default_bound = matches!(
+            expect,
+            Expect::Track {
+                max_error: None,
+                ..
+            }
+        );
         bound
             // A NaN error fails the bound too.
             .filter(|b| m.max_abs_e_after_settle.is_nan() || m.max_abs_e_after_settle > *b)
@@ -172,6 +160,11 @@ pub fn judge(expect: &Expect, after: f64, trace: &Trace) -> Judgement {
                     "max|e| after {after:.3} s is {:.3e}, above the bound {b:.3e}",
                     m.max_abs_e_after_settle
                 )
+            })
+            .or_else(|| {
+                limit
+                    .filter(|_| default_bound)
+                    .and_then(|l| saturated(after, trace, l))
             })
     };
     match (expect, lost) {

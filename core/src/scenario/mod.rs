@@ -26,7 +26,7 @@ mod plant;
 mod truth;
 
 pub use acceptance::{
-    DEFAULT_RELATIVE_ERROR, Judgement, RUNAWAY_FACTOR, SATURATED_FRACTION, judge, judge_saturation,
+    DEFAULT_RELATIVE_ERROR, Judgement, RUNAWAY_FACTOR, SATURATED_FRACTION, judge,
 };
 pub use plant::train_params;
 
@@ -388,13 +388,11 @@ fn peak_reference_torque(
 
 impl Setup {
     /// Judges a run of this set-up against the scenario's acceptance, the actuator limit included
-    /// ([`judge_saturation`]).
+    /// ([`judge`]).
     pub fn judge(&self, trace: &Trace) -> Judgement {
-        let after = self.cfg.settle_time;
-        acceptance::judge_saturation(
-            judge(&self.expect, after, trace),
+        judge(
             &self.expect,
-            after,
+            self.cfg.settle_time,
             trace,
             self.design.actuator_limit,
         )
