@@ -50,6 +50,11 @@ gearforge::controller!(
 gearforge::controller!(mod two_wheel_equations_f64 = "models/two_wheel_equations.yaml");
 gearforge::controller!(mod two_wheel_motor_f32 = "models/two_wheel_motor.yaml", precision = f32);
 gearforge::controller!(mod two_wheel_motor_f64 = "models/two_wheel_motor.yaml");
+gearforge::controller!(
+    mod two_wheel_motor_encoder_f32 = "models/two_wheel_motor_encoder.yaml",
+    precision = f32
+);
+gearforge::controller!(mod two_wheel_motor_encoder_f64 = "models/two_wheel_motor_encoder.yaml");
 gearforge::controller!(mod vcm2012_f32 = "models/vcm2012.yaml", precision = f32);
 gearforge::controller!(mod vcm2012_f64 = "models/vcm2012.yaml");
 gearforge::controller!(mod vcm2012_output_f64 = "models/vcm2012_output.yaml");
@@ -76,6 +81,8 @@ const MODULES: &[&str] = &[
     "two_wheel_equations_f64",
     "two_wheel_motor_f32",
     "two_wheel_motor_f64",
+    "two_wheel_motor_encoder_f32",
+    "two_wheel_motor_encoder_f64",
     "vcm2012_f32",
     "vcm2012_f64",
     "vcm2012_output_f64",
@@ -129,6 +136,22 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         }
         "two_wheel_motor_f64" => {
             replay_with!(two_wheel_motor_f64, TwoWheelMotorController, f64, rec)
+        }
+        "two_wheel_motor_encoder_f32" => {
+            replay_with!(
+                two_wheel_motor_encoder_f32,
+                TwoWheelMotorEncoderController,
+                f32,
+                rec
+            )
+        }
+        "two_wheel_motor_encoder_f64" => {
+            replay_with!(
+                two_wheel_motor_encoder_f64,
+                TwoWheelMotorEncoderController,
+                f64,
+                rec
+            )
         }
         "three_body_f32" => replay_with!(three_body_f32, ThreeBodyController, f32, rec),
         "three_body_f64" => replay_with!(three_body_f64, ThreeBodyController, f64, rec),

@@ -216,8 +216,12 @@ pub struct EstimatorView {
     pub update: Vec<String>,
     /// After the law, `u` the applied input: the filter of u's shift and `u_prev`.
     pub applied: Vec<String>,
-    /// The stages of the reading's filter 1 / q(s) (0: none).
+    /// The states of the reading's filter 1 / q(s), one per zero (0: none).
     pub reading_stages: usize,
+    /// Its lightly damped pairs of zeros, inverted with damped poles (0: none).
+    pub reading_pairs: usize,
+    /// The damping of those poles.
+    pub pair_damping: String,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -310,6 +314,8 @@ impl View {
                 update: e.update.iter().map(|a| p.stmt(a)).collect(),
                 applied: e.applied.iter().map(|a| p.stmt(a)).collect(),
                 reading_stages: e.reading_stages,
+                reading_pairs: e.reading_pairs,
+                pair_damping: gearforge_core::control::zero_filter::PAIR_DAMPING.to_string(),
             }),
         }
     }

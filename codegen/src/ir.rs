@@ -310,9 +310,11 @@ pub struct EstimatorIr {
     /// After the law, with `u` the applied input: the filter of u moved to rest at it, and
     /// `u_prev`.
     pub applied: Vec<Assign>,
-    /// The stages of the reading's filter 1 / q(s) (`zd` and `y_read` in the state; 0 without
-    /// one).
+    /// The states of the reading's filter 1 / q(s), one per zero (`zd` and `y_read` in the
+    /// state; 0 without one).
     pub reading_stages: usize,
+    /// Its lightly damped pairs of zeros, inverted with damped poles (0: none).
+    pub reading_pairs: usize,
 }
 
 /// The zero compensation of `controller.zeros: compensate`: w in, the law's reference

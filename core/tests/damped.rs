@@ -263,15 +263,31 @@ fn a_collocated_output_has_the_anti_resonance_as_zeros() {
             }
         }
     }
-    // A sensor on the tracked motor is refused at `sensors`.
+    // A sensor on the tracked motor: with the zeros neglected the filters would model the
+    // reading without its anti-resonances, and it is refused at `sensors`, naming the
+    // compensation; compensated, the reading is fed through the nominal 1 / q(s), and over
+    // this box (stiffness within 40 %) the loop with the filters is unstable at the soft
+    // corner, where the anti-resonance is 24 % below the filter's
+    // (models/two_wheel_motor_encoder.yaml designs within 20 %).
     let sensed = src.replace(
         "disturbance:",
         "sensors:\n  - { body: wheel1, kind: encoder, counts_per_rev: 131072 }\ndisturbance:",
     );
-    let ms = load_str(&sensed, "two_wheel_motor.yaml").unwrap();
-    let e = design(&ms, nf, None).unwrap_err();
-    let hit = e.iter().find(|x| x.key == "sensors").unwrap();
-    assert!(hit.message.contains("anti-resonances"), "{hit}");
+    let neglected = sensed
+        .replace("zeros: compensate", "zeros: neglect")
+        .replace("  bandwidth: 60 ", "  bandwidth: 30 ");
+    for (text, want) in [
+        (neglected, "anti-resonances"),
+        (sensed, "unstable at the corner c = 600000"),
+    ] {
+        let ms = load_str(&text, "two_wheel_motor.yaml").unwrap();
+        let e = design(&ms, nf, None).unwrap_err();
+        let hit = e.iter().find(|x| x.key == "sensors").unwrap();
+        assert!(hit.message.contains(want), "{hit}");
+        if want == "anti-resonances" {
+            assert!(hit.message.contains("zeros: compensate"), "{hit}");
+        }
+    }
 }
 
 /// An `equations` plant with a damper across the spring derives its zero, and its physical

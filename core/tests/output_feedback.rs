@@ -397,6 +397,58 @@ fn three_body_tracks_within_twenty_counts_from_one_load_encoder_with_backlash_ov
 }
 
 #[test]
+fn a_motor_encoder_tracks_the_motor_through_a_damped_inverse_of_the_anti_resonance() {
+    // models/two_wheel_motor_encoder.yaml: the motor angle tracked from the motor's own
+    // 2^17-count encoder (collocated: two zeros, the load's anti-resonance near 430 rad/s,
+    // damped to 5e-4). The filters are fed the reading through the nominal 1 / q(s), its pair
+    // damped to PAIR_DAMPING; the truth at the nominal point and at every corner of the box
+    // (the design at nominal). Measured: sine 1.6e-5 .. 1.8e-5 rad (0.4 counts), Coulomb step
+    // 6.2e-5 .. 9.0e-5 (1.3 .. 1.9 counts); the full-state law of two_wheel_motor.yaml leaves
+    // 3.2e-4 on that step.
+    use gearforge_core::control::zero_filter::{PAIR_DAMPING, ReadingStage};
+    let src = include_str!("../../models/two_wheel_motor_encoder.yaml");
+    let m = load_str(src, "two_wheel_motor_encoder.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let count = std::f64::consts::TAU / COUNTS;
+    for (name, bound) in [("sine", 1.0), ("coulomb_step", 4.0)] {
+        let base = setup(&m, &d, name).unwrap();
+        let stages = &base.design.zero_filter.as_ref().unwrap().reading;
+        // One stage for the pair, its poles damped and its rate weighed: c1 = 2 (zeta_f -
+        // zeta) with zeta = b2 / (2 J2 wn) = 4.9e-4.
+        match stages[..] {
+            [ReadingStage::Pair { c1, .. }] => {
+                assert!((c1 - 2.0 * (PAIR_DAMPING - 4.9e-4)).abs() < 2e-5, "{c1}");
+            }
+            _ => panic!("one pair stage expected, not {stages:?}"),
+        }
+        for (c, delta) in [
+            (1.0e6, 0.35),
+            (8.0e5, 0.3),
+            (8.0e5, 0.4),
+            (1.2e6, 0.3),
+            (1.2e6, 0.4),
+        ] {
+            let truth = std::collections::BTreeMap::from([
+                ("c".to_owned(), c),
+                ("delta".to_owned(), delta),
+            ]);
+            let mut s = base.with_truth(&truth).unwrap();
+            let t = s.run_reference(1).unwrap();
+            assert!(t.diverged_at.is_none(), "{name} c {c} delta {delta}");
+            let late = t.metrics.max_abs_e_after_settle;
+            assert!(
+                late <= bound * count,
+                "{name}, c {c}, delta {delta}: |e| after settling {late:e} rad = {:.2} counts",
+                late / count
+            );
+            // The estimate of the reduced output within a few counts after settling.
+            let xerr = late_max(&t, &t.state_error[0], s.cfg.settle_time);
+            assert!(xerr <= 3.0 * count, "{name}, c {c}: {xerr:e}");
+        }
+    }
+}
+
+#[test]
 fn the_papers_example_converges_from_a_quantised_y_alone() {
     // models/vcm2012_output.yaml: the open-loop unstable normal form of the paper, the
     // estimates starting at 0 (theta_g at 1), the plant disturbed by the paper's uniform noise

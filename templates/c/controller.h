@@ -8,6 +8,9 @@
  * The state x = (y~, y~', ..., y~^({{ v.n_minus_1 }})) of the reduced output y~ = y / q(s) (the
  * {% if e.reading_stages == 1 %}zero{% else %}{{ e.reading_stages }} zeros{% endif %} divided out) is estimated inside the step by K-filters of order {{ e.order }} fed
  * with y through the nominal 1 / q(s) and the u applied (their poles are in the design below).
+{%- if e.reading_pairs > 0 %}
+ * 1 / q(s) inverts the lightly damped pair{% if e.reading_pairs > 1 %}s{% endif %} of zeros with poles damped to {{ e.pair_damping }} (the same series to first order).
+{%- endif %}
 {%- else %}
  * The state x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of
  * order {{ e.order }} fed with y and the u applied (their poles are in the design below).

@@ -5,7 +5,9 @@ use super::{
     Precision, StateVar, ZeroFilterIr, check_name, check_prefix,
 };
 use crate::CodegenError;
-use gearforge_core::control::{Design, EstimatorDesign, kfilter::KFilter};
+use gearforge_core::control::{
+    Design, EstimatorDesign, kfilter::KFilter, zero_filter::ReadingStage,
+};
 use gearforge_core::model::SwitchFunction;
 
 /// A sum under construction: a left-associated chain `start ± t1 ± t2 ...`.
@@ -612,7 +614,8 @@ fn lower_kfilter(
     let reading = if stages.is_empty() {
         op(Operand::Meas(0))
     } else {
-        for j in 0..stages.len() {
+        let states: usize = stages.iter().map(|st| st.states()).sum();
+        for j in 0..states {
             start.push(store(StateVar::Zd(j), zero()));
         }
         start.push(store(StateVar::YRead, op(Operand::Meas(0))));
@@ -621,28 +624,57 @@ fn lower_kfilter(
             Expr::bin(BinOp::Sub, op(Operand::Meas(0)), state(StateVar::YRead)),
         ));
         let mut out = Chain::from(op(Operand::Meas(0)));
+        // `at`: the stage's first state; a pair's second is its rate over wn.
+        let mut at = 0;
         for (j, st) in stages.iter().enumerate() {
             let din = if j == 0 { Local::Dr } else { Local::ZIn(j) };
-            let mut ch = Chain::new();
-            ch.add_scaled(
-                c("reading filter pole", st.phi_m1)?,
-                state(StateVar::Zd(j)),
-                false,
-            );
-            ch.add_scaled(c("reading filter input", st.beta)?, local(din), true);
-            update.push(let_(Local::ZdNext(j), plus(StateVar::Zd(j), ch)));
+            // Each state's next value: its row of Phi - I over the stage's states, and the
+            // input's weight (a lag's row is [phi - 1], its weight -beta).
+            let (pole, weight, c1) = match *st {
+                ReadingStage::Lag { phi_m1, beta } => {
+                    ([[phi_m1, 0.0], [0.0, 0.0]], [-beta, 0.0], 0.0)
+                }
+                ReadingStage::Pair { phi_m1, g, c1 } => (phi_m1, g, c1),
+            };
+            let k = st.states();
+            for r in 0..k {
+                let mut ch = Chain::new();
+                for (q, p) in pole[r].iter().enumerate().take(k) {
+                    ch.add_scaled(
+                        c("reading filter pole", *p)?,
+                        state(StateVar::Zd(at + q)),
+                        false,
+                    );
+                }
+                ch.add_scaled(c("reading filter input", weight[r])?, local(din), false);
+                update.push(let_(Local::ZdNext(at + r), plus(StateVar::Zd(at + r), ch)));
+            }
+            // A pair's output weighs its rate too: x = in + d0 + c1 d1.
+            let moved =
+                |i: usize| Expr::bin(BinOp::Sub, local(Local::ZdNext(i)), state(StateVar::Zd(i)));
             if j + 1 < stages.len() {
                 // The next stage's input moves by this one's and by this stage's deviation.
-                let moved = Expr::bin(BinOp::Sub, local(Local::ZdNext(j)), state(StateVar::Zd(j)));
-                update.push(let_(
-                    Local::ZIn(j + 1),
-                    Expr::bin(BinOp::Add, local(din), moved),
-                ));
+                let mut next = Expr::bin(BinOp::Add, local(din), moved(at));
+                if c1 != 0.0 {
+                    let rate = Expr::bin(
+                        BinOp::Mul,
+                        op(Operand::Const(c("reading filter rate", c1)?)),
+                        moved(at + 1),
+                    );
+                    next = Expr::bin(BinOp::Add, next, rate);
+                }
+                update.push(let_(Local::ZIn(j + 1), next));
             }
-            out.push(local(Local::ZdNext(j)), false);
+            out.push(local(Local::ZdNext(at)), false);
+            out.add_scaled(
+                c("reading filter rate", c1)?,
+                local(Local::ZdNext(at + 1)),
+                false,
+            );
+            at += st.states();
         }
         update.push(let_(Local::Yz, out.finish().unwrap_or_else(zero)));
-        for j in 0..stages.len() {
+        for j in 0..states {
             update.push(store(StateVar::Zd(j), local(Local::ZdNext(j))));
         }
         update.push(store(StateVar::YRead, op(Operand::Meas(0))));
@@ -806,6 +838,10 @@ fn lower_kfilter(
         start,
         update,
         applied,
-        reading_stages: stages.len(),
+        reading_stages: stages.iter().map(|st| st.states()).sum(),
+        reading_pairs: stages
+            .iter()
+            .filter(|st| matches!(st, ReadingStage::Pair { c1, .. } if *c1 != 0.0))
+            .count(),
     })
 }

@@ -14,7 +14,7 @@ use super::adaptation::offset_coefficients;
 use super::kfilter::{self, KFilter, chain_sum};
 use super::physical::{gelfand_radius, layer_gain, round3, scaled_companion};
 use super::rules::{self, Notes};
-use super::zero_filter::{ReadingStage, ReadingState, read};
+use super::zero_filter::{ReadingStage, ReadingState, ZeroFactor, read, reading_stages};
 use super::{
     Choice, ESTIMATOR_BANDWIDTHS, Estimate, EstimatorDesign, MAX_POLE_SAMPLE_PRODUCT, Observer,
     coefficients_from_poles, design_observer, err, error_radius, sig,
@@ -60,8 +60,8 @@ pub(super) struct ReadingPath<'a> {
     /// y = sum_i q_i x_i at each of the points of `at_points`, in the same order (empty: y = x1
     /// everywhere).
     pub(super) maps: &'a [Vec<f64>],
-    /// The nominal zeros whose lags 1 / (1 - s / z) filter the reading (empty: none).
-    pub(super) compensated: &'a [f64],
+    /// The factors of the nominal q(s) whose 1 / q(s) filters the reading (empty: none).
+    pub(super) compensated: &'a [ZeroFactor],
 }
 
 /// Whether `adaptation.initial` moves an estimate away from nominal.
@@ -91,14 +91,17 @@ pub(super) fn estimator(
     let (model, nf, spec) = (cx.model, cx.nf, cx.spec);
     // The filters model a train without zeros; the anti-resonances of the part beyond an
     // inner output dominate what its sensor reads (a motor encoder on a collocated train
-    // tracked this way lost its loop), so they are refused rather than left to mislead.
-    if let Some(z) = &nf.internal {
+    // tracked this way lost its loop), so they are refused unless the reading is fed through
+    // their 1 / q(s) (`controller.zeros: compensate`).
+    if let Some(z) = &nf.internal
+        && cx.reading.compensated.is_empty()
+    {
         notes.errors.push(err(
             model,
             sensor.body.loc,
             "sensors",
             format!(
-                "the estimator models y / u without zeros, and `{}` inside the chain sees the anti-resonances of the part beyond it ({}): the K-filters would estimate the wrong state; measure the far end of the chain, or simulate without `sensors` (the state given)",
+                "the estimator models y / u without zeros, and `{}` inside the chain sees the anti-resonances of the part beyond it ({}): the K-filters would estimate the wrong state; set `controller.zeros: compensate` (the reading is then fed through the nominal 1 / q(s)), measure the far end of the chain, or simulate without `sensors` (the state given)",
                 sensor.body.value,
                 z.bodies.join(", ")
             ),
@@ -593,11 +596,7 @@ fn estimated_loop_worst(
     ts: f64,
     omega: f64,
 ) -> (String, f64) {
-    let stages: Vec<ReadingStage> = reading
-        .compensated
-        .iter()
-        .map(|z| ReadingStage::new(*z, ts))
-        .collect();
+    let stages = reading_stages(reading.compensated, ts);
     let mut worst = (0, 0.0, (0.0, 0.0));
     for (i, (f, g)) in coefficients.iter().enumerate() {
         let q = reading.maps.get(i).map_or(&[1.0][..], |q| &q[..]);
@@ -719,7 +718,8 @@ pub fn estimated_loop_radius(
     let na = kf.order();
     let k_gain = layer_gain(surface, slope, est_f, est_g);
     let e = (scaled_companion(f, g, omega) * ts).exp();
-    let m = stages.len();
+    // The stages' states, one per zero.
+    let m: usize = stages.iter().map(ReadingStage::states).sum();
     let filtered = usize::from(m > 0) * (m + 1);
     let dim = n + 2 * na + 2 + filtered;
     let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);

@@ -384,7 +384,8 @@ pub fn design(
         .iter()
         .map(|p| zero_filter::reading_map_at(nf, p).unwrap_or_else(|| vec![1.0]))
         .collect();
-    let compensated = zero_filter::compensated_zeros(nf, spec);
+    // (a factor that cannot be compensated is refused at `controller.zeros`, below)
+    let compensated = zero_filter::compensated_zeros(nf, spec).unwrap_or_default();
     let estimator = model.sensors.first().and_then(|sensor| {
         let loop_cx = estimated_loop::LoopContext {
             model,

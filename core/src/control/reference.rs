@@ -294,9 +294,12 @@ impl EstimatorState {
             xh: vec![0.0; n],
             f: vec![0.0; n],
             rho: vec![0.0; d.estimates.len()],
-            reading: zero_filter::ReadingState::new(
-                d.zero_filter.as_ref().map_or(0, |z| z.reading.len()),
-            ),
+            reading: zero_filter::ReadingState::new(d.zero_filter.as_ref().map_or(0, |z| {
+                z.reading
+                    .iter()
+                    .map(zero_filter::ReadingStage::states)
+                    .sum()
+            })),
             ..Default::default()
         }
     }

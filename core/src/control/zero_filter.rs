@@ -56,23 +56,90 @@ pub struct ZeroFilterDesign {
     pub reading: Vec<ReadingStage>,
 }
 
-/// One first-order lag 1 / (1 + s tau) of the reading's filter, sampled at T_s.
+/// One stage of the reading's filter 1 / q(s), sampled at T_s, run on its deviation from its
+/// input (see the module's text).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ReadingStage {
-    /// phi - 1 = exp(-T_s / tau) - 1 (computed without cancellation).
-    pub phi_m1: f64,
-    /// beta = tau (1 - phi) / T_s, the weight of the input's increment.
-    pub beta: f64,
+pub enum ReadingStage {
+    /// A real zero's first-order lag 1 / (1 + s tau): d += phi_m1 d - beta din.
+    Lag {
+        /// phi - 1 = exp(-T_s / tau) - 1 (computed without cancellation).
+        phi_m1: f64,
+        /// beta = tau (1 - phi) / T_s, the weight of the input's increment.
+        beta: f64,
+    },
+    /// A complex pair's (1 + c1 s / wn) / (1 + 2 zeta_f s / wn + s^2 / wn^2), on the state
+    /// d = (v - in, v' / wn) of the lag v: d += phi_m1 d + g din, x = in + d_0 + c1 d_1.
+    Pair {
+        /// Phi - I, Phi = exp(A T_s) (computed as A times the integral of exp(A t)).
+        phi_m1: [[f64; 2]; 2],
+        /// The weights of the input's increment, -W (1, 0) / T_s.
+        g: [f64; 2],
+        /// The weight of the lag's rate in the output, 2 (zeta_f - zeta).
+        c1: f64,
+    },
 }
 
+/// The least damping of a complex pair's stage of the reading's filter
+/// ([`ReadingStage::pair`]). Measured on the paper's train read at its motor (docs/method.md,
+/// 3.6): of 0.01, 0.03, 0.05, 0.1, 0.2 and 0.3, 0.1 keeps the loop with the filters stable over
+/// the widest stiffness range with the least raised sensor noise; less leaves the resonance
+/// that off-nominal zeros do not cancel, more the derivative the inverse's numerator adds.
+pub const PAIR_DAMPING: f64 = 0.1;
+
 impl ReadingStage {
-    /// The stage of the real zero `z` (< 0) at the sample time `ts`.
+    /// The lag of the real zero `z` (< 0) at the sample time `ts`.
     pub fn new(z: f64, ts: f64) -> ReadingStage {
         let x = -z * ts;
         let phi_m1 = (-x).exp_m1();
-        ReadingStage {
+        ReadingStage::Lag {
             phi_m1,
             beta: -phi_m1 / x,
+        }
+    }
+
+    /// The stage of the complex pair of zeros with natural frequency `wn` (> 0) and damping
+    /// `zeta` (> 0, the zeros in the left half-plane), at the sample time `ts`.
+    ///
+    /// Its exact inverse 1 / (1 + 2 zeta s / wn + s^2 / wn^2) would resonate where the train
+    /// has an anti-resonance (zeta is the damping of the part beyond the output, often below
+    /// 1e-3): off nominal, where the train's zeros are not the filter's poles, the reading's
+    /// content near wn would be amplified by about 1 / (2 zeta), and the loop with the filters
+    /// is lost a few per cent off the nominal stiffness. The stage instead is
+    /// (1 + c1 s / wn) / (1 + 2 zeta_f s / wn + s^2 / wn^2) with zeta_f = max(zeta,
+    /// [`PAIR_DAMPING`]) and c1 = 2 (zeta_f - zeta): the inverse's series to first order, and to
+    /// second order but for 4 zeta (zeta_f - zeta) s^2 / wn^2 (below 3e-3 s^2 / wn^2 for zeta
+    /// below 1e-3), with poles damped by zeta_f.
+    ///
+    /// Discretised exactly for an input that moves linearly over the sample: in d = (v - in,
+    /// v' / wn) the lag v is d' = A d - (in', 0) with A = wn [[0, 1], [-1, -2 zeta_f]]; over a
+    /// sample with in' = din / T_s constant, d_k+1 = Phi d_k - W (1, 0) din / T_s, with Phi =
+    /// exp(A T_s) and W = int_0^T_s exp(A t) dt (so Phi - I = A W, without cancellation).
+    pub fn pair(wn: f64, zeta: f64, ts: f64) -> ReadingStage {
+        use nalgebra::{Matrix2, Matrix4};
+        let zeta_f = zeta.max(PAIR_DAMPING);
+        let a = Matrix2::new(0.0, wn, -wn, -2.0 * zeta_f * wn);
+        // exp([[A, I], [0, 0]] T_s) holds W top right.
+        let mut m = Matrix4::zeros();
+        m.fixed_view_mut::<2, 2>(0, 0).copy_from(&(a * ts));
+        m.fixed_view_mut::<2, 2>(0, 2)
+            .copy_from(&(Matrix2::identity() * ts));
+        let w = m.exp().fixed_view::<2, 2>(0, 2).into_owned();
+        let phi_m1 = a * w;
+        ReadingStage::Pair {
+            phi_m1: [
+                [phi_m1[(0, 0)], phi_m1[(0, 1)]],
+                [phi_m1[(1, 0)], phi_m1[(1, 1)]],
+            ],
+            g: [-w[(0, 0)] / ts, -w[(1, 0)] / ts],
+            c1: 2.0 * (zeta_f - zeta),
+        }
+    }
+
+    /// The number of its states (the zeros it divides out): 1 or 2.
+    pub fn states(&self) -> usize {
+        match self {
+            ReadingStage::Lag { .. } => 1,
+            ReadingStage::Pair { .. } => 2,
         }
     }
 }
@@ -80,7 +147,7 @@ impl ReadingStage {
 /// The state of the reading's filter: each stage's deviation from its input, the last reading.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ReadingState {
-    /// d_k per stage.
+    /// d_k, one per state of each stage in turn (one per zero).
     pub deviation: Vec<f64>,
     /// The last reading.
     pub last: f64,
@@ -88,10 +155,10 @@ pub struct ReadingState {
 }
 
 impl ReadingState {
-    /// At rest, not started, for `stages` stages.
-    pub fn new(stages: usize) -> ReadingState {
+    /// At rest, not started, for `states` states of the stages (one per zero).
+    pub fn new(states: usize) -> ReadingState {
         ReadingState {
-            deviation: vec![0.0; stages],
+            deviation: vec![0.0; states],
             last: 0.0,
             started: false,
         }
@@ -141,11 +208,35 @@ pub fn read(stages: &[ReadingStage], st: &mut ReadingState, y: f64) -> f64 {
     // The increment of each stage's input: the reading's, then the previous stage's output.
     let mut din = y - st.last;
     let mut out = y;
-    for (stage, d) in stages.iter().zip(st.deviation.iter_mut()) {
-        let next = *d + chain_sum([(stage.phi_m1, *d), (-stage.beta, din)]);
-        din += next - *d;
-        *d = next;
-        out += next;
+    let mut at = 0;
+    for stage in stages {
+        match *stage {
+            ReadingStage::Lag { phi_m1, beta } => {
+                let d = st.deviation[at];
+                let next = d + chain_sum([(phi_m1, d), (-beta, din)]);
+                din += next - d;
+                st.deviation[at] = next;
+                out += next;
+            }
+            ReadingStage::Pair { phi_m1, g, c1 } => {
+                let (d0, d1) = (st.deviation[at], st.deviation[at + 1]);
+                let next0 = d0 + chain_sum([(phi_m1[0][0], d0), (phi_m1[0][1], d1), (g[0], din)]);
+                let next1 = d1 + chain_sum([(phi_m1[1][0], d0), (phi_m1[1][1], d1), (g[1], din)]);
+                // The output x = in + d0 + c1 d1 moves by din and by the deviation's change
+                // (summed left to right, as the generated code does).
+                din += next0 - d0;
+                if c1 != 0.0 {
+                    din += c1 * (next1 - d1);
+                }
+                st.deviation[at] = next0;
+                st.deviation[at + 1] = next1;
+                out += next0;
+                if c1 != 0.0 {
+                    out += c1 * next1;
+                }
+            }
+        }
+        at += stage.states();
     }
     st.last = y;
     out
@@ -193,7 +284,13 @@ pub(super) fn from_spec(
             match design(n, &zero_polynomial(nf)) {
                 Ok(mut f) => {
                     if estimated {
-                        f.reading = reading_stages(nf, spec, ts);
+                        match compensated_zeros(nf, spec) {
+                            Ok(factors) => f.reading = reading_stages(&factors, ts),
+                            Err(reason) => {
+                                errors.push(err(model, z.loc, "controller.zeros", reason));
+                                return None;
+                            }
+                        }
                     }
                     Some(f)
                 }
@@ -207,28 +304,98 @@ pub(super) fn from_spec(
     }
 }
 
-/// The nominal zeros whose 1 / q(s) filters the reading with `controller.zeros: compensate`
-/// (none otherwise): the dampers' zeros. The estimator is refused for a train with internal
-/// zeros (an output inside the chain), whose polynomial is not a product of real lags: none are
-/// given for it either.
-pub(super) fn compensated_zeros(nf: &NormalForm, spec: &ControllerSpec) -> Vec<f64> {
+/// A factor of the nominal q(s) that the reading's filter divides out.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ZeroFactor {
+    /// 1 - s / z, a real zero z < 0 (a damper's).
+    Real(f64),
+    /// 1 + 2 zeta s / wn + s^2 / wn^2, a complex pair in the left half-plane (an
+    /// anti-resonance of the part beyond an inner output).
+    Pair {
+        /// Natural frequency, rad/s.
+        wn: f64,
+        /// Damping ratio, in (0, 1).
+        zeta: f64,
+    },
+}
+
+impl ZeroFactor {
+    /// Its stage of the reading's filter at the sample time `ts`.
+    pub fn stage(&self, ts: f64) -> ReadingStage {
+        match *self {
+            ZeroFactor::Real(z) => ReadingStage::new(z, ts),
+            ZeroFactor::Pair { wn, zeta } => ReadingStage::pair(wn, zeta, ts),
+        }
+    }
+}
+
+/// The factors of the nominal q(s) whose 1 / q(s) filters the reading with
+/// `controller.zeros: compensate` (none otherwise): the dampers' real zeros, then the roots of
+/// the part beyond an inner output, real or in complex pairs. `Err` with the reason where a
+/// root is not in the open left half-plane: 1 / q(s) would then grow or ring without end (an
+/// undamped part beyond the output has its anti-resonances on the imaginary axis).
+pub(super) fn compensated_zeros(
+    nf: &NormalForm,
+    spec: &ControllerSpec,
+) -> Result<Vec<ZeroFactor>, String> {
     let compensate = spec
         .zeros
         .as_ref()
         .is_some_and(|z| z.value == crate::model::ZeroHandling::Compensate);
-    if !compensate || nf.internal.is_some() {
-        return Vec::new();
+    if !compensate {
+        return Ok(Vec::new());
     }
-    nf.zeros.iter().map(|z| z.nominal).collect()
+    let mut out: Vec<ZeroFactor> = nf
+        .zeros
+        .iter()
+        .map(|z| ZeroFactor::Real(z.nominal))
+        .collect();
+    let Some(internal) = &nf.internal else {
+        return Ok(out);
+    };
+    let c: Vec<f64> = internal.coefficients.iter().map(|c| c.1).collect();
+    let m = c.len().saturating_sub(1);
+    if m == 0 {
+        return Ok(out);
+    }
+    // The monic polynomial's lower coefficients: c_i / c_m.
+    let monic: Vec<f64> = c[..m].iter().map(|v| v / c[m]).collect();
+    let mut roots = super::roots(&monic);
+    roots.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)));
+    // Conjugates pair up: the roots with im > 0 stand for their pair.
+    let scale = roots
+        .iter()
+        .map(|(re, im)| re.hypot(*im))
+        .fold(0.0, f64::max);
+    for (re, im) in roots {
+        if re >= 0.0 || re.is_nan() {
+            return Err(format!(
+                "the part beyond the output ({}) has a zero at {re:.6e}{:+.6e}i, not in the left \
+                 half-plane: its 1 / q(s) on the reading would {} (give the bodies beyond some \
+                 damping)",
+                internal.bodies.join(", "),
+                im,
+                if re == 0.0 {
+                    "ring without decay"
+                } else {
+                    "grow"
+                }
+            ));
+        }
+        if im.abs() <= 1e-9 * scale {
+            out.push(ZeroFactor::Real(re));
+        } else if im > 0.0 {
+            let wn = re.hypot(im);
+            out.push(ZeroFactor::Pair { wn, zeta: -re / wn });
+        }
+    }
+    Ok(out)
 }
 
 /// The stages of 1 / q(s) on the reading at the sample time `ts`, one per
-/// [`compensated_zeros`].
-fn reading_stages(nf: &NormalForm, spec: &ControllerSpec, ts: f64) -> Vec<ReadingStage> {
-    compensated_zeros(nf, spec)
-        .into_iter()
-        .map(|z| ReadingStage::new(z, ts))
-        .collect()
+/// [`compensated_zeros`] factor.
+pub(super) fn reading_stages(factors: &[ZeroFactor], ts: f64) -> Vec<ReadingStage> {
+    factors.iter().map(|f| f.stage(ts)).collect()
 }
 
 /// The product of the factors 1 - s / z, lowest degree first.
@@ -250,9 +417,10 @@ fn mul(a: &[f64], b: &[f64]) -> Vec<f64> {
     out
 }
 
-/// y in the reduced form's state at a parameter point: y = sum_i q_i y~^(i) with q(s) the
-/// dampers' factors 1 - s / z_k there (`[1]` without zeros; `None` if a zero does not
-/// evaluate). The part beyond an inner output is left out: the estimator refuses it.
+/// y in the reduced form's state at a parameter point: y = sum_i q_i y~^(i) with q(s) =
+/// N(s) / N(0) there, the dampers' factors 1 - s / z_k times the polynomial of the part beyond
+/// an inner output over its value at 0 (`[1]` without zeros; `None` if a zero or a
+/// coefficient does not evaluate).
 pub fn reading_map_at(nf: &NormalForm, point: &BTreeMap<String, f64>) -> Option<Vec<f64>> {
     let point = super::physical::point_symbols(point);
     let zeros: Option<Vec<f64>> = nf
@@ -260,7 +428,21 @@ pub fn reading_map_at(nf: &NormalForm, point: &BTreeMap<String, f64>) -> Option<
         .iter()
         .map(|z| z.expr.eval_at(&point).ok())
         .collect();
-    Some(factors(zeros?))
+    let mut q = factors(zeros?);
+    if let Some(internal) = &nf.internal {
+        let c: Option<Vec<f64>> = internal
+            .coefficients
+            .iter()
+            .map(|c| c.0.eval_at(&point).ok())
+            .collect();
+        let c = c?;
+        let c0 = c
+            .first()
+            .copied()
+            .filter(|c0| *c0 != 0.0 && c0.is_finite())?;
+        q = mul(&q, &c.iter().map(|v| v / c0).collect::<Vec<f64>>());
+    }
+    Some(q)
 }
 
 /// q(s) = N(s) / N(0) at the nominal parameters, lowest degree first (q_0 = 1): the factors
@@ -393,6 +575,63 @@ mod tests {
             }
         }
         assert!(worst < (w * ts).powi(2) / 4.0, "{worst}");
+    }
+
+    #[test]
+    fn a_pair_stage_is_the_exact_response_to_a_sampled_ramp() {
+        // 1 / (1 + 2 zeta s / wn + s^2 / wn^2), zeta above PAIR_DAMPING (the exact inverse,
+        // c1 = 0), wn T_s = 0.4: on a ramp from rest, x(t) = t - 2 zeta / wn + exp(-zeta wn t)
+        // (2 zeta / wn cos(wd t) + (2 zeta^2 - 1) / wd sin(wd t)), exactly at every sample.
+        let (wn, zeta, ts) = (400.0f64, 0.5f64, 1.0e-3);
+        let stage = ReadingStage::pair(wn, zeta, ts);
+        assert!(matches!(stage, ReadingStage::Pair { c1, .. } if c1 == 0.0));
+        let wd = wn * (1.0 - zeta * zeta).sqrt();
+        let mut st = ReadingState::new(2);
+        for k in 0..60 {
+            let t = f64::from(k) * ts;
+            let x = read(&[stage], &mut st, t);
+            let want = t - 2.0 * zeta / wn
+                + (-zeta * wn * t).exp()
+                    * (2.0 * zeta / wn * (wd * t).cos()
+                        + (2.0 * zeta * zeta - 1.0) / wd * (wd * t).sin());
+            assert!((x - want).abs() <= 1e-15, "{k}: {x} vs {want}");
+        }
+    }
+
+    #[test]
+    fn a_lightly_damped_pair_is_inverted_with_damped_poles() {
+        // zeta = 5e-4, below PAIR_DAMPING: the stage is (1 + c1 s / wn) / (1 + 2 zeta_f s / wn
+        // + s^2 / wn^2). In steady state on a sine it has that gain and phase (to the
+        // first-order hold's error, as in the lags' test, times the gain), and at wn it
+        // amplifies about 1 / (2 zeta_f) = 5 times, where the exact inverse would amplify
+        // 1 / (2 zeta) = 1000 times; behind a lag stage its input is the lag's output.
+        let (wn, zeta, ts) = (430.0f64, 5.0e-4f64, 1.0e-4);
+        let zf = PAIR_DAMPING;
+        let stages = [
+            ReadingStage::new(-3000.0, ts),
+            ReadingStage::pair(wn, zeta, ts),
+        ];
+        for w in [40.0f64, 430.0] {
+            let h = |s: nalgebra::Complex<f64>| {
+                let one = nalgebra::Complex::new(1.0, 0.0);
+                (one + s * (2.0 * (zf - zeta) / wn))
+                    / (one + s * (2.0 * zf / wn) + s * s / (wn * wn))
+                    / (one + s / 3000.0)
+            };
+            let r = h(nalgebra::Complex::new(0.0, w));
+            let (gain, phase) = (r.norm(), r.arg());
+            let mut st = ReadingState::new(3);
+            let mut worst = 0.0f64;
+            for k in 0..20000 {
+                let t = f64::from(k) * ts;
+                let x = read(&stages, &mut st, (w * t).sin());
+                if t > 1.0 {
+                    worst = worst.max((x - gain * (w * t + phase).sin()).abs());
+                }
+            }
+            assert!(worst < gain * (w * ts).powi(2) / 4.0, "{w} rad/s: {worst}");
+            assert!(gain < 1.1 / (2.0 * zf), "{w} rad/s: gain {gain}");
+        }
     }
 
     #[test]
