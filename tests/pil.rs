@@ -70,7 +70,7 @@ fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
             if p.precision == Precision::F32 {
                 // Measured 126 .. 250 instructions and 0 .. 8 bytes of stack for the full-state
                 // law; with the f32 K-filters 489 and 56 (two_wheel_encoder), 804 and 108
-                // (three_body_encoder), 523 and 84 (robot_joint_encoder), 518 and 84
+                // (three_body_encoder), 523 and 84 (robot_joint_encoder), 518 and 76
                 // (two_wheel_motor_encoder).
                 let (limit, stack) = if F32_ESTIMATOR.contains(&name.as_str()) {
                     (1500.0, 256)

@@ -288,17 +288,30 @@ impl Project {
                         .map_or(String::new(), |c| {
                             format!("; the estimates' box narrowed: {}", c.value)
                         });
-                    // With a damper's zero the state is the reduced output's.
+                    // With zeros the state is the reduced output's.
                     let state = if design.relative_degree < design.order {
                         match design.zero_filter.as_ref() {
                             Some(z) if !z.reading.is_empty() => {
-                                "the reduced output y / q(s) and its derivatives, the reading \
-                                 fed through the nominal 1 / q(s)"
+                                let damped = z.reading.iter().any(|st| {
+                                    matches!(st, control::zero_filter::ReadingStage::Pair { c1, .. } if *c1 != 0.0)
+                                });
+                                format!(
+                                    "the reduced output y / q(s) and its derivatives, the reading \
+                                     fed through the nominal 1 / q(s){}",
+                                    if damped {
+                                        format!(
+                                            ", its lightly damped zeros inverted with poles damped to {}",
+                                            control::zero_filter::PAIR_DAMPING
+                                        )
+                                    } else {
+                                        String::new()
+                                    }
+                                )
                             }
-                            _ => "the reduced output and its derivatives, estimated from y",
+                            _ => "the reduced output and its derivatives, estimated from y".to_owned(),
                         }
                     } else {
-                        "y and its derivatives"
+                        "y and its derivatives".to_owned()
                     };
                     format!(
                         "`{}` alone ({what}), the state estimated by the {}; observable for every \

@@ -449,6 +449,43 @@ fn a_motor_encoder_tracks_the_motor_through_a_damped_inverse_of_the_anti_resonan
 }
 
 #[test]
+fn the_exact_inverse_of_the_anti_resonance_loses_the_loop_off_nominal_and_the_damped_one_holds() {
+    // The same design with its reading's pair replaced by the exact inverse of the nominal
+    // anti-resonance, 1 / (1 + 2 zeta s / wn + s^2 / wn^2) (wn^2 = c cos^2(delta) r2^2 / J2,
+    // zeta = b2 / (2 J2 wn)): at nominal it tracks the sine as well, at the soft corner of the
+    // box (c 20 % low, delta 0.4: the anti-resonance 13 % below the filter's) the loop grows
+    // until it is lost, where the shipped stage tracks to 0.4 counts. Measured: exact 1.7e-5
+    // rad at nominal and 6.9 rad at the corner, shipped 1.8e-5 and 1.6e-5.
+    use gearforge_core::control::zero_filter::ReadingStage;
+    let src = include_str!("../../models/two_wheel_motor_encoder.yaml");
+    let m = load_str(src, "two_wheel_motor_encoder.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let base = setup(&m, &d, "sine").unwrap();
+    let (j2, r2, b2) = (1.2e-2f64, 0.05f64, 5.0e-3f64);
+    let wn = (1.0e6 * 0.35f64.cos().powi(2) * r2 * r2 / j2).sqrt();
+    let zeta = b2 / (2.0 * j2 * wn);
+    let mut exact = base.design.clone();
+    exact.zero_filter.as_mut().unwrap().reading = vec![ReadingStage::pair_damped(
+        wn,
+        zeta,
+        zeta,
+        base.design.sample_time,
+    )];
+    let count = std::f64::consts::TAU / COUNTS;
+    for (c, delta, exact_holds) in [(1.0e6, 0.35, true), (8.0e5, 0.4, false)] {
+        let truth =
+            std::collections::BTreeMap::from([("c".to_owned(), c), ("delta".to_owned(), delta)]);
+        let mut s = base.with_truth(&truth).unwrap();
+        let shipped = s.run_reference(1).unwrap();
+        assert!(shipped.metrics.max_abs_e_after_settle <= count, "c {c}");
+        let mut ctrl = ReferenceController::new(exact.clone());
+        let t = s.run(&mut ctrl, 1).unwrap();
+        let verdict = s.judge(&t);
+        assert_eq!(verdict.passed(), exact_holds, "c {c}: {verdict}");
+    }
+}
+
+#[test]
 fn the_papers_example_converges_from_a_quantised_y_alone() {
     // models/vcm2012_output.yaml: the open-loop unstable normal form of the paper, the
     // estimates starting at 0 (theta_g at 1), the plant disturbed by the paper's uniform noise

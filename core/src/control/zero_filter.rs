@@ -115,8 +115,13 @@ impl ReadingStage {
     /// sample with in' = din / T_s constant, d_k+1 = Phi d_k - W (1, 0) din / T_s, with Phi =
     /// exp(A T_s) and W = int_0^T_s exp(A t) dt (so Phi - I = A W, without cancellation).
     pub fn pair(wn: f64, zeta: f64, ts: f64) -> ReadingStage {
+        ReadingStage::pair_damped(wn, zeta, zeta.max(PAIR_DAMPING), ts)
+    }
+
+    /// The stage of [`ReadingStage::pair`] with its poles damped to `zeta_f` (>= `zeta`;
+    /// `zeta` itself: the exact inverse).
+    pub fn pair_damped(wn: f64, zeta: f64, zeta_f: f64, ts: f64) -> ReadingStage {
         use nalgebra::{Matrix2, Matrix4};
-        let zeta_f = zeta.max(PAIR_DAMPING);
         let a = Matrix2::new(0.0, wn, -wn, -2.0 * zeta_f * wn);
         // exp([[A, I], [0, 0]] T_s) holds W top right.
         let mut m = Matrix4::zeros();
