@@ -286,6 +286,17 @@ fn a_collocated_output_has_the_anti_resonance_as_zeros() {
         assert!(hit.message.contains(want), "{hit}");
         if want == "anti-resonances" {
             assert!(hit.message.contains("zeros: compensate"), "{hit}");
+        } else {
+            // The hint names the narrowed box over which both loops pass, and it designs.
+            let hint = "narrow the parameter ranges: at 50 % of their width about nominal \
+                        (c in [8.0000e5, 1.2000e6], delta in [3.2500e-1, 3.7500e-1]) both \
+                        loops pass";
+            assert!(hit.message.contains(hint), "{hit}");
+            let narrowed = text
+                .replace("range: [6.0e5, 1.4e6]", "range: [8.0e5, 1.2e6]")
+                .replace("range: [0.3, 0.4]", "range: [0.325, 0.375]");
+            let mn = load_str(&narrowed, "two_wheel_motor.yaml").unwrap();
+            design(&mn, nf, None).unwrap();
         }
     }
 }

@@ -554,3 +554,58 @@ fn a_loop_with_the_filters_unstable_at_every_pole_trusts_the_reading_less_or_nam
     design(&yaml);
     run(&yaml);
 }
+
+/// A BLDC axis (10:1 gearbox, elastic output shaft, load) at 1 ms, the shaft's stiffness in
+/// `k_s`, the load's inertia in [5e-3, 1.2e-2].
+fn bldc_axis(k_s: &str, j_l: &str) -> String {
+    format!(
+        r#"
+name: bldc_axis
+description: "BLDC, 10:1 spur gearbox, elastic shaft, load"
+parameters:
+  J_m: {{ value: 1.2e-5 }}
+  J_g: {{ value: 4.0e-5 }}
+  J_l: {{ nominal: 8.0e-3, range: {j_l} }}
+  i_g: {{ value: 10 }}
+  k_s: {{ nominal: 60.0, range: {k_s} }}
+  b_m: {{ value: 1.0e-5 }}
+  b_l: {{ value: 2.0e-3 }}
+train:
+  bodies:
+    - {{ name: motor, inertia: J_m, damping: b_m }}
+    - {{ name: gear, inertia: J_g }}
+    - {{ name: load, inertia: J_l, damping: b_l }}
+  couplings:
+    - {{ kind: rigid_mesh, from: motor, to: gear, ratio: i_g }}
+    - {{ kind: shaft, from: gear, to: load, stiffness: k_s }}
+  input: motor
+  output: load
+disturbance: {{ torques: [{{ torque: 0.003, at: motor }}, {{ torque: 0.02, at: load }}] }}
+controller:
+  bandwidth: 14
+  sample_time: 5.0e-4
+  actuator_limit: 0.25
+"#
+    )
+}
+
+#[test]
+fn a_refusal_no_bandwidth_or_sample_time_helps_names_the_box_that_passes() {
+    // The shaft's stiffness over two decades: the sampled loop is unstable at the soft, light
+    // corner at every bandwidth and every shorter sample time tried, and the hint names the
+    // box, narrowed about nominal, over which it passes; that box designs. Over four decades
+    // no narrowing tried passes, and the hint stays general.
+    let e = refused(&bldc_axis("[5.0, 500.0]", "[5.0e-3, 1.2e-2]"));
+    let hint = "narrow the parameter ranges: at 25 % of their width about nominal (J_l in \
+                [7.2500e-3, 9.0000e-3], k_s in [4.6250e1, 1.7000e2]) it passes";
+    assert!(
+        e.contains("controller.sample_time") && e.contains(hint),
+        "{e}"
+    );
+    design(&bldc_axis("[46.25, 170.0]", "[7.25e-3, 9.0e-3]"));
+    let e = refused(&bldc_axis("[1.0, 2000.0]", "[5.0e-3, 1.2e-2]"));
+    assert!(
+        e.contains("narrow the parameter ranges") && !e.contains("of their width"),
+        "{e}"
+    );
+}

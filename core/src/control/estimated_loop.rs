@@ -64,6 +64,10 @@ pub(super) struct ReadingPath<'a> {
     pub(super) compensated: &'a [ZeroFactor],
 }
 
+/// The shares of each unknown's range, about nominal, that a refusal's hint tries in turn
+/// where no bandwidth or sample time helps.
+pub const RANGE_SHARES: [f64; 3] = [0.5, 0.25, 0.1];
+
 /// Whether `adaptation.initial` moves an estimate away from nominal.
 fn moved_start(estimates: &[Estimate]) -> bool {
     estimates.iter().any(|e| e.initial != e.nominal)
@@ -271,6 +275,39 @@ pub(super) fn kfilter(
             both_pass(bandwidth, l, *t, omega)
         })
     };
+    // The widest of the box narrowed about nominal ([`RANGE_SHARES`] of each unknown's width)
+    // over which both loops pass, for some noise factor and pole, and its ranges.
+    let narrower_box = || -> Option<(f64, Vec<String>)> {
+        let l = layer?;
+        RANGE_SHARES.iter().find_map(|share| {
+            let (points, ranges) = super::physical::narrowed_points(model, *share);
+            let coefficients: Vec<(Vec<f64>, f64)> = points
+                .iter()
+                .map(|p| super::coefficients_at(nf, p))
+                .collect::<Option<_>>()?;
+            let maps: Vec<Vec<f64>> = points
+                .iter()
+                .map(|p| super::zero_filter::reading_map_at(nf, p).unwrap_or_else(|| vec![1.0]))
+                .collect();
+            let reading = ReadingPath {
+                maps: &maps,
+                compensated: cx.reading.compensated,
+            };
+            let at = (&points[..], &coefficients[..]);
+            let state = rules::state_loop_worst(&coefficients, l, start, ts, omega).1 < 1.0;
+            let filters = || {
+                kfilter::NOISE_SCALES.iter().any(|sc| {
+                    kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
+                        filter(Some(m * bandwidth), *sc).is_ok_and(|k| {
+                            estimated_loop_worst(model, at, reading, &k, l, start, ts, omega).1
+                                < 1.0
+                        })
+                    })
+                })
+            };
+            (state && filters()).then_some((*share, ranges))
+        })
+    };
     let show_poles = || {
         kfilter::DISTURBANCE_POLE_CANDIDATES
             .iter()
@@ -321,7 +358,15 @@ pub(super) fn kfilter(
                         ));
                     }
                     if hints.is_empty() {
-                        "narrow the parameter ranges".to_owned()
+                        match narrower_box() {
+                            Some((share, ranges)) => format!(
+                                "narrow the parameter ranges: at {} % of their width about \
+                                 nominal ({}) both loops pass",
+                                round3(100.0 * share),
+                                ranges.join(", ")
+                            ),
+                            None => "narrow the parameter ranges".to_owned(),
+                        }
                     } else {
                         hints.join("; ")
                     }

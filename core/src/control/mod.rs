@@ -363,7 +363,7 @@ pub fn design(
             rationale: Vec::new(),
         };
         rules::sampled_loop_check(
-            model,
+            (model, nf),
             at,
             spec,
             (&surface, beta / width, bandwidth),

@@ -186,23 +186,61 @@ pub fn regressor_amplitude(nf: &NormalForm, omega: f64, phi: &[f64], gamma: f64)
 /// The parameter points a design is checked at: the nominal values, then every corner of the
 /// box of unknown parameters (up to 2^10 corners; beyond, the nominal point only).
 pub fn parameter_points(model: &Model) -> Vec<BTreeMap<String, f64>> {
+    box_points(model, |_, lo, hi| (lo, hi))
+}
+
+/// The [`parameter_points`] of the box narrowed about nominal to `share` (in (0, 1]) of each
+/// unknown's width, nominal - share (nominal - lo) .. nominal + share (hi - nominal), and the
+/// narrowed ranges, for messages.
+pub fn narrowed_points(model: &Model, share: f64) -> (Vec<BTreeMap<String, f64>>, Vec<String>) {
+    let narrow = |nominal: f64, lo: f64, hi: f64| {
+        (
+            nominal - share * (nominal - lo),
+            nominal + share * (hi - nominal),
+        )
+    };
+    let ranges = model
+        .parameters
+        .iter()
+        .filter(|(_, p)| !p.is_known())
+        .map(|(name, p)| {
+            let (lo, hi) = p.range();
+            let (a, b) = narrow(p.nominal(), lo, hi);
+            format!("{name} in [{}, {}]", super::sig(a), super::sig(b))
+        })
+        .collect();
+    (box_points(model, narrow), ranges)
+}
+
+/// The nominal point, then every corner of the box whose range of each unknown is
+/// `range(nominal, lo, hi)` (only the nominal point beyond 10 unknowns).
+fn box_points(
+    model: &Model,
+    range: impl Fn(f64, f64, f64) -> (f64, f64),
+) -> Vec<BTreeMap<String, f64>> {
     let nominal: BTreeMap<String, f64> = model
         .parameters
         .iter()
         .map(|(k, p)| (k.clone(), p.nominal()))
         .collect();
-    let unknown: Vec<(&String, &Parameter)> = model
+    let unknown: Vec<(&String, (f64, f64))> = model
         .parameters
         .iter()
         .filter(|(_, p)| !p.is_known())
+        .map(|(k, p)| {
+            let (lo, hi) = p.range();
+            (k, range(p.nominal(), lo, hi))
+        })
         .collect();
     let mut points = vec![nominal.clone()];
     if unknown.len() <= 10 {
         for corner in 0..1usize << unknown.len() {
             let mut p = nominal.clone();
-            for (i, (name, par)) in unknown.iter().enumerate() {
-                let (lo, hi) = par.range();
-                p.insert((*name).clone(), if corner >> i & 1 == 1 { hi } else { lo });
+            for (i, (name, (lo, hi))) in unknown.iter().enumerate() {
+                p.insert(
+                    (*name).clone(),
+                    if corner >> i & 1 == 1 { *hi } else { *lo },
+                );
             }
             points.push(p);
         }

@@ -543,7 +543,7 @@ pub(super) fn switching(
 /// slow to rescue it), so the design does not hold over the box. The error names the point and
 /// the bandwidths (same sample time) or sample times that would pass.
 pub(super) fn sampled_loop_check(
-    model: &Model,
+    (model, nf): (&Model, &crate::reduce::NormalForm),
     (points, coefficients): super::estimated_loop::AtPoints,
     spec: &crate::model::ControllerSpec,
     (surface, slope, bandwidth): (&[f64], f64, f64),
@@ -596,7 +596,27 @@ pub(super) fn sampled_loop_check(
         hints.push(format!("a sample time of {t:.3e} s passes"));
     }
     if hints.is_empty() {
-        hints.push("narrow the parameter ranges".to_owned());
+        // The widest box about nominal over which this loop passes.
+        let narrowed = super::estimated_loop::RANGE_SHARES
+            .iter()
+            .find_map(|share| {
+                let (points, ranges) = super::physical::narrowed_points(model, *share);
+                let at: Vec<(Vec<f64>, f64)> = points
+                    .iter()
+                    .map(|p| super::coefficients_at(nf, p))
+                    .collect::<Option<_>>()?;
+                let r = state_loop_worst(&at, (surface, slope), (est_f, est_g), ts, omega).1;
+                (r < 1.0).then_some((*share, ranges))
+            });
+        hints.push(match narrowed {
+            Some((share, ranges)) => format!(
+                "narrow the parameter ranges: at {} % of their width about nominal ({}) it \
+                 passes",
+                round3(100.0 * share),
+                ranges.join(", ")
+            ),
+            None => "narrow the parameter ranges".to_owned(),
+        });
     }
     notes.errors.push(err(
         model,
