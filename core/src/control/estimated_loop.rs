@@ -227,22 +227,25 @@ pub(super) fn kfilter(
             .iter()
             .find_map(|sc| passing_poles(None, *sc).next().map(|(p, k)| (p, *sc, k)))
     };
-    // Whether, at bandwidth `b` with the layer `l` (surface, slope), sample time `t` and the
-    // modes' scale `omega`, the loop on the exact state and, for some candidate disturbance pole,
-    // the loop with the filters are stable at every point of the box.
-    let both_pass = |b: f64, l: (&[f64], f64), t: f64, omega: f64| {
-        at_points.is_some_and(|at| {
+    // Whether, at the points and coefficients `at` with the reading `reading`, at bandwidth
+    // `b` with the layer `l` (surface, slope), sample time `t` and the modes' scale `omega`,
+    // the loop on the exact state and, for some candidate disturbance pole and noise factor,
+    // the loop with the filters are stable at every point.
+    let passes =
+        |at: AtPoints, reading: ReadingPath, b: f64, l: (&[f64], f64), t: f64, omega: f64| {
             rules::state_loop_worst(at.1, l, start, t, omega).1 < 1.0
                 && kfilter::NOISE_SCALES.iter().any(|sc| {
                     kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
                         let g = nf.theta_g.nominal;
                         kfilter::design(&f, g, delta, (q, *sc), b, Some(m * b), t).is_ok_and(|k| {
-                            estimated_loop_worst(model, at, cx.reading, &k, l, start, t, omega).1
-                                < 1.0
+                            estimated_loop_worst(model, at, reading, &k, l, start, t, omega).1 < 1.0
                         })
                     })
                 })
-        })
+        };
+    // The same over the box.
+    let both_pass = |b: f64, l: (&[f64], f64), t: f64, omega: f64| {
+        at_points.is_some_and(|at| passes(at, cx.reading, b, l, t, omega))
     };
     // With a bandwidth surface: the other bandwidths (the sampled loop's hint
     // list) at which both loops pass.
@@ -293,19 +296,8 @@ pub(super) fn kfilter(
                 maps: &maps,
                 compensated: cx.reading.compensated,
             };
-            let at = (&points[..], &coefficients[..]);
-            let state = rules::state_loop_worst(&coefficients, l, start, ts, omega).1 < 1.0;
-            let filters = || {
-                kfilter::NOISE_SCALES.iter().any(|sc| {
-                    kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
-                        filter(Some(m * bandwidth), *sc).is_ok_and(|k| {
-                            estimated_loop_worst(model, at, reading, &k, l, start, ts, omega).1
-                                < 1.0
-                        })
-                    })
-                })
-            };
-            (state && filters()).then_some((*share, ranges))
+            passes((&points, &coefficients), reading, bandwidth, l, ts, omega)
+                .then_some((*share, ranges))
         })
     };
     let show_poles = || {
