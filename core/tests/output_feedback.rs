@@ -453,7 +453,7 @@ fn the_exact_inverse_of_the_anti_resonance_loses_the_loop_off_nominal_and_the_da
     // The same design with its reading's pair replaced by the exact inverse of the nominal
     // anti-resonance, 1 / (1 + 2 zeta s / wn + s^2 / wn^2) (wn^2 = c cos^2(delta) r2^2 / J2,
     // zeta = b2 / (2 J2 wn)): at nominal it tracks the sine as well, at the soft corner of the
-    // box (c 20 % low, delta 0.4: the anti-resonance 13 % below the filter's) the loop grows
+    // box (c 20 % low, delta 0.4: the anti-resonance 12 % below the filter's) the loop grows
     // until it is lost, where the shipped stage tracks to 0.4 counts. Measured: exact 1.7e-5
     // rad at nominal and 6.9 rad at the corner, shipped 1.8e-5 and 1.6e-5.
     use gearforge_core::control::zero_filter::ReadingStage;
