@@ -284,14 +284,8 @@ pub(super) fn kfilter(
         let l = layer?;
         RANGE_SHARES.iter().find_map(|share| {
             let (points, ranges) = super::physical::narrowed_points(model, *share);
-            let coefficients: Vec<(Vec<f64>, f64)> = points
-                .iter()
-                .map(|p| super::coefficients_at(nf, p))
-                .collect::<Option<_>>()?;
-            let maps: Vec<Vec<f64>> = points
-                .iter()
-                .map(|p| super::zero_filter::reading_map_at(nf, p).unwrap_or_else(|| vec![1.0]))
-                .collect();
+            let coefficients = super::physical::coefficients_over(nf, &points)?;
+            let maps = super::zero_filter::reading_maps(nf, &points);
             let reading = ReadingPath {
                 maps: &maps,
                 compensated: cx.reading.compensated,

@@ -348,7 +348,7 @@ pub fn design(
     // point does not evaluate: the other checks say why).
     let points = parameter_points(model);
     let coefficients: Option<Vec<(Vec<f64>, f64)>> = if sw.function.needs_width() {
-        points.iter().map(|p| coefficients_at(nf, p)).collect()
+        physical::coefficients_over(nf, &points)
     } else {
         None
     };
@@ -380,10 +380,7 @@ pub fn design(
     }
     // What the sensor reads at those points in the (reduced) state, and the zeros whose
     // 1 / q(s) the estimator is fed it through.
-    let reading_maps: Vec<Vec<f64>> = points
-        .iter()
-        .map(|p| zero_filter::reading_map_at(nf, p).unwrap_or_else(|| vec![1.0]))
-        .collect();
+    let reading_maps = zero_filter::reading_maps(nf, &points);
     // (a factor that cannot be compensated is refused at `controller.zeros`, below)
     let compensated = zero_filter::compensated_zeros(nf, spec).unwrap_or_default();
     let estimator = model.sensors.first().and_then(|sensor| {

@@ -268,6 +268,14 @@ pub fn coefficients_at(nf: &NormalForm, point: &BTreeMap<String, f64>) -> Option
     Some((f?, g))
 }
 
+/// [`coefficients_at`] at each of `points`, in order; `None` if any does not evaluate.
+pub fn coefficients_over(
+    nf: &NormalForm,
+    points: &[BTreeMap<String, f64>],
+) -> Option<Vec<(Vec<f64>, f64)>> {
+    points.iter().map(|p| coefficients_at(nf, p)).collect()
+}
+
 /// The natural frequencies (rad/s) of the train's oscillatory modes: the complex roots of the
 /// normal form's characteristic polynomial lambda^n - theta_f.(1, lambda, ..) at every
 /// [`parameter_points`] point. The lowest and highest, `None` without oscillatory modes.

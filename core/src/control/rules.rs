@@ -601,10 +601,7 @@ pub(super) fn sampled_loop_check(
             .iter()
             .find_map(|share| {
                 let (points, ranges) = super::physical::narrowed_points(model, *share);
-                let at: Vec<(Vec<f64>, f64)> = points
-                    .iter()
-                    .map(|p| super::coefficients_at(nf, p))
-                    .collect::<Option<_>>()?;
+                let at = super::physical::coefficients_over(nf, &points)?;
                 let r = state_loop_worst(&at, (surface, slope), (est_f, est_g), ts, omega).1;
                 (r < 1.0).then_some((*share, ranges))
             });

@@ -450,6 +450,15 @@ pub fn reading_map_at(nf: &NormalForm, point: &BTreeMap<String, f64>) -> Option<
     Some(q)
 }
 
+/// [`reading_map_at`] at each of `points`, in order (`[1]`, y = x1, where one does not
+/// evaluate).
+pub fn reading_maps(nf: &NormalForm, points: &[BTreeMap<String, f64>]) -> Vec<Vec<f64>> {
+    points
+        .iter()
+        .map(|p| reading_map_at(nf, p).unwrap_or_else(|| vec![1.0]))
+        .collect()
+}
+
 /// q(s) = N(s) / N(0) at the nominal parameters, lowest degree first (q_0 = 1): the factors
 /// 1 - s / z of the damped couplings' zeros times the polynomial of the part beyond an inner
 /// output, divided by its value at 0.
