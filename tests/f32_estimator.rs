@@ -119,3 +119,46 @@ fn the_f32_replay_of_an_estimator_is_held_to_the_sensors_noise() {
     let (rec, _) = verify::record(&mut setup).expect("run");
     assert!(verify::sensor_scale(&setup.design, &rec).is_none());
 }
+
+/// A conveyor read at its drive drum (order 6, the reading through a damped lag and the belt's
+/// damped pair, the estimates held): the f32 step, replayed on the reference's inputs, stays
+/// within the fixed bound of 1e-2 of max |u|, and in closed loop tracks as the f64 reference
+/// does. In the modal realisation the replay moved by 12 times max |u| and the f32 loop ended
+/// 100 times further off than the reference (5.1e-4 rad against 4.5e-6, after settling).
+#[test]
+fn a_held_order_six_estimator_behind_a_reading_filter_holds_in_f32() {
+    use gearforge::verify;
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/conveyor_drum_encoder.yaml"
+    );
+    let project = gearforge::core::Project::from_path(std::path::Path::new(path)).expect("load");
+    let d = project.design().expect("design");
+    match &d.estimator {
+        Some(gearforge::core::control::EstimatorDesign::KFilter(kf)) => {
+            assert!(kf.held.is_some(), "the design holds the estimates")
+        }
+        other => panic!("a K-filter expected, got {other:?}"),
+    }
+    let lib = CLibrary::build(d, Precision::F32, &[]).expect("build the f32 C");
+    for name in ["start", "rough_index"] {
+        let mut setup = project.scenario(name).expect("setup");
+        let (rec, reference) = verify::record(&mut setup).expect("run");
+        let mut c = lib.controller();
+        let out = verify::replay(&mut c, &rec, &|c: &gearforge::sil::CController| c.faults());
+        let dev = verify::compare(&out, &rec.out);
+        // Measured: 4.6e-3 (start), 4.0e-4 (rough_index).
+        assert!(dev.u <= verify::F32_U_TOLERANCE, "{name}: u {:e}", dev.u);
+        let mut c = lib.controller();
+        let t = setup.run(&mut c, 100).expect("f32 closed loop");
+        let (late, late_ref) = (
+            t.metrics.max_abs_e_after_settle,
+            reference.metrics.max_abs_e_after_settle,
+        );
+        // Measured: 5.1e-6 against 4.7e-6 (start), 2.0e-5 against 2.0e-5 (rough_index).
+        assert!(
+            t.diverged_at.is_none() && late <= 1.5 * late_ref,
+            "{name}: f32 {late:e}, f64 {late_ref:e}"
+        );
+    }
+}

@@ -68,10 +68,10 @@ fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
             // The controller keeps everything in its state: no static data of its own.
             assert_eq!((p.data, p.bss), (0, 0), "{name}");
             if p.precision == Precision::F32 {
-                // Measured 126 .. 250 instructions and 0 .. 8 bytes of stack for the full-state
-                // law; with the f32 K-filters 489 and 56 (two_wheel_encoder), 804 and 108
-                // (three_body_encoder), 523 and 84 (robot_joint_encoder), 518 and 76
-                // (two_wheel_motor_encoder).
+                // Measured 142 .. 262 instructions and 0 .. 8 bytes of stack for the full-state
+                // law; with the f32 K-filters 489 and 56 (two_wheel_encoder, adapting), and
+                // held 398 and 32 (three_body_encoder), 308 and 16 (robot_joint_encoder), 316
+                // and 32 (two_wheel_motor_encoder).
                 let (limit, stack) = if F32_ESTIMATOR.contains(&name.as_str()) {
                     (1500.0, 256)
                 } else {
@@ -79,12 +79,12 @@ fn every_shipped_model_replays_bit_for_bit_on_the_cortex_m4f() {
                 };
                 assert!(p.instructions < limit && p.stack <= stack, "{name}: {p:?}");
             } else {
-                // Software floating point: thousands of instructions (measured 2748 .. 17054).
+                // Software floating point: thousands of instructions (measured 2951 .. 15264).
                 assert!(p.instructions > 1000.0, "{name}: {}", p.instructions);
             }
         }
-        // Only f64 in software misses the budget at 10 kHz, and only beside an f32 that fits
-        // (three_body_encoder's K-filters): every shipped model is green on this chip.
+        // Only f64 in software could miss the budget, and only beside an f32 that fits (none
+        // does at the shipped sample times): every shipped model is green on this chip.
         if !over.is_empty() {
             assert!(
                 over.iter().all(|p| *p == Precision::F64) && precisions.contains(&Precision::F32),
@@ -149,6 +149,16 @@ fn contraction_on_the_target_is_caught_as_a_difference_from_the_host() {
     assert_eq!(f64.differ, 0);
 }
 
+/// three_body_encoder sampled at 20 us: its f64 step in software (about 6,900 instructions
+/// at rest, 12,900 moving) does not fit the sample time on the Cortex-M4F, its f32 step (about
+/// 400) does.
+fn fast_three_body() -> gearforge::core::Project {
+    let text = std::fs::read_to_string(common::root().join("models/three_body_encoder.yaml"))
+        .expect("the shipped model")
+        .replace("sample_time: 1.0e-4", "sample_time: 2.0e-5");
+    gearforge::core::Project::from_bytes(text.as_bytes(), "three_body_fast.yaml").expect("load")
+}
+
 #[test]
 fn the_budget_refuses_a_step_that_cannot_fit_the_sample_time() {
     // vcm2012_output's f64 K-filters in software (its 2^24-count sensor is finer than an f32
@@ -169,9 +179,10 @@ fn the_budget_refuses_a_step_that_cannot_fit_the_sample_time() {
     );
     assert!(v.to_string().contains("verdict: FAILED"));
     assert!(TARGETS.iter().all(|t| !t.name.is_empty()));
-    // three_body_encoder's f64 does not fit 100 us either, but its f32 does: a warning.
-    let l = common::load(&common::root().join("models/three_body_encoder.yaml"));
-    let v = target::verify(&l.project, Some("sine"), cortex_m4f()).unwrap();
+    // three_body_encoder's f64 (about 12,900 instructions) does not fit 20 us either, but
+    // its f32 does: a warning.
+    let project = fast_three_body();
+    let v = target::verify(&project, Some("sine"), cortex_m4f()).unwrap();
     assert_eq!(v.over_budget().len(), 1);
     assert!(v.passed(), "{v}");
     assert!(
@@ -225,7 +236,7 @@ fn the_cortex_m7_runs_the_f64_estimators_in_hardware_within_the_budget() {
         let r = &v.replays[0];
         assert_eq!(r.differ, 0);
         assert!(!r.report.soft_float);
-        // Measured 497 and 770 instructions, against 15,264 and 17,054 on the Cortex-M4F in
+        // Measured 497 and 366 instructions, against 15,264 and 12,946 on the Cortex-M4F in
         // software.
         assert!(
             r.report.instructions < 4000.0,
@@ -237,11 +248,11 @@ fn the_cortex_m7_runs_the_f64_estimators_in_hardware_within_the_budget() {
 
 #[test]
 fn run_reports_a_step_over_the_budget_without_failing_the_job() {
-    // `run` names no chip: the Cortex-M4F replay of three_body_encoder is bit-identical, and
-    // its f64 step over the 100 us budget is a warning in the summary, not a failure (`verify
-    // --target cortex-m4f` refuses it).
-    let l = common::load(&common::root().join("models/three_body_encoder.yaml"));
-    let job = gearforge::job::run(&l.project).unwrap();
+    // `run` names no chip: the Cortex-M4F replay of three_body_encoder at 20 us is
+    // bit-identical, and its f64 step over the budget is a warning in the summary, not a
+    // failure (`verify --target cortex-m4f` refuses it).
+    let project = fast_three_body();
+    let job = gearforge::job::run(&project).unwrap();
     let Some(Ok(tv)) = &job.target else {
         panic!(
             "the target replay did not run: {:?}",

@@ -222,6 +222,10 @@ pub struct EstimatorView {
     pub reading_pairs: usize,
     /// The damping of those poles.
     pub pair_damping: String,
+    /// Whether the estimates are held (the state holds `xs`, not `eta` and `lambda`).
+    pub held: bool,
+    /// Whether the state keeps the last reading `y_prev`.
+    pub y_prev: bool,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -316,6 +320,8 @@ impl View {
                 reading_stages: e.reading_stages,
                 reading_pairs: e.reading_pairs,
                 pair_damping: gearforge_core::control::zero_filter::PAIR_DAMPING.to_string(),
+                held: e.held,
+                y_prev: e.y_prev,
             }),
         }
     }

@@ -75,7 +75,8 @@ pub enum Local {
     Dhat,
     /// The scaled disturbance estimate, zs_n - theta_f[0] y.
     Dz,
-    /// The reading's increment over the sample, y - y_prev.
+    /// The reading's increment over the sample: y - y_prev, or through 1 / q(s) the sum of
+    /// the stages' increments.
     Dy,
     /// The applied input's change, u_prev - u.
     Du,
@@ -95,6 +96,10 @@ pub enum Local {
     ZIn(usize),
     /// The reading through 1 / q(s), which the K-filters are fed.
     Yz,
+    /// Held estimates (`gearforge_core::control::kfilter::Held`): the updated estimate, entry i.
+    XsNext(usize),
+    /// Held estimates: the estimate moved by the applied u, entry i.
+    XsAtU(usize),
 }
 
 impl Local {
@@ -131,6 +136,8 @@ impl Local {
             Local::ZdNext(j) => format!("zd_next{j}"),
             Local::ZIn(j) => format!("zin{j}"),
             Local::Yz => "yz".into(),
+            Local::XsNext(i) => format!("xs_next{i}"),
+            Local::XsAtU(i) => format!("xs_at_u{i}"),
         }
     }
 }
@@ -176,6 +183,8 @@ pub enum StateVar {
     Zd(usize),
     /// The reading's filter: the last raw reading.
     YRead,
+    /// Held estimates: the estimate (xs_0 .. xs_(n-1), zs_n), entry i.
+    Xs(usize),
 }
 
 impl StateVar {
@@ -189,6 +198,7 @@ impl StateVar {
             StateVar::Q(i) => format!("q[{i}]"),
             StateVar::Zd(j) => format!("zd[{j}]"),
             StateVar::YRead => "y_read".into(),
+            StateVar::Xs(i) => format!("xs[{i}]"),
         }
     }
 }
@@ -315,6 +325,12 @@ pub struct EstimatorIr {
     pub reading_stages: usize,
     /// Its lightly damped pairs of zeros, inverted with damped poles (0: none).
     pub reading_pairs: usize,
+    /// Whether the estimates are held and the filters realised as one filter of the estimate
+    /// (`xs` in the state instead of `eta` and `lambda`).
+    pub held: bool,
+    /// Whether the state keeps the last reading `y_prev` (not with the reading's filter, whose
+    /// stages give the increment).
+    pub y_prev: bool,
 }
 
 /// The zero compensation of `controller.zeros: compensate`: w in, the law's reference

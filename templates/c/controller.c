@@ -55,10 +55,16 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- endif %}
 {%- if let Some(e) = v.estimator %}
 {%- for i in 0..e.order %}
+{%- if e.held %}
+    st->xs[{{ i }}] = {{ v.zero }};
+{%- else %}
     st->eta[{{ i }}] = {{ v.zero }};
     st->lambda[{{ i }}] = {{ v.zero }};
+{%- endif %}
 {%- endfor %}
+{%- if e.y_prev %}
     st->y_prev = {{ v.zero }};
+{%- endif %}
     st->u_prev = {{ v.zero }};
 {%- for j in 0..e.reading_stages %}
     st->zd[{{ j }}] = {{ v.zero }};

@@ -15,6 +15,10 @@
  * The state x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of
  * order {{ e.order }} fed with y and the u applied (their poles are in the design below).
 {%- endif %}
+{%- if e.held %}
+ * The estimates are held at their start (the design's box for them is a point), so the filters
+ * are realised as one filter whose state is the estimate itself.
+{%- endif %}
 {%- else if let Some(z) = v.zero_filter %}
  * and the measured x = (y~, y~', ..., y~^({{ v.n_minus_1 }})), the state of the reduced form this
  * design is made for: y~ = (N(0) / N(s)) y, the output with its {% if z.zeros == 1 %}zero{% else %}{{ z.zeros }} zeros{% endif %} divided out;
@@ -86,11 +90,21 @@ typedef struct {{ v.prefix }}_state {
     uint32_t saturated;
 {%- endif %}
 {%- if let Some(e) = v.estimator %}
+{%- if e.held %}
+    /* The K-filters at the held estimates, one filter of the estimate, time-scaled: its
+       deviation from the reading, its derivatives over omega^i, and the disturbance's part. */
+    {{ v.real }} xs[{{ e.order }}];
+{%- else %}
     /* The K-filters of y and of u. */
     {{ v.real }} eta[{{ e.order }}];
     {{ v.real }} lambda[{{ e.order }}];
+{%- endif %}
+{%- if e.y_prev %}
     /* The last reading and the last u applied. */
     {{ v.real }} y_prev;
+{%- else %}
+    /* The last u applied. */
+{%- endif %}
     {{ v.real }} u_prev;
 {%- if e.reading_stages > 0 %}
     /* The reading through 1 / q(s) (the compensated zeros): each stage's deviation from its

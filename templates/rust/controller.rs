@@ -29,6 +29,10 @@
 // x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of order {{ e.order }}
 // fed with y and the u applied (their poles are in the design below).
 {%- endif %}
+{%- if e.held %}
+// The estimates are held at their start (the design's box for them is a point), so the filters
+// are realised as one filter whose state is the estimate itself.
+{%- endif %}
 {%- else if let Some(z) = v.zero_filter %}
 // measured x = (y~, y~', ..., y~^({{ v.n_minus_1 }})), the state of the reduced form this design is
 // made for: y~ = (N(0) / N(s)) y, the output with its {% if z.zeros == 1 %}zero{% else %}{{ z.zeros }} zeros{% endif %} divided out; not y's own
@@ -89,9 +93,15 @@ pub struct {{ v.struct_name }} {
     saturated: u32,
 {%- endif %}
 {%- if let Some(e) = v.estimator %}
+{%- if e.held %}
+    xs: [{{ v.real }}; {{ e.order }}],
+{%- else %}
     eta: [{{ v.real }}; {{ e.order }}],
     lambda: [{{ v.real }}; {{ e.order }}],
+{%- endif %}
+{%- if e.y_prev %}
     y_prev: {{ v.real }},
+{%- endif %}
     u_prev: {{ v.real }},
 {%- if e.reading_stages > 0 %}
     zd: [{{ v.real }}; {{ e.reading_stages }}],
@@ -119,9 +129,15 @@ impl {{ v.struct_name }} {
             saturated: 0,
 {%- endif %}
 {%- if let Some(e) = v.estimator %}
+{%- if e.held %}
+            xs: [{{ v.zero }}; {{ e.order }}],
+{%- else %}
             eta: [{{ v.zero }}; {{ e.order }}],
             lambda: [{{ v.zero }}; {{ e.order }}],
+{%- endif %}
+{%- if e.y_prev %}
             y_prev: {{ v.zero }},
+{%- endif %}
             u_prev: {{ v.zero }},
 {%- if e.reading_stages > 0 %}
             zd: [{{ v.zero }}; {{ e.reading_stages }}],

@@ -6,7 +6,9 @@ use super::{
 };
 use crate::CodegenError;
 use gearforge_core::control::{
-    Design, EstimatorDesign, kfilter::KFilter, zero_filter::ReadingStage,
+    Design, EstimatorDesign,
+    kfilter::{Held, KFilter},
+    zero_filter::ReadingStage,
 };
 use gearforge_core::model::SwitchFunction;
 
@@ -604,14 +606,25 @@ fn lower_kfilter(
         Expr::Neg(t) => Expr::bin(BinOp::Sub, state(x), *t),
         e => Expr::bin(BinOp::Add, state(x), e),
     };
-    // Start at rest at the first reading: the deviation filter of y at 0.
-    let mut start: Vec<Assign> = (0..na).map(|i| store(StateVar::Eta(i), zero())).collect();
-    start.push(store(StateVar::YPrev, op(Operand::Meas(0))));
+    // Held estimates: one filter whose state is the estimate (`kfilter::Held`).
+    let held = d.held_filter();
+    // Start at rest at the first reading: the deviation filter of y (or the estimate) at 0.
+    let rest = |i| match held {
+        Some(_) => StateVar::Xs(i),
+        None => StateVar::Eta(i),
+    };
+    let mut start: Vec<Assign> = (0..na).map(|i| store(rest(i), zero())).collect();
     let mut update = Vec::new();
     // With the zeros compensated, the filters are fed the reading through 1 / q(s)
     // (`gearforge_core::control::zero_filter::read`), each stage on its deviation from its input.
     let stages = d.zero_filter.as_ref().map_or(&[][..], |z| &z.reading[..]);
     let reading = if stages.is_empty() {
+        // The increment of the raw reading: y_prev holds the last.
+        start.push(store(StateVar::YPrev, op(Operand::Meas(0))));
+        update.push(let_(
+            Local::Dy,
+            Expr::bin(BinOp::Sub, op(Operand::Meas(0)), state(StateVar::YPrev)),
+        ));
         op(Operand::Meas(0))
     } else {
         let states: usize = stages.iter().map(|st| st.states()).sum();
@@ -652,18 +665,21 @@ fn lower_kfilter(
             // A pair's output weighs its rate too: x = in + d0 + c1 d1.
             let moved =
                 |i: usize| Expr::bin(BinOp::Sub, local(Local::ZdNext(i)), state(StateVar::Zd(i)));
+            // The next stage's input moves by this one's and by this stage's deviation; the
+            // last stage's output by the increment the filters are driven by.
+            let mut next = Expr::bin(BinOp::Add, local(din), moved(at));
+            if c1 != 0.0 {
+                let rate = Expr::bin(
+                    BinOp::Mul,
+                    op(Operand::Const(c("reading filter rate", c1)?)),
+                    moved(at + 1),
+                );
+                next = Expr::bin(BinOp::Add, next, rate);
+            }
             if j + 1 < stages.len() {
-                // The next stage's input moves by this one's and by this stage's deviation.
-                let mut next = Expr::bin(BinOp::Add, local(din), moved(at));
-                if c1 != 0.0 {
-                    let rate = Expr::bin(
-                        BinOp::Mul,
-                        op(Operand::Const(c("reading filter rate", c1)?)),
-                        moved(at + 1),
-                    );
-                    next = Expr::bin(BinOp::Add, next, rate);
-                }
                 update.push(let_(Local::ZIn(j + 1), next));
+            } else {
+                update.push(let_(Local::Dy, next));
             }
             out.push(local(Local::ZdNext(at)), false);
             out.add_scaled(
@@ -680,12 +696,22 @@ fn lower_kfilter(
         update.push(store(StateVar::YRead, op(Operand::Meas(0))));
         local(Local::Yz)
     };
-    // Advance: etad += phi etad + g_dy (y - y_prev), lambda += phi lambda + g_u u_prev.
-    update.push(let_(
-        Local::Dy,
-        Expr::bin(BinOp::Sub, reading.clone(), state(StateVar::YPrev)),
-    ));
-    for i in 0..na {
+    // Advance, held: r += phi r + g_dy dy.
+    if let Some(h) = held {
+        for (i, row) in h.phi.iter().enumerate() {
+            let mut e = Chain::new();
+            for (j, p) in row.iter().enumerate() {
+                e.add_scaled(c("filter transition", *p)?, state(StateVar::Xs(j)), false);
+            }
+            e.add_scaled(c("filter input", h.g_dy[i])?, local(Local::Dy), false);
+            update.push(let_(Local::XsNext(i), plus(StateVar::Xs(i), e)));
+        }
+        for i in 0..na {
+            update.push(store(StateVar::Xs(i), local(Local::XsNext(i))));
+        }
+    }
+    // Advance: etad += phi etad + g_dy dy, lambda += phi lambda + g_u u_prev.
+    for i in (0..na).filter(|_| held.is_none()) {
         let mut e = Chain::new();
         let mut l = Chain::new();
         for j in 0..na {
@@ -697,13 +723,15 @@ fn lower_kfilter(
         update.push(let_(Local::EtaNext(i), plus(StateVar::Eta(i), e)));
         update.push(let_(Local::LambdaNext(i), plus(StateVar::Lambda(i), l)));
     }
-    for i in 0..na {
+    for i in (0..na).filter(|_| held.is_none()) {
         update.push(store(StateVar::Eta(i), local(Local::EtaNext(i))));
         update.push(store(StateVar::Lambda(i), local(Local::LambdaNext(i))));
     }
-    update.push(store(StateVar::YPrev, reading.clone()));
-    // theta_f, theta_g at the current estimates.
-    for i in 0..n {
+    if stages.is_empty() {
+        update.push(store(StateVar::YPrev, reading.clone()));
+    }
+    // theta_f, theta_g at the current estimates (held: theta_f[0] alone enters the estimate).
+    for i in 0..if held.is_some() { 1 } else { n } {
         let mut t = Chain::constant(c("known theta_f", d.known_f[i])?);
         for (l, row) in d.regressor.iter().enumerate() {
             t.add_scaled(c("regressor entry", row[i])?, op(Operand::Rho(l)), false);
@@ -734,6 +762,9 @@ fn lower_kfilter(
         op(Operand::Const(c("filter scale", kf.g_scale)?)),
     );
     update.push(let_(Local::ThetaG, g));
+    if let Some(h) = held {
+        return held_readout(h, kf, (n, precision), (start, update), reading, stages);
+    }
     // (A0 v)_i = v_(i+1) - k_i v_0, the last -(k v_0).
     // (modes v)_i, the row's nonzero entries left to right (block diagonal: one or two).
     let a0 = |v: &dyn Fn(usize) -> Expr, i: usize| -> Result<Expr, CodegenError> {
@@ -839,9 +870,99 @@ fn lower_kfilter(
         update,
         applied,
         reading_stages: stages.iter().map(|st| st.states()).sum(),
-        reading_pairs: stages
-            .iter()
-            .filter(|st| matches!(st, ReadingStage::Pair { c1, .. } if *c1 != 0.0))
-            .count(),
+        reading_pairs: reading_pairs(stages),
+        held: false,
+        y_prev: stages.is_empty(),
+    })
+}
+
+/// The reading's lightly damped pairs of zeros inverted with damped poles.
+fn reading_pairs(stages: &[ReadingStage]) -> usize {
+    stages
+        .iter()
+        .filter(|st| matches!(st, ReadingStage::Pair { c1, .. } if *c1 != 0.0))
+        .count()
+}
+
+/// The held estimator's readout after its update (`kfilter::KFilter::chain`, held): y^(0) =
+/// y + r_0, y^(i) = omega^i r_i, the disturbance omega^n (r_n - theta_f[0] y - theta_g u_prev),
+/// and, once u is applied, the estimate moved by g_du (u_prev - u).
+fn held_readout(
+    h: &Held,
+    kf: &KFilter,
+    (n, precision): (usize, Precision),
+    (start, mut update): (Vec<Assign>, Vec<Assign>),
+    reading: Expr,
+    stages: &[ReadingStage],
+) -> Result<EstimatorIr, CodegenError> {
+    let c = |what: &str, v: f64| constant(precision, what, v);
+    let local = |l: Local| Expr::op(Operand::Local(l));
+    let state = |v: StateVar| Expr::op(Operand::State(v));
+    let let_ = |l: Local, e: Expr| Assign {
+        dst: Place::Local(l),
+        expr: e,
+    };
+    for i in 0..n {
+        let xhat = if i == 0 {
+            Expr::bin(BinOp::Add, reading.clone(), local(Local::XsNext(0)))
+        } else if kf.x_scale[i] == 1.0 {
+            local(Local::XsNext(i))
+        } else {
+            let scale = Expr::op(Operand::Const(c("filter scale", kf.x_scale[i])?));
+            Expr::bin(BinOp::Mul, local(Local::XsNext(i)), scale)
+        };
+        update.push(let_(Local::Xhat(i), xhat));
+    }
+    let mut dz = Chain::from(local(Local::XsNext(n)));
+    dz.push(
+        Expr::bin(BinOp::Mul, local(Local::ThetaF(0)), reading),
+        true,
+    );
+    dz.push(
+        Expr::bin(BinOp::Mul, local(Local::ThetaG), state(StateVar::UPrev)),
+        true,
+    );
+    update.push(let_(
+        Local::Dz,
+        dz.finish().unwrap_or(Expr::op(Operand::Const(0.0))),
+    ));
+    let scale = Expr::op(Operand::Const(c("filter scale", kf.x_scale[n])?));
+    update.push(let_(
+        Local::Dhat,
+        if kf.x_scale[n] == 1.0 {
+            local(Local::Dz)
+        } else {
+            Expr::bin(BinOp::Mul, local(Local::Dz), scale)
+        },
+    ));
+    let mut applied = vec![let_(
+        Local::Du,
+        Expr::bin(BinOp::Sub, state(StateVar::UPrev), Expr::op(Operand::U)),
+    )];
+    for (i, r) in h.g_du.iter().enumerate().filter(|(_, r)| **r != 0.0) {
+        let mut l = Chain::from(state(StateVar::Xs(i)));
+        l.add_scaled(c("filter input", *r)?, local(Local::Du), false);
+        applied.push(let_(
+            Local::XsAtU(i),
+            l.finish().unwrap_or(state(StateVar::Xs(i))),
+        ));
+        applied.push(Assign {
+            dst: Place::State(StateVar::Xs(i)),
+            expr: local(Local::XsAtU(i)),
+        });
+    }
+    applied.push(Assign {
+        dst: Place::State(StateVar::UPrev),
+        expr: Expr::op(Operand::U),
+    });
+    Ok(EstimatorIr {
+        order: kf.order(),
+        start,
+        update,
+        applied,
+        reading_stages: stages.iter().map(|st| st.states()).sum(),
+        reading_pairs: reading_pairs(stages),
+        held: true,
+        y_prev: stages.is_empty(),
     })
 }

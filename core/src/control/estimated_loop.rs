@@ -745,6 +745,18 @@ pub fn estimated_loop_radius(
     omega: f64,
     (q, stages): (&[f64], &[ReadingStage]),
 ) -> f64 {
+    // The loop's state holds both filters: the modal realisation (a held one is the same
+    // filter, at fixed estimates only).
+    let modal;
+    let kf = if kf.held.is_some() {
+        modal = KFilter {
+            held: None,
+            ..kf.clone()
+        };
+        &modal
+    } else {
+        kf
+    };
     let n = f.len();
     let na = kf.order();
     let k_gain = layer_gain(surface, slope, est_f, est_g);
@@ -769,13 +781,15 @@ pub fn estimated_loop_radius(
                 .map(|(i, qi)| (*qi, z[i] * omega.powi(i as i32))),
         );
         let mut reading = None;
+        let mut dy = None;
         if m > 0 {
             let base = n + 2 * na + 2;
             let mut rs = ReadingState::started(z[base..base + m].to_vec(), z[base + m]);
-            y = read(stages, &mut rs, y);
+            let (out, d) = read(stages, &mut rs, y);
+            (y, dy) = (out, Some(d));
             reading = Some(rs);
         }
-        kf.advance(&mut st, y);
+        kf.advance(&mut st, y, dy);
         kf.estimate(&mut st, est_f, est_g);
         let d_hat = kf.chain(&mut st, &mut xhat);
         let u = k_gain.iter().zip(&xhat).map(|(k, x)| k * x).sum::<f64>() - d_hat / est_g;

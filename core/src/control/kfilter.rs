@@ -151,6 +151,32 @@ pub struct KFilter {
     /// The modal basis: the filter states are the coordinates w of etas = V w; the estimate is
     /// formed in them and mapped back by V once per sample.
     pub basis: Vec<Vec<f64>>,
+    /// The realisation at held estimates ([`KFilter::hold`]), when the design holds them.
+    pub held: Option<Box<Held>>,
+}
+
+/// The filters at held estimates: one filter whose state is the estimate itself.
+///
+/// With theta fixed, zs = V (gs M lambdad + sum fs[i-1] M^i etad - M^n_a etad) is a linear
+/// filter of the readings' increments and of u, and so is r = (xs_0 .. xs_(n-1), zs_n), the
+/// law's scaled state and the disturbance part (`xs = R zs`, R the chain of
+/// [`KFilter::chain`]). Its transition is P (I + phi) P^-1 with P = R V: the filters' own, in
+/// the coordinates of the estimate. The two realisations are the same filter; they differ in
+/// what rounding does. In the modal one the estimate is formed from the filter states by sums
+/// that cancel: on a four-body conveyor (order 6) the modal estimate is 1e5 times smaller than
+/// the states it is formed from, and f32's rounding of the modes and of V (a relative 6e-8)
+/// moved the replayed u by 11 times max |u|. Here the state is the estimate, the sums do not
+/// cancel, and the same replay moves by 5e-3 of max |u| (docs/method.md, section 3.6).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Held {
+    /// P phi P^-1, (n_a x n_a), row-major: the transition of r less the identity.
+    pub phi: Vec<Vec<f64>>,
+    /// The weight of the reading's increment in the update of r: P L_eta g_dy.
+    pub g_dy: Vec<f64>,
+    /// The weight of u_prev - u when u is applied: P gs M u_rest.
+    pub g_du: Vec<f64>,
+    /// The coefficients (theta_f, theta_g, unscaled) it holds the estimate at.
+    pub at: (Vec<f64>, f64),
 }
 
 impl KFilter {
@@ -368,6 +394,7 @@ pub fn design(
         disturbance_pole: d,
         modes,
         basis,
+        held: None,
     };
     let finite = kf
         .phi
@@ -535,6 +562,8 @@ pub struct FilterState {
     w: Vec<f64>,
     /// theta_g in scaled coordinates, from the last [`KFilter::estimate`].
     g: f64,
+    /// Held ([`Held`]): the estimate r = (xs_0 .. xs_(n-1), zs_n), the filter's state.
+    pub r: Vec<f64>,
 }
 
 impl FilterState {
@@ -549,22 +578,35 @@ impl FilterState {
             f: vec![0.0; na.saturating_sub(1)],
             xs: vec![0.0; na.saturating_sub(1)],
             w: vec![0.0; na],
+            r: vec![0.0; na],
             ..Default::default()
         }
     }
 }
 
 impl KFilter {
-    /// The filters' update over one sample with this sample's reading `y`:
-    /// `etad += phi etad + g_dy (y - y_prev)`, `lambdad += phi lambdad`. The
-    /// first reading starts the filter of y at rest there (etad = 0).
-    pub fn advance(&self, st: &mut FilterState, y: f64) {
-        if !st.started {
+    /// The filters' update over one sample with this sample's reading `y` and its increment
+    /// `dy` since the last (`None`: y - y_prev): `etad += phi etad + g_dy dy`,
+    /// `lambdad += phi lambdad`; held, `r += phi r + g_dy dy`. The first reading starts the
+    /// filter of y at rest there (etad = 0, r = 0, dy = 0).
+    pub fn advance(&self, st: &mut FilterState, y: f64, dy: Option<f64>) {
+        let dy = if st.started {
+            dy.unwrap_or(y - st.y_prev)
+        } else {
             st.eta.fill(0.0);
-            st.y_prev = y;
+            st.r.fill(0.0);
             st.started = true;
+            0.0
+        };
+        if let Some(h) = &self.held {
+            for (i, row) in h.phi.iter().enumerate() {
+                let r = row.iter().zip(&st.r).map(|(p, x)| (*p, *x));
+                st.next[i] = st.r[i] + chain_sum(r.chain([(h.g_dy[i], dy)]));
+            }
+            std::mem::swap(&mut st.r, &mut st.next);
+            st.y_prev = y;
+            return;
         }
-        let dy = y - st.y_prev;
         for (i, row) in self.phi.iter().enumerate() {
             let eta = row.iter().zip(&st.eta).map(|(p, x)| (*p, *x));
             st.pow[i] = st.eta[i] + chain_sum(eta.chain([(self.g_dy[i], dy)]));
@@ -581,7 +623,11 @@ impl KFilter {
     pub fn applied(&self, st: &mut FilterState, u: f64) {
         // The filter of u at rest at u instead of u_prev.
         let du = st.u_prev - u;
-        for (l, r) in st.lambda.iter_mut().zip(&self.u_rest) {
+        let (state, weight) = match &self.held {
+            Some(h) => (&mut st.r, &h.g_du),
+            None => (&mut st.lambda, &self.u_rest),
+        };
+        for (l, r) in state.iter_mut().zip(weight) {
             if *r != 0.0 {
                 *l += r * du;
             }
@@ -592,7 +638,8 @@ impl KFilter {
     /// The scaled estimate of the deviation, zs = V w with w = gs M lambdad - M^n_a etad +
     /// sum_(i=1..n) fs[i-1] M^i etad (into `st.zhat`), from the coefficient estimates `f`, `g`
     /// scaled (fs[m] = f[m] omega^(m-n), gs = g omega^-n) as the generated code scales them;
-    /// the rest parts are added by [`KFilter::chain`].
+    /// the rest parts are added by [`KFilter::chain`]. Held, the estimate is the filter's
+    /// state, and only the coefficients are scaled.
     pub fn estimate(&self, st: &mut FilterState, f: &[f64], g: f64) {
         let na = self.order();
         for ((s, v), c) in st.f.iter_mut().zip(f).zip(&self.f_scale) {
@@ -600,6 +647,9 @@ impl KFilter {
         }
         let g = g * self.g_scale;
         st.g = g;
+        if self.held.is_some() {
+            return;
+        }
         // In modal coordinates: w = gs modes lambda + sum fs[i-1] modes^i eta - modes^n_a eta.
         self.apply_modes(&st.lambda, &mut st.next);
         for (z, v) in st.w.iter_mut().zip(&st.next) {
@@ -630,21 +680,87 @@ impl KFilter {
 
     /// The law's state y .. y^(n-1) (into `x`) from the last [`KFilter::estimate`] and the
     /// last reading y: in scaled coordinates xs_i = zs_i + sum_(j=1..i) fs[n-j] xs_(i-j) of the
-    /// deviation's estimate, then y^(0) = y + xs_0 and y^(i) = omega^i xs_i. Returns the
-    /// disturbance estimate omega^n (zs_n - fs[0] y - gs u_prev) (normal-form units): the
-    /// filters' rest parts, y's and u's, enter zs_n alone and are added there exactly.
+    /// deviation's estimate (held: xs_i = r_i), then y^(0) = y + xs_0 and y^(i) = omega^i xs_i.
+    /// Returns the disturbance estimate omega^n (zs_n - fs[0] y - gs u_prev) (normal-form
+    /// units; held, r_n for zs_n): the filters' rest parts, y's and u's, enter zs_n alone and
+    /// are added there exactly.
     pub fn chain(&self, st: &mut FilterState, x: &mut [f64]) -> f64 {
         let n = st.f.len();
         let y = st.y_prev;
+        let held = self.held.is_some();
         for (i, xi) in x.iter_mut().enumerate().take(n) {
-            let mut v = st.zhat[i];
-            for j in 1..=i {
-                v += st.f[n - j] * st.xs[i - j];
-            }
+            let v = if held {
+                st.r[i]
+            } else {
+                let mut v = st.zhat[i];
+                for j in 1..=i {
+                    v += st.f[n - j] * st.xs[i - j];
+                }
+                v
+            };
             st.xs[i] = v;
             *xi = if i == 0 { y + v } else { v * self.x_scale[i] };
         }
-        (st.zhat[n] - st.f[0] * y - st.g * st.u_prev) * self.x_scale[n]
+        let zn = if held { st.r[n] } else { st.zhat[n] };
+        (zn - st.f[0] * y - st.g * st.u_prev) * self.x_scale[n]
+    }
+
+    /// Holds the estimates at the coefficients `f`, `g` (unscaled): the filters are then
+    /// realised as one filter whose state is the estimate ([`Held`]). `Err` when that
+    /// realisation is singular (it is not for distinct filter poles).
+    pub fn hold(&mut self, f: &[f64], g: f64) -> Result<(), String> {
+        let na = self.order();
+        let n = na - 1;
+        let fs: Vec<f64> = f.iter().zip(&self.f_scale).map(|(v, c)| v * c).collect();
+        let gs = g * self.g_scale;
+        let modes = DMatrix::from_fn(na, na, |i, j| self.modes[i][j]);
+        let basis = DMatrix::from_fn(na, na, |i, j| self.basis[i][j]);
+        let phi = DMatrix::from_fn(na, na, |i, j| self.phi[i][j]);
+        // L_eta = sum_(i=1..n) fs[i-1] M^i - M^n_a (Horner), L_lambda = gs M.
+        let mut l_eta = -DMatrix::<f64>::identity(na, na);
+        for c in fs.iter().rev() {
+            l_eta = &l_eta * &modes + DMatrix::identity(na, na) * *c;
+        }
+        let l_eta = l_eta * &modes;
+        let l_lambda = &modes * gs;
+        // R: xs_i = zs_i + sum_(j=1..i) fs[n-j] xs_(i-j) for i < n, r_n = zs_n.
+        let mut chain = DMatrix::<f64>::identity(na, na);
+        for i in 1..n {
+            for j in 1..=i {
+                let row = chain.row(i - j) * fs[n - j];
+                let mut target = chain.row_mut(i);
+                target += row;
+            }
+        }
+        let p = chain * basis;
+        let inv = p
+            .clone()
+            .try_inverse()
+            .ok_or_else(|| "the estimator's held realisation is singular".to_owned())?;
+        let f_m1 = &p * phi * inv;
+        let g_dy = &p * (l_eta * DMatrix::from_column_slice(na, 1, &self.g_dy));
+        let g_du = &p * (l_lambda * DMatrix::from_column_slice(na, 1, &self.u_rest));
+        let held = Held {
+            phi: (0..na)
+                .map(|i| (0..na).map(|j| f_m1[(i, j)]).collect())
+                .collect(),
+            g_dy: g_dy.iter().copied().collect(),
+            g_du: g_du.iter().copied().collect(),
+            at: (f.to_vec(), g),
+        };
+        if held
+            .phi
+            .iter()
+            .flatten()
+            .chain(&held.g_dy)
+            .chain(&held.g_du)
+            .all(|v| v.is_finite())
+        {
+            self.held = Some(Box::new(held));
+            Ok(())
+        } else {
+            Err("the estimator's held realisation overflows f64".to_owned())
+        }
     }
 }
 
@@ -687,7 +803,7 @@ mod tests {
         let steps = 200_000;
         for k in 0..steps {
             let t = k as f64 * ts;
-            kf.advance(&mut st, x[0]);
+            kf.advance(&mut st, x[0], None);
             kf.estimate(&mut st, &f, g);
             let mut xh = [0.0; 2];
             let dh = kf.chain(&mut st, &mut xh);
@@ -712,6 +828,55 @@ mod tests {
             }
         }
         assert!(err.0 < 1e-8 && err.1 < 1e-6 && err.2 < 1e-5, "{err:?}");
+    }
+
+    #[test]
+    fn the_held_realisation_is_the_same_filter_as_the_modal_one() {
+        // A third-order train, a 2^17-count encoder: both realisations fed the same readings
+        // and inputs give the same state and disturbance estimates, to rounding.
+        let (f, g, ts) = ([-3.0e3, -8.0e2, -4.0], 5.0e2, 1e-4);
+        let modal = design(
+            &f,
+            g,
+            1e2,
+            (std::f64::consts::TAU / 131_072.0, 1.0),
+            40.0,
+            None,
+            ts,
+        )
+        .unwrap();
+        let mut held = modal.clone();
+        held.hold(&f, g).unwrap();
+        let (mut a, mut b) = (FilterState::new(4), FilterState::new(4));
+        let (mut xa, mut xb) = ([0.0; 3], [0.0; 3]);
+        let mut worst = [0.0f64; 4];
+        let mut scale = [0.0f64; 4];
+        for k in 0..20_000 {
+            let t = k as f64 * ts;
+            let y = 0.3 * (7.0 * t).sin() + 0.05 * (61.0 * t).cos() + 0.1;
+            let u = 0.2 * (13.0 * t).sin() + 0.05 * (-(t * 3.0)).exp();
+            modal.advance(&mut a, y, None);
+            held.advance(&mut b, y, None);
+            modal.estimate(&mut a, &f, g);
+            held.estimate(&mut b, &f, g);
+            let (da, db) = (modal.chain(&mut a, &mut xa), held.chain(&mut b, &mut xb));
+            for i in 0..3 {
+                worst[i] = worst[i].max((xa[i] - xb[i]).abs());
+                scale[i] = scale[i].max(xa[i].abs());
+            }
+            worst[3] = worst[3].max((da - db).abs());
+            scale[3] = scale[3].max(da.abs());
+            modal.applied(&mut a, u);
+            held.applied(&mut b, u);
+        }
+        for i in 0..4 {
+            assert!(
+                scale[i] > 0.0 && worst[i] <= 1e-9 * scale[i],
+                "entry {i}: {:e} of {:e}",
+                worst[i],
+                scale[i]
+            );
+        }
     }
 
     #[test]

@@ -161,6 +161,19 @@ pub struct Design {
 }
 
 impl Design {
+    /// The K-filters' realisation at held estimates ([`kfilter::Held`]), where the design
+    /// holds them where it was computed: every estimate's projection box the point it starts
+    /// at, and the coefficients there those it holds. `None` otherwise (the filters then run
+    /// in their modal realisation).
+    pub fn held_filter(&self) -> Option<&kfilter::Held> {
+        let Some(EstimatorDesign::KFilter(kf)) = &self.estimator else {
+            return None;
+        };
+        let h = kf.held.as_deref()?;
+        (held_at_start(self.projection, &self.estimates) && self.start_coefficients() == h.at)
+            .then_some(h)
+    }
+
     /// theta_f and theta_g at the initial estimates: the coefficients the controller starts
     /// from (nominal unless `controller.adaptation.initial` moves an estimate), where the design
     /// checks the sampled loop.
@@ -243,6 +256,13 @@ fn short(x: f64) -> String {
     } else {
         format!("{r:e}")
     }
+}
+
+/// Whether the estimates never move: each projected onto the point it starts at (or none).
+fn held_at_start(projection: bool, estimates: &[Estimate]) -> bool {
+    estimates
+        .iter()
+        .all(|e| projection && e.lo == e.initial && e.hi == e.initial)
 }
 
 pub(super) fn err(model: &Model, loc: Loc, key: &str, msg: impl Into<String>) -> ModelError {
@@ -412,13 +432,25 @@ pub fn design(
         e
     });
     // The estimates' projection box, where the loop with the filters narrowed it.
-    let estimator = estimator.map(|(e, narrowed)| {
+    let mut estimator = estimator.map(|(e, narrowed)| {
         for (est, (lo, hi)) in estimates.iter_mut().zip(narrowed.into_iter().flatten()) {
             est.lo = lo;
             est.hi = hi;
         }
         e
     });
+    // Estimates held at their start (their box a point, or none to adapt): the K-filters are
+    // one filter of the estimate itself, whose rounding does not cancel (`kfilter::Held`).
+    if let (Some(EstimatorDesign::KFilter(kf)), true) =
+        (estimator.as_mut(), held_at_start(projection, &estimates))
+        && let Err(e) = kf.hold(&start_f, start_g)
+    {
+        let loc = model
+            .sensors
+            .first()
+            .map_or(spec.sample_time.loc, |s| s.body.loc);
+        errors.push(err(model, loc, "controller.estimator", e));
+    }
     let reference_filter = reference_filter::from_spec(model, spec, n, &mut errors, &mut rationale);
     let zero_filter =
         zero_filter::from_spec(model, nf, spec, (estimator.is_some(), ts), &mut errors);

@@ -70,7 +70,14 @@ struct EstimatorState {
 
 impl ReferenceController {
     /// A controller at its initial state.
-    pub fn new(d: Design) -> Self {
+    pub fn new(mut d: Design) -> Self {
+        // A held realisation the design no longer holds (its estimates moved since) is dropped:
+        // the filters then run modal, affine in the estimates.
+        if d.held_filter().is_none()
+            && let Some(EstimatorDesign::KFilter(kf)) = d.estimator.as_mut()
+        {
+            kf.held = None;
+        }
         let rho = d.estimates.iter().map(|e| e.initial).collect();
         let m = d.estimates.len();
         ReferenceController {
@@ -136,13 +143,17 @@ impl ReferenceController {
         };
         let mut est = std::mem::take(&mut self.est);
         // With the zeros compensated, the estimator is fed the reduced output y / q(s).
-        let y = match &self.d.zero_filter {
-            Some(z) if !z.reading.is_empty() => z.read(&mut est.reading, y),
-            _ => y,
+        // (with the reading's increment, summed from the stages' increments)
+        let (y, dy) = match &self.d.zero_filter {
+            Some(z) if !z.reading.is_empty() => {
+                let (y, dy) = z.read(&mut est.reading, y);
+                (y, Some(dy))
+            }
+            _ => (y, None),
         };
         let d_hat = match self.d.estimator.as_ref() {
             Some(EstimatorDesign::KFilter(kf)) => {
-                kf.advance(&mut est.filters, y);
+                kf.advance(&mut est.filters, y, dy);
                 kf.estimate(&mut est.filters, &est.f, g);
                 kf.chain(&mut est.filters, &mut est.x)
             }

@@ -198,13 +198,17 @@ impl ZeroFilterDesign {
     /// The reading y through 1 / q(s) ([`ZeroFilterDesign::reading`]): the reduced output the
     /// estimator is fed, in the generated code's order of evaluation. The first reading starts
     /// the stages at rest (the output is then y itself).
-    pub fn read(&self, st: &mut ReadingState, y: f64) -> f64 {
+    pub fn read(&self, st: &mut ReadingState, y: f64) -> (f64, f64) {
         read(&self.reading, st, y)
     }
 }
 
-/// The reading `y` through the `stages` ([`ZeroFilterDesign::read`]).
-pub fn read(stages: &[ReadingStage], st: &mut ReadingState, y: f64) -> f64 {
+/// The reading `y` through the `stages` ([`ZeroFilterDesign::read`]): the filtered reading and
+/// its increment since the last sample, summed from the stages' increments. The estimator is
+/// driven by that increment rather than by the difference of two filtered readings: in f32 a
+/// filtered position of 10 rad has steps of 1e-6 rad, and its rounding would enter the filters
+/// as noise; the increments carry no such rounding.
+pub fn read(stages: &[ReadingStage], st: &mut ReadingState, y: f64) -> (f64, f64) {
     if !st.started {
         st.deviation.fill(0.0);
         st.last = y;
@@ -244,7 +248,7 @@ pub fn read(stages: &[ReadingStage], st: &mut ReadingState, y: f64) -> f64 {
         at += stage.states();
     }
     st.last = y;
-    out
+    (out, din)
 }
 
 /// The compensation for a normal form of order `n` from the nominal zero polynomial `q` (q_0 =
@@ -565,7 +569,7 @@ mod tests {
         let mut st = ReadingState::new(1);
         for k in 0..40 {
             let t = f64::from(k) * ts;
-            let x = read(&stages, &mut st, t);
+            let x = read(&stages, &mut st, t).0;
             let want = t - tau * (1.0 - (-t / tau).exp());
             assert!((x - want).abs() <= 1e-15, "{k}: {x} vs {want}");
         }
@@ -583,7 +587,7 @@ mod tests {
         let mut worst = 0.0f64;
         for k in 0..4000 {
             let t = f64::from(k) * ts;
-            let x = read(&stages, &mut st, (w * t).sin());
+            let x = read(&stages, &mut st, (w * t).sin()).0;
             if t > 0.05 {
                 worst = worst.max((x - gain * (w * t - lag).sin()).abs());
             }
@@ -603,7 +607,7 @@ mod tests {
         let mut st = ReadingState::new(2);
         for k in 0..60 {
             let t = f64::from(k) * ts;
-            let x = read(&[stage], &mut st, t);
+            let x = read(&[stage], &mut st, t).0;
             let want = t - 2.0 * zeta / wn
                 + (-zeta * wn * t).exp()
                     * (2.0 * zeta / wn * (wd * t).cos()
@@ -638,7 +642,7 @@ mod tests {
             let mut worst = 0.0f64;
             for k in 0..20000 {
                 let t = f64::from(k) * ts;
-                let x = read(&stages, &mut st, (w * t).sin());
+                let x = read(&stages, &mut st, (w * t).sin()).0;
                 if t > 1.0 {
                     worst = worst.max((x - gain * (w * t + phase).sin()).abs());
                 }
