@@ -162,3 +162,61 @@ fn a_held_order_six_estimator_behind_a_reading_filter_holds_in_f32() {
         );
     }
 }
+
+/// The conveyor read at its tail drum (order 6) with adapting estimates: the modal K-filters'
+/// f32 replay is far off (measured 16 times max |u| on `start`) and `verify` says why and
+/// names `controller.adaptation.hold`; held, the f32 replay is within the fixed bound and the
+/// f32 loop tracks as the f64 reference.
+#[test]
+fn adapting_k_filters_that_f32_cannot_carry_are_named_and_holding_them_carries() {
+    use gearforge::verify;
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/conveyor_tail_encoder.yaml"
+    ))
+    .expect("fixture");
+    let held = text.replace(
+        "  actuator_limit: 12.0",
+        "  adaptation: { hold: true }\n  actuator_limit: 12.0",
+    );
+    assert_ne!(held, text);
+    let mut replays = Vec::new();
+    for (name, text) in [("adapting.yaml", &text), ("held.yaml", &held)] {
+        let project = gearforge::core::Project::from_bytes(text.as_bytes(), name).expect("load");
+        let d = project.design().expect("design");
+        assert_eq!(d.held_filter().is_some(), name == "held.yaml", "{name}");
+        let mut setup = project.scenario("start").expect("setup");
+        let (rec, reference) = verify::record(&mut setup).expect("run");
+        let lib = CLibrary::build(d, Precision::F32, &[]).expect("build the f32 C");
+        let mut c = lib.controller();
+        let out = verify::replay(&mut c, &rec, &|c: &gearforge::sil::CController| c.faults());
+        let dev = verify::compare(&out, &rec.out);
+        let sensor = verify::sensor_scale(d, &rec);
+        let fails = verify::check_f32(d, &rec, &out, &dev, false, sensor.as_ref());
+        let mut c = lib.controller();
+        let t = setup.run(&mut c, 100).expect("f32 closed loop");
+        replays.push((
+            dev.u,
+            fails,
+            t.metrics.max_abs_e_after_settle,
+            reference.metrics.max_abs_e_after_settle,
+        ));
+    }
+    let (adapting, held) = (&replays[0], &replays[1]);
+    assert!(adapting.0 > 1.0, "{:e}", adapting.0);
+    assert!(
+        adapting
+            .1
+            .iter()
+            .any(|f| f.contains("controller.adaptation.hold: true")),
+        "{:?}",
+        adapting.1
+    );
+    // Measured 3.2e-3 of max |u|; the f32 loop 2.59e-5 rad after settling against 2.58e-5
+    // (adapting, f32: 1.2e-2).
+    assert!(
+        held.0 <= verify::F32_U_TOLERANCE && held.1.is_empty(),
+        "{held:?}"
+    );
+    assert!(held.2 <= 1.5 * held.3, "{held:?}");
+}

@@ -284,10 +284,18 @@ impl Project {
                     let narrowed = design
                         .rationale
                         .iter()
-                        .find(|c| c.quantity == control::NARROWED_ESTIMATE_BOX)
-                        .map_or(String::new(), |c| {
-                            format!("; the estimates' box narrowed: {}", c.value)
-                        });
+                        .find_map(|c| match c.quantity.as_str() {
+                            control::NARROWED_ESTIMATE_BOX => {
+                                Some(format!("; the estimates' box narrowed: {}", c.value))
+                            }
+                            control::HELD_ESTIMATE_BOX => Some(
+                                "; the estimates held at their start \
+                                 (controller.adaptation.hold)"
+                                    .to_owned(),
+                            ),
+                            _ => None,
+                        })
+                        .unwrap_or_default();
                     // With zeros the state is the reduced output's.
                     let state = if design.relative_degree < design.order {
                         match design.zero_filter.as_ref() {

@@ -160,12 +160,29 @@ pub fn check_f32(
     // flips the sign of a tiny s: u is then reported, not checked.
     if design.switching.needs_width() && !within(d.u, u_bound) {
         f.push(format!(
-            "C f32 replay deviates in u by {:.3e} of max|u| (bound {F32_U_TOLERANCE:.0e}{})",
+            "C f32 replay deviates in u by {:.3e} of max|u| (bound {F32_U_TOLERANCE:.0e}{}){}",
             d.u,
-            sensor_note(sensor.map_or(0.0, |s| s.u))
+            sensor_note(sensor.map_or(0.0, |s| s.u)),
+            modal_hint(design)
         ));
     }
     f
+}
+
+/// With K-filters whose estimates adapt, the hint that holding them changes the filters'
+/// realisation to one that f32 carries (empty otherwise).
+fn modal_hint(design: &Design) -> &'static str {
+    let kfilter = matches!(
+        design.estimator,
+        Some(crate::core::control::EstimatorDesign::KFilter(_))
+    );
+    if kfilter && design.held_filter().is_none() {
+        "; the estimates adapt, so the K-filters run modal, their estimate a sum that cancels; \
+         with `controller.adaptation.hold: true` they run as one filter of the estimate, which \
+         f32 carries (docs/method.md 3.6)"
+    } else {
+        ""
+    }
 }
 
 /// How far the reference controller's outputs move when each recorded reading is shifted by a

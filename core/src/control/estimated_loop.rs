@@ -507,7 +507,8 @@ pub(super) fn estimate_box(
     } = *cx;
     let layer = layer?;
     let m = estimates.len();
-    if !projection || m == 0 || m > MAX_BOX_ESTIMATES {
+    let held = cx.spec.adaptation.hold.as_ref().is_some_and(|h| h.value);
+    if !projection || m == 0 || m > MAX_BOX_ESTIMATES || held {
         return None;
     }
     let at_points = cx.at_points?;

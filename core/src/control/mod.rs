@@ -258,6 +258,9 @@ fn short(x: f64) -> String {
     }
 }
 
+/// The rationale's name for the projection box of `controller.adaptation.hold`.
+pub const HELD_ESTIMATE_BOX: &str = "estimate box (held)";
+
 /// Whether the estimates never move: each projected onto the point it starts at (or none).
 fn held_at_start(projection: bool, estimates: &[Estimate]) -> bool {
     estimates
@@ -439,6 +442,20 @@ pub fn design(
         }
         e
     });
+    // `controller.adaptation.hold`: every estimate's box the point it starts at.
+    if spec.adaptation.hold.as_ref().is_some_and(|h| h.value) {
+        for e in estimates.iter_mut() {
+            e.lo = e.initial;
+            e.hi = e.initial;
+        }
+        rationale.push(Choice::new(
+            HELD_ESTIMATE_BOX,
+            "at their initial values",
+            "controller.adaptation.hold: the projection keeps every estimate at its start, and \
+             the generated step has no adaptation update; with sensors the K-filters are one \
+             filter whose state is the estimate (docs/method.md 3.6)",
+        ));
+    }
     // Estimates held at their start (their box a point, or none to adapt): the K-filters are
     // one filter of the estimate itself, whose rounding does not cancel (`kfilter::Held`).
     if let (Some(EstimatorDesign::KFilter(kf)), true) =

@@ -199,6 +199,7 @@ pub(crate) struct RawAdaptation {
     pub initial: RawMap<S<f64>>,
     pub projection: Option<S<String>>,
     pub sigma: Option<S<f64>>,
+    pub hold: Option<S<bool>>,
 }
 
 /// `50`, `[1, 2]` or `[[1, 0], [0, 1]]` (mixed rows are caught in validation).

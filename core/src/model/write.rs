@@ -257,6 +257,9 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     if let Some(s) = &a.sigma {
         let _ = writeln!(w, "    sigma: {}", f(s.value));
     }
+    if let Some(h) = &a.hold {
+        let _ = writeln!(w, "    hold: {}", h.value);
+    }
     let _ = writeln!(w, "  sample_time: {}", f(c.sample_time.value));
     if let Some(l) = &c.actuator_limit {
         let _ = writeln!(w, "  actuator_limit: {}", f(l.value));

@@ -387,6 +387,17 @@ pub(crate) fn rows_b() -> Vec<Row> {
             "give either `gain` or `convergence_time`",
         ),
         row(
+            "adaptation held without projection",
+            edit(
+                NF,
+                "adaptation: { gain: 1 }",
+                "adaptation: { gain: 1, projection: none, hold: true }",
+            ),
+            (7, "true }"),
+            "controller.adaptation.hold",
+            "holding the estimates needs `projection: auto`",
+        ),
+        row(
             "disturbance bound and torque",
             edit(NF, "{ bound: 0.1 }", "{ bound: 0.1, torque: 0.2 }"),
             (6, "0.2"),

@@ -577,6 +577,8 @@ pub struct Adaptation {
     pub projection: Projection,
     /// Optional sigma-modification (0 or absent: none).
     pub sigma: Option<Located<f64>>,
+    /// `hold: true`: the estimates stay at their start (the projection box is that point).
+    pub hold: Option<Located<bool>>,
 }
 
 /// Adaptation structure.

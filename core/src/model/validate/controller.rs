@@ -49,6 +49,7 @@ impl Ctx<'_> {
                 initial: BTreeMap::new(),
                 projection: Projection::Auto,
                 sigma: None,
+                hold: None,
             }),
         };
         let sample_time = self.num(&c.sample_time, "controller.sample_time", Rule::Positive);
@@ -421,6 +422,20 @@ impl Ctx<'_> {
             }
         }
         let projection = self.projection(a.projection.as_ref(), &format!("{key}.projection"));
+        let hold = a.hold.as_ref().map(|h| Located {
+            value: h.value,
+            loc: loc_of(h),
+        });
+        if let (Some(h), Some(Projection::None)) = (&hold, projection)
+            && h.value
+        {
+            self.err(
+                h.loc,
+                format!("{key}.hold"),
+                "holding the estimates needs `projection: auto`, which keeps them at their start",
+            );
+            ok = false;
+        }
         if !ok {
             return None;
         }
@@ -432,6 +447,7 @@ impl Ctx<'_> {
             initial,
             projection: projection?,
             sigma,
+            hold,
         })
     }
 
