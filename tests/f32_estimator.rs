@@ -164,7 +164,7 @@ fn a_held_order_six_estimator_behind_a_reading_filter_holds_in_f32() {
 }
 
 /// The conveyor read at its tail drum (order 6) with adapting estimates: the modal K-filters'
-/// f32 replay is far off (measured 16 times max |u| on `start`) and `verify` says why and
+/// f32 replay is far off (measured 14 times max |u| on `start`) and `verify` says why and
 /// names `controller.adaptation.hold`; held, the f32 replay is within the fixed bound and the
 /// f32 loop tracks as the f64 reference.
 #[test]
@@ -212,8 +212,8 @@ fn adapting_k_filters_that_f32_cannot_carry_are_named_and_holding_them_carries()
         "{:?}",
         adapting.1
     );
-    // Measured 3.2e-3 of max |u|; the f32 loop 2.59e-5 rad after settling against 2.58e-5
-    // (adapting, f32: 1.2e-2).
+    // Measured 2.6e-3 of max |u|; the f32 loop 2.79e-5 rad after settling against 2.84e-5
+    // (adapting, f32: 1.4e-2).
     assert!(
         held.0 <= verify::F32_U_TOLERANCE && held.1.is_empty(),
         "{held:?}"

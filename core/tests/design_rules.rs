@@ -445,13 +445,15 @@ fn the_bandwidth_hint_looks_faster_too_and_what_it_names_tracks() {
 
 #[test]
 fn a_bandwidth_too_fast_for_the_filters_names_the_bandwidths_at_which_both_loops_pass() {
-    // At 480 rad/s the winch's loop on the exact state passes, but with the K-filters it is
+    // At 560 rad/s the winch's loop on the exact state passes, but with the K-filters it is
     // unstable for every candidate disturbance pole: the error names the bandwidths at which
-    // both checks pass, and each of them designs.
-    let e = refused(&WINCH.replace("BANDWIDTH", "480"));
+    // both checks pass, and each of them designs. (At 480 rad/s it designs: the sensor's noise
+    // raised 256 x, every corner tracking a 0.5 rad sine within 5.5e-5 rad. It was refused
+    // while the loop was formed with both filters, whose repeated poles it did not resolve.)
+    let e = refused(&WINCH.replace("BANDWIDTH", "560"));
     let hint = "bandwidths at which both loops pass: ";
     assert!(
-        e.contains("sensors: with the K-filters' disturbance pole at 2400 rad/s the sampled loop is unstable")
+        e.contains("sensors: with the K-filters' disturbance pole at 2800 rad/s the sampled loop is unstable")
             && e.contains(
                 "no disturbance pole of 5, 7, 10, 14, 20, 28 x the bandwidth passes, with the \
                  sensor's noise as it is or raised 4, 16, 64, 256, 1024 x; "
@@ -462,9 +464,10 @@ fn a_bandwidth_too_fast_for_the_filters_names_the_bandwidths_at_which_both_loops
     let listed = &e[e.find(hint).unwrap() + hint.len()..];
     let listed = &listed[..listed.find(" rad/s").unwrap()];
     let bandwidths: Vec<&str> = listed.split(", ").collect();
-    assert!(bandwidths.contains(&"120"), "{listed}");
-    // 60 rad/s passes with the filters but not on the exact state (the first test): left out.
-    assert!(!bandwidths.contains(&"60"), "{listed}");
+    assert!(bandwidths.contains(&"140"), "{listed}");
+    // 70 rad/s passes with the filters but not on the exact state (as 60 in the first test):
+    // left out.
+    assert!(!bandwidths.contains(&"70"), "{listed}");
     for b in bandwidths {
         design(&WINCH.replace("BANDWIDTH", b));
     }

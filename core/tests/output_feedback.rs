@@ -1248,42 +1248,38 @@ fn conveyor_from_tail(j_t: &str, k_b: &str) -> String {
 }
 
 #[test]
-fn a_loop_whose_radius_two_scalings_disagree_on_is_not_passed_by_chance() {
-    // The conveyor's loop with the filters has nearly repeated eigenvalues (a belt mode at
-    // 1102 rad/s that the filters mirror at a damping of 1e-4), and its spectral radius is not
-    // resolved: at one disturbance pole and noise factor one scaling of the loop gave 0.999996
-    // and another 1.00035. The design counts the difference against the loop and refuses it.
-    let e = design_errors(
-        &conveyor_from_tail("[1.0, 2.5]", "[1.4e5, 2.6e5]"),
-        "c.yaml",
-    );
-    assert!(
-        e.contains("two scalings of the loop give") && e.contains("nearly repeated"),
-        "{e}"
-    );
-    // That loop, built by hand (the filters of 10 bandwidths and 64 x the sensor's noise, which
-    // one scaling passed), grows at the corner in simulation: the refusal was right. The
-    // design of a narrow box around nominal lends the rest of the controller.
-    let wide = load_str(
-        &conveyor_from_tail("[1.0, 2.5]", "[1.4e5, 2.6e5]"),
-        "c.yaml",
-    )
-    .unwrap();
-    let wide_nf = derive(&wide).unwrap().normal_form;
-    let disturbance = wide.disturbance.as_ref().unwrap();
-    let (delta, _) = gearforge_core::control::disturbance_bound(&wide, &wide_nf, disturbance);
-    let m = load_str(
-        &conveyor_from_tail("[1.45, 1.55]", "[1.95e5, 2.05e5]"),
-        "c.yaml",
-    )
-    .unwrap();
+fn a_loop_with_a_lightly_damped_filter_pair_is_resolved_with_the_one_filter_of_the_estimate() {
+    // The conveyor read at its tail drum at 50 us: the filters mirror its belt mode at 1102
+    // rad/s with a damping of 1e-4. With both filters in the loop each of their poles is an
+    // eigenvalue twice, and the pair near the unit circle was not resolved (two scalings gave
+    // 0.999996 and 1.00035 at one disturbance pole and noise factor, and the design was
+    // refused). Formed with the one filter of the estimate, the loop is resolved: the design
+    // passes (5 bandwidths, 256 x the sensor's noise, the estimates held), and its worst corner
+    // tracks in simulation.
+    use gearforge_core::control::{coefficients_at, estimated_loop_radius};
+    let wide = conveyor_from_tail("[1.0, 2.5]", "[1.4e5, 2.6e5]");
+    assert_eq!(design_errors(&wide, "c.yaml"), "");
+    let m = load_str(&wide, "c.yaml").unwrap();
     let d = derive(&m).unwrap();
     let mut s = setup(&m, &d, "corner").unwrap();
-    let f: Vec<f64> = wide_nf.theta_f.iter().map(|c| c.nominal).collect();
     let kf = kfilter_of(&s.design).clone();
+    assert_eq!(kf.noise_scale, 256.0);
+    let t = s.run_reference(100).unwrap();
+    let late = t.e[3 * t.e.len() / 4..]
+        .iter()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
+    // Measured 2.9e-5 rad after settling (and 8.5e-7 after 20 s); one count is 9.6e-5.
+    assert!(t.diverged_at.is_none() && late < 1e-4, "late {late}");
+    // The filters of 10 bandwidths and 64 x the sensor's noise, which one scaling of the
+    // two-filter loop passed at 0.999996, grow at that corner in simulation; the loop with the
+    // one filter says so in both scalings.
+    let nf = &d.normal_form;
+    let disturbance = m.disturbance.as_ref().unwrap();
+    let (delta, _) = gearforge_core::control::disturbance_bound(&m, nf, disturbance);
+    let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
     let marginal = kfilter::design(
         &f,
-        wide_nf.theta_g.nominal,
+        nf.theta_g.nominal,
         delta,
         (kf.resolution, 64.0),
         kf.bandwidth,
@@ -1291,6 +1287,31 @@ fn a_loop_whose_radius_two_scalings_disagree_on_is_not_passed_by_chance() {
         s.design.sample_time,
     )
     .unwrap();
+    let corner =
+        std::collections::BTreeMap::from([("J_t".to_owned(), 1.0), ("k_b".to_owned(), 2.6e5)]);
+    let full: std::collections::BTreeMap<String, f64> = m
+        .parameters
+        .iter()
+        .map(|(k, p)| (k.clone(), corner.get(k).copied().unwrap_or(p.nominal())))
+        .collect();
+    let (fc, gc) = coefficients_at(nf, &full).unwrap();
+    let omega = kf.scale;
+    let radius = |omega: f64| {
+        estimated_loop_radius(
+            &marginal,
+            &s.design.surface,
+            s.design.beta / s.design.width,
+            s.design.sample_time,
+            &fc,
+            gc,
+            &f,
+            nf.theta_g.nominal,
+            omega,
+            (&[1.0], &[]),
+        )
+    };
+    let (a, b) = (radius(omega), radius(1.37 * omega));
+    assert!(a > 1.0 && b > 1.0 && (a - b).abs() < 1e-6, "{a} {b}");
     s.design.estimator = Some(gearforge_core::control::EstimatorDesign::KFilter(marginal));
     let t = s.run_reference(100).unwrap();
     let early = t.e[..t.e.len() / 4]

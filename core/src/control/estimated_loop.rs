@@ -606,9 +606,11 @@ pub(super) fn estimate_box(
 /// loop again. The scaling is a similarity, so the two spectral radii differ only by rounding;
 /// where the loop's eigenvalues are nearly repeated, they can differ a lot. A 4-body belt
 /// conveyor's loop at 50 us, with a belt mode at 1102 rad/s that the filters mirror at a damping
-/// of 1e-4, gave 0.999996 in one scaling and 1.00035 in the other, and it grew in simulation.
-/// Counting the difference against the loop makes such a loop fail, not pass by chance; on the
-/// shipped trains the two agree to 1e-9.
+/// of 1e-4, gave 0.999996 in one scaling and 1.00035 in the other while it was formed with both
+/// filters (each filter pole then an eigenvalue twice), and it grew in simulation. Formed with
+/// the one filter of the estimate, both scalings agree there; counting any difference against
+/// the loop still makes an unresolved loop fail, not pass by chance. On the shipped trains the
+/// two agree to 1e-9.
 pub const RADIUS_PROBE_SCALE: f64 = 1.37;
 
 /// The [`parameter_points`] and the train's theta_f, theta_g at each.
@@ -729,9 +731,10 @@ pub(super) fn observer_check(cx: &LoopContext, o: &Observer, sensor: &Sensor, no
 /// reading is y = sum_i q_i x_i in its (reduced) state (`[1.0]`: y = x1; a damper's zero
 /// adds a term), and the filters are fed it through the `stages` of 1 / q(s) of
 /// `controller.zeros: compensate` (none: the reading itself). The loop is linear there and its
-/// state is the train's (scaled by omega^(k-1)), the two filters', the last reading and u, and
-/// the stages' deviations and their last reading; its matrix is formed column by column from
-/// the filters' own update, so it is the loop the reference controller runs. Below 1 the
+/// state is the train's (scaled by omega^(k-1)), the filters' (at these fixed estimates, the
+/// one filter of the estimate, [`KFilter::hold`]), the last reading and u, and the stages'
+/// deviations and their last reading; its matrix is formed column by column from the filters'
+/// own update, so it is the loop the reference controller runs. Below 1 the
 /// sampled loop is stable at that point.
 #[allow(clippy::too_many_arguments)]
 pub fn estimated_loop_radius(
@@ -746,35 +749,55 @@ pub fn estimated_loop_radius(
     omega: f64,
     (q, stages): (&[f64], &[ReadingStage]),
 ) -> f64 {
-    // The loop's state holds both filters: the modal realisation (a held one is the same
-    // filter, at fixed estimates only).
-    let modal;
-    let kf = if kf.held.is_some() {
-        modal = KFilter {
+    // At the loop's fixed estimates the filters are one filter of the estimate
+    // (`KFilter::hold`), and the loop's state holds it alone. With both filters the loop has
+    // the same eigenvalues and, besides, the filters' own poles (the estimate does not see the
+    // difference of the two filters, which decays with those poles), each then twice: a
+    // lightly damped pair near the unit circle, repeated, is not resolved (a conveyor read at
+    // its tail drum gave 1.012316 and 0.999984 in two scalings and was refused; held, both
+    // agree and its corners track). The modal loop stays where the held filter is singular.
+    let held = {
+        let mut h = KFilter {
             held: None,
             ..kf.clone()
         };
-        &modal
-    } else {
-        kf
+        h.hold(est_f, est_g).ok().map(|_| h)
+    };
+    let modal;
+    let kf = match &held {
+        Some(h) => h,
+        None if kf.held.is_some() => {
+            modal = KFilter {
+                held: None,
+                ..kf.clone()
+            };
+            &modal
+        }
+        None => kf,
     };
     let n = f.len();
     let na = kf.order();
+    // The filters' states: both filters (modal) or the estimate (held).
+    let fs = if held.is_some() { na } else { 2 * na };
     let k_gain = layer_gain(surface, slope, est_f, est_g);
     let e = (scaled_companion(f, g, omega) * ts).exp();
     // The stages' states, one per zero.
     let m: usize = stages.iter().map(ReadingStage::states).sum();
     let filtered = usize::from(m > 0) * (m + 1);
-    let dim = n + 2 * na + 2 + filtered;
+    let dim = n + fs + 2 + filtered;
     let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);
     let mut xhat = vec![0.0; n];
     for col in 0..dim {
         let z: Vec<f64> = (0..dim).map(|i| if i == col { 1.0 } else { 0.0 }).collect();
         let mut st = kfilter::FilterState::new(na);
-        st.eta.copy_from_slice(&z[n..n + na]);
-        st.lambda.copy_from_slice(&z[n + na..n + 2 * na]);
-        st.y_prev = z[n + 2 * na];
-        st.u_prev = z[n + 2 * na + 1];
+        if held.is_some() {
+            st.r.copy_from_slice(&z[n..n + na]);
+        } else {
+            st.eta.copy_from_slice(&z[n..n + na]);
+            st.lambda.copy_from_slice(&z[n + na..n + 2 * na]);
+        }
+        st.y_prev = z[n + fs];
+        st.u_prev = z[n + fs + 1];
         st.started = true;
         let mut y = chain_sum(
             q.iter()
@@ -784,7 +807,7 @@ pub fn estimated_loop_radius(
         let mut reading = None;
         let mut dy = None;
         if m > 0 {
-            let base = n + 2 * na + 2;
+            let base = n + fs + 2;
             let mut rs = ReadingState::started(z[base..base + m].to_vec(), z[base + m]);
             let (out, d) = read(stages, &mut rs, y);
             (y, dy) = (out, Some(d));
@@ -803,13 +826,17 @@ pub fn estimated_loop_radius(
             closed[(i, col)] = v;
         }
         for i in 0..na {
-            closed[(n + i, col)] = st.eta[i];
-            closed[(n + na + i, col)] = st.lambda[i];
+            if held.is_some() {
+                closed[(n + i, col)] = st.r[i];
+            } else {
+                closed[(n + i, col)] = st.eta[i];
+                closed[(n + na + i, col)] = st.lambda[i];
+            }
         }
-        closed[(n + 2 * na, col)] = st.y_prev;
-        closed[(n + 2 * na + 1, col)] = st.u_prev;
+        closed[(n + fs, col)] = st.y_prev;
+        closed[(n + fs + 1, col)] = st.u_prev;
         if let Some(rs) = reading {
-            let base = n + 2 * na + 2;
+            let base = n + fs + 2;
             for (i, d) in rs.deviation.iter().enumerate() {
                 closed[(base + i, col)] = *d;
             }
