@@ -20,6 +20,11 @@ use gearforge::verify::{self, Outputs, Recording};
 // same text as plain source.
 gearforge::controller!(mod conveyor4_f32 = "models/conveyor4.yaml", precision = f32);
 gearforge::controller!(mod conveyor4_f64 = "models/conveyor4.yaml");
+gearforge::controller!(
+    mod conveyor4_encoder_f32 = "models/conveyor4_encoder.yaml",
+    precision = f32
+);
+gearforge::controller!(mod conveyor4_encoder_f64 = "models/conveyor4_encoder.yaml");
 gearforge::controller!(mod gearbox2_f32 = "models/gearbox2.yaml", precision = f32);
 gearforge::controller!(mod gearbox2_f64 = "models/gearbox2.yaml");
 gearforge::controller!(mod robot_joint_f32 = "models/robot_joint.yaml", precision = f32);
@@ -63,6 +68,8 @@ gearforge::controller!(mod vcm2012_output_f64 = "models/vcm2012_output.yaml");
 const MODULES: &[&str] = &[
     "conveyor4_f32",
     "conveyor4_f64",
+    "conveyor4_encoder_f32",
+    "conveyor4_encoder_f64",
     "gearbox2_f32",
     "gearbox2_f64",
     "robot_joint_f32",
@@ -127,6 +134,12 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
     match module {
         "conveyor4_f32" => replay_with!(conveyor4_f32, Conveyor4Controller, f32, rec),
         "conveyor4_f64" => replay_with!(conveyor4_f64, Conveyor4Controller, f64, rec),
+        "conveyor4_encoder_f32" => {
+            replay_with!(conveyor4_encoder_f32, Conveyor4EncoderController, f32, rec)
+        }
+        "conveyor4_encoder_f64" => {
+            replay_with!(conveyor4_encoder_f64, Conveyor4EncoderController, f64, rec)
+        }
         "gearbox2_f32" => replay_with!(gearbox2_f32, Gearbox2Controller, f32, rec),
         "gearbox2_f64" => replay_with!(gearbox2_f64, Gearbox2Controller, f64, rec),
         "robot_joint_f32" => replay_with!(robot_joint_f32, RobotJointController, f32, rec),

@@ -16,7 +16,8 @@ fn cortex_m4f() -> &'static Target {
 /// this chip computes in software.
 const F64_ONLY: [&str; 1] = ["vcm2012_output"];
 /// The shipped models whose estimator is generated in f32 as well.
-const F32_ESTIMATOR: [&str; 4] = [
+const F32_ESTIMATOR: [&str; 5] = [
+    "conveyor4_encoder",
     "two_wheel_encoder",
     "three_body_encoder",
     "robot_joint_encoder",
