@@ -397,6 +397,42 @@ fn three_body_tracks_within_twenty_counts_from_one_load_encoder_with_backlash_ov
 }
 
 #[test]
+fn the_conveyor_tracks_within_a_count_from_its_tail_encoder_over_the_box() {
+    // models/conveyor4_encoder.yaml: the four-body conveyor read by one 2^16-count encoder on
+    // its tail drum (1 count = 9.6e-5 rad) over conveyor4's whole box, the estimates held, the
+    // design at nominal; its start at the nominal point and at every corner. Measured 1.2e-5
+    // rad at nominal, 1.8e-5 .. 5.2e-5 at the corners (the exact-state law of conveyor4.yaml:
+    // 4.8e-8 at nominal).
+    let src = include_str!("../../models/conveyor4_encoder.yaml");
+    let m = load_str(src, "conveyor4_encoder.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let count = std::f64::consts::TAU / 65_536.0;
+    let base = setup(&m, &d, "start").unwrap();
+    assert!(
+        kfilter_of(&base.design).held.is_some() && base.design.held_filter().is_some(),
+        "the design holds the estimates"
+    );
+    for (j_t, k_b) in [
+        (1.5, 2.0e5),
+        (1.0, 1.4e5),
+        (2.5, 1.4e5),
+        (1.0, 2.6e5),
+        (2.5, 2.6e5),
+    ] {
+        let truth =
+            std::collections::BTreeMap::from([("J_t".to_owned(), j_t), ("k_b".to_owned(), k_b)]);
+        let mut s = base.with_truth(&truth).unwrap();
+        let t = s.run_reference(1).unwrap();
+        let late = t.metrics.max_abs_e_after_settle;
+        assert!(
+            t.diverged_at.is_none() && late <= count,
+            "J_t {j_t}, k_b {k_b}: |e| after settling {late:e} rad = {:.2} counts",
+            late / count
+        );
+    }
+}
+
+#[test]
 fn a_motor_encoder_tracks_the_motor_through_a_damped_inverse_of_the_anti_resonance() {
     // models/two_wheel_motor_encoder.yaml: the motor angle tracked from the motor's own
     // 2^17-count encoder (collocated: two zeros, the load's anti-resonance near 430 rad/s,
