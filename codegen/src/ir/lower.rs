@@ -6,9 +6,7 @@ use super::{
 };
 use crate::CodegenError;
 use gearforge_core::control::{
-    Design, EstimatorDesign,
-    kfilter::{Held, KFilter},
-    zero_filter::ReadingStage,
+    Design, EstimatorDesign, kfilter::KFilter, zero_filter::ReadingStage,
 };
 use gearforge_core::model::SwitchFunction;
 
@@ -762,9 +760,105 @@ fn lower_kfilter(
         op(Operand::Const(c("filter scale", kf.g_scale)?)),
     );
     update.push(let_(Local::ThetaG, g));
-    if let Some(h) = held {
-        return held_readout(h, kf, (n, precision), (start, update), reading, stages);
+    // Modal: the estimate zs formed from the filters at the current estimates (held, it is the
+    // filter's state).
+    if held.is_none() {
+        modal_estimate(kf, precision, &mut update)?;
     }
+    // xs_i = zs_i + sum_(j=1..i) theta_f[n-j] xs_(i-j) (scaled; held: the filter's r_i),
+    // xhat_i = omega^i xs_i.
+    for i in 0..n {
+        let xs = if held.is_some() {
+            Local::XsNext(i)
+        } else {
+            let mut x = Chain::from(local(Local::Zhat(i)));
+            for j in 1..=i {
+                x.push(
+                    Expr::bin(
+                        BinOp::Mul,
+                        local(Local::ThetaF(n - j)),
+                        local(Local::XScaled(i - j)),
+                    ),
+                    false,
+                );
+            }
+            update.push(let_(Local::XScaled(i), x.finish().unwrap_or_else(zero)));
+            Local::XScaled(i)
+        };
+        // y^(0) = y + xs_0 (the rest part), y^(i) = omega^i xs_i.
+        let xhat = if i == 0 {
+            Expr::bin(BinOp::Add, reading.clone(), local(xs))
+        } else {
+            unscaled(xs, kf.x_scale[i])?
+        };
+        update.push(let_(Local::Xhat(i), xhat));
+    }
+    // The disturbance estimate omega^n (zs_n - theta_f[0] y; held, r_n for zs_n).
+    let zn = if held.is_some() {
+        Local::XsNext(n)
+    } else {
+        Local::Zhat(n)
+    };
+    let mut dz = Chain::from(local(zn));
+    dz.push(
+        Expr::bin(BinOp::Mul, local(Local::ThetaF(0)), reading.clone()),
+        true,
+    );
+    dz.push(
+        Expr::bin(BinOp::Mul, local(Local::ThetaG), state(StateVar::UPrev)),
+        true,
+    );
+    update.push(let_(Local::Dz, dz.finish().unwrap_or_else(zero)));
+    update.push(let_(Local::Dhat, unscaled(Local::Dz, kf.x_scale[n])?));
+    // After the law: the filter of u moved to rest at the applied u (held: the estimate moved
+    // by g_du (u_prev - u)).
+    let mut applied = vec![let_(
+        Local::Du,
+        Expr::bin(BinOp::Sub, state(StateVar::UPrev), op(Operand::U)),
+    )];
+    let weights = held.map_or(&kf.u_rest[..], |h| &h.g_du[..]);
+    let shifted = |i| match held {
+        Some(_) => StateVar::Xs(i),
+        None => StateVar::Lambda(i),
+    };
+    let at_u = |i| match held {
+        Some(_) => Local::XsAtU(i),
+        None => Local::LambdaAtU(i),
+    };
+    for (i, r) in weights.iter().enumerate().filter(|(_, r)| **r != 0.0) {
+        let mut l = Chain::from(state(shifted(i)));
+        l.add_scaled(c("filter rest state", *r)?, local(Local::Du), false);
+        applied.push(let_(at_u(i), l.finish().unwrap_or_else(zero)));
+        applied.push(store(shifted(i), local(at_u(i))));
+    }
+    applied.push(store(StateVar::UPrev, op(Operand::U)));
+    Ok(EstimatorIr {
+        order: na,
+        start,
+        update,
+        applied,
+        reading_stages: stages.iter().map(|st| st.states()).sum(),
+        reading_pairs: reading_pairs(stages),
+        held: held.is_some(),
+        y_prev: stages.is_empty(),
+    })
+}
+
+/// The modal K-filters' estimate zs = V w at the current estimates (`KFilter::estimate`):
+/// w = theta_g M lambda + sum_p theta_f[p-1] M^p eta - M^na eta, M^p eta by powers.
+fn modal_estimate(
+    kf: &KFilter,
+    precision: Precision,
+    update: &mut Vec<Assign>,
+) -> Result<(), CodegenError> {
+    let na = kf.order();
+    let c = |what: &str, v: f64| constant(precision, what, v);
+    let local = |l: Local| Expr::op(Operand::Local(l));
+    let zero = || Expr::op(Operand::Const(0.0));
+    let let_ = |l: Local, e: Expr| Assign {
+        dst: Place::Local(l),
+        expr: e,
+    };
     // (A0 v)_i = v_(i+1) - k_i v_0, the last -(k v_0).
     // (modes v)_i, the row's nonzero entries left to right (block diagonal: one or two).
     let a0 = |v: &dyn Fn(usize) -> Expr, i: usize| -> Result<Expr, CodegenError> {
@@ -816,64 +910,7 @@ fn lower_kfilter(
         }
         update.push(let_(Local::Zhat(i), z.finish().unwrap_or_else(zero)));
     }
-    // xs_i = zs_i + sum_(j=1..i) theta_f[n-j] xs_(i-j) (scaled), xhat_i = omega^i xs_i.
-    for i in 0..n {
-        let mut x = Chain::from(local(Local::Zhat(i)));
-        for j in 1..=i {
-            x.push(
-                Expr::bin(
-                    BinOp::Mul,
-                    local(Local::ThetaF(n - j)),
-                    local(Local::XScaled(i - j)),
-                ),
-                false,
-            );
-        }
-        update.push(let_(Local::XScaled(i), x.finish().unwrap_or_else(zero)));
-        // y^(0) = y + xs_0 (the rest part), y^(i) = omega^i xs_i.
-        let xhat = if i == 0 {
-            Expr::bin(BinOp::Add, reading.clone(), local(Local::XScaled(0)))
-        } else {
-            unscaled(Local::XScaled(i), kf.x_scale[i])?
-        };
-        update.push(let_(Local::Xhat(i), xhat));
-    }
-    // The disturbance estimate omega^n (zs_n - theta_f[0] y).
-    let mut dz = Chain::from(local(Local::Zhat(n)));
-    dz.push(
-        Expr::bin(BinOp::Mul, local(Local::ThetaF(0)), reading.clone()),
-        true,
-    );
-    dz.push(
-        Expr::bin(BinOp::Mul, local(Local::ThetaG), state(StateVar::UPrev)),
-        true,
-    );
-    update.push(let_(Local::Dz, dz.finish().unwrap_or_else(zero)));
-    update.push(let_(Local::Dhat, unscaled(Local::Dz, kf.x_scale[n])?));
-    // After the law: the filter of u moved to rest at the applied u.
-    let mut applied = vec![let_(
-        Local::Du,
-        Expr::bin(BinOp::Sub, state(StateVar::UPrev), op(Operand::U)),
-    )];
-    for (i, r) in kf.u_rest.iter().enumerate() {
-        let mut l = Chain::from(state(StateVar::Lambda(i)));
-        l.add_scaled(c("filter rest state", *r)?, local(Local::Du), false);
-        if *r != 0.0 {
-            applied.push(let_(Local::LambdaAtU(i), l.finish().unwrap_or_else(zero)));
-            applied.push(store(StateVar::Lambda(i), local(Local::LambdaAtU(i))));
-        }
-    }
-    applied.push(store(StateVar::UPrev, op(Operand::U)));
-    Ok(EstimatorIr {
-        order: na,
-        start,
-        update,
-        applied,
-        reading_stages: stages.iter().map(|st| st.states()).sum(),
-        reading_pairs: reading_pairs(stages),
-        held: false,
-        y_prev: stages.is_empty(),
-    })
+    Ok(())
 }
 
 /// The reading's lightly damped pairs of zeros inverted with damped poles.
@@ -882,87 +919,4 @@ fn reading_pairs(stages: &[ReadingStage]) -> usize {
         .iter()
         .filter(|st| matches!(st, ReadingStage::Pair { c1, .. } if *c1 != 0.0))
         .count()
-}
-
-/// The held estimator's readout after its update (`kfilter::KFilter::chain`, held): y^(0) =
-/// y + r_0, y^(i) = omega^i r_i, the disturbance omega^n (r_n - theta_f[0] y - theta_g u_prev),
-/// and, once u is applied, the estimate moved by g_du (u_prev - u).
-fn held_readout(
-    h: &Held,
-    kf: &KFilter,
-    (n, precision): (usize, Precision),
-    (start, mut update): (Vec<Assign>, Vec<Assign>),
-    reading: Expr,
-    stages: &[ReadingStage],
-) -> Result<EstimatorIr, CodegenError> {
-    let c = |what: &str, v: f64| constant(precision, what, v);
-    let local = |l: Local| Expr::op(Operand::Local(l));
-    let state = |v: StateVar| Expr::op(Operand::State(v));
-    let let_ = |l: Local, e: Expr| Assign {
-        dst: Place::Local(l),
-        expr: e,
-    };
-    for i in 0..n {
-        let xhat = if i == 0 {
-            Expr::bin(BinOp::Add, reading.clone(), local(Local::XsNext(0)))
-        } else if kf.x_scale[i] == 1.0 {
-            local(Local::XsNext(i))
-        } else {
-            let scale = Expr::op(Operand::Const(c("filter scale", kf.x_scale[i])?));
-            Expr::bin(BinOp::Mul, local(Local::XsNext(i)), scale)
-        };
-        update.push(let_(Local::Xhat(i), xhat));
-    }
-    let mut dz = Chain::from(local(Local::XsNext(n)));
-    dz.push(
-        Expr::bin(BinOp::Mul, local(Local::ThetaF(0)), reading),
-        true,
-    );
-    dz.push(
-        Expr::bin(BinOp::Mul, local(Local::ThetaG), state(StateVar::UPrev)),
-        true,
-    );
-    update.push(let_(
-        Local::Dz,
-        dz.finish().unwrap_or(Expr::op(Operand::Const(0.0))),
-    ));
-    let scale = Expr::op(Operand::Const(c("filter scale", kf.x_scale[n])?));
-    update.push(let_(
-        Local::Dhat,
-        if kf.x_scale[n] == 1.0 {
-            local(Local::Dz)
-        } else {
-            Expr::bin(BinOp::Mul, local(Local::Dz), scale)
-        },
-    ));
-    let mut applied = vec![let_(
-        Local::Du,
-        Expr::bin(BinOp::Sub, state(StateVar::UPrev), Expr::op(Operand::U)),
-    )];
-    for (i, r) in h.g_du.iter().enumerate().filter(|(_, r)| **r != 0.0) {
-        let mut l = Chain::from(state(StateVar::Xs(i)));
-        l.add_scaled(c("filter input", *r)?, local(Local::Du), false);
-        applied.push(let_(
-            Local::XsAtU(i),
-            l.finish().unwrap_or(state(StateVar::Xs(i))),
-        ));
-        applied.push(Assign {
-            dst: Place::State(StateVar::Xs(i)),
-            expr: local(Local::XsAtU(i)),
-        });
-    }
-    applied.push(Assign {
-        dst: Place::State(StateVar::UPrev),
-        expr: Expr::op(Operand::U),
-    });
-    Ok(EstimatorIr {
-        order: kf.order(),
-        start,
-        update,
-        applied,
-        reading_stages: stages.iter().map(|st| st.states()).sum(),
-        reading_pairs: reading_pairs(stages),
-        held: true,
-        y_prev: stages.is_empty(),
-    })
 }
