@@ -756,29 +756,16 @@ pub fn estimated_loop_radius(
     // lightly damped pair near the unit circle, repeated, is not resolved (a conveyor read at
     // its tail drum gave 1.012316 and 0.999984 in two scalings and was refused; held, both
     // agree and its corners track). The modal loop stays where the held filter is singular.
-    let held = {
-        let mut h = KFilter {
-            held: None,
-            ..kf.clone()
-        };
-        h.hold(est_f, est_g).ok().map(|_| h)
+    let mut kf = KFilter {
+        held: None,
+        ..kf.clone()
     };
-    let modal;
-    let kf = match &held {
-        Some(h) => h,
-        None if kf.held.is_some() => {
-            modal = KFilter {
-                held: None,
-                ..kf.clone()
-            };
-            &modal
-        }
-        None => kf,
-    };
+    let held = kf.hold(est_f, est_g).is_ok();
+    let kf = &kf;
     let n = f.len();
     let na = kf.order();
     // The filters' states: both filters (modal) or the estimate (held).
-    let fs = if held.is_some() { na } else { 2 * na };
+    let fs = if held { na } else { 2 * na };
     let k_gain = layer_gain(surface, slope, est_f, est_g);
     let e = (scaled_companion(f, g, omega) * ts).exp();
     // The stages' states, one per zero.
@@ -790,7 +777,7 @@ pub fn estimated_loop_radius(
     for col in 0..dim {
         let z: Vec<f64> = (0..dim).map(|i| if i == col { 1.0 } else { 0.0 }).collect();
         let mut st = kfilter::FilterState::new(na);
-        if held.is_some() {
+        if held {
             st.r.copy_from_slice(&z[n..n + na]);
         } else {
             st.eta.copy_from_slice(&z[n..n + na]);
@@ -826,7 +813,7 @@ pub fn estimated_loop_radius(
             closed[(i, col)] = v;
         }
         for i in 0..na {
-            if held.is_some() {
+            if held {
                 closed[(n + i, col)] = st.r[i];
             } else {
                 closed[(n + i, col)] = st.eta[i];
