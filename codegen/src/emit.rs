@@ -226,6 +226,8 @@ pub struct EstimatorView {
     pub held: bool,
     /// Whether the state keeps the last reading `y_prev`.
     pub y_prev: bool,
+    /// Whether a second sensor's reading, `meas[1]`, corrects the held filter.
+    pub second: bool,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -322,6 +324,7 @@ impl View {
                 pair_damping: gearforge_core::control::zero_filter::PAIR_DAMPING.to_string(),
                 held: e.held,
                 y_prev: e.y_prev,
+                second: e.second,
             }),
         }
     }

@@ -100,6 +100,10 @@ pub enum Local {
     XsNext(usize),
     /// Held estimates: the estimate moved by the applied u, entry i.
     XsAtU(usize),
+    /// A second sensor: its reading's innovation against the estimate.
+    E2,
+    /// A second sensor: the estimate corrected by it, entry i.
+    XsCorr(usize),
 }
 
 impl Local {
@@ -138,6 +142,8 @@ impl Local {
             Local::Yz => "yz".into(),
             Local::XsNext(i) => format!("xs_next{i}"),
             Local::XsAtU(i) => format!("xs_at_u{i}"),
+            Local::E2 => "innov2".into(),
+            Local::XsCorr(i) => format!("xs_corr{i}"),
         }
     }
 }
@@ -185,6 +191,8 @@ pub enum StateVar {
     YRead,
     /// Held estimates: the estimate (xs_0 .. xs_(n-1), zs_n), entry i.
     Xs(usize),
+    /// A second sensor: its reading less the first's image at the first sample.
+    Y2Offset,
 }
 
 impl StateVar {
@@ -199,6 +207,7 @@ impl StateVar {
             StateVar::Zd(j) => format!("zd[{j}]"),
             StateVar::YRead => "y_read".into(),
             StateVar::Xs(i) => format!("xs[{i}]"),
+            StateVar::Y2Offset => "y2_offset".into(),
         }
     }
 }
@@ -331,6 +340,9 @@ pub struct EstimatorIr {
     /// Whether the state keeps the last reading `y_prev` (not with the reading's filter, whose
     /// stages give the increment).
     pub y_prev: bool,
+    /// Whether a second sensor corrects the held filter (`meas[1]`, and `y2_offset` in the
+    /// state).
+    pub second: bool,
 }
 
 /// The zero compensation of `controller.zeros: compensate`: w in, the law's reference
@@ -480,9 +492,13 @@ impl ControllerIr {
             .chain(rf)
     }
 
-    /// The length of the step's measurement: n (the state), or 1 (the sensor) with an estimator.
+    /// The length of the step's measurement: n (the state), or with an estimator the sensor
+    /// readings (1, or 2 with a second sensor).
     pub fn inputs(&self) -> usize {
-        if self.estimator.is_some() { 1 } else { self.n }
+        match &self.estimator {
+            Some(e) => 1 + usize::from(e.second),
+            None => self.n,
+        }
     }
 
     /// Whether the step calls tanh.

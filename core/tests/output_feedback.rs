@@ -887,6 +887,7 @@ fn the_estimated_loop_radius_is_the_growth_rate_of_the_reference_controllers_loo
             nf.theta_g.nominal,
             omega,
             (&[1.0], &[]),
+            None,
         )
     };
     point.insert("k_b".into(), 3000.0);
@@ -958,6 +959,7 @@ fn estimates_started_away_from_nominal_are_checked_where_they_start() {
                 est_g,
                 omega,
                 (&[1.0], &[]),
+                None,
             );
             (p, r)
         })
@@ -1344,6 +1346,7 @@ fn a_loop_with_a_lightly_damped_filter_pair_is_resolved_with_the_one_filter_of_t
             nf.theta_g.nominal,
             omega,
             (&[1.0], &[]),
+            None,
         )
     };
     let (a, b) = (radius(omega), radius(1.37 * omega));

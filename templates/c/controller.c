@@ -66,6 +66,9 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
     st->y_prev = {{ v.zero }};
 {%- endif %}
     st->u_prev = {{ v.zero }};
+{%- if e.second %}
+    st->y2_offset = {{ v.zero }};
+{%- endif %}
 {%- for j in 0..e.reading_stages %}
     st->zd[{{ j }}] = {{ v.zero }};
 {%- endfor %}
@@ -77,7 +80,7 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 }
 
 {% if v.estimator.is_some() -%}
-{{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} meas[1])
+{{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} meas[{{ v.inputs }}])
 {%- else -%}
 {{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} x[{{ v.n }}])
 {%- endif %}

@@ -3,7 +3,7 @@
  * Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
  * Call {{ v.prefix }}_step once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }}))
 {%- if let Some(e) = v.estimator %}
- * and the sensor reading meas[0] = y (rad); hold the returned u until the next sample.
+ * and the sensor reading meas[0] = y (rad){% if e.second %} and the second sensor's meas[1] (rad){% endif %}; hold the returned u until the next sample.
 {%- if e.reading_stages > 0 %}
  * The state x = (y~, y~', ..., y~^({{ v.n_minus_1 }})) of the reduced output y~ = y / q(s) (the
  * {% if e.reading_stages == 1 %}zero{% else %}{{ e.reading_stages }} zeros{% endif %} divided out) is estimated inside the step by K-filters of order {{ e.order }} fed
@@ -18,6 +18,10 @@
 {%- if e.held %}
  * The estimates are held at their start (the design's box for them is a point), so the filters
  * are realised as one filter whose state is the estimate itself.
+{%- endif %}
+{%- if e.second %}
+ * The second sensor's reading corrects that estimate, by its difference from the estimate's
+ * image through the nominal train (the map and the gain are in the design below).
 {%- endif %}
 {%- else if let Some(z) = v.zero_filter %}
  * and the measured x = (y~, y~', ..., y~^({{ v.n_minus_1 }})), the state of the reduced form this
@@ -56,7 +60,7 @@ extern "C" {
 
 /* The order n of the normal form: {% if v.estimator.is_some() %}w has n + 1 entries{% else %}x has n entries, w has n + 1{% endif %}. */
 #define {{ v.upper }}_ORDER {{ v.n }}
-/* The length of the measurement {{ v.prefix }}_step takes: {% if v.estimator.is_some() %}the one sensor reading y{% else %}the state x{% endif %}. */
+/* The length of the measurement {{ v.prefix }}_step takes: {% if let Some(e) = v.estimator %}{% if e.second %}the two sensor readings{% else %}the one sensor reading y{% endif %}{% else %}the state x{% endif %}. */
 #define {{ v.upper }}_INPUTS {{ v.inputs }}
 /* The number of adapted estimates. */
 #define {{ v.upper }}_ESTIMATES {{ v.m }}
@@ -106,6 +110,10 @@ typedef struct {{ v.prefix }}_state {
     /* The last u applied. */
 {%- endif %}
     {{ v.real }} u_prev;
+{%- if e.second %}
+    /* The second reading less the first's image at the first sample. */
+    {{ v.real }} y2_offset;
+{%- endif %}
 {%- if e.reading_stages > 0 %}
     /* The reading through 1 / q(s) (the compensated zeros): each stage's deviation from its
        input, and the last raw reading. */
@@ -122,7 +130,7 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st);
 
 /* One sample: returns u. */
 {%- if v.estimator.is_some() %}
-{{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} meas[1]);
+{{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} meas[{{ v.inputs }}]);
 {%- else %}
 {{ v.real }} {{ v.prefix }}_step({{ v.prefix }}_state *st, const {{ v.real }} w[{{ v.n_plus_1 }}], const {{ v.real }} x[{{ v.n }}]);
 {%- endif %}

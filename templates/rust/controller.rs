@@ -17,7 +17,7 @@
 // Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
 // Call `step` once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }})) and the
 {%- if let Some(e) = v.estimator %}
-// sensor reading meas[0] = y (rad); hold the returned u until the next sample. The state
+// sensor reading meas[0] = y (rad){% if e.second %} and the second sensor's meas[1] (rad){% endif %}; hold the returned u until the next sample. The state
 {%- if e.reading_stages > 0 %}
 // x = (y~, y~', ..., y~^({{ v.n_minus_1 }})) of the reduced output y~ = y / q(s) (the {% if e.reading_stages == 1 %}zero{% else %}{{ e.reading_stages }} zeros{% endif %} divided
 // out) is estimated inside the step by K-filters of order {{ e.order }} fed with y through the
@@ -32,6 +32,10 @@
 {%- if e.held %}
 // The estimates are held at their start (the design's box for them is a point), so the filters
 // are realised as one filter whose state is the estimate itself.
+{%- endif %}
+{%- if e.second %}
+// The second sensor's reading corrects that estimate, by its difference from the estimate's
+// image through the nominal train (the map and the gain are in the design below).
 {%- endif %}
 {%- else if let Some(z) = v.zero_filter %}
 // measured x = (y~, y~', ..., y~^({{ v.n_minus_1 }})), the state of the reduced form this design is
@@ -73,7 +77,7 @@ pub const FAULT_SATURATED_LONG: u32 = 8;
 {%- endif %}
 /// The order n of the normal form: {% if v.estimator.is_some() %}w has n + 1 entries{% else %}x has n entries, w has n + 1{% endif %}.
 pub const ORDER: usize = {{ v.n }};
-/// The length of the measurement `step` takes: {% if v.estimator.is_some() %}the one sensor reading y{% else %}the state x = (y, .., y^(n-1)){% endif %}.
+/// The length of the measurement `step` takes: {% if let Some(e) = v.estimator %}{% if e.second %}the two sensor readings{% else %}the one sensor reading y{% endif %}{% else %}the state x = (y, .., y^(n-1)){% endif %}.
 pub const INPUTS: usize = {{ v.inputs }};
 /// The number of adapted estimates.
 pub const ESTIMATES: usize = {{ v.m }};
@@ -103,6 +107,9 @@ pub struct {{ v.struct_name }} {
     y_prev: {{ v.real }},
 {%- endif %}
     u_prev: {{ v.real }},
+{%- if e.second %}
+    y2_offset: {{ v.real }},
+{%- endif %}
 {%- if e.reading_stages > 0 %}
     zd: [{{ v.real }}; {{ e.reading_stages }}],
     y_read: {{ v.real }},
@@ -139,6 +146,9 @@ impl {{ v.struct_name }} {
             y_prev: {{ v.zero }},
 {%- endif %}
             u_prev: {{ v.zero }},
+{%- if e.second %}
+            y2_offset: {{ v.zero }},
+{%- endif %}
 {%- if e.reading_stages > 0 %}
             zd: [{{ v.zero }}; {{ e.reading_stages }}],
             y_read: {{ v.zero }},
@@ -171,7 +181,7 @@ impl {{ v.struct_name }} {
     /// One sample: returns u.
     #[allow(clippy::approx_constant)]
 {%- if v.estimator.is_some() %}
-    pub fn step(&mut self, w: &[{{ v.real }}; {{ v.n_plus_1 }}], meas: &[{{ v.real }}; 1]) -> {{ v.real }} {
+    pub fn step(&mut self, w: &[{{ v.real }}; {{ v.n_plus_1 }}], meas: &[{{ v.real }}; {{ v.inputs }}]) -> {{ v.real }} {
         self.faults = 0;
         if w.iter().chain(meas.iter()).any(|v| !v.is_finite()) {
 {%- else %}

@@ -107,7 +107,9 @@ impl Backend for C {
         let finite_inputs = (0..=v.n)
             .map(|k| format!("{}_finite(w[{k}])", v.prefix))
             .chain(match v.estimator {
-                Some(_) => vec![format!("{}_finite(meas[0])", v.prefix)],
+                Some(_) => (0..v.inputs)
+                    .map(|k| format!("{}_finite(meas[{k}])", v.prefix))
+                    .collect::<Vec<_>>(),
                 None => (0..v.n)
                     .map(|k| format!("{}_finite(x[{k}])", v.prefix))
                     .collect(),

@@ -708,6 +708,53 @@ fn lower_kfilter(
             update.push(store(StateVar::Xs(i), local(Local::XsNext(i))));
         }
     }
+    // A second sensor (held): the innovation e2 = (meas[1] - y2_offset) - (h_0 y + sum_i h_i
+    // xs_i) of its reading against the estimate's image, and xs += L_2 e2
+    // (`gearforge_core::control::second_reading`). The offset is taken at the first reading.
+    let second = held.and_then(|h| h.second.as_ref());
+    if let Some(s2) = second {
+        start.push(store(
+            StateVar::Y2Offset,
+            Expr::bin(
+                BinOp::Sub,
+                op(Operand::Meas(1)),
+                Expr::bin(
+                    BinOp::Mul,
+                    op(Operand::Const(c("second sensor map", s2.read[0])?)),
+                    op(Operand::Meas(0)),
+                ),
+            ),
+        ));
+        let mut image = Chain::new();
+        image.add_scaled(c("second sensor map", s2.read[0])?, reading.clone(), false);
+        for (i, h) in s2.read.iter().enumerate() {
+            image.add_scaled(c("second sensor map", *h)?, local(Local::XsNext(i)), false);
+        }
+        let e2 = Expr::bin(
+            BinOp::Sub,
+            Expr::bin(BinOp::Sub, op(Operand::Meas(1)), state(StateVar::Y2Offset)),
+            image.finish().unwrap_or_else(zero),
+        );
+        update.push(let_(Local::E2, e2));
+        for (i, l) in s2.gain.iter().enumerate().filter(|(_, l)| **l != 0.0) {
+            let corrected = Expr::bin(
+                BinOp::Add,
+                local(Local::XsNext(i)),
+                Expr::bin(
+                    BinOp::Mul,
+                    op(Operand::Const(c("second sensor gain", *l)?)),
+                    local(Local::E2),
+                ),
+            );
+            update.push(let_(Local::XsCorr(i), corrected));
+            update.push(store(StateVar::Xs(i), local(Local::XsCorr(i))));
+        }
+    }
+    // The held estimate as the readout sees it: corrected by the second sensor where it is.
+    let held_at = |i: usize| match second {
+        Some(s2) if s2.gain.get(i).is_some_and(|l| *l != 0.0) => Local::XsCorr(i),
+        _ => Local::XsNext(i),
+    };
     // Advance: etad += phi etad + g_dy dy, lambda += phi lambda + g_u u_prev.
     for i in (0..na).filter(|_| held.is_none()) {
         let mut e = Chain::new();
@@ -769,7 +816,7 @@ fn lower_kfilter(
     // xhat_i = omega^i xs_i.
     for i in 0..n {
         let xs = if held.is_some() {
-            Local::XsNext(i)
+            held_at(i)
         } else {
             let mut x = Chain::from(local(Local::Zhat(i)));
             for j in 1..=i {
@@ -795,7 +842,7 @@ fn lower_kfilter(
     }
     // The disturbance estimate omega^n (zs_n - theta_f[0] y; held, r_n for zs_n).
     let zn = if held.is_some() {
-        Local::XsNext(n)
+        held_at(n)
     } else {
         Local::Zhat(n)
     };
@@ -841,6 +888,7 @@ fn lower_kfilter(
         reading_pairs: reading_pairs(stages),
         held: held.is_some(),
         y_prev: stages.is_empty(),
+        second: second.is_some(),
     })
 }
 

@@ -14,6 +14,7 @@ use super::adaptation::offset_coefficients;
 use super::kfilter::{self, KFilter, chain_sum};
 use super::physical::{gelfand_radius, layer_gain, round3, scaled_companion};
 use super::rules::{self, Notes};
+use super::second_reading::{self, SecondReading};
 use super::zero_filter::{ReadingStage, ReadingState, ZeroFactor, read, reading_stages};
 use super::{
     Choice, ESTIMATOR_BANDWIDTHS, Estimate, EstimatorDesign, MAX_POLE_SAMPLE_PRODUCT, Observer,
@@ -62,6 +63,9 @@ pub(super) struct ReadingPath<'a> {
     pub(super) maps: &'a [Vec<f64>],
     /// The factors of the nominal q(s) whose 1 / q(s) filters the reading (empty: none).
     pub(super) compensated: &'a [ZeroFactor],
+    /// A second sensor: what the filters correct their estimate by, and what it reads at each
+    /// of the points (its true map, y_2 = sum_i m_i x_i).
+    pub(super) second: Option<(&'a SecondReading, &'a [Vec<f64>])>,
 }
 
 /// The shares of each unknown's range, about nominal, that a refusal's hint tries in turn
@@ -187,6 +191,11 @@ pub(super) fn kfilter(
     let estimates_at = estimates_at(cx.estimates);
     let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
     let given = spec.estimator.disturbance_bandwidth.as_ref();
+    let second = cx.reading.second.map(|(s, _)| Box::new(s.clone()));
+    let with_second = |k: KFilter| KFilter {
+        second: second.clone(),
+        ..k
+    };
     let filter = |pole: Option<f64>, scale: f64| {
         kfilter::design(
             &f,
@@ -197,6 +206,7 @@ pub(super) fn kfilter(
             pole,
             ts,
         )
+        .map(with_second)
     };
     // The loop with the filters in it, inside the layer over the box (only
     // where the law has a layer and the rest of the design holds).
@@ -237,9 +247,12 @@ pub(super) fn kfilter(
                 && kfilter::NOISE_SCALES.iter().any(|sc| {
                     kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
                         let g = nf.theta_g.nominal;
-                        kfilter::design(&f, g, delta, (q, *sc), b, Some(m * b), t).is_ok_and(|k| {
-                            estimated_loop_worst(model, at, reading, &k, l, start, t, omega).1 < 1.0
-                        })
+                        kfilter::design(&f, g, delta, (q, *sc), b, Some(m * b), t)
+                            .map(with_second)
+                            .is_ok_and(|k| {
+                                estimated_loop_worst(model, at, reading, &k, l, start, t, omega).1
+                                    < 1.0
+                            })
                     })
                 })
         };
@@ -286,9 +299,19 @@ pub(super) fn kfilter(
             let (points, ranges) = super::physical::narrowed_points(model, *share);
             let coefficients = super::physical::coefficients_over(nf, &points)?;
             let maps = super::zero_filter::reading_maps(nf, &points);
+            let second_maps = cx
+                .reading
+                .second
+                .map(|(s, _)| second_reading::maps_over(model, nf, &s.body, &points));
+            let second = match (cx.reading.second, &second_maps) {
+                (Some((s, _)), Some(Ok(m))) => Some((s, &m[..])),
+                (None, _) => None,
+                (Some(_), _) => return None,
+            };
             let reading = ReadingPath {
                 maps: &maps,
                 compensated: cx.reading.compensated,
+                second,
             };
             passes((&points, &coefficients), reading, bandwidth, l, ts, omega)
                 .then_some((*share, ranges))
@@ -634,6 +657,9 @@ fn estimated_loop_worst(
     let mut worst = (0, 0.0, (0.0, 0.0));
     for (i, (f, g)) in coefficients.iter().enumerate() {
         let q = reading.maps.get(i).map_or(&[1.0][..], |q| &q[..]);
+        let second = reading
+            .second
+            .map(|(_, maps)| maps.get(i).map_or(&[][..], |m| &m[..]));
         let radius = |omega: f64| {
             let r = estimated_loop_radius(
                 kf,
@@ -646,6 +672,7 @@ fn estimated_loop_worst(
                 est_g,
                 omega,
                 (q, &stages),
+                second,
             );
             if r.is_nan() { f64::INFINITY } else { r }
         };
@@ -734,8 +761,10 @@ pub(super) fn observer_check(cx: &LoopContext, o: &Observer, sensor: &Sensor, no
 /// state is the train's (scaled by omega^(k-1)), the filters' (at these fixed estimates, the
 /// one filter of the estimate, [`KFilter::hold`]), the last reading and u, and the stages'
 /// deviations and their last reading; its matrix is formed column by column from the filters'
-/// own update, so it is the loop the reference controller runs. Below 1 the
-/// sampled loop is stable at that point.
+/// own update, so it is the loop the reference controller runs. `second`: the true map of a
+/// second sensor's reading at that point (y_2 = sum_i m_i x_i), which corrects the held
+/// filter ([`KFilter::second`]; a filter with a second sensor that cannot be held gives
+/// infinity). Below 1 the sampled loop is stable at that point.
 #[allow(clippy::too_many_arguments)]
 pub fn estimated_loop_radius(
     kf: &KFilter,
@@ -748,6 +777,7 @@ pub fn estimated_loop_radius(
     est_g: f64,
     omega: f64,
     (q, stages): (&[f64], &[ReadingStage]),
+    second: Option<&[f64]>,
 ) -> f64 {
     // At the loop's fixed estimates the filters are one filter of the estimate
     // (`KFilter::hold`), and the loop's state holds it alone. With both filters the loop has
@@ -761,6 +791,9 @@ pub fn estimated_loop_radius(
         ..kf.clone()
     };
     let held = kf.hold(est_f, est_g).is_ok();
+    if !held && kf.second.is_some() {
+        return f64::INFINITY;
+    }
     let kf = &kf;
     let n = f.len();
     let na = kf.order();
@@ -786,11 +819,15 @@ pub fn estimated_loop_radius(
         st.y_prev = z[n + fs];
         st.u_prev = z[n + fs + 1];
         st.started = true;
-        let mut y = chain_sum(
-            q.iter()
-                .enumerate()
-                .map(|(i, qi)| (*qi, z[i] * omega.powi(i as i32))),
-        );
+        st.second_started = true;
+        let reads = |q: &[f64]| {
+            chain_sum(
+                q.iter()
+                    .enumerate()
+                    .map(|(i, qi)| (*qi, z[i] * omega.powi(i as i32))),
+            )
+        };
+        let mut y = reads(q);
         let mut reading = None;
         let mut dy = None;
         if m > 0 {
@@ -801,6 +838,9 @@ pub fn estimated_loop_radius(
             reading = Some(rs);
         }
         kf.advance(&mut st, y, dy);
+        if let Some(m) = second {
+            kf.second_reading(&mut st, reads(m));
+        }
         kf.estimate(&mut st, est_f, est_g);
         let d_hat = kf.chain(&mut st, &mut xhat);
         let u = k_gain.iter().zip(&xhat).map(|(k, x)| k * x).sum::<f64>() - d_hat / est_g;

@@ -26,6 +26,7 @@
 //! (white torque at the input, of intensity the disturbance bound, against the sensor's
 //! quantisation noise q^2 / 12), plus one real pole for the absorbed disturbance.
 
+use super::second_reading::{HeldSecond, SecondReading};
 use nalgebra::DMatrix;
 
 /// The least number of f32 steps at one revolution (ulp(2 pi) = 2^-21 = 4.8e-7 rad) in the sensor's
@@ -153,6 +154,9 @@ pub struct KFilter {
     pub basis: Vec<Vec<f64>>,
     /// The realisation at held estimates ([`KFilter::hold`]), when the design holds them.
     pub held: Option<Box<Held>>,
+    /// A second sensor on another body, which corrects the held filter
+    /// ([`super::second_reading`]); only a held filter uses it.
+    pub second: Option<Box<SecondReading>>,
 }
 
 /// The filters at held estimates: one filter whose state is the estimate itself.
@@ -177,6 +181,8 @@ pub struct Held {
     pub g_du: Vec<f64>,
     /// The coefficients (theta_f, theta_g, unscaled) it holds the estimate at.
     pub at: (Vec<f64>, f64),
+    /// The second sensor's correction, with [`KFilter::second`].
+    pub second: Option<HeldSecond>,
 }
 
 impl KFilter {
@@ -395,6 +401,7 @@ pub fn design(
         modes,
         basis,
         held: None,
+        second: None,
     };
     let finite = kf
         .phi
@@ -501,7 +508,7 @@ fn kalman_poles(
 
 /// The time scale of a companion polynomial: max over k of |f_k|^(1 / (n - k)), the size of its
 /// roots to within a factor of n.
-fn mode_scale(f: &[f64]) -> f64 {
+pub(super) fn mode_scale(f: &[f64]) -> f64 {
     let n = f.len();
     f.iter()
         .enumerate()
@@ -512,7 +519,12 @@ fn mode_scale(f: &[f64]) -> f64 {
 /// The stabilising solution P of the filter Riccati equation
 /// P = Phi P Phi^T + Q - Phi P C^T (C P C^T + r)^-1 C P Phi^T, by the structured doubling
 /// algorithm (quadratic convergence); `None` if it does not converge in 100 doublings.
-fn dare(phi: &DMatrix<f64>, c: &DMatrix<f64>, q: &DMatrix<f64>, r: f64) -> Option<DMatrix<f64>> {
+pub(super) fn dare(
+    phi: &DMatrix<f64>,
+    c: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: f64,
+) -> Option<DMatrix<f64>> {
     let n = phi.nrows();
     let eye = DMatrix::<f64>::identity(n, n);
     let mut ak = phi.transpose();
@@ -564,6 +576,11 @@ pub struct FilterState {
     g: f64,
     /// Held ([`Held`]): the estimate r = (xs_0 .. xs_(n-1), zs_n), the filter's state.
     pub r: Vec<f64>,
+    /// With a second sensor: its reading less the first's image at the first sample (the two
+    /// encoders' zeros need not agree; the filter starts at rest there).
+    pub y2_offset: f64,
+    /// Whether the second sensor has been read.
+    pub second_started: bool,
 }
 
 impl FilterState {
@@ -616,6 +633,19 @@ impl KFilter {
         std::mem::swap(&mut st.eta, &mut st.pow);
         std::mem::swap(&mut st.lambda, &mut st.next);
         st.y_prev = y;
+    }
+
+    /// Corrects the held filter by the second sensor's reading `y2`, after [`KFilter::advance`]
+    /// with this sample's first reading (nothing without a second sensor or held estimates).
+    /// The first call takes the two readings' offset, where the filter starts at rest.
+    pub fn second_reading(&self, st: &mut FilterState, y2: f64) {
+        if let Some(s) = self.held.as_ref().and_then(|h| h.second.as_ref()) {
+            if !st.second_started {
+                st.y2_offset = y2 - s.read[0] * st.y_prev;
+                st.second_started = true;
+            }
+            s.correct(st, y2);
+        }
     }
 
     /// Records the u applied after this sample (the filter of u takes the applied u, clamped
@@ -740,13 +770,20 @@ impl KFilter {
         let f_m1 = &p * phi * inv;
         let g_dy = &p * (l_eta * DMatrix::from_column_slice(na, 1, &self.g_dy));
         let g_du = &p * (l_lambda * DMatrix::from_column_slice(na, 1, &self.u_rest));
+        let phi: Matrix = (0..na)
+            .map(|i| (0..na).map(|j| f_m1[(i, j)]).collect())
+            .collect();
+        let g_dy: Vec<f64> = g_dy.iter().copied().collect();
+        let second = match &self.second {
+            Some(s) => Some(s.held((&phi, &g_dy), self.scale, (f, g), self.noise_scale)?),
+            None => None,
+        };
         let held = Held {
-            phi: (0..na)
-                .map(|i| (0..na).map(|j| f_m1[(i, j)]).collect())
-                .collect(),
-            g_dy: g_dy.iter().copied().collect(),
+            phi,
+            g_dy,
             g_du: g_du.iter().copied().collect(),
             at: (f.to_vec(), g),
+            second,
         };
         if held
             .phi

@@ -51,6 +51,7 @@ mod physical;
 mod reference;
 pub mod reference_filter;
 mod rules;
+pub mod second_reading;
 mod surface;
 pub mod zero_filter;
 
@@ -197,12 +198,12 @@ impl Design {
     }
 
     /// The length of the controller's measurement: the state (n values), or with an estimator
-    /// the one sensor reading.
+    /// the sensor readings (one, or two with a second sensor).
     pub fn inputs(&self) -> usize {
-        if self.estimator.is_some() {
-            1
-        } else {
-            self.order
+        match &self.estimator {
+            Some(EstimatorDesign::KFilter(k)) if k.second.is_some() => 2,
+            Some(_) => 1,
+            None => self.order,
         }
     }
 }
@@ -406,34 +407,49 @@ pub fn design(
     let reading_maps = zero_filter::reading_maps(nf, &points);
     // (a factor that cannot be compensated is refused at `controller.zeros`, below)
     let compensated = zero_filter::compensated_zeros(nf, spec).unwrap_or_default();
-    let estimator = model.sensors.first().and_then(|sensor| {
-        let loop_cx = estimated_loop::LoopContext {
-            model,
-            nf,
-            spec,
-            layer: (errors.is_empty() && sw.function.needs_width())
-                .then_some((&surface[..], beta / width)),
-            bandwidth,
-            modes,
-            ts,
-            estimates: &estimates,
-            regressor: &regressor,
-            input_regressor: &input_regressor,
-            start,
-            projection,
-            at_points,
-            reading: estimated_loop::ReadingPath {
-                maps: &reading_maps,
-                compensated: &compensated,
-            },
-        };
-        let mut est_notes = Notes::default();
-        let e = estimated_loop::estimator(&loop_cx, sensor, delta, &mut est_notes);
-        errors.append(&mut est_notes.errors);
-        warnings.append(&mut est_notes.warnings);
-        rationale.append(&mut est_notes.rationale);
-        e
-    });
+    // A second sensor on another body, and what it reads at those points.
+    let second = match second_reading::from_model(model, nf, &points, (delta, bandwidth)) {
+        Ok(s) => s,
+        Err((key, message)) => {
+            let loc = model.sensors.get(1).map_or(spec.loc, |s| s.body.loc);
+            errors.push(err(model, loc, key, message));
+            None
+        }
+    };
+    let second_failed = model.sensors.len() > 1 && second.is_none();
+    let estimator = model
+        .sensors
+        .first()
+        .filter(|_| !second_failed)
+        .and_then(|sensor| {
+            let loop_cx = estimated_loop::LoopContext {
+                model,
+                nf,
+                spec,
+                layer: (errors.is_empty() && sw.function.needs_width())
+                    .then_some((&surface[..], beta / width)),
+                bandwidth,
+                modes,
+                ts,
+                estimates: &estimates,
+                regressor: &regressor,
+                input_regressor: &input_regressor,
+                start,
+                projection,
+                at_points,
+                reading: estimated_loop::ReadingPath {
+                    maps: &reading_maps,
+                    compensated: &compensated,
+                    second: second.as_ref().map(|(s, m)| (s, &m[..])),
+                },
+            };
+            let mut est_notes = Notes::default();
+            let e = estimated_loop::estimator(&loop_cx, sensor, delta, &mut est_notes);
+            errors.append(&mut est_notes.errors);
+            warnings.append(&mut est_notes.warnings);
+            rationale.append(&mut est_notes.rationale);
+            e
+        });
     // The estimates' projection box, where the loop with the filters narrowed it.
     let mut estimator = estimator.map(|(e, narrowed)| {
         for (est, (lo, hi)) in estimates.iter_mut().zip(narrowed.into_iter().flatten()) {
@@ -467,6 +483,29 @@ pub fn design(
             .first()
             .map_or(spec.sample_time.loc, |s| s.body.loc);
         errors.push(err(model, loc, "controller.estimator", e));
+    }
+    if let Some(EstimatorDesign::KFilter(kf)) = &estimator
+        && let (Some(s), Some(h)) = (&kf.second, kf.held.as_ref().and_then(|h| h.second.as_ref()))
+    {
+        let terms: Vec<String> = s
+            .map
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| **m != 0.0)
+            .map(|(i, m)| format!("{} {}", short(*m), nf.states[i]))
+            .collect();
+        let gain: Vec<String> = h.gain.iter().map(|g| short(*g)).collect();
+        rationale.push(Choice::new(
+            "second sensor",
+            format!("`{}` = {}", s.body, terms.join(" + ")),
+            format!(
+                "its angle in the law's state at the nominal parameters (through the train's \
+                 linear part); the held filter is corrected by its innovation with the \
+                 steady-state Kalman gain ({}) of the filter's error against the input torque \
+                 noise and the two encoders' steps^2 / 12 (docs/method.md 3.6)",
+                gain.join(", ")
+            ),
+        ));
     }
     let reference_filter = reference_filter::from_spec(model, spec, n, &mut errors, &mut rationale);
     let zero_filter =

@@ -127,11 +127,18 @@ impl ReferenceController {
         }
     }
 
-    /// One step from the sensor reading `y`: the estimator, then the law at its estimate.
-    fn step_output(&mut self, w: &[f64], y: f64) -> f64 {
+    /// One step from the sensor reading `y` (and the second sensor's `y2`): the estimator,
+    /// then the law at its estimate.
+    fn step_output(&mut self, w: &[f64], y: f64, y2: Option<f64>) -> f64 {
         let n = self.d.order;
         self.faults = 0;
-        if w.len() < n + 1 || w[..=n].iter().chain([&y]).any(|v| !v.is_finite()) {
+        if w.len() < n + 1
+            || w[..=n]
+                .iter()
+                .chain([&y])
+                .chain(&y2)
+                .any(|v| !v.is_finite())
+        {
             self.faults |= FAULT_NONFINITE_INPUT;
             return self.fault_u();
         }
@@ -154,6 +161,9 @@ impl ReferenceController {
         let d_hat = match self.d.estimator.as_ref() {
             Some(EstimatorDesign::KFilter(kf)) => {
                 kf.advance(&mut est.filters, y, dy);
+                if let Some(y2) = y2 {
+                    kf.second_reading(&mut est.filters, y2);
+                }
                 kf.estimate(&mut est.filters, &est.f, g);
                 kf.chain(&mut est.filters, &mut est.x)
             }
@@ -259,13 +269,15 @@ impl Controller for ReferenceController {
         self.est = EstimatorState::new(&self.d);
     }
 
-    /// `x` is the normal-form state, or with an estimator the sensor reading `[y]`.
+    /// `x` is the normal-form state, or with an estimator the sensor readings `[y]` (or
+    /// `[y, y_2]` with a second sensor).
     fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
         let n = self.d.order;
         if self.d.estimator.is_some() {
-            return match x.first() {
-                Some(y) => self.step_output(w, *y),
-                None => {
+            return match x.get(..self.d.inputs()) {
+                Some(&[y]) => self.step_output(w, y, None),
+                Some(&[y, y2]) => self.step_output(w, y, Some(y2)),
+                _ => {
                     self.faults = FAULT_NONFINITE_INPUT;
                     self.fault_u()
                 }

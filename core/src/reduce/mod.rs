@@ -189,7 +189,8 @@ pub fn derive(model: &Model) -> Result<Derivation, ModelErrors> {
         (system.equations_text(), system.matrices())
     });
     let elim = span(Stage::Elimination, || chain::eliminate(model, &system))?;
-    let normal_form = span(Stage::Structure, || structure::build(model, &system, &elim))?;
+    let mut normal_form = span(Stage::Structure, || structure::build(model, &system, &elim))?;
+    normal_form.train.clone_from(&train);
     Ok(Derivation {
         model: model.name.value.clone(),
         source,

@@ -125,6 +125,9 @@ pub struct NormalForm {
     pub zeros: Vec<Zero>,
     /// With the output inside the chain: the zeros of the part beyond it (their polynomial).
     pub internal: Option<InternalZeros>,
+    /// The physical train it was derived from (`train:` models; `None` otherwise): what a
+    /// sensor on another body reads is mapped through it (`control::second_reading`).
+    pub train: Option<super::ReducedTrain>,
 }
 
 /// The value of an atom at the nominal parameters.
@@ -515,6 +518,7 @@ fn finish(
         atoms,
         zeros: Vec::new(),
         internal: None,
+        train: None,
     })
 }
 

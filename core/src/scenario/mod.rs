@@ -256,7 +256,8 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         design.actuator_limit = Some(l.value);
     }
     let truth = Truth::new(model, sc);
-    let recipe = PlantRecipe::new(sc, d).map_err(|(key, e)| err(model, sc, key, e))?;
+    let recipe = PlantRecipe::new(sc, d, model.sensors.get(1).map(|s| s.body.value.as_str()))
+        .map_err(|(key, e)| err(model, sc, key, e))?;
     let plant = recipe
         .build(&truth)
         .map_err(|(key, e)| err(model, sc, key, e))?;
@@ -435,6 +436,12 @@ impl Setup {
                     .as_ref()
                     .map(|e| (e.resolution(), self.sensor_delay)),
             )
+            .second_sensor(match &self.design.estimator {
+                Some(crate::control::EstimatorDesign::KFilter(k)) => {
+                    k.second.as_ref().map(|s| s.resolution)
+                }
+                _ => None,
+            })
             .run(ctrl)
             .map_err(|e| e.to_string())
     }

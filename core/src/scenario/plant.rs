@@ -37,13 +37,30 @@ pub(crate) enum PlantRecipe {
         backlash: Vec<Backlash>,
         /// Coulomb friction per body.
         coulomb: Vec<Coulomb>,
+        /// The body a second sensor reads (`sensors[1]`).
+        second: Option<String>,
     },
 }
 
 impl PlantRecipe {
     /// The recipe of scenario `sc`'s plant.
-    pub(crate) fn new(sc: &Scenario, d: &Derivation) -> Result<PlantRecipe, PlantError> {
+    pub(crate) fn new(
+        sc: &Scenario,
+        d: &Derivation,
+        second: Option<&str>,
+    ) -> Result<PlantRecipe, PlantError> {
         let nf = &d.normal_form;
+        if let Some(body) = second
+            && !(sc.plant == PlantKind::Physical && d.train.is_some())
+        {
+            return Err((
+                "plant",
+                format!(
+                    "the second sensor reads `{body}`, a body of the physical train: simulate it \
+                     with `plant: physical`"
+                ),
+            ));
+        }
         Ok(match sc.plant {
             PlantKind::NormalForm if nf.zero_count() > 0 => {
                 return Err((
@@ -84,6 +101,7 @@ impl PlantRecipe {
                     train: train.clone(),
                     backlash: sc.backlash.clone(),
                     coulomb: sc.coulomb.clone(),
+                    second: second.map(str::to_owned),
                 },
                 None => return Err(("plant", "`plant: physical` needs a train model".into())),
             },
@@ -118,9 +136,22 @@ impl PlantRecipe {
                 train,
                 backlash,
                 coulomb,
+                second,
             } => {
                 constant_truth(truth)?;
-                Ok(Arc::new(physical_train(train, backlash, coulomb, truth)?))
+                let mut p = physical_train(train, backlash, coulomb, truth)?;
+                if let Some(body) = second {
+                    let (_, k, g) = train
+                        .body_map
+                        .iter()
+                        .find(|(b, _, _)| b == body)
+                        .ok_or(("plant", format!("`{body}` is not a body of the train")))?;
+                    let g = g
+                        .eval(&|s| truth.value(s, 0.0))
+                        .map_err(|e| ("truth", format!("the gear ratio of `{body}`: {e}")))?;
+                    p = p.with_second_reading(*k, g);
+                }
+                Ok(Arc::new(p))
             }
         }
     }

@@ -20,6 +20,10 @@ pub trait Plant {
     fn normal_state(&self, t: f64, x: &[f64], out: &mut [f64]);
     /// The order n of the input-output normal form.
     fn order(&self) -> usize;
+    /// What a second sensor reads, the angle of another body (`None` without one).
+    fn second_reading(&self, _x: &[f64]) -> Option<f64> {
+        None
+    }
 }
 
 /// A coefficient of the normal form: a constant or a function of time.
@@ -282,6 +286,8 @@ pub struct PhysicalTrain {
     relative_degree: Option<usize>,
     /// Whether any backlash or Coulomb friction is present.
     nonlinear: bool,
+    /// A second sensor's body: its coordinate and gear ratio (angle = ratio q[coordinate]).
+    second: Option<(usize, f64)>,
 }
 
 /// The rows n_0 h A^k (k < n) of the reduced form's state (see [`PhysicalTrain::new`]), from
@@ -465,6 +471,7 @@ impl PhysicalTrain {
             reduced: false,
             relative_degree,
             nonlinear,
+            second: None,
         };
         if relative_degree.is_some_and(|r| r < n)
             && let Some(rows) = reduced_rows(&a_mat, &train.params, &train.rows)
@@ -531,6 +538,14 @@ impl PhysicalTrain {
             }
             *o = pick(&w);
         }
+    }
+
+    /// With a second sensor on the body whose angle is `ratio` q\[`coordinate`\]
+    /// ([`Plant::second_reading`]; a coordinate out of range reads NaN).
+    #[must_use]
+    pub fn with_second_reading(mut self, coordinate: usize, ratio: f64) -> Self {
+        self.second = Some((coordinate, ratio));
+        self
     }
 
     /// The parameters.
@@ -612,5 +627,15 @@ impl Plant for PhysicalTrain {
 
     fn order(&self) -> usize {
         2 * self.params.inertia.len()
+    }
+
+    fn second_reading(&self, z: &[f64]) -> Option<f64> {
+        self.second.map(|(k, ratio)| {
+            if z.len() == self.dim() && k < self.params.inertia.len() {
+                ratio * z[k]
+            } else {
+                f64::NAN
+            }
+        })
     }
 }

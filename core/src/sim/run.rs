@@ -334,6 +334,7 @@ pub struct Simulation<'a, P: Plant + ?Sized, R: Reference + ?Sized> {
     measurement: Option<&'a mut Noise>,
     jitter: Option<&'a mut Noise>,
     sensor: Option<(f64, u32)>,
+    second_sensor: Option<f64>,
     reference_filter: Option<&'a ReferenceFilterDesign>,
 }
 
@@ -346,6 +347,7 @@ impl<P: Plant + ?Sized, R: Reference + ?Sized> fmt::Debug for Simulation<'_, P, 
             .field("measurement", &self.measurement)
             .field("jitter", &self.jitter)
             .field("sensor", &self.sensor)
+            .field("second_sensor", &self.second_sensor)
             .field("reference_filter", &self.reference_filter)
             .finish_non_exhaustive()
     }
@@ -376,6 +378,7 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             measurement: None,
             jitter: None,
             sensor: None,
+            second_sensor: None,
             reference_filter: None,
         }
     }
@@ -407,6 +410,15 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
     /// measurement `[y_measured]`.
     pub fn sensor(mut self, sensor: Option<(f64, u32)>) -> Self {
         self.sensor = sensor;
+        self
+    }
+
+    /// With [`sensor`](Simulation::sensor), a second one: the plant's
+    /// [`second_reading`](Plant::second_reading) (another body's angle) quantised to
+    /// `resolution` rad (0: ideal), without noise, read as late as the first, as the second
+    /// entry of the measurement `[y_measured, y2_measured]`.
+    pub fn second_sensor(mut self, resolution: Option<f64>) -> Self {
+        self.second_sensor = resolution;
         self
     }
 
@@ -518,6 +530,7 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             mut measurement,
             mut jitter,
             sensor,
+            second_sensor,
             reference_filter,
         } = self;
         let (samples, substeps) = cfg.validate()?;
@@ -585,7 +598,7 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
         // The true state, for the estimator's error (with a sensor).
         let mut truth = vec![0.0; n];
         // The readings not yet delivered (a delayed sensor), oldest first.
-        let mut pending: std::collections::VecDeque<f64> =
+        let mut pending: std::collections::VecDeque<[f64; 2]> =
             std::collections::VecDeque::with_capacity(sensor.map_or(0, |(_, d)| d as usize + 1));
         let mut wbuf = vec![0.0; n + 1];
         let mut rk = Rk4::new(dim);
@@ -625,18 +638,23 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                     // The sensor reads the output's angle y. With a damper's zero the state's
                     // first entry is the reduced output y / q(s), which no sensor reads.
                     let angle = y + noise_0;
-                    let reading = if q > 0.0 {
-                        (angle / q).round() * q
-                    } else {
-                        angle
+                    let quantised = |angle: f64, q: f64| {
+                        if q > 0.0 {
+                            (angle / q).round() * q
+                        } else {
+                            angle
+                        }
                     };
+                    let second = second_sensor
+                        .map(|q2| quantised(plant.second_reading(&x).unwrap_or(f64::NAN), q2));
+                    let reading = [quantised(angle, q), second.unwrap_or(0.0)];
                     pending.push_back(reading);
                     let seen = if pending.len() > delay as usize {
                         pending.pop_front().unwrap_or(reading)
                     } else {
                         pending.front().copied().unwrap_or(reading)
                     };
-                    ctrl.step(&wbuf, &[seen])
+                    ctrl.step(&wbuf, &seen[..1 + usize::from(second.is_some())])
                 }
                 None => ctrl.step(&wbuf, &meas),
             };

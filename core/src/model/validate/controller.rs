@@ -651,20 +651,21 @@ impl Ctx<'_> {
 }
 
 impl Ctx<'_> {
-    /// `sensors:`: one angle sensor (an encoder, or an ideal angle) on the output.
+    /// `sensors:`: an angle sensor (an encoder, or an ideal angle) on the output, and
+    /// optionally a second one on another body of a train.
     pub(super) fn sensors(
         &mut self,
         raw: &S<Vec<S<RawSensor>>>,
         plant: Option<&Plant>,
     ) -> Option<Vec<Sensor>> {
         let mut out = Some(Vec::new());
-        if raw.value.len() != 1 {
+        if raw.value.is_empty() || raw.value.len() > 2 {
             self.err(
                 loc_of(raw),
                 "sensors",
                 format!(
-                    "give one sensor, an angle sensor on the output (found {}); estimation from \
-                     several sensors is not supported yet",
+                    "give one or two sensors: an angle sensor on the output, and optionally a \
+                     second on another body of the train (found {})",
                     raw.value.len()
                 ),
             );
@@ -682,18 +683,55 @@ impl Ctx<'_> {
                 &format!("{key}.kind"),
                 SensorKind::Encoder,
             );
-            if let Some(o) = &output
-                && r.value.body.value != *o
-            {
-                self.err(
-                    loc_of(&r.value.body),
-                    format!("{key}.body"),
-                    format!(
-                        "the sensor must measure the output `{o}`; sensors on other bodies are not \
-                         supported yet"
-                    ),
-                );
-                out = None;
+            let body = &r.value.body.value;
+            match (&output, i) {
+                (Some(o), 0) if body != o => {
+                    self.err(
+                        loc_of(&r.value.body),
+                        format!("{key}.body"),
+                        format!(
+                            "the first sensor must measure the output `{o}`, which the law \
+                             tracks; list a sensor on another body second"
+                        ),
+                    );
+                    out = None;
+                }
+                (Some(o), 1) if body == o => {
+                    self.err(
+                        loc_of(&r.value.body),
+                        format!("{key}.body"),
+                        format!(
+                            "the first sensor already measures the output `{o}`; a second sensor \
+                             measures another body of the train (e.g. the motor)"
+                        ),
+                    );
+                    out = None;
+                }
+                (_, 1) if !matches!(plant, Some(Plant::Train(_))) => {
+                    self.err(
+                        loc_of(&r.value.body),
+                        format!("{key}.body"),
+                        "a second sensor reads a body of a `train:`; with equations or a normal \
+                         form the other bodies' angles are not known to the tool",
+                    );
+                    out = None;
+                }
+                (_, 1) => {
+                    if let Some(Plant::Train(t)) = plant
+                        && !t.bodies.iter().any(|b| b.name.value == *body)
+                    {
+                        self.err(
+                            loc_of(&r.value.body),
+                            format!("{key}.body"),
+                            format!(
+                                "`{body}` is not a body of the train; the bodies are: {}",
+                                super::list(t.bodies.iter().map(|b| &b.name.value))
+                            ),
+                        );
+                        out = None;
+                    }
+                }
+                _ => {}
             }
             let counts = match (&r.value.counts_per_rev, kind) {
                 (Some(c), Some(SensorKind::Encoder)) => {

@@ -1,0 +1,378 @@
+//! A second encoder on another body of the train (docs/method.md, section 3.6): a motor
+//! encoder beside the load encoder the law tracks.
+//!
+//! With the estimates held, the K-filters are one linear filter whose state r is the estimate
+//! itself ([`super::kfilter::Held`]), and its error at the held coefficients obeys
+//! e_(k+1) = (I + phi) e_k + (what the plant's input noise adds). The second body's angle is a
+//! linear map of the law's state, y_2 = m . (y, y', .., y^(n-1)) (through the train's linear
+//! part: y_2 = m(s) y with m(s) the second body's transfer function over the output's), so
+//! its innovation
+//!
+//! ```text
+//! e_2 = y_2 - (h_0 y + sum_i h_i r_i),   h_0 = m_0, h_i = m_i omega^i (r_i = y^(i) / omega^i)
+//! ```
+//!
+//! is a measurement of that error, and the filter is corrected by it after its update with
+//! the first reading: r += L_2 e_2. L_2 is the measurement-update gain of the steady-state
+//! Kalman filter of that error equation: process noise the filters' own (a white input torque
+//! of standard deviation delta_d / theta_g per sample), measurement noise the second sensor's
+//! step^2 / 12 plus h_0^2 times the first's (y's rounding enters e_2 through h_0 y), times the
+//! filters' noise factor. The map m is the nominal train's; over the box the loop check forms
+//! the loop with the true map at every point.
+
+use super::kfilter::{self, FilterState, chain_sum};
+use crate::model::Model;
+use crate::reduce::NormalForm;
+use nalgebra::DMatrix;
+use std::collections::BTreeMap;
+
+/// A second sensor of a K-filter design: what the filter needs to correct its estimate by it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SecondReading {
+    /// The body it reads.
+    pub body: String,
+    /// Its angle in the law's state at the nominal parameters: y_2 = sum_i map[i] y^(i).
+    pub map: Vec<f64>,
+    /// Its quantisation step (rad), 0 for an ideal angle sensor.
+    pub resolution: f64,
+    /// The first sensor's step (rad): its rounding enters the innovation through map[0] y.
+    pub first_resolution: f64,
+    /// The variance per sample of the input torque noise the filters are designed for,
+    /// (delta_d / theta_g)^2.
+    pub process: f64,
+    /// How far the map is off over the box (rad): the largest amplitude of (m(p) - m) . x at
+    /// the box's points p while the nominal train follows a sine at the bandwidth
+    /// ([`mismatch`]). The innovation is weighed as noise of this size besides the steps.
+    pub mismatch: f64,
+    /// The sample time (s).
+    pub sample_time: f64,
+}
+
+/// The second reading's correction of the held filter ([`super::kfilter::Held`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeldSecond {
+    /// h_0 .. h_(n-1): the predicted reading is h_0 y + sum_i h_i r_i (r_n, the disturbance
+    /// part, does not enter).
+    pub read: Vec<f64>,
+    /// L_2 (n + 1): the correction r += L_2 e_2.
+    pub gain: Vec<f64>,
+}
+
+/// The angle of `body` as a map of the law's state at a parameter point: y_2 = sum_i m_i y^(i)
+/// through the linear part of the train (no backlash or Coulomb friction). `Err` with the
+/// reason where it does not exist: not a train, the body not in it, y / u with zeros (the
+/// state then is not the train's), or the numbers singular.
+pub fn map_at(
+    model: &Model,
+    nf: &NormalForm,
+    body: &str,
+    point: &BTreeMap<String, f64>,
+) -> Result<Vec<f64>, String> {
+    let train = nf
+        .train
+        .as_ref()
+        .ok_or("a second sensor reads a body of a `train:`; this model gives its equations")?;
+    let (_, coordinate, gain) = train
+        .body_map
+        .iter()
+        .find(|(b, _, _)| b == body)
+        .ok_or_else(|| format!("`{body}` is not a body of the train"))?;
+    let value = |s: &str| {
+        point
+            .get(s)
+            .copied()
+            .or_else(|| model.parameters.get(s).map(|p| p.nominal()))
+    };
+    let gain = gain
+        .eval(&value)
+        .map_err(|e| format!("cannot evaluate the gear ratio of `{body}`: {e}"))?;
+    let params = crate::scenario::train_params(train, &value)?;
+    let plant = crate::sim::PhysicalTrain::new(params).map_err(|e| e.to_string())?;
+    let n = nf.order;
+    let dim = 2 * train.coordinates.len();
+    if dim != n || plant.relative_degree() != Some(n) {
+        return Err(
+            "y / u has zeros (or the train's order is not the normal form's): the law's state \
+             is not the train's, and another body's angle is not a map of it"
+                .to_owned(),
+        );
+    }
+    // T x-rows C A^k (k < n) in the scaled state xs_k = y^(k) / omega^k and z = (q, q' / omega):
+    // the angle is gain q[coordinate] = m . x with m = T^-T (gain e_coordinate), computed as
+    // D_x^-1 Ts^-T c (the q part is unscaled).
+    let (f, _) = super::physical::coefficients_at(nf, point)
+        .ok_or("the normal form's coefficients do not evaluate there")?;
+    let omega = kfilter::mode_scale(&f).max(f64::MIN_POSITIVE);
+    let m = dim / 2;
+    let mut t = DMatrix::<f64>::zeros(n, n);
+    for k in 0..n {
+        let row = plant.normal_row(k).ok_or("the train's rows are missing")?;
+        for j in 0..n {
+            let col_scale = if j < m { 1.0 } else { omega };
+            t[(k, j)] = row[j] * col_scale / omega.powi(k as i32);
+        }
+    }
+    let mut c = nalgebra::DVector::<f64>::zeros(n);
+    c[*coordinate] = gain;
+    let ms = t
+        .transpose()
+        .lu()
+        .solve(&c)
+        .ok_or("the train's state is not a map of y .. y^(n-1) (singular)")?;
+    let map: Vec<f64> = (0..n).map(|i| ms[i] / omega.powi(i as i32)).collect();
+    if map.iter().all(|v| v.is_finite()) {
+        Ok(map)
+    } else {
+        Err("the map of the second body's angle overflows f64".to_owned())
+    }
+}
+
+/// [`map_at`] at each of `points`, in order.
+pub fn maps_over(
+    model: &Model,
+    nf: &NormalForm,
+    body: &str,
+    points: &[BTreeMap<String, f64>],
+) -> Result<Vec<Vec<f64>>, String> {
+    points.iter().map(|p| map_at(model, nf, body, p)).collect()
+}
+
+impl SecondReading {
+    /// The correction of the held filter of transition I + `phi` and reading weight `g_dy`
+    /// (n + 1 square and n + 1, in r = (xs, zs_n) of time scale `omega`) at the held
+    /// coefficients `f`, `g`: `Err` when the Riccati equation does not converge.
+    ///
+    /// The estimate's error e = x-hat - x (scaled, e_0 = r_0 + v_k with v the first reading's
+    /// rounding, since y-hat = y_measured + r_0) obeys
+    /// e_(k+1) = A e_k + (g_dy + e_0) v_(k+1) - (A e_0 + g_dy) v_k + b w_k with A = I + phi,
+    /// w the input torque noise entering as u does (column b). The gain is the
+    /// measurement-update gain of the steady-state Kalman filter of (e, v) with the second
+    /// reading's innovation e_2 = -h . e + v_2 (its step^2 / 12 and the map's mismatch^2),
+    /// the first reading's rounding a white v of step^2 / 12; its e part corrects r.
+    pub(super) fn held(
+        &self,
+        (phi, g_dy): (&[Vec<f64>], &[f64]),
+        omega: f64,
+        (f, g): (&[f64], f64),
+        noise_scale: f64,
+    ) -> Result<HeldSecond, String> {
+        let na = phi.len();
+        let n = na - 1;
+        let read: Vec<f64> = (0..n).map(|i| self.map[i] * omega.powi(i as i32)).collect();
+        let a = DMatrix::from_fn(na, na, |i, j| phi[i][j] + f64::from(u8::from(i == j)));
+        let e = (super::physical::scaled_companion(f, g, omega) * self.sample_time).exp();
+        let dim = na + 1;
+        // (e, v_k): e_(k+1) = A e_k - b0 v_k + b1 v_(k+1) + b w_k, v_(k+1) white.
+        let mut a_aug = DMatrix::<f64>::zeros(dim, dim);
+        a_aug.view_mut((0, 0), (na, na)).copy_from(&a);
+        let mut b1 = DMatrix::<f64>::zeros(dim, 1);
+        for i in 0..na {
+            a_aug[(i, na)] = -(a[(i, 0)] + g_dy[i]);
+            b1[(i, 0)] = g_dy[i] + f64::from(u8::from(i == 0));
+        }
+        b1[(na, 0)] = 1.0;
+        let mut bw = DMatrix::<f64>::zeros(dim, 1);
+        for i in 0..n {
+            bw[(i, 0)] = e[(i, n)];
+        }
+        let floor = 1e-24;
+        let v1 = (self.first_resolution.powi(2) / 12.0).max(floor) * noise_scale;
+        let q =
+            &b1 * b1.transpose() * v1 + &bw * bw.transpose() * self.process.max(f64::MIN_POSITIVE);
+        let h = DMatrix::from_fn(1, dim, |_, j| read.get(j).copied().unwrap_or(0.0));
+        let r = (self.resolution.powi(2) / 12.0).max(floor) * noise_scale + self.mismatch.powi(2);
+        let p = kfilter::dare(&a_aug, &h, &q, r).ok_or_else(|| {
+            format!(
+                "the second sensor's Riccati equation did not converge (is the estimate \
+                 observable from `{}`?)",
+                self.body
+            )
+        })?;
+        let s = (&h * &p * h.transpose())[(0, 0)] + r;
+        let gain: Vec<f64> = (&p * h.transpose() / s).iter().take(na).copied().collect();
+        if gain.iter().chain(&read).all(|v| v.is_finite()) {
+            Ok(HeldSecond { read, gain })
+        } else {
+            Err("the second sensor's gain overflows f64".to_owned())
+        }
+    }
+}
+
+impl HeldSecond {
+    /// The innovation e_2 = (y_2 - offset) - (h_0 y + sum_i h_i r_i) of the second reading
+    /// `y2`, with `y` this sample's first reading and `r` the filter's state after its update:
+    /// the generated code's order of evaluation.
+    pub fn innovation(&self, y2: f64, offset: f64, y: f64, r: &[f64]) -> f64 {
+        let terms = std::iter::once((self.read[0], y))
+            .chain(self.read.iter().copied().zip(r.iter().copied()));
+        y2 - offset - chain_sum(terms)
+    }
+
+    /// Corrects the filter's state by the second reading (r += L_2 e_2, a zero gain skipped).
+    pub fn correct(&self, st: &mut FilterState, y2: f64) {
+        let e = self.innovation(y2, st.y2_offset, st.y_prev, &st.r);
+        for (r, l) in st.r.iter_mut().zip(&self.gain) {
+            if *l != 0.0 {
+                *r += l * e;
+            }
+        }
+    }
+}
+
+/// Why the design cannot use a second sensor: the key to blame and the message.
+pub(super) type Refusal = (&'static str, String);
+
+/// A second sensor and its true map at each of the design's points.
+pub(super) type WithMaps = (SecondReading, Vec<Vec<f64>>);
+
+/// The model's second sensor for the design (`sensors[1]`), with its true map at each of
+/// `points`: `Ok(None)` without one, `Err((key, message))` where the design cannot use it.
+/// `delta` is the disturbance bound (normal-form units) the filters are designed for.
+/// The largest amplitude of (m(p) - `nominal`) . x over the `maps` m(p) when y follows
+/// A sin(`omega` t) on the nominal train (x_i = y^(i), so the amplitude is
+/// A |sum_i (m_i(p) - nominal_i) (j omega)^i|): A is 1 rad, or less where following it would
+/// take more than `limit` of u (the nominal u per rad is |(j omega)^n - sum_i f_i (j omega)^i|
+/// / |theta_g|). What the second reading's map leaves unknown, in the reading's own units.
+pub fn mismatch(
+    nf: &NormalForm,
+    nominal: &[f64],
+    maps: &[Vec<f64>],
+    omega: f64,
+    limit: Option<f64>,
+) -> f64 {
+    use nalgebra::Complex;
+    let jw = Complex::new(0.0, omega);
+    let n = nf.order;
+    let drift: Complex<f64> = nf
+        .theta_f
+        .iter()
+        .enumerate()
+        .map(|(i, c)| jw.powu(i as u32) * c.nominal)
+        .sum();
+    let per_rad = ((jw.powu(n as u32) - drift) / nf.theta_g.nominal).norm();
+    let amplitude = limit.map_or(1.0, |l| (l / per_rad).min(1.0));
+    maps.iter()
+        .map(|m| {
+            let off: Complex<f64> = m
+                .iter()
+                .zip(nominal)
+                .enumerate()
+                .map(|(i, (a, b))| jw.powu(i as u32) * (a - b))
+                .sum();
+            off.norm() * amplitude
+        })
+        .fold(0.0, f64::max)
+}
+
+/// What the declared disturbance torques away from the input make the second reading differ
+/// from its map at standstill (rad): the map holds for torques at the input (the filters'
+/// disturbance enters as u does), and a torque tau on another body twists the couplings
+/// between it and the input. With the input held, K_rr q_r = tau (the other coordinates, K
+/// the couplings' stiffness) gives the twist ratio_2 q_2 - m_0 q_out, summed in magnitude over
+/// the torques at the nominal parameters. 0 for a `bound:` disturbance (no body is known).
+pub fn disturbance_twist(model: &Model, nf: &NormalForm, body: &str, map0: f64) -> f64 {
+    let (Some(train), Some(crate::model::Disturbance::Torques(torques))) =
+        (nf.train.as_ref(), model.disturbance.as_ref())
+    else {
+        return 0.0;
+    };
+    let value = |s: &str| model.parameters.get(s).map(|p| p.nominal());
+    let Ok(params) = crate::scenario::train_params(train, &value) else {
+        return 0.0;
+    };
+    let find = |b: &str| {
+        train
+            .body_map
+            .iter()
+            .find(|(name, _, _)| name == b)
+            .and_then(|(_, k, g)| g.eval(&value).ok().map(|g| (*k, g)))
+    };
+    let Some((c2, ratio2)) = find(body) else {
+        return 0.0;
+    };
+    let m = params.inertia.len();
+    let free: Vec<usize> = (0..m).filter(|k| *k != params.input).collect();
+    let mut k = DMatrix::<f64>::zeros(m, m);
+    for l in &params.links {
+        k[(l.a, l.a)] += l.stiffness * l.ga * l.ga;
+        k[(l.b, l.b)] += l.stiffness * l.gb * l.gb;
+        k[(l.a, l.b)] -= l.stiffness * l.ga * l.gb;
+        k[(l.b, l.a)] -= l.stiffness * l.ga * l.gb;
+    }
+    let krr = DMatrix::from_fn(free.len(), free.len(), |i, j| k[(free[i], free[j])]);
+    let Some(lu) = Some(krr.lu()).filter(|lu| lu.is_invertible()) else {
+        return 0.0;
+    };
+    let mut twist = 0.0;
+    for t in torques {
+        let Some((cj, gj)) = t.at.as_ref().and_then(|a| find(&a.value)) else {
+            continue;
+        };
+        let Some(row) = free.iter().position(|c| *c == cj) else {
+            continue;
+        };
+        let mut rhs = nalgebra::DVector::<f64>::zeros(free.len());
+        rhs[row] = gj * t.torque.value;
+        let Some(q) = lu.solve(&rhs) else {
+            continue;
+        };
+        let at = |c: usize| free.iter().position(|f| *f == c).map_or(0.0, |i| q[i]);
+        twist += (ratio2 * at(c2) - map0 * at(params.output)).abs();
+    }
+    if twist.is_finite() { twist } else { 0.0 }
+}
+
+pub(super) fn from_model(
+    model: &Model,
+    nf: &NormalForm,
+    points: &[BTreeMap<String, f64>],
+    (delta, bandwidth): (f64, f64),
+) -> Result<Option<WithMaps>, Refusal> {
+    let (Some(first), Some(second), Some(spec)) = (
+        model.sensors.first(),
+        model.sensors.get(1),
+        model.controller.as_ref(),
+    ) else {
+        return Ok(None);
+    };
+    let body = &second.body.value;
+    if spec.estimator.kind != crate::model::EstimatorKind::KFilter {
+        return Err((
+            "controller.estimator.kind",
+            format!(
+                "the second sensor (`{body}`) corrects the K-filters' estimate; the nominal \
+                 observer reads one sensor: use `kind: kfilter` or list one sensor"
+            ),
+        ));
+    }
+    if !spec.adaptation.hold.as_ref().is_some_and(|h| h.value) {
+        return Err((
+            "controller.adaptation.hold",
+            format!(
+                "the second sensor (`{body}`) corrects the K-filters where they are one filter of \
+                 the estimate, with the estimates held: set `controller.adaptation.hold: true` \
+                 (from encoders the estimates do not identify the train; the loop is checked \
+                 over the box at the held values)"
+            ),
+        ));
+    }
+    let maps = maps_over(model, nf, body, points).map_err(|e| ("sensors", e))?;
+    let map =
+        map_at(model, nf, body, &super::parameter_points(model)[0]).map_err(|e| ("sensors", e))?;
+    let g = nf.theta_g.nominal;
+    let limit = spec.actuator_limit.as_ref().map(|l| l.value);
+    let mismatch =
+        mismatch(nf, &map, &maps, bandwidth, limit) + disturbance_twist(model, nf, body, map[0]);
+    Ok(Some((
+        SecondReading {
+            body: body.clone(),
+            mismatch,
+            map,
+            resolution: second.resolution(),
+            first_resolution: first.resolution(),
+            process: (delta / g).powi(2),
+            sample_time: spec.sample_time.value,
+        },
+        maps,
+    )))
+}
