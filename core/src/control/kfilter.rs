@@ -483,7 +483,7 @@ fn kalman_poles(
     let q = &b * b.transpose() * sigma2;
     let mut c = DMatrix::<f64>::zeros(1, n);
     c[(0, 0)] = 1.0;
-    let p = dare(&phi, &c, &q, r).ok_or_else(|| {
+    let p = dare(&phi, &c, &q, &[r]).ok_or_else(|| {
         "the estimator's Riccati equation did not converge (is the train observable from \
          its output?)"
             .to_owned()
@@ -517,18 +517,29 @@ pub(super) fn mode_scale(f: &[f64]) -> f64 {
 }
 
 /// The stabilising solution P of the filter Riccati equation
-/// P = Phi P Phi^T + Q - Phi P C^T (C P C^T + r)^-1 C P Phi^T, by the structured doubling
+/// P = Phi P Phi^T + Q - Phi P C^T (C P C^T + R)^-1 C P Phi^T for a measurement noise
+/// covariance R (p x p, positive definite: `r` its diagonal), by the structured doubling
 /// algorithm (quadratic convergence); `None` if it does not converge in 100 doublings.
 pub(super) fn dare(
     phi: &DMatrix<f64>,
     c: &DMatrix<f64>,
     q: &DMatrix<f64>,
-    r: f64,
+    r: &[f64],
 ) -> Option<DMatrix<f64>> {
     let n = phi.nrows();
     let eye = DMatrix::<f64>::identity(n, n);
     let mut ak = phi.transpose();
-    let mut gk = c.transpose() * c / r;
+    // (one measurement: C^T C / r, as the K-filters' design has always computed it)
+    let mut gk = match r {
+        [r] => c.transpose() * c / *r,
+        _ => {
+            let r_inv = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+                r.len(),
+                r.iter().map(|v| 1.0 / v),
+            ));
+            c.transpose() * r_inv * c
+        }
+    };
     let mut hk = q.clone();
     for _ in 0..100 {
         let w = (&eye + &gk * &hk).try_inverse()?;
@@ -739,6 +750,11 @@ impl KFilter {
     /// realised as one filter whose state is the estimate ([`Held`]). `Err` when that
     /// realisation is singular (it is not for distinct filter poles).
     pub fn hold(&mut self, f: &[f64], g: f64) -> Result<(), String> {
+        // With a second sensor the held filter is the Kalman filter of both readings.
+        if let Some(s) = &self.second {
+            self.held = Some(Box::new(s.joint(self, (f, g))?));
+            return Ok(());
+        }
         let na = self.order();
         let n = na - 1;
         let fs: Vec<f64> = f.iter().zip(&self.f_scale).map(|(v, c)| v * c).collect();
@@ -773,17 +789,12 @@ impl KFilter {
         let phi: Matrix = (0..na)
             .map(|i| (0..na).map(|j| f_m1[(i, j)]).collect())
             .collect();
-        let g_dy: Vec<f64> = g_dy.iter().copied().collect();
-        let second = match &self.second {
-            Some(s) => Some(s.held((&phi, &g_dy), self.scale, (f, g), self.noise_scale)?),
-            None => None,
-        };
         let held = Held {
             phi,
-            g_dy,
+            g_dy: g_dy.iter().copied().collect(),
             g_du: g_du.iter().copied().collect(),
             at: (f.to_vec(), g),
-            second,
+            second: None,
         };
         if held
             .phi

@@ -500,9 +500,11 @@ pub fn design(
             format!("`{}` = {}", s.body, terms.join(" + ")),
             format!(
                 "its angle in the law's state at the nominal parameters (through the train's \
-                 linear part); the held filter is corrected by its innovation with the \
-                 steady-state Kalman gain ({}) of the filter's error against the input torque \
-                 noise and the two encoders' steps^2 / 12 (docs/method.md 3.6)",
+                 linear part), off by up to {} rad over the box, the declared torques' twist and \
+                 `backlash`; the estimator is the steady-state Kalman filter of both readings \
+                 (each encoder's step^2 / 12 and that mismatch^2), the second's gain ({}) \
+                 (docs/method.md 3.6)",
+                short(s.mismatch),
                 gain.join(", ")
             ),
         ));

@@ -26,6 +26,14 @@ use crate::reduce::NormalForm;
 use nalgebra::DMatrix;
 use std::collections::BTreeMap;
 
+/// How far the disturbance the estimator with both readings models drifts: by this share of
+/// its bound delta_d over the disturbance pole's time constant 1 / p_d (a random walk). With
+/// the whole bound the filter's other poles speed up to follow it, and on three_body read at
+/// load and motor (its shaft's stiffness unknown, so that the motor reading barely counts) the
+/// sine tracked 28 x worse than from the load alone (8.1e-4 rad against 2.9e-5); at a tenth,
+/// 3.4e-5.
+pub const DRIFT_SHARE: f64 = 0.1;
+
 /// A second sensor of a K-filter design: what the filter needs to correct its estimate by it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SecondReading {
@@ -138,62 +146,109 @@ pub fn maps_over(
 }
 
 impl SecondReading {
-    /// The correction of the held filter of transition I + `phi` and reading weight `g_dy`
-    /// (n + 1 square and n + 1, in r = (xs, zs_n) of time scale `omega`) at the held
-    /// coefficients `f`, `g`: `Err` when the Riccati equation does not converge.
+    /// The held filter with both readings ([`super::kfilter::Held`]): the steady-state Kalman
+    /// filter of the nominal train at the held coefficients `f`, `g` with both readings,
+    /// realised in the held filter's coordinates (`kf` gives the time scale omega, the noise
+    /// factor and the disturbance pole). `Err` when its Riccati equation does not converge.
     ///
-    /// The estimate's error e = x-hat - x (scaled, e_0 = r_0 + v_k with v the first reading's
-    /// rounding, since y-hat = y_measured + r_0) obeys
-    /// e_(k+1) = A e_k + (g_dy + e_0) v_(k+1) - (A e_0 + g_dy) v_k + b w_k with A = I + phi,
-    /// w the input torque noise entering as u does (column b). The gain is the
-    /// measurement-update gain of the steady-state Kalman filter of (e, v) with the second
-    /// reading's innovation e_2 = -h . e + v_2 (its step^2 / 12 and the map's mismatch^2),
-    /// the first reading's rounding a white v of step^2 / 12; its e part corrects r.
-    pub(super) fn held(
+    /// The model is the normal form in zeta = (xs_0 .. xs_(n-1), delta), xs_i = y^(i) / omega^i
+    /// and d = omega^n delta an input disturbance, u held over the sample (exact
+    /// discretisation Phi, Gamma); process noise a white input torque of variance
+    /// (delta_d / theta_g)^2 per sample (as the K-filters') and a random walk of d that moves it
+    /// by delta_d in 1 / p_d (p_d the disturbance pole); measurement noise each encoder's
+    /// step^2 / 12 times the noise factor, and the second's map mismatch^2 besides. With the
+    /// joint filter's gain applied as two sequential updates (K_a for y, then K_b for y_2), and
+    /// r = zeta - a y - b u_prev (a = e_0 - fs_0 e_n and b = -gs e_n, the rest states of a unit
+    /// reading and a unit u), the filter is exactly the held form: phi = (I - K_a e_0^T) Phi - I,
+    /// g_dy = K_a - a, g_du = b, and the second update r += K_b (y_2 - h_0 y - h . r) with
+    /// h = (m_i omega^i).
+    pub(super) fn joint(
         &self,
-        (phi, g_dy): (&[Vec<f64>], &[f64]),
-        omega: f64,
+        kf: &kfilter::KFilter,
         (f, g): (&[f64], f64),
-        noise_scale: f64,
-    ) -> Result<HeldSecond, String> {
-        let na = phi.len();
-        let n = na - 1;
-        let read: Vec<f64> = (0..n).map(|i| self.map[i] * omega.powi(i as i32)).collect();
-        let a = DMatrix::from_fn(na, na, |i, j| phi[i][j] + f64::from(u8::from(i == j)));
-        let e = (super::physical::scaled_companion(f, g, omega) * self.sample_time).exp();
-        let dim = na + 1;
-        // (e, v_k): e_(k+1) = A e_k - b0 v_k + b1 v_(k+1) + b w_k, v_(k+1) white.
-        let mut a_aug = DMatrix::<f64>::zeros(dim, dim);
-        a_aug.view_mut((0, 0), (na, na)).copy_from(&a);
-        let mut b1 = DMatrix::<f64>::zeros(dim, 1);
-        for i in 0..na {
-            a_aug[(i, na)] = -(a[(i, 0)] + g_dy[i]);
-            b1[(i, 0)] = g_dy[i] + f64::from(u8::from(i == 0));
+    ) -> Result<kfilter::Held, String> {
+        let n = f.len();
+        let na = n + 1;
+        let omega = kf.scale;
+        let sc = |i: usize| omega.powi(i as i32);
+        // The extended model, continuous, [A Gamma; 0 0] in (zeta, u).
+        let mut m = DMatrix::<f64>::zeros(na + 1, na + 1);
+        for i in 0..n - 1 {
+            m[(i, i + 1)] = omega;
         }
-        b1[(na, 0)] = 1.0;
-        let mut bw = DMatrix::<f64>::zeros(dim, 1);
-        for i in 0..n {
-            bw[(i, 0)] = e[(i, n)];
+        for (j, fj) in f.iter().enumerate() {
+            m[(n - 1, j)] = fj * sc(j) / sc(n - 1);
+        }
+        m[(n - 1, n)] = omega;
+        m[(n - 1, na)] = g / sc(n - 1);
+        let e = (m * self.sample_time).exp();
+        let phi = e.view((0, 0), (na, na)).into_owned();
+        let gamma = e.view((0, na), (na, 1)).into_owned();
+        let delta = g.abs() * self.process.sqrt();
+        let drift =
+            (DRIFT_SHARE * delta).powi(2) * kf.disturbance_pole * self.sample_time / sc(n).powi(2);
+        let mut q = &gamma * gamma.transpose() * self.process.max(f64::MIN_POSITIVE);
+        q[(n, n)] += drift.max(f64::MIN_POSITIVE);
+        let read: Vec<f64> = (0..n).map(|i| self.map[i] * sc(i)).collect();
+        let mut c = DMatrix::<f64>::zeros(2, na);
+        c[(0, 0)] = 1.0;
+        for (j, h) in read.iter().enumerate() {
+            c[(1, j)] = *h;
         }
         let floor = 1e-24;
-        let v1 = (self.first_resolution.powi(2) / 12.0).max(floor) * noise_scale;
-        let q =
-            &b1 * b1.transpose() * v1 + &bw * bw.transpose() * self.process.max(f64::MIN_POSITIVE);
-        let h = DMatrix::from_fn(1, dim, |_, j| read.get(j).copied().unwrap_or(0.0));
-        let r = (self.resolution.powi(2) / 12.0).max(floor) * noise_scale + self.mismatch.powi(2);
-        let p = kfilter::dare(&a_aug, &h, &q, r).ok_or_else(|| {
+        let r1 = (self.first_resolution.powi(2) / 12.0).max(floor) * kf.noise_scale;
+        let r2 =
+            (self.resolution.powi(2) / 12.0).max(floor) * kf.noise_scale + self.mismatch.powi(2);
+        let p = kfilter::dare(&phi, &c, &q, &[r1, r2]).ok_or_else(|| {
             format!(
-                "the second sensor's Riccati equation did not converge (is the estimate \
-                 observable from `{}`?)",
+                "the Riccati equation of the estimator with both readings did not converge (is \
+                 the train observable from `{}` and the output?)",
                 self.body
             )
         })?;
-        let s = (&h * &p * h.transpose())[(0, 0)] + r;
-        let gain: Vec<f64> = (&p * h.transpose() / s).iter().take(na).copied().collect();
-        if gain.iter().chain(&read).all(|v| v.is_finite()) {
-            Ok(HeldSecond { read, gain })
+        // Sequential updates: y first (K_a), then y_2 (K_b) with the covariance after the first.
+        let c1 = c.row(0).into_owned();
+        let c2 = c.row(1).into_owned();
+        let k_a = &p * c1.transpose() / ((&c1 * &p * c1.transpose())[(0, 0)] + r1);
+        let eye = DMatrix::<f64>::identity(na, na);
+        let p1 = (&eye - &k_a * &c1) * &p;
+        let k_b = &p1 * c2.transpose() / ((&c2 * &p1 * c2.transpose())[(0, 0)] + r2);
+        let fs0 = f[0] * kf.f_scale[0];
+        let gs = g * kf.g_scale;
+        let mut a = DMatrix::<f64>::zeros(na, 1);
+        a[(0, 0)] = 1.0;
+        a[(n, 0)] = -fs0;
+        let phi_m1 = (&eye - &k_a * &c1) * &phi - &eye;
+        let g_dy = &k_a - &a;
+        let mut g_du = vec![0.0; na];
+        g_du[n] = -gs;
+        let held = kfilter::Held {
+            phi: (0..na)
+                .map(|i| (0..na).map(|j| phi_m1[(i, j)]).collect())
+                .collect(),
+            g_dy: g_dy.iter().copied().collect(),
+            g_du,
+            at: (f.to_vec(), g),
+            second: Some(HeldSecond {
+                read,
+                gain: k_b.iter().copied().collect(),
+            }),
+        };
+        let finite = held
+            .phi
+            .iter()
+            .flatten()
+            .chain(&held.g_dy)
+            .chain(
+                held.second
+                    .iter()
+                    .flat_map(|s| s.read.iter().chain(&s.gain)),
+            )
+            .all(|v| v.is_finite());
+        if finite {
+            Ok(held)
         } else {
-            Err("the second sensor's gain overflows f64".to_owned())
+            Err("the estimator with both readings overflows f64".to_owned())
         }
     }
 }
@@ -361,8 +416,14 @@ pub(super) fn from_model(
         map_at(model, nf, body, &super::parameter_points(model)[0]).map_err(|e| ("sensors", e))?;
     let g = nf.theta_g.nominal;
     let limit = spec.actuator_limit.as_ref().map(|l| l.value);
-    let mismatch =
-        mismatch(nf, &map, &maps, bandwidth, limit) + disturbance_twist(model, nf, body, map[0]);
+    // The lost motion between the sensor and the output, as the sensor reads it.
+    let play = second
+        .backlash
+        .as_ref()
+        .map_or(0.0, |b| (b.value * map[0]).abs());
+    let mismatch = mismatch(nf, &map, &maps, bandwidth, limit)
+        + disturbance_twist(model, nf, body, map[0])
+        + play;
     Ok(Some((
         SecondReading {
             body: body.clone(),

@@ -104,9 +104,14 @@ pub fn to_yaml(model: &Model) -> String {
                 .as_ref()
                 .map(|c| format!(", counts_per_rev: {}", f(c.value)))
                 .unwrap_or_default();
+            let backlash = s
+                .backlash
+                .as_ref()
+                .map(|b| format!(", backlash: {}", f(b.value)))
+                .unwrap_or_default();
             let _ = writeln!(
                 w,
-                "  - {{ body: {}, kind: {}{counts} }}",
+                "  - {{ body: {}, kind: {}{counts}{backlash} }}",
                 q(&s.body.value),
                 s.kind.keyword()
             );

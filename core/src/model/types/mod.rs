@@ -392,6 +392,10 @@ pub struct Sensor {
     pub kind: SensorKind,
     /// Counts per revolution of an encoder (a positive whole number).
     pub counts_per_rev: Option<Located<f64>>,
+    /// A second sensor: the lost motion between its body and the output (rad at the output,
+    /// a gearbox's backlash as its data sheet gives it); the estimator then trusts its reading
+    /// no closer than that.
+    pub backlash: Option<Located<f64>>,
 }
 
 impl Sensor {

@@ -771,11 +771,32 @@ impl Ctx<'_> {
                 }
                 _ => None,
             };
+            let backlash = match (&r.value.backlash, i) {
+                (Some(b), 0) => {
+                    self.err(
+                        loc_of(b),
+                        format!("{key}.backlash"),
+                        "the first sensor reads the output itself; `backlash` is the lost motion \
+                         between a second sensor's body and the output",
+                    );
+                    out = None;
+                    None
+                }
+                (Some(b), _) => {
+                    let b = self.num(b, &format!("{key}.backlash"), Rule::NonNegative);
+                    if b.is_none() {
+                        out = None;
+                    }
+                    b
+                }
+                (None, _) => None,
+            };
             match (kind, out.as_mut()) {
                 (Some(kind), Some(o)) => o.push(Sensor {
                     body: located(&r.value.body),
                     kind,
                     counts_per_rev: counts,
+                    backlash,
                 }),
                 _ => out = None,
             }
