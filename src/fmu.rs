@@ -31,7 +31,7 @@ fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> SilError {
     move |source| SilError::Io { what, source }
 }
 
-/// The FMU's input names: `w`, `w_d1` .. `w_dn`, then `x0` .. (or `y`).
+/// The FMU's input names: `w`, `w_d1` .. `w_dn`, then `x0` .. (or `y`, and `y2` with a second sensor).
 pub fn input_names(design: &Design) -> Vec<String> {
     let n = design.order;
     let mut v: Vec<String> = (0..=n)
@@ -45,6 +45,9 @@ pub fn input_names(design: &Design) -> Vec<String> {
         .collect();
     if design.estimator.is_some() {
         v.push("y".to_owned());
+        if design.inputs() == 2 {
+            v.push("y2".to_owned());
+        }
     } else {
         v.extend((0..n).map(|k| format!("x{k}")));
     }
@@ -87,6 +90,8 @@ pub fn model_description(design: &Design, guid: &str) -> String {
             "the reference or its derivative"
         } else if name == "y" {
             "the sensor reading"
+        } else if name == "y2" {
+            "the second sensor's reading"
         } else {
             "the measured state"
         };

@@ -41,6 +41,11 @@ gearforge::controller!(
     precision = f32
 );
 gearforge::controller!(mod three_body_encoder_f64 = "models/three_body_encoder.yaml");
+gearforge::controller!(
+    mod three_body_encoders_f32 = "models/three_body_encoders.yaml",
+    precision = f32
+);
+gearforge::controller!(mod three_body_encoders_f64 = "models/three_body_encoders.yaml");
 gearforge::controller!(mod two_wheel_f32 = "models/two_wheel.yaml", precision = f32);
 gearforge::controller!(mod two_wheel_f64 = "models/two_wheel.yaml");
 gearforge::controller!(
@@ -80,6 +85,8 @@ const MODULES: &[&str] = &[
     "three_body_f64",
     "three_body_encoder_f32",
     "three_body_encoder_f64",
+    "three_body_encoders_f32",
+    "three_body_encoders_f64",
     "two_wheel_f32",
     "two_wheel_f64",
     "two_wheel_encoder_f32",
@@ -189,6 +196,22 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         }
         "three_body_encoder_f64" => {
             replay_with!(three_body_encoder_f64, ThreeBodyEncoderController, f64, rec)
+        }
+        "three_body_encoders_f32" => {
+            replay_with!(
+                three_body_encoders_f32,
+                ThreeBodyEncodersController,
+                f32,
+                rec
+            )
+        }
+        "three_body_encoders_f64" => {
+            replay_with!(
+                three_body_encoders_f64,
+                ThreeBodyEncodersController,
+                f64,
+                rec
+            )
         }
         "two_wheel_f32" => replay_with!(two_wheel_f32, TwoWheelController, f32, rec),
         "two_wheel_f64" => replay_with!(two_wheel_f64, TwoWheelController, f64, rec),

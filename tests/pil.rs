@@ -16,10 +16,11 @@ fn cortex_m4f() -> &'static Target {
 /// this chip computes in software.
 const F64_ONLY: [&str; 1] = ["vcm2012_output"];
 /// The shipped models whose estimator is generated in f32 as well.
-const F32_ESTIMATOR: [&str; 5] = [
+const F32_ESTIMATOR: [&str; 6] = [
     "conveyor4_encoder",
     "two_wheel_encoder",
     "three_body_encoder",
+    "three_body_encoders",
     "robot_joint_encoder",
     "two_wheel_motor_encoder",
 ];

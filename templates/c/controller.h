@@ -11,6 +11,10 @@
 {%- if e.reading_pairs > 0 %}
  * 1 / q(s) inverts the lightly damped pair{% if e.reading_pairs > 1 %}s{% endif %} of zeros with poles damped to {{ e.pair_damping }} (the same series to first order).
 {%- endif %}
+{%- else if e.second %}
+ * The state x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by the Kalman filter
+ * (order {{ e.order }}) of the nominal train fed with both readings and the u applied (its poles are
+ * in the design below).
 {%- else %}
  * The state x = (y, y', ..., y^({{ v.n_minus_1 }})) is estimated inside the step by K-filters of
  * order {{ e.order }} fed with y and the u applied (their poles are in the design below).
@@ -20,8 +24,8 @@
  * are realised as one filter whose state is the estimate itself.
 {%- endif %}
 {%- if e.second %}
- * The second sensor's reading corrects that estimate, by its difference from the estimate's
- * image through the nominal train (the map and the gain are in the design below).
+ * Each sample it takes y, then the second reading by its difference from the estimate's image
+ * through the nominal train (the map and the gain are in the design below).
 {%- endif %}
 {%- else if let Some(z) = v.zero_filter %}
  * and the measured x = (y~, y~', ..., y~^({{ v.n_minus_1 }})), the state of the reduced form this

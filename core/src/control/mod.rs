@@ -495,15 +495,31 @@ pub fn design(
             .map(|(i, m)| format!("{} {}", short(*m), nf.states[i]))
             .collect();
         let gain: Vec<String> = h.gain.iter().map(|g| short(*g)).collect();
+        let poles: Vec<String> = kf
+            .held
+            .as_deref()
+            .and_then(|held| second_reading::poles(held, ts))
+            .unwrap_or_default()
+            .iter()
+            .map(|&(re, im)| rules::show_root(re, im))
+            .collect();
+        rationale.push(Choice::new(
+            "estimator with both readings",
+            format!("poles {}", poles.join(", ")),
+            "the steady-state Kalman filter of the nominal train (at the held estimates) with both \
+             readings, in place of the K-filters' (the `estimator` line): process noise \
+             an input torque of intensity delta_d and a drifting input disturbance, measurement \
+             noise each encoder's step^2 / 12 and the second reading's mismatch^2 (docs/method.md \
+             3.6)",
+        ));
         rationale.push(Choice::new(
             "second sensor",
             format!("`{}` = {}", s.body, terms.join(" + ")),
             format!(
                 "its angle in the law's state at the nominal parameters (through the train's \
-                 linear part), off by up to {} rad over the box, the declared torques' twist and \
-                 `backlash`; the estimator is the steady-state Kalman filter of both readings \
-                 (each encoder's step^2 / 12 and that mismatch^2), the second's gain ({}) \
-                 (docs/method.md 3.6)",
+                 linear part), off by up to {} rad over the box (a sine at the bandwidth), the \
+                 declared torques' twist and `backlash`; its reading corrects the estimate with \
+                 the gain ({})",
                 short(s.mismatch),
                 gain.join(", ")
             ),

@@ -253,6 +253,27 @@ impl SecondReading {
     }
 }
 
+/// The poles (rad/s, re and im) of the held filter `h` with its second reading: the
+/// eigenvalues z of its transition (I - L_2 h^T)(I + phi) over a sample as ln(z) / `ts`.
+pub fn poles(h: &kfilter::Held, ts: f64) -> Option<Vec<(f64, f64)>> {
+    let s = h.second.as_ref()?;
+    let na = h.phi.len();
+    let a = DMatrix::from_fn(na, na, |i, j| h.phi[i][j] + f64::from(u8::from(i == j)));
+    let mut correct = DMatrix::<f64>::identity(na, na);
+    for i in 0..na {
+        for (j, r) in s.read.iter().enumerate() {
+            correct[(i, j)] -= s.gain[i] * r;
+        }
+    }
+    let z = super::eigenvalues(correct * a)?;
+    let mut p: Vec<(f64, f64)> = z
+        .iter()
+        .map(|(re, im)| (re.hypot(*im).ln() / ts, im.atan2(*re) / ts))
+        .collect();
+    p.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    Some(p)
+}
+
 impl HeldSecond {
     /// The innovation e_2 = (y_2 - offset) - (h_0 y + sum_i h_i r_i) of the second reading
     /// `y2`, with `y` this sample's first reading and `r` the filter's state after its update:
