@@ -155,11 +155,7 @@ pub fn export(
         .map(|f| f.contents.clone())
         .unwrap_or_default();
     let guid = guid(&c_source);
-    let n_x = if design.estimator.is_some() {
-        1
-    } else {
-        design.order
-    };
+    let n_x = design.inputs();
     let wrapper = include_str!("fmu/fmu.c")
         .replace("PREFIX", prefix)
         .replace("REAL", "double")

@@ -276,10 +276,11 @@ impl Project {
                 warnings: design.warnings.iter().map(ToString::to_string).collect(),
                 measured: design.estimator.as_ref().map(|e| {
                     let sensor = &self.model().sensors[0];
-                    let what = match sensor.counts_per_rev.as_ref() {
+                    let describe = |s: &crate::model::Sensor| match s.counts_per_rev.as_ref() {
                         Some(c) => format!("an encoder of {} counts per revolution", c.value),
                         None => "an ideal angle sensor".to_owned(),
                     };
+                    let what = describe(sensor);
                     // Where the loop with the filters narrowed the estimates' box.
                     let narrowed = design
                         .rationale
@@ -321,6 +322,25 @@ impl Project {
                     } else {
                         "y and its derivatives".to_owned()
                     };
+                    let second = match (e, self.model().sensors.get(1)) {
+                        (EstimatorDesign::KFilter(k), Some(s2)) if k.second.is_some() => Some(s2),
+                        _ => None,
+                    };
+                    if let (Some(s2), EstimatorDesign::KFilter(k)) = (second, e) {
+                        let off = k.second.as_ref().map_or(0.0, |s| s.mismatch);
+                        return format!(
+                            "`{}` ({what}) and `{}` ({}), the state estimated by the Kalman \
+                             filter of the nominal train with both readings (disturbance pole {} \
+                             rad/s); observable for every parameter in the box (the state is \
+                             {state}); the second reading trusted to {} rad, what its map leaves \
+                             unknown{narrowed}",
+                            sensor.body.value,
+                            s2.body.value,
+                            describe(s2),
+                            control::round3(k.disturbance_pole),
+                            control::round3(off),
+                        );
+                    }
                     format!(
                         "`{}` alone ({what}), the state estimated by the {}; observable for every \
                          parameter in the box (the state is {state}){narrowed}",

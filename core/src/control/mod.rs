@@ -259,6 +259,10 @@ fn short(x: f64) -> String {
     }
 }
 
+/// A second sensor whose map is off by more than this many of its counts over the box is
+/// warned of: its reading barely corrects the estimate.
+pub const SECOND_READING_COUNTS: f64 = 100.0;
+
 /// The rationale's name for the projection box of `controller.adaptation.hold`.
 pub const HELD_ESTIMATE_BOX: &str = "estimate box (held)";
 
@@ -512,6 +516,25 @@ pub fn design(
              noise each encoder's step^2 / 12 and the second reading's mismatch^2 (docs/method.md \
              3.6)",
         ));
+        // A reading its map leaves off by this many of its counts adds next to nothing.
+        if s.resolution > 0.0 && s.mismatch > SECOND_READING_COUNTS * s.resolution {
+            let loc = model.sensors.get(1).map_or(spec.loc, |x| x.body.loc);
+            warnings.push(err(
+                model,
+                loc,
+                "sensors",
+                format!(
+                    "the second sensor `{}` reads its body's angle, which the train's linear part \
+                     maps to the output's state, off by up to {} rad over the parameter box, the \
+                     declared torques and `backlash` ({} of its counts): its reading barely \
+                     corrects the estimate; it counts where the parts between it and the output \
+                     are known (their stiffness and inertia, not only the motor's)",
+                    s.body,
+                    short(s.mismatch),
+                    (s.mismatch / s.resolution).round()
+                ),
+            ));
+        }
         rationale.push(Choice::new(
             "second sensor",
             format!("`{}` = {}", s.body, terms.join(" + ")),
