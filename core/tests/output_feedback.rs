@@ -60,22 +60,15 @@ fn two_wheel_tracks_within_twenty_counts_from_one_load_encoder_over_the_box() {
     // friction on the motor, with the truth at the nominal point and at every corner; the
     // controller sees only the quantised load angle and designs at nominal.
     let scenarios = two_wheel_box::scenarios();
-    let m = load_str(&two_wheel_from_encoder("", &scenarios), "enc.yaml").unwrap();
-    let d = derive(&m).unwrap();
     let count = std::f64::consts::TAU / COUNTS;
-    for name in m.scenarios.keys() {
-        let mut s = setup(&m, &d, name).unwrap();
-        assert!(s.design.estimator.is_some());
-        let t = s.run_reference(1).unwrap();
-        assert!(t.diverged_at.is_none(), "{name}");
-        let late = t.metrics.max_abs_e_after_settle;
+    for (name, late, max_u, _) in two_wheel_box::runs(&two_wheel_from_encoder("", &scenarios)) {
         // Measured: sines 2.2e-5 .. 3.0e-5 rad (0.45 .. 0.62 counts), steps 1.2e-5 .. 3.5e-5.
         assert!(
             late <= 20.0 * count,
             "{name}: |e| after settling {late:e} rad = {:.1} counts",
             late / count
         );
-        assert!(t.metrics.max_abs_u <= 5.0);
+        assert!(max_u <= 5.0);
     }
 }
 
@@ -367,34 +360,22 @@ fn three_body_tracks_within_twenty_counts_from_one_load_encoder_with_backlash_ov
     // with the mesh's backlash and Coulomb friction, the shaft stiffness at nominal and at
     // both ends of its range; the design is at nominal. The full-state law of three_body.yaml
     // (20 rad/s) leaves about 0.1 rad on these scenarios.
-    let src = include_str!("../../models/three_body_encoder.yaml");
-    let m = load_str(src, "three_body_encoder.yaml").unwrap();
-    let d = derive(&m).unwrap();
     let count = std::f64::consts::TAU / COUNTS;
-    for name in ["coulomb_step", "rough_step", "rough_sine", "sine"] {
-        let base = setup(&m, &d, name).unwrap();
-        assert!(base.design.estimator.is_some());
-        for k_s in [350.0, 500.0, 650.0] {
-            let truth = std::collections::BTreeMap::from([("k_s".to_owned(), k_s)]);
-            let mut s = base.with_truth(&truth).unwrap();
-            let t = s.run_reference(1).unwrap();
-            assert!(t.diverged_at.is_none(), "{name} k_s {k_s}");
-            let late = t.metrics.max_abs_e_after_settle;
-            // Measured: rough_sine 3.1e-4 .. 6.7e-4 rad (6.6 .. 14 counts), rough_step
-            // 6.1e-5 .. 1.9e-4, coulomb_step 6.6e-5 .. 7.5e-5, sine 2.6e-5 .. 2.9e-5.
-            assert!(
-                late <= 20.0 * count,
-                "{name}, k_s {k_s}: |e| after settling {late:e} rad = {:.1} counts",
-                late / count
-            );
-            assert!(
-                t.metrics.max_abs_u <= 0.5,
-                "{name}: {}",
-                t.metrics.max_abs_u
-            );
-        }
+    let runs = three_body_box::runs(include_str!("../../models/three_body_encoder.yaml"));
+    for (name, k_s, late, max_u, _) in runs {
+        // Measured: rough_sine 3.1e-4 .. 6.7e-4 rad (6.6 .. 14 counts), rough_step
+        // 6.1e-5 .. 1.9e-4, coulomb_step 6.6e-5 .. 7.5e-5, sine 2.6e-5 .. 2.9e-5.
+        assert!(
+            late <= 20.0 * count,
+            "{name}, k_s {k_s}: |e| after settling {late:e} rad = {:.1} counts",
+            late / count
+        );
+        assert!(max_u <= 0.5, "{name}: {max_u}");
     }
 }
+
+#[path = "common/three_body_box.rs"]
+mod three_body_box;
 
 #[test]
 fn the_conveyor_tracks_within_a_count_from_its_tail_encoder_over_the_box() {

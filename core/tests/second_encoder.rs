@@ -195,27 +195,22 @@ const COUNT: f64 = std::f64::consts::TAU / 131_072.0;
 fn three_body_tracks_within_twenty_counts_from_load_and_motor_encoders_over_the_box() {
     // models/three_body_encoders.yaml: both 2^17-count encoders, the shaft's stiffness at
     // nominal and at both ends of its range, with the mesh's backlash and Coulomb friction.
-    let src = include_str!("../../models/three_body_encoders.yaml");
-    let (m, d) = held_design(src);
-    for name in ["coulomb_step", "rough_step", "rough_sine", "sine"] {
-        let base = gearforge_core::scenario::setup(&m, &d, name).unwrap();
-        assert_eq!(base.design.inputs(), 2);
-        for k_s in [350.0, 500.0, 650.0] {
-            let truth = std::collections::BTreeMap::from([("k_s".to_owned(), k_s)]);
-            let mut s = base.with_truth(&truth).unwrap();
-            let t = s.run_reference(1).unwrap();
-            assert!(t.diverged_at.is_none(), "{name} k_s {k_s}");
-            let late = t.metrics.max_abs_e_after_settle;
-            // Measured: rough_sine 3.8e-4 rad at nominal, rough_step 3.0e-4, coulomb_step
-            // 1.1e-4, sine 3.4e-5 (from the load encoder alone: 3.3e-4, 2.2e-4, 7.8e-5, 2.9e-5).
-            assert!(
-                late <= 20.0 * COUNT,
-                "{name}, k_s {k_s}: |e| after settling {late:e} rad = {:.1} counts",
-                late / COUNT
-            );
-        }
+    // Measured: rough_sine 3.8e-4 rad at nominal and 7.7e-4 at k_s = 350, rough_step 3.0e-4,
+    // coulomb_step 1.1e-4, sine 3.4e-5 (from the load encoder alone at nominal: 3.3e-4,
+    // 2.2e-4, 7.8e-5, 2.9e-5).
+    let runs = three_body_box::runs(include_str!("../../models/three_body_encoders.yaml"));
+    for (name, k_s, late, _, inputs) in runs {
+        assert_eq!(inputs, 2, "{name}");
+        assert!(
+            late <= 20.0 * COUNT,
+            "{name}, k_s {k_s}: |e| after settling {late:e} rad = {:.1} counts",
+            late / COUNT
+        );
     }
 }
+
+#[path = "common/three_body_box.rs"]
+mod three_body_box;
 
 #[path = "common/two_wheel_box.rs"]
 mod two_wheel_box;
@@ -236,13 +231,8 @@ fn two_wheel_tracks_within_twenty_counts_from_motor_and_load_encoders_over_the_b
             "  adaptation: { hold: true }\n",
         );
     let src = format!("{head}scenarios:\n{}", two_wheel_box::scenarios());
-    let (m, d) = held_design(&src);
-    for name in m.scenarios.keys() {
-        let mut s = gearforge_core::scenario::setup(&m, &d, name).unwrap();
-        assert_eq!(s.design.inputs(), 2, "{name}");
-        let t = s.run_reference(1).unwrap();
-        assert!(t.diverged_at.is_none(), "{name}");
-        let late = t.metrics.max_abs_e_after_settle;
+    for (name, late, _, inputs) in two_wheel_box::runs(&src) {
+        assert_eq!(inputs, 2, "{name}");
         assert!(
             late <= 20.0 * COUNT,
             "{name}: |e| after settling {late:e} rad = {:.1} counts",

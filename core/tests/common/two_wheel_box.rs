@@ -22,3 +22,28 @@ pub fn scenarios() -> String {
     }
     scenarios
 }
+
+/// Runs every scenario of the model `yaml` (whose scenarios are [`scenarios`]) with its
+/// reference controller and returns (scenario, max |e| after settling, max |u|, the design's
+/// measurement length), after checking that each has an estimator and none diverged.
+#[allow(dead_code)] // (a test binary that includes this file for its scenarios alone)
+pub fn runs(yaml: &str) -> Vec<(String, f64, f64, usize)> {
+    let m = gearforge_core::model::load_str(yaml, "enc.yaml").expect("the model loads");
+    let d = gearforge_core::reduce::derive(&m).expect("the model derives");
+    m.scenarios
+        .keys()
+        .map(|name| {
+            let mut s = gearforge_core::scenario::setup(&m, &d, name).expect("it sets up");
+            assert!(s.design.estimator.is_some(), "{name}");
+            let t = s.run_reference(1).expect("it runs");
+            assert!(t.diverged_at.is_none(), "{name}");
+            let m = &t.metrics;
+            (
+                name.clone(),
+                m.max_abs_e_after_settle,
+                m.max_abs_u,
+                s.design.inputs(),
+            )
+        })
+        .collect()
+}
