@@ -1,24 +1,19 @@
-//! A second encoder on another body of the train (docs/method.md, section 3.6): a motor
-//! encoder beside the load encoder the law tracks.
+//! A second encoder on another body of the train (docs/method.md, section 3.6, "A second
+//! encoder"): a motor encoder beside the load encoder the law tracks.
 //!
-//! With the estimates held, the K-filters are one linear filter whose state r is the estimate
-//! itself ([`super::kfilter::Held`]), and its error at the held coefficients obeys
-//! e_(k+1) = (I + phi) e_k + (what the plant's input noise adds). The second body's angle is a
-//! linear map of the law's state, y_2 = m . (y, y', .., y^(n-1)) (through the train's linear
-//! part: y_2 = m(s) y with m(s) the second body's transfer function over the output's), so
-//! its innovation
+//! The second body's angle is a linear map of the law's state, y_2 = m . (y, y', .., y^(n-1)),
+//! through the train's linear part ([`map_at`]). With the estimates held the estimator is one
+//! linear filter, and with both readings it is the steady-state Kalman filter of the nominal
+//! train (`SecondReading::joint`), realised exactly in the held filter's form
+//! ([`super::kfilter::Held`]): the update with y, then
 //!
 //! ```text
-//! e_2 = y_2 - (h_0 y + sum_i h_i r_i),   h_0 = m_0, h_i = m_i omega^i (r_i = y^(i) / omega^i)
+//! e_2 = (y_2 - offset) - (h_0 y + sum_i h_i r_i),  h_i = m_i omega^i;   r += K_b e_2
 //! ```
 //!
-//! is a measurement of that error, and the filter is corrected by it after its update with
-//! the first reading: r += L_2 e_2. L_2 is the measurement-update gain of the steady-state
-//! Kalman filter of that error equation: process noise the filters' own (a white input torque
-//! of standard deviation delta_d / theta_g per sample), measurement noise the second sensor's
-//! step^2 / 12 plus h_0^2 times the first's (y's rounding enters e_2 through h_0 y), times the
-//! filters' noise factor. The map m is the nominal train's; over the box the loop check forms
-//! the loop with the true map at every point.
+//! The second reading is trusted no closer than its map is known ([`mismatch`],
+//! [`disturbance_twist`] and the sensor's declared `backlash`), and the loop check forms the
+//! loop with its true map at every point of the box.
 
 use super::kfilter::{self, FilterState, chain_sum};
 use crate::model::Model;
@@ -39,11 +34,11 @@ pub const DRIFT_SHARE: f64 = 0.1;
 pub struct SecondReading {
     /// The body it reads.
     pub body: String,
-    /// Its angle in the law's state at the nominal parameters: y_2 = sum_i map[i] y^(i).
+    /// Its angle in the law's state at the nominal parameters: y_2 = sum_i `map[i]` y^(i).
     pub map: Vec<f64>,
     /// Its quantisation step (rad), 0 for an ideal angle sensor.
     pub resolution: f64,
-    /// The first sensor's step (rad): its rounding enters the innovation through map[0] y.
+    /// The first sensor's step (rad): its rounding enters the innovation through `map[0]` y.
     pub first_resolution: f64,
     /// The variance per sample of the input torque noise the filters are designed for,
     /// (delta_d / theta_g)^2.
