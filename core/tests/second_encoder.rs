@@ -349,3 +349,27 @@ fn the_design_names_what_a_second_sensor_needs() {
         "{e}"
     );
 }
+
+#[test]
+fn a_design_whose_estimates_move_reads_the_first_sensor_alone_as_its_code_does() {
+    // Moved after design, the estimates are no longer where the held filter was computed: the
+    // reference and the generated code both fall back to the modal K-filters from the first
+    // reading, and the design's measurement length says so.
+    use gearforge_core::control::{ReferenceController, design};
+    use gearforge_core::sim::Controller;
+    let (m, d) = held_design(include_str!("../../models/three_body_encoders.yaml"));
+    let mut des = design(&m, &d.normal_form, None).unwrap();
+    assert_eq!(des.inputs(), 2);
+    des.estimates[0].initial *= 1.01;
+    des.estimates[0].lo = des.estimates[0].initial;
+    des.estimates[0].hi = des.estimates[0].initial;
+    assert!(des.held_filter().is_none());
+    assert_eq!(des.inputs(), 1);
+    let mut c = ReferenceController::new(des);
+    let w = [0.0; 7];
+    // The second reading, wherever it is, changes nothing.
+    let a = c.step(&w, &[1e-3, 0.0]);
+    c.reset();
+    let b = c.step(&w, &[1e-3, 5.0]);
+    assert_eq!(a.to_bits(), b.to_bits());
+}

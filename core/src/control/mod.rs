@@ -198,10 +198,12 @@ impl Design {
     }
 
     /// The length of the controller's measurement: the state (n values), or with an estimator
-    /// the sensor readings (one, or two with a second sensor).
+    /// the sensor readings: one, or two where a second sensor corrects the held filter (a
+    /// design whose estimates were moved since runs the modal filters from the first alone, as
+    /// its generated code does).
     pub fn inputs(&self) -> usize {
         match &self.estimator {
-            Some(EstimatorDesign::KFilter(k)) if k.second.is_some() => 2,
+            Some(_) if self.held_filter().is_some_and(|h| h.second.is_some()) => 2,
             Some(_) => 1,
             None => self.order,
         }
