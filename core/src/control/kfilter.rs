@@ -154,8 +154,8 @@ pub struct KFilter {
     pub basis: Vec<Vec<f64>>,
     /// The realisation at held estimates ([`KFilter::hold`]), when the design holds them.
     pub held: Option<Box<Held>>,
-    /// A second sensor on another body, which corrects the held filter
-    /// ([`super::second_reading`]); only a held filter uses it.
+    /// A second sensor on another body: the held filter is then the Kalman filter of both
+    /// readings ([`super::second_reading`]); the modal realisation does not use it.
     pub second: Option<Box<SecondReading>>,
 }
 
@@ -181,7 +181,8 @@ pub struct Held {
     pub g_du: Vec<f64>,
     /// The coefficients (theta_f, theta_g, unscaled) it holds the estimate at.
     pub at: (Vec<f64>, f64),
-    /// The second sensor's correction, with [`KFilter::second`].
+    /// With [`KFilter::second`]: the second reading's update. The fields above are then the
+    /// Kalman filter's of both readings, not the K-filters' (`SecondReading::joint`).
     pub second: Option<HeldSecond>,
 }
 
@@ -747,8 +748,9 @@ impl KFilter {
     }
 
     /// Holds the estimates at the coefficients `f`, `g` (unscaled): the filters are then
-    /// realised as one filter whose state is the estimate ([`Held`]). `Err` when that
-    /// realisation is singular (it is not for distinct filter poles).
+    /// realised as one filter whose state is the estimate ([`Held`]); with a second sensor that
+    /// filter is the Kalman filter of both readings. `Err` when that realisation is singular (it
+    /// is not for distinct filter poles) or its Riccati equation does not converge.
     pub fn hold(&mut self, f: &[f64], g: f64) -> Result<(), String> {
         // With a second sensor the held filter is the Kalman filter of both readings.
         if let Some(s) = &self.second {
