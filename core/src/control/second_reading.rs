@@ -75,10 +75,8 @@ pub fn map_at(
         .train
         .as_ref()
         .ok_or("a second sensor reads a body of a `train:`; this model gives its equations")?;
-    let (_, coordinate, gain) = train
-        .body_map
-        .iter()
-        .find(|(b, _, _)| b == body)
+    let (coordinate, gain) = train
+        .body(body)
         .ok_or_else(|| format!("`{body}` is not a body of the train"))?;
     let value = |s: &str| {
         point
@@ -116,7 +114,7 @@ pub fn map_at(
         }
     }
     let mut c = nalgebra::DVector::<f64>::zeros(n);
-    c[*coordinate] = gain;
+    c[coordinate] = gain;
     let ms = t
         .transpose()
         .lu()
@@ -296,9 +294,6 @@ pub(super) type Refusal = (&'static str, String);
 /// A second sensor and its true map at each of the design's points.
 pub(super) type WithMaps = (SecondReading, Vec<Vec<f64>>);
 
-/// The model's second sensor for the design (`sensors[1]`), with its true map at each of
-/// `points`: `Ok(None)` without one, `Err((key, message))` where the design cannot use it.
-/// `delta` is the disturbance bound (normal-form units) the filters are designed for.
 /// The largest amplitude of (m(p) - `nominal`) . x over the `maps` m(p) when y follows
 /// A sin(`omega` t) on the nominal train (x_i = y^(i), so the amplitude is
 /// A |sum_i (m_i(p) - nominal_i) (j omega)^i|): A is 1 rad, or less where following it would
@@ -353,10 +348,8 @@ pub fn disturbance_twist(model: &Model, nf: &NormalForm, body: &str, map0: f64) 
     };
     let find = |b: &str| {
         train
-            .body_map
-            .iter()
-            .find(|(name, _, _)| name == b)
-            .and_then(|(_, k, g)| g.eval(&value).ok().map(|g| (*k, g)))
+            .body(b)
+            .and_then(|(k, g)| g.eval(&value).ok().map(|g| (k, g)))
     };
     let Some((c2, ratio2)) = find(body) else {
         return 0.0;
@@ -393,6 +386,9 @@ pub fn disturbance_twist(model: &Model, nf: &NormalForm, body: &str, map0: f64) 
     if twist.is_finite() { twist } else { 0.0 }
 }
 
+/// The model's second sensor for the design (`sensors[1]`), with its true map at each of
+/// `points` (the nominal point first, as [`super::parameter_points`] gives them): `Ok(None)`
+/// without one, `Err((key, message))` where the design cannot use it. `delta` is the disturbance bound (normal-form units) the filters are designed for.
 pub(super) fn from_model(
     model: &Model,
     nf: &NormalForm,
@@ -411,8 +407,9 @@ pub(super) fn from_model(
         return Err((
             "controller.estimator.kind",
             format!(
-                "the second sensor (`{body}`) corrects the K-filters' estimate; the nominal \
-                 observer reads one sensor: use `kind: kfilter` or list one sensor"
+                "the second sensor (`{body}`) is read by the Kalman filter of both readings, in \
+                 place of the K-filters; the nominal observer reads one sensor: use \
+                 `kind: kfilter` or list one sensor"
             ),
         ));
     }
@@ -420,16 +417,19 @@ pub(super) fn from_model(
         return Err((
             "controller.adaptation.hold",
             format!(
-                "the second sensor (`{body}`) corrects the K-filters where they are one filter of \
-                 the estimate, with the estimates held: set `controller.adaptation.hold: true` \
+                "the second sensor (`{body}`) is read by the Kalman filter of both readings, which \
+                 needs the estimates held: set `controller.adaptation.hold: true` \
                  (from encoders the estimates do not identify the train; the loop is checked \
                  over the box at the held values)"
             ),
         ));
     }
     let maps = maps_over(model, nf, body, points).map_err(|e| ("sensors", e))?;
-    let map =
-        map_at(model, nf, body, &super::parameter_points(model)[0]).map_err(|e| ("sensors", e))?;
+    // The nominal point is the first of the points.
+    let map = maps
+        .first()
+        .cloned()
+        .ok_or(("sensors", "the box has no points".to_owned()))?;
     let g = nf.theta_g.nominal;
     let limit = spec.actuator_limit.as_ref().map(|l| l.value);
     // The lost motion between the sensor and the output, as the sensor reads it.

@@ -91,6 +91,17 @@ pub struct ReducedTrain {
     pub body_map: Vec<(String, usize, crate::expr::Expr)>,
 }
 
+impl ReducedTrain {
+    /// The coordinate of the body `name` and its gain (phi_body = gain * q_coordinate);
+    /// `None` if it is not a body of the train.
+    pub fn body(&self, name: &str) -> Option<(usize, &crate::expr::Expr)> {
+        self.body_map
+            .iter()
+            .find(|(b, _, _)| b == name)
+            .map(|(_, k, g)| (*k, g))
+    }
+}
+
 /// An elastic link: relative displacement `ga*q[a] - gb*q[b]`.
 #[derive(Clone, Debug)]
 pub struct ReducedLink {

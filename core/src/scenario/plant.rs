@@ -141,15 +141,13 @@ impl PlantRecipe {
                 constant_truth(truth)?;
                 let mut p = physical_train(train, backlash, coulomb, truth)?;
                 if let Some(body) = second {
-                    let (_, k, g) = train
-                        .body_map
-                        .iter()
-                        .find(|(b, _, _)| b == body)
+                    let (k, g) = train
+                        .body(body)
                         .ok_or(("plant", format!("`{body}` is not a body of the train")))?;
                     let g = g
                         .eval(&|s| truth.value(s, 0.0))
                         .map_err(|e| ("truth", format!("the gear ratio of `{body}`: {e}")))?;
-                    p = p.with_second_reading(*k, g);
+                    p = p.with_second_reading(k, g);
                 }
                 Ok(Arc::new(p))
             }
@@ -236,9 +234,9 @@ fn physical_train(
         }
     }
     for c in coulomb {
-        if let Some((_, k, g)) = train.body_map.iter().find(|(b, _, _)| *b == c.body.value) {
+        if let Some((k, g)) = train.body(&c.body.value) {
             let g = g.eval(&|s| truth.value(s, 0.0)).unwrap_or(1.0);
-            params.coulomb[*k] += c.torque * g.abs();
+            params.coulomb[k] += c.torque * g.abs();
         }
     }
     PhysicalTrain::new(params).map_err(|e| ("plant", e.to_string()))
