@@ -444,9 +444,15 @@ pub(super) fn kfilter(
                 "estimator",
                 format!("kfilter, poles {}", poles.join(", ")),
                 format!(
-                    "from `{from}` alone: the steady-state Kalman poles of the nominal \
+                    "from `{from}` {}: the steady-state Kalman poles of the nominal \
                      train (input torque of intensity delta_d against {}the sensor's \
                      step^2 / 12) and, for the absorbed disturbance, {}",
+                    if k.second.is_some() {
+                        "(with the second sensor the estimator is the Kalman filter of both \
+                         readings, below, at this pole and noise factor)"
+                    } else {
+                        "alone"
+                    },
                     if k.noise_scale == 1.0 {
                         String::new()
                     } else {
@@ -480,7 +486,10 @@ pub(super) fn kfilter(
                 notes.rationale.push(Choice::new(
                     "estimated loop",
                     format!("largest spectral radius {r:.6}"),
-                    format!("the sampled loop with the K-filters in it (inside the layer, estimates {estimates_at}, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable"),
+                    format!(
+                        "the sampled loop with the {} in it (inside the layer, estimates {estimates_at}, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable",
+                        if k.second.is_some() { "estimator of both readings" } else { "K-filters" }
+                    ),
                 ));
             }
             Ok(k)
