@@ -18,7 +18,10 @@ train:
     - { name: wheel1, inertia: J1, damping: b1 }
     - { name: wheel2, inertia: J2, damping: b2 }
   couplings:
-    - { kind: mesh, from: wheel1, to: wheel2, radii: [r1, r2], stiffness: "c*cos(delta)^2" }
+    # The mesh's backlash from the gearbox's data sheet: half the lost motion along the line of
+    # action (2e-3 rad either side at the load, 42 counts). Declared, the design checks the
+    # loop where the gap leaves a half, a fifth and a tenth of the tooth stiffness.
+    - { kind: mesh, from: wheel1, to: wheel2, radii: [r1, r2], stiffness: "c*cos(delta)^2", backlash: 1.0e-4 }
   input: wheel1
   output: wheel2
 
@@ -62,7 +65,8 @@ scenarios:
     plant: physical
     coulomb: [{ body: wheel1, torque: 0.005 }]
     expect: { max_error: 1.0e-3 }
-  # With tooth backlash too, the linear filters meet a limit cycle of about 9e-3 rad.
+  # With the declared tooth backlash too: at standstill the load coasts across the gap and
+  # bounces off the motor's teeth, about 2e-3 rad (one gap, 42 counts; undeclared, 9e-3).
   rough_step:
     duration: 3
     step: 1.0e-5
@@ -70,7 +74,17 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
-    expect: { max_error: 1.0e-2 }
+    expect: { max_error: 3.0e-3 }
+  # The sine through the same gap: about 3e-3 rad (undeclared, 1.5e-2, and lost at two
+  # corners of the box).
+  rough_sine:
+    duration: 5
+    step: 1.0e-5
+    reference: { kind: sine, amplitude: 1, frequency: 2 }
+    plant: physical
+    backlash: [{ coupling: 0, width: 1.0e-4 }]
+    coulomb: [{ body: wheel1, torque: 0.005 }]
+    expect: { max_error: 4.0e-3 }
   # Firmware's view: set-point steps (1 rad, then back to 0.2 rad) through the generated
   # reference filter, which gives the law w .. w^(4); Coulomb friction on the motor.
   setpoint_steps:

@@ -350,12 +350,30 @@ fn a_corner_sweep_runs_every_corner_of_the_parameters_the_scenario_leaves_free()
 
 #[test]
 fn run_warns_of_the_corners_where_a_scenario_stops_tracking() {
-    // two_wheel_encoder's `rough_step` (the mesh's 1e-4 m backlash, one load encoder) tracks
-    // as written and is lost at three corners of the box (measured with `sweep --corners`).
-    let p = gearforge::Project::from_path(
+    // two_wheel_encoder without its declared backlash: its `rough_step` (the mesh's 1e-4 m
+    // backlash, one load encoder) tracks within 1e-2 rad as written and is lost at three
+    // corners of the box (measured with `sweep --corners`).
+    let src = std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel_encoder.yaml"),
     )
-    .expect("loads");
+    .expect("reads");
+    let cut = src
+        .find("  # The sine through the same gap")
+        .expect("rough_sine");
+    let end = cut
+        + src[cut..]
+            .find("  # Firmware's view")
+            .expect("setpoint_steps");
+    let undeclared = format!("{}{}", &src[..cut], &src[end..])
+        .replace(", backlash: 1.0e-4 }", " }")
+        .replace(
+            "expect: { max_error: 3.0e-3 }",
+            "expect: { max_error: 1.0e-2 }",
+        );
+    let tmp = tempfile::tempdir().expect("a temporary directory");
+    let path = tmp.path().join("two_wheel_encoder.yaml");
+    std::fs::write(&path, undeclared).expect("writes");
+    let p = gearforge::Project::from_path(path).expect("loads");
     let job = gearforge::job::run(&p).expect("runs");
     assert!(
         job.passed(),

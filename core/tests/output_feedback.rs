@@ -1084,8 +1084,11 @@ fn the_estimates_projection_box_is_narrowed_to_where_the_loop_with_the_filters_h
     // From one encoder the estimates do not identify the train, and they drift. two_wheel's
     // loop with the K-filters is stable with kappa at nominal, but unstable at the corner
     // c = 6e5, delta = 0.4 with kappa at the upper end of its box: the design narrows the
-    // projection box to a quarter of the way to each end (kappa in [0.894, 1.112]).
-    let src = include_str!("../../models/two_wheel_encoder.yaml").to_owned()
+    // projection box to a quarter of the way to each end (kappa in [0.894, 1.112]). (Without
+    // its declared backlash: the filters that keep the loop stable in the gap, which trust the
+    // encoder less, leave no room to move, and the box is held.)
+    let src = include_str!("../../models/two_wheel_encoder.yaml")
+        .replace(", backlash: 1.0e-4 }", " }")
         + "  edge:\n    duration: 3\n    reference: { kind: sine, amplitude: 1, frequency: 2 }\n    \
            plant: physical\n    truth: { c: 6.0e5, delta: 0.4 }\n";
     let m = load_str(&src, "tw.yaml").unwrap();

@@ -11,6 +11,7 @@
 //! - The nominal observer: a warning where its loop is unstable (it is the comparison method).
 
 use super::adaptation::offset_coefficients;
+use super::backlash::GapPoints;
 use super::kfilter::{self, KFilter, chain_sum};
 use super::physical::{gelfand_radius, layer_gain, round3, scaled_companion};
 use super::rules::{self, Notes};
@@ -51,6 +52,9 @@ pub(super) struct LoopContext<'a> {
     pub(super) at_points: Option<AtPoints<'a>>,
     /// What the sensor reads at those points, and how the estimator is fed it.
     pub(super) reading: ReadingPath<'a>,
+    /// The declared backlash's points, where the loop with the filters is checked too
+    /// ([`gap_checked`]).
+    pub(super) gap: Option<&'a GapPoints>,
 }
 
 /// The reading the estimator is fed, for the loop checks: with a damper's zero the train's
@@ -212,10 +216,27 @@ pub(super) fn kfilter(
     // where the law has a layer and the rest of the design holds).
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
     let at_points = cx.at_points;
+    let gap = cx
+        .gap
+        .filter(|g| !g.coefficients.is_empty() && gap_checked(&cx.reading));
+    // Over the box, and at the declared backlash's points.
+    let worst_with_gap = |at: AtPoints,
+                          reading: ReadingPath,
+                          k: &KFilter,
+                          l: (&[f64], f64),
+                          t: f64,
+                          omega: f64|
+     -> (String, f64) {
+        let on_box = estimated_loop_worst(model, at, reading, k, l, start, t, omega);
+        match gap.map(|g| gap_loop_worst(g, k, l, start, t, omega)) {
+            Some(at_gap) if at_gap.1 > on_box.1 => at_gap,
+            _ => on_box,
+        }
+    };
     let worst = |k: &KFilter| {
         layer
             .zip(at_points)
-            .map(|(l, b)| estimated_loop_worst(model, b, cx.reading, k, l, start, ts, omega))
+            .map(|(l, b)| worst_with_gap(b, cx.reading, k, l, ts, omega))
     };
     let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
     // The disturbance poles, as multiples of the bandwidth, at which the loop with filters of
@@ -249,10 +270,7 @@ pub(super) fn kfilter(
                         let g = nf.theta_g.nominal;
                         kfilter::design(&f, g, delta, (q, *sc), b, Some(m * b), t)
                             .map(with_second)
-                            .is_ok_and(|k| {
-                                estimated_loop_worst(model, at, reading, &k, l, start, t, omega).1
-                                    < 1.0
-                            })
+                            .is_ok_and(|k| worst_with_gap(at, reading, &k, l, t, omega).1 < 1.0)
                     })
                 })
         };
@@ -487,8 +505,13 @@ pub(super) fn kfilter(
                     "estimated loop",
                     format!("largest spectral radius {r:.6}"),
                     format!(
-                        "the sampled loop with the {} in it (inside the layer, estimates {estimates_at}, u held over Ts), at the nominal parameters and every corner of the box: below 1 is stable",
-                        if k.second.is_some() { "estimator of both readings" } else { "K-filters" }
+                        "the sampled loop with the {} in it (inside the layer, estimates {estimates_at}, u held over Ts), at the nominal parameters and every corner of the box{}: below 1 is stable",
+                        if k.second.is_some() { "estimator of both readings" } else { "K-filters" },
+                        if gap.is_some() {
+                            ", and there with each backlashed coupling's stiffness at the shares of the `backlash` line"
+                        } else {
+                            ""
+                        }
                     ),
                 ));
             }
@@ -657,8 +680,8 @@ fn estimated_loop_worst(
     (points, coefficients): AtPoints,
     reading: ReadingPath,
     kf: &KFilter,
-    (surface, slope): (&[f64], f64),
-    (est_f, est_g): (&[f64], f64),
+    layer: (&[f64], f64),
+    est: (&[f64], f64),
     ts: f64,
     omega: f64,
 ) -> (String, f64) {
@@ -669,39 +692,84 @@ fn estimated_loop_worst(
         let second = reading
             .second
             .map(|(_, maps)| maps.get(i).map_or(&[][..], |m| &m[..]));
-        let radius = |omega: f64| {
-            let r = estimated_loop_radius(
-                kf,
-                surface,
-                slope,
-                ts,
-                f,
-                *g,
-                est_f,
-                est_g,
-                omega,
-                (q, &stages),
-                second,
-            );
-            if r.is_nan() { f64::INFINITY } else { r }
-        };
-        // The same loop in a second scaling of its state: the eigenvalues are the same, and
-        // what the two computations disagree by is counted against the loop.
-        let (a, b) = (radius(omega), radius(omega * RADIUS_PROBE_SCALE));
-        let r = a.max(b) + (a - b).abs();
+        let (r, ab) = probed_radius(kf, layer, est, ts, omega, (f, *g), (q, &stages), second);
         if r > worst.1 {
-            worst = (i, r, (a, b));
+            worst = (i, r, ab);
         }
     }
-    let (i, r, (a, b)) = worst;
-    let mut place = rules::point_place(model, &points[i], i);
+    let (i, r, ab) = worst;
+    (
+        rules::point_place(model, &points[i], i) + &unresolved(ab),
+        r,
+    )
+}
+
+/// [`estimated_loop_worst`] at the declared backlash's points ([`GapPoints`]): the train's
+/// linear part with a backlashed coupling's stiffness at a share of its value, read as the
+/// first sensor reads the box (y itself: the check runs only there, [`gap_checked`]).
+fn gap_loop_worst(
+    gap: &GapPoints,
+    kf: &KFilter,
+    layer: (&[f64], f64),
+    est: (&[f64], f64),
+    ts: f64,
+    omega: f64,
+) -> (String, f64) {
+    let mut worst = (0, 0.0, (0.0, 0.0));
+    for (i, (f, g)) in gap.coefficients.iter().enumerate() {
+        let (r, ab) = probed_radius(kf, layer, est, ts, omega, (f, *g), (&[1.0], &[]), None);
+        if r > worst.1 {
+            worst = (i, r, ab);
+        }
+    }
+    let (i, r, ab) = worst;
+    (gap.places[i].clone() + &unresolved(ab), r)
+}
+
+/// Whether the loop with the filters is checked at the declared backlash's points: where the
+/// first sensor reads y itself (no zeros fed through 1 / q(s)) and there is no second sensor,
+/// whose map would change with the stiffness.
+pub(super) fn gap_checked(reading: &ReadingPath) -> bool {
+    reading.compensated.is_empty()
+        && reading.second.is_none()
+        && reading.maps.iter().all(|q| q[..] == [1.0])
+}
+
+/// [`estimated_loop_radius`] at the train's (`f`, `g`) in two scalings of the loop's state
+/// ([`RADIUS_PROBE_SCALE`]): the larger plus their difference, and the two.
+#[allow(clippy::too_many_arguments)]
+fn probed_radius(
+    kf: &KFilter,
+    (surface, slope): (&[f64], f64),
+    (est_f, est_g): (&[f64], f64),
+    ts: f64,
+    omega: f64,
+    (f, g): (&[f64], f64),
+    reading: (&[f64], &[ReadingStage]),
+    second: Option<&[f64]>,
+) -> (f64, (f64, f64)) {
+    let radius = |omega: f64| {
+        let r = estimated_loop_radius(
+            kf, surface, slope, ts, f, g, est_f, est_g, omega, reading, second,
+        );
+        if r.is_nan() { f64::INFINITY } else { r }
+    };
+    // The same loop in a second scaling of its state: the eigenvalues are the same, and
+    // what the two computations disagree by is counted against the loop.
+    let (a, b) = (radius(omega), radius(omega * RADIUS_PROBE_SCALE));
+    (a.max(b) + (a - b).abs(), (a, b))
+}
+
+/// The note a place gets where the two scalings of its loop disagree (empty where they agree).
+fn unresolved((a, b): (f64, f64)) -> String {
     if (a - b).abs() > 1e-6 {
-        place.push_str(&format!(
+        format!(
             " (two scalings of the loop give {a:.6} and {b:.6}: its eigenvalues are nearly \
              repeated and not resolved, so the larger plus their difference is taken)"
-        ));
+        )
+    } else {
+        String::new()
     }
-    (place, r)
 }
 
 /// Warns where the loop with the nominal observer `o` is unstable in the box.

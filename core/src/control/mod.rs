@@ -44,6 +44,7 @@
 //! generated code omits them.
 
 mod adaptation;
+pub mod backlash;
 mod estimated_loop;
 mod estimator;
 pub mod kfilter;
@@ -383,6 +384,23 @@ pub fn design(
         None
     };
     let at_points = coefficients.as_deref().map(|c| (&points[..], c));
+    // The declared backlash: the train with a backlashed coupling's stiffness at shares of its
+    // value at those points, where the loops are checked too.
+    let gap = match backlash::gap_points(model, nf, &points) {
+        Ok(g) => g,
+        Err((coupling, message)) => {
+            let loc = match &model.plant {
+                crate::model::Plant::Train(t) => t.couplings[coupling]
+                    .backlash
+                    .as_ref()
+                    .map_or(spec.loc, |b| b.loc),
+                _ => spec.loc,
+            };
+            let key = format!("train.couplings[{coupling}].backlash");
+            errors.push(err(model, loc, &key, message));
+            None
+        }
+    };
     if let Some(at) = at_points
         && errors.is_empty()
         && sw.function.needs_width()
@@ -448,6 +466,7 @@ pub fn design(
                     compensated: &compensated,
                     second: second.as_ref().map(|(s, m)| (s, &m[..])),
                 },
+                gap: gap.as_ref(),
             };
             let mut est_notes = Notes::default();
             let e = estimated_loop::estimator(&loop_cx, sensor, delta, &mut est_notes);
@@ -456,6 +475,36 @@ pub fn design(
             rationale.append(&mut est_notes.rationale);
             e
         });
+    if let Some(g) = &gap {
+        let checked = !g.coefficients.is_empty()
+            && (estimator.is_none()
+                || estimated_loop::gap_checked(&estimated_loop::ReadingPath {
+                    maps: &reading_maps,
+                    compensated: &compensated,
+                    second: second.as_ref().map(|(s, m)| (s, &m[..])),
+                }));
+        let state_loop = (errors.is_empty()
+            && sw.function.needs_width()
+            && !g.coefficients.is_empty())
+        .then(|| {
+            let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+            let (i, r) = rules::state_loop_worst(
+                &g.coefficients,
+                (&surface, beta / width),
+                start,
+                ts,
+                omega,
+            );
+            (g.places[i].clone(), r)
+        });
+        backlash::notes(
+            model,
+            g,
+            (estimator.is_some(), checked),
+            state_loop,
+            (&mut rationale, &mut warnings),
+        );
+    }
     // The estimates' projection box, where the loop with the filters narrowed it.
     let mut estimator = estimator.map(|(e, narrowed)| {
         for (est, (lo, hi)) in estimates.iter_mut().zip(narrowed.into_iter().flatten()) {

@@ -130,6 +130,7 @@ pub(crate) struct RawCoupling {
     pub stiffness: Option<ExprText>,
     pub damping: Option<ExprText>,
     pub ratio: Option<ExprText>,
+    pub backlash: Option<S<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -177,9 +177,14 @@ fn plant(w: &mut String, p: &Plant) {
                     ),
                     CouplingKind::RigidMesh { ratio } => format!(", ratio: {}", e(ratio)),
                 };
+                let backlash = c
+                    .backlash
+                    .as_ref()
+                    .map(|b| format!(", backlash: {}", f(b.value)))
+                    .unwrap_or_default();
                 let _ = writeln!(
                     w,
-                    "    - {{ kind: {}, from: {}, to: {}{rest} }}",
+                    "    - {{ kind: {}, from: {}, to: {}{rest}{backlash} }}",
                     c.kind.kind().keyword(),
                     q(&c.from.value),
                     q(&c.to.value)

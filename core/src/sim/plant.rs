@@ -288,6 +288,8 @@ pub struct PhysicalTrain {
     nonlinear: bool,
     /// A second sensor's body: its coordinate and gear ratio (angle = ratio q[coordinate]).
     second: Option<(usize, f64)>,
+    /// The linear part A (row-major, 2m x 2m).
+    linear: Vec<f64>,
 }
 
 /// The rows n_0 h A^k (k < n) of the reduced form's state (see [`PhysicalTrain::new`]), from
@@ -472,6 +474,7 @@ impl PhysicalTrain {
             relative_degree,
             nonlinear,
             second: None,
+            linear: Vec::new(),
         };
         if relative_degree.is_some_and(|r| r < n)
             && let Some(rows) = reduced_rows(&a_mat, &train.params, &train.rows)
@@ -479,6 +482,7 @@ impl PhysicalTrain {
             train.rows = rows;
             train.reduced = true;
         }
+        train.linear = a_mat;
         Ok(train)
     }
 
@@ -558,6 +562,49 @@ impl PhysicalTrain {
     pub fn normal_row(&self, k: usize) -> Option<&[f64]> {
         let dim = 2 * self.params.inertia.len();
         self.rows.get(k * dim..(k + 1) * dim)
+    }
+
+    /// The normal form of the linear part (no backlash or Coulomb friction) from the train's own
+    /// matrices: y^(n) = sum_k f_k y^(k) + g u with C A^n = sum_k f_k C A^k and
+    /// g = C A^(n-1) B, n = 2m. Computed in time-scaled coordinates (A / sigma, the rates
+    /// scaled by sigma, sigma the largest row sum of |A|) so that the powers of A stay in range.
+    /// `None` where the relative degree is below n or the numbers are singular or not finite.
+    pub fn normal_coefficients(&self) -> Option<(Vec<f64>, f64)> {
+        use nalgebra::{DMatrix, DVector};
+        let p = &self.params;
+        let m = p.inertia.len();
+        let n = 2 * m;
+        if self.relative_degree != Some(n) || self.linear.len() != n * n {
+            return None;
+        }
+        let a = DMatrix::from_row_slice(n, n, &self.linear);
+        let sigma = a
+            .row_iter()
+            .map(|r| r.iter().map(|v| v.abs()).sum::<f64>())
+            .fold(0.0, f64::max);
+        if !(sigma > 0.0 && sigma.is_finite()) {
+            return None;
+        }
+        let a_s = &a / sigma;
+        // rows[k] = C (A / sigma)^k, k = 0..n.
+        let mut rows = DMatrix::<f64>::zeros(n + 1, n);
+        rows[(0, p.output)] = 1.0;
+        for k in 1..=n {
+            let next = rows.row(k - 1) * &a_s;
+            rows.set_row(k, &next);
+        }
+        let mut col = DMatrix::<f64>::identity(n, n);
+        for j in m..n {
+            col[(j, j)] = sigma;
+        }
+        let t = rows.rows(0, n) * &col;
+        let last = rows.row(n) * &col;
+        let fs = t.transpose().lu().solve(&last.transpose())?;
+        let f: Vec<f64> = (0..n).map(|k| fs[k] * sigma.powi((n - k) as i32)).collect();
+        let mut b = DVector::<f64>::zeros(n);
+        b[m + p.input] = p.input_gain / p.inertia[p.input];
+        let g = rows.row(n - 1).dot(&b.transpose()) * sigma.powi(n as i32 - 1);
+        (f.iter().all(|v| v.is_finite()) && g.is_finite()).then_some((f, g))
     }
 
     /// The relative degree r of the linear part from u to y: the smallest r with

@@ -12,6 +12,7 @@ pub const POINTS: [(f64, f64); 5] = [
 ];
 
 /// The `sine<i>` and `step<i>` scenarios at every point, as the lines of a `scenarios:` map.
+#[allow(dead_code)] // (a test binary that includes this file for its points alone)
 pub fn scenarios() -> String {
     let mut scenarios = String::new();
     for (i, (c, delta)) in POINTS.iter().enumerate() {

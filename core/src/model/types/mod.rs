@@ -220,6 +220,11 @@ pub struct Coupling {
     pub to: Located<String>,
     /// What kind of coupling.
     pub kind: CouplingKind,
+    /// The declared backlash of an elastic coupling: the half width of its dead zone, in the
+    /// coupling's own displacement (m along the line of action for a mesh, rad at the `to`
+    /// side for a shaft), as a scenario's `backlash: [{ coupling, width }]` gives it. The
+    /// design then checks the loop where the gap leaves only part of the stiffness.
+    pub backlash: Option<Located<f64>>,
     /// Where the coupling's entry starts.
     pub loc: Loc,
 }
@@ -632,7 +637,10 @@ impl PartialEq for Body {
 
 impl PartialEq for Coupling {
     fn eq(&self, o: &Self) -> bool {
-        self.from == o.from && self.to == o.to && self.kind == o.kind
+        self.from == o.from
+            && self.to == o.to
+            && self.kind == o.kind
+            && self.backlash.as_ref().map(|b| b.value) == o.backlash.as_ref().map(|b| b.value)
     }
 }
 

@@ -1,6 +1,6 @@
 //! `train:`: bodies, couplings, input and output.
 
-use super::{Ctx, keyword_list, list, loc_of, located, show};
+use super::{Ctx, Rule, keyword_list, list, loc_of, located, show};
 use crate::expr::Interval;
 use crate::model::raw::*;
 use crate::model::types::*;
@@ -137,11 +137,31 @@ impl Ctx<'_> {
             if let [Some(Some(a)), Some(Some(b))] = [ends.first(), ends.get(1)] {
                 edges.push((*a, *b));
             }
+            let backlash = match &c.value.backlash {
+                Some(b) => {
+                    let v = self.num(b, &format!("{key}.backlash"), Rule::Positive);
+                    if v.is_none() {
+                        ok = false;
+                    }
+                    v
+                }
+                None => None,
+            };
             match self.coupling_kind(c, &key) {
+                Some(CouplingKind::RigidMesh { .. }) if backlash.is_some() => {
+                    self.err(
+                        c.value.backlash.as_ref().map_or(loc_of(c), loc_of),
+                        format!("{key}.backlash"),
+                        "a `rigid_mesh` has no stiffness for a gap to take away; declare the \
+                         mesh `kind: mesh` with its tooth stiffness, or leave `backlash` out",
+                    );
+                    ok = false;
+                }
                 Some(kind) => couplings.push(Coupling {
                     from: located(&c.value.from),
                     to: located(&c.value.to),
                     kind,
+                    backlash,
                     loc: loc_of(c),
                 }),
                 None => ok = false,

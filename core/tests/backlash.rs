@@ -1,0 +1,267 @@
+//! Declared backlash (`train.couplings[i].backlash`, docs/method.md 3.6): the dead zone's
+//! describing function, the train's normal form at a share of a coupling's stiffness, the loop
+//! with the filters checked there, and two_wheel read at its load tracked across its gap.
+
+#[path = "common/two_wheel_box.rs"]
+mod two_wheel_box;
+
+use gearforge_core::control::{
+    self, EstimatorDesign, backlash, coefficients_at, estimated_loop_radius, parameter_points,
+};
+use gearforge_core::model::{Model, load_str};
+use gearforge_core::reduce::{NormalForm, derive};
+use std::collections::BTreeMap;
+use two_wheel_box::POINTS;
+
+const TWO_WHEEL_ENCODER: &str = include_str!("../../models/two_wheel_encoder.yaml");
+
+fn load(src: &str) -> (Model, NormalForm) {
+    let m = load_str(src, "model.yaml").expect("the model loads");
+    let nf = derive(&m).expect("the model derives").normal_form;
+    (m, nf)
+}
+
+/// `src` without its coupling's `backlash` key (two_wheel_encoder declares 1e-4 m).
+fn undeclared(src: &str) -> String {
+    let out = src.replace(", backlash: 1.0e-4 }", " }");
+    assert_ne!(out, src, "the model declares its backlash");
+    out
+}
+
+#[test]
+fn the_dead_zone_passes_its_closed_form_share_of_the_stiffness() {
+    // At A = 2 w: 1 - (2 / pi) (asin(1/2) + (1/2) sqrt(3/4)) = 1 - (2 / pi) (pi / 6 + sqrt(3) / 4).
+    let at_two =
+        1.0 - (2.0 / std::f64::consts::PI) * (std::f64::consts::PI / 6.0 + 3f64.sqrt() / 4.0);
+    assert!((backlash::dead_zone_share(2.0) - at_two).abs() < 1e-15);
+    assert_eq!(backlash::dead_zone_share(1.0), 0.0);
+    assert_eq!(backlash::dead_zone_share(0.5), 0.0);
+    // Far beyond the gap: 1 - (4 / pi) w / A to first order.
+    let a = 1.0e4;
+    let far = 1.0 - 4.0 / (std::f64::consts::PI * a);
+    assert!((backlash::dead_zone_share(a) - far).abs() < 1e-9);
+    for share in [0.05, 0.1, 0.5, 0.9] {
+        let a = backlash::amplitude_at_share(share);
+        assert!(
+            (backlash::dead_zone_share(a) - share).abs() < 1e-12,
+            "{share}"
+        );
+    }
+}
+
+#[test]
+fn the_trains_own_matrices_give_the_derived_normal_form_at_every_point() {
+    // The numeric normal form of the linear part (C A^n in the rows C A^k) against the
+    // symbolic one, at the nominal point and every corner.
+    for src in [
+        include_str!("../../models/two_wheel.yaml"),
+        include_str!("../../models/three_body.yaml"),
+        include_str!("../../models/conveyor4.yaml"),
+    ] {
+        let (m, nf) = load(src);
+        let train = nf.train.as_ref().expect("a train");
+        for point in parameter_points(&m) {
+            let value = |s: &str| {
+                point
+                    .get(s)
+                    .copied()
+                    .or_else(|| m.parameters.get(s).map(|p| p.nominal()))
+            };
+            let params = gearforge_core::scenario::train_params(train, &value).expect("params");
+            let plant = gearforge_core::sim::PhysicalTrain::new(params).expect("plant");
+            let (f, g) = plant
+                .normal_coefficients()
+                .expect("the numeric normal form");
+            let (fs, gs) = coefficients_at(&nf, &point).expect("the symbolic normal form");
+            // Each f_k against the companion form's scale omega^(n-k), omega the modes' scale.
+            let n = fs.len();
+            let omega = fs
+                .iter()
+                .enumerate()
+                .map(|(k, v)| v.abs().powf(1.0 / (n - k) as f64))
+                .fold(0.0, f64::max);
+            for (k, (a, b)) in f.iter().zip(&fs).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-9 * omega.powi((n - k) as i32),
+                    "{}: f[{k}] {a:e} against {b:e}",
+                    m.name.value
+                );
+            }
+            assert!(
+                (g - gs).abs() <= 1e-9 * gs.abs(),
+                "{}: g {g:e} against {gs:e}",
+                m.name.value
+            );
+        }
+    }
+}
+
+/// The largest spectral radius of `src`'s loop with its K-filters at the declared backlash's
+/// points of `gap_src` (the same train with the backlash declared).
+fn radius_at_gap(src: &str, gap_src: &str) -> f64 {
+    let (m, nf) = load(src);
+    let d = control::design(&m, &nf, None).expect("it designs");
+    let Some(EstimatorDesign::KFilter(kf)) = &d.estimator else {
+        panic!("K-filters expected");
+    };
+    let (gm, gnf) = load(gap_src);
+    let gap = backlash::gap_points(&gm, &gnf, &parameter_points(&gm))
+        .expect("the gap's points evaluate")
+        .expect("backlash declared");
+    assert_eq!(gap.couplings, vec![(0, 1.0e-4)]);
+    assert_eq!(
+        gap.coefficients.len(),
+        5 * backlash::GAP_STIFFNESS_SHARES.len()
+    );
+    let (ef, eg) = d.start_coefficients();
+    gap.coefficients
+        .iter()
+        .map(|(f, g)| {
+            estimated_loop_radius(
+                kf,
+                &d.surface,
+                d.beta / d.width,
+                d.sample_time,
+                f,
+                *g,
+                &ef,
+                eg,
+                700.0,
+                (&[1.0], &[]),
+                None,
+            )
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn declared_backlash_keeps_the_loop_with_the_filters_stable_where_the_gap_softens_the_mesh() {
+    // The filters designed for the box alone lose the loop where the gap leaves a tenth of
+    // the mesh's stiffness; those designed with the backlash declared keep it.
+    let plain = undeclared(TWO_WHEEL_ENCODER);
+    let without = radius_at_gap(&plain, TWO_WHEEL_ENCODER);
+    let with = radius_at_gap(TWO_WHEEL_ENCODER, TWO_WHEEL_ENCODER);
+    assert!(without > 1.0, "undeclared: {without}");
+    assert!(with < 1.0, "declared: {with}");
+    // The design says so.
+    let (m, nf) = load(TWO_WHEEL_ENCODER);
+    let d = control::design(&m, &nf, None).expect("it designs");
+    let line = d
+        .rationale
+        .iter()
+        .find(|c| c.quantity == "backlash")
+        .expect("a backlash line");
+    assert!(
+        line.value.contains("coupling 0") && line.value.contains("10 %"),
+        "{}",
+        line.value
+    );
+}
+
+/// `src` with a smooth 1 rad step and a 1 rad sine at every point of the box, each with the
+/// README's 1e-4 m mesh backlash and 5 mN m of Coulomb friction on the motor.
+fn rough_box(src: &str) -> String {
+    let head = &src[..src.find("\nscenarios:").expect("scenarios")];
+    let mut out = format!("{head}\nscenarios:\n");
+    for (i, (c, delta)) in POINTS.iter().enumerate() {
+        let truth = format!("truth: {{ c: {c}, delta: {delta} }}");
+        let rough = "backlash: [{ coupling: 0, width: 1.0e-4 }]\n    coulomb: [{ body: wheel1, torque: 0.005 }]";
+        out += &format!(
+            "  step{i}:\n    duration: 3\n    step: 1.0e-5\n    reference: {{ kind: smooth_step, amplitude: 1, start: 0.1, rise_time: 0.5 }}\n    plant: physical\n    {truth}\n    {rough}\n  \
+             sine{i}:\n    duration: 5\n    step: 1.0e-5\n    reference: {{ kind: sine, amplitude: 1, frequency: 2 }}\n    plant: physical\n    {truth}\n    {rough}\n"
+        );
+    }
+    out
+}
+
+/// max |e| after settling of every scenario of `src` (`None` where it diverged).
+fn max_errors(src: &str) -> BTreeMap<String, Option<f64>> {
+    let m = load_str(src, "rough.yaml").expect("the model loads");
+    let d = derive(&m).expect("the model derives");
+    m.scenarios
+        .keys()
+        .map(|name| {
+            let mut s = gearforge_core::scenario::setup(&m, &d, name).expect("it sets up");
+            let t = s.run_reference(1).expect("it runs");
+            let e = t.metrics.max_abs_e_after_settle;
+            (
+                name.clone(),
+                (t.diverged_at.is_none() && e.is_finite()).then_some(e),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn two_wheel_read_at_its_load_tracks_across_its_declared_gap_at_every_corner() {
+    // The gap at the load is 1e-4 m / r2 = 2e-3 rad either side. Declared, every run ends
+    // within 1.3 (step) and 1.8 (sine) of it; undeclared, the filters' loop is lost at a
+    // corner (the soft mesh) and holds a cycle of about 4.6 half gaps at nominal.
+    let half_gap = 1.0e-4 / 0.05;
+    let declared = max_errors(&rough_box(TWO_WHEEL_ENCODER));
+    for (name, e) in &declared {
+        let e = e.unwrap_or_else(|| panic!("{name} diverged"));
+        let bound = if name.starts_with("step") { 1.3 } else { 1.8 } * half_gap;
+        assert!(e <= bound, "{name}: {e:e} > {bound:e}");
+    }
+    let plain = max_errors(&rough_box(&undeclared(TWO_WHEEL_ENCODER)));
+    let worst = plain
+        .values()
+        .map(|e| e.unwrap_or(f64::INFINITY))
+        .fold(0.0, f64::max);
+    assert!(worst > 0.1, "undeclared, the worst run ends {worst:e} off");
+    let nominal = plain["step0"].expect("nominal step");
+    assert!(
+        nominal > 3.0 * half_gap,
+        "undeclared nominal step {nominal:e}"
+    );
+}
+
+#[test]
+fn backlash_keys_are_checked_with_their_locations() {
+    let bad = TWO_WHEEL_ENCODER.replace("backlash: 1.0e-4 }", "backlash: -1.0e-4 }");
+    let e = load_str(&bad, "bad.yaml").expect_err("a negative gap is refused");
+    let text = e.to_string();
+    assert!(text.contains("train.couplings[0].backlash"), "{text}");
+    let line = 1 + TWO_WHEEL_ENCODER[..TWO_WHEEL_ENCODER.find("backlash: 1.0e-4").expect("key")]
+        .matches('\n')
+        .count();
+    assert!(text.contains(&format!("bad.yaml:{line}:")), "{text}");
+    let rigid = include_str!("../../models/gearbox2.yaml");
+    assert!(
+        rigid.contains("kind: rigid_mesh"),
+        "gearbox2 has a rigid stage"
+    );
+    let at = rigid.find("kind: rigid_mesh").expect("rigid mesh");
+    let end = at + rigid[at..].find('}').expect("entry end");
+    let with_gap = format!("{}, backlash: 1.0e-4{}", &rigid[..end], &rigid[end..]);
+    let e = load_str(&with_gap, "rigid.yaml").expect_err("a rigid mesh has no gap to model");
+    let text = e.to_string();
+    assert!(
+        text.contains(".backlash") && text.contains("rigid_mesh"),
+        "{text}"
+    );
+    // Written back, the key survives.
+    let m = load_str(TWO_WHEEL_ENCODER, "two_wheel_encoder.yaml").expect("loads");
+    let again = load_str(&gearforge_core::model::to_yaml(&m), "again.yaml").expect("reloads");
+    assert_eq!(m.plant, again.plant);
+}
+
+#[test]
+fn a_motor_encoder_fed_through_its_zeros_is_warned_that_the_gap_is_not_checked() {
+    let src = include_str!("../../models/two_wheel_motor_encoder.yaml");
+    let with_gap = src.replace(
+        "stiffness: \"c*cos(delta)^2\" }",
+        "stiffness: \"c*cos(delta)^2\", backlash: 1.0e-5 }",
+    );
+    assert_ne!(with_gap, src);
+    let (m, nf) = load(&with_gap);
+    let d = control::design(&m, &nf, None).expect("it designs");
+    let w = d
+        .warnings
+        .iter()
+        .map(|w| w.to_string())
+        .find(|w| w.contains("train.couplings[0].backlash"))
+        .expect("a warning at the key");
+    assert!(w.contains("zeros") && w.contains("limit cycle"), "{w}");
+}
