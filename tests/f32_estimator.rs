@@ -48,8 +48,8 @@ fn the_f32_k_filters_track_within_twenty_counts_over_the_box() {
             t.metrics.max_abs_e_after_settle,
             reference.metrics.max_abs_e_after_settle,
         );
-        // Measured, f32 (f64 reference): sines 0.44 .. 0.69 counts (0.44 .. 0.62), steps
-        // 0.65 .. 1.84 (0.26 .. 0.73).
+        // Measured, f32 (f64 reference), the held filter of the declared backlash: sines
+        // 0.19 .. 0.21 counts (the same), steps 0.85 .. 0.92 (the same).
         assert!(
             late <= 20.0 * count,
             "{name}: f32 |e| after settling {late:e} rad = {:.1} counts (f64 {:.1})",
