@@ -265,3 +265,42 @@ fn a_motor_encoder_fed_through_its_zeros_is_warned_that_the_gap_is_not_checked()
         .expect("a warning at the key");
     assert!(w.contains("zeros") && w.contains("limit cycle"), "{w}");
 }
+
+#[test]
+fn a_motor_encoder_beside_the_load_encoder_is_checked_at_the_gap_too() {
+    // two_wheel_encoder with a second 2^17-count encoder on the motor and the estimates held:
+    // the Kalman filter of both readings, searched over the gap's points with the motor
+    // reading's true map there. Undeclared, this train's backlash step ended 0.107 rad off;
+    // declared, every run of the box ends within 1.3 (step) and 2.2 (sine) half gaps.
+    let src = TWO_WHEEL_ENCODER
+        .replace(
+            "  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n",
+            "  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n  - { body: wheel1, kind: encoder, counts_per_rev: 131072 }\n",
+        )
+        .replace(
+            "  actuator_limit: 5.0                       # N m, motor peak torque\n",
+            "  actuator_limit: 5.0                       # N m, motor peak torque\n  adaptation: { hold: true }\n",
+        );
+    assert!(src.contains("body: wheel1, kind: encoder") && src.contains("hold: true"));
+    let (m, nf) = load(&src);
+    let gap = backlash::gap_points(&m, &nf, &parameter_points(&m))
+        .expect("the gap's points evaluate")
+        .expect("backlash declared");
+    assert_eq!(gap.second_maps.len(), gap.coefficients.len());
+    let d = control::design(&m, &nf, None).expect("it designs");
+    assert_eq!(d.inputs(), 2);
+    assert!(d.rationale.iter().any(|c| c.quantity == "backlash"));
+    assert!(
+        d.warnings
+            .iter()
+            .all(|w| !w.to_string().contains(".backlash")),
+        "{:?}",
+        d.warnings
+    );
+    let half_gap = 1.0e-4 / 0.05;
+    for (name, e) in max_errors(&rough_box(&src)) {
+        let e = e.unwrap_or_else(|| panic!("{name} diverged"));
+        let bound = if name.starts_with("step") { 1.3 } else { 2.2 } * half_gap;
+        assert!(e <= bound, "{name}: {e:e} > {bound:e}");
+    }
+}

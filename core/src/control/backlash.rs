@@ -36,6 +36,9 @@ pub struct GapPoints {
     pub coefficients: Vec<(Vec<f64>, f64)>,
     /// Where each is, for messages.
     pub places: Vec<String>,
+    /// A second sensor's true map at each (its angle in the law's state, as
+    /// [`super::second_reading::map_at`]); empty without one.
+    pub second_maps: Vec<Vec<f64>>,
     /// The backlashed couplings: index and half width.
     pub couplings: Vec<(usize, f64)>,
     /// The shares checked.
@@ -96,9 +99,11 @@ pub fn gap_points(
     let mut gap = GapPoints {
         coefficients: Vec::new(),
         places: Vec::new(),
+        second_maps: Vec::new(),
         couplings: declared.clone(),
         shares: GAP_STIFFNESS_SHARES.to_vec(),
     };
+    let second = model.sensors.get(1).and_then(|s| train.body(&s.body.value));
     for &(coupling, _) in &declared {
         let link = train
             .links
@@ -140,6 +145,14 @@ pub fn gap_points(
                         ),
                     )
                 })?;
+                if let Some((coordinate, ratio)) = second {
+                    let ratio = ratio.eval(&value).map_err(|e| (coupling, e.to_string()))?;
+                    let mut p = params.clone();
+                    p.links[link].stiffness *= share;
+                    let map = super::second_reading::map_of(nf, p, (coordinate, ratio), point)
+                        .map_err(|e| (coupling, e))?;
+                    gap.second_maps.push(map);
+                }
                 gap.coefficients.push(at);
                 gap.places.push(format!(
                     "{} with coupling {coupling}'s stiffness at {} % (its backlash)",
@@ -196,7 +209,7 @@ pub(super) fn notes(
         let why = if gap.coefficients.is_empty() {
             "y / u has zeros, and the law's state is not the train's"
         } else {
-            "the reading is fed through 1 / q(s), or a second sensor's map moves with the stiffness"
+            "the reading is fed through 1 / q(s)"
         };
         warnings.push(super::err(
             model,
@@ -204,8 +217,8 @@ pub(super) fn notes(
             &key,
             format!(
                 "{what} is checked at the gap's share of the stiffness only where the law's \
-                 state is the train's and the first sensor reads y itself, with no second \
-                 sensor (here {why}): near the gap this loop may hold a limit cycle"
+                 state is the train's and the first sensor reads y itself (here {why}): near \
+                 the gap this loop may hold a limit cycle"
             ),
         ));
         return;

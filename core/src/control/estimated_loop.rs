@@ -216,9 +216,7 @@ pub(super) fn kfilter(
     // where the law has a layer and the rest of the design holds).
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
     let at_points = cx.at_points;
-    let gap = cx
-        .gap
-        .filter(|g| !g.coefficients.is_empty() && gap_checked(&cx.reading));
+    let gap = cx.gap.filter(|g| gap_checked(g, &cx.reading));
     // Over the box, and at the declared backlash's points.
     let worst_with_gap = |at: AtPoints,
                           reading: ReadingPath,
@@ -717,7 +715,12 @@ fn gap_loop_worst(
 ) -> (String, f64) {
     let mut worst = (0, 0.0, (0.0, 0.0));
     for (i, (f, g)) in gap.coefficients.iter().enumerate() {
-        let (r, ab) = probed_radius(kf, layer, est, ts, omega, (f, *g), (&[1.0], &[]), None);
+        let second = kf
+            .second
+            .as_ref()
+            .and_then(|_| gap.second_maps.get(i))
+            .map(|m| &m[..]);
+        let (r, ab) = probed_radius(kf, layer, est, ts, omega, (f, *g), (&[1.0], &[]), second);
         if r > worst.1 {
             worst = (i, r, ab);
         }
@@ -726,12 +729,13 @@ fn gap_loop_worst(
     (gap.places[i].clone() + &unresolved(ab), r)
 }
 
-/// Whether the loop with the filters is checked at the declared backlash's points: where the
-/// first sensor reads y itself (no zeros fed through 1 / q(s)) and there is no second sensor,
-/// whose map would change with the stiffness.
-pub(super) fn gap_checked(reading: &ReadingPath) -> bool {
-    reading.compensated.is_empty()
-        && reading.second.is_none()
+/// Whether the loop with the filters is checked at the declared backlash's points: where they
+/// exist (y / u without zeros), the first sensor reads y itself (no zeros fed through
+/// 1 / q(s)), and a second sensor's map is known there.
+pub(super) fn gap_checked(gap: &GapPoints, reading: &ReadingPath) -> bool {
+    !gap.coefficients.is_empty()
+        && reading.compensated.is_empty()
+        && (reading.second.is_none() || gap.second_maps.len() == gap.coefficients.len())
         && reading.maps.iter().all(|q| q[..] == [1.0])
 }
 

@@ -478,11 +478,14 @@ pub fn design(
     if let Some(g) = &gap {
         let checked = !g.coefficients.is_empty()
             && (estimator.is_none()
-                || estimated_loop::gap_checked(&estimated_loop::ReadingPath {
-                    maps: &reading_maps,
-                    compensated: &compensated,
-                    second: second.as_ref().map(|(s, m)| (s, &m[..])),
-                }));
+                || estimated_loop::gap_checked(
+                    g,
+                    &estimated_loop::ReadingPath {
+                        maps: &reading_maps,
+                        compensated: &compensated,
+                        second: second.as_ref().map(|(s, m)| (s, &m[..])),
+                    },
+                ));
         let state_loop = (errors.is_empty()
             && sw.function.needs_width()
             && !g.coefficients.is_empty())

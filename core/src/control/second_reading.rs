@@ -88,9 +88,21 @@ pub fn map_at(
         .eval(&value)
         .map_err(|e| format!("cannot evaluate the gear ratio of `{body}`: {e}"))?;
     let params = crate::scenario::train_params(train, &value)?;
+    map_of(nf, params, (coordinate, gain), point)
+}
+
+/// [`map_at`] of the coordinate `coordinate` times `gain` on the train `params` (the linear
+/// part at `point`, or one of its couplings softened: [`super::backlash`]).
+pub(super) fn map_of(
+    nf: &NormalForm,
+    params: crate::sim::TrainParams,
+    (coordinate, gain): (usize, f64),
+    point: &BTreeMap<String, f64>,
+) -> Result<Vec<f64>, String> {
+    let m = params.inertia.len();
     let plant = crate::sim::PhysicalTrain::new(params).map_err(|e| e.to_string())?;
     let n = nf.order;
-    let dim = 2 * train.coordinates.len();
+    let dim = 2 * m;
     if dim != n || plant.relative_degree() != Some(n) {
         return Err(
             "y / u has zeros (or the train's order is not the normal form's): the law's state \
@@ -104,7 +116,6 @@ pub fn map_at(
     let (f, _) = super::physical::coefficients_at(nf, point)
         .ok_or("the normal form's coefficients do not evaluate there")?;
     let omega = kfilter::mode_scale(&f).max(f64::MIN_POSITIVE);
-    let m = dim / 2;
     let mut t = DMatrix::<f64>::zeros(n, n);
     for k in 0..n {
         let row = plant.normal_row(k).ok_or("the train's rows are missing")?;
