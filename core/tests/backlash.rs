@@ -304,3 +304,23 @@ fn a_motor_encoder_beside_the_load_encoder_is_checked_at_the_gap_too() {
         assert!(e <= bound, "{name}: {e:e} > {bound:e}");
     }
 }
+
+#[test]
+fn a_turret_through_its_ring_gear_tracks_with_its_backlash_declared_and_is_lost_without() {
+    // A servo and pinion into an 8:1 ring gear with 5 arcmin of backlash (8.7e-5 m either side
+    // of the line of action, 7.3e-4 rad at the turret), a 20-bit turret encoder, the payload
+    // and the mesh stiffness unknown. Declared, every scenario ends within 2e-4 rad (33 counts,
+    // 0.28 of the half gap; measured 1.0-1.4e-4, a 62 Hz cycle of about 16 counts); undeclared,
+    // the filters' loop saturates the motor and every scenario is lost (1.5 rad on the slews).
+    let src = include_str!("../../tests/fixtures/turret_ring_gear.yaml");
+    let declared = max_errors(src);
+    assert_eq!(declared.len(), 4);
+    for (name, e) in &declared {
+        let e = e.unwrap_or_else(|| panic!("{name} diverged"));
+        assert!(e <= 2.0e-4, "{name}: {e:e}");
+    }
+    let plain = max_errors(&src.replace(", backlash: 8.7e-5 }", " }"));
+    for (name, e) in &plain {
+        assert!(e.is_none_or(|e| e > 0.1), "{name} undeclared: {e:?}");
+    }
+}
