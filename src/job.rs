@@ -56,6 +56,13 @@ pub fn simulation_text(name: &str, setup: &Setup, trace: &Trace) -> String {
         mt.max_abs_u,
         mt.rms_u,
     );
+    if mt.samples_after_settle > 0 {
+        let (lo, hi) = mt.u_range_after_settle;
+        text.push_str(&format!(
+            "  u after {:.3} s in [{lo:.4e}, {hi:.4e}]\n",
+            setup.cfg.settle_time
+        ));
+    }
     for (i, (nm, (lo, hi))) in trace
         .estimate_names
         .iter()

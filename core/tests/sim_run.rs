@@ -156,6 +156,8 @@ fn metrics_on_a_hand_computed_trace() {
         samples_after_settle: 2,
         max_abs_w: 0.0,
         initial_abs_e: 1.0,
+        // u = -1/4, -1/8 at t = 1, 1.5.
+        u_range_after_settle: (-0.25, -0.125),
     };
     assert_eq!(trace.metrics, expected);
     // Recorded: samples 0 and 3 only.

@@ -122,6 +122,9 @@ pub struct Metrics {
     pub max_abs_w: f64,
     /// |e| at the first sample.
     pub initial_abs_e: f64,
+    /// (min, max) of u over samples with t >= settle_time: what the actuator still works
+    /// after settling (a limit cycle through a gap shows here when |e| is small).
+    pub u_range_after_settle: (f64, f64),
 }
 
 /// The recorded result of a run: one entry per recorded sample (every `record_every`-th,
@@ -221,6 +224,8 @@ struct Accumulator {
     ranges: Vec<(f64, f64)>,
     max_w: f64,
     initial_e: f64,
+    u_lo_after: f64,
+    u_hi_after: f64,
 }
 
 impl Accumulator {
@@ -238,6 +243,8 @@ impl Accumulator {
             ranges: vec![(f64::INFINITY, f64::NEG_INFINITY); estimates],
             max_w: 0.0,
             initial_e: 0.0,
+            u_lo_after: f64::INFINITY,
+            u_hi_after: f64::NEG_INFINITY,
         }
     }
 
@@ -257,6 +264,10 @@ impl Accumulator {
         }
         self.max_u = self.max_u.max(u.abs());
         self.sum_u2 += u * u;
+        if t >= self.settle_time {
+            self.u_lo_after = self.u_lo_after.min(u);
+            self.u_hi_after = self.u_hi_after.max(u);
+        }
         for (r, v) in self.ranges.iter_mut().zip(estimates) {
             r.0 = r.0.min(*v);
             r.1 = r.1.max(*v);
@@ -282,6 +293,11 @@ impl Accumulator {
             samples_after_settle: self.samples_after,
             max_abs_w: self.max_w,
             initial_abs_e: self.initial_e,
+            u_range_after_settle: if self.samples_after == 0 {
+                (0.0, 0.0)
+            } else {
+                (self.u_lo_after, self.u_hi_after)
+            },
         }
     }
 }
