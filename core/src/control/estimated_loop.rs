@@ -684,17 +684,13 @@ fn estimated_loop_worst(
     omega: f64,
 ) -> (String, f64) {
     let stages = reading_stages(reading.compensated, ts);
-    let mut worst = (0, 0.0, (0.0, 0.0));
-    for (i, (f, g)) in coefficients.iter().enumerate() {
+    let worst = worst_of(coefficients.iter().enumerate().map(|(i, (f, g))| {
         let q = reading.maps.get(i).map_or(&[1.0][..], |q| &q[..]);
         let second = reading
             .second
             .map(|(_, maps)| maps.get(i).map_or(&[][..], |m| &m[..]));
-        let (r, ab) = probed_radius(kf, layer, est, ts, omega, (f, *g), (q, &stages), second);
-        if r > worst.1 {
-            worst = (i, r, ab);
-        }
-    }
+        probed_radius(kf, layer, est, ts, omega, (f, *g), (q, &stages), second)
+    }));
     let (i, r, ab) = worst;
     (
         rules::point_place(model, &points[i], i) + &unresolved(ab),
@@ -703,8 +699,9 @@ fn estimated_loop_worst(
 }
 
 /// [`estimated_loop_worst`] at the declared backlash's points ([`GapPoints`]): the train's
-/// linear part with a backlashed coupling's stiffness at a share of its value, read as the
-/// first sensor reads the box (y itself: the check runs only there, [`gap_checked`]).
+/// linear part with a backlashed coupling's stiffness at a share of its value, the first
+/// sensor reading y itself (the check runs only there, [`gap_checked`]) and a second its true
+/// map there.
 fn gap_loop_worst(
     gap: &GapPoints,
     kf: &KFilter,
@@ -713,20 +710,27 @@ fn gap_loop_worst(
     ts: f64,
     omega: f64,
 ) -> (String, f64) {
-    let mut worst = (0, 0.0, (0.0, 0.0));
-    for (i, (f, g)) in gap.coefficients.iter().enumerate() {
+    let worst = worst_of(gap.coefficients.iter().enumerate().map(|(i, (f, g))| {
         let second = kf
             .second
             .as_ref()
             .and_then(|_| gap.second_maps.get(i))
             .map(|m| &m[..]);
-        let (r, ab) = probed_radius(kf, layer, est, ts, omega, (f, *g), (&[1.0], &[]), second);
-        if r > worst.1 {
-            worst = (i, r, ab);
-        }
-    }
+        probed_radius(kf, layer, est, ts, omega, (f, *g), (&[1.0], &[]), second)
+    }));
     let (i, r, ab) = worst;
     (gap.places[i].clone() + &unresolved(ab), r)
+}
+
+/// The index, radius and two scalings' radii of the worst of `radii` ([`probed_radius`] at
+/// each point in turn; the first at a tie, index 0 where all are 0).
+fn worst_of(radii: impl Iterator<Item = (f64, (f64, f64))>) -> (usize, f64, (f64, f64)) {
+    radii.enumerate().fold(
+        (0, 0.0, (0.0, 0.0)),
+        |w, (i, (r, ab))| {
+            if r > w.1 { (i, r, ab) } else { w }
+        },
+    )
 }
 
 /// Whether the loop with the filters is checked at the declared backlash's points: where they
