@@ -324,3 +324,22 @@ fn a_turret_through_its_ring_gear_tracks_with_its_backlash_declared_and_is_lost_
         assert!(e.is_none_or(|e| e > 0.1), "{name} undeclared: {e:?}");
     }
 }
+
+#[test]
+fn the_observer_is_warned_that_its_loop_is_not_checked_at_the_gap() {
+    let src = TWO_WHEEL_ENCODER.replace(
+        "  actuator_limit: 5.0                       # N m, motor peak torque\n",
+        "  actuator_limit: 5.0                       # N m, motor peak torque\n  estimator: { kind: observer }\n",
+    );
+    assert!(src.contains("kind: observer"));
+    let (m, nf) = load(&src);
+    let d = control::design(&m, &nf, None).expect("it designs");
+    assert!(d.rationale.iter().all(|c| c.quantity != "backlash"));
+    let w = d
+        .warnings
+        .iter()
+        .map(|w| w.to_string())
+        .find(|w| w.contains("train.couplings[0].backlash"))
+        .expect("a warning at the key");
+    assert!(w.contains("observer"), "{w}");
+}

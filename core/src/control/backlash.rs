@@ -22,9 +22,10 @@ use crate::reduce::NormalForm;
 use std::collections::BTreeMap;
 
 /// The shares of a backlashed coupling's stiffness at which the loop is checked besides the
-/// box (1). Down to 5 %: a limit cycle the describing function allows then needs a deflection
-/// amplitude below 1.09 w (about the gap itself), and on two_wheel the K-filters that pass are
-/// those that trust the encoder 1024 times less than its step.
+/// box (1). Down to a tenth: a limit cycle the describing function allows then needs a
+/// deflection amplitude below 1.24 w, and on two_wheel the K-filters that pass trust the
+/// encoder 256 times less than its step. At 5 % (below 1.09 w) no filter of the search keeps
+/// two_wheel's every corner stable.
 pub const GAP_STIFFNESS_SHARES: [f64; 3] = [0.5, 0.2, 0.1];
 
 /// The train's linear part with a backlashed coupling's stiffness at a share of its value, at
@@ -124,9 +125,9 @@ pub fn gap_points(
             };
             let params = crate::scenario::train_params(train, &value).map_err(|e| (coupling, e))?;
             for share in GAP_STIFFNESS_SHARES {
-                let mut p = params.clone();
-                p.links[link].stiffness *= share;
-                let plant = crate::sim::PhysicalTrain::new(p).ok();
+                let mut softened = params.clone();
+                softened.links[link].stiffness *= share;
+                let plant = crate::sim::PhysicalTrain::new(softened.clone()).ok();
                 // y / u with zeros: the law's state is not the train's, and no point is formed
                 // (the loop with the filters is then not checked there, and the design says so).
                 if plant.as_ref().and_then(|t| t.relative_degree()) != Some(nf.order)
@@ -147,10 +148,9 @@ pub fn gap_points(
                 })?;
                 if let Some((coordinate, ratio)) = second {
                     let ratio = ratio.eval(&value).map_err(|e| (coupling, e.to_string()))?;
-                    let mut p = params.clone();
-                    p.links[link].stiffness *= share;
-                    let map = super::second_reading::map_of(nf, p, (coordinate, ratio), point)
-                        .map_err(|e| (coupling, e))?;
+                    let map =
+                        super::second_reading::map_of(nf, softened, (coordinate, ratio), point)
+                            .map_err(|e| (coupling, e))?;
                     gap.second_maps.push(map);
                 }
                 gap.coefficients.push(at);
@@ -166,7 +166,8 @@ pub fn gap_points(
 }
 
 /// The design's `backlash` line, or a warning where the loop is not checked at the gap:
-/// (whether the design has an estimator, whether its loop was checked at `gap`),
+/// (whether the design has an estimator, whether its loop was checked at `gap`: the
+/// K-filters' where [`super::estimated_loop`] could, the observer's never),
 /// `state_loop` the worst place and spectral radius of the loop on the exact state there.
 pub(super) fn notes(
     model: &Model,
@@ -208,8 +209,11 @@ pub(super) fn notes(
     if !checked {
         let why = if gap.coefficients.is_empty() {
             "y / u has zeros, and the law's state is not the train's"
+        } else if estimator {
+            "the reading is fed through 1 / q(s), or the estimator is the observer, which is \
+             checked at the box's points alone"
         } else {
-            "the reading is fed through 1 / q(s)"
+            "the loop does not evaluate"
         };
         warnings.push(super::err(
             model,

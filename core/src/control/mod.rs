@@ -476,7 +476,9 @@ pub fn design(
             e
         });
     if let Some(g) = &gap {
+        let observer = matches!(estimator, Some((EstimatorDesign::Observer(_), _)));
         let checked = !g.coefficients.is_empty()
+            && !observer
             && (estimator.is_none()
                 || estimated_loop::gap_checked(
                     g,
