@@ -256,13 +256,7 @@ fn a_motor_encoder_fed_through_its_zeros_is_warned_that_the_gap_is_not_checked()
     );
     assert_ne!(with_gap, src);
     let (m, nf) = load(&with_gap);
-    let d = control::design(&m, &nf, None).expect("it designs");
-    let w = d
-        .warnings
-        .iter()
-        .map(|w| w.to_string())
-        .find(|w| w.contains("train.couplings[0].backlash"))
-        .expect("a warning at the key");
+    let w = key_warning(&control::design(&m, &nf, None).expect("it designs"));
     assert!(w.contains("zeros") && w.contains("limit cycle"), "{w}");
 }
 
@@ -335,11 +329,15 @@ fn the_observer_is_warned_that_its_loop_is_not_checked_at_the_gap() {
     let (m, nf) = load(&src);
     let d = control::design(&m, &nf, None).expect("it designs");
     assert!(d.rationale.iter().all(|c| c.quantity != "backlash"));
-    let w = d
-        .warnings
+    let w = key_warning(&d);
+    assert!(w.contains("observer"), "{w}");
+}
+
+/// The design's warning at the mesh's `backlash` key.
+fn key_warning(d: &control::Design) -> String {
+    d.warnings
         .iter()
         .map(|w| w.to_string())
         .find(|w| w.contains("train.couplings[0].backlash"))
-        .expect("a warning at the key");
-    assert!(w.contains("observer"), "{w}");
+        .expect("a warning at the key")
 }
