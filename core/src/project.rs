@@ -274,6 +274,11 @@ impl Project {
                 estimates: design.estimates.iter().map(|e| e.name.clone()).collect(),
                 sample_time: design.sample_time,
                 warnings: design.warnings.iter().map(ToString::to_string).collect(),
+                backlash: design
+                    .rationale
+                    .iter()
+                    .find(|c| c.quantity == "backlash")
+                    .map(|c| c.value.clone()),
                 measured: design.estimator.as_ref().map(|e| {
                     let sensor = &self.model().sensors[0];
                     let describe = |s: &crate::model::Sensor| match s.counts_per_rev.as_ref() {
@@ -449,6 +454,9 @@ pub struct ControllerSummary {
     pub warnings: Vec<String>,
     /// With `sensors:`, what the controller measures and how it estimates the state.
     pub measured: Option<String>,
+    /// With a coupling's declared `backlash`: where the design checked the loop (its
+    /// `backlash` line; a warning instead where it did not).
+    pub backlash: Option<String>,
 }
 
 fn plural(n: usize) -> &'static str {
@@ -520,6 +528,9 @@ impl fmt::Display for CheckReport {
                 )?;
                 if let Some(m) = &c.measured {
                     writeln!(f, "  measured: {m}")?;
+                }
+                if let Some(b) = &c.backlash {
+                    writeln!(f, "  backlash: {b}")?;
                 }
                 for w in &c.warnings {
                     writeln!(f, "  warning: {w}")?;

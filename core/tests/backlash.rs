@@ -156,6 +156,18 @@ fn declared_backlash_keeps_the_loop_with_the_filters_stable_where_the_gap_soften
         "{}",
         line.value
     );
+    // `gearforge check` says it too.
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/two_wheel_encoder.yaml");
+    let report = gearforge_core::Project::from_path(path)
+        .expect("loads")
+        .check()
+        .expect("checks")
+        .to_string();
+    assert!(
+        report.contains(&format!("  backlash: {}\n", line.value)),
+        "{report}"
+    );
 }
 
 /// `src` with a smooth 1 rad step and a 1 rad sine at every point of the box, each with the
