@@ -488,7 +488,9 @@ pub fn design(
                         second: second.as_ref().map(|(s, m)| (s, &m[..])),
                     },
                 ));
-        let state_loop = (errors.is_empty()
+        // Only a full-state design's line reads the loop on the exact state there.
+        let state_loop = (estimator.is_none()
+            && errors.is_empty()
             && sw.function.needs_width()
             && !g.coefficients.is_empty())
         .then(|| {
