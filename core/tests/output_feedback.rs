@@ -51,6 +51,9 @@ fn late_max(t: &gearforge_core::sim::Trace, col: &[f64], settle: f64) -> f64 {
         .fold(0.0, f64::max)
 }
 
+#[path = "common/key_error.rs"]
+mod key_error;
+
 #[path = "common/two_wheel_box.rs"]
 mod two_wheel_box;
 
@@ -207,12 +210,7 @@ fn sensor_keys_are_checked_with_locations() {
     let src = include_str!("../../models/two_wheel.yaml");
     for (sensors, key, needle) in table {
         let text = src.replace("disturbance:", &format!("{sensors}\ndisturbance:"));
-        let e = load_str(&text, "s.yaml").unwrap_err();
-        let hit = e
-            .iter()
-            .find(|x| x.key == key)
-            .unwrap_or_else(|| panic!("no {key} in {e}"));
-        assert!(hit.message.contains(needle), "{hit}");
+        let hit = key_error::refused_at(&text, key, needle);
         assert!(hit.to_string().starts_with("s.yaml:3"), "{hit}");
     }
 }

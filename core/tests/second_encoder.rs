@@ -209,6 +209,9 @@ fn three_body_tracks_within_twenty_counts_from_load_and_motor_encoders_over_the_
     }
 }
 
+#[path = "common/key_error.rs"]
+mod key_error;
+
 #[path = "common/three_body_box.rs"]
 mod three_body_box;
 
@@ -287,13 +290,7 @@ fn second_sensors_are_checked_with_locations() {
         ),
     ];
     for (lines, key, needle, at) in table {
-        let text = src.replace(sensors, lines);
-        let e = load_str(&text, "s.yaml").unwrap_err();
-        let hit = e
-            .iter()
-            .find(|x| x.key == key)
-            .unwrap_or_else(|| panic!("no {key} in {e}"));
-        assert!(hit.message.contains(needle), "{hit}");
+        let hit = key_error::refused_at(&src.replace(sensors, lines), key, needle);
         assert_eq!(hit.loc.line as usize, line + at, "{hit}");
     }
     // Equations do not say what another body's angle is.
