@@ -59,8 +59,9 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-5 }]
     coulomb: [{ body: motor, torque: 0.002 }, { body: load, torque: 0.002 }]
-    # Backlash and Coulomb friction leave a steady error of about 0.09 rad.
-    expect: { max_error: 0.2 }
+    # The full-state law does not settle in the gap: a limit cycle at rest (u +-0.54 N m at
+    # 3.4 Hz, |e| up to 0.1 rad), allowed here and reported by the verdict.
+    expect: { max_error: 0.2, allow_limit_cycle: true }
   # The same imperfections on a sine.
   rough_sine:
     duration: 5

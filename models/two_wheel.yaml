@@ -54,8 +54,9 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
-    # Backlash and Coulomb friction leave a steady error of about 0.04 rad (no integral action).
-    expect: { max_error: 0.1 }
+    # The full-state law does not settle in the gap: a limit cycle at rest (u +-0.8 N m at
+    # 8.5 Hz, |e| up to 0.034 rad), allowed here and reported by the verdict.
+    expect: { max_error: 0.1, allow_limit_cycle: true }
   # The true mesh is 30 % softer and the pressure angle off nominal: kappa adapts.
   soft_mesh:
     duration: 5

@@ -66,7 +66,8 @@ scenarios:
     coulomb: [{ body: wheel1, torque: 0.005 }]
     expect: { max_error: 1.0e-3 }
   # With the declared tooth backlash too: at standstill the load coasts across the gap and
-  # bounces off the motor's teeth, about 2e-3 rad (one gap, 42 counts; undeclared, 9e-3).
+  # bounces off the motor's teeth, about 2e-3 rad (one gap, 42 counts; undeclared, 9e-3): a
+  # limit cycle at rest (u +-7e-2 N m at 16 Hz), allowed here and reported by the verdict.
   rough_step:
     duration: 3
     step: 1.0e-5
@@ -74,7 +75,7 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
-    expect: { max_error: 3.0e-3 }
+    expect: { max_error: 3.0e-3, allow_limit_cycle: true }
   # The sine through the same gap: about 3e-3 rad (undeclared, 1.5e-2, and lost at two
   # corners of the box).
   rough_sine:

@@ -66,7 +66,8 @@ scenarios:
     expect: { max_error: 1.0e-3 }
   # Fine tooth backlash (1e-5 m) and the Coulomb friction: about 1.1e-3 rad after settling at
   # nominal, and lost at the soft corner of the box with the steep pressure angle (1.0e-2
-  # rad): in the gap the motor is decoupled from the load that the reduced output follows.
+  # rad): in the gap the motor is decoupled from the load that the reduced output follows. At
+  # rest it rattles there, a limit cycle (u +-0.26 N m at 72 Hz) allowed and reported.
   fine_backlash:
     duration: 3
     step: 1.0e-5
@@ -74,4 +75,4 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-5 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
-    expect: { max_error: 5.0e-3 }
+    expect: { max_error: 5.0e-3, allow_limit_cycle: true }

@@ -367,8 +367,8 @@ fn run_warns_of_the_corners_where_a_scenario_stops_tracking() {
     let undeclared = format!("{}{}", &src[..cut], &src[end..])
         .replace(", backlash: 1.0e-4 }", " }")
         .replace(
-            "expect: { max_error: 3.0e-3 }",
-            "expect: { max_error: 1.0e-2 }",
+            "expect: { max_error: 3.0e-3, allow_limit_cycle: true }",
+            "expect: { max_error: 1.0e-2, allow_limit_cycle: true }",
         );
     let tmp = tempfile::tempdir().expect("a temporary directory");
     let path = tmp.path().join("two_wheel_encoder.yaml");

@@ -29,6 +29,7 @@ fn track(max_error: Option<f64>) -> Expect {
             loc: Loc::default(),
         }),
         after: None,
+        allow_limit_cycle: None,
     }
 }
 

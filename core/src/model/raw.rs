@@ -301,12 +301,14 @@ pub(crate) struct RawScenario {
     pub expect: Option<S<RawExpect>>,
 }
 
-/// `expect: { max_error: 0.01, after: 2 }` or `expect: { diverges: true }`.
+/// `expect: { max_error: 0.01, after: 2, allow_limit_cycle: true }` or
+/// `expect: { diverges: true }`.
 #[derive(Debug, Deserialize)]
 pub(crate) struct RawExpect {
     pub max_error: Option<S<f64>>,
     pub after: Option<S<f64>>,
     pub diverges: Option<S<bool>>,
+    pub allow_limit_cycle: Option<S<bool>>,
 }
 
 /// `steps: [[t, value], ...]`, each pair a located list.

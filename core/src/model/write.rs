@@ -416,13 +416,20 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
         Expect::Diverges(_) => {
             let _ = writeln!(w, "    expect: {{ diverges: true }}");
         }
-        Expect::Track { max_error, after } => {
+        Expect::Track {
+            max_error,
+            after,
+            allow_limit_cycle,
+        } => {
             let mut v = Vec::new();
             if let Some(m) = max_error {
                 v.push(format!("max_error: {}", f(m.value)));
             }
             if let Some(a) = after {
                 v.push(format!("after: {}", f(a.value)));
+            }
+            if allow_limit_cycle.is_some() {
+                v.push("allow_limit_cycle: true".to_owned());
             }
             if !v.is_empty() {
                 let _ = writeln!(w, "    expect: {{ {} }}", v.join(", "));

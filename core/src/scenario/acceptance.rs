@@ -3,7 +3,10 @@
 //! (|e| at most [`RUNAWAY_FACTOR`] times the larger of the reference's peak and the initial
 //! error), and after the settling time |e| stays within the bound: `max_error`, by default
 //! [`DEFAULT_RELATIVE_ERROR`] of that same scale, and with that default, u does not sit at the
-//! actuator limit for most of that time ([`SATURATED_FRACTION`]).
+//! actuator limit for most of that time ([`SATURATED_FRACTION`]). Whatever the bound, a run
+//! whose u keeps oscillating while the reference is at rest holds a limit cycle
+//! ([`limit_cycle`]): it fails unless the scenario allows one (`allow_limit_cycle: true`), and
+//! the verdict says so either way.
 
 use crate::model::Expect;
 use crate::sim::Trace;
@@ -22,6 +25,50 @@ pub const RUNAWAY_FACTOR: f64 = 100.0;
 /// limit pass on its error alone).
 pub const SATURATED_FRACTION: f64 = 0.5;
 
+/// The least share of u's largest deviation from its trend, over the reference's rest after
+/// settling, that one sinusoid must explain for [`limit_cycle`] to call it a cycle. On the
+/// shipped trains the cycles through a gap or a friction band explain 0.53 to 0.96 of it, the
+/// estimators' answer to an encoder's counts at most 0.21 (a broadband jitter).
+pub const CYCLE_PURITY: f64 = 0.4;
+
+/// The fewest periods of a cycle in the rest window: slower content is the settling trend.
+pub const CYCLE_PERIODS: f64 = 5.0;
+
+/// The fewest recorded samples of the reference's rest after settling that [`limit_cycle`]
+/// looks at.
+pub const CYCLE_MIN_SAMPLES: usize = 64;
+
+/// The least amplitude of a cycle, relative to the run's max |u|: below it the oscillation is
+/// rounding, not a drive working.
+pub const CYCLE_FLOOR: f64 = 1.0e-3;
+
+/// A limit cycle at rest: after the settling time, with the reference at rest, u keeps
+/// oscillating at one frequency (a load rattling in a gap, a motor hunting in a friction band).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LimitCycle {
+    /// The amplitude of u's oscillation at `frequency` (u's unit: N m for a torque).
+    pub amplitude: f64,
+    /// Its frequency, Hz.
+    pub frequency: f64,
+    /// Where the window starts: the later of the settling time and the reference's last
+    /// change, s.
+    pub from: f64,
+    /// The share of u's largest deviation from its trend in the window that the oscillation
+    /// explains (1 for a pure sinusoid).
+    pub purity: f64,
+}
+
+impl fmt::Display for LimitCycle {
+    /// `u swings +-a at f Hz from t s`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "u swings +-{:.2e} at {:.1} Hz from {:.3} s with the reference at rest",
+            self.amplitude, self.frequency, self.from
+        )
+    }
+}
+
 /// The verdict on one closed-loop run.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Judgement {
@@ -32,6 +79,19 @@ pub enum Judgement {
         error: f64,
         /// The bound it met.
         bound: Option<f64>,
+        /// The settling time, s.
+        after: f64,
+        /// The limit cycle at rest the scenario allows (`allow_limit_cycle: true`), if the run
+        /// holds one.
+        cycle: Option<LimitCycle>,
+    },
+    /// The run meets its error bound, but holds a limit cycle at rest the scenario does not
+    /// allow.
+    Cycles {
+        /// The cycle.
+        cycle: LimitCycle,
+        /// max |e| after settling.
+        error: f64,
         /// The settling time, s.
         after: f64,
     },
@@ -68,19 +128,33 @@ impl fmt::Display for Judgement {
         match self {
             Judgement::Tracks {
                 error,
-                bound: Some(b),
+                bound,
                 after,
-            } => write!(
-                f,
-                "tracks (max|e| after {after:.3} s {error:.3e} <= {b:.3e})"
-            ),
-            Judgement::Tracks {
+                cycle,
+            } => {
+                match bound {
+                    Some(b) => write!(
+                        f,
+                        "tracks (max|e| after {after:.3} s {error:.3e} <= {b:.3e})"
+                    )?,
+                    None => write!(
+                        f,
+                        "tracks (max|e| after {after:.3} s {error:.3e}; zero reference, only divergence judged)"
+                    )?,
+                }
+                match cycle {
+                    Some(c) => write!(f, ", with a limit cycle (allowed): {c}"),
+                    None => Ok(()),
+                }
+            }
+            Judgement::Cycles {
+                cycle,
                 error,
-                bound: None,
                 after,
             } => write!(
                 f,
-                "tracks (max|e| after {after:.3} s {error:.3e}; zero reference, only divergence judged)"
+                "limit cycle: {cycle} (max|e| after {after:.3} s {error:.3e}); a drive that \
+                 hums at rest fails unless the scenario allows it (`expect: {{ allow_limit_cycle: true }}`)"
             ),
             Judgement::Lost { reason } => write!(f, "tracking lost: {reason}"),
             Judgement::DivergedAsExpected { reason } => {
@@ -116,6 +190,82 @@ fn saturated(after: f64, trace: &Trace, limit: f64) -> Option<String> {
             100.0 * pinned,
             100.0 * SATURATED_FRACTION
         )
+    })
+}
+
+/// The limit cycle at rest of `trace`, if it holds one: over the recorded samples after
+/// `after` where the reference no longer changes (|w - w_final| at most 1e-9 of max(1, max |w|);
+/// at least [`CYCLE_MIN_SAMPLES`] of them), u less its least-squares line is searched for the
+/// sinusoid of largest amplitude between [`CYCLE_PERIODS`] periods in the window and a quarter
+/// of the recording rate (a geometric grid, refined about its best point). A cycle is one that
+/// explains at least [`CYCLE_PURITY`] of u's largest deviation from the line and is at least
+/// [`CYCLE_FLOOR`] of the run's max |u|. Windows longer than 20,000 samples are strided.
+pub fn limit_cycle(after: f64, trace: &Trace) -> Option<LimitCycle> {
+    let n = trace.t.len().min(trace.u.len()).min(trace.w.len());
+    let w_end = *trace.w.get(n.checked_sub(1)?)?;
+    let tol = 1.0e-9 * trace.metrics.max_abs_w.max(1.0);
+    let rest = trace.w[..n]
+        .iter()
+        .rposition(|w| (w - w_end).abs() > tol)
+        .map_or(0, |i| i + 1);
+    let settled = trace.t[..n].partition_point(|t| *t < after);
+    let start = rest.max(settled);
+    let stride = (n - start).div_ceil(20_000).max(1);
+    let (t, u): (Vec<f64>, Vec<f64>) = (start..n)
+        .step_by(stride)
+        .map(|i| (trace.t[i], trace.u[i]))
+        .unzip();
+    let m = t.len();
+    if m < CYCLE_MIN_SAMPLES || !u.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let span = t[m - 1] - t[0];
+    let dt = span / (m - 1) as f64;
+    // u less its least-squares line (the settling trend and the holding torque).
+    let (tm, um) = (
+        t.iter().sum::<f64>() / m as f64,
+        u.iter().sum::<f64>() / m as f64,
+    );
+    let stt: f64 = t.iter().map(|x| (x - tm) * (x - tm)).sum();
+    let stu: f64 = t.iter().zip(&u).map(|(x, v)| (x - tm) * (v - um)).sum();
+    let slope = if stt > 0.0 { stu / stt } else { 0.0 };
+    let dev: Vec<f64> = t
+        .iter()
+        .zip(&u)
+        .map(|(x, v)| v - um - slope * (x - tm))
+        .collect();
+    let peak = dev.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    let (lo, hi) = (CYCLE_PERIODS / span, 0.25 / dt);
+    if !(peak > 0.0 && span > 0.0 && hi > lo) {
+        return None;
+    }
+    // The amplitude of dev's sinusoid at f, 2 |sum dev_k z^k| / m with z = e^(-i 2 pi f dt)
+    // (the samples are k dt apart), z^k by recurrence.
+    let amplitude = |f: f64| {
+        let (zs, zc) = (-std::f64::consts::TAU * f * dt).sin_cos();
+        let (mut re, mut im, mut pr, mut pi) = (0.0, 0.0, 1.0, 0.0);
+        for v in &dev {
+            re += v * pr;
+            im += v * pi;
+            (pr, pi) = (pr * zc - pi * zs, pr * zs + pi * zc);
+        }
+        2.0 * f64::hypot(re, im) / m as f64
+    };
+    const GRID: usize = 400;
+    let ratio = (hi / lo).powf(1.0 / (GRID - 1) as f64);
+    let best = |fs: &mut dyn Iterator<Item = f64>| {
+        fs.map(|f| (amplitude(f), f))
+            .fold((0.0, lo), |b, x| if x.0 > b.0 { x } else { b })
+    };
+    let (_, f0) = best(&mut (0..GRID).map(|i| lo * ratio.powi(i as i32)));
+    // Refined over the grid's step either side.
+    let (amp, f) = best(&mut (0..=40).map(|i| f0 * ratio.powf(i as f64 / 20.0 - 1.0)));
+    let purity = amp / peak;
+    (purity >= CYCLE_PURITY && amp >= CYCLE_FLOOR * trace.metrics.max_abs_u).then_some(LimitCycle {
+        amplitude: amp,
+        frequency: f,
+        from: t[0],
+        purity,
     })
 }
 
@@ -173,10 +323,26 @@ pub fn judge(expect: &Expect, after: f64, trace: &Trace, limit: Option<f64>) -> 
             error: m.max_abs_e_after_settle,
         },
         (Expect::Track { .. }, Some(reason)) => Judgement::Lost { reason },
-        (Expect::Track { .. }, None) => Judgement::Tracks {
-            error: m.max_abs_e_after_settle,
-            bound,
-            after,
-        },
+        (
+            Expect::Track {
+                allow_limit_cycle, ..
+            },
+            None,
+        ) => {
+            let error = m.max_abs_e_after_settle;
+            match limit_cycle(after, trace) {
+                Some(cycle) if allow_limit_cycle.is_none() => Judgement::Cycles {
+                    cycle,
+                    error,
+                    after,
+                },
+                cycle => Judgement::Tracks {
+                    error,
+                    bound,
+                    after,
+                    cycle,
+                },
+            }
+        }
     }
 }

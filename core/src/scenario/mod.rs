@@ -26,7 +26,8 @@ mod plant;
 mod truth;
 
 pub use acceptance::{
-    DEFAULT_RELATIVE_ERROR, Judgement, RUNAWAY_FACTOR, SATURATED_FRACTION, judge,
+    CYCLE_FLOOR, CYCLE_MIN_SAMPLES, CYCLE_PERIODS, CYCLE_PURITY, DEFAULT_RELATIVE_ERROR, Judgement,
+    LimitCycle, RUNAWAY_FACTOR, SATURATED_FRACTION, judge, limit_cycle,
 };
 pub use plant::train_params;
 

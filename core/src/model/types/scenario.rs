@@ -59,6 +59,9 @@ pub enum Expect {
         max_error: Option<Located<f64>>,
         /// The settling time, s.
         after: Option<Located<f64>>,
+        /// `allow_limit_cycle: true` (where written): a limit cycle at rest is reported, not
+        /// failed (a known hum, such as a load rattling in a gap the law cannot close).
+        allow_limit_cycle: Option<Loc>,
     },
     /// The run is meant to lose tracking (a design shown to fail, such as the printed law from
     /// a zero start); it passes only if it does.
@@ -70,12 +73,17 @@ impl PartialEq for Expect {
     fn eq(&self, other: &Expect) -> bool {
         match (self, other) {
             (
-                Expect::Track { max_error, after },
+                Expect::Track {
+                    max_error,
+                    after,
+                    allow_limit_cycle,
+                },
                 Expect::Track {
                     max_error: m,
                     after: a,
+                    allow_limit_cycle: c,
                 },
-            ) => max_error == m && after == a,
+            ) => max_error == m && after == a && allow_limit_cycle.is_some() == c.is_some(),
             (Expect::Diverges(_), Expect::Diverges(_)) => true,
             _ => false,
         }

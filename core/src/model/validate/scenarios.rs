@@ -392,17 +392,18 @@ impl Ctx<'_> {
             return Some(Expect::Track {
                 max_error: None,
                 after: None,
+                allow_limit_cycle: None,
             });
         };
         let key = format!("{key}.expect");
         let e = &raw.value;
         if let Some(d) = &e.diverges {
-            if e.max_error.is_some() || e.after.is_some() {
+            if e.max_error.is_some() || e.after.is_some() || e.allow_limit_cycle.is_some() {
                 self.err(
                     loc_of(d),
                     format!("{key}.diverges"),
                     "a scenario that is expected to diverge has no error bound; give either \
-                     `diverges: true` or `max_error` (and `after`)",
+                     `diverges: true` or `max_error` (and `after`, `allow_limit_cycle`)",
                 );
                 return None;
             }
@@ -435,7 +436,12 @@ impl Ctx<'_> {
             }
             None => None,
         };
-        Some(Expect::Track { max_error, after })
+        let allow_limit_cycle = e.allow_limit_cycle.as_ref().filter(|c| c.value).map(loc_of);
+        Some(Expect::Track {
+            max_error,
+            after,
+            allow_limit_cycle,
+        })
     }
 
     /// An expression in `t` (and, when `params`, parameters: their declared values).
