@@ -70,5 +70,6 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-5 }]
     coulomb: [{ body: motor, torque: 0.002 }]
-    # Backlash and Coulomb friction: |e| stays near 0.14 rad on this 0.5 rad sine.
-    expect: { max_error: 0.3 }
+    # Backlash and Coulomb friction: |e| stays near 0.14 rad on this 0.5 rad sine, with a limit
+    # cycle in the gap through the motion (u +-0.46 N m at 3.3 Hz), allowed and reported.
+    expect: { max_error: 0.3, allow_limit_cycle: true }

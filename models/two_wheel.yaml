@@ -76,8 +76,10 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
-    # Backlash and Coulomb friction: |e| stays near 0.12 rad on this 1 rad sine.
-    expect: { max_error: 0.2 }
+    # Backlash and Coulomb friction: |e| stays near 0.12 rad on this 1 rad sine. The law rattles
+    # in the gap (u +-0.5 N m near 7.5 Hz), too irregularly to be called one cycle (it explains
+    # 0.35 of u's excursions); allowed, should a corner's be.
+    expect: { max_error: 0.2, allow_limit_cycle: true }
 
   # Faults (README, "Faults in closed loop"). Run each with `--projection none` too.
   # Sensor noise beyond what the design assumes, and a torque disturbance ~3x delta_d.

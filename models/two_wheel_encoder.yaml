@@ -77,7 +77,8 @@ scenarios:
     coulomb: [{ body: wheel1, torque: 0.005 }]
     expect: { max_error: 3.0e-3, allow_limit_cycle: true }
   # The sine through the same gap: about 3e-3 rad (undeclared, 1.5e-2, and lost at two
-  # corners of the box).
+  # corners of the box), with the same rattle through the motion (u +-7e-2 N m at 17 Hz),
+  # allowed and reported.
   rough_sine:
     duration: 5
     step: 1.0e-5
@@ -85,7 +86,7 @@ scenarios:
     plant: physical
     backlash: [{ coupling: 0, width: 1.0e-4 }]
     coulomb: [{ body: wheel1, torque: 0.005 }]
-    expect: { max_error: 4.0e-3 }
+    expect: { max_error: 4.0e-3, allow_limit_cycle: true }
   # Firmware's view: set-point steps (1 rad, then back to 0.2 rad) through the generated
   # reference filter, which gives the law w .. w^(4); Coulomb friction on the motor.
   setpoint_steps:

@@ -362,8 +362,9 @@ pub fn run(project: &Project) -> Result<Job, Error> {
         .collect();
     if !lost.is_empty() {
         text.push_str(&format!(
-            "warning: tracking is lost at a corner of the parameter box in {}: {} (the verdicts \
-             above are for each scenario's parameters as written)\n",
+            "warning: the acceptance fails at a corner of the parameter box in {}: {} (tracking \
+             lost, or a limit cycle; the verdicts above are for each scenario's parameters as \
+             written)\n",
             crate::pipeline::plural_scenarios(lost.len()),
             lost.join(", ")
         ));

@@ -184,8 +184,10 @@ pub fn sweep(
                     .map_err(|e| e.to_string())?
                     .with_seed_offset(i as u64)
             };
+            // Recorded as `simulate` records (at most about 20,000 rows): the verdict's checks
+            // on the recorded samples (u held at the limit, a limit cycle) see the run.
             let samples = (setup.cfg.duration / setup.cfg.sample_time).round() as usize;
-            let trace = setup.run_reference(samples.max(1))?;
+            let trace = setup.run_reference(samples.div_ceil(20_000).max(1))?;
             let simulated = trace.metrics.samples as f64 * setup.cfg.sample_time;
             let verdict = setup.judge(&trace);
             let finished = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;

@@ -410,7 +410,7 @@ fn run_warns_of_the_corners_where_a_scenario_stops_tracking() {
     );
     assert!(
         job.summary.contains(
-            "warning: tracking is lost at a corner of the parameter box in 1 scenario: rough_step"
+            "warning: the acceptance fails at a corner of the parameter box in 1 scenario: rough_step"
         ),
         "{}",
         job.summary

@@ -4,7 +4,7 @@
 use gearforge_core::control::{ReferenceController, design, kfilter};
 use gearforge_core::model::{EstimatorKind, load_str};
 use gearforge_core::reduce::derive;
-use gearforge_core::scenario::setup;
+use gearforge_core::scenario::{Judgement, setup};
 use gearforge_core::sim::Controller;
 
 const COUNTS: f64 = 131_072.0;
@@ -467,7 +467,8 @@ fn a_motor_encoder_tracks_the_motor_through_a_damped_inverse_of_the_anti_resonan
 fn the_exact_inverse_of_the_anti_resonance_loses_the_loop_off_nominal_and_the_damped_one_holds() {
     // The same design with its reading's pair replaced by the exact inverse of the nominal
     // anti-resonance, 1 / (1 + 2 zeta s / wn + s^2 / wn^2) (wn^2 = c cos^2(delta) r2^2 / J2,
-    // zeta = b2 / (2 J2 wn)): at nominal it tracks the sine as well, at the soft corner of the
+    // zeta = b2 / (2 J2 wn)): at nominal it tracks the sine as well (but hums at wn, a limit
+    // cycle of the verdict: the cancelled pair is left undamped), at the soft corner of the
     // box (c 20 % low, delta 0.4: the anti-resonance 12 % below the filter's) the loop grows
     // until it is lost, where the shipped stage tracks to 0.4 counts. Measured: exact 1.7e-5
     // rad at nominal and 6.9 rad at the corner, shipped 1.8e-5 and 1.6e-5.
@@ -496,7 +497,24 @@ fn the_exact_inverse_of_the_anti_resonance_loses_the_loop_off_nominal_and_the_da
         let mut ctrl = ReferenceController::new(exact.clone());
         let t = s.run(&mut ctrl, 1).unwrap();
         let verdict = s.judge(&t);
-        assert_eq!(verdict.passed(), exact_holds, "c {c}: {verdict}");
+        if exact_holds {
+            // It tracks, but the cancelled anti-resonance is left undamped in the loop: the
+            // encoder's counts ring it, and u hums at wn.
+            assert!(
+                t.metrics.max_abs_e_after_settle <= count,
+                "c {c}: {verdict}"
+            );
+            let Judgement::Cycles { cycle, .. } = &verdict else {
+                panic!("c {c}: {verdict}")
+            };
+            let f = wn / std::f64::consts::TAU;
+            assert!(
+                (cycle.frequency / f - 1.0).abs() < 0.02,
+                "{cycle:?}, wn {f} Hz"
+            );
+        } else {
+            assert!(!verdict.passed(), "c {c}: {verdict}");
+        }
     }
 }
 

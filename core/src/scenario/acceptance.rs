@@ -42,8 +42,8 @@ pub const CYCLE_MIN_SAMPLES: usize = 64;
 /// rounding, not a drive working.
 pub const CYCLE_FLOOR: f64 = 1.0e-3;
 
-/// A limit cycle at rest: after the settling time, with the reference at rest, u keeps
-/// oscillating at one frequency (a load rattling in a gap, a motor hunting in a friction band).
+/// A limit cycle: after the settling time u keeps oscillating at one frequency that the
+/// reference does not ask for (a load rattling in a gap, a motor hunting in a friction band).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LimitCycle {
     /// The amplitude of u's oscillation at `frequency` (u's unit: N m for a torque).
@@ -56,15 +56,25 @@ pub struct LimitCycle {
     /// The share of u's largest deviation from its trend in the window that the oscillation
     /// explains (1 for a pure sinusoid).
     pub purity: f64,
+    /// Whether it was found with the reference at rest (else while it moves, from the
+    /// settling time).
+    pub at_rest: bool,
 }
 
 impl fmt::Display for LimitCycle {
-    /// `u swings +-a at f Hz from t s`.
+    /// `u swings +-a at f Hz from t s with the reference at rest` (or `while it moves`).
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "u swings +-{:.2e} at {:.1} Hz from {:.3} s with the reference at rest",
-            self.amplitude, self.frequency, self.from
+            "u swings +-{:.2e} at {:.1} Hz from {:.3} s {}",
+            self.amplitude,
+            self.frequency,
+            self.from,
+            if self.at_rest {
+                "with the reference at rest"
+            } else {
+                "while the reference moves"
+            }
         )
     }
 }
@@ -154,7 +164,7 @@ impl fmt::Display for Judgement {
             } => write!(
                 f,
                 "limit cycle: {cycle} (max|e| after {after:.3} s {error:.3e}); a drive that \
-                 hums at rest fails unless the scenario allows it (`expect: {{ allow_limit_cycle: true }}`)"
+                 hums fails unless the scenario allows it (`expect: {{ allow_limit_cycle: true }}`)"
             ),
             Judgement::Lost { reason } => write!(f, "tracking lost: {reason}"),
             Judgement::DivergedAsExpected { reason } => {
@@ -193,13 +203,23 @@ fn saturated(after: f64, trace: &Trace, limit: f64) -> Option<String> {
     })
 }
 
-/// The limit cycle at rest of `trace`, if it holds one: over the recorded samples after
-/// `after` where the reference no longer changes (|w - w_final| at most 1e-9 of max(1, max |w|);
-/// at least [`CYCLE_MIN_SAMPLES`] of them), u less its least-squares line is searched for the
-/// sinusoid of largest amplitude between [`CYCLE_PERIODS`] periods in the window and a quarter
-/// of the recording rate (a geometric grid, refined about its best point). A cycle is one that
-/// explains at least [`CYCLE_PURITY`] of u's largest deviation from the line and is at least
-/// [`CYCLE_FLOOR`] of the run's max |u|. Windows longer than 20,000 samples are strided.
+/// The limit cycle of `trace` after the settling time `after`, if it holds one.
+///
+/// - *At rest.* Over the recorded samples after `after` where the reference no longer changes
+///   (|w - w_final| at most 1e-9 of max(1, max |w|)), when there are at least
+///   [`CYCLE_MIN_SAMPLES`] of them: u less its least-squares line (the holding torque and the
+///   settling trend) is searched for its strongest sinusoid between [`CYCLE_PERIODS`] periods
+///   in the window and a quarter of the recording rate.
+/// - *In motion*, when the reference does not come to rest so: over every sample after
+///   `after`, the reference's own frequency is f_w = max |w''| / (2 pi max |w'|) (differences
+///   of the recorded w; a sine's frequency exactly); u less its centred moving average over
+///   1 / (2 f_lo) is searched from f_lo = max([`CYCLE_PERIODS`] / window, [`CYCLE_MOTION_FACTOR`]
+///   f_w), and the amplitude found is divided by that filter's gain there. A reference too
+///   rough for that band (f_lo above an eighth of the recording rate) is not judged in motion.
+///
+/// The search is a geometric grid refined about its best point. A cycle is a sinusoid that
+/// explains at least [`CYCLE_PURITY`] of the searched signal's largest excursion and is at
+/// least [`CYCLE_FLOOR`] of the run's max |u|. Windows longer than 20,000 samples are strided.
 pub fn limit_cycle(after: f64, trace: &Trace) -> Option<LimitCycle> {
     let n = trace.t.len().min(trace.u.len()).min(trace.w.len());
     let w_end = *trace.w.get(n.checked_sub(1)?)?;
@@ -209,47 +229,133 @@ pub fn limit_cycle(after: f64, trace: &Trace) -> Option<LimitCycle> {
         .rposition(|w| (w - w_end).abs() > tol)
         .map_or(0, |i| i + 1);
     let settled = trace.t[..n].partition_point(|t| *t < after);
-    let start = rest.max(settled);
+    let found = if n.saturating_sub(rest.max(settled)) >= CYCLE_MIN_SAMPLES {
+        at_rest(trace, rest.max(settled), n)
+    } else {
+        in_motion(trace, settled, n)
+    };
+    found.filter(|c| {
+        c.purity >= CYCLE_PURITY && c.amplitude >= CYCLE_FLOOR * trace.metrics.max_abs_u
+    })
+}
+
+/// How far above the reference's own frequency a cycle in motion is looked for: u follows the
+/// reference and its low harmonics (a friction's reversal), which this keeps out.
+pub const CYCLE_MOTION_FACTOR: f64 = 10.0;
+
+/// Recorded samples of a trace, evenly spaced.
+struct Window {
+    t: Vec<f64>,
+    u: Vec<f64>,
+    w: Vec<f64>,
+    /// The spacing, s.
+    dt: f64,
+}
+
+/// Samples `start .. n` of the trace, strided to at most 20,000.
+fn window(trace: &Trace, start: usize, n: usize) -> Option<Window> {
     let stride = (n - start).div_ceil(20_000).max(1);
-    let (t, u): (Vec<f64>, Vec<f64>) = (start..n)
-        .step_by(stride)
-        .map(|i| (trace.t[i], trace.u[i]))
-        .unzip();
+    let idx: Vec<usize> = (start..n).step_by(stride).collect();
+    let t: Vec<f64> = idx.iter().map(|&i| trace.t[i]).collect();
+    let u: Vec<f64> = idx.iter().map(|&i| trace.u[i]).collect();
+    let w: Vec<f64> = idx.iter().map(|&i| trace.w[i]).collect();
     let m = t.len();
-    if m < CYCLE_MIN_SAMPLES || !u.iter().all(|v| v.is_finite()) {
+    if m < CYCLE_MIN_SAMPLES || !u.iter().chain(&w).all(|v| v.is_finite()) {
         return None;
     }
-    let span = t[m - 1] - t[0];
-    let dt = span / (m - 1) as f64;
-    // u less its least-squares line (the settling trend and the holding torque).
-    let (tm, um) = (
-        t.iter().sum::<f64>() / m as f64,
-        u.iter().sum::<f64>() / m as f64,
-    );
+    let dt = (t[m - 1] - t[0]) / (m - 1) as f64;
+    (dt > 0.0).then_some(Window { t, u, w, dt })
+}
+
+/// The rest window: u less its least-squares line.
+fn at_rest(trace: &Trace, start: usize, n: usize) -> Option<LimitCycle> {
+    let Window { t, u, dt, .. } = window(trace, start, n)?;
+    let m = t.len() as f64;
+    let (tm, um) = (t.iter().sum::<f64>() / m, u.iter().sum::<f64>() / m);
     let stt: f64 = t.iter().map(|x| (x - tm) * (x - tm)).sum();
     let stu: f64 = t.iter().zip(&u).map(|(x, v)| (x - tm) * (v - um)).sum();
-    let slope = if stt > 0.0 { stu / stt } else { 0.0 };
+    let slope = stu / stt;
     let dev: Vec<f64> = t
         .iter()
         .zip(&u)
         .map(|(x, v)| v - um - slope * (x - tm))
         .collect();
-    let peak = dev.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-    let (lo, hi) = (CYCLE_PERIODS / span, 0.25 / dt);
-    if !(peak > 0.0 && span > 0.0 && hi > lo) {
+    let span = t[t.len() - 1] - t[0];
+    let (amplitude, frequency, purity) = strongest(&dev, dt, CYCLE_PERIODS / span)?;
+    Some(LimitCycle {
+        amplitude,
+        frequency,
+        from: t[0],
+        purity,
+        at_rest: true,
+    })
+}
+
+/// The motion window: u less its centred moving average, searched above the reference's band.
+fn in_motion(trace: &Trace, start: usize, n: usize) -> Option<LimitCycle> {
+    let Window { t, u, w, dt } = window(trace, start, n)?;
+    let d1: Vec<f64> = w.windows(2).map(|p| (p[1] - p[0]) / dt).collect();
+    let d2 = d1
+        .windows(2)
+        .fold(0.0_f64, |a, p| a.max((p[1] - p[0]).abs() / dt));
+    let d1 = d1.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    let span = t[t.len() - 1] - t[0];
+    let f_w = if d1 > 0.0 {
+        d2 / (std::f64::consts::TAU * d1)
+    } else {
+        0.0
+    };
+    let lo = (CYCLE_PERIODS / span).max(CYCLE_MOTION_FACTOR * f_w);
+    if lo > 0.125 / dt {
         return None;
     }
-    // The amplitude of dev's sinusoid at f, 2 |sum dev_k z^k| / m with z = e^(-i 2 pi f dt)
-    // (the samples are k dt apart), z^k by recurrence.
+    // A centred moving average over 1 / (2 lo), an odd count of samples: its gain at f is
+    // sinc(pi f T) with T its length, 1 - that for u less it.
+    let half = ((0.25 / lo / dt).round() as usize).max(1);
+    let len = 2 * half + 1;
+    if u.len() < len + CYCLE_MIN_SAMPLES {
+        return None;
+    }
+    let mut sum: f64 = u[..len].iter().sum();
+    let mut dev = Vec::with_capacity(u.len() - len + 1);
+    for k in half..u.len() - half {
+        if k > half {
+            sum += u[k + half] - u[k - half - 1];
+        }
+        dev.push(u[k] - sum / len as f64);
+    }
+    let (amplitude, frequency, purity) = strongest(&dev, dt, lo)?;
+    let x = std::f64::consts::PI * frequency * len as f64 * dt;
+    let gain = 1.0 - x.sin() / x;
+    Some(LimitCycle {
+        amplitude: amplitude / gain,
+        frequency,
+        from: t[half],
+        purity,
+        at_rest: false,
+    })
+}
+
+/// The strongest sinusoid of `dev` (samples `dt` apart) between `lo` and a quarter of the
+/// sample rate: (amplitude, frequency, amplitude over max |dev|), `None` when the band is
+/// empty or `dev` is zero.
+fn strongest(dev: &[f64], dt: f64, lo: f64) -> Option<(f64, f64, f64)> {
+    let peak = dev.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    let hi = 0.25 / dt;
+    if !(peak > 0.0 && lo > 0.0 && hi > lo) {
+        return None;
+    }
+    // The amplitude of dev's sinusoid at f, 2 |sum dev_k z^k| / m with z = e^(-i 2 pi f dt),
+    // z^k by recurrence.
     let amplitude = |f: f64| {
         let (zs, zc) = (-std::f64::consts::TAU * f * dt).sin_cos();
         let (mut re, mut im, mut pr, mut pi) = (0.0, 0.0, 1.0, 0.0);
-        for v in &dev {
+        for v in dev {
             re += v * pr;
             im += v * pi;
             (pr, pi) = (pr * zc - pi * zs, pr * zs + pi * zc);
         }
-        2.0 * f64::hypot(re, im) / m as f64
+        2.0 * f64::hypot(re, im) / dev.len() as f64
     };
     const GRID: usize = 400;
     let ratio = (hi / lo).powf(1.0 / (GRID - 1) as f64);
@@ -259,14 +365,8 @@ pub fn limit_cycle(after: f64, trace: &Trace) -> Option<LimitCycle> {
     };
     let (_, f0) = best(&mut (0..GRID).map(|i| lo * ratio.powi(i as i32)));
     // Refined over the grid's step either side.
-    let (amp, f) = best(&mut (0..=40).map(|i| f0 * ratio.powf(i as f64 / 20.0 - 1.0)));
-    let purity = amp / peak;
-    (purity >= CYCLE_PURITY && amp >= CYCLE_FLOOR * trace.metrics.max_abs_u).then_some(LimitCycle {
-        amplitude: amp,
-        frequency: f,
-        from: t[0],
-        purity,
-    })
+    let (amp, f) = best(&mut (0..=40).map(|i| f0 * ratio.powf(f64::from(i) / 20.0 - 1.0)));
+    Some((amp, f, amp / peak))
 }
 
 /// Judges `trace`, run with settling time `after` and the actuator limit `limit`, against

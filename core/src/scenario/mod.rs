@@ -26,8 +26,9 @@ mod plant;
 mod truth;
 
 pub use acceptance::{
-    CYCLE_FLOOR, CYCLE_MIN_SAMPLES, CYCLE_PERIODS, CYCLE_PURITY, DEFAULT_RELATIVE_ERROR, Judgement,
-    LimitCycle, RUNAWAY_FACTOR, SATURATED_FRACTION, judge, limit_cycle,
+    CYCLE_FLOOR, CYCLE_MIN_SAMPLES, CYCLE_MOTION_FACTOR, CYCLE_PERIODS, CYCLE_PURITY,
+    DEFAULT_RELATIVE_ERROR, Judgement, LimitCycle, RUNAWAY_FACTOR, SATURATED_FRACTION, judge,
+    limit_cycle,
 };
 pub use plant::train_params;
 
