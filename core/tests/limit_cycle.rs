@@ -95,7 +95,8 @@ fn noise_a_decaying_ring_motion_and_rounding_are_not_cycles() {
         0.05 * (-s / 0.05).exp() * (TAU * 16.3 * s).sin()
     });
     assert_eq!(limit_cycle(0.5, &t), None);
-    // The oscillation only while the reference moves (it holds from 1.9 s: too short a rest).
+    // A ramp that stops at 1.9 s (too short a rest) is too rough to be judged in motion: its
+    // kink puts the reference's own frequency at the recording rate.
     let t = synthetic(1.9, |t| 0.05 * (TAU * 16.3 * t).sin() * f64::from(t < 1.9));
     assert_eq!(limit_cycle(0.5, &t), None);
     // Below the floor: 1e-4 of the run's peak u.
@@ -118,6 +119,34 @@ fn noise_a_decaying_ring_motion_and_rounding_are_not_cycles() {
         c.purity >= CYCLE_PURITY && (c.frequency - 16.3).abs() < 0.1,
         "{c:?}"
     );
+}
+
+/// `synthetic`, with the reference a 0.5 rad sine at 0.3 Hz throughout.
+fn moving(u: impl Fn(f64) -> f64) -> Trace {
+    let mut t = synthetic(1.0, u);
+    t.w = t.t.iter().map(|x| 0.5 * (TAU * 0.3 * x).sin()).collect();
+    t.metrics.max_abs_w = 0.5;
+    t
+}
+
+#[test]
+fn a_cycle_while_the_reference_moves_is_found_above_its_band() {
+    // u follows the sine (a feedforward in phase with w'') with a friction's square wave at its
+    // reversals: neither is a cycle. With 0.03 at 17 Hz on top, that is found, its amplitude
+    // corrected for the moving average's gain.
+    let follow = |t: f64| 0.1 * (TAU * 0.3 * t).sin() + 0.02 * (TAU * 0.3 * t).cos().signum();
+    assert_eq!(limit_cycle(0.5, &moving(follow)), None);
+    let t = moving(|t| follow(t) + 0.03 * (TAU * 17.0 * t).sin());
+    let c = limit_cycle(0.5, &t).expect("a cycle in motion");
+    assert!(!c.at_rest, "{c:?}");
+    assert!((c.frequency - 17.0).abs() < 0.2, "{c:?}");
+    assert!((c.amplitude / 0.03 - 1.0).abs() < 0.05, "{c:?}");
+    assert!(c.from >= 0.5, "{c:?}");
+    let j = judge(&track(false), 0.5, &t, None);
+    assert!(j.to_string().contains("while the reference moves"), "{j}");
+    // The same oscillation at 2 Hz, under ten times the reference's 0.3 Hz, is left to it.
+    let t = moving(|t| follow(t) + 0.03 * (TAU * 2.0 * t).sin());
+    assert_eq!(limit_cycle(0.5, &t), None);
 }
 
 #[test]
