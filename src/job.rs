@@ -302,6 +302,7 @@ pub fn run(project: &Project) -> Result<Job, Error> {
                 "metrics": trace.metrics,
                 "passed": verdict.passed(),
                 "verdict": verdict.to_string(),
+                "limit_cycle": verdict.cycle(),
                 "corners": match &c.runs {
                     Ok(r) => json!(r),
                     Err(why) => json!({ "not_run": why }),

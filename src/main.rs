@@ -271,6 +271,7 @@ fn simulate_cmd(
             "estimates": trace.estimate_names,
             "passed": verdict.passed(),
             "verdict": verdict.to_string(),
+            "limit_cycle": verdict.cycle(),
         }));
     }
     let out = match format {

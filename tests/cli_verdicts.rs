@@ -363,3 +363,45 @@ fn design_prints_each_number_with_its_rule() {
         "{err}"
     );
 }
+
+#[test]
+fn a_drive_that_hums_at_rest_fails_unless_its_scenario_allows_it() {
+    // The turret's slew meets its error bound, but the motor holds a 62 Hz cycle at rest
+    // (docs/method.md 5, "Verdicts"): `simulate` exits 1 and says so, the JSON carries it;
+    // with `allow_limit_cycle: true` it exits 0 and still reports it.
+    let fixture =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/turret_ring_gear.yaml");
+    let o = gearforge(
+        &["simulate", "--scenario", "slew", "--format", "json"],
+        &fixture,
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("scenario slew: limit cycle: u swings"),
+        "{err}"
+    );
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let cycle = &report[0]["limit_cycle"];
+    assert_eq!(cycle["at_rest"], true, "{report}");
+    let f = cycle["frequency"].as_f64().expect("a frequency");
+    assert!((55.0..70.0).contains(&f), "{report}");
+    assert_eq!(report[0]["passed"], false);
+    let src = std::fs::read_to_string(&fixture).expect("reads");
+    let slew = src.find("  slew:\n").expect("the slew");
+    let allowed = format!(
+        "{}    expect: {{ allow_limit_cycle: true }}\n{}",
+        &src[..slew + "  slew:\n".len()],
+        &src[slew + "  slew:\n".len()..]
+    );
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let path = dir.path().join("turret.yaml");
+    std::fs::write(&path, allowed).expect("writes");
+    let o = gearforge(&["simulate", "--scenario", "slew"], &path);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}");
+    assert!(
+        out.contains("tracks (") && out.contains("with a limit cycle (allowed)"),
+        "{out}"
+    );
+}

@@ -44,7 +44,7 @@ pub const CYCLE_FLOOR: f64 = 1.0e-3;
 
 /// A limit cycle: after the settling time u keeps oscillating at one frequency that the
 /// reference does not ask for (a load rattling in a gap, a motor hunting in a friction band).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct LimitCycle {
     /// The amplitude of u's oscillation at `frequency` (u's unit: N m for a torque).
     pub amplitude: f64,
@@ -123,6 +123,15 @@ pub enum Judgement {
 }
 
 impl Judgement {
+    /// The limit cycle the run holds, allowed or not.
+    pub fn cycle(&self) -> Option<&LimitCycle> {
+        match self {
+            Judgement::Tracks { cycle, .. } => cycle.as_ref(),
+            Judgement::Cycles { cycle, .. } => Some(cycle),
+            _ => None,
+        }
+    }
+
     /// Whether the run showed what the scenario expects.
     pub fn passed(&self) -> bool {
         matches!(
