@@ -353,3 +353,53 @@ fn key_warning(d: &control::Design) -> String {
         .find(|w| w.contains("train.couplings[0].backlash"))
         .expect("a warning at the key")
 }
+
+#[test]
+fn the_narrowed_box_the_refusal_names_is_checked_at_its_own_gap_points_and_designs() {
+    // A camera tilt (tests/fixtures/camera_tilt.yaml): with its 7e-6 m backlash declared, no
+    // filter keeps the loop stable at the light, soft corner at a tenth of the mesh's
+    // stiffness (in simulation the undeclared design holds a 23 Hz cycle there). The refusal
+    // names a narrower box; that box's own gap points are what it was checked at, so the
+    // model with those ranges designs, with the backlash line.
+    let src = include_str!("../../tests/fixtures/camera_tilt.yaml");
+    let (m, nf) = load(src);
+    let why = control::design(&m, &nf, None)
+        .expect_err("refused over the full box")
+        .to_string();
+    let hint = why
+        .split("narrow the parameter ranges: at ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("a narrowed box in: {why}"));
+    // "25 % of their width about nominal (J2 in [a, b], c in [a, b]) both loops pass"
+    let range = |name: &str| -> (String, String) {
+        let rest = hint
+            .split(&format!("{name} in ["))
+            .nth(1)
+            .unwrap_or_else(|| panic!("{name} in {hint}"));
+        let (lo, rest) = rest.split_once(", ").expect("lo, hi");
+        let hi = rest.split(']').next().expect("hi");
+        (lo.to_owned(), hi.to_owned())
+    };
+    let (j_lo, j_hi) = range("J2");
+    let (c_lo, c_hi) = range("c");
+    let narrowed = src
+        .replace(
+            "range: [1.5e-3, 3.0e-3]",
+            &format!("range: [{j_lo}, {j_hi}]"),
+        )
+        .replace("range: [1.5e5, 2.5e5]", &format!("range: [{c_lo}, {c_hi}]"));
+    assert_ne!(narrowed, src);
+    let (m, nf) = load(&narrowed);
+    let d = control::design(&m, &nf, None).expect("the named box designs");
+    let line = d
+        .rationale
+        .iter()
+        .find(|c| c.quantity == "backlash")
+        .unwrap_or_else(|| panic!("a backlash line: {:?}", d.warnings));
+    assert!(
+        line.value
+            .contains("stable with its stiffness at 50, 20, 10 %"),
+        "{}",
+        line.value
+    );
+}

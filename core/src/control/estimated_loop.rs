@@ -217,9 +217,10 @@ pub(super) fn kfilter(
     let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
     let at_points = cx.at_points;
     let gap = cx.gap.filter(|g| gap_checked(g, &cx.reading));
-    // Over the box, and at the declared backlash's points.
+    // Over the box, and at the declared backlash's points `gap`.
     let worst_with_gap = |at: AtPoints,
                           reading: ReadingPath,
+                          gap: Option<&GapPoints>,
                           k: &KFilter,
                           l: (&[f64], f64),
                           t: f64,
@@ -234,7 +235,7 @@ pub(super) fn kfilter(
     let worst = |k: &KFilter| {
         layer
             .zip(at_points)
-            .map(|(l, b)| worst_with_gap(b, cx.reading, k, l, ts, omega))
+            .map(|(l, b)| worst_with_gap(b, cx.reading, gap, k, l, ts, omega))
     };
     let stable = |k: &KFilter| worst(k).is_none_or(|(_, r)| r < 1.0);
     // The disturbance poles, as multiples of the bandwidth, at which the loop with filters of
@@ -256,25 +257,30 @@ pub(super) fn kfilter(
             .iter()
             .find_map(|sc| passing_poles(None, *sc).next().map(|(p, k)| (p, *sc, k)))
     };
-    // Whether, at the points and coefficients `at` with the reading `reading`, at bandwidth
-    // `b` with the layer `l` (surface, slope), sample time `t` and the modes' scale `omega`,
-    // the loop on the exact state and, for some candidate disturbance pole and noise factor,
-    // the loop with the filters are stable at every point.
-    let passes =
-        |at: AtPoints, reading: ReadingPath, b: f64, l: (&[f64], f64), t: f64, omega: f64| {
-            rules::state_loop_worst(at.1, l, start, t, omega).1 < 1.0
-                && kfilter::NOISE_SCALES.iter().any(|sc| {
-                    kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
-                        let g = nf.theta_g.nominal;
-                        kfilter::design(&f, g, delta, (q, *sc), b, Some(m * b), t)
-                            .map(with_second)
-                            .is_ok_and(|k| worst_with_gap(at, reading, &k, l, t, omega).1 < 1.0)
-                    })
+    // Whether, at the points and coefficients `at` with the reading `reading` (and the gap's
+    // points `gap`), at bandwidth `b` with the layer `l` (surface, slope), sample time `t` and
+    // the modes' scale `omega`, the loop on the exact state and, for some candidate disturbance
+    // pole and noise factor, the loop with the filters are stable at every point.
+    let passes = |at: AtPoints,
+                  reading: ReadingPath,
+                  gap: Option<&GapPoints>,
+                  b: f64,
+                  l: (&[f64], f64),
+                  t: f64,
+                  omega: f64| {
+        rules::state_loop_worst(at.1, l, start, t, omega).1 < 1.0
+            && kfilter::NOISE_SCALES.iter().any(|sc| {
+                kfilter::DISTURBANCE_POLE_CANDIDATES.iter().any(|m| {
+                    let g = nf.theta_g.nominal;
+                    kfilter::design(&f, g, delta, (q, *sc), b, Some(m * b), t)
+                        .map(with_second)
+                        .is_ok_and(|k| worst_with_gap(at, reading, gap, &k, l, t, omega).1 < 1.0)
                 })
-        };
+            })
+    };
     // The same over the box.
     let both_pass = |b: f64, l: (&[f64], f64), t: f64, omega: f64| {
-        at_points.is_some_and(|at| passes(at, cx.reading, b, l, t, omega))
+        at_points.is_some_and(|at| passes(at, cx.reading, gap, b, l, t, omega))
     };
     // With a bandwidth surface: the other bandwidths (the sampled loop's hint
     // list) at which both loops pass.
@@ -329,8 +335,26 @@ pub(super) fn kfilter(
                 compensated: cx.reading.compensated,
                 second,
             };
-            passes((&points, &coefficients), reading, bandwidth, l, ts, omega)
-                .then_some((*share, ranges))
+            // The gap's points of the narrowed box, where the full box's are checked.
+            let narrowed_gap = match gap {
+                Some(_) => Some(
+                    super::backlash::gap_points(model, nf, &points)
+                        .ok()
+                        .flatten()
+                        .filter(|g| gap_checked(g, &reading))?,
+                ),
+                None => None,
+            };
+            passes(
+                (&points, &coefficients),
+                reading,
+                narrowed_gap.as_ref(),
+                bandwidth,
+                l,
+                ts,
+                omega,
+            )
+            .then_some((*share, ranges))
         })
     };
     let show_poles = || {
