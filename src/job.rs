@@ -25,14 +25,23 @@ pub fn csv(trace: &Trace) -> String {
     String::from_utf8_lossy(&buf).into_owned()
 }
 
-/// The SVG plots of a trace, titled `<model> / <scenario>`.
+/// The SVG plots of a trace, titled `<model> / <scenario>`, with the verdict's limit cycle
+/// named over the input's panel.
 pub fn svg(project: &Project, scenario: &str, trace: &Trace) -> String {
+    let setup = project.scenario(scenario).ok();
     // Each estimate's physical value of one unit (a lumped unknown's nominal value).
-    let scales: Vec<f64> = project
-        .scenario(scenario)
+    let scales: Vec<f64> = setup
+        .as_ref()
         .map(|s| s.design.estimates.iter().map(|e| e.scale).collect())
         .unwrap_or_default();
-    crate::plot::svg(trace, &format!("{} / {scenario}", project.name()), &scales)
+    let verdict = setup.as_ref().map(|s| s.judge(trace));
+    let cycle = verdict.as_ref().and_then(|v| v.cycle());
+    crate::plot::svg(
+        trace,
+        &format!("{} / {scenario}", project.name()),
+        &scales,
+        cycle,
+    )
 }
 
 /// The metrics of one scenario run as `gearforge simulate` prints them.

@@ -1,6 +1,7 @@
 //! SVG plots of a simulation trace, like the paper's figures: the tracking error, the reference
 //! and the output, and the estimates.
 
+use gearforge_core::scenario::LimitCycle;
 use gearforge_core::sim::Trace;
 use plotters::prelude::*;
 
@@ -109,7 +110,7 @@ fn draw(trace: &Trace, title: &str, panels: &[Panel<'_>], svg: &mut String) -> R
 /// (with a sensor) the estimator's error in each derivative.
 /// `scales` is each estimate's physical value of one unit (a lumped unknown's nominal value,
 /// 1 for a coefficient), named in its panel's title.
-pub fn svg(trace: &Trace, title: &str, scales: &[f64]) -> String {
+pub fn svg(trace: &Trace, title: &str, scales: &[f64], cycle: Option<&LimitCycle>) -> String {
     let names: Vec<String> = trace
         .estimate_names
         .iter()
@@ -119,12 +120,18 @@ pub fn svg(trace: &Trace, title: &str, scales: &[f64]) -> String {
             _ => format!("hat {n}"),
         })
         .collect();
+    // The input, and the verdict's limit cycle in its title when the run holds one.
+    let input = match cycle {
+        Some(c) => format!("input u: limit cycle, {c}"),
+        None => "input u".to_owned(),
+    };
     let mut panels: Vec<Panel<'_>> = vec![
         ("tracking error e = w - y", vec![("e", &trace.e)]),
         (
             "reference w and output y",
             vec![("w", &trace.w), ("y", &trace.y)],
         ),
+        (input.as_str(), vec![("u", &trace.u)]),
     ];
     // One panel per estimate (their scales differ, as in the paper's Figs. 5 and 6), or one
     // shared panel when there are many.
