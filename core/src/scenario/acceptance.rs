@@ -4,9 +4,10 @@
 //! error), and after the settling time |e| stays within the bound: `max_error`, by default
 //! [`DEFAULT_RELATIVE_ERROR`] of that same scale, and with that default, u does not sit at the
 //! actuator limit for most of that time ([`SATURATED_FRACTION`]). Whatever the bound, a run
-//! whose u keeps oscillating while the reference is at rest holds a limit cycle
-//! ([`limit_cycle`]): it fails unless the scenario allows one (`allow_limit_cycle: true`), and
-//! the verdict says so either way.
+//! whose u keeps oscillating at a frequency the reference does not ask for (at rest, or well
+//! above the reference's own while it moves) holds a limit cycle ([`limit_cycle`]): it fails
+//! unless the scenario allows one (`allow_limit_cycle: true`), and the verdict says so either
+//! way.
 
 use crate::model::Expect;
 use crate::sim::Trace;
@@ -25,13 +26,14 @@ pub const RUNAWAY_FACTOR: f64 = 100.0;
 /// limit pass on its error alone).
 pub const SATURATED_FRACTION: f64 = 0.5;
 
-/// The least share of u's largest deviation from its trend, over the reference's rest after
-/// settling, that one sinusoid must explain for [`limit_cycle`] to call it a cycle. On the
+/// The least share of the searched signal's largest excursion (u less its trend, after
+/// settling) that one sinusoid must explain for [`limit_cycle`] to call it a cycle. On the
 /// shipped trains the cycles through a gap or a friction band explain 0.53 to 0.96 of it, the
-/// estimators' answer to an encoder's counts at most 0.21 (a broadband jitter).
+/// estimators' answer to an encoder's counts at most 0.21 at rest and 0.11 in motion (a
+/// broadband jitter).
 pub const CYCLE_PURITY: f64 = 0.4;
 
-/// The fewest periods of a cycle in the rest window: slower content is the settling trend.
+/// The fewest periods of a cycle in its window: slower content is the settling trend.
 pub const CYCLE_PERIODS: f64 = 5.0;
 
 /// The fewest recorded samples of the reference's rest after settling that [`limit_cycle`]
@@ -91,12 +93,11 @@ pub enum Judgement {
         bound: Option<f64>,
         /// The settling time, s.
         after: f64,
-        /// The limit cycle at rest the scenario allows (`allow_limit_cycle: true`), if the run
-        /// holds one.
+        /// The limit cycle the scenario allows (`allow_limit_cycle: true`), if the run holds
+        /// one.
         cycle: Option<LimitCycle>,
     },
-    /// The run meets its error bound, but holds a limit cycle at rest the scenario does not
-    /// allow.
+    /// The run meets its error bound, but holds a limit cycle the scenario does not allow.
     Cycles {
         /// The cycle.
         cycle: LimitCycle,

@@ -59,7 +59,7 @@ pub enum Expect {
         max_error: Option<Located<f64>>,
         /// The settling time, s.
         after: Option<Located<f64>>,
-        /// `allow_limit_cycle: true` (where written): a limit cycle at rest is reported, not
+        /// `allow_limit_cycle: true` (where written): a limit cycle is reported, not
         /// failed (a known hum, such as a load rattling in a gap the law cannot close).
         allow_limit_cycle: Option<Loc>,
     },
