@@ -10,7 +10,7 @@
 use crate::codegen::{self, GeneratedFile};
 use crate::core::control::Design;
 use crate::core::reduce;
-use crate::core::scenario::Setup;
+use crate::core::scenario::{Judgement, Setup};
 use crate::core::sim::Trace;
 use crate::verify::Verification;
 use crate::{Error, Project};
@@ -91,6 +91,44 @@ pub fn simulation_text(name: &str, setup: &Setup, trace: &Trace) -> String {
     }
     text.push_str(&format!("  verdict: {}\n", setup.judge(trace)));
     text
+}
+
+/// Where a run that failed (lost, or holding a limit cycle) went through a coupling's gap the
+/// model does not declare: the key to declare it at, so that the design checks the loop there
+/// (docs/method.md 3.6, "Declared backlash"). `None` otherwise.
+pub fn gap_hint(project: &Project, scenario: &str, verdict: &Judgement) -> Option<String> {
+    if verdict.passed() {
+        return None;
+    }
+    let model = project.model();
+    let crate::core::model::Plant::Train(train) = &model.plant else {
+        return None;
+    };
+    let sc = model.scenarios.get(scenario)?;
+    let undeclared: Vec<String> = sc
+        .backlash
+        .iter()
+        .filter(|b| b.width > 0.0)
+        .filter(|b| {
+            train
+                .couplings
+                .get(b.coupling.value)
+                .is_some_and(|c| c.backlash.is_none())
+        })
+        .map(|b| {
+            format!(
+                "`train.couplings[{}].backlash: {:e}`",
+                b.coupling.value, b.width
+            )
+        })
+        .collect();
+    (!undeclared.is_empty()).then(|| {
+        format!(
+            "hint: the run goes through a gap the model does not declare; with {} the design \
+             checks the loop where the gap leaves part of the stiffness (docs/method.md 3.6)",
+            undeclared.join(", ")
+        )
+    })
 }
 
 /// The design as JSON (`design.json` of `gearforge run`).
@@ -357,6 +395,9 @@ pub fn run(project: &Project) -> Result<Job, Error> {
             },
         ));
         text.push_str(&format!("  {:<22} {verdict}\n", ""));
+        if let Some(h) = gap_hint(project, name, verdict) {
+            text.push_str(&format!("  {:<22} {h}\n", ""));
+        }
     }
     text.push_str(
         "at the corners of the parameter box (each scenario with the unknown parameters it \

@@ -264,6 +264,9 @@ fn simulate_cmd(
             write_one(p, job::svg(project, name, &trace))?;
         }
         text.push_str(&job::simulation_text(name, &setup, &trace));
+        if let Some(h) = job::gap_hint(project, name, &verdict) {
+            text.push_str(&format!("  {h}\n"));
+        }
         report.push(serde_json::json!({
             "scenario": name,
             "diverged_at": trace.diverged_at,

@@ -405,3 +405,28 @@ fn a_drive_that_hums_at_rest_fails_unless_its_scenario_allows_it() {
         "{out}"
     );
 }
+
+#[test]
+fn a_failure_through_an_undeclared_gap_names_the_key_to_declare_it() {
+    // two_wheel_encoder's rough step with the mesh's backlash left undeclared: the run fails
+    // and `simulate` names `train.couplings[0].backlash` with the scenario's width; declared,
+    // it tracks and says nothing of it.
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel_encoder.yaml");
+    let src = std::fs::read_to_string(&shipped).expect("reads");
+    let plain = src.replace(", backlash: 1.0e-4 }", " }");
+    assert_ne!(plain, src);
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let path = dir.path().join("two_wheel_encoder.yaml");
+    std::fs::write(&path, plain).expect("writes");
+    let o = gearforge(&["simulate", "--scenario", "rough_step"], &path);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("hint: the run goes through a gap the model does not declare; with `train.couplings[0].backlash: 1e-4`"),
+        "{out}"
+    );
+    let o = gearforge(&["simulate", "--scenario", "rough_step"], &shipped);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}");
+    assert!(!out.contains("hint:"), "{out}");
+}
