@@ -92,7 +92,8 @@ enum Command {
         /// Write the trace as CSV (one scenario only).
         #[arg(long)]
         csv: Option<PathBuf>,
-        /// Write SVG plots of error, reference and output, input (with the verdict's limit cycle), and estimates (one scenario only).
+        /// Write SVG plots of error, reference and output, input (with the verdict's limit
+        /// cycle), and estimates (one scenario only).
         #[arg(long)]
         plot: Option<PathBuf>,
         /// Keep every k-th sample in the CSV and plots, k >= 1 (default: at most about 20000

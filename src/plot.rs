@@ -1,5 +1,5 @@
 //! SVG plots of a simulation trace, like the paper's figures: the tracking error, the reference
-//! and the output, and the estimates.
+//! and the output, the input, and the estimates.
 
 use gearforge_core::scenario::LimitCycle;
 use gearforge_core::sim::Trace;
@@ -106,8 +106,9 @@ fn draw(trace: &Trace, title: &str, panels: &[Panel<'_>], svg: &mut String) -> R
     root.present().map_err(|e| e.to_string())
 }
 
-/// The trace as one SVG document: error, reference and output, (if any) the estimates, and
-/// (with a sensor) the estimator's error in each derivative.
+/// The trace as one SVG document: error, reference and output, the input u (its title naming
+/// `cycle`, the verdict's limit cycle, when there is one), (if any) the estimates, and (with a
+/// sensor) the estimator's error in each derivative.
 /// `scales` is each estimate's physical value of one unit (a lumped unknown's nominal value,
 /// 1 for a coefficient), named in its panel's title.
 pub fn svg(trace: &Trace, title: &str, scales: &[f64], cycle: Option<&LimitCycle>) -> String {
