@@ -25,27 +25,24 @@ pub fn csv(trace: &Trace) -> String {
     String::from_utf8_lossy(&buf).into_owned()
 }
 
-/// The SVG plots of a trace, titled `<model> / <scenario>`, with the verdict's limit cycle
-/// named over the input's panel.
-pub fn svg(project: &Project, scenario: &str, trace: &Trace) -> String {
-    let setup = project.scenario(scenario).ok();
+/// The SVG plots of a trace, titled `<model> / <scenario>`, with the run's `verdict` (its
+/// limit cycle named over the input's panel).
+pub fn svg(project: &Project, scenario: &str, trace: &Trace, verdict: &Judgement) -> String {
     // Each estimate's physical value of one unit (a lumped unknown's nominal value).
-    let scales: Vec<f64> = setup
-        .as_ref()
+    let scales: Vec<f64> = project
+        .scenario(scenario)
         .map(|s| s.design.estimates.iter().map(|e| e.scale).collect())
         .unwrap_or_default();
-    let verdict = setup.as_ref().map(|s| s.judge(trace));
-    let cycle = verdict.as_ref().and_then(|v| v.cycle());
     crate::plot::svg(
         trace,
         &format!("{} / {scenario}", project.name()),
         &scales,
-        cycle,
+        verdict.cycle(),
     )
 }
 
-/// The metrics of one scenario run as `gearforge simulate` prints them.
-pub fn simulation_text(name: &str, setup: &Setup, trace: &Trace) -> String {
+/// The metrics of one scenario run as `gearforge simulate` prints them, with its `verdict`.
+pub fn simulation_text(name: &str, setup: &Setup, trace: &Trace, verdict: &Judgement) -> String {
     let mt = &trace.metrics;
     let mut text = format!(
         "scenario {name}: {} samples{}\n  max|e| {:.4e}, rms e {:.4e}, max|e| after {:.3} s {}\n  max|u| {:.4e}, rms u {:.4e}\n",
@@ -89,7 +86,7 @@ pub fn simulation_text(name: &str, setup: &Setup, trace: &Trace) -> String {
             _ => text.push('\n'),
         }
     }
-    text.push_str(&format!("  verdict: {}\n", setup.judge(trace)));
+    text.push_str(&format!("  verdict: {verdict}\n"));
     text
 }
 
@@ -319,8 +316,11 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     for name in project.scenario_names() {
         let (setup, trace) = crate::simulate(project, &name, None)?;
         file(format!("scenarios/{name}.csv"), csv(&trace));
-        file(format!("scenarios/{name}.svg"), svg(project, &name, &trace));
         let verdict = setup.judge(&trace);
+        file(
+            format!("scenarios/{name}.svg"),
+            svg(project, &name, &trace, &verdict),
+        );
         runs.push((name, trace, verdict));
     }
     let corners: Vec<Corners> = project

@@ -262,9 +262,9 @@ fn simulate_cmd(
             write_one(p, job::csv(&trace))?;
         }
         if let Some(p) = &plot {
-            write_one(p, job::svg(project, name, &trace))?;
+            write_one(p, job::svg(project, name, &trace, &verdict))?;
         }
-        text.push_str(&job::simulation_text(name, &setup, &trace));
+        text.push_str(&job::simulation_text(name, &setup, &trace, &verdict));
         if let Some(h) = job::gap_hint(project, name, &verdict) {
             text.push_str(&format!("  {h}\n"));
         }
