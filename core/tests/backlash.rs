@@ -296,12 +296,11 @@ fn a_motor_encoder_beside_the_load_encoder_is_checked_at_the_gap_too() {
     let d = control::design(&m, &nf, None).expect("it designs");
     assert_eq!(d.inputs(), 2);
     assert!(d.rationale.iter().any(|c| c.quantity == "backlash"));
+    // The one warning at the gap is the rattle's forecast (the law does not know the gap).
+    let w = key_warning(&d);
     assert!(
-        d.warnings
-            .iter()
-            .all(|w| !w.to_string().contains(".backlash")),
-        "{:?}",
-        d.warnings
+        w.contains("forecasts") && w.contains("second encoder"),
+        "{w}"
     );
     let half_gap = 1.0e-4 / 0.05;
     for (name, e) in max_errors(&rough_box(&src)) {
@@ -402,4 +401,55 @@ fn the_narrowed_box_the_refusal_names_is_checked_at_its_own_gap_points_and_desig
         "{}",
         line.value
     );
+}
+
+#[test]
+fn the_designs_forecast_of_the_rattle_is_the_cycle_the_simulation_holds() {
+    // The describing function's cycle (the loop with the filters, linear, at the share of the
+    // stiffness where it turns unstable) against the nonlinear run through the gap at nominal:
+    // the verdict's cycle in u, and the error's swing about its mean after settling.
+    let turret = include_str!("../../tests/fixtures/turret_ring_gear.yaml");
+    let two_encoders = TWO_WHEEL_ENCODER
+        .replace(
+            "  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n",
+            "  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n  - { body: wheel1, kind: encoder, counts_per_rev: 131072 }\n",
+        )
+        .replace(
+            "  actuator_limit: 5.0                       # N m, motor peak torque\n",
+            "  actuator_limit: 5.0                       # N m, motor peak torque\n  adaptation: { hold: true }\n",
+        );
+    for (src, name) in [
+        (TWO_WHEEL_ENCODER, "rough_step"),
+        (&two_encoders[..], "rough_step"),
+        (turret, "slew"),
+    ] {
+        let (m, nf) = load(src);
+        let d = control::design(&m, &nf, None).expect("it designs");
+        let r = d.rattle.clone().expect("a forecast rattle");
+        let w = key_warning(&d);
+        assert!(w.contains("limit cycle") && w.contains("forecasts"), "{w}");
+        let derived = derive(&m).expect("the model derives");
+        let mut s = gearforge_core::scenario::setup(&m, &derived, name).expect("it sets up");
+        let t = s.run_reference(1).expect("it runs");
+        let c = gearforge_core::scenario::limit_cycle(s.cfg.settle_time, &t).expect("a cycle");
+        let i0 = t.t.partition_point(|v| *v < s.cfg.settle_time);
+        let (lo, hi) = t.e[i0..]
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(*v), b.max(*v))
+            });
+        let swing = 0.5 * (hi - lo);
+        let u = r.input.expect("the loop holds u");
+        assert!(
+            (r.frequency / c.frequency - 1.0).abs() < 0.1,
+            "{name}: {r:?} {c:?}"
+        );
+        assert!(
+            (r.output / swing - 1.0).abs() < 0.3,
+            "{name}: {r:?} swing {swing:e}"
+        );
+        assert!((u / c.amplitude - 1.0).abs() < 0.3, "{name}: {r:?} {c:?}");
+        // The share is below those the design checks, where the loop is stable.
+        assert!(r.share < 0.1 && r.deflection > 1.0, "{r:?}");
+    }
 }

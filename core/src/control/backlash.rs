@@ -104,7 +104,6 @@ pub fn gap_points(
         couplings: declared.clone(),
         shares: GAP_STIFFNESS_SHARES.to_vec(),
     };
-    let second = model.sensors.get(1).and_then(|s| train.body(&s.body.value));
     for &(coupling, _) in &declared {
         let link = train
             .links
@@ -125,35 +124,17 @@ pub fn gap_points(
             };
             let params = crate::scenario::train_params(train, &value).map_err(|e| (coupling, e))?;
             for share in GAP_STIFFNESS_SHARES {
-                let mut softened = params.clone();
-                softened.links[link].stiffness *= share;
-                let plant = crate::sim::PhysicalTrain::new(softened.clone()).ok();
                 // y / u with zeros: the law's state is not the train's, and no point is formed
                 // (the loop with the filters is then not checked there, and the design says so).
-                if plant.as_ref().and_then(|t| t.relative_degree()) != Some(nf.order)
-                    || 2 * train.coordinates.len() != nf.order
-                {
+                let Some(at) = softened(model, nf, (&params, link), share, (point, i))
+                    .map_err(|e| (coupling, e))?
+                else {
                     continue;
-                }
-                let at = plant.and_then(|t| t.normal_coefficients()).ok_or_else(|| {
-                    (
-                        coupling,
-                        format!(
-                            "the train's normal form does not evaluate with this coupling's \
-                                 stiffness at {} % {}",
-                            super::round3(100.0 * share),
-                            super::rules::point_place(model, point, i)
-                        ),
-                    )
-                })?;
-                if let Some((coordinate, ratio)) = second {
-                    let ratio = ratio.eval(&value).map_err(|e| (coupling, e.to_string()))?;
-                    let map =
-                        super::second_reading::map_of(nf, softened, (coordinate, ratio), point)
-                            .map_err(|e| (coupling, e))?;
+                };
+                if let Some(map) = at.second_map {
                     gap.second_maps.push(map);
                 }
-                gap.coefficients.push(at);
+                gap.coefficients.push(at.coefficients);
                 gap.places.push(format!(
                     "{} with coupling {coupling}'s stiffness at {} % (its backlash)",
                     super::rules::point_place(model, point, i),
@@ -163,6 +144,304 @@ pub fn gap_points(
         }
     }
     Ok(Some(gap))
+}
+
+/// The train at one point with a link's stiffness at a share of its value.
+struct Softened {
+    /// Its linear part, theta_f and theta_g.
+    coefficients: (Vec<f64>, f64),
+    /// A second sensor's true map there (as [`super::second_reading::map_at`]).
+    second_map: Option<Vec<f64>>,
+    /// The train itself.
+    plant: crate::sim::PhysicalTrain,
+}
+
+/// The train `params` (at the point `point`, the `i`-th of [`super::parameter_points`]) with
+/// its link `link`'s stiffness at `share`: `Ok(None)` where y / u has zeros there (the law's
+/// state is not the train's), `Err` where it does not evaluate.
+fn softened(
+    model: &Model,
+    nf: &NormalForm,
+    (params, link): (&crate::sim::TrainParams, usize),
+    share: f64,
+    (point, i): (&BTreeMap<String, f64>, usize),
+) -> Result<Option<Softened>, String> {
+    let Some(train) = nf.train.as_ref() else {
+        return Ok(None);
+    };
+    let mut params = params.clone();
+    params.links[link].stiffness *= share;
+    let plant = crate::sim::PhysicalTrain::new(params.clone()).ok();
+    if plant.as_ref().and_then(|t| t.relative_degree()) != Some(nf.order)
+        || 2 * train.coordinates.len() != nf.order
+    {
+        return Ok(None);
+    }
+    let place = || {
+        format!(
+            "the train's normal form does not evaluate with this coupling's stiffness at {} % {}",
+            super::round3(100.0 * share),
+            super::rules::point_place(model, point, i)
+        )
+    };
+    let plant = plant.ok_or_else(place)?;
+    let coefficients = plant.normal_coefficients().ok_or_else(place)?;
+    let second = model.sensors.get(1).and_then(|s| train.body(&s.body.value));
+    let second_map = match second {
+        Some((coordinate, ratio)) => {
+            let value = |s: &str| {
+                point
+                    .get(s)
+                    .copied()
+                    .or_else(|| model.parameters.get(s).map(|p| p.nominal()))
+            };
+            let ratio = ratio.eval(&value).map_err(|e| e.to_string())?;
+            Some(super::second_reading::map_of(
+                nf,
+                params,
+                (coordinate, ratio),
+                point,
+            )?)
+        }
+        None => None,
+    };
+    Ok(Some(Softened {
+        coefficients,
+        second_map,
+        plant,
+    }))
+}
+
+/// The smallest share of a backlashed coupling's stiffness [`rattle`] looks at.
+pub const RATTLE_LEAST_SHARE: f64 = 1.0e-4;
+
+/// The shares [`rattle`] steps through from 1 down to [`RATTLE_LEAST_SHARE`], before it
+/// bisects the first unstable step.
+pub const RATTLE_STEPS: usize = 64;
+
+/// The limit cycle at a gap that the describing function forecasts ([`rattle`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rattle {
+    /// The backlashed coupling.
+    pub coupling: usize,
+    /// Its half width w (the coupling's displacement).
+    pub half_width: f64,
+    /// The largest share of the coupling's stiffness at which the loop is unstable.
+    pub share: f64,
+    /// The unstable pair's frequency there (Hz).
+    pub frequency: f64,
+    /// The deflection amplitude, in half widths, at which the dead zone passes that share.
+    pub deflection: f64,
+    /// The output's swing (rad) in the loop's unstable mode there, at that deflection.
+    pub output: f64,
+    /// The input's swing (N m) in that mode, where the loop's state holds u.
+    pub input: Option<f64>,
+}
+
+/// A loop's sampled matrix at the train's (theta_f, theta_g) and a second sensor's map there,
+/// its state's first n entries the train's normal-form state x_k scaled by omega^(k-1), and the
+/// index of the applied u in it, if it holds one. `None` where the loop does not form.
+pub type LoopAt<'a> =
+    dyn Fn(&[f64], f64, Option<&[f64]>) -> Option<(nalgebra::DMatrix<f64>, Option<usize>)> + 'a;
+
+/// The describing function's limit cycle at the declared backlash, at the nominal point: for
+/// each backlashed coupling the largest share of its stiffness at which the loop `loop_at`
+/// (state scaled by `omega`, sample time `ts`) is unstable, found by stepping the share down
+/// from 1 ([`RATTLE_STEPS`] geometric steps to [`RATTLE_LEAST_SHARE`]) and bisecting. There the
+/// loop's unstable pair is the cycle: a deflection amplitude A at which the dead zone passes
+/// that share (A grows with the share, so a larger A decays and a smaller one grows: the
+/// cycle is stable), at the pair's frequency, and the output's and the input's swings in the
+/// pair's mode at that deflection. The coupling with the largest output swing; `None` where
+/// the loop is stable at every share looked at, already unstable at the full stiffness, or
+/// unstable without an oscillating pair.
+pub fn rattle(
+    model: &Model,
+    nf: &NormalForm,
+    gap: &GapPoints,
+    loop_at: &LoopAt,
+    omega: f64,
+    ts: f64,
+) -> Option<Rattle> {
+    let train = nf.train.as_ref()?;
+    let point = super::parameter_points(model).into_iter().next()?;
+    let value = |s: &str| {
+        point
+            .get(s)
+            .copied()
+            .or_else(|| model.parameters.get(s).map(|p| p.nominal()))
+    };
+    let params = crate::scenario::train_params(train, &value).ok()?;
+    let n = nf.order;
+    gap.couplings
+        .iter()
+        .filter_map(|&(coupling, w)| {
+            let link = train.links.iter().position(|l| l.coupling == coupling)?;
+            let at = |share: f64| -> Option<(Softened, nalgebra::DMatrix<f64>, Option<usize>)> {
+                let s = softened(model, nf, (&params, link), share, (&point, 0)).ok()??;
+                let (f, g) = &s.coefficients;
+                let (m, u) = loop_at(f, *g, s.second_map.as_deref())?;
+                Some((s, m, u))
+            };
+            let unstable = |share: f64| {
+                at(share).is_some_and(|(_, m, _)| super::physical::matrix_radius(m) >= 1.0)
+            };
+            let step = RATTLE_LEAST_SHARE.powf(1.0 / RATTLE_STEPS as f64);
+            let mut hi = 1.0;
+            if unstable(hi) {
+                return None;
+            }
+            let lo = (1..=RATTLE_STEPS).map(|j| step.powi(j as i32)).find(|s| {
+                let found = unstable(*s);
+                if !found {
+                    hi = *s;
+                }
+                found
+            })?;
+            // Bisected in the logarithm of the share, `lo` kept unstable.
+            let mut lo = lo;
+            for _ in 0..40 {
+                let mid = (lo * hi).sqrt();
+                if unstable(mid) {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            let (s, m, u) = at(lo)?;
+            let (re, im) = dominant_pair(&m)?;
+            let mode = eigenvector(&m, (re, im))?;
+            // The physical state of the mode's train state: x_k = y^(k) = C A^k z, with
+            // z = (q, q'), solved in the loop's scaled x_k / omega^(k-1) and (q, q' / omega).
+            let dim = n;
+            let half = dim / 2;
+            let mut t = nalgebra::DMatrix::<f64>::zeros(dim, dim);
+            for k in 0..dim {
+                let row = s.plant.normal_row(k)?;
+                for j in 0..dim {
+                    let col = if j < half { 1.0 } else { omega };
+                    t[(k, j)] = row[j] * col / omega.powi(k as i32);
+                }
+            }
+            let t = t.map(|v| nalgebra::Complex::new(v, 0.0));
+            let xs = nalgebra::DVector::from_fn(dim, |k, _| mode[k]);
+            let z = t.lu().solve(&xs)?;
+            let l = &params.links[link];
+            let deflection = (z[l.a] * l.ga - z[l.b] * l.gb).norm();
+            if deflection.is_nan() || deflection <= 0.0 {
+                return None;
+            }
+            let a = amplitude_at_share(lo) * w;
+            let scale = a / deflection;
+            Some(Rattle {
+                coupling,
+                half_width: w,
+                share: lo,
+                frequency: im.atan2(re).abs() / (2.0 * std::f64::consts::PI * ts),
+                deflection: amplitude_at_share(lo),
+                output: mode[0].norm() * scale,
+                input: u.map(|i| mode[i].norm() * scale),
+            })
+        })
+        .max_by(|a, b| a.output.total_cmp(&b.output))
+}
+
+/// The warning of a [`rattle`]: the cycle the describing function forecasts at rest.
+pub(super) fn rattle_warning(
+    model: &Model,
+    gap: &GapPoints,
+    r: &Rattle,
+    warnings: &mut Vec<ModelError>,
+) {
+    let (key, loc) = coupling_key(model, r.coupling);
+    let counts = model
+        .sensors
+        .first()
+        .map(crate::model::Sensor::resolution)
+        .filter(|q| *q > 0.0)
+        .map_or(String::new(), |q| format!(" ({:.0} counts)", r.output / q));
+    let input = r
+        .input
+        .map_or(String::new(), |u| format!(" and u +-{u:.2e} N m"));
+    let least = gap.shares.iter().copied().fold(1.0, f64::min);
+    let why = if model.sensors.len() > 1 {
+        "The law holds y through y's normal form, which the second encoder only helps \
+         estimate: it does not damp the gap's soft resonance either"
+    } else {
+        "From y's reading alone no linear law that holds y keeps the gap's soft resonance \
+         damped"
+    };
+    warnings.push(super::err(
+        model,
+        loc,
+        &key,
+        format!(
+            "at rest the gap holds a limit cycle: at nominal the loop is unstable with the \
+             coupling's stiffness below {} % of its value (checked down to {} %), and the \
+             describing function forecasts y swinging +-{:.2e} rad{counts}{input} at about {} \
+             Hz (a deflection of {:.3} w). {why} (docs/method.md 3.6, \"Declared backlash\"); \
+             a scenario that meets the cycle fails unless it allows it \
+             (expect.allow_limit_cycle)",
+            super::round3(100.0 * r.share),
+            super::round3(100.0 * least),
+            r.output,
+            super::round3(r.frequency),
+            r.deflection,
+        ),
+    ));
+}
+
+/// The key and location of coupling `i`'s `backlash`.
+fn coupling_key(model: &Model, i: usize) -> (String, crate::model::Loc) {
+    let loc = match &model.plant {
+        crate::model::Plant::Train(t) => t
+            .couplings
+            .get(i)
+            .map(|c| c.backlash.as_ref().map_or(c.loc, |b| b.loc))
+            .unwrap_or_default(),
+        _ => crate::model::Loc::default(),
+    };
+    (format!("train.couplings[{i}].backlash"), loc)
+}
+
+/// The eigenvalue of largest modulus of `m` with a positive imaginary part (an oscillating
+/// pair), if the largest modulus is one's.
+fn dominant_pair(m: &nalgebra::DMatrix<f64>) -> Option<(f64, f64)> {
+    let ev = super::eigenvalues(m.clone())?;
+    let (re, im) = ev
+        .iter()
+        .copied()
+        .max_by(|a, b| a.0.hypot(a.1).total_cmp(&b.0.hypot(b.1)))?;
+    // A real eigenvalue, or one well short of a sampled pair's angle: no cycle to forecast.
+    (im.abs() > 1e-9 * re.hypot(im)).then_some((re, im.abs()))
+}
+
+/// The eigenvector of `m` at its eigenvalue `lambda`, by inverse iteration (normalised).
+fn eigenvector(
+    m: &nalgebra::DMatrix<f64>,
+    (re, im): (f64, f64),
+) -> Option<nalgebra::DVector<nalgebra::Complex<f64>>> {
+    use nalgebra::{Complex, DMatrix, DVector};
+    let dim = m.nrows();
+    let shift = Complex::new(re, im) * (1.0 + 1e-10);
+    let a = DMatrix::from_fn(dim, dim, |i, j| {
+        Complex::new(m[(i, j)], 0.0)
+            - if i == j {
+                shift
+            } else {
+                Complex::new(0.0, 0.0)
+            }
+    })
+    .lu();
+    let mut v = DVector::from_element(dim, Complex::new(1.0, 0.0));
+    for _ in 0..4 {
+        v = a.solve(&v)?;
+        let norm = v.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return None;
+        }
+        v /= Complex::new(norm, 0.0);
+    }
+    Some(v)
 }
 
 /// The design's `backlash` line, or a warning where the loop is not checked at the gap:

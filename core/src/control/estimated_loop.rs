@@ -888,6 +888,42 @@ pub fn estimated_loop_radius(
     (q, stages): (&[f64], &[ReadingStage]),
     second: Option<&[f64]>,
 ) -> f64 {
+    match estimated_loop_matrix(
+        kf,
+        surface,
+        slope,
+        ts,
+        f,
+        g,
+        est_f,
+        est_g,
+        omega,
+        (q, stages),
+        second,
+    ) {
+        Some((closed, _)) => super::physical::matrix_radius(closed),
+        None => f64::INFINITY,
+    }
+}
+
+/// The matrix of the sampled loop of [`estimated_loop_radius`] (same arguments): its state is
+/// the train's normal-form state x_k scaled by omega^(k-1) first, then the filters' and the
+/// readings', and the index of the last applied u in it. `None` where a filter with a second
+/// sensor cannot be held.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn estimated_loop_matrix(
+    kf: &KFilter,
+    surface: &[f64],
+    slope: f64,
+    ts: f64,
+    f: &[f64],
+    g: f64,
+    est_f: &[f64],
+    est_g: f64,
+    omega: f64,
+    (q, stages): (&[f64], &[ReadingStage]),
+    second: Option<&[f64]>,
+) -> Option<(nalgebra::DMatrix<f64>, usize)> {
     // At the loop's fixed estimates the filters are one filter of the estimate
     // (`KFilter::hold`), and the loop's state holds it alone. With both filters the loop has
     // the same eigenvalues and, besides, the filters' own poles (the estimate does not see the
@@ -901,7 +937,7 @@ pub fn estimated_loop_radius(
     };
     let held = kf.hold(est_f, est_g).is_ok();
     if !held && kf.second.is_some() {
-        return f64::INFINITY;
+        return None;
     }
     let kf = &kf;
     let n = f.len();
@@ -979,10 +1015,7 @@ pub fn estimated_loop_radius(
             closed[(base + m, col)] = rs.last;
         }
     }
-    match super::eigenvalues(closed.clone()) {
-        Some(ev) => ev.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max),
-        None => gelfand_radius(closed),
-    }
+    Some((closed, n + fs + 1))
 }
 
 /// The spectral radius of the sampled loop with the nominal observer in it: the law of

@@ -160,6 +160,9 @@ pub struct Design {
     /// The relative degree of y / u: below `order` when the design neglects zeros
     /// (`controller.zeros: neglect`); the measured state is then the reduced form's.
     pub relative_degree: usize,
+    /// With declared backlash and the K-filters: the limit cycle the describing function
+    /// forecasts at rest ([`backlash::rattle`], also a warning).
+    pub rattle: Option<backlash::Rattle>,
 }
 
 impl Design {
@@ -475,6 +478,7 @@ pub fn design(
             rationale.append(&mut est_notes.rationale);
             e
         });
+    let mut rattle = None;
     if let Some(g) = &gap {
         let observer = matches!(estimator, Some((EstimatorDesign::Observer(_), _)));
         let checked = !g.coefficients.is_empty()
@@ -511,6 +515,35 @@ pub fn design(
             state_loop,
             (&mut rationale, &mut warnings),
         );
+        // The limit cycle the gap leaves at rest, where the loop with the K-filters was
+        // checked there. (The law on the exact state is left out: its derivatives of a train
+        // in and out of contact are not a linear loop's, and its rattle is not this one.)
+        if let (true, Some((EstimatorDesign::KFilter(kf), _))) = (
+            checked && errors.is_empty() && sw.function.needs_width(),
+            &estimator,
+        ) {
+            let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
+            let loop_at = |f: &[f64], g: f64, second: Option<&[f64]>| {
+                estimated_loop::estimated_loop_matrix(
+                    kf,
+                    &surface,
+                    beta / width,
+                    ts,
+                    f,
+                    g,
+                    start.0,
+                    start.1,
+                    omega,
+                    (&[1.0], &[]),
+                    second.filter(|_| kf.second.is_some()),
+                )
+                .map(|(m, u)| (m, Some(u)))
+            };
+            rattle = backlash::rattle(model, nf, g, &loop_at, omega, ts);
+            if let Some(r) = &rattle {
+                backlash::rattle_warning(model, g, r, &mut warnings);
+            }
+        }
     }
     // The estimates' projection box, where the loop with the filters narrowed it.
     let mut estimator = estimator.map(|(e, narrowed)| {
@@ -642,5 +675,6 @@ pub fn design(
         reference_filter,
         zero_filter,
         relative_degree: nf.relative_degree(),
+        rattle,
     })
 }

@@ -333,6 +333,24 @@ pub fn sampled_loop_radius(
     est_g: f64,
     omega: f64,
 ) -> f64 {
+    matrix_radius(sampled_loop_matrix(
+        surface, slope, ts, f, g, est_f, est_g, omega,
+    ))
+}
+
+/// The matrix of the sampled loop of [`sampled_loop_radius`] (same arguments), on the state
+/// x_k scaled by omega^(k-1).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn sampled_loop_matrix(
+    surface: &[f64],
+    slope: f64,
+    ts: f64,
+    f: &[f64],
+    g: f64,
+    est_f: &[f64],
+    est_g: f64,
+    omega: f64,
+) -> nalgebra::DMatrix<f64> {
     let n = f.len();
     let scale = |k: usize| omega.powi(k as i32);
     let k_gain = layer_gain(surface, slope, est_f, est_g);
@@ -340,7 +358,12 @@ pub fn sampled_loop_radius(
     let phi = e.view((0, 0), (n, n)).into_owned();
     let gamma = e.view((0, n), (n, 1)).into_owned();
     let k_scaled = nalgebra::DMatrix::from_fn(1, n, |_, j| k_gain[j] * scale(j));
-    let closed = phi + gamma * k_scaled;
+    phi + gamma * k_scaled
+}
+
+/// The spectral radius of a loop's matrix: the largest eigenvalue's modulus, or where the Schur
+/// iteration does not converge [`gelfand_radius`].
+pub(super) fn matrix_radius(closed: nalgebra::DMatrix<f64>) -> f64 {
     match super::eigenvalues(closed.clone()) {
         Some(ev) => ev.iter().map(|(re, im)| re.hypot(*im)).fold(0.0, f64::max),
         None => gelfand_radius(closed),
