@@ -376,9 +376,10 @@ pub(super) fn rattle_warning(
         &key,
         format!(
             "at rest the gap holds a limit cycle: at nominal the loop is unstable with the \
-             coupling's stiffness below {} % of its value (checked down to {} %), and the \
-             describing function forecasts y swinging +-{:.2e} rad{counts}{input} at about {} \
-             Hz (a deflection of {:.3} w). {why} (docs/method.md 3.6, \"Declared backlash\"); \
+             coupling's stiffness below {} % of its value (under the {} % the design checks), \
+             and the describing function forecasts y swinging +-{:.2e} rad{counts}{input} at \
+             about {} Hz (a deflection of {:.3} w). {why} (docs/method.md 3.6, \"The rattle's \
+             forecast\"); \
              a scenario that meets the cycle fails unless it allows it \
              (expect.allow_limit_cycle)",
             super::round3(100.0 * r.share),
