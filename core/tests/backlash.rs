@@ -452,4 +452,24 @@ fn the_designs_forecast_of_the_rattle_is_the_cycle_the_simulation_holds() {
         // The share is below those the design checks, where the loop is stable.
         assert!(r.share < 0.1 && r.deflection > 1.0, "{r:?}");
     }
+    // Where the load coasts across its gap between short knocks (the indexing table: light
+    // motor, heavy table), the swing of y is still the forecast's, but the motion is no longer
+    // the sinusoid the describing function assumes: the coasting takes about as long again as
+    // the mode's half period, and the forecast's frequency is about twice the run's.
+    let table = include_str!("../../tests/fixtures/index_table.yaml");
+    let (m, nf) = load(table);
+    let d = control::design(&m, &nf, None).expect("it designs");
+    let r = d.rattle.clone().expect("a forecast rattle");
+    let derived = derive(&m).expect("the model derives");
+    let mut s = gearforge_core::scenario::setup(&m, &derived, "index_rough").expect("it sets up");
+    let t = s.run_reference(1).expect("it runs");
+    let c = gearforge_core::scenario::limit_cycle(s.cfg.settle_time, &t).expect("a cycle");
+    assert_eq!(
+        c.seen_in,
+        gearforge_core::scenario::CycleSignal::Error,
+        "{c:?}"
+    );
+    assert!((r.output / c.output - 1.0).abs() < 0.3, "{r:?} {c:?}");
+    let ratio = r.frequency / c.frequency;
+    assert!((1.5..2.5).contains(&ratio), "{r:?} {c:?}");
 }

@@ -6,7 +6,7 @@
 
 use gearforge_core::model::{Expect, Loc, Located, load_str};
 use gearforge_core::reduce::derive;
-use gearforge_core::scenario::{self, CYCLE_PURITY, Judgement, judge, limit_cycle};
+use gearforge_core::scenario::{self, CYCLE_PURITY, CycleSignal, Judgement, judge, limit_cycle};
 use gearforge_core::sim::{Metrics, Trace};
 use std::f64::consts::TAU;
 
@@ -121,6 +121,48 @@ fn noise_a_decaying_ring_motion_and_rounding_are_not_cycles() {
     );
 }
 
+#[test]
+fn a_load_coasting_between_knocks_is_found_in_the_error() {
+    // A load crossing its gap at 8 Hz: e is a sinusoid of 2e-4, u only a knock of 2 ms at each
+    // contact (0.03 on a holding torque, alternating in sign) and a broadband jitter of the
+    // encoder's counts twice the knocks' height. No sinusoid explains u; e's does.
+    let mut seed = 3;
+    let draws: Vec<f64> = (0..2000).map(|_| noise(&mut seed)).collect();
+    let period = 1.0 / 8.0;
+    let knocks = |t: f64| {
+        let phase = (t / (0.5 * period)).fract() * 0.5 * period;
+        let sign = if ((t / (0.5 * period)) as i64) % 2 == 0 {
+            1.0
+        } else {
+            -1.0
+        };
+        0.1 + if phase < 2.0e-3 { 0.03 * sign } else { 0.0 }
+            + 0.06 * draws[(t * 1.0e3).round() as usize]
+    };
+    let mut t = synthetic(0.8, knocks);
+    t.e = t.t.iter().map(|x| 2.0e-4 * (TAU * 8.0 * x).sin()).collect();
+    t.metrics.max_abs_e = 2.0e-2;
+    let c = limit_cycle(0.5, &t).expect("a cycle in the error");
+    assert_eq!(c.seen_in, CycleSignal::Error, "{c:?}");
+    assert!((c.frequency - 8.0).abs() < 0.1, "{c:?}");
+    assert!((c.output / 2.0e-4 - 1.0).abs() < 0.02, "{c:?}");
+    // u's fundamental at 8 Hz: knocks of h = 0.03 for tau = 2 ms every T / 2, alternating,
+    // 4 h tau / T = 1.9e-3, and the jitter's share at that frequency (about 2e-3 in 1200
+    // samples).
+    assert!(c.amplitude > 1.0e-3 && c.amplitude < 5.0e-3, "{c:?}");
+    let line = judge(&track(false), 0.5, &t, None).to_string();
+    assert!(
+        line.contains("y swings +-1.98e-4 at 8.0 Hz") && line.contains("(u +-"),
+        "{line}"
+    );
+    // The same e as noise, or below the floor of the run's max |e|, is no cycle.
+    let mut quiet = t.clone();
+    quiet.e = draws.iter().map(|d| 2.0e-4 * d).collect();
+    assert_eq!(limit_cycle(0.5, &quiet), None);
+    quiet.e = t.e.iter().map(|e| e * 1.0e-2).collect();
+    assert_eq!(limit_cycle(0.5, &quiet), None);
+}
+
 /// `synthetic`, with the reference a 0.5 rad sine at 0.3 Hz throughout.
 fn moving(u: impl Fn(f64) -> f64) -> Trace {
     let mut t = synthetic(1.0, u);
@@ -194,15 +236,19 @@ fn crossing_frequency(t: &[f64], x: &[f64], from: f64) -> f64 {
 
 #[test]
 fn a_rattle_in_a_gap_and_a_hunt_in_friction_are_limit_cycles_and_smooth_rests_are_not() {
-    // (model, scenario, a cycle expected). The first three hold cycles at rest (a load bouncing
-    // in its gap, a motor hunting in two friction bands); the last two settle.
+    // (model, scenario, a cycle expected). The first four hold cycles at rest (a load bouncing
+    // in its gap, a motor hunting in two friction bands, a table coasting across its gap between
+    // knocks, found in the error); the last three settle.
     let two_wheel_encoder = include_str!("../../models/two_wheel_encoder.yaml");
     let two_encoders = include_str!("../../tests/fixtures/three_body_two_encoders.yaml");
     let turret = include_str!("../../tests/fixtures/turret_ring_gear.yaml");
+    let table = include_str!("../../tests/fixtures/index_table.yaml");
     let rows = [
         (two_wheel_encoder, "rough_step", true),
         (two_encoders, "coulomb_step", true),
         (turret, "slew", true),
+        (table, "index_rough", true),
+        (table, "index", false),
         (two_wheel_encoder, "coulomb_step", false),
         (two_wheel_encoder, "setpoint_steps", false),
     ];
@@ -220,13 +266,24 @@ fn a_rattle_in_a_gap_and_a_hunt_in_friction_are_limit_cycles_and_smooth_rests_ar
             (c.frequency / f - 1.0).abs() < 0.02,
             "{name}: {c:?}, crossings {f}"
         );
-        // u's own range after settling bounds the amplitude.
+        // u's own range after settling bounds the amplitude, e's largest value the output's.
         let (lo, hi) = t.metrics.u_range_after_settle;
         assert!(c.amplitude <= 0.5 * (hi - lo) * 1.01, "{name}: {c:?}");
-        // Allowed where the model says so (the turret's is a failure).
+        assert!(
+            c.output > 0.0 && c.output <= t.metrics.max_abs_e_after_settle * 1.01,
+            "{name}: {c:?}"
+        );
+        // Only the table's knocks leave u without a sinusoid that explains it.
+        let signal = if name == "index_rough" {
+            CycleSignal::Error
+        } else {
+            CycleSignal::Input
+        };
+        assert_eq!(c.seen_in, signal, "{name}: {c:?}");
+        // Allowed where the model says so (the turret's and the table's are failures).
         assert_eq!(
             s.judge(&t).passed(),
-            name != "slew",
+            name != "slew" && name != "index_rough",
             "{name}: {}",
             s.judge(&t)
         );

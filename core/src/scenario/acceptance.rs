@@ -5,7 +5,8 @@
 //! [`DEFAULT_RELATIVE_ERROR`] of that same scale, and with that default, u does not sit at the
 //! actuator limit for most of that time ([`SATURATED_FRACTION`]). Whatever the bound, a run
 //! whose u keeps oscillating at a frequency the reference does not ask for (at rest, or well
-//! above the reference's own while it moves) holds a limit cycle ([`limit_cycle`]): it fails
+//! above the reference's own while it moves), or whose e does so while u works at that
+//! frequency, holds a limit cycle ([`limit_cycle`]): it fails
 //! unless the scenario allows one (`allow_limit_cycle: true`), and the verdict says so either
 //! way.
 
@@ -44,19 +45,35 @@ pub const CYCLE_MIN_SAMPLES: usize = 64;
 /// rounding, not a drive working.
 pub const CYCLE_FLOOR: f64 = 1.0e-3;
 
+/// The recorded signal a [`LimitCycle`] was found in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CycleSignal {
+    /// The input u: one sinusoid explains its excursions.
+    Input,
+    /// The tracking error e, where u's strongest sinusoid explains too little of u: a load
+    /// coasting across its gap between short knocks of the motor's teeth puts its cycle in y,
+    /// and in u only the knocks.
+    Error,
+}
+
 /// A limit cycle: after the settling time u keeps oscillating at one frequency that the
 /// reference does not ask for (a load rattling in a gap, a motor hunting in a friction band).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct LimitCycle {
     /// The amplitude of u's oscillation at `frequency` (u's unit: N m for a torque).
     pub amplitude: f64,
+    /// The amplitude of the error's oscillation at `frequency` (y's unit).
+    pub output: f64,
+    /// The signal it was found in.
+    pub seen_in: CycleSignal,
     /// Its frequency, Hz.
     pub frequency: f64,
     /// Where the window starts: the later of the settling time and the reference's last
     /// change, s.
     pub from: f64,
-    /// The share of u's largest deviation from its trend in the window that the oscillation
-    /// explains (1 for a pure sinusoid).
+    /// The share of the largest deviation from its trend in the window of the signal it was
+    /// found in that the oscillation explains (1 for a pure sinusoid).
     pub purity: f64,
     /// Whether it was found with the reference at rest (else while it moves, from the
     /// settling time).
@@ -64,12 +81,16 @@ pub struct LimitCycle {
 }
 
 impl fmt::Display for LimitCycle {
-    /// `u swings +-a at f Hz from t s with the reference at rest` (or `while it moves`).
+    /// `u swings +-a at f Hz from t s with the reference at rest` (or `while it moves`); found
+    /// in the error, `y swings +-b at f Hz from t s ... (u +-a at that frequency)`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (what, amplitude) = match self.seen_in {
+            CycleSignal::Input => ("u", self.amplitude),
+            CycleSignal::Error => ("y", self.output),
+        };
         write!(
             f,
-            "u swings +-{:.2e} at {:.1} Hz from {:.3} s {}",
-            self.amplitude,
+            "{what} swings +-{amplitude:.2e} at {:.1} Hz from {:.3} s {}",
             self.frequency,
             self.from,
             if self.at_rest {
@@ -77,7 +98,11 @@ impl fmt::Display for LimitCycle {
             } else {
                 "while the reference moves"
             }
-        )
+        )?;
+        match self.seen_in {
+            CycleSignal::Input => Ok(()),
+            CycleSignal::Error => write!(f, " (u +-{:.2e} at that frequency)", self.amplitude),
+        }
     }
 }
 
@@ -229,7 +254,11 @@ fn saturated(after: f64, trace: &Trace, limit: f64) -> Option<String> {
 ///
 /// The search is a geometric grid refined about its best point. A cycle is a sinusoid that
 /// explains at least [`CYCLE_PURITY`] of the searched signal's largest excursion and is at
-/// least [`CYCLE_FLOOR`] of the run's max |u|. Windows longer than 20,000 samples are strided.
+/// least [`CYCLE_FLOOR`] of the run's max |u|. Where u holds none, the error e is searched the
+/// same way ([`CycleSignal::Error`]): a sinusoid that explains [`CYCLE_PURITY`] of e's
+/// excursions, at least [`CYCLE_FLOOR`] of the run's max |e|, and with u's own amplitude at
+/// its frequency at least [`CYCLE_FLOOR`] of max |u| (the drive works at it). Windows longer
+/// than 20,000 samples are strided.
 pub fn limit_cycle(after: f64, trace: &Trace) -> Option<LimitCycle> {
     let n = trace.t.len().min(trace.u.len()).min(trace.w.len());
     let w_end = *trace.w.get(n.checked_sub(1)?)?;
@@ -239,13 +268,46 @@ pub fn limit_cycle(after: f64, trace: &Trace) -> Option<LimitCycle> {
         .rposition(|w| (w - w_end).abs() > tol)
         .map_or(0, |i| i + 1);
     let settled = trace.t[..n].partition_point(|t| *t < after);
-    let found = if n.saturating_sub(rest.max(settled)) >= CYCLE_MIN_SAMPLES {
-        at_rest(trace, rest.max(settled), n)
+    let (start, at_rest) = if n.saturating_sub(rest.max(settled)) >= CYCLE_MIN_SAMPLES {
+        (rest.max(settled), true)
     } else {
-        in_motion(trace, settled, n)
+        (settled, false)
     };
-    found.filter(|c| {
-        c.purity >= CYCLE_PURITY && c.amplitude >= CYCLE_FLOOR * trace.metrics.max_abs_u
+    let u = deviation(trace, &trace.u, start, n, at_rest)?;
+    let e = (trace.e.len() >= n)
+        .then(|| deviation(trace, &trace.e, start, n, at_rest))
+        .flatten();
+    let m = &trace.metrics;
+    let cycle = |seen_in: CycleSignal, (peak, frequency, purity): (f64, f64, f64)| {
+        let amplitude = match seen_in {
+            CycleSignal::Input => peak,
+            CycleSignal::Error => u.amplitude_at(frequency),
+        };
+        LimitCycle {
+            amplitude,
+            output: match (seen_in, &e) {
+                (CycleSignal::Error, _) => peak,
+                (CycleSignal::Input, Some(e)) => e.amplitude_at(frequency),
+                (CycleSignal::Input, None) => 0.0,
+            },
+            seen_in,
+            frequency,
+            from: u.from,
+            purity,
+            at_rest,
+        }
+    };
+    let in_u = u
+        .strongest()
+        .map(|found| cycle(CycleSignal::Input, found))
+        .filter(|c| c.purity >= CYCLE_PURITY && c.amplitude >= CYCLE_FLOOR * m.max_abs_u);
+    in_u.or_else(|| {
+        let found = e.as_ref()?.strongest()?;
+        Some(cycle(CycleSignal::Error, found)).filter(|c| {
+            c.purity >= CYCLE_PURITY
+                && c.output >= CYCLE_FLOOR * m.max_abs_e
+                && c.amplitude >= CYCLE_FLOOR * m.max_abs_u
+        })
     })
 }
 
@@ -253,63 +315,90 @@ pub fn limit_cycle(after: f64, trace: &Trace) -> Option<LimitCycle> {
 /// reference and its low harmonics (a friction's reversal), which this keeps out.
 pub const CYCLE_MOTION_FACTOR: f64 = 10.0;
 
-/// Recorded samples of a trace, evenly spaced.
-struct Window {
-    t: Vec<f64>,
-    u: Vec<f64>,
-    w: Vec<f64>,
+/// A recorded signal after settling, less its trend, ready for the search.
+struct Deviation {
+    /// The signal less its least-squares line (at rest) or its centred moving average (in
+    /// motion).
+    dev: Vec<f64>,
     /// The spacing, s.
     dt: f64,
+    /// The lowest frequency searched, Hz.
+    lo: f64,
+    /// Where the deviation starts, s.
+    from: f64,
+    /// In motion, the moving average's length in samples (its gain is corrected for).
+    average: Option<usize>,
 }
 
-/// Samples `start .. n` of the trace, strided to at most 20,000.
-fn window(trace: &Trace, start: usize, n: usize) -> Option<Window> {
+impl Deviation {
+    /// The strongest sinusoid: (amplitude, frequency, amplitude over max |dev|).
+    fn strongest(&self) -> Option<(f64, f64, f64)> {
+        let (amplitude, frequency, purity) = strongest(&self.dev, self.dt, self.lo)?;
+        Some((amplitude / self.gain(frequency), frequency, purity))
+    }
+
+    /// The amplitude of the signal's sinusoid at `f`.
+    fn amplitude_at(&self, f: f64) -> f64 {
+        amplitude_at(&self.dev, self.dt, f) / self.gain(f)
+    }
+
+    /// The detrending's gain at `f`: 1 less a centred moving average's sinc(pi f T), T its
+    /// length (1 at rest: the line takes out only what is slower than the window).
+    fn gain(&self, f: f64) -> f64 {
+        self.average.map_or(1.0, |len| {
+            let x = std::f64::consts::PI * f * len as f64 * self.dt;
+            1.0 - x.sin() / x
+        })
+    }
+}
+
+/// The signal `x` of `trace` over samples `start .. n` (strided to at most 20,000), less its
+/// trend:
+/// - at rest, less its least-squares line (the holding torque and the settling trend),
+///   searched from [`CYCLE_PERIODS`] periods in the window;
+/// - in motion, less its centred moving average over 1 / (2 f_lo), searched from f_lo =
+///   max([`CYCLE_PERIODS`] / window, [`CYCLE_MOTION_FACTOR`] f_w), f_w = max |w''| / (2 pi
+///   max |w'|) the reference's own frequency (`None` where f_lo is above an eighth of the
+///   recording rate).
+fn deviation(trace: &Trace, x: &[f64], start: usize, n: usize, at_rest: bool) -> Option<Deviation> {
     let stride = (n - start).div_ceil(20_000).max(1);
     let idx: Vec<usize> = (start..n).step_by(stride).collect();
     let t: Vec<f64> = idx.iter().map(|&i| trace.t[i]).collect();
-    let u: Vec<f64> = idx.iter().map(|&i| trace.u[i]).collect();
+    let u: Vec<f64> = idx.iter().map(|&i| x[i]).collect();
     let w: Vec<f64> = idx.iter().map(|&i| trace.w[i]).collect();
     let m = t.len();
     if m < CYCLE_MIN_SAMPLES || !u.iter().chain(&w).all(|v| v.is_finite()) {
         return None;
     }
     let dt = (t[m - 1] - t[0]) / (m - 1) as f64;
-    (dt > 0.0).then_some(Window { t, u, w, dt })
-}
-
-/// The rest window: u less its least-squares line.
-fn at_rest(trace: &Trace, start: usize, n: usize) -> Option<LimitCycle> {
-    let Window { t, u, dt, .. } = window(trace, start, n)?;
-    let m = t.len() as f64;
-    let (tm, um) = (t.iter().sum::<f64>() / m, u.iter().sum::<f64>() / m);
-    let stt: f64 = t.iter().map(|x| (x - tm) * (x - tm)).sum();
-    let stu: f64 = t.iter().zip(&u).map(|(x, v)| (x - tm) * (v - um)).sum();
-    let slope = stu / stt;
-    let dev: Vec<f64> = t
-        .iter()
-        .zip(&u)
-        .map(|(x, v)| v - um - slope * (x - tm))
-        .collect();
-    let span = t[t.len() - 1] - t[0];
-    let (amplitude, frequency, purity) = strongest(&dev, dt, CYCLE_PERIODS / span)?;
-    Some(LimitCycle {
-        amplitude,
-        frequency,
-        from: t[0],
-        purity,
-        at_rest: true,
-    })
-}
-
-/// The motion window: u less its centred moving average, searched above the reference's band.
-fn in_motion(trace: &Trace, start: usize, n: usize) -> Option<LimitCycle> {
-    let Window { t, u, w, dt } = window(trace, start, n)?;
+    if dt <= 0.0 {
+        return None;
+    }
+    let span = t[m - 1] - t[0];
+    if at_rest {
+        let mf = m as f64;
+        let (tm, um) = (t.iter().sum::<f64>() / mf, u.iter().sum::<f64>() / mf);
+        let stt: f64 = t.iter().map(|x| (x - tm) * (x - tm)).sum();
+        let stu: f64 = t.iter().zip(&u).map(|(x, v)| (x - tm) * (v - um)).sum();
+        let slope = stu / stt;
+        let dev = t
+            .iter()
+            .zip(&u)
+            .map(|(x, v)| v - um - slope * (x - tm))
+            .collect();
+        return Some(Deviation {
+            dev,
+            dt,
+            lo: CYCLE_PERIODS / span,
+            from: t[0],
+            average: None,
+        });
+    }
     let d1: Vec<f64> = w.windows(2).map(|p| (p[1] - p[0]) / dt).collect();
     let d2 = d1
         .windows(2)
         .fold(0.0_f64, |a, p| a.max((p[1] - p[0]).abs() / dt));
     let d1 = d1.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-    let span = t[t.len() - 1] - t[0];
     let f_w = if d1 > 0.0 {
         d2 / (std::f64::consts::TAU * d1)
     } else {
@@ -319,8 +408,7 @@ fn in_motion(trace: &Trace, start: usize, n: usize) -> Option<LimitCycle> {
     if lo > 0.125 / dt {
         return None;
     }
-    // A centred moving average over 1 / (2 lo), an odd count of samples: its gain at f is
-    // sinc(pi f T) with T its length, 1 - that for u less it.
+    // A centred moving average over 1 / (2 lo), an odd count of samples.
     let half = ((0.25 / lo / dt).round() as usize).max(1);
     let len = 2 * half + 1;
     if u.len() < len + CYCLE_MIN_SAMPLES {
@@ -334,16 +422,26 @@ fn in_motion(trace: &Trace, start: usize, n: usize) -> Option<LimitCycle> {
         }
         dev.push(u[k] - sum / len as f64);
     }
-    let (amplitude, frequency, purity) = strongest(&dev, dt, lo)?;
-    let x = std::f64::consts::PI * frequency * len as f64 * dt;
-    let gain = 1.0 - x.sin() / x;
-    Some(LimitCycle {
-        amplitude: amplitude / gain,
-        frequency,
+    Some(Deviation {
+        dev,
+        dt,
+        lo,
         from: t[half],
-        purity,
-        at_rest: false,
+        average: Some(len),
     })
+}
+
+/// The amplitude of `dev`'s sinusoid at `f` (samples `dt` apart): 2 |sum dev_k z^k| / m with
+/// z = e^(-i 2 pi f dt), z^k by recurrence.
+fn amplitude_at(dev: &[f64], dt: f64, f: f64) -> f64 {
+    let (zs, zc) = (-std::f64::consts::TAU * f * dt).sin_cos();
+    let (mut re, mut im, mut pr, mut pi) = (0.0, 0.0, 1.0, 0.0);
+    for v in dev {
+        re += v * pr;
+        im += v * pi;
+        (pr, pi) = (pr * zc - pi * zs, pr * zs + pi * zc);
+    }
+    2.0 * f64::hypot(re, im) / dev.len() as f64
 }
 
 /// The strongest sinusoid of `dev` (samples `dt` apart) between `lo` and a quarter of the
@@ -355,18 +453,7 @@ fn strongest(dev: &[f64], dt: f64, lo: f64) -> Option<(f64, f64, f64)> {
     if !(peak > 0.0 && lo > 0.0 && hi > lo) {
         return None;
     }
-    // The amplitude of dev's sinusoid at f, 2 |sum dev_k z^k| / m with z = e^(-i 2 pi f dt),
-    // z^k by recurrence.
-    let amplitude = |f: f64| {
-        let (zs, zc) = (-std::f64::consts::TAU * f * dt).sin_cos();
-        let (mut re, mut im, mut pr, mut pi) = (0.0, 0.0, 1.0, 0.0);
-        for v in dev {
-            re += v * pr;
-            im += v * pi;
-            (pr, pi) = (pr * zc - pi * zs, pr * zs + pi * zc);
-        }
-        2.0 * f64::hypot(re, im) / dev.len() as f64
-    };
+    let amplitude = |f: f64| amplitude_at(dev, dt, f);
     const GRID: usize = 400;
     let ratio = (hi / lo).powf(1.0 / (GRID - 1) as f64);
     let best = |fs: &mut dyn Iterator<Item = f64>| {
