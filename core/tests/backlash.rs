@@ -272,13 +272,9 @@ fn a_motor_encoder_fed_through_its_zeros_is_warned_that_the_gap_is_not_checked()
     assert!(w.contains("zeros") && w.contains("limit cycle"), "{w}");
 }
 
-#[test]
-fn a_motor_encoder_beside_the_load_encoder_is_checked_at_the_gap_too() {
-    // two_wheel_encoder with a second 2^17-count encoder on the motor and the estimates held:
-    // the Kalman filter of both readings, searched over the gap's points with the motor
-    // reading's true map there. Undeclared, this train's backlash step ended 0.107 rad off;
-    // declared, every run of the box ends within 1.3 (step) and 2.2 (sine) half gaps.
-    let src = TWO_WHEEL_ENCODER
+/// two_wheel_encoder with a second 2^17-count encoder on the motor and the estimates held.
+fn with_motor_encoder() -> String {
+    TWO_WHEEL_ENCODER
         .replace(
             "  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n",
             "  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n  - { body: wheel1, kind: encoder, counts_per_rev: 131072 }\n",
@@ -286,7 +282,16 @@ fn a_motor_encoder_beside_the_load_encoder_is_checked_at_the_gap_too() {
         .replace(
             "  actuator_limit: 5.0                       # N m, motor peak torque\n",
             "  actuator_limit: 5.0                       # N m, motor peak torque\n  adaptation: { hold: true }\n",
-        );
+        )
+}
+
+#[test]
+fn a_motor_encoder_beside_the_load_encoder_is_checked_at_the_gap_too() {
+    // two_wheel_encoder with a second 2^17-count encoder on the motor and the estimates held:
+    // the Kalman filter of both readings, searched over the gap's points with the motor
+    // reading's true map there. Undeclared, this train's backlash step ended 0.107 rad off;
+    // declared, every run of the box ends within 1.3 (step) and 2.2 (sine) half gaps.
+    let src = with_motor_encoder();
     assert!(src.contains("body: wheel1, kind: encoder") && src.contains("hold: true"));
     let (m, nf) = load(&src);
     let gap = backlash::gap_points(&m, &nf, &parameter_points(&m))
@@ -409,15 +414,7 @@ fn the_designs_forecast_of_the_rattle_is_the_cycle_the_simulation_holds() {
     // stiffness where it turns unstable) against the nonlinear run through the gap at nominal:
     // the verdict's cycle in u, and the error's swing about its mean after settling.
     let turret = include_str!("../../tests/fixtures/turret_ring_gear.yaml");
-    let two_encoders = TWO_WHEEL_ENCODER
-        .replace(
-            "  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n",
-            "  - { body: wheel2, kind: encoder, counts_per_rev: 131072 }\n  - { body: wheel1, kind: encoder, counts_per_rev: 131072 }\n",
-        )
-        .replace(
-            "  actuator_limit: 5.0                       # N m, motor peak torque\n",
-            "  actuator_limit: 5.0                       # N m, motor peak torque\n  adaptation: { hold: true }\n",
-        );
+    let two_encoders = with_motor_encoder();
     for (src, name) in [
         (TWO_WHEEL_ENCODER, "rough_step"),
         (&two_encoders[..], "rough_step"),
