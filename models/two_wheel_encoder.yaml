@@ -40,6 +40,9 @@ controller:
   bandwidth: 40                             # rad/s, closed-loop tracking bandwidth
   sample_time: 1.0e-4                       # s
   actuator_limit: 5.0                       # N m, motor peak torque
+  # The fault flag FAULT_OFF_LAYER_LONG (32) once s has stayed outside the boundary layer for
+  # 50 ms: the law no longer slides (the sine's start leaves it for 16 ms).
+  layer_fault_after: 0.05                   # s
   # The generated code also gets a reference filter: firmware gives a set-point, the filter
   # gives w .. w^(4) (five poles at -20 rad/s): two_wheel_encoder_reference_step.
   reference_filter: { bandwidth: 20 }

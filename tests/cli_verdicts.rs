@@ -305,6 +305,94 @@ fn a_long_saturation_raises_a_fault_flag() {
     );
 }
 
+/// `layer_fault_after: 0.005` at Ts = 1 ms with a layer of 0.01: the off-layer flag rises on
+/// the sixth consecutive sample with |s| above the layer, in the reference controller and the
+/// generated C alike, and a sample inside it clears the count. The printed law's sign function
+/// has no layer to leave: refused, located.
+#[test]
+fn a_law_that_leaves_its_layer_raises_a_fault_flag() {
+    use gearforge::core::control::{FAULT_OFF_LAYER_LONG, ReferenceController};
+    use gearforge::core::sim::Controller;
+    let text = include_str!("fixtures/second_order.yaml")
+        .replace(
+            "  switching: { gain: 1.0 }\n",
+            "  switching: { gain: 1.0, function: saturation, width: 0.01 }\n",
+        )
+        .replace(
+            "  sample_time: 0.001\n",
+            "  sample_time: 0.001\n  layer_fault_after: 0.005\n",
+        );
+    assert!(text.contains("layer_fault_after") && text.contains("width: 0.01"));
+    let project = gearforge::Project::from_bytes(text.as_bytes(), "m.yaml").expect("model");
+    let design = project.design().expect("design").clone();
+    assert_eq!(design.layer_fault_samples, Some(5));
+    let lib = gearforge::sil::CLibrary::build(&design, gearforge::codegen::Precision::F64, &[])
+        .expect("build");
+    let mut c = lib.controller();
+    let mut r = ReferenceController::new(design);
+    let far = ([1.0, 0.0, 0.0], [0.0, 0.0]); // e = 1 rad: s = 3, far outside the layer
+    for k in 1..=8 {
+        let (u, ur) = (c.step(&far.0, &far.1), r.step(&far.0, &far.1));
+        assert_eq!(u.to_bits(), ur.to_bits());
+        assert!(c.surface().abs() > 0.01, "sample {k}: s = {}", c.surface());
+        assert_eq!(c.faults(), r.faults(), "sample {k}");
+        assert_eq!(c.faults() & FAULT_OFF_LAYER_LONG != 0, k > 5, "sample {k}");
+    }
+    let on = ([0.0, 0.0, 0.0], [0.0, 0.0]); // e = 0: s = 0, inside
+    c.step(&on.0, &on.1);
+    r.step(&on.0, &on.1);
+    assert_eq!((c.faults(), r.faults()), (0, 0));
+    // The count restarts.
+    c.step(&far.0, &far.1);
+    r.step(&far.0, &far.1);
+    assert_eq!(c.faults() & FAULT_OFF_LAYER_LONG, 0);
+    assert_eq!(c.faults(), r.faults());
+    // The printed law (the gain given, the sign function) has no layer.
+    let bad = include_str!("fixtures/second_order.yaml").replace(
+        "  sample_time: 0.001\n",
+        "  sample_time: 0.001\n  layer_fault_after: 0.005\n",
+    );
+    let e = gearforge::Project::from_bytes(bad.as_bytes(), "m.yaml").expect_err("refused");
+    assert!(
+        e.details()[0].starts_with("m.yaml:13:22: controller.layer_fault_after: ")
+            && e.details()[0].contains("sign"),
+        "{:?}",
+        e.details()
+    );
+}
+
+/// The indexing table's light corner through its gap (`index_rough_light`): the law leaves its
+/// layer for good and the table runs away; the off-layer flag rises, in the reference and the
+/// generated C alike, and never does at the nominal table through the same gap, whose knocks
+/// leave the layer for a few milliseconds at most.
+#[test]
+fn a_runaway_through_a_gap_raises_the_off_layer_fault() {
+    use gearforge::core::control::FAULT_OFF_LAYER_LONG;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/index_table.yaml");
+    let project = gearforge::Project::from_path(&path).expect("model");
+    let design = project.design().expect("design").clone();
+    assert_eq!(design.layer_fault_samples, Some(200));
+    let lib = gearforge::sil::CLibrary::build(&design, gearforge::codegen::Precision::F64, &[])
+        .expect("build");
+    for (name, raised) in [("index_rough_light", true), ("index_rough", false)] {
+        let mut setup = project.scenario(name).expect("it sets up");
+        let (rec, trace) = gearforge::verify::record(&mut setup).expect("it runs");
+        // Lost by radians at the light table, a rattle of a few counts at nominal.
+        let late = trace.metrics.max_abs_e_after_settle;
+        assert_eq!(late > 1.0, raised, "{name}: {late:e}");
+        assert!(raised || late < 5.0e-4, "{name}: {late:e}");
+        let first = rec
+            .out
+            .faults
+            .iter()
+            .position(|f| f & FAULT_OFF_LAYER_LONG != 0);
+        assert_eq!(first.is_some(), raised, "{name}: {first:?}");
+        let mut c = lib.controller();
+        let out = gearforge::verify::replay(&mut c, &rec, &|c| c.faults());
+        assert_eq!(out.faults, rec.out.faults, "{name}");
+    }
+}
+
 /// The controller's own actuator limit below the torque the reference needs on the nominal
 /// train: `check` refuses the scenario at its reference, with the torque and the time.
 #[test]

@@ -178,6 +178,8 @@ pub struct View {
     pub fault_hold: bool,
     /// The long-saturation fault's sample count, when configured.
     pub saturation_samples: Option<u32>,
+    /// The off-layer fault's sample count and the layer's width (a literal), when configured.
+    pub layer_fault: Option<(u32, String)>,
     /// Whether a clamp (projection or saturation switching) is called.
     pub needs_clamp: bool,
     /// Whether the code needs the maths library (tanh or an infinite constant).
@@ -301,6 +303,7 @@ impl View {
             limit: ir.actuator_limit.map(|l| p.lit(l)),
             fault_hold: ir.fault_hold,
             saturation_samples: ir.saturation_fault_samples,
+            layer_fault: ir.layer_fault.map(|(n, w)| (n, p.lit(w))),
             needs_clamp: ir.uses(|f| matches!(f, Func::Clamp(..))),
             needs_math: ir.uses_tanh() || ir.has_infinite_constant(),
             uses_tanh: ir.uses_tanh(),

@@ -404,6 +404,9 @@ pub struct ControllerIr {
     pub fault_hold: bool,
     /// Raise the long-saturation fault after this many consecutive clamped samples.
     pub saturation_fault_samples: Option<u32>,
+    /// Raise the off-layer fault after this many consecutive samples with |s| above the
+    /// layer's width (the count, the width).
+    pub layer_fault: Option<(u32, f64)>,
     /// The adaptation (gradients, then the updated estimates with their projection, into
     /// [`Local::RhoNext`]), run unless the output saturated.
     pub adaptation: Vec<Assign>,

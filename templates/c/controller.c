@@ -53,6 +53,9 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- if v.saturation_samples.is_some() %}
     st->saturated = 0u;
 {%- endif %}
+{%- if v.layer_fault.is_some() %}
+    st->off_layer = 0u;
+{%- endif %}
 {%- if let Some(e) = v.estimator %}
 {%- for i in 0..e.order %}
 {%- if e.held %}
@@ -150,6 +153,18 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
     }
 {%- when None %}
 {%- endmatch %}
+{%- if let Some((n, width)) = v.layer_fault %}
+    if ((s > {{ width }}) || (s < -{{ width }})) {
+        if (st->off_layer <= {{ n }}u) {
+            st->off_layer += 1u;
+        }
+        if (st->off_layer > {{ n }}u) {
+            st->faults |= {{ v.upper }}_FAULT_OFF_LAYER_LONG;
+        }
+    } else {
+        st->off_layer = 0u;
+    }
+{%- endif %}
     st->s = s;
     st->u_last = u;
 {%- if let Some(e) = v.estimator %}

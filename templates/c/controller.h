@@ -82,6 +82,11 @@ extern "C" {
 /* Fault flag: u has been clamped on more than {{ n }} consecutive samples. */
 #define {{ v.upper }}_FAULT_SATURATED_LONG 8u
 {%- endif %}
+{%- if let Some((n, _)) = v.layer_fault %}
+/* Fault flag: |s| has exceeded the boundary layer on more than {{ n }} consecutive samples (the
+   law no longer slides). */
+#define {{ v.upper }}_FAULT_OFF_LAYER_LONG 32u
+{%- endif %}
 
 /* The controller state; initialise it with {{ v.prefix }}_init. */
 typedef struct {{ v.prefix }}_state {
@@ -96,6 +101,10 @@ typedef struct {{ v.prefix }}_state {
 {%- if v.saturation_samples.is_some() %}
     /* Consecutive samples with u clamped (counted up to the limit + 1). */
     uint32_t saturated;
+{%- endif %}
+{%- if v.layer_fault.is_some() %}
+    /* Consecutive samples with |s| outside the layer (counted up to the limit + 1). */
+    uint32_t off_layer;
 {%- endif %}
 {%- if let Some(e) = v.estimator %}
 {%- if e.held %}

@@ -79,6 +79,11 @@ pub const FAULT_NONFINITE_ESTIMATE: u32 = 16;
 /// Fault flag: u has been clamped on more than {{ n }} consecutive samples.
 pub const FAULT_SATURATED_LONG: u32 = 8;
 {%- endif %}
+{%- if let Some((n, _)) = v.layer_fault %}
+/// Fault flag: |s| has exceeded the boundary layer on more than {{ n }} consecutive samples
+/// (the law no longer slides).
+pub const FAULT_OFF_LAYER_LONG: u32 = 32;
+{%- endif %}
 /// The order n of the normal form: {% if v.estimator.is_some() %}w has n + 1 entries{% else %}x has n entries, w has n + 1{% endif %}.
 pub const ORDER: usize = {{ v.n }};
 /// The length of the measurement `step` takes: {% if let Some(e) = v.estimator %}{% if e.second %}the two sensor readings{% else %}the one sensor reading y{% endif %}{% else %}the state x = (y, .., y^(n-1)){% endif %}.
@@ -99,6 +104,9 @@ pub struct {{ v.struct_name }} {
     faults: u32,
 {%- if v.saturation_samples.is_some() %}
     saturated: u32,
+{%- endif %}
+{%- if v.layer_fault.is_some() %}
+    off_layer: u32,
 {%- endif %}
 {%- if let Some(e) = v.estimator %}
 {%- if e.held %}
@@ -138,6 +146,9 @@ impl {{ v.struct_name }} {
             faults: 0,
 {%- if v.saturation_samples.is_some() %}
             saturated: 0,
+{%- endif %}
+{%- if v.layer_fault.is_some() %}
+            off_layer: 0,
 {%- endif %}
 {%- if let Some(e) = v.estimator %}
 {%- if e.held %}
@@ -251,6 +262,18 @@ impl {{ v.struct_name }} {
         }
 {%- when None %}
 {%- endmatch %}
+{%- if let Some((n, width)) = v.layer_fault %}
+        if s.abs() > {{ width }} {
+            if self.off_layer <= {{ n }} {
+                self.off_layer += 1;
+            }
+            if self.off_layer > {{ n }} {
+                self.faults |= FAULT_OFF_LAYER_LONG;
+            }
+        } else {
+            self.off_layer = 0;
+        }
+{%- endif %}
         self.s = s;
         self.u_last = u;
 {%- if let Some(e) = v.estimator %}

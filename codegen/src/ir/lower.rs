@@ -487,6 +487,7 @@ impl ControllerIr {
             saturation_fault_samples: d
                 .saturation_fault_samples
                 .filter(|_| d.actuator_limit.is_some()),
+            layer_fault: d.layer_fault_samples.map(|n| (n, d.width)),
             adaptation,
             commit,
             switching: d.switching,

@@ -73,8 +73,8 @@ use rules::Notes;
 pub(crate) use rules::hurwitz_problem;
 
 pub use reference::{
-    FAULT_NONFINITE_ESTIMATE, FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_SATURATED,
-    FAULT_SATURATED_LONG, ReferenceController, project,
+    FAULT_NONFINITE_ESTIMATE, FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT, FAULT_OFF_LAYER_LONG,
+    FAULT_SATURATED, FAULT_SATURATED_LONG, ReferenceController, project,
 };
 pub use surface::{coefficients_from_poles, eigenvalues, is_hurwitz, roots};
 
@@ -125,6 +125,10 @@ pub struct Design {
     /// [`FAULT_SATURATED_LONG`] is raised once u has been clamped on more than this many
     /// consecutive samples (`controller.saturation_fault_after` / Ts, rounded up).
     pub saturation_fault_samples: Option<u32>,
+    /// [`FAULT_OFF_LAYER_LONG`] is raised once |s| has exceeded the boundary layer's width on
+    /// more than this many consecutive samples (`controller.layer_fault_after` / Ts, rounded
+    /// up; only with a layer).
+    pub layer_fault_samples: Option<u32>,
     /// sigma-modification (0: none).
     pub sigma: f64,
     /// Whether estimates (and the theta_g denominator) are projected.
@@ -658,6 +662,11 @@ pub fn design(
         saturation_fault_samples: spec
             .saturation_fault_after
             .as_ref()
+            .map(|t| (t.value / ts).ceil().clamp(1.0, f64::from(u32::MAX - 1)) as u32),
+        layer_fault_samples: spec
+            .layer_fault_after
+            .as_ref()
+            .filter(|_| sw.function.needs_width())
             .map(|t| (t.value / ts).ceil().clamp(1.0, f64::from(u32::MAX - 1)) as u32),
         sigma,
         projection,

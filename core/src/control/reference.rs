@@ -18,6 +18,10 @@ pub const FAULT_SATURATED_LONG: u32 = 8;
 /// Fault flag: an updated estimate was not finite (a finite but huge reading can overflow the
 /// gradient); u was applied, the estimates were kept as they were.
 pub const FAULT_NONFINITE_ESTIMATE: u32 = 16;
+/// Fault flag: |s| has exceeded the boundary layer's width on more consecutive samples than
+/// `controller.layer_fault_after` allows (the law no longer slides: a knock through a gap, an
+/// overload, a train far outside its box).
+pub const FAULT_OFF_LAYER_LONG: u32 = 32;
 
 /// The reference implementation of a design, in f64.
 ///
@@ -39,6 +43,8 @@ pub struct ReferenceController {
     faults: u32,
     // Consecutive samples with u clamped (counted up to the limit + 1).
     saturated: u32,
+    // Consecutive samples with |s| outside the layer (counted up to the limit + 1).
+    off_layer: u32,
     // Scratch, so that a step does not allocate.
     phi: Vec<f64>,
     /// Scratch: the updated estimates before their commit.
@@ -86,6 +92,7 @@ impl ReferenceController {
             u_last: 0.0,
             faults: 0,
             saturated: 0,
+            off_layer: 0,
             est: EstimatorState::new(&d),
             phi: vec![0.0; m],
             next: vec![0.0; m],
@@ -266,6 +273,7 @@ impl Controller for ReferenceController {
         self.u_last = 0.0;
         self.faults = 0;
         self.saturated = 0;
+        self.off_layer = 0;
         self.est = EstimatorState::new(&self.d);
     }
 
@@ -399,6 +407,18 @@ impl ReferenceController {
             }
         } else {
             self.saturated = 0;
+        }
+        if let Some(n) = d.layer_fault_samples {
+            if s > d.width || s < -d.width {
+                if self.off_layer <= n {
+                    self.off_layer += 1;
+                }
+                if self.off_layer > n {
+                    self.faults |= FAULT_OFF_LAYER_LONG;
+                }
+            } else {
+                self.off_layer = 0;
+            }
         }
         self.s = s;
         self.u_last = u;

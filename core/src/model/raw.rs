@@ -172,6 +172,7 @@ pub(crate) struct RawController {
     pub actuator_limit: Option<S<f64>>,
     pub fault_output: Option<S<String>>,
     pub saturation_fault_after: Option<S<f64>>,
+    pub layer_fault_after: Option<S<f64>>,
     pub estimator: Option<S<RawEstimator>>,
     pub reference_filter: Option<S<RawReferenceFilter>>,
     pub zeros: Option<S<String>>,

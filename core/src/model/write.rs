@@ -277,6 +277,9 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     if let Some(t) = &c.saturation_fault_after {
         let _ = writeln!(w, "  saturation_fault_after: {}", f(t.value));
     }
+    if let Some(t) = &c.layer_fault_after {
+        let _ = writeln!(w, "  layer_fault_after: {}", f(t.value));
+    }
     if let Some(z) = &c.zeros {
         let _ = writeln!(w, "  zeros: {}", z.value.keyword());
     }

@@ -374,6 +374,9 @@ pub struct ControllerSpec {
     pub fault_output: FaultOutput,
     /// Raise a fault flag when u stays clamped at the actuator limit longer than this (s).
     pub saturation_fault_after: Option<Located<f64>>,
+    /// Raise a fault flag when the sliding surface stays outside the boundary layer longer
+    /// than this (s): the law no longer slides.
+    pub layer_fault_after: Option<Located<f64>>,
     /// How the state is estimated when the model has `sensors`.
     pub estimator: EstimatorSpec,
     /// `reference_filter: { bandwidth }` (rad/s): the generated code also gets an (n+1)-th

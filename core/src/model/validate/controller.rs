@@ -79,6 +79,23 @@ impl Ctx<'_> {
             );
             limit_ok = false;
         }
+        let layer_fault_after = self.opt_num(
+            c.layer_fault_after.as_ref(),
+            "controller.layer_fault_after",
+            Rule::Positive,
+            &mut limit_ok,
+        );
+        if let (Some(t), Some(sw)) = (&layer_fault_after, &switching)
+            && !sw.function.needs_width()
+        {
+            self.err(
+                t.loc,
+                "controller.layer_fault_after",
+                "a layer fault needs a boundary layer to leave: `switching.function: sign` has \
+                 none (use `saturation` or `tanh`)",
+            );
+            limit_ok = false;
+        }
         let reference_filter = self.opt_num(
             c.reference_filter.as_ref().map(|r| &r.value.bandwidth),
             "controller.reference_filter.bandwidth",
@@ -163,6 +180,7 @@ impl Ctx<'_> {
             actuator_limit,
             fault_output: fault_output?,
             saturation_fault_after,
+            layer_fault_after,
             estimator: estimator?,
             reference_filter,
             zeros: zeros?,
