@@ -426,3 +426,42 @@ fn the_generated_rust_reference_filter_is_the_reference_bit_for_bit() {
     got = g::ReferenceFilter::new();
     assert_eq!(got.step(1.0), [0.0; 5]);
 }
+
+#[test]
+fn generated_rust_raises_the_off_layer_fault_like_the_reference() {
+    // two_wheel_encoder sets `layer_fault_after: 0.05` (500 samples). Its recorded sine, with
+    // the reference moved 1 rad away from sample 300 on (after the start's 160 samples outside
+    // the layer; the replay's readings do not follow), keeps s far outside the layer: the flag
+    // rises on sample 300 + 501, in the reference and
+    // the generated modules alike, and the f64 module agrees on every sample.
+    let l = models()
+        .into_iter()
+        .find(|l| l.name() == "two_wheel_encoder")
+        .expect("two_wheel_encoder ships");
+    assert_eq!(l.design.layer_fault_samples, Some(500));
+    let mut setup = scenario::setup(&l.model, &l.derivation, "sine").expect("setup");
+    setup.design = l.design.clone();
+    verify::truncate(&mut setup, 1000);
+    let (mut rec, _) = verify::record(&mut setup).expect("run");
+    let n = rec.n;
+    for k in 300..rec.len() {
+        rec.w[k * (n + 1)] += 1.0;
+    }
+    let mut reference = gearforge::core::control::ReferenceController::new(l.design.clone());
+    let want = verify::replay(&mut reference, &rec, &|c| c.faults());
+    let off = gearforge::core::control::FAULT_OFF_LAYER_LONG;
+    let first = want.faults.iter().position(|f| f & off != 0);
+    assert_eq!(first, Some(300 + 500), "{:?}", &want.faults[795..805]);
+    for (module, real) in [
+        ("two_wheel_encoder_f64", Precision::F64),
+        ("two_wheel_encoder_f32", Precision::F32),
+    ] {
+        let got = replay_generated(module, &rec);
+        let raised = got.faults.iter().position(|f| f & off != 0);
+        assert_eq!(raised, first, "{module}");
+        if real == Precision::F64 {
+            assert_eq!(got.faults, want.faults, "{module}");
+        }
+    }
+    assert_eq!(two_wheel_encoder_f64::FAULT_OFF_LAYER_LONG, off);
+}
