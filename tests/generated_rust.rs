@@ -432,8 +432,8 @@ fn generated_rust_raises_the_off_layer_fault_like_the_reference() {
     // two_wheel_encoder sets `layer_fault_after: 0.05` (500 samples). Its recorded sine, with
     // the reference moved 1 rad away from sample 300 on (after the start's 160 samples outside
     // the layer; the replay's readings do not follow), keeps s far outside the layer: the flag
-    // rises on sample 300 + 501, in the reference and
-    // the generated modules alike, and the f64 module agrees on every sample.
+    // rises on the 501st of those samples, in the reference and the generated modules alike,
+    // and the f64 module agrees on every sample.
     let l = models()
         .into_iter()
         .find(|l| l.name() == "two_wheel_encoder")
