@@ -470,3 +470,58 @@ fn the_designs_forecast_of_the_rattle_is_the_cycle_the_simulation_holds() {
     let ratio = r.frequency / c.frequency;
     assert!((1.5..2.5).contains(&ratio), "{r:?} {c:?}");
 }
+
+#[test]
+fn the_forecast_over_the_box_spans_the_rattles_at_its_corners() {
+    // The forecast at every corner of the box against the run there: two_wheel_encoder's step
+    // through its gap, and the indexing table with `switching.margin: 10` (which keeps its light
+    // corners: with the default 3 a knock throws them out of the layer, README). The margin
+    // leaves the loop inside the layer as it was (beta / phi = 1 / (2 Ts) either way), so the
+    // forecast is the table's own. Every run's swing of y lies in the forecast's range, widened
+    // by 30 %, and the largest forecast is the largest run's within 30 %.
+    let table = include_str!("../../tests/fixtures/index_table.yaml").replace(
+        "  actuator_limit: 1.3 ",
+        "  switching: { margin: 10 }\n  actuator_limit: 1.3 ",
+    );
+    assert!(table.contains("margin: 10"));
+    for (src, name) in [
+        (TWO_WHEEL_ENCODER, "rough_step"),
+        (&table[..], "index_rough"),
+    ] {
+        let (m, nf) = load(src);
+        let d = control::design(&m, &nf, None).expect("it designs");
+        let spread = d
+            .rattle
+            .as_ref()
+            .and_then(|r| r.spread.clone())
+            .expect("a forecast over the box");
+        let points = parameter_points(&m);
+        assert_eq!(
+            (spread.forecast, spread.points),
+            (points.len(), points.len())
+        );
+        let derived = derive(&m).expect("the model derives");
+        let s = gearforge_core::scenario::setup(&m, &derived, name).expect("it sets up");
+        let mut largest: f64 = 0.0;
+        for p in &points {
+            let mut at = s.with_truth(p).expect("the corner sets up");
+            let t = at.run_reference(1).expect("it runs");
+            let i0 = t.t.partition_point(|v| *v < at.cfg.settle_time);
+            let (lo, hi) = t.e[i0..]
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                    (a.min(*v), b.max(*v))
+                });
+            let swing = 0.5 * (hi - lo);
+            largest = largest.max(swing);
+            assert!(
+                swing > 0.7 * spread.output.0 && swing < 1.3 * spread.output.1,
+                "{name} at {p:?}: swing {swing:e}, forecast {spread:?}"
+            );
+        }
+        assert!(
+            (spread.output.1 / largest - 1.0).abs() < 0.3,
+            "{name}: largest {largest:e}, forecast {spread:?}"
+        );
+    }
+}

@@ -236,6 +236,21 @@ pub struct Rattle {
     pub output: f64,
     /// The input's swing (N m) in that mode, where the loop's state holds u.
     pub input: Option<f64>,
+    /// The same forecast over the box ([`rattle`]; `None` from [`rattle_at`]).
+    pub spread: Option<Spread>,
+}
+
+/// The range of the [`Rattle`] forecast over the [`super::parameter_points`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Spread {
+    /// The least and the largest output swing (rad).
+    pub output: (f64, f64),
+    /// The least and the largest frequency (Hz).
+    pub frequency: (f64, f64),
+    /// At how many of the points a cycle is forecast.
+    pub forecast: usize,
+    /// Of how many points.
+    pub points: usize,
 }
 
 /// A loop's sampled matrix at the train's (theta_f, theta_g) and a second sensor's map there,
@@ -253,7 +268,8 @@ pub type LoopAt<'a> =
 /// cycle is stable), at the pair's frequency, and the output's and the input's swings in the
 /// pair's mode at that deflection. The coupling with the largest output swing; `None` where
 /// the loop is stable at every share looked at, already unstable at the full stiffness, or
-/// unstable without an oscillating pair.
+/// unstable without an oscillating pair. The same at every point of the box gives its
+/// [`Spread`] ([`rattle_at`] at each).
 pub fn rattle(
     model: &Model,
     nf: &NormalForm,
@@ -262,8 +278,41 @@ pub fn rattle(
     omega: f64,
     ts: f64,
 ) -> Option<Rattle> {
+    let points = super::parameter_points(model);
+    let all: Vec<Option<Rattle>> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| rattle_at(model, nf, gap, loop_at, (omega, ts), (p, i)))
+        .collect();
+    let mut nominal = all.first()?.clone()?;
+    let range = |f: &dyn Fn(&Rattle) -> f64| {
+        all.iter()
+            .flatten()
+            .map(f)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            })
+    };
+    nominal.spread = Some(Spread {
+        output: range(&|r| r.output),
+        frequency: range(&|r| r.frequency),
+        forecast: all.iter().flatten().count(),
+        points: points.len(),
+    });
+    Some(nominal)
+}
+
+/// [`rattle`] at one point of the box, `point` (the `i`-th of [`super::parameter_points`],
+/// for messages), with the loop's state scaled by `omega` and sampled at `ts`.
+pub fn rattle_at(
+    model: &Model,
+    nf: &NormalForm,
+    gap: &GapPoints,
+    loop_at: &LoopAt,
+    (omega, ts): (f64, f64),
+    (point, i): (&BTreeMap<String, f64>, usize),
+) -> Option<Rattle> {
     let train = nf.train.as_ref()?;
-    let point = super::parameter_points(model).into_iter().next()?;
     let value = |s: &str| {
         point
             .get(s)
@@ -277,7 +326,7 @@ pub fn rattle(
         .filter_map(|&(coupling, w)| {
             let link = train.links.iter().position(|l| l.coupling == coupling)?;
             let at = |share: f64| -> Option<(Softened, nalgebra::DMatrix<f64>, Option<usize>)> {
-                let s = softened(model, nf, (&params, link), share, (&point, 0)).ok()??;
+                let s = softened(model, nf, (&params, link), share, (point, i)).ok()??;
                 let (f, g) = &s.coefficients;
                 let (m, u) = loop_at(f, *g, s.second_map.as_deref())?;
                 Some((s, m, u))
@@ -340,6 +389,7 @@ pub fn rattle(
                 deflection: amplitude_at_share(lo),
                 output: mode[0].norm() * scale,
                 input: u.map(|i| mode[i].norm() * scale),
+                spread: None,
             })
         })
         .max_by(|a, b| a.output.total_cmp(&b.output))
@@ -353,16 +403,40 @@ pub(super) fn rattle_warning(
     warnings: &mut Vec<ModelError>,
 ) {
     let (key, loc) = coupling_key(model, r.coupling);
-    let counts = model
-        .sensors
-        .first()
-        .map(crate::model::Sensor::resolution)
-        .filter(|q| *q > 0.0)
-        .map_or(String::new(), |q| format!(" ({:.0} counts)", r.output / q));
+    let counts_of = |y: f64| {
+        model
+            .sensors
+            .first()
+            .map(crate::model::Sensor::resolution)
+            .filter(|q| *q > 0.0)
+            .map_or(String::new(), |q| format!(" ({:.0} counts)", y / q))
+    };
+    let counts = counts_of(r.output);
     let input = r
         .input
         .map_or(String::new(), |u| format!(" and u +-{u:.2e} N m"));
     let least = gap.shares.iter().copied().fold(1.0, f64::min);
+    // Over the box, where it has more than the nominal point.
+    let spread = r
+        .spread
+        .as_ref()
+        .filter(|s| s.points > 1)
+        .map_or(String::new(), |s| {
+            let (f0, f1) = (super::round3(s.frequency.0), super::round3(s.frequency.1));
+            let frequency = if f0 == f1 {
+                format!("about {f0}")
+            } else {
+                format!("{f0} to {f1}")
+            };
+            format!(
+                "; over the box ({} of its {} points), +-{:.2e} to +-{:.2e} rad{} at {frequency} Hz",
+                s.forecast,
+                s.points,
+                s.output.0,
+                s.output.1,
+                counts_of(s.output.1).replace(" (", " (up to "),
+            )
+        });
     let why = if model.sensors.len() > 1 {
         "The law holds y through y's normal form, which the second encoder only helps \
          estimate: it does not damp the gap's soft resonance either"
@@ -378,8 +452,8 @@ pub(super) fn rattle_warning(
             "at rest the gap holds a limit cycle: at nominal the loop is unstable with the \
              coupling's stiffness below {} % of its value (under the {} % the design checks), \
              and the describing function forecasts y swinging +-{:.2e} rad{counts}{input} at \
-             about {} Hz (a deflection of {:.3} w). {why} (docs/method.md 3.6, \"The rattle's \
-             forecast\"); \
+             about {} Hz (a deflection of {:.3} w){spread}. {why} (docs/method.md 3.6, \"The \
+             rattle's forecast\"); \
              a scenario that meets the cycle fails unless it allows it \
              (expect.allow_limit_cycle)",
             super::round3(100.0 * r.share),
