@@ -219,6 +219,10 @@ pub const RATTLE_LEAST_SHARE: f64 = 1.0e-4;
 /// bisects the first unstable step.
 pub const RATTLE_STEPS: usize = 64;
 
+/// The bisections of that step, in the logarithm of the share: a step of 1e-4^(1/64) (a
+/// factor 0.866) to within a factor 1 + 2e-6.
+pub const RATTLE_BISECTIONS: usize = 16;
+
 /// The limit cycle at a gap that the describing function forecasts ([`rattle`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rattle {
@@ -262,7 +266,8 @@ pub type LoopAt<'a> =
 /// The describing function's limit cycle at the declared backlash, at the nominal point: for
 /// each backlashed coupling the largest share of its stiffness at which the loop `loop_at`
 /// (state scaled by `omega`, sample time `ts`) is unstable, found by stepping the share down
-/// from 1 ([`RATTLE_STEPS`] geometric steps to [`RATTLE_LEAST_SHARE`]) and bisecting. There the
+/// from 1 ([`RATTLE_STEPS`] geometric steps to [`RATTLE_LEAST_SHARE`]) and bisecting
+/// ([`RATTLE_BISECTIONS`]). There the
 /// loop's unstable pair is the cycle: a deflection amplitude A at which the dead zone passes
 /// that share (A grows with the share, so a larger A decays and a smaller one grows: the
 /// cycle is stable), at the pair's frequency, and the output's and the input's swings in the
@@ -348,7 +353,7 @@ pub fn rattle_at(
             })?;
             // Bisected in the logarithm of the share, `lo` kept unstable.
             let mut lo = lo;
-            for _ in 0..40 {
+            for _ in 0..RATTLE_BISECTIONS {
                 let mid = (lo * hi).sqrt();
                 if unstable(mid) {
                     lo = mid;
