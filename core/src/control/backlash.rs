@@ -219,6 +219,10 @@ pub const RATTLE_LEAST_SHARE: f64 = 1.0e-4;
 /// bisects the first unstable step.
 pub const RATTLE_STEPS: usize = 64;
 
+/// The most points of the box [`rattle`] forecasts at (the nominal and 2^6 corners); beyond,
+/// at the nominal point alone (each point costs some hundred eigenvalue problems).
+pub const RATTLE_BOX_POINTS: usize = 65;
+
 /// The bisections of that step, in the logarithm of the share: a step of 1e-4^(1/64) (a
 /// factor 0.866) to within a factor 1 + 2e-6.
 pub const RATTLE_BISECTIONS: usize = 16;
@@ -274,7 +278,8 @@ pub type LoopAt<'a> =
 /// pair's mode at that deflection. The coupling with the largest output swing; `None` where
 /// the loop is stable at every share looked at, already unstable at the full stiffness, or
 /// unstable without an oscillating pair. The same at every point of the box gives its
-/// [`Spread`] ([`rattle_at`] at each).
+/// [`Spread`] ([`rattle_at`] at each; at the nominal point alone where the box has more than
+/// [`RATTLE_BOX_POINTS`]).
 pub fn rattle(
     model: &Model,
     nf: &NormalForm,
@@ -283,7 +288,10 @@ pub fn rattle(
     omega: f64,
     ts: f64,
 ) -> Option<Rattle> {
-    let points = super::parameter_points(model);
+    let mut points = super::parameter_points(model);
+    if points.len() > RATTLE_BOX_POINTS {
+        points.truncate(1);
+    }
     let all: Vec<Option<Rattle>> = points
         .iter()
         .enumerate()
