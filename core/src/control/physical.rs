@@ -183,6 +183,7 @@ pub fn regressor_amplitude(nf: &NormalForm, omega: f64, phi: &[f64], gamma: f64)
     (phix + u * gamma).norm()
 }
 
+
 /// The parameter points a design is checked at: the nominal values, then every corner of the
 /// box of unknown parameters (up to 2^10 corners; beyond, the nominal point only).
 pub fn parameter_points(model: &Model) -> Vec<BTreeMap<String, f64>> {
@@ -333,24 +334,6 @@ pub fn sampled_loop_radius(
     est_g: f64,
     omega: f64,
 ) -> f64 {
-    matrix_radius(sampled_loop_matrix(
-        surface, slope, ts, f, g, est_f, est_g, omega,
-    ))
-}
-
-/// The matrix of the sampled loop of [`sampled_loop_radius`] (same arguments), on the state
-/// x_k scaled by omega^(k-1).
-#[allow(clippy::too_many_arguments)]
-pub(super) fn sampled_loop_matrix(
-    surface: &[f64],
-    slope: f64,
-    ts: f64,
-    f: &[f64],
-    g: f64,
-    est_f: &[f64],
-    est_g: f64,
-    omega: f64,
-) -> nalgebra::DMatrix<f64> {
     let n = f.len();
     let scale = |k: usize| omega.powi(k as i32);
     let k_gain = layer_gain(surface, slope, est_f, est_g);
@@ -358,7 +341,7 @@ pub(super) fn sampled_loop_matrix(
     let phi = e.view((0, 0), (n, n)).into_owned();
     let gamma = e.view((0, n), (n, 1)).into_owned();
     let k_scaled = nalgebra::DMatrix::from_fn(1, n, |_, j| k_gain[j] * scale(j));
-    phi + gamma * k_scaled
+    matrix_radius(phi + gamma * k_scaled)
 }
 
 /// The spectral radius of a loop's matrix: the largest eigenvalue's modulus, or where the Schur
