@@ -116,12 +116,7 @@ pub fn gap_points(
                 )
             })?;
         for (i, point) in points.iter().enumerate() {
-            let value = |s: &str| {
-                point
-                    .get(s)
-                    .copied()
-                    .or_else(|| model.parameters.get(s).map(|p| p.nominal()))
-            };
+            let value = super::physical::value_at(model, point);
             let params = crate::scenario::train_params(train, &value).map_err(|e| (coupling, e))?;
             for share in GAP_STIFFNESS_SHARES {
                 // y / u with zeros: the law's state is not the train's, and no point is formed
@@ -189,12 +184,7 @@ fn softened(
     let second = model.sensors.get(1).and_then(|s| train.body(&s.body.value));
     let second_map = match second {
         Some((coordinate, ratio)) => {
-            let value = |s: &str| {
-                point
-                    .get(s)
-                    .copied()
-                    .or_else(|| model.parameters.get(s).map(|p| p.nominal()))
-            };
+            let value = super::physical::value_at(model, point);
             let ratio = ratio.eval(&value).map_err(|e| e.to_string())?;
             Some(super::second_reading::map_of(
                 nf,
@@ -326,12 +316,7 @@ pub fn rattle_at(
     (point, i): (&BTreeMap<String, f64>, usize),
 ) -> Option<Rattle> {
     let train = nf.train.as_ref()?;
-    let value = |s: &str| {
-        point
-            .get(s)
-            .copied()
-            .or_else(|| model.parameters.get(s).map(|p| p.nominal()))
-    };
+    let value = super::physical::value_at(model, point);
     let params = crate::scenario::train_params(train, &value).ok()?;
     let n = nf.order;
     gap.couplings

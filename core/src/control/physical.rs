@@ -183,6 +183,19 @@ pub fn regressor_amplitude(nf: &NormalForm, omega: f64, phi: &[f64], gamma: f64)
     (phix + u * gamma).norm()
 }
 
+/// A parameter's value at `point` (one of the [`parameter_points`]): its value there, else the
+/// model's nominal (the points hold only the unknowns).
+pub(super) fn value_at<'a>(
+    model: &'a Model,
+    point: &'a BTreeMap<String, f64>,
+) -> impl Fn(&str) -> Option<f64> + 'a {
+    move |s| {
+        point
+            .get(s)
+            .copied()
+            .or_else(|| model.parameters.get(s).map(Parameter::nominal))
+    }
+}
 
 /// The parameter points a design is checked at: the nominal values, then every corner of the
 /// box of unknown parameters (up to 2^10 corners; beyond, the nominal point only).

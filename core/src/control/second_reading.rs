@@ -78,12 +78,7 @@ pub fn map_at(
     let (coordinate, gain) = train
         .body(body)
         .ok_or_else(|| format!("`{body}` is not a body of the train"))?;
-    let value = |s: &str| {
-        point
-            .get(s)
-            .copied()
-            .or_else(|| model.parameters.get(s).map(|p| p.nominal()))
-    };
+    let value = super::physical::value_at(model, point);
     let gain = gain
         .eval(&value)
         .map_err(|e| format!("cannot evaluate the gear ratio of `{body}`: {e}"))?;
