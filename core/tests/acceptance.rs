@@ -1,19 +1,21 @@
 //! The acceptance of a scenario run (`expect:`), as a table over hand-made metrics: the default
-//! bound is 1 % of the larger of the reference's peak and the initial error, an explicit bound
+//! bound is 1 % of the larger of the reference's excursion from its start and the initial error, an explicit bound
 //! replaces it, a run-away or a diverged run loses tracking, and `diverges` inverts the verdict.
 
 use gearforge_core::model::{Expect, Loc, Located};
 use gearforge_core::scenario::{Judgement, judge};
 use gearforge_core::sim::{Metrics, Trace};
 
-fn trace(peak_w: f64, e0: f64, max_e: f64, after: f64, diverged: Option<f64>) -> Trace {
+fn trace(excursion: f64, e0: f64, max_e: f64, after: f64, diverged: Option<f64>) -> Trace {
     Trace {
         metrics: Metrics {
             max_abs_e: max_e,
             max_abs_e_after_settle: after,
             samples: 100,
             samples_after_settle: 50,
-            max_abs_w: peak_w,
+            // The peak |w| does not set the scale: a reference far from 0 moves as far.
+            max_abs_w: 1.0e4 + excursion,
+            w_excursion: excursion,
             initial_abs_e: e0,
             ..Metrics::default()
         },
@@ -36,7 +38,7 @@ fn track(max_error: Option<f64>) -> Expect {
 #[test]
 fn judgement_table() {
     let diverges = Expect::Diverges(Loc::default());
-    // (expect, peak |w|, |e0|, max|e|, max|e| after, diverged, passed, what the line says)
+    // (expect, max |w - w(0)|, |e0|, max|e|, max|e| after, diverged, passed, what the line says)
     type Row = (Expect, f64, f64, f64, f64, Option<f64>, bool, &'static str);
     let rows: Vec<Row> = vec![
         (track(None), 2.0, 0.0, 0.5, 0.019, None, true, "<= 2.000e-2"),

@@ -155,6 +155,7 @@ fn metrics_on_a_hand_computed_trace() {
         samples: 4,
         samples_after_settle: 2,
         max_abs_w: 0.0,
+        w_excursion: 0.0,
         initial_abs_e: 1.0,
         // u = -1/4, -1/8 at t = 1, 1.5.
         u_range_after_settle: (-0.25, -0.125),
@@ -187,6 +188,25 @@ fn metrics_on_a_hand_computed_trace() {
         .run(&mut c)
         .expect("run");
     assert_eq!(again, trace);
+}
+
+#[test]
+fn the_reference_excursion_is_measured_from_its_start() {
+    // w = 1000 + sin(t) over 2 s, sampled at 0.5 s: max |w| = 1000 + sin(1.5), max |w - w(0)|
+    // = sin(1.5), whatever the offset.
+    let p = plant(&[0.0], 1.0);
+    let reference = FnReference::new(vec![
+        Box::new(|t: f64| 1000.0 + t.sin()),
+        Box::new(|t: f64| t.cos()),
+    ]);
+    let mut c = LinearStateFeedback::new(vec![1.0], 0.0).expect("controller");
+    let trace = Simulation::new(&p, &reference, &cfg(2.0, 0.5, 0.5))
+        .initial_state(&[1000.0])
+        .run(&mut c)
+        .expect("run");
+    assert_eq!(trace.metrics.samples, 4);
+    assert_eq!(trace.metrics.max_abs_w, 1000.0 + 1.5f64.sin());
+    assert!((trace.metrics.w_excursion - 1.5f64.sin()).abs() < 1e-12);
 }
 
 #[test]

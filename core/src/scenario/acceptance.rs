@@ -1,7 +1,7 @@
 //! A scenario's acceptance: whether a closed-loop run shows what the scenario expects
 //! (`expect:` in the model). A run tracks when it does not diverge, its error never runs away
-//! (|e| at most [`RUNAWAY_FACTOR`] times the larger of the reference's peak and the initial
-//! error), and after the settling time |e| stays within the bound: `max_error`, by default
+//! (|e| at most [`RUNAWAY_FACTOR`] times the larger of the reference's excursion from its
+//! start, max |w - w(0)|, and the initial error), and after the settling time |e| stays within the bound: `max_error`, by default
 //! [`DEFAULT_RELATIVE_ERROR`] of that same scale, and with that default, u does not sit at the
 //! actuator limit for most of that time ([`SATURATED_FRACTION`]). Whatever the bound, a run
 //! whose u keeps oscillating at a frequency the reference does not ask for (at rest, or well
@@ -14,8 +14,9 @@ use crate::model::Expect;
 use crate::sim::Trace;
 use std::fmt;
 
-/// The default tracking bound after settling, relative to the larger of the reference's peak
-/// |w| and the initial |e|.
+/// The default tracking bound after settling, relative to the larger of the reference's
+/// excursion max |w - w(0)| and the initial |e| (a move of 1 rad from 1000 turns is held to
+/// the bound of a move of 1 rad from 0).
 pub const DEFAULT_RELATIVE_ERROR: f64 = 0.01;
 
 /// A run whose |e| ever exceeds this many times the reference's scale has run away.
@@ -472,7 +473,7 @@ fn strongest(dev: &[f64], dt: f64, lo: f64) -> Option<(f64, f64, f64)> {
 /// explicit `max_error` is the user's own acceptance and is judged alone.
 pub fn judge(expect: &Expect, after: f64, trace: &Trace, limit: Option<f64>) -> Judgement {
     let m = &trace.metrics;
-    let scale = m.max_abs_w.max(m.initial_abs_e);
+    let scale = m.w_excursion.max(m.initial_abs_e);
     let bound = match expect {
         Expect::Track {
             max_error: Some(b), ..

@@ -120,6 +120,10 @@ pub struct Metrics {
     pub samples_after_settle: usize,
     /// max |w| over all samples (the reference's peak magnitude).
     pub max_abs_w: f64,
+    /// max |w - w(0)| over all samples: how far the reference moves from where it starts (the
+    /// scale of the default tracking bound, which a reference offset by many turns leaves
+    /// unchanged).
+    pub w_excursion: f64,
     /// |e| at the first sample.
     pub initial_abs_e: f64,
     /// (min, max) of u over samples with t >= settle_time: what the actuator still works
@@ -223,6 +227,8 @@ struct Accumulator {
     sum_u2: f64,
     ranges: Vec<(f64, f64)>,
     max_w: f64,
+    w_start: f64,
+    max_w_excursion: f64,
     initial_e: f64,
     u_lo_after: f64,
     u_hi_after: f64,
@@ -242,6 +248,8 @@ impl Accumulator {
             sum_u2: 0.0,
             ranges: vec![(f64::INFINITY, f64::NEG_INFINITY); estimates],
             max_w: 0.0,
+            w_start: 0.0,
+            max_w_excursion: 0.0,
             initial_e: 0.0,
             u_lo_after: f64::INFINITY,
             u_hi_after: f64::NEG_INFINITY,
@@ -252,9 +260,11 @@ impl Accumulator {
     fn add(&mut self, t: f64, w: f64, e: f64, u: f64, estimates: &[f64]) {
         if self.samples == 0 {
             self.initial_e = e.abs();
+            self.w_start = w;
         }
         self.samples += 1;
         self.max_w = self.max_w.max(w.abs());
+        self.max_w_excursion = self.max_w_excursion.max((w - self.w_start).abs());
         self.max_e = self.max_e.max(e.abs());
         self.sum_e2 += e * e;
         if t >= self.settle_time {
@@ -292,6 +302,7 @@ impl Accumulator {
             samples: self.samples,
             samples_after_settle: self.samples_after,
             max_abs_w: self.max_w,
+            w_excursion: self.max_w_excursion,
             initial_abs_e: self.initial_e,
             u_range_after_settle: if self.samples_after == 0 {
                 (0.0, 0.0)

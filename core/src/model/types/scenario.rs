@@ -53,7 +53,8 @@ pub struct Scenario {
 #[derive(Clone, Debug)]
 pub enum Expect {
     /// Tracking: after `after` seconds (default: half the duration), |e| stays at most
-    /// `max_error` (default: 1 % of the reference's peak magnitude).
+    /// `max_error` (default: 1 % of the larger of the reference's excursion max |w - w(0)| and
+    /// the initial error).
     Track {
         /// The bound on |e| after settling, in the output's unit (rad).
         max_error: Option<Located<f64>>,
