@@ -137,11 +137,20 @@ type Init = unsafe extern "C" fn(*mut c_void);
 type Faults = unsafe extern "C" fn(*const c_void) -> u32;
 type Size = unsafe extern "C" fn() -> usize;
 type RefStepF64 = unsafe extern "C" fn(*mut c_void, f64, *mut f64);
+type RebaseF64 = unsafe extern "C" fn(*mut c_void, *const f64);
+type RebaseF32 = unsafe extern "C" fn(*mut c_void, *const f32);
 
 #[derive(Clone, Copy, Debug)]
 enum Api {
     F64(StepF64, EstF64, SurfF64),
     F32(StepF32, EstF32, SurfF32),
+}
+
+/// `<prefix>_rebase`, where the design's readings' frame may move.
+#[derive(Clone, Copy, Debug)]
+enum Rebase {
+    F64(RebaseF64),
+    F32(RebaseF32),
 }
 
 /// The generated C of one design, compiled into a shared library and loaded.
@@ -160,6 +169,7 @@ pub struct CLibrary {
     /// `<prefix>_reference_init`, `_reference_step` and the size of their state (f64 builds of
     /// a design with a reference filter).
     reference: Option<(Init, RefStepF64, usize)>,
+    rebase: Option<Rebase>,
 }
 
 impl CLibrary {
@@ -246,6 +256,11 @@ impl CLibrary {
             }
             _ => None,
         };
+        let rebase = match (design.rebase_refusal(), precision) {
+            (Some(_), _) => None,
+            (None, Precision::F64) => Some(Rebase::F64(sym(&lib, &format!("{prefix}_rebase"))?)),
+            (None, Precision::F32) => Some(Rebase::F32(sym(&lib, &format!("{prefix}_rebase"))?)),
+        };
         Ok(CLibrary {
             lib: Arc::new(lib),
             _dir: dir,
@@ -258,6 +273,7 @@ impl CLibrary {
             names: design.estimates.iter().map(|e| e.name.clone()).collect(),
             precision,
             reference,
+            rebase,
         })
     }
 
@@ -290,6 +306,7 @@ impl CLibrary {
             est: vec![0.0; self.names.len()],
             w32: vec![0.0; self.n + 1],
             x32: vec![0.0; self.inputs],
+            rebase: self.rebase,
         };
         c.reset();
         c
@@ -342,6 +359,7 @@ pub struct CController {
     est: Vec<f64>,
     w32: Vec<f32>,
     x32: Vec<f32>,
+    rebase: Option<Rebase>,
 }
 
 impl CController {
@@ -437,6 +455,36 @@ impl Controller for CController {
     fn estimates(&self) -> &[f64] {
         &self.est
     }
+
+    fn rebase(&mut self, shift: &[f64]) -> Result<(), String> {
+        let Some(rebase) = self.rebase else {
+            return Err(
+                "the generated code has no `rebase` (its law depends on the absolute \
+                        angle, or it is given the state)"
+                    .to_owned(),
+            );
+        };
+        if shift.len() != self.inputs {
+            return Err(format!(
+                "a frame shift takes {} value(s), one per reading",
+                self.inputs
+            ));
+        }
+        let st = self.st();
+        // SAFETY: shift holds one value per reading (checked above), the state is valid.
+        unsafe {
+            match rebase {
+                Rebase::F64(f) => f(st, shift.as_ptr()),
+                Rebase::F32(f) => {
+                    for (d, s) in self.x32.iter_mut().zip(shift) {
+                        *d = *s as f32;
+                    }
+                    f(st, self.x32.as_ptr());
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The C source of a standalone driver: it reads samples of (w[n+1], x[inputs]) as
@@ -449,10 +497,24 @@ pub fn driver_source(
     n: usize,
     inputs: usize,
     m: usize,
+    shifts: bool,
 ) -> String {
     let real = match precision {
         Precision::F64 => "double",
         Precision::F32 => "float",
+    };
+    // With the frame shifts: a sample's row ends with one shift per reading, applied (by
+    // `<prefix>_rebase`, exact for zeros) before its step.
+    let (nshift, rebase) = if shifts {
+        (
+            inputs,
+            format!(
+                "        for (i = 0; i < {inputs}; i++) x[i] = ({real})in[{at} + i];\n        {prefix}_rebase(&st, x);\n",
+                at = n + 1 + inputs
+            ),
+        )
+    } else {
+        (0, String::new())
     };
     format!(
         r#"#include <stdio.h>
@@ -470,7 +532,7 @@ int main(int argc, char **argv)
     if (!fi || !fo) return 2;
     {prefix}_init(&st);
     while (fread(in, sizeof(double), {inn}, fi) == {inn}) {{
-        for (i = 0; i < {n1}; i++) w[i] = ({real})in[i];
+{rebase}        for (i = 0; i < {n1}; i++) w[i] = ({real})in[i];
         for (i = 0; i < {inputs}; i++) x[i] = ({real})in[{n1} + i];
         out[0] = (double){prefix}_step(&st, w, x);
         out[1] = (double){prefix}_surface(&st);
@@ -482,19 +544,26 @@ int main(int argc, char **argv)
     return fclose(fo) == 0 ? 0 : 3;
 }}
 "#,
-        inn = n + 1 + inputs,
+        inn = n + 1 + inputs + nshift,
         outn = m + 3,
         n1 = n + 1,
         mf = m + 2,
     )
 }
 
-/// The replay drivers' input file: (w[n+1], x[nx]) as native-endian doubles per sample, for
-/// the first `samples` of `rec`.
+/// The replay drivers' input file: (w[n+1], x[nx]) as native-endian doubles per sample, and
+/// the sample's frame shift (nx) where the recording has any, for the first `samples` of
+/// `rec`.
 pub(crate) fn replay_input(rec: &Recording, samples: usize) -> Vec<u8> {
-    let mut b = Vec::with_capacity(samples * (rec.n + 1 + rec.nx) * 8);
+    let mut b = Vec::with_capacity(samples * (rec.n + 1 + 2 * rec.nx) * 8);
     for k in 0..samples {
-        for v in rec.w(k).iter().chain(rec.x(k)) {
+        let shift = rec.shift(k);
+        for v in rec
+            .w(k)
+            .iter()
+            .chain(rec.x(k))
+            .chain(shift.iter().flatten())
+        {
             b.extend_from_slice(&v.to_ne_bytes());
         }
     }
@@ -531,7 +600,7 @@ pub fn run_driver(
     codegen::write_files(dir.path(), &files)?;
     std::fs::write(
         dir.path().join("driver.c"),
-        driver_source(prefix, precision, n, rec.nx, m),
+        driver_source(prefix, precision, n, rec.nx, m, !rec.rebases.is_empty()),
     )
     .map_err(io("cannot write the driver"))?;
     let exe: PathBuf = dir.path().join("driver");

@@ -171,12 +171,31 @@ fn linker_script(t: &Target) -> String {
 /// `in.bin` over semihosting, runs the step and writes u, s, the estimates and the faults as
 /// doubles to `out.bin`; before the first sample it measures the stack of one step on a copy
 /// of the state and writes it to `stack.bin`.
-fn driver(prefix: &str, precision: Precision, n: usize, inputs: usize, m: usize) -> String {
+fn driver(
+    prefix: &str,
+    precision: Precision,
+    n: usize,
+    inputs: usize,
+    m: usize,
+    shifts: bool,
+) -> String {
     let real = match precision {
         Precision::F64 => "double",
         Precision::F32 => "float",
     };
+    // With the frame shifts, a sample's row ends with one per reading, applied before its step
+    // (`<prefix>_rebase`, exact for zeros).
+    let (nshift, rebase) = if shifts {
+        (
+            inputs,
+            "for (i = 0; i < N_X; i++) {\n            x[i] = (REAL)in[N_W + N_X + i];\n        }\n        PREFIX_rebase(&st, x);",
+        )
+    } else {
+        (0, "")
+    };
     include_str!("harness/driver.c")
+        .replace("REBASE", rebase)
+        .replace("N_SHIFT", &nshift.to_string())
         .replace("PREFIX", prefix)
         .replace("REAL", real)
         .replace("N_W", &(n + 1).to_string())
@@ -304,7 +323,10 @@ pub fn run(
     write("startup.c", include_str!("harness/startup.c"))?;
     write("semihost.c", include_str!("harness/semihost.c"))?;
     write("link.ld", &linker_script(t))?;
-    write("driver.c", &driver(prefix, precision, n, rec.nx, m))?;
+    write(
+        "driver.c",
+        &driver(prefix, precision, n, rec.nx, m, !rec.rebases.is_empty()),
+    )?;
     let flags: Vec<String> = t.cflags.iter().map(|s| s.to_string()).collect();
     let mut obj = flags.clone();
     obj.extend(

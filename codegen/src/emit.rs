@@ -194,6 +194,11 @@ pub struct View {
     pub estimator: Option<EstimatorView>,
     /// The reference filter's update statements (its order is n + 1), without indentation.
     pub reference_filter: Option<Vec<String>>,
+    /// `rebase`'s statements (the stored angles moved with the readings' frame), where the
+    /// frame may move.
+    pub rebase: Option<Vec<String>>,
+    /// `reference_rebase`'s statements, where the set-point's frame may move.
+    pub reference_rebase: Option<Vec<String>>,
     /// The zero compensation of `controller.zeros: compensate`.
     pub zero_filter: Option<ZeroFilterView>,
 }
@@ -311,6 +316,14 @@ impl View {
             reduced: ir.reduced,
             reference_filter: ir
                 .reference_filter
+                .as_ref()
+                .map(|r| r.iter().map(|a| p.stmt(a)).collect()),
+            rebase: ir
+                .rebase
+                .as_ref()
+                .map(|r| r.iter().map(|a| p.stmt(a)).collect()),
+            reference_rebase: ir
+                .reference_rebase
                 .as_ref()
                 .map(|r| r.iter().map(|a| p.stmt(a)).collect()),
             zero_filter: ir.zero_filter.as_ref().map(|z| ZeroFilterView {

@@ -161,6 +161,10 @@ pub enum Operand {
     State(StateVar),
     /// The reference filter's set-point `r`.
     SetPoint,
+    /// `shift[k]`: how far the frame of reading k moves (`rebase`).
+    Shift(usize),
+    /// `shift`: how far the set-point's frame moves (`reference_rebase`).
+    SetPointShift,
     /// The current estimate `rho[j]`.
     Rho(usize),
     /// The control input u (after saturation).
@@ -422,6 +426,11 @@ pub struct ControllerIr {
     pub estimator: Option<EstimatorIr>,
     /// The reference filter's update (its order is n + 1), when the design has one.
     pub reference_filter: Option<Vec<Assign>>,
+    /// `rebase`: the stored angles moved with the readings' frame (`None` where the law
+    /// depends on the absolute angle, or without an estimator: the state is then given).
+    pub rebase: Option<Vec<Assign>>,
+    /// `reference_rebase`: the reference filter's angle moved with the set-point's frame.
+    pub reference_rebase: Option<Vec<Assign>>,
     /// Whether the design neglects zeros of y / u (`controller.zeros: neglect`): the state the
     /// step takes is then the reduced form's (documentation).
     pub reduced: bool,
@@ -486,7 +495,12 @@ impl ControllerIr {
             .estimator
             .iter()
             .flat_map(|e| e.start.iter().chain(&e.update));
-        let rf = self.reference_filter.iter().flatten();
+        let rf = self
+            .reference_filter
+            .iter()
+            .chain(&self.rebase)
+            .chain(&self.reference_rebase)
+            .flatten();
         let zf = self.zero_filter.iter().flat_map(|z| &z.update);
         zf.chain(est)
             .chain(&self.law)

@@ -78,6 +78,8 @@ impl<'a> Printer<'a> {
             Operand::X(k) => format!("x[{k}]"),
             Operand::Meas(k) => format!("meas[{k}]"),
             Operand::SetPoint => "r".into(),
+            Operand::Shift(k) => format!("shift[{k}]"),
+            Operand::SetPointShift => "shift".into(),
             Operand::State(v) => self.backend.state(&v.field()),
             Operand::Rho(j) => self.backend.estimate(*j),
             Operand::U => "u".into(),
@@ -159,8 +161,16 @@ impl<'a> Printer<'a> {
                 }
             }
             Place::State(v) => {
-                self.backend
-                    .store(&self.backend.state(&v.field()), None, &rhs(&a.expr))
+                let place = self.backend.state(&v.field());
+                // Likewise v = v - t  is printed  v -= t.
+                match &a.expr {
+                    Expr::Bin(op @ (BinOp::Sub | BinOp::Add), l, r)
+                        if **l == Expr::Op(Operand::State(v)) =>
+                    {
+                        self.backend.store(&place, Some(*op), &self.expr(r))
+                    }
+                    e => self.backend.store(&place, None, &rhs(e)),
+                }
             }
         }
     }

@@ -1,4 +1,5 @@
-/* The replay driver on the target: (w[N_W], x[N_X]) as doubles per sample from in.bin, u, s,
+/* The replay driver on the target: (w[N_W], x[N_X]) as doubles per sample from in.bin (and
+ * N_SHIFT frame shifts, applied before the sample's step), u, s,
  * the N_EST estimates and the faults as doubles per sample to out.bin, and the stack of one
  * step (bytes, measured on a copy of the state before the first sample) to stack.bin. */
 #include <stdint.h>
@@ -12,7 +13,7 @@ int sh_close(int fd);
 #define PAINT 0xC5C5C5C5u
 #define PAINTED 1024
 
-static double in[N_W + N_X];
+static double in[N_W + N_X + N_SHIFT];
 static double out[N_EST + 3];
 
 /* Paints PAINTED words below the stack pointer, runs one step on a copy of the state, and
@@ -49,6 +50,7 @@ int main(void)
     }
     PREFIX_init(&st);
     while (sh_read(fi, in, (int)sizeof in) == 0) {
+        REBASE
         for (i = 0; i < N_W; i++) {
             w[i] = (REAL)in[i];
         }

@@ -310,6 +310,9 @@ pub struct Recording {
     pub x: Vec<f64>,
     /// What the reference returned.
     pub out: Outputs,
+    /// The frame shifts the simulated firmware made (`rebase_every`): before sample k, the
+    /// readings' frame moved by these values (one per reading).
+    pub rebases: Vec<(usize, Vec<f64>)>,
     /// Samples the reference ran, recorded or not (the recording keeps at most
     /// [`MAX_REPLAY_SAMPLES`]).
     pub total: usize,
@@ -349,6 +352,20 @@ impl Recording {
         self.w.truncate(k * (self.n + 1));
         self.x.truncate(k * self.nx);
         self.out.truncate(k);
+        self.rebases.retain(|(at, _)| *at < k);
+    }
+
+    /// Sample k's frame shift, one value per reading (zeros where the frame stays), when the
+    /// recording has any; `None` when it has none.
+    pub fn shift(&self, k: usize) -> Option<Vec<f64>> {
+        if self.rebases.is_empty() {
+            return None;
+        }
+        let at = self.rebases.partition_point(|(at, _)| *at < k);
+        Some(match self.rebases.get(at) {
+            Some((i, s)) if *i == k => s.clone(),
+            _ => vec![0.0; self.nx],
+        })
     }
 }
 
@@ -422,6 +439,13 @@ impl Controller for Recorder {
     fn state_estimate(&self) -> Option<&[f64]> {
         self.inner.state_estimate()
     }
+    fn rebase(&mut self, shift: &[f64]) -> Result<(), String> {
+        self.inner.rebase(shift)?;
+        if self.rec.len() < MAX_REPLAY_SAMPLES {
+            self.rec.rebases.push((self.rec.len(), shift.to_vec()));
+        }
+        Ok(())
+    }
 }
 
 /// Shortens a set-up to at most `max_samples` samples (for fast tests).
@@ -442,8 +466,9 @@ pub fn record(setup: &mut Setup) -> Result<(Recording, Trace), String> {
     Ok((rec.rec, trace))
 }
 
-/// Replays the recorded inputs into `ctrl` (after a reset); `faults` reads the controller's
-/// fault flags after each step.
+/// Replays the recorded inputs into `ctrl` (after a reset), with the recorded frame shifts
+/// before their samples; `faults` reads the controller's fault flags after each step. A
+/// controller that refuses a shift gets u = NaN on that sample (the comparison fails it).
 pub fn replay<C: Controller + ?Sized>(
     ctrl: &mut C,
     rec: &Recording,
@@ -451,8 +476,14 @@ pub fn replay<C: Controller + ?Sized>(
 ) -> Outputs {
     ctrl.reset();
     let mut o = Outputs::with_capacity(rec.len(), rec.m);
+    let mut rebases = rec.rebases.iter().peekable();
     for k in 0..rec.len() {
+        let mut refused = false;
+        while let Some((_, shift)) = rebases.next_if(|(at, _)| *at == k) {
+            refused |= ctrl.rebase(shift).is_err();
+        }
         let u = ctrl.step(rec.w(k), rec.x(k));
+        let u = if refused { f64::NAN } else { u };
         o.push(u, ctrl.surface(), ctrl.estimates(), faults(ctrl));
     }
     o

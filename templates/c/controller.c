@@ -204,6 +204,15 @@ uint32_t {{ v.prefix }}_faults(const {{ v.prefix }}_state *st)
 {
     return st->s;
 }
+{%- if let Some(rb) = v.rebase %}
+
+void {{ v.prefix }}_rebase({{ v.prefix }}_state *st, const {{ v.real }} shift[{{ v.inputs }}])
+{
+{%- for line in rb %}
+    {{ line }}
+{%- endfor %}
+}
+{%- endif %}
 {%- if let Some(rf) = v.reference_filter %}
 
 void {{ v.prefix }}_reference_init({{ v.prefix }}_reference_state *st)
@@ -222,4 +231,13 @@ void {{ v.prefix }}_reference_step({{ v.prefix }}_reference_state *st, {{ v.real
     {{ line }}
 {%- endfor %}
 }
+{%- if let Some(rb) = v.reference_rebase %}
+
+void {{ v.prefix }}_reference_rebase({{ v.prefix }}_reference_state *st, {{ v.real }} shift)
+{
+{%- for line in rb %}
+    {{ line }}
+{%- endfor %}
+}
+{%- endif %}
 {%- endif %}

@@ -156,6 +156,15 @@ uint32_t {{ v.prefix }}_faults(const {{ v.prefix }}_state *st);
 
 /* The sliding surface s of the last good step. */
 {{ v.real }} {{ v.prefix }}_surface(const {{ v.prefix }}_state *st);
+{%- if v.rebase.is_some() %}
+
+/* Moves the frame of the readings, between two steps: from the next step on, meas[i] is
+ * given less shift[i] and w[0] less shift[0] (the law is the same in any frame: this train
+ * turns freely). Firmware that counts turns calls it to keep the angles it hands over small,
+ * so that {{ v.real }} resolves them: {% if v.is_f32 %}an f32 angle of 1e4 rad has steps of 1e-3 rad{% else %}f64 resolves 1e-9 rad up to 1e7 rad{% endif %}. Shift by whole
+ * counts of the encoder{% if v.reference_filter.is_some() %}, and move the reference filter's frame with it ({{ v.prefix }}_reference_rebase){% endif %}. */
+void {{ v.prefix }}_rebase({{ v.prefix }}_state *st, const {{ v.real }} shift[{{ v.inputs }}]);
+{%- endif %}
 {%- if v.reference_filter.is_some() %}
 
 /* The reference filter: the set-point r in, w = (w, w', ..., w^({{ v.n }})) out, for
@@ -170,6 +179,12 @@ void {{ v.prefix }}_reference_init({{ v.prefix }}_reference_state *st);
 
 /* One sample: writes this sample's w (from the set-points before it), then takes r. */
 void {{ v.prefix }}_reference_step({{ v.prefix }}_reference_state *st, {{ v.real }} r, {{ v.real }} w[{{ v.n_plus_1 }}]);
+{%- if v.reference_rebase.is_some() %}
+
+/* Moves the set-point's frame: from the next sample on, r is given less shift, and w comes
+ * less shift. */
+void {{ v.prefix }}_reference_rebase({{ v.prefix }}_reference_state *st, {{ v.real }} shift);
+{%- endif %}
 {%- endif %}
 
 #ifdef __cplusplus

@@ -192,6 +192,19 @@ impl {{ v.struct_name }} {
     pub fn surface(&self) -> {{ v.real }} {
         self.s
     }
+{%- if let Some(rb) = v.rebase %}
+
+    /// Moves the frame of the readings, between two steps: from the next step on, `meas[i]` is
+    /// given less `shift[i]` and `w[0]` less `shift[0]` (the law is the same in any frame: this
+    /// train turns freely). Firmware that counts turns calls it to keep the angles it hands
+    /// over small, so that {{ v.real }} resolves them. Shift by whole counts of the encoder{% if v.reference_filter.is_some() %}, and move
+    /// the reference filter's frame with it ([`ReferenceFilter::rebase`]){% endif %}.
+    pub fn rebase(&mut self, shift: &[{{ v.real }}; {{ v.inputs }}]) {
+{%- for line in rb %}
+        {{ line }}
+{%- endfor %}
+    }
+{%- endif %}
 
     /// One sample: returns u.
     #[allow(clippy::approx_constant)]
@@ -332,6 +345,16 @@ impl ReferenceFilter {
 {%- endfor %}
         w
     }
+{%- if let Some(rb) = v.reference_rebase %}
+
+    /// Moves the set-point's frame: from the next sample on, `r` is given less `shift`, and w
+    /// comes less `shift`.
+    pub fn rebase(&mut self, shift: {{ v.real }}) {
+{%- for line in rb %}
+        {{ line }}
+{%- endfor %}
+    }
+{%- endif %}
 }
 {%- endif %}
 {%- if v.needs_clamp %}

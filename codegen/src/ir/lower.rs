@@ -454,6 +454,13 @@ impl ControllerIr {
             Some(rf) => Some(lower_reference_filter(rf, precision)?),
             None => None,
         };
+        let frame_free = d.frame_free();
+        let rebase = match &estimator {
+            Some(e) if frame_free => Some(lower_rebase(d, e, precision)?),
+            _ => None,
+        };
+        let reference_rebase = (frame_free && reference_filter.is_some())
+            .then(|| vec![moved_by(StateVar::Q(0), Expr::op(Operand::SetPointShift))]);
         let design_notes = d
             .rationale
             .iter()
@@ -493,9 +500,56 @@ impl ControllerIr {
             switching: d.switching,
             estimator,
             reference_filter,
+            rebase,
+            reference_rebase,
             zero_filter,
         })
     }
+}
+
+/// `v = v - by`.
+fn moved_by(v: StateVar, by: Expr) -> Assign {
+    Assign {
+        dst: Place::State(v),
+        expr: Expr::bin(BinOp::Sub, Expr::op(Operand::State(v)), by),
+    }
+}
+
+/// The stored angles moved with the readings' frame, in the order of
+/// `gearforge_core::control::ReferenceController::rebase`: the last reading (or the reading
+/// filter's last raw reading) less shift[0], and a second encoder's offset less
+/// (shift[1] - h_0 shift[0]).
+fn lower_rebase(
+    d: &Design,
+    e: &EstimatorIr,
+    precision: Precision,
+) -> Result<Vec<Assign>, CodegenError> {
+    let shift = |k| Expr::op(Operand::Shift(k));
+    let mut out = Vec::new();
+    if e.y_prev {
+        out.push(moved_by(StateVar::YPrev, shift(0)));
+    }
+    if e.reading_stages > 0 {
+        out.push(moved_by(StateVar::YRead, shift(0)));
+    }
+    if e.second
+        && let Some(h0) = d.second_reading_map()
+    {
+        let image = Expr::bin(
+            BinOp::Mul,
+            Expr::op(Operand::Const(constant(
+                precision,
+                "second sensor map",
+                h0,
+            )?)),
+            shift(0),
+        );
+        out.push(moved_by(
+            StateVar::Y2Offset,
+            Expr::bin(BinOp::Sub, shift(1), image),
+        ));
+    }
+    Ok(out)
 }
 
 /// The zero compensation's statements (the order of

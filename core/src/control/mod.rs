@@ -216,6 +216,46 @@ impl Design {
             None => self.order,
         }
     }
+
+    /// Why the frame of the controller's readings cannot be moved
+    /// ([`ReferenceController::rebase`]); `None` when it can. It can with `sensors` on a train
+    /// whose normal form has no y term (its output turns freely: no spring to ground), where
+    /// the law is the same at y and at y - c: only the last reading (and a second encoder's
+    /// offset) is stored as an angle, and moving it with the readings leaves every step as it
+    /// was.
+    pub fn rebase_refusal(&self) -> Option<String> {
+        if self.estimator.is_none() {
+            return Some(
+                "it has no `sensors`: the firmware gives the whole state every step and moves \
+                 its frame itself (the controller stores no angle)"
+                    .to_owned(),
+            );
+        }
+        (!self.frame_free()).then(|| {
+            "its normal form has a y term (a spring to ground): the law depends on the \
+             output's absolute angle"
+                .to_owned()
+        })
+    }
+
+    /// Whether the law is the same at y and at y - c (no y term in the normal form: the output
+    /// turns freely, no spring to ground), so that the frame of the angles may move.
+    pub fn frame_free(&self) -> bool {
+        self.known_f.first().is_none_or(|c| *c == 0.0)
+            && self
+                .regressor
+                .iter()
+                .all(|r| r.first().is_none_or(|c| *c == 0.0))
+    }
+
+    /// The second encoder's image of the output's reading, h_0 in
+    /// [`second_reading::SecondReading`] (`None` without a second sensor): moving the output's
+    /// frame by d and the second reading's by d2 moves its offset by d2 - h_0 d.
+    pub fn second_reading_map(&self) -> Option<f64> {
+        self.held_filter()
+            .and_then(|h| h.second.as_ref())
+            .map(|s| s.read[0])
+    }
 }
 
 /// The largest |p| Ts a surface pole p may have: beyond it the sampled law (updated once per

@@ -241,6 +241,44 @@ impl ReferenceController {
     pub fn faults(&self) -> u32 {
         self.faults
     }
+
+    /// Moves the frame of the readings between two steps: from the next step on, the reading
+    /// `i` is given less `shift[i]`, and w less `shift[0]` (firmware that counts turns keeps the
+    /// angles it hands over small, so that f32 resolves them). The stored angles move with
+    /// them: the last reading and the reading filter's (less `shift[0]`), and a second
+    /// encoder's offset (less `shift[1] - h_0 shift[0]`). Refused, with the reason, where
+    /// [`Design::rebase_refusal`] says so, or for a shift that is not finite or not one value
+    /// per reading.
+    pub fn rebase(&mut self, shift: &[f64]) -> Result<(), String> {
+        if let Some(why) = self.d.rebase_refusal() {
+            return Err(format!(
+                "model `{}` cannot move its readings' frame: {why}",
+                self.d.model
+            ));
+        }
+        let inputs = self.d.inputs();
+        if shift.len() != inputs || shift.iter().any(|v| !v.is_finite()) {
+            return Err(format!(
+                "a frame shift takes {inputs} finite value(s), one per reading; got {shift:?}"
+            ));
+        }
+        let d = shift[0];
+        let est = &mut self.est;
+        est.filters.y_prev -= d;
+        est.reading.last -= d;
+        if let Some(x) = est.x.first_mut() {
+            *x -= d;
+        }
+        if matches!(self.d.estimator, Some(EstimatorDesign::Observer(_)))
+            && let Some(x) = est.xh.first_mut()
+        {
+            *x -= d;
+        }
+        if let (Some(h0), [_, d2]) = (self.d.second_reading_map(), shift) {
+            est.filters.y2_offset -= d2 - h0 * d;
+        }
+        Ok(())
+    }
 }
 
 /// `v` clamped to [lo, hi], a NaN (which lies nowhere in the box) going to `lo`: the
@@ -309,6 +347,10 @@ impl Controller for ReferenceController {
 
     fn state_estimate(&self) -> Option<&[f64]> {
         self.d.estimator.as_ref().map(|_| &self.est.x[..])
+    }
+
+    fn rebase(&mut self, shift: &[f64]) -> Result<(), String> {
+        ReferenceController::rebase(self, shift)
     }
 }
 

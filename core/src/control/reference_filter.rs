@@ -100,6 +100,14 @@ impl ReferenceFilter {
         self.q.iter_mut().for_each(|v| *v = 0.0);
     }
 
+    /// Moves the frame of the set-point: from the next sample on it is given less `shift`,
+    /// and w comes less `shift` (the filter's angle moves; its rates do not).
+    pub fn rebase(&mut self, shift: f64) {
+        if let Some(q) = self.q.first_mut() {
+            *q -= shift;
+        }
+    }
+
     /// One sample: `w` gets this sample's w .. w^(n) (as many as it has room for, n + 1 in
     /// use), then the filter takes the set-point `r`, held until the next sample.
     pub fn step(&mut self, r: f64, w: &mut [f64]) {

@@ -297,6 +297,7 @@ pub(crate) struct RawScenario {
     pub coulomb: Vec<S<RawCoulomb>>,
     pub jitter: Option<S<RawNoise>>,
     pub sensor_delay: Option<S<f64>>,
+    pub rebase_every: Option<S<f64>>,
     pub actuator_limit: Option<S<f64>>,
     pub reference_filter: Option<S<bool>>,
     pub expect: Option<S<RawExpect>>,

@@ -409,6 +409,9 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
     if s.sensor_delay != 0 {
         let _ = writeln!(w, "    sensor_delay: {}", s.sensor_delay);
     }
+    if let Some(r) = &s.rebase_every {
+        let _ = writeln!(w, "    rebase_every: {}", f(r.value));
+    }
     if let Some(j) = &s.jitter {
         let _ = writeln!(w, "    jitter: {}", noise(j));
     }

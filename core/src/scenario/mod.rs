@@ -75,6 +75,9 @@ pub struct Setup {
     pub jitter: Option<Noise>,
     /// Samples by which the sensor reading reaches the controller late.
     pub sensor_delay: u32,
+    /// `rebase_every`: the step (rad) by which the simulated firmware moves the readings'
+    /// origin ([`Simulation::origin`]).
+    pub rebase_every: Option<f64>,
     /// Timing; `settle_time` is the acceptance's settling time.
     pub cfg: SimConfig,
     /// What a run must show to pass ([`Setup::judge`]).
@@ -118,6 +121,7 @@ impl fmt::Debug for Setup {
             .field("measurement", &self.measurement)
             .field("jitter", &self.jitter)
             .field("sensor_delay", &self.sensor_delay)
+            .field("rebase_every", &self.rebase_every)
             .field("reference_filter", &self.reference_filter)
             .field("cfg", &self.cfg)
             .field("truth", &self.truth)
@@ -269,6 +273,14 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
     }
     let reference =
         reference(&sc.reference.value, n).map_err(|e| err(model, sc, "reference", e))?;
+    if let Some(why) = sc.rebase_every.as_ref().and(design.rebase_refusal()) {
+        return Err(err(
+            model,
+            sc,
+            "rebase_every",
+            format!("the controller's readings cannot be moved to another frame: {why}"),
+        ));
+    }
     let reference_filter = match (sc.reference_filter, &design.reference_filter) {
         (true, Some(f)) => Some(f.clone()),
         (true, None) => {
@@ -337,6 +349,7 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         measurement,
         jitter,
         sensor_delay: sc.sensor_delay,
+        rebase_every: sc.rebase_every.as_ref().map(|r| r.value),
         reference_filter,
         cfg,
         expect: sc.expect.clone(),
@@ -432,6 +445,7 @@ impl Setup {
             .measurement(self.measurement.as_mut())
             .jitter(self.jitter.as_mut())
             .reference_filter(self.reference_filter.as_ref())
+            .origin(self.rebase_every)
             .sensor(
                 self.design
                     .estimator

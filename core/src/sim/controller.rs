@@ -24,6 +24,15 @@ pub trait Controller {
     fn state_estimate(&self) -> Option<&[f64]> {
         None
     }
+    /// Moves the frame of the readings between two steps: from the next step on, reading `i`
+    /// comes less `shift[i]` and w less `shift[0]`, and the controller moves the angles it
+    /// stores likewise (`simulate`'s `origin`: firmware that keeps the angles it hands over
+    /// small). The default refuses: a controller given the whole state stores no angle.
+    fn rebase(&mut self, shift: &[f64]) -> Result<(), String> {
+        Err(format!(
+            "this controller stores no angle to move (frame shift {shift:?})"
+        ))
+    }
 }
 
 /// u = -K x + kr w: a static linear state feedback with reference gain (for tests). It has no

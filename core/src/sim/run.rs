@@ -363,6 +363,7 @@ pub struct Simulation<'a, P: Plant + ?Sized, R: Reference + ?Sized> {
     sensor: Option<(f64, u32)>,
     second_sensor: Option<f64>,
     reference_filter: Option<&'a ReferenceFilterDesign>,
+    origin: Option<f64>,
 }
 
 impl<P: Plant + ?Sized, R: Reference + ?Sized> fmt::Debug for Simulation<'_, P, R> {
@@ -376,6 +377,7 @@ impl<P: Plant + ?Sized, R: Reference + ?Sized> fmt::Debug for Simulation<'_, P, 
             .field("sensor", &self.sensor)
             .field("second_sensor", &self.second_sensor)
             .field("reference_filter", &self.reference_filter)
+            .field("origin", &self.origin)
             .finish_non_exhaustive()
     }
 }
@@ -407,7 +409,20 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             sensor: None,
             second_sensor: None,
             reference_filter: None,
+            origin: None,
         }
+    }
+
+    /// With [`sensor`](Simulation::sensor): the readings and w are handed over relative to an
+    /// origin, one per reading, as firmware that counts whole turns does to keep the angles
+    /// small: when a reading is more than `every` rad from its origin, the origin moves by the
+    /// nearest whole multiple of `every` towards it and the controller is told
+    /// ([`Controller::rebase`], before the step that first sees the new frame; a controller
+    /// that refuses is an error of the run). The trace's w, y and e stay absolute, and so does
+    /// the estimator's error. `None`: the absolute angles.
+    pub fn origin(mut self, every: Option<f64>) -> Self {
+        self.origin = every;
+        self
     }
 
     /// The reference's value is a set-point r(t), and the controller is given w .. w^(n) from
@@ -559,6 +574,7 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             sensor,
             second_sensor,
             reference_filter,
+            origin,
         } = self;
         let (samples, substeps) = cfg.validate()?;
         let n = plant.order();
@@ -629,6 +645,22 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             std::collections::VecDeque::with_capacity(sensor.map_or(0, |(_, d)| d as usize + 1));
         let mut wbuf = vec![0.0; n + 1];
         let mut rk = Rk4::new(dim);
+        if let Some(every) = origin
+            && !(every.is_finite() && every > 0.0)
+        {
+            return Err(SimError::invalid(
+                "origin",
+                format!("the frame's step must be a positive number of rad, not {every}"),
+            ));
+        }
+        // The firmware's frame: one origin per reading, and w relative to the first's.
+        let mut frame = [0.0_f64; 2];
+        let mut shift = [0.0_f64; 2];
+        let mut w_rel = if origin.is_some() {
+            vec![0.0; n + 1]
+        } else {
+            Vec::new()
+        };
 
         let mut t_jittered = 0.0;
         for k in 0..samples {
@@ -676,12 +708,40 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                         .map(|q2| quantised(plant.second_reading(&x).unwrap_or(f64::NAN), q2));
                     let reading = [quantised(angle, q), second.unwrap_or(0.0)];
                     pending.push_back(reading);
-                    let seen = if pending.len() > delay as usize {
+                    let mut seen = if pending.len() > delay as usize {
                         pending.pop_front().unwrap_or(reading)
                     } else {
                         pending.front().copied().unwrap_or(reading)
                     };
-                    ctrl.step(&wbuf, &seen[..1 + usize::from(second.is_some())])
+                    let readings = 1 + usize::from(second.is_some());
+                    match origin {
+                        Some(every) => {
+                            let mut moved = false;
+                            for i in 0..readings {
+                                let off = seen[i] - frame[i];
+                                shift[i] = if off.abs() > every {
+                                    (off / every).round() * every
+                                } else {
+                                    0.0
+                                };
+                                moved |= shift[i] != 0.0;
+                            }
+                            if moved && seen[..readings].iter().all(|v| v.is_finite()) {
+                                ctrl.rebase(&shift[..readings])
+                                    .map_err(|why| SimError::invalid("origin", why))?;
+                                for i in 0..readings {
+                                    frame[i] += shift[i];
+                                }
+                            }
+                            for i in 0..readings {
+                                seen[i] -= frame[i];
+                            }
+                            w_rel.copy_from_slice(&wbuf);
+                            w_rel[0] -= frame[0];
+                            ctrl.step(&w_rel, &seen[..readings])
+                        }
+                        None => ctrl.step(&wbuf, &seen[..readings]),
+                    }
                 }
                 None => ctrl.step(&wbuf, &meas),
             };
@@ -712,7 +772,9 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
                 if !trace.state_error.is_empty() {
                     let xh = ctrl.state_estimate().unwrap_or(&[]);
                     for (i, col) in trace.state_error.iter_mut().enumerate() {
-                        col.push(xh.get(i).map_or(f64::NAN, |v| v - truth[i]));
+                        // The estimate is in the firmware's frame: y's less the origin.
+                        let at = if i == 0 { frame[0] } else { 0.0 };
+                        col.push(xh.get(i).map_or(f64::NAN, |v| v + at - truth[i]));
                     }
                 }
             }

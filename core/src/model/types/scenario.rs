@@ -39,6 +39,11 @@ pub struct Scenario {
     /// With `sensors:`, the controller reads the sensor this many samples late (0 to 10): a
     /// latched encoder or a slow bus.
     pub sensor_delay: u32,
+    /// With `sensors:`, the simulated firmware hands the controller its readings and w
+    /// relative to an origin that it moves by whole multiples of this many rad whenever a
+    /// reading is farther than that from it, telling the controller (the generated
+    /// `rebase`): how firmware that counts turns keeps the angles small enough for f32.
+    pub rebase_every: Option<Located<f64>>,
     /// Overrides the controller's actuator limit for this scenario.
     pub actuator_limit: Option<Located<f64>>,
     /// `reference_filter: true`: the reference's value is the firmware's set-point, and the

@@ -318,6 +318,35 @@ impl Ctx<'_> {
             Some(d) => d.value as u32,
             None => 0,
         };
+        let rebase_every = match &s.rebase_every {
+            Some(r) if !(r.value.is_finite() && r.value > 0.0) => {
+                self.err(
+                    loc_of(r),
+                    format!("{key}.rebase_every"),
+                    format!(
+                        "the firmware's frame moves by a positive number of rad, not {}",
+                        show(r.value)
+                    ),
+                );
+                ok = false;
+                None
+            }
+            Some(r) if !self.has_sensors => {
+                self.err(
+                    loc_of(r),
+                    format!("{key}.rebase_every"),
+                    "`rebase_every` moves the frame of the sensors' readings and needs \
+                     `sensors:` (without them the firmware gives the state and stores no angle)",
+                );
+                ok = false;
+                None
+            }
+            Some(r) => Some(Located {
+                value: r.value,
+                loc: loc_of(r),
+            }),
+            None => None,
+        };
         let reference_filter = match &s.reference_filter {
             Some(f) if f.value && controller.is_some_and(|c| c.reference_filter.is_none()) => {
                 self.err(
@@ -375,6 +404,7 @@ impl Ctx<'_> {
             coulomb,
             jitter: jitter?,
             sensor_delay,
+            rebase_every,
             actuator_limit,
             reference_filter,
             expect: expect?,
