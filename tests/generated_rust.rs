@@ -465,3 +465,106 @@ fn generated_rust_raises_the_off_layer_fault_like_the_reference() {
     }
     assert_eq!(two_wheel_encoder_f64::FAULT_OFF_LAYER_LONG, off);
 }
+
+/// Replays a recording with frame shifts through a generated controller that has `rebase`
+/// (module `$m`, struct `$t`, f64).
+macro_rules! replay_rebased {
+    ($m:ident, $t:ident, $rec:expr) => {{
+        use $m as g;
+        let rec: &Recording = $rec;
+        let mut c = g::$t::new();
+        let mut out = Outputs::with_capacity(rec.len(), rec.m);
+        let mut w = [0.0; g::ORDER + 1];
+        let mut x = [0.0; g::INPUTS];
+        let mut shift = [0.0; g::INPUTS];
+        for k in 0..rec.len() {
+            if let Some(s) = rec.rebases.iter().find(|(at, _)| *at == k).map(|(_, s)| s) {
+                shift.copy_from_slice(s);
+                c.rebase(&shift);
+            }
+            w.copy_from_slice(rec.w(k));
+            x.copy_from_slice(rec.x(k));
+            let u = c.step(&w, &x);
+            out.push(u, c.surface(), c.estimates(), c.faults());
+        }
+        out
+    }};
+}
+
+#[test]
+fn generated_rust_moves_its_frame_like_the_reference() {
+    // The K-filters held, modal, behind the reading's filter of a zero, and with two encoders:
+    // replayed in a frame that moves every 400 samples, the generated f64 Rust is the reference
+    // bit for bit.
+    let mut seen = 0;
+    for l in models() {
+        let module = l.name().to_owned();
+        let name = scenarios_of(&l)[0].clone();
+        let mut setup = scenario::setup(&l.model, &l.derivation, &name).expect("setup");
+        setup.design = l.design.clone();
+        verify::truncate(&mut setup, 3000);
+        let (rec, _) = verify::record(&mut setup).expect("run");
+        let moved = common::reframed(&rec, 400, 1.375);
+        let got = match module.as_str() {
+            "two_wheel_encoder" => {
+                replay_rebased!(two_wheel_encoder_f64, TwoWheelEncoderController, &moved)
+            }
+            "vcm2012_output" => {
+                replay_rebased!(vcm2012_output_f64, Vcm2012OutputController, &moved)
+            }
+            "robot_joint_encoder" => {
+                replay_rebased!(robot_joint_encoder_f64, RobotJointEncoderController, &moved)
+            }
+            "three_body_encoders" => {
+                replay_rebased!(three_body_encoders_f64, ThreeBodyEncodersController, &moved)
+            }
+            _ => continue,
+        };
+        let mut reference = gearforge::core::control::ReferenceController::new(l.design.clone());
+        let want = verify::replay(&mut reference, &moved, &|c| c.faults());
+        let d = verify::compare(&got, &want);
+        assert_eq!(d.bit_mismatches, 0, "{module}: {d:?}");
+        assert_eq!(moved.rebases.len(), 7);
+        seen += 1;
+    }
+    assert_eq!(seen, 4);
+}
+
+#[test]
+fn the_generated_rust_reference_filter_moves_its_frame_like_the_reference() {
+    // Moved by 7.5 rad at sample 9000 with the set-point moved alike: bit for bit with the
+    // reference's filter, and the same w, w' .. as in the fixed frame to rounding.
+    use two_wheel_encoder_f64 as g;
+    let (_, rf) = common::encoder_reference_filter();
+    let mut want = gearforge::core::control::reference_filter::ReferenceFilter::new(rf.clone());
+    let mut fixed = gearforge::core::control::reference_filter::ReferenceFilter::new(rf);
+    let mut got = g::ReferenceFilter::default();
+    let (mut w, mut w_fixed) = ([0.0; 5], [0.0; 5]);
+    let shift = 7.5;
+    for k in 0..12_000usize {
+        let moved = k >= 9000;
+        if k == 9000 {
+            want.rebase(shift);
+            got.rebase(shift);
+        }
+        let r = common::set_point(k);
+        fixed.step(r, &mut w_fixed);
+        let r = if moved { r - shift } else { r };
+        want.step(r, &mut w);
+        let v = got.step(r);
+        for i in 0..5 {
+            assert_eq!(v[i].to_bits(), w[i].to_bits(), "sample {k}, w^({i})");
+            let back = if moved && i == 0 { w[0] + shift } else { w[i] };
+            let scale = if i == 0 {
+                1.0
+            } else {
+                w_fixed[i].abs().max(1.0)
+            };
+            assert!(
+                (back - w_fixed[i]).abs() <= 1e-9 * scale,
+                "sample {k}, w^({i}): {back} vs {}",
+                w_fixed[i]
+            );
+        }
+    }
+}

@@ -272,3 +272,39 @@ fn run_reports_a_step_over_the_budget_without_failing_the_job() {
     );
     assert!(job.files.iter().any(|f| f.name == "target_cortex-m4f.txt"));
 }
+
+#[test]
+fn the_target_moves_its_frame_bit_for_bit() {
+    // A recording whose readings' frame moves every 500 samples (as firmware that counts turns
+    // moves it): on the chip, the f64 build (software) is the reference bit for bit and the
+    // f32 build the host's f32 build, one encoder (two_wheel_encoder) and two
+    // (three_body_encoders), the shifts read from the replay's input beside the readings.
+    let t = cortex_m4f();
+    for file in ["models/two_wheel_encoder.yaml", "models/three_body_encoders.yaml"] {
+        let l = common::load(&common::root().join(file));
+        let name = l.project.scenario_names()[0].clone();
+        let mut setup = l.setup(&name);
+        gearforge::verify::truncate(&mut setup, 3000);
+        let (rec, _) = gearforge::verify::record(&mut setup).expect("run");
+        let moved = common::reframed(&rec, 500, 3.5);
+        assert_eq!(moved.rebases.len(), (rec.len() - 1) / 500);
+        let mut reference = gearforge::core::control::ReferenceController::new(l.design.clone());
+        let want64 = gearforge::verify::replay(&mut reference, &moved, &|c| c.faults());
+        for (precision, want) in [
+            (Precision::F64, want64.clone()),
+            (
+                Precision::F32,
+                gearforge::sil::run_driver(&l.design, Precision::F32, &moved, &[]).expect("host"),
+            ),
+        ] {
+            let got = target::run(t, &l.design, precision, &moved).expect("target");
+            let d = gearforge::verify::compare(&got.outputs, &want);
+            assert_eq!(
+                (d.bit_mismatches, d.fault_mismatches),
+                (0, 0),
+                "{file} {}: {d:?}",
+                precision.name()
+            );
+        }
+    }
+}

@@ -7,6 +7,7 @@ use gearforge::core::control::Design;
 use gearforge::core::model::Model;
 use gearforge::core::reduce::Derivation;
 use gearforge::core::scenario::Setup;
+use gearforge::verify::Recording;
 use std::path::{Path, PathBuf};
 
 /// The workspace root.
@@ -113,3 +114,28 @@ pub fn precisions(design: &Design) -> &'static [Precision] {
 
 /// The number of samples each replay is cut to, so that the suite stays fast.
 pub const MAX_SAMPLES: usize = 20_000;
+
+/// `rec` in a frame that moves every `every` samples by `step` (reading 0) and `1.7 step + 0.01`
+/// (a second reading): the readings and w less the frame's origin, the shifts recorded as the
+/// simulated firmware records them (`rebase_every`).
+pub fn reframed(rec: &Recording, every: usize, step: f64) -> Recording {
+    let mut out = rec.clone();
+    let (n, nx) = (rec.n, rec.nx);
+    let shift: Vec<f64> = (0..nx)
+        .map(|i| if i == 0 { step } else { 1.7 * step + 0.01 })
+        .collect();
+    let mut origin = vec![0.0; nx];
+    for k in 0..rec.len() {
+        if k > 0 && k % every == 0 {
+            out.rebases.push((k, shift.clone()));
+            for (o, s) in origin.iter_mut().zip(&shift) {
+                *o += s;
+            }
+        }
+        for (x, o) in out.x[k * nx..(k + 1) * nx].iter_mut().zip(&origin) {
+            *x -= o;
+        }
+        out.w[k * (n + 1)] -= origin[0];
+    }
+    out
+}
