@@ -51,6 +51,20 @@ scenarios:
     duration: 6
     reference: { kind: expression, expr: "2*(t - 1 + exp(-t))" }
     plant: physical
+  # The same start after an 8-hour shift at 2 rad/s: the tail drum 57,600 rad from where
+  # the drive was switched on (the motor 15 times as far). f32 steps there are 3.9e-3 rad, 41
+  # counts of the encoder: handed over as they are, the f32 loop ends 3.2e-4 rad off (f64:
+  # 9.8e-6) and its u strays by 0.89 of max |u| from the reference's, which `verify` fails
+  # (ten times as far, u hums +-3 N m at 32 Hz). The firmware keeps its own count of turns and
+  # hands the controller the angles less an origin it moves by whole turns (`rebase_every`,
+  # the generated conveyor4_encoder_rebase), and f32 tracks as at the start of the shift
+  # (9.4e-6).
+  after_shift:
+    duration: 6
+    reference: { kind: expression, expr: "57600 + 2*(t - 1 + exp(-t))" }
+    initial_state: [864000, 864000, 57600, 0, 0, 0]
+    plant: physical
+    rebase_every: 6.283185307179586
   # Index the belt by 2 rad with full material load, gear backlash and Coulomb friction.
   rough_index:
     duration: 6

@@ -280,7 +280,10 @@ fn the_target_moves_its_frame_bit_for_bit() {
     // f32 build the host's f32 build, one encoder (two_wheel_encoder) and two
     // (three_body_encoders), the shifts read from the replay's input beside the readings.
     let t = cortex_m4f();
-    for file in ["models/two_wheel_encoder.yaml", "models/three_body_encoders.yaml"] {
+    for file in [
+        "models/two_wheel_encoder.yaml",
+        "models/three_body_encoders.yaml",
+    ] {
         let l = common::load(&common::root().join(file));
         let name = l.project.scenario_names()[0].clone();
         let mut setup = l.setup(&name);

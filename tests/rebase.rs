@@ -155,12 +155,50 @@ fn f32_far_from_zero_tracks_with_the_moving_frame_only() {
         f32_moving < 2.0 * f64_ref,
         "f32, moving frame: {f32_moving:e} vs {f64_ref:e}"
     );
+    // verify fails the fixed frame's f32 replay and names the remedy.
+    let d = gearforge::core::reduce::derive(&model).expect("derive");
+    let mut setup = scenario::setup(&model, &d, "far").expect("setup");
+    let (rec, _) = verify::record(&mut setup).expect("run");
+    let lib = CLibrary::build(&setup.design, Precision::F32, &[]).expect("build");
+    let got = verify::replay(
+        &mut lib.controller(),
+        &rec,
+        &|c: &gearforge::sil::CController| c.faults(),
+    );
+    let fails = verify::check_f32(
+        &setup.design,
+        &rec,
+        &got,
+        &verify::compare(&got, &rec.out),
+        false,
+        verify::sensor_scale(&setup.design, &rec).as_ref(),
+    );
+    assert!(
+        fails.iter().any(|f| f.contains("reach 1.000e5 rad")
+            && f.contains("`two_wheel_encoder_rebase`; `rebase_every`")),
+        "{fails:?}"
+    );
     // The frame moves: the run's readings are a turn from their origin at most.
     let d = gearforge::core::reduce::derive(&moving).expect("derive");
     let mut setup = scenario::setup(&moving, &d, "far").expect("setup");
     let (rec, trace) = verify::record(&mut setup).expect("run");
     assert!(!rec.rebases.is_empty());
     assert!(rec.x.iter().all(|y| y.abs() <= 2.0 * std::f64::consts::PI));
+    let lib = CLibrary::build(&setup.design, Precision::F32, &[]).expect("build");
+    let got = verify::replay(
+        &mut lib.controller(),
+        &rec,
+        &|c: &gearforge::sil::CController| c.faults(),
+    );
+    let fails = verify::check_f32(
+        &setup.design,
+        &rec,
+        &got,
+        &verify::compare(&got, &rec.out),
+        false,
+        verify::sensor_scale(&setup.design, &rec).as_ref(),
+    );
+    assert!(fails.is_empty(), "{fails:?}");
     // The trace and the estimator's error stay absolute.
     assert!(trace.y.iter().all(|y| (y - 1e5).abs() < 2.0));
     let est = &trace.state_error[0];

@@ -160,13 +160,42 @@ pub fn check_f32(
     // flips the sign of a tiny s: u is then reported, not checked.
     if design.switching.needs_width() && !within(d.u, u_bound) {
         f.push(format!(
-            "C f32 replay deviates in u by {:.3e} of max|u| (bound {F32_U_TOLERANCE:.0e}{}){}",
+            "C f32 replay deviates in u by {:.3e} of max|u| (bound {F32_U_TOLERANCE:.0e}{}){}{}",
             d.u,
             sensor_note(sensor.map_or(0.0, |s| s.u)),
-            modal_hint(design)
+            modal_hint(design),
+            frame_hint(design, rec)
         ));
     }
     f
+}
+
+/// Where the readings (or w) reach angles whose f32 steps are coarser than the K-filters'
+/// rule allows ([`MIN_F32_STEPS_PER_COUNT`](crate::core::control::kfilter::MIN_F32_STEPS_PER_COUNT)
+/// per sensor count), the hint that firmware keeps them small by moving their frame (empty
+/// otherwise, and where the frame cannot move).
+fn frame_hint(design: &Design, rec: &Recording) -> String {
+    use crate::core::control::{EstimatorDesign, kfilter::MIN_F32_STEPS_PER_COUNT};
+    let Some(EstimatorDesign::KFilter(kf)) = &design.estimator else {
+        return String::new();
+    };
+    let angles = rec.x.iter().chain(rec.w.iter().step_by(rec.n + 1));
+    let far = angles.fold(0.0_f64, |a, v| a.max(v.abs()));
+    let at = far as f32;
+    let step = f64::from(f32::from_bits(at.to_bits() + 1) - at);
+    if kf.resolution <= 0.0
+        || step * MIN_F32_STEPS_PER_COUNT <= kf.resolution
+        || design.rebase_refusal().is_some()
+    {
+        return String::new();
+    }
+    format!(
+        "; the readings reach {far:.3e} rad, where f32 steps are {step:.3e} rad ({:.3} times \
+         the sensor's count): firmware that keeps them within a few turns by moving their frame \
+         (the generated `{}_rebase`; `rebase_every` in a scenario) resolves them",
+        step / kf.resolution,
+        design.model
+    )
 }
 
 /// With K-filters whose estimates adapt, the hint that holding them changes the filters'
