@@ -524,7 +524,7 @@ fn generated_rust_moves_its_frame_like_the_reference() {
         let want = verify::replay(&mut reference, &moved, &|c| c.faults());
         let d = verify::compare(&got, &want);
         assert_eq!(d.bit_mismatches, 0, "{module}: {d:?}");
-        assert_eq!(moved.rebases.len(), 7);
+        assert_eq!(moved.rebases.len(), rec.rebases.len() + 7);
         seen += 1;
     }
     assert_eq!(seen, 4);

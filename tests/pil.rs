@@ -290,7 +290,10 @@ fn the_target_moves_its_frame_bit_for_bit() {
         gearforge::verify::truncate(&mut setup, 3000);
         let (rec, _) = gearforge::verify::record(&mut setup).expect("run");
         let moved = common::reframed(&rec, 500, 3.5);
-        assert_eq!(moved.rebases.len(), (rec.len() - 1) / 500);
+        assert_eq!(
+            moved.rebases.len(),
+            rec.rebases.len() + (rec.len() - 1) / 500
+        );
         let mut reference = gearforge::core::control::ReferenceController::new(l.design.clone());
         let want64 = gearforge::verify::replay(&mut reference, &moved, &|c| c.faults());
         for (precision, want) in [

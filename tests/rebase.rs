@@ -57,7 +57,12 @@ fn the_law_is_the_same_in_a_moved_frame() {
     for l in movable() {
         let rec = recorded(&l, 6000);
         let moved = reframed(&rec, 700, 0.731);
-        assert_eq!(moved.rebases.len(), (rec.len() - 1) / 700, "{}", l.name());
+        assert_eq!(
+            moved.rebases.len(),
+            rec.rebases.len() + (rec.len() - 1) / 700,
+            "{}",
+            l.name()
+        );
         let mut reference = ReferenceController::new(l.design.clone());
         let got = verify::replay(&mut reference, &moved, &|c| c.faults());
         let d = verify::compare(&got, &rec.out);

@@ -137,5 +137,7 @@ pub fn reframed(rec: &Recording, every: usize, step: f64) -> Recording {
         }
         out.w[k * (n + 1)] -= origin[0];
     }
+    // After the run's own shifts (a scenario with `rebase_every`), in sample order.
+    out.rebases.sort_by_key(|(at, _)| *at);
     out
 }
