@@ -552,11 +552,10 @@ int main(int argc, char **argv)
 }
 
 /// The replay drivers' input file: (w[n+1], x[nx]) as native-endian doubles per sample, and
-/// the sample's frame shift (nx) where the recording has any, for the first `samples` of
-/// `rec`.
-pub(crate) fn replay_input(rec: &Recording, samples: usize) -> Vec<u8> {
-    let mut b = Vec::with_capacity(samples * (rec.n + 1 + 2 * rec.nx) * 8);
-    for k in 0..samples {
+/// the sample's frame shift (nx) where the recording has any, for the `samples` of `rec`.
+pub(crate) fn replay_input(rec: &Recording, samples: std::ops::Range<usize>) -> Vec<u8> {
+    let mut b = Vec::with_capacity(samples.len() * (rec.n + 1 + 2 * rec.nx) * 8);
+    for k in samples {
         let shift = rec.shift(k);
         for v in rec
             .w(k)
@@ -614,7 +613,7 @@ pub fn run_driver(
         "-lm".to_owned(),
     ]);
     run_cc(dir.path(), &args)?;
-    let input = replay_input(rec, rec.len());
+    let input = replay_input(rec, 0..rec.len());
     let (fin, fout) = (dir.path().join("in.bin"), dir.path().join("out.bin"));
     std::fs::write(&fin, input).map_err(io("cannot write the replay input"))?;
     let out = Command::new(&exe)

@@ -7,7 +7,8 @@
 //! [`Recording`]'s inputs through it under the emulator and returns the outputs with what the
 //! target costs: the controller object's .text/.data/.bss, the stack of one step (painted and
 //! scanned), and the instructions of one step (counted from a one-instruction-per-block
-//! execution trace of the first samples, the step and every helper it calls). Adding a target
+//! execution trace of samples from the middle of the replay, run on from the state the replay
+//! reached there, the step and every helper it calls). Adding a target
 //! is one more entry of [`TARGETS`].
 
 use crate::codegen::{self, Precision, backend::C};
@@ -381,8 +382,8 @@ pub fn run(
             "cannot read the sizes from `size`: {size}"
         )));
     };
-    let input = |samples: usize| crate::sil::replay_input(rec, samples);
-    std::fs::write(d.join("in.bin"), input(rec.len())).map_err(io("cannot write in.bin"))?;
+    let input = |samples| crate::sil::replay_input(rec, samples);
+    std::fs::write(d.join("in.bin"), input(0..rec.len())).map_err(io("cannot write in.bin"))?;
     emulate(t, d, "harness.elf", &[])?;
     let bytes = std::fs::read(d.join("out.bin")).map_err(io("cannot read out.bin"))?;
     let outputs = crate::sil::replay_output(&bytes, rec.len(), m);
@@ -400,9 +401,19 @@ pub fn run(
             .and_then(|s| s.try_into().ok())
             .unwrap_or([0; 4]),
     ));
-    // The instruction count: the first samples again, traced one instruction per block.
+    // The instruction count: a window from the middle of the run, traced one instruction per
+    // block, from the state the run reached there (the samples before it replayed untraced;
+    // software floating point costs less on the zeros of a drive at rest at its start).
     let counted = COUNTED_SAMPLES.min(rec.len());
-    std::fs::write(d.join("in.bin"), input(counted)).map_err(io("cannot write in.bin"))?;
+    let from = (rec.len() - counted) / 2;
+    if from > 0 {
+        std::fs::write(d.join("in.bin"), input(0..from)).map_err(io("cannot write in.bin"))?;
+        emulate(t, d, "harness.elf", &[])?;
+        std::fs::rename(d.join("state_out.bin"), d.join("state.bin"))
+            .map_err(io("cannot keep the run's state"))?;
+    }
+    std::fs::write(d.join("in.bin"), input(from..from + counted))
+        .map_err(io("cannot write in.bin"))?;
     emulate(
         t,
         d,
@@ -616,7 +627,7 @@ impl std::fmt::Display for TargetVerification {
             let time = p.step_time(t);
             writeln!(
                 f,
-                "  {} {}: .text {} B, .data {} B, .bss {} B, stack of a step {} B, {:.0} instructions per step (over the first {COUNTED_SAMPLES} samples; about {:.2} us on {} at one instruction per cycle, {:.1} % of the {} us sample time)",
+                "  {} {}: .text {} B, .data {} B, .bss {} B, stack of a step {} B, {:.0} instructions per step (over {COUNTED_SAMPLES} samples from the middle of the replay; about {:.2} us on {} at one instruction per cycle, {:.1} % of the {} us sample time)",
                 self.model,
                 p.precision.name(),
                 p.text,

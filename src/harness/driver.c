@@ -1,5 +1,6 @@
-/* The replay driver on the target: (w[N_W], x[N_X]) as doubles per sample from in.bin (and
- * N_SHIFT frame shifts, applied before the sample's step), u, s,
+/* The replay driver on the target: from the state in state.bin where there is one (else the
+ * initial state), (w[N_W], x[N_X]) as doubles per sample from in.bin (and N_SHIFT frame
+ * shifts, applied before the sample's step), the state after the last to state_out.bin, u, s,
  * the N_EST estimates and the faults as doubles per sample to out.bin, and the stack of one
  * step (bytes, measured on a copy of the state before the first sample) to stack.bin. */
 #include <stdint.h>
@@ -49,6 +50,17 @@ int main(void)
         return 2;
     }
     PREFIX_init(&st);
+    /* A state saved by an earlier run (state.bin), to continue from: the instruction count
+     * replays a window from the middle of the run in the state the run reached there. */
+    {
+        int fr = sh_open("state.bin", 1, 9);
+        if (fr >= 0) {
+            if (sh_read(fr, &st, (int)sizeof st) != 0) {
+                return 4;
+            }
+            (void)sh_close(fr);
+        }
+    }
     while (sh_read(fi, in, (int)sizeof in) == 0) {
         REBASE
         for (i = 0; i < N_W; i++) {
@@ -76,5 +88,12 @@ int main(void)
     }
     (void)sh_close(fi);
     (void)sh_close(fs);
+    {
+        int fw = sh_open("state_out.bin", 5, 13);
+        if (fw < 0 || sh_write(fw, &st, (int)sizeof st) != 0) {
+            return 3;
+        }
+        (void)sh_close(fw);
+    }
     return sh_close(fo) == 0 ? 0 : 3;
 }
