@@ -278,3 +278,24 @@ fn a_frame_that_cannot_move_is_refused_at_its_key() {
     assert!(c.rebase(&[f64::NAN]).is_err());
     assert!(c.rebase(&[1.0]).is_ok());
 }
+
+#[test]
+fn verify_names_the_moving_frame_where_the_f32_loop_is_lost_far_from_zero() {
+    // tests/fixtures/filler.yaml, a rotary filler's turret 36,000 rad on: handed over as they
+    // are, the f32 loop is lost (its replay bounds nothing here: half a count of error already
+    // moves this controller's u by more than max |u|), and the failure names the remedy; with
+    // the moving frame f32 tracks as f64 does.
+    let project = gearforge::core::Project::from_path(root().join("tests/fixtures/filler.yaml"))
+        .expect("load");
+    let fixed = verify::verify(&project, Some("after_shift_fixed")).expect("verify");
+    let f = fixed.failures();
+    assert!(
+        f.iter()
+            .any(|f| f.contains("the C f32 closed loop: tracking lost")
+                && f.contains("reach 3.601e4 rad")
+                && f.contains("`filler_rebase`")),
+        "{f:?}"
+    );
+    let moving = verify::verify(&project, Some("after_shift")).expect("verify");
+    assert!(moving.passed(), "{:?}", moving.failures());
+}

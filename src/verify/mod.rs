@@ -174,7 +174,7 @@ pub fn check_f32(
 /// rule allows ([`MIN_F32_STEPS_PER_COUNT`](crate::core::control::kfilter::MIN_F32_STEPS_PER_COUNT)
 /// per sensor count), the hint that firmware keeps them small by moving their frame (empty
 /// otherwise, and where the frame cannot move).
-fn frame_hint(design: &Design, rec: &Recording) -> String {
+pub(crate) fn frame_hint(design: &Design, rec: &Recording) -> String {
     use crate::core::control::{EstimatorDesign, kfilter::MIN_F32_STEPS_PER_COUNT};
     let Some(EstimatorDesign::KFilter(kf)) = &design.estimator else {
         return String::new();

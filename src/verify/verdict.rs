@@ -215,15 +215,26 @@ pub fn verify_scenario(mut setup: Setup) -> Result<ScenarioVerdict, VerifyError>
                 sensor.as_ref(),
             );
             let t32 = setup.run(&mut c32, every).map_err(run_fail)?;
+            // Where the readings are too far out for f32, the closed loop's failure says so too
+            // (unless the replay's already did).
+            let hint = if f32_failures
+                .iter()
+                .any(|f| f.contains("where f32 steps are"))
+            {
+                String::new()
+            } else {
+                super::frame_hint(&setup.design, &rec)
+            };
             if ref_trace.diverged_at.is_none() && t32.diverged_at.is_some() {
-                f32_failures
-                    .push("the C f32 closed loop diverged where the reference did not".to_owned());
+                f32_failures.push(format!(
+                    "the C f32 closed loop diverged where the reference did not{hint}"
+                ));
             }
             // With an estimator the f32 replay is held to the sensor's noise, not to a fixed
             // bound: the f32 closed loop must then also meet the scenario's own acceptance.
             let f32_tracking = setup.judge(&t32);
             if sensor.is_some() && setup.judge(&ref_trace).passed() && !f32_tracking.passed() {
-                f32_failures.push(format!("the C f32 closed loop: {f32_tracking}"));
+                f32_failures.push(format!("the C f32 closed loop: {f32_tracking}{hint}"));
             }
             (Some(d32), ratio, Some(RunResult::from(&t32)))
         }
