@@ -162,7 +162,8 @@ uint32_t {{ v.prefix }}_faults(const {{ v.prefix }}_state *st);
  * given less shift[i] and w[0] less shift[0] (the law is the same in any frame: this train
  * turns freely). Firmware that counts turns calls it to keep the angles it hands over small,
  * so that {{ v.real }} resolves them: {% if v.is_f32 %}an f32 angle of 1e4 rad has steps of 1e-3 rad{% else %}f64 resolves 1e-9 rad up to 1e7 rad{% endif %}. Shift by whole
- * counts of the encoder{% if v.reference_filter.is_some() %}, and move the reference filter's frame with it ({{ v.prefix }}_reference_rebase){% endif %}. */
+ * counts of the encoder, a turn or a few at a time{% if v.is_f32 %} (the shift itself is a float: 2 pi is
+ * exact to 1.7e-7 rad){% endif %}{% if v.reference_filter.is_some() %}, and move the reference filter's frame with it ({{ v.prefix }}_reference_rebase){% endif %}. */
 void {{ v.prefix }}_rebase({{ v.prefix }}_state *st, const {{ v.real }} shift[{{ v.inputs }}]);
 {%- endif %}
 {%- if v.reference_filter.is_some() %}
