@@ -156,6 +156,7 @@ fn generated_c_is_clean_under_address_and_undefined_behaviour_sanitizers() {
 
 #[test]
 fn the_generated_c_reference_filter_is_the_reference_bit_for_bit() {
+    // With its frame moved once (two_wheel_encoder_reference_rebase) on the way.
     let (l, rf) = common::encoder_reference_filter();
     let files = l.generate(&gearforge::codegen::backend::C, Precision::F64);
     let dir = tempfile::tempdir().expect("temp dir");
@@ -166,7 +167,8 @@ fn the_generated_c_reference_filter_is_the_reference_bit_for_bit() {
          static double r_of(int k) {{ return k < 100 ? 0.0 : (k < 8000 ? 1.0 : -0.3 + sin((double)k * 1e-3)); }}\n\
          int main(void) {{ two_wheel_encoder_reference_state st; double w[5]; unsigned long long b; int k, i;\n\
          two_wheel_encoder_reference_init(&st);\n\
-         for (k = 0; k < {samples}; k++) {{ two_wheel_encoder_reference_step(&st, r_of(k), w);\n\
+         for (k = 0; k < {samples}; k++) {{ if (k == 9000) two_wheel_encoder_reference_rebase(&st, 7.5);\n\
+         two_wheel_encoder_reference_step(&st, k < 9000 ? r_of(k) : r_of(k) - 7.5, w);\n\
          for (i = 0; i < 5; i++) {{ memcpy(&b, &w[i], 8); printf(\"%016llx\\n\", b); }} }}\n\
          return 0; }}\n"
     );
@@ -187,8 +189,16 @@ fn the_generated_c_reference_filter_is_the_reference_bit_for_bit() {
     let mut want = gearforge::core::control::reference_filter::ReferenceFilter::new(rf);
     let mut w = [0.0; 5];
     for k in 0..samples {
-        // The driver's set-point: the same expression (sin of the same double) in C.
-        let r = common::set_point(k);
+        // The driver's set-point: the same expression (sin of the same double) in C; from
+        // sample 9000 on, in a frame moved by 7.5 rad (`_reference_rebase`).
+        if k == 9000 {
+            want.rebase(7.5);
+        }
+        let r = if k < 9000 {
+            common::set_point(k)
+        } else {
+            common::set_point(k) - 7.5
+        };
         want.step(r, &mut w);
         for i in 0..5 {
             assert_eq!(got[k * 5 + i], w[i].to_bits(), "sample {k}, w^({i})");
