@@ -499,10 +499,7 @@ pub fn driver_source(
     m: usize,
     shifts: bool,
 ) -> String {
-    let real = match precision {
-        Precision::F64 => "double",
-        Precision::F32 => "float",
-    };
+    let real = codegen::Backend::real(&C, precision);
     // With the frame shifts: a sample's row ends with one shift per reading, applied (by
     // `<prefix>_rebase`, exact for zeros) before its step.
     let (nshift, rebase) = if shifts {

@@ -180,10 +180,7 @@ fn driver(
     m: usize,
     shifts: bool,
 ) -> String {
-    let real = match precision {
-        Precision::F64 => "double",
-        Precision::F32 => "float",
-    };
+    let real = codegen::Backend::real(&C, precision);
     // With the frame shifts, a sample's row ends with one per reading, applied before its step
     // (`<prefix>_rebase`, exact for zeros).
     let (nshift, rebase) = if shifts {

@@ -125,6 +125,24 @@ fn far(rebase: &str) -> String {
     )
 }
 
+/// What `verify` says of the generated f32 C replaying `rec` (empty: it passes).
+fn f32_replay_failures(design: &gearforge::core::control::Design, rec: &Recording) -> Vec<String> {
+    let lib = CLibrary::build(design, Precision::F32, &[]).expect("build");
+    let got = verify::replay(
+        &mut lib.controller(),
+        rec,
+        &|c: &gearforge::sil::CController| c.faults(),
+    );
+    verify::check_f32(
+        design,
+        rec,
+        &got,
+        &verify::compare(&got, &rec.out),
+        false,
+        verify::sensor_scale(design, rec).as_ref(),
+    )
+}
+
 #[test]
 fn f32_far_from_zero_tracks_with_the_moving_frame_only() {
     let model = two_wheel_encoder_with(&far(""));
@@ -164,20 +182,7 @@ fn f32_far_from_zero_tracks_with_the_moving_frame_only() {
     let d = gearforge::core::reduce::derive(&model).expect("derive");
     let mut setup = scenario::setup(&model, &d, "far").expect("setup");
     let (rec, _) = verify::record(&mut setup).expect("run");
-    let lib = CLibrary::build(&setup.design, Precision::F32, &[]).expect("build");
-    let got = verify::replay(
-        &mut lib.controller(),
-        &rec,
-        &|c: &gearforge::sil::CController| c.faults(),
-    );
-    let fails = verify::check_f32(
-        &setup.design,
-        &rec,
-        &got,
-        &verify::compare(&got, &rec.out),
-        false,
-        verify::sensor_scale(&setup.design, &rec).as_ref(),
-    );
+    let fails = f32_replay_failures(&setup.design, &rec);
     assert!(
         fails.iter().any(|f| f.contains("reach 1.000e5 rad")
             && f.contains("`two_wheel_encoder_rebase`; `rebase_every`")),
@@ -189,20 +194,7 @@ fn f32_far_from_zero_tracks_with_the_moving_frame_only() {
     let (rec, trace) = verify::record(&mut setup).expect("run");
     assert!(!rec.rebases.is_empty());
     assert!(rec.x.iter().all(|y| y.abs() <= 2.0 * std::f64::consts::PI));
-    let lib = CLibrary::build(&setup.design, Precision::F32, &[]).expect("build");
-    let got = verify::replay(
-        &mut lib.controller(),
-        &rec,
-        &|c: &gearforge::sil::CController| c.faults(),
-    );
-    let fails = verify::check_f32(
-        &setup.design,
-        &rec,
-        &got,
-        &verify::compare(&got, &rec.out),
-        false,
-        verify::sensor_scale(&setup.design, &rec).as_ref(),
-    );
+    let fails = f32_replay_failures(&setup.design, &rec);
     assert!(fails.is_empty(), "{fails:?}");
     // The trace and the estimator's error stay absolute.
     assert!(trace.y.iter().all(|y| (y - 1e5).abs() < 2.0));
