@@ -263,6 +263,38 @@ fn a_frame_that_cannot_move_is_refused_at_its_key() {
     assert!(files.iter().all(|f| !f.contents.contains("_rebase")));
     let mut c = ReferenceController::new(design);
     assert!(c.rebase(&[1.0]).is_err());
+    // `check` refuses the key there, located, and says which frames may move: the grounded
+    // train's is fixed, the free train's may move.
+    let e = gearforge::core::Project::from_bytes(text.as_bytes(), "grounded.yaml")
+        .expect("load")
+        .check()
+        .expect_err("refused");
+    let shown = format!("{e:?}");
+    assert!(
+        shown.contains("key: \"scenarios.paper.rebase_every\"") && shown.contains("line: "),
+        "{shown}"
+    );
+    let grounded_check = gearforge::core::Project::from_bytes(grounded.as_bytes(), "grounded.yaml")
+        .expect("load")
+        .check()
+        .expect("check");
+    let measured = |r: &gearforge::CheckReport| {
+        r.controller
+            .as_ref()
+            .and_then(|c| c.measured.clone())
+            .unwrap_or_default()
+    };
+    assert!(
+        measured(&grounded_check).contains("the readings' frame is fixed"),
+        "{}",
+        measured(&grounded_check)
+    );
+    let free_check =
+        gearforge::core::Project::from_path(root().join("models/two_wheel_encoder.yaml"))
+            .expect("load")
+            .check()
+            .expect("check");
+    assert!(measured(&free_check).contains("frame may move (`two_wheel_encoder_rebase`"));
     // A free train refuses a shift of the wrong length.
     let l = load(&root().join("models/two_wheel_encoder.yaml"));
     let mut c = ReferenceController::new(l.design.clone());

@@ -327,6 +327,17 @@ impl Project {
                     } else {
                         "y and its derivatives".to_owned()
                     };
+                    // Whether firmware far from zero can keep the angles it hands over small.
+                    let frame = match design.rebase_refusal() {
+                        None => format!(
+                            "; the readings' frame may move (`{}_rebase`: far from zero, firmware \
+                             hands over the angles less an origin it moves by whole turns)",
+                            design.model
+                        ),
+                        Some(_) => "; the readings' frame is fixed (the law depends on the \
+                                    output's absolute angle)"
+                            .to_owned(),
+                    };
                     let second = match (e, self.model().sensors.get(1)) {
                         (EstimatorDesign::KFilter(k), Some(s2)) if k.second.is_some() => Some(s2),
                         _ => None,
@@ -338,7 +349,7 @@ impl Project {
                              filter of the nominal train with both readings (disturbance pole {} \
                              rad/s); observable for every parameter in the box (the state is \
                              {state}); the second reading trusted to {} rad, what its map leaves \
-                             unknown{narrowed}",
+                             unknown{narrowed}{frame}",
                             sensor.body.value,
                             s2.body.value,
                             describe(s2),
@@ -348,7 +359,7 @@ impl Project {
                     }
                     format!(
                         "`{}` alone ({what}), the state estimated by the {}; observable for every \
-                         parameter in the box (the state is {state}){narrowed}",
+                         parameter in the box (the state is {state}){narrowed}{frame}",
                         sensor.body.value,
                         match e {
                             EstimatorDesign::KFilter(k) => format!(
