@@ -175,16 +175,15 @@ pub fn check_f32(
 /// per sensor count), the hint that firmware keeps them small by moving their frame (empty
 /// otherwise, and where the frame cannot move).
 pub(crate) fn frame_hint(design: &Design, rec: &Recording) -> String {
-    use crate::core::control::{EstimatorDesign, kfilter::MIN_F32_STEPS_PER_COUNT};
+    use crate::core::control::{EstimatorDesign, kfilter};
     let Some(EstimatorDesign::KFilter(kf)) = &design.estimator else {
         return String::new();
     };
     let angles = rec.x.iter().chain(rec.w.iter().step_by(rec.n + 1));
     let far = angles.fold(0.0_f64, |a, v| a.max(v.abs()));
-    let at = far as f32;
-    let step = f64::from(f32::from_bits(at.to_bits() + 1) - at);
+    let step = kfilter::f32_step(far);
     if kf.resolution <= 0.0
-        || step * MIN_F32_STEPS_PER_COUNT <= kf.resolution
+        || kfilter::f32_resolves(kf.resolution, step)
         || design.rebase_refusal().is_some()
     {
         return String::new();

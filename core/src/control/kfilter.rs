@@ -37,9 +37,8 @@ pub const MIN_F32_STEPS_PER_COUNT: f64 = 8.0;
 /// resolved by f32 within one revolution ([`MIN_F32_STEPS_PER_COUNT`]). Beyond that, the f32
 /// code is judged by `verify` against the sensor's own noise and the scenarios' acceptance.
 pub fn f32_limit(kf: &KFilter) -> Option<String> {
-    let turn = (2.0 * std::f64::consts::PI) as f32;
-    let ulp = f64::from(f32::from_bits(turn.to_bits() + 1) - turn);
-    if kf.resolution < MIN_F32_STEPS_PER_COUNT * ulp {
+    let ulp = f32_step(2.0 * std::f64::consts::PI);
+    if !f32_resolves(kf.resolution, ulp) {
         let sensor = if kf.resolution > 0.0 {
             format!(
                 "the sensor's step, {:.3e} rad, is {:.2} f32 steps of a position within one \
@@ -56,6 +55,20 @@ pub fn f32_limit(kf: &KFilter) -> Option<String> {
         ));
     }
     None
+}
+
+/// The step between an f32 angle of about `angle` rad (rounded to f32) and the next: ulp(2 pi)
+/// = 2^-21 rad.
+pub fn f32_step(angle: f64) -> f64 {
+    let at = (angle.abs() as f32).min(f32::MAX);
+    f64::from(f32::from_bits(at.to_bits() + 1) - at)
+}
+
+/// Whether a sensor of step `resolution` rad is resolved where f32 steps are `step` rad: at
+/// least [`MIN_F32_STEPS_PER_COUNT`] of them in a count (the rule [`f32_limit`] applies within
+/// one revolution, and `verify` at the angles a run reaches).
+pub fn f32_resolves(resolution: f64, step: f64) -> bool {
+    resolution >= MIN_F32_STEPS_PER_COUNT * step
 }
 
 /// The disturbance pole, as a multiple of the tracking bandwidth, when
