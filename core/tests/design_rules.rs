@@ -518,15 +518,16 @@ fn a_loop_with_the_filters_unstable_at_every_pole_trusts_the_reading_less_or_nam
 {
     // At 25 rad/s and 0.2 ms the loop with the K-filters is unstable at the light, stiff corner
     // for every candidate disturbance pole with the sensor's own noise. With the noise raised
-    // 4 x (the Kalman poles slower) it is stable everywhere, and the move tracks at that corner
-    // (measured 9.7e-4 rad after settling, 8.1e-4 .. 9.7e-4 over the nominal point and the four
-    // corners; the same at 0.1 ms with the sensor's own noise: 8.6e-4 .. 9.9e-4).
+    // 4 x (the Kalman poles slower) it is stable everywhere, but there its 74.9 Hz mode is
+    // damped 0.002 and carries 70 % of u's jitter from the counts: a hum (a sine at that corner
+    // hummed at 74.8 Hz, +-1.9e-2 N m). With 16 x it is stable and quiet everywhere, and the
+    // move tracks at that corner (measured 8.1e-4 rad after settling).
     let run = |yaml: &str| assert_scenario_passes(yaml, "pan_corner");
     let yaml = PAN.replace("SAMPLE_TIME", "2.0e-4");
     let des = design(&yaml);
     match &des.estimator {
         Some(gearforge_core::control::EstimatorDesign::KFilter(k)) => {
-            assert_eq!(k.noise_scale, 4.0, "{:?}", k.poles);
+            assert_eq!(k.noise_scale, 16.0, "{:?}", k.poles);
         }
         other => panic!("K-filters expected, not {other:?}"),
     }
@@ -537,8 +538,9 @@ fn a_loop_with_the_filters_unstable_at_every_pole_trusts_the_reading_less_or_nam
         .map(|c| c.rule.clone())
         .unwrap_or_default();
     assert!(
-        why.contains("against 4 x the sensor's step^2 / 12")
-            && why.contains("unstable at the corner Jp = 0.02, k = 250"),
+        why.contains("against 16 x the sensor's step^2 / 12")
+            && why.contains("unstable at the corner Jp = 0.02, k = 250")
+            && why.contains("u hummed with the filters first chosen"),
         "{why}"
     );
     run(&yaml);

@@ -12,6 +12,7 @@
 
 use super::adaptation::offset_coefficients;
 use super::backlash::GapPoints;
+use super::jitter;
 use super::kfilter::{self, KFilter, chain_sum};
 use super::physical::{gelfand_radius, layer_gain, round3, scaled_companion};
 use super::rules::{self, Notes};
@@ -195,6 +196,9 @@ pub(super) fn kfilter(
     let estimates_at = estimates_at(cx.estimates);
     let f: Vec<f64> = nf.theta_f.iter().map(|c| c.nominal).collect();
     let given = spec.estimator.disturbance_bandwidth.as_ref();
+    // The noise factor given, or the sensor's own noise first.
+    let given_scale = spec.estimator.noise_factor.as_ref();
+    let scale0 = given_scale.map_or(1.0, |s| s.value);
     let second = cx.reading.second.map(|(s, _)| Box::new(s.clone()));
     let with_second = |k: KFilter| KFilter {
         second: second.clone(),
@@ -249,10 +253,14 @@ pub(super) fn kfilter(
             .filter_map(move |p| filter(Some(p), scale).ok().filter(stable).map(|k| (p, k)))
     };
     // The default first, faster ones where it leaves the loop unstable somewhere.
-    let tried = |skip: Option<f64>| -> Vec<(f64, KFilter)> { passing_poles(skip, 1.0).collect() };
+    let tried =
+        |skip: Option<f64>| -> Vec<(f64, KFilter)> { passing_poles(skip, scale0).collect() };
     // Where no pole passes with the sensor's own noise: the first larger noise factor and pole
     // at which the loop is stable everywhere (the reading trusted less).
     let trusting_less = || -> Option<(f64, f64, KFilter)> {
+        if given_scale.is_some() {
+            return None;
+        }
         kfilter::NOISE_SCALES[1..]
             .iter()
             .find_map(|sc| passing_poles(None, *sc).next().map(|(p, k)| (p, *sc, k)))
@@ -436,7 +444,7 @@ pub(super) fn kfilter(
             round3(r.ln() / ts)
         )
     };
-    let chosen = match (filter(given.map(|b| b.value), 1.0), given) {
+    let chosen = match (filter(given.map(|b| b.value), scale0), given) {
         (Ok(k), _) if stable(&k) => Ok((k, None)),
         (Ok(k), Some(b)) => {
             notes.errors.push(err(
@@ -452,7 +460,7 @@ pub(super) fn kfilter(
             let found = tried(Some(default))
                 .into_iter()
                 .next()
-                .map(|(p, k)| (p, 1.0, k))
+                .map(|(p, k)| (p, scale0, k))
                 .or_else(trusting_less);
             match found {
                 Some((p, scale, faster)) => {
@@ -460,10 +468,14 @@ pub(super) fn kfilter(
                     Ok((faster, Some((p, scale, place, r))))
                 }
                 None => {
+                    let (loc, key) = match given_scale {
+                        Some(s) => (s.loc, "controller.estimator.noise_factor"),
+                        None => (sensor.body.loc, "sensors"),
+                    };
                     notes.errors.push(err(
                         model,
-                        sensor.body.loc,
-                        "sensors",
+                        loc,
+                        key,
                         format!("{}; {}", unstable(&k, default), passing(None)),
                     ));
                     Err(None)
@@ -472,9 +484,56 @@ pub(super) fn kfilter(
         }
         (Err(e), _) => Err(Some(e)),
     };
+    // u's jitter from the counts at each point of the box, and the first choice that leaves no
+    // hum where the chosen one hums (the search only where the design chose the pole).
+    let jitter_of = |k: &KFilter| jitter_over(cx, k, q, omega);
+    let limit = spec.actuator_limit.as_ref().map_or(0.0, |l| l.value);
+    let hum_of = |js: &[Option<jitter::Jitter>]| worst_hum(js, limit);
+    let chosen = chosen.map(|(k, moved)| {
+        let js = jitter_of(&k);
+        let hum = hum_of(&js);
+        let quieter = hum
+            .filter(|_| given.is_none() && given_scale.is_none())
+            .and_then(|_| {
+                let default = kfilter::DISTURBANCE_POLE_BANDWIDTHS * bandwidth;
+                kfilter::NOISE_SCALES.iter().find_map(|sc| {
+                    std::iter::once(default)
+                        .chain(
+                            kfilter::DISTURBANCE_POLE_CANDIDATES
+                                .iter()
+                                .map(|m| m * bandwidth)
+                                .filter(|p| (p - default).abs() > 1e-9 * default),
+                        )
+                        .find_map(|p| {
+                            let k = filter(Some(p), *sc).ok().filter(stable)?;
+                            let js = jitter_of(&k);
+                            hum_of(&js).is_none().then_some((k, js))
+                        })
+                })
+            });
+        match (quieter, hum) {
+            (Some((quiet, quiet_js)), Some(h)) => (quiet, moved, quiet_js, Some((k, h))),
+            _ => (k, moved, js, None),
+        }
+    });
     match chosen {
         Err(e) => Err(e),
-        Ok((k, moved)) => {
+        Ok((k, moved, js, hummed)) => {
+            let k = KFilter {
+                jitter: cx.at_points.filter(|_| !js.is_empty()).map(|(points, _)| {
+                    Box::new(jitter::Forecast {
+                        points: points
+                            .iter()
+                            .enumerate()
+                            .map(|(i, p)| rules::point_place(model, p, i))
+                            .zip(js.iter().copied())
+                            .collect(),
+                        hum: worst_hum(&js, limit),
+                        avoided: hummed.as_ref().map(|(_, h)| *h),
+                    })
+                }),
+                ..k
+            };
             let poles: Vec<String> = k
                 .poles
                 .iter()
@@ -500,6 +559,20 @@ pub(super) fn kfilter(
                     },
                     match (given, moved) {
                         (Some(_), _) => "the pole given (controller.estimator.disturbance_bandwidth)".to_owned(),
+                        (None, moved) if hummed.is_some() => format!(
+                            "{} rad/s, {} x the bandwidth: {}u hummed with the filters first chosen (u jitter from the counts, below); these, the reading trusted {} x less than its step, are the first (noise factors {} in turn, the disturbance poles at each) that keep the loop stable at every point of the box and leave u without a hum",
+                            round3(k.disturbance_pole),
+                            round3(k.disturbance_pole / bandwidth),
+                            match &moved {
+                                Some((_, _, place, r)) => format!(
+                                    "at the default {} x with the sensor's own noise the sampled loop with the filters is unstable {place} (modulus {r:.6}); ",
+                                    kfilter::DISTURBANCE_POLE_BANDWIDTHS
+                                ),
+                                None => String::new(),
+                            },
+                            k.noise_scale,
+                            kfilter::NOISE_SCALES.map(|s| s.to_string()).join(", "),
+                        ),
                         (None, Some((p, scale, place, r))) if scale != 1.0 => format!(
                             "{} rad/s, {} x the bandwidth: with the sensor's own noise the sampled loop with the filters is unstable {place} at the default {} x (modulus {r:.6}) and at every disturbance pole of {} x; with the noise raised {scale} x (the reading trusted less, the Kalman poles slower) this pole is the first that keeps it stable at every point of the box (noise factors {} tried in turn)",
                             round3(p),
@@ -537,10 +610,166 @@ pub(super) fn kfilter(
                     ),
                 ));
             }
+            jitter_notes(cx, sensor, (&js, hummed.as_ref()), limit, notes);
             Ok(k)
         }
     }
 }
+
+/// u's jitter from the sensors' counts ([`jitter::forecast`]) in the loop with the filters `kf`
+/// at each point of the box (none where the law has no layer or the box was not checked), the
+/// first sensor's step `q` and a second's from its reading.
+fn jitter_over(cx: &LoopContext, kf: &KFilter, q: f64, omega: f64) -> Vec<Option<jitter::Jitter>> {
+    let (Some((surface, slope)), Some((_, coefficients))) = (cx.layer, cx.at_points) else {
+        return Vec::new();
+    };
+    let q2 = cx.reading.second.map_or(0.0, |(s, _)| s.resolution);
+    if q == 0.0 && q2 == 0.0 {
+        return Vec::new();
+    }
+    let stages = reading_stages(cx.reading.compensated, cx.ts);
+    coefficients
+        .iter()
+        .enumerate()
+        .map(|(i, (f, g))| {
+            let map = cx.reading.maps.get(i).map_or(&[1.0][..], |m| &m[..]);
+            let second = cx
+                .reading
+                .second
+                .map(|(_, maps)| maps.get(i).map_or(&[][..], |m| &m[..]));
+            let l = estimated_loop_matrix(
+                kf,
+                surface,
+                slope,
+                cx.ts,
+                f,
+                *g,
+                cx.start.0,
+                cx.start.1,
+                omega,
+                (map, &stages),
+                second,
+            )?;
+            let readings: Vec<_> = l
+                .readings
+                .into_iter()
+                .zip([q * q / 12.0, q2 * q2 / 12.0])
+                .collect();
+            jitter::forecast(&l.closed, &readings, l.u, cx.ts)
+        })
+        .collect()
+}
+
+/// The filters the design chose first and their hum (the point's index and the mode), where
+/// it chose others to avoid it.
+type FirstHum = (KFilter, (usize, jitter::Mode));
+
+/// The loudest hum over the points (index, mode) against the actuator's `limit`.
+fn worst_hum(js: &[Option<jitter::Jitter>], limit: f64) -> Option<(usize, jitter::Mode)> {
+    js.iter()
+        .enumerate()
+        .filter_map(|(i, j)| Some((i, j.as_ref()?.hum(limit)?)))
+        .max_by(|a, b| a.1.amplitude.total_cmp(&b.1.amplitude))
+}
+
+/// A mode's description for the notes.
+fn show_mode(m: &jitter::Mode) -> String {
+    format!(
+        "{} Hz mode (damping {}) carries {} % of the jitter, a tone of +-{} N m",
+        round3(m.frequency),
+        round3(m.damping),
+        round3(100.0 * m.share),
+        round3(m.amplitude)
+    )
+}
+
+/// The rationale's line on u's jitter from the counts `js` with the chosen filters, how a hum
+/// of the first choice `hummed` (its filters, the point and mode) was avoided, and the warning
+/// where the chosen filters themselves hum.
+fn jitter_notes(
+    cx: &LoopContext,
+    sensor: &Sensor,
+    (js, hummed): (&[Option<jitter::Jitter>], Option<&FirstHum>),
+    limit: f64,
+    notes: &mut Notes,
+) {
+    let Some(points) = cx.at_points.map(|(p, _)| p) else {
+        return;
+    };
+    let rms: Vec<(usize, f64)> = js
+        .iter()
+        .enumerate()
+        .filter_map(|(i, j)| Some((i, j.as_ref()?.rms)))
+        .collect();
+    let Some(&(worst, top)) = rms.iter().max_by(|a, b| a.1.total_cmp(&b.1)) else {
+        return;
+    };
+    let place = |i: usize| rules::point_place(cx.model, &points[i], i);
+    let nominal = rms.iter().find(|(i, _)| *i == 0).map(|(_, r)| *r);
+    let mut reason = "the sensors' rounding as white errors of step^2 / 12 on the readings, \
+                      through the sampled loop with the filters inside the layer; a mode damped \
+                      less than 0.1 whose band carries half of it is a hum where its tone \
+                      reaches 0.1 % of the actuator's limit"
+        .to_owned();
+    if let Some((first, (at, m))) = hummed {
+        reason += &format!(
+            "; with the filters first chosen (disturbance pole {} rad/s, noise factor {}) the \
+             loop's {} {}: a hum; these are the first (noise factors {} in turn, the \
+             disturbance poles at each) without one",
+            round3(first.disturbance_pole),
+            first.noise_scale,
+            show_mode(m),
+            place(*at),
+            kfilter::NOISE_SCALES.map(|s| s.to_string()).join(", ")
+        );
+    }
+    notes.rationale.push(Choice::new(
+        JITTER,
+        match nominal {
+            Some(n) if worst != 0 => format!(
+                "RMS {} N m at nominal, up to {} {}",
+                sig(n),
+                sig(top),
+                place(worst)
+            ),
+            _ => format!("RMS {} N m {}", sig(top), place(worst)),
+        },
+        reason,
+    ));
+    if let Some((at, m)) = worst_hum(js, limit) {
+        let est = &cx.spec.estimator;
+        let (loc, key) = match (&est.noise_factor, &est.disturbance_bandwidth) {
+            (Some(given), _) => (given.loc, "controller.estimator.noise_factor"),
+            (None, Some(given)) => (given.loc, "controller.estimator.disturbance_bandwidth"),
+            (None, None) => (sensor.body.loc, "sensors"),
+        };
+        notes.warnings.push(err(
+            cx.model,
+            loc,
+            key,
+            format!(
+                "u hums {}: the loop's {} ({} % of the actuator's limit), from the sensors' \
+                 counts alone; {}",
+                place(at),
+                show_mode(&m),
+                round3(100.0 * m.amplitude / limit),
+                if cx.spec.estimator.disturbance_bandwidth.is_some()
+                    || cx.spec.estimator.noise_factor.is_some()
+                {
+                    "with the filters given (controller.estimator.disturbance_bandwidth, \
+                     noise_factor); leave them to the design, which looks for filters without a \
+                     hum"
+                } else {
+                    "no disturbance pole and noise factor the design tries removes it: a finer \
+                     encoder, a narrower parameter box or a lower bandwidth"
+                }
+            ),
+        ));
+    }
+}
+
+/// The rationale's name for u's jitter from the counts.
+pub const JITTER: &str = "u jitter from the counts";
 
 /// The rationale's name for a projection box that [`estimate_box`] narrowed.
 pub const NARROWED_ESTIMATE_BOX: &str = "estimate box (narrowed)";
@@ -901,15 +1130,28 @@ pub fn estimated_loop_radius(
         (q, stages),
         second,
     ) {
-        Some((closed, _)) => super::physical::matrix_radius(closed),
+        Some(l) => super::physical::matrix_radius(l.closed),
         None => f64::INFINITY,
     }
 }
 
+/// The sampled loop of [`estimated_loop_matrix`]: x' = closed x + sum_j readings_j n_j, where
+/// n_j is an error added to the j-th sensor's reading, and the u applied at a sample is
+/// x'[u] (the loop's state stores it).
+pub(super) struct LoopMatrix {
+    /// The loop's transition.
+    pub(super) closed: nalgebra::DMatrix<f64>,
+    /// The index of the last applied u in the state.
+    pub(super) u: usize,
+    /// The state's response to a unit error on each sensor's reading (the first sensor's,
+    /// then a second's where there is one).
+    pub(super) readings: Vec<nalgebra::DVector<f64>>,
+}
+
 /// The matrix of the sampled loop of [`estimated_loop_radius`] (same arguments): its state is
 /// the train's normal-form state x_k scaled by omega^(k-1) first, then the filters' and the
-/// readings', and the index of the last applied u in it. `None` where a filter with a second
-/// sensor cannot be held.
+/// readings', with the index of the last applied u in it and the state's response to an error
+/// on each reading ([`LoopMatrix`]). `None` where a filter with a second sensor cannot be held.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn estimated_loop_matrix(
     kf: &KFilter,
@@ -923,7 +1165,7 @@ pub(super) fn estimated_loop_matrix(
     omega: f64,
     (q, stages): (&[f64], &[ReadingStage]),
     second: Option<&[f64]>,
-) -> Option<(nalgebra::DMatrix<f64>, usize)> {
+) -> Option<LoopMatrix> {
     // At the loop's fixed estimates the filters are one filter of the estimate
     // (`KFilter::hold`), and the loop's state holds it alone. With both filters the loop has
     // the same eigenvalues and, besides, the filters' own poles (the estimate does not see the
@@ -950,10 +1192,13 @@ pub(super) fn estimated_loop_matrix(
     let m: usize = stages.iter().map(ReadingStage::states).sum();
     let filtered = usize::from(m > 0) * (m + 1);
     let dim = n + fs + 2 + filtered;
-    let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim);
+    // The columns past `dim`: a unit error on the first reading, then on the second's.
+    let sensors = 1 + usize::from(second.is_some());
+    let mut closed = nalgebra::DMatrix::<f64>::zeros(dim, dim + sensors);
     let mut xhat = vec![0.0; n];
-    for col in 0..dim {
+    for col in 0..dim + sensors {
         let z: Vec<f64> = (0..dim).map(|i| if i == col { 1.0 } else { 0.0 }).collect();
+        let error = |j: usize| if col == dim + j { 1.0 } else { 0.0 };
         let mut st = kfilter::FilterState::new(na);
         if held {
             st.r.copy_from_slice(&z[n..n + na]);
@@ -972,7 +1217,7 @@ pub(super) fn estimated_loop_matrix(
                     .map(|(i, qi)| (*qi, z[i] * omega.powi(i as i32))),
             )
         };
-        let mut y = reads(q);
+        let mut y = reads(q) + error(0);
         let mut reading = None;
         let mut dy = None;
         if m > 0 {
@@ -984,7 +1229,7 @@ pub(super) fn estimated_loop_matrix(
         }
         kf.advance(&mut st, y, dy);
         if let Some(m) = second {
-            kf.second_reading(&mut st, reads(m));
+            kf.second_reading(&mut st, reads(m) + error(1));
         }
         kf.estimate(&mut st, est_f, est_g);
         let d_hat = kf.chain(&mut st, &mut xhat);
@@ -1015,7 +1260,13 @@ pub(super) fn estimated_loop_matrix(
             closed[(base + m, col)] = rs.last;
         }
     }
-    Some((closed, n + fs + 1))
+    Some(LoopMatrix {
+        readings: (dim..dim + sensors)
+            .map(|c| closed.column(c).into_owned())
+            .collect(),
+        closed: closed.columns(0, dim).into_owned(),
+        u: n + fs + 1,
+    })
 }
 
 /// The spectral radius of the sampled loop with the nominal observer in it: the law of

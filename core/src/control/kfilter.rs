@@ -170,6 +170,9 @@ pub struct KFilter {
     /// A second sensor on another body: the held filter is then the Kalman filter of both
     /// readings ([`super::second_reading`]); the modal realisation does not use it.
     pub second: Option<Box<SecondReading>>,
+    /// u's jitter from the sensors' counts over the box with these filters, where the design
+    /// forecast it ([`super::jitter`]).
+    pub jitter: Option<Box<super::jitter::Forecast>>,
 }
 
 /// The filters at held estimates: one filter whose state is the estimate itself.
@@ -416,6 +419,7 @@ pub fn design(
         basis,
         held: None,
         second: None,
+        jitter: None,
     };
     let finite = kf
         .phi

@@ -47,6 +47,7 @@ mod adaptation;
 pub mod backlash;
 mod estimated_loop;
 mod estimator;
+pub mod jitter;
 pub mod kfilter;
 mod physical;
 mod reference;
@@ -170,6 +171,15 @@ pub struct Design {
 }
 
 impl Design {
+    /// u's jitter from the sensors' counts over the box, where the design forecast it (the
+    /// K-filters, a law with a boundary layer, encoders that quantise).
+    pub fn jitter(&self) -> Option<&jitter::Forecast> {
+        match &self.estimator {
+            Some(EstimatorDesign::KFilter(kf)) => kf.jitter.as_deref(),
+            _ => None,
+        }
+    }
+
     /// The K-filters' realisation at held estimates ([`kfilter::Held`]), where the design
     /// holds them where it was computed: every estimate's projection box the point it starts
     /// at, and the coefficients there those it holds. `None` otherwise (the filters then run
@@ -581,7 +591,7 @@ pub fn design(
                     (&[1.0], &[]),
                     second.filter(|_| kf.second.is_some()),
                 )
-                .map(|(m, u)| (m, Some(u)))
+                .map(|l| (l.closed, Some(l.u)))
             };
             rattle = backlash::rattle(model, nf, g, &loop_at, omega, ts);
             if let Some(r) = &rattle {

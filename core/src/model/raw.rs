@@ -93,6 +93,7 @@ pub(crate) struct RawEstimator {
     pub kind: Option<S<String>>,
     pub bandwidth: Option<S<f64>>,
     pub disturbance_bandwidth: Option<S<f64>>,
+    pub noise_factor: Option<S<f64>>,
 }
 
 /// `{ value: x, unit }` or `{ nominal: x, range: [lo, hi], unit }`.

@@ -298,10 +298,16 @@ fn controller(w: &mut String, c: &ControllerSpec) {
             .disturbance_bandwidth
             .as_ref()
             .map(|b| format!(", disturbance_bandwidth: {}", f(b.value)))
+            .unwrap_or_default()
+        + &est
+            .noise_factor
+            .as_ref()
+            .map(|b| format!(", noise_factor: {}", f(b.value)))
             .unwrap_or_default();
     if est.kind != EstimatorKind::KFilter
         || est.bandwidth.is_some()
         || est.disturbance_bandwidth.is_some()
+        || est.noise_factor.is_some()
     {
         let _ = writeln!(
             w,

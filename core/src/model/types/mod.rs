@@ -439,6 +439,10 @@ pub struct EstimatorSpec {
     /// The K-filters' disturbance pole (rad/s); `None`: the design's choice (5 times the
     /// tracking bandwidth, or faster where that leaves the sampled loop unstable in the box).
     pub disturbance_bandwidth: Option<Located<f64>>,
+    /// How many times the sensor's own rounding noise (step^2 / 12) the K-filters' Kalman
+    /// design takes the reading's noise to be (`None`: the design's choice, 1 or more where
+    /// the loop with the filters is unstable somewhere in the box or u hums).
+    pub noise_factor: Option<Located<f64>>,
 }
 
 /// `controller.estimator.kind`.

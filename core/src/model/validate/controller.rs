@@ -134,6 +134,21 @@ impl Ctx<'_> {
                     Rule::Positive,
                     &mut limit_ok,
                 );
+                let noise_factor = self.opt_num(
+                    e.value.noise_factor.as_ref(),
+                    "controller.estimator.noise_factor",
+                    Rule::Positive,
+                    &mut limit_ok,
+                );
+                if let (Some(EstimatorKind::Observer), Some(b)) = (kind, &e.value.noise_factor) {
+                    self.err(
+                        loc_of(b),
+                        "controller.estimator.noise_factor",
+                        "`noise_factor` is the K-filters' (`kind: kfilter`): the observer's \
+                         poles are `bandwidth`",
+                    );
+                    limit_ok = false;
+                }
                 // Each key belongs to one method: given to the other, it would be ignored.
                 match (kind, &e.value.bandwidth, &e.value.disturbance_bandwidth) {
                     (Some(EstimatorKind::KFilter), Some(b), _) => {
@@ -161,12 +176,14 @@ impl Ctx<'_> {
                     kind,
                     bandwidth,
                     disturbance_bandwidth,
+                    noise_factor,
                 })
             }
             None => Some(EstimatorSpec {
                 kind: EstimatorKind::KFilter,
                 bandwidth: None,
                 disturbance_bandwidth: None,
+                noise_factor: None,
             }),
         };
         if !limit_ok {
