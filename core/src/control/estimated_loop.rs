@@ -610,7 +610,26 @@ pub(super) fn kfilter(
                     ),
                 ));
             }
-            jitter_notes(cx, sensor, (&js, hummed.as_ref()), limit, notes);
+            // Where the jitter is loud, the first larger noise factor (the same disturbance
+            // pole) that quiets it, for the warning's hint.
+            let top = |js: &[Option<jitter::Jitter>]| {
+                js.iter().flatten().map(|j| j.rms).fold(0.0, f64::max)
+            };
+            let quieter = (top(&js) > jitter::LOUD * limit)
+                .then(|| {
+                    kfilter::NOISE_SCALES
+                        .iter()
+                        .filter(|sc| **sc > k.noise_scale)
+                        .find_map(|sc| {
+                            let q = filter(Some(k.disturbance_pole), *sc).ok().filter(stable)?;
+                            let js = jitter_of(&q);
+                            let rms = top(&js);
+                            (hum_of(&js).is_none() && rms <= jitter::LOUD * limit)
+                                .then_some((*sc, rms))
+                        })
+                })
+                .flatten();
+            jitter_notes(cx, sensor, &js, (hummed.as_ref(), quieter), limit, notes);
             Ok(k)
         }
     }
@@ -689,7 +708,8 @@ fn show_mode(m: &jitter::Mode) -> String {
 fn jitter_notes(
     cx: &LoopContext,
     sensor: &Sensor,
-    (js, hummed): (&[Option<jitter::Jitter>], Option<&FirstHum>),
+    js: &[Option<jitter::Jitter>],
+    (hummed, quieter): (Option<&FirstHum>, Option<(f64, f64)>),
     limit: f64,
     notes: &mut Notes,
 ) {
@@ -736,6 +756,29 @@ fn jitter_notes(
         },
         reason,
     ));
+    if limit > 0.0 && top > jitter::LOUD * limit {
+        notes.warnings.push(err(
+            cx.model,
+            sensor.body.loc,
+            "sensors",
+            format!(
+                "u jitters by {} N m RMS {} from the sensors' counts alone, {} % of the \
+                 actuator's limit (peaks of several times that): {}",
+                sig(top),
+                place(worst),
+                round3(100.0 * top / limit),
+                match quieter {
+                    Some((factor, rms)) => format!(
+                        "with `controller.estimator.noise_factor: {factor}` (the reading \
+                         trusted less, tracking a little worse) it is {} N m; or a finer \
+                         encoder",
+                        sig(rms)
+                    ),
+                    None => "a finer encoder, or a lower bandwidth".to_owned(),
+                }
+            ),
+        ));
+    }
     if let Some((at, m)) = worst_hum(js, limit) {
         let est = &cx.spec.estimator;
         let (loc, key) = match (&est.noise_factor, &est.disturbance_bandwidth) {

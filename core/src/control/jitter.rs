@@ -20,6 +20,10 @@ pub const HUM_SHARE: f64 = 0.5;
 /// `CYCLE_FLOOR`, there relative to a run's max |u|).
 pub const HUM_FLOOR: f64 = 1.0e-3;
 
+/// The RMS of u's jitter, relative to the actuator's limit, above which the design warns:
+/// its peaks are then several per cent of the limit, heard and felt on the drive.
+pub const LOUD: f64 = 0.01;
+
 /// A mode's band: its frequency plus or minus this many times its decay rate (per sample).
 /// A resonance's own response puts (2 / pi) atan(5) = 87 % of its variance there.
 pub const BAND_DECAYS: f64 = 5.0;
