@@ -447,6 +447,33 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_probe_s_differences_fall_below_one_and_its_sequence_is_fixed() {
+        let ops = probe_operands();
+        assert_eq!(ops.len(), 4 * PROBE_CASES);
+        assert_eq!(ops, probe_operands());
+        // Every third case of + and -: a just above 1, the result just below it, b 2^-20 ..
+        // 2^-51 (the aligned operand shifted by 20 to 52 bits).
+        let mut below = 0;
+        let crossing = (ops.iter().enumerate())
+            .filter(|(k, o)| (k % PROBE_CASES).is_multiple_of(3) && o.0 < 2);
+        for (k, (op, a, b)) in crossing.clone() {
+            let r = if *op == 0 { a + b } else { a - b };
+            // At the smallest b the sum may round back to 1.
+            assert!(*a >= 1.0 && r <= 1.0, "{k}: {a:e} {b:e}");
+            below += usize::from(r < 1.0);
+            assert!(
+                (2f64.powi(-52)..2f64.powi(-19)).contains(&b.abs()),
+                "{k}: {b:e}"
+            );
+        }
+        assert!(below * 10 > crossing.count() * 9, "{below}");
+        assert!(
+            ops.iter()
+                .all(|(_, a, b)| a.is_finite() && b.is_finite() && *b != 0.0)
+        );
+    }
+
+    #[test]
     fn the_trace_counts_the_step_and_its_helpers_until_main() {
         // main at 0x100 (0x40 long), the step at 0x200, a helper at 0x300.
         let line = |pc: u64| format!("Trace 0: 0x7f00 [00800408/{pc:08x}/00000110/ff000201] f\n");
@@ -468,6 +495,141 @@ mod tests {
             assert!(t.cflags.contains(&"-ffp-contract=off"), "{}", t.name);
         }
     }
+}
+
+/// The cases of each operation (+, -, *, /) in [`probe_arithmetic`].
+pub const PROBE_CASES: usize = 1000;
+
+/// How the target's double arithmetic compares with IEEE 754 (the host's): where f64 runs in
+/// software, its library's rounding decides whether the generated f64 step can match the
+/// reference bit for bit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArithmeticProbe {
+    /// The operations probed.
+    pub cases: usize,
+    /// Those whose result differs from the correctly rounded one.
+    pub wrong: usize,
+    /// The first of them: the operation, its operands, the target's result and IEEE 754's.
+    pub first: Option<(char, f64, f64, f64, f64)>,
+}
+
+impl std::fmt::Display for ArithmeticProbe {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.first {
+            Some((op, a, b, got, want)) => write!(
+                f,
+                "{} of {} results not correctly rounded, e.g. {a:e} {op} {b:e} = {got:e}, where \
+                 IEEE 754 gives {want:e}",
+                self.wrong, self.cases
+            ),
+            None => write!(f, "all {} results correctly rounded", self.cases),
+        }
+    }
+}
+
+/// The operands of [`probe_arithmetic`]: for each of +, -, * and / [`PROBE_CASES`] pairs from
+/// a fixed pseudo-random sequence, a third of them differences across a binade (a just above 1
+/// less a b of 2^-20 .. 2^-51 larger than a's excess: the result falls below 1, and its last
+/// bit comes from the aligned operand's shifted-out bits), the rest of arbitrary magnitudes
+/// and signs.
+pub fn probe_operands() -> Vec<(u8, f64, f64)> {
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = move || {
+        // xorshift64*: a fixed sequence, the same on every host.
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        let v = state.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        (v >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut out = Vec::with_capacity(4 * PROBE_CASES);
+    for op in 0..4u8 {
+        for k in 0..PROBE_CASES {
+            let (a, b) = if k % 3 == 0 {
+                let b = (1.0 + next()) * 2f64.powi(-20 - (next() * 32.0) as i32);
+                let a = 1.0 + next() * b;
+                (a, if op == 0 { -b } else { b })
+            } else {
+                let mut draw = || {
+                    let m = (1.0 + next()) * 2f64.powi((next() * 80.0) as i32 - 40);
+                    if next() < 0.5 { -m } else { m }
+                };
+                let a = draw();
+                (a, draw())
+            };
+            out.push((op, a, b));
+        }
+    }
+    out
+}
+
+/// Runs [`probe_operands`] through `t`'s double arithmetic (`harness/probe.c`, built with the
+/// target's flags) and compares each result with the host's.
+pub fn probe_arithmetic(t: &Target) -> Result<ArithmeticProbe, SilError> {
+    let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
+    let d = dir.path();
+    let write = |name: &str, text: &str| {
+        std::fs::write(d.join(name), text).map_err(io(format!("cannot write {name}")))
+    };
+    write("startup.c", include_str!("harness/startup.c"))?;
+    write("semihost.c", include_str!("harness/semihost.c"))?;
+    write("probe.c", include_str!("harness/probe.c"))?;
+    write("link.ld", &linker_script(t))?;
+    let mut args: Vec<String> = t.cflags.iter().map(|s| s.to_string()).collect();
+    args.extend(
+        [
+            "-nostartfiles",
+            "-T",
+            "link.ld",
+            "-o",
+            "probe.elf",
+            "startup.c",
+            "semihost.c",
+            "probe.c",
+            "--specs=nano.specs",
+            "--specs=nosys.specs",
+        ]
+        .map(String::from),
+    );
+    tool(d, t.cc, &args, t.packages)?;
+    let ops = probe_operands();
+    let bytes: Vec<u8> = ops
+        .iter()
+        .flat_map(|(op, a, b)| [f64::from(*op), *a, *b])
+        .flat_map(f64::to_ne_bytes)
+        .collect();
+    std::fs::write(d.join("ops.bin"), bytes).map_err(io("cannot write ops.bin"))?;
+    emulate(t, d, "probe.elf", &[])?;
+    let res = std::fs::read(d.join("res.bin")).map_err(io("cannot read res.bin"))?;
+    let got: Vec<f64> = res
+        .chunks_exact(8)
+        .map(|c| f64::from_ne_bytes(c.try_into().unwrap_or([0; 8])))
+        .collect();
+    if got.len() != ops.len() {
+        return Err(SilError::Driver(format!(
+            "the target computed {} of {} probes",
+            got.len(),
+            ops.len()
+        )));
+    }
+    let mut probe = ArithmeticProbe {
+        cases: ops.len(),
+        wrong: 0,
+        first: None,
+    };
+    for ((op, a, b), g) in ops.iter().zip(&got) {
+        let (sym, want) = match op {
+            0 => ('+', a + b),
+            1 => ('-', a - b),
+            2 => ('*', a * b),
+            _ => ('/', a / b),
+        };
+        if want.to_bits() != g.to_bits() {
+            probe.wrong += 1;
+            probe.first.get_or_insert((sym, *a, *b, *g, want));
+        }
+    }
+    Ok(probe)
 }
 
 /// The samples of each scenario replayed on a target (the emulator is slower than the host).
@@ -502,6 +664,9 @@ pub struct TargetVerification {
     pub sample_time: f64,
     /// The replays.
     pub replays: Vec<TargetReplay>,
+    /// Where an f64 replay in software differs: the target's double arithmetic, probed
+    /// ([`probe_arithmetic`]; `Err`: the probe could not run).
+    pub arithmetic: Option<Result<ArithmeticProbe, String>>,
 }
 
 impl TargetVerification {
@@ -531,8 +696,21 @@ impl TargetVerification {
             .iter()
             .filter(|r| r.differ != 0 || r.fault_mismatches != 0)
             .map(|r| {
+                let cause = match (&self.arithmetic, r.report.soft_float) {
+                    (Some(Ok(p)), true) if p.wrong > 0 => format!(
+                        "; f64 runs in software here, and the toolchain's double arithmetic is \
+                         not IEEE 754's ({p}), so no f64 step matches the reference bit for bit \
+                         on this target: deploy f32, or a chip with a double-precision FPU"
+                    ),
+                    (Some(Ok(p)), true) => format!(
+                        "; the target's double arithmetic has {p} in its probe, so the \
+                         difference is the generated code's"
+                    ),
+                    (Some(Err(e)), true) => format!("; the arithmetic probe failed: {e}"),
+                    _ => String::new(),
+                };
                 format!(
-                    "scenario {}: {} {} on {} differs from {} in {} of {} samples ({} fault-flag mismatches)",
+                    "scenario {}: {} {} on {} differs from {} in {} of {} samples ({} fault-flag mismatches){cause}",
                     r.scenario,
                     self.model,
                     r.report.precision.name(),
@@ -612,6 +790,17 @@ impl std::fmt::Display for TargetVerification {
                 p.precision.name(),
                 r.samples
             )?;
+        }
+        match &self.arithmetic {
+            Some(Ok(p)) => writeln!(
+                f,
+                "  the target's double arithmetic, probed where an f64 replay in software differs: {p}"
+            )?,
+            Some(Err(e)) => writeln!(
+                f,
+                "  the target's double arithmetic could not be probed: {e}"
+            )?,
+            None => {}
         }
         // The costs do not depend on the scenario: once per precision.
         let mut seen = Vec::new();
@@ -723,10 +912,15 @@ pub fn verify(
             });
         }
     }
+    let arithmetic = replays
+        .iter()
+        .any(|r| r.report.soft_float && r.differ != 0)
+        .then(|| probe_arithmetic(target).map_err(|e| e.to_string()));
     Ok(TargetVerification {
         model: project.name().to_owned(),
         target,
         sample_time,
         replays,
+        arithmetic,
     })
 }

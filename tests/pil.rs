@@ -320,3 +320,37 @@ fn the_target_moves_its_frame_bit_for_bit() {
         }
     }
 }
+
+#[test]
+fn a_software_f64_difference_is_traced_to_the_arithmetic_it_comes_from() {
+    // Doubles in hardware: every probe correctly rounded (the emulated FPU is IEEE 754's), so
+    // a probe that blames the arithmetic can tell.
+    let m7 = target::find("cortex-m7").expect("the Cortex-M7 target");
+    let p = target::probe_arithmetic(m7).expect("the probe runs");
+    assert_eq!((p.cases, p.wrong), (4 * target::PROBE_CASES, 0), "{p}");
+    // The knife's index on the Cortex-M4F, f64 in software: either bit-identical, or the probe
+    // found the arithmetic wrong and the failure says so (measured: from sample 706 on, one
+    // estimate's last bit, a subtraction that falls below 1; 8 of 4000 probes wrong).
+    let l = common::load(&common::root().join("tests/fixtures/knife.yaml"));
+    let v = target::verify(&l.project, Some("index"), cortex_m4f()).expect("replays");
+    for r in &v.replays {
+        match r.report.precision {
+            Precision::F32 => assert_eq!(r.differ, 0, "{v}"),
+            Precision::F64 if r.differ == 0 => assert!(v.arithmetic.is_none(), "{v}"),
+            Precision::F64 => {
+                let p = v
+                    .arithmetic
+                    .clone()
+                    .expect("probed")
+                    .expect("the probe runs");
+                assert!(p.wrong > 0 && p.first.is_some(), "{p}");
+                assert!(
+                    v.failures()
+                        .iter()
+                        .any(|f| f.contains("not IEEE 754's") && f.contains("deploy f32")),
+                    "{v}"
+                );
+            }
+        }
+    }
+}

@@ -135,37 +135,8 @@ fn the_noise_factor_is_refused_where_it_means_nothing() {
     );
 }
 
-/// A rotary cross-cut knife: a servo, a 3:1 toothed belt (its stretch a shaft at the drum) and
-/// the knife drum, read by a coarse 13-bit drum encoder (a train written for these tests).
-const KNIFE: &str = r#"
-name: knife
-description: "rotary knife drum, servo + 3:1 toothed belt, 13-bit drum encoder"
-parameters:
-  J_m: { value: 8.0e-4, unit: "kg m^2" }
-  J_p: { value: 2.0e-3, unit: "kg m^2" }
-  J_d: { nominal: 0.07, range: [0.05, 0.09], unit: "kg m^2" }
-  k_b: { nominal: 3000, range: [2000, 4000], unit: "N m/rad" }
-  b_m: { value: 1.0e-4, unit: "N m s/rad" }
-  b_d: { value: 2.0e-2, unit: "N m s/rad" }
-train:
-  bodies:
-    - { name: servo, inertia: J_m, damping: b_m }
-    - { name: pulley, inertia: J_p }
-    - { name: drum, inertia: J_d, damping: b_d }
-  couplings:
-    - { kind: rigid_mesh, from: servo, to: pulley, ratio: 3 }
-    - { kind: shaft, from: pulley, to: drum, stiffness: k_b }
-  input: servo
-  output: drum
-sensors:
-  - { body: drum, kind: encoder, counts_per_rev: 8192 }
-disturbance:
-  torques: [{ torque: 0.01, at: servo }, { torque: 0.3, at: drum }]
-controller:
-  bandwidth: 40
-  sample_time: 2.0e-4
-  actuator_limit: 3.0
-"#;
+/// A rotary cross-cut knife read by a coarse 13-bit drum encoder.
+const KNIFE: &str = include_str!("../../tests/fixtures/knife.yaml");
 
 #[test]
 fn a_coarse_encoder_s_loud_jitter_is_a_warning_with_the_factor_that_quiets_it() {
