@@ -726,6 +726,11 @@ fn jitter_notes(
     };
     let place = |i: usize| rules::point_place(cx.model, &points[i], i);
     let nominal = rms.iter().find(|(i, _)| *i == 0).map(|(_, r)| *r);
+    let kick = js
+        .iter()
+        .flatten()
+        .map(|j| j.count_step)
+        .fold(0.0, f64::max);
     let mut reason = "the sensors' rounding as white errors of step^2 / 12 on the readings, \
                       through the sampled loop with the filters inside the layer; a mode damped \
                       less than 0.1 whose band carries half of it is a hum where its tone \
@@ -753,7 +758,7 @@ fn jitter_notes(
                 place(worst)
             ),
             _ => format!("RMS {} N m {}", sig(top), place(worst)),
-        },
+        } + &format!("; a change of one count moves u by up to {} N m", sig(kick)),
         reason,
     ));
     if limit > 0.0 && top > jitter::LOUD * limit {

@@ -58,7 +58,14 @@ pub struct Jitter {
     pub rms: f64,
     /// The lightly damped mode ([`HUM_DAMPING`]) whose band carries the largest share of it.
     pub mode: Option<Mode>,
+    /// The largest |u| after one reading moves by one step (sqrt(12 variance)) and stays,
+    /// over [`STEP_SAMPLES`]: the kick a change of count gives the torque at rest, where the
+    /// rounding is no longer white.
+    pub count_step: f64,
 }
+
+/// The samples over which [`Jitter::count_step`] looks for the largest |u|.
+pub const STEP_SAMPLES: usize = 5000;
 
 /// A lightly damped mode of the loop and its share of u's jitter.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -101,8 +108,16 @@ pub fn forecast(
         return None;
     }
     let rms = variance.sqrt();
+    let count_step = readings
+        .iter()
+        .map(|(b, var)| step_peak(closed, b, u) * (12.0 * var).sqrt())
+        .fold(0.0, f64::max);
     if rms == 0.0 {
-        return Some(Jitter { rms, mode: None });
+        return Some(Jitter {
+            rms,
+            mode: None,
+            count_step,
+        });
     }
     let eigen = super::eigenvalues(closed.clone())?;
     let mut best: Option<Mode> = None;
@@ -134,7 +149,24 @@ pub fn forecast(
             });
         }
     }
-    Some(Jitter { rms, mode: best })
+    Some(Jitter {
+        rms,
+        mode: best,
+        count_step,
+    })
+}
+
+/// The largest |u| over [`STEP_SAMPLES`] after a unit step on the reading whose response is
+/// `b`: the running sum of the impulse response (A^k b)[u].
+fn step_peak(a: &DMatrix<f64>, b: &DVector<f64>, u: usize) -> f64 {
+    let mut x = b.clone();
+    let (mut sum, mut peak) = (0.0f64, 0.0f64);
+    for _ in 0..STEP_SAMPLES {
+        sum += x[u];
+        peak = peak.max(sum.abs());
+        x = a * &x;
+    }
+    peak
 }
 
 /// The stationary covariance P = A P A^T + Q, by doubling: P = sum_k A^k Q A^k^T summed
@@ -194,6 +226,13 @@ mod tests {
         let exact = (b * b * var / (1.0 - a * a)).sqrt();
         assert!((j.rms - exact).abs() < 1e-12 * exact, "{} {exact}", j.rms);
         assert_eq!(j.mode, None);
+        // A step of sqrt(12 var) on the reading: u climbs to b / (1 - a) of it.
+        let step = b / (1.0 - a) * (12.0 * var).sqrt();
+        assert!(
+            (j.count_step - step).abs() < 1e-9 * step,
+            "{} {step}",
+            j.count_step
+        );
     }
 
     /// A resonator at `f` Hz damped `zeta`, sampled at `ts`, driven by white noise, plus a
