@@ -300,6 +300,34 @@ fn count_instructions(trace: &str, step: (u64, u64), callers: &[(u64, u64)]) -> 
     (count, entries)
 }
 
+/// Writes the harness's startup, semihosting and linker script into `d` and links `elf` for
+/// `t` from them and `inputs` (sources, objects and libraries, in order) with the target's
+/// flags.
+fn link_bare_metal(t: &Target, d: &Path, elf: &str, inputs: &[&str]) -> Result<(), SilError> {
+    let write = |name: &str, text: &str| {
+        std::fs::write(d.join(name), text).map_err(io(format!("cannot write {name}")))
+    };
+    write("startup.c", include_str!("harness/startup.c"))?;
+    write("semihost.c", include_str!("harness/semihost.c"))?;
+    write("link.ld", &linker_script(t))?;
+    let mut args: Vec<String> = t.cflags.iter().map(|s| s.to_string()).collect();
+    args.extend(
+        [
+            "-nostartfiles",
+            "-T",
+            "link.ld",
+            "-o",
+            elf,
+            "startup.c",
+            "semihost.c",
+        ]
+        .map(String::from),
+    );
+    args.extend(inputs.iter().map(|s| s.to_string()));
+    args.extend(["--specs=nano.specs", "--specs=nosys.specs"].map(String::from));
+    tool(d, t.cc, &args, t.packages).map(|_| ())
+}
+
 /// Builds the generated C of `design` in `precision` for `t` with the harness, replays `rec`'s
 /// inputs under the emulator and measures the step (see the module notes).
 pub fn run(
@@ -318,15 +346,11 @@ pub fn run(
     let write = |name: &str, text: &str| {
         std::fs::write(d.join(name), text).map_err(io(format!("cannot write {name}")))
     };
-    write("startup.c", include_str!("harness/startup.c"))?;
-    write("semihost.c", include_str!("harness/semihost.c"))?;
-    write("link.ld", &linker_script(t))?;
     write(
         "driver.c",
         &driver(prefix, precision, n, rec.nx, m, !rec.rebases.is_empty()),
     )?;
-    let flags: Vec<String> = t.cflags.iter().map(|s| s.to_string()).collect();
-    let mut obj = flags.clone();
+    let mut obj: Vec<String> = t.cflags.iter().map(|s| s.to_string()).collect();
     obj.extend(
         [
             "-Wall",
@@ -340,25 +364,7 @@ pub fn run(
         .map(String::from),
     );
     tool(d, t.cc, &obj, t.packages)?;
-    let mut link = flags;
-    link.extend(
-        [
-            "-nostartfiles",
-            "-T",
-            "link.ld",
-            "-o",
-            "harness.elf",
-            "startup.c",
-            "semihost.c",
-            "driver.c",
-            "controller.o",
-            "-lm",
-            "--specs=nano.specs",
-            "--specs=nosys.specs",
-        ]
-        .map(String::from),
-    );
-    tool(d, t.cc, &link, t.packages)?;
+    link_bare_metal(t, d, "harness.elf", &["driver.c", "controller.o", "-lm"])?;
     // Berkeley format: text data bss dec hex filename.
     let size = tool(
         d,
@@ -568,30 +574,9 @@ pub fn probe_operands() -> Vec<(u8, f64, f64)> {
 pub fn probe_arithmetic(t: &Target) -> Result<ArithmeticProbe, SilError> {
     let dir = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
     let d = dir.path();
-    let write = |name: &str, text: &str| {
-        std::fs::write(d.join(name), text).map_err(io(format!("cannot write {name}")))
-    };
-    write("startup.c", include_str!("harness/startup.c"))?;
-    write("semihost.c", include_str!("harness/semihost.c"))?;
-    write("probe.c", include_str!("harness/probe.c"))?;
-    write("link.ld", &linker_script(t))?;
-    let mut args: Vec<String> = t.cflags.iter().map(|s| s.to_string()).collect();
-    args.extend(
-        [
-            "-nostartfiles",
-            "-T",
-            "link.ld",
-            "-o",
-            "probe.elf",
-            "startup.c",
-            "semihost.c",
-            "probe.c",
-            "--specs=nano.specs",
-            "--specs=nosys.specs",
-        ]
-        .map(String::from),
-    );
-    tool(d, t.cc, &args, t.packages)?;
+    std::fs::write(d.join("probe.c"), include_str!("harness/probe.c"))
+        .map_err(io("cannot write probe.c"))?;
+    link_bare_metal(t, d, "probe.elf", &["probe.c"])?;
     let ops = probe_operands();
     let bytes: Vec<u8> = ops
         .iter()
