@@ -615,7 +615,7 @@ pub(super) fn kfilter(
             let top = |js: &[Option<jitter::Jitter>]| {
                 js.iter().flatten().map(|j| j.rms).fold(0.0, f64::max)
             };
-            let quieter = (top(&js) > jitter::LOUD * limit)
+            let quieter = (limit > 0.0 && top(&js) > jitter::LOUD * limit)
                 .then(|| {
                     kfilter::NOISE_SCALES
                         .iter()
@@ -683,8 +683,12 @@ fn jitter_over(cx: &LoopContext, kf: &KFilter, q: f64, omega: f64) -> Vec<Option
 /// it chose others to avoid it.
 type FirstHum = (KFilter, (usize, jitter::Mode));
 
-/// The loudest hum over the points (index, mode) against the actuator's `limit`.
+/// The loudest hum over the points (index, mode) against the actuator's `limit` (none without
+/// a limit: the hum's floor is a share of it).
 fn worst_hum(js: &[Option<jitter::Jitter>], limit: f64) -> Option<(usize, jitter::Mode)> {
+    if limit <= 0.0 {
+        return None;
+    }
     js.iter()
         .enumerate()
         .filter_map(|(i, j)| Some((i, j.as_ref()?.hum(limit)?)))
