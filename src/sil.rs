@@ -487,6 +487,30 @@ impl Controller for CController {
     }
 }
 
+/// The replay drivers' frame shifts (host and target): with `shifts`, a sample's row of
+/// (w[n+1], x[inputs]) ends with one shift per reading, applied by `<prefix>_rebase` (exact
+/// for zeros) before its step. The number of shifts per row and the C statement that applies
+/// them (empty without), its continuation lines indented for a loop body at 8 spaces.
+pub(crate) fn shift_rows(
+    prefix: &str,
+    precision: Precision,
+    n: usize,
+    inputs: usize,
+    shifts: bool,
+) -> (usize, String) {
+    if !shifts {
+        return (0, String::new());
+    }
+    let real = codegen::Backend::real(&C, precision);
+    (
+        inputs,
+        format!(
+            "for (i = 0; i < {inputs}; i++) {{\n            x[i] = ({real})in[{at} + i];\n        }}\n        {prefix}_rebase(&st, x);",
+            at = n + 1 + inputs
+        ),
+    )
+}
+
 /// The C source of a standalone driver: it reads samples of (w[n+1], x[inputs]) as
 /// native-endian doubles from the file `argv[1]`, runs `<prefix>_step` on each and writes u, s,
 /// the m estimates and the fault flags (as doubles) per sample to the file `argv[2]`. `inputs`
@@ -500,18 +524,11 @@ pub fn driver_source(
     shifts: bool,
 ) -> String {
     let real = codegen::Backend::real(&C, precision);
-    // With the frame shifts: a sample's row ends with one shift per reading, applied (by
-    // `<prefix>_rebase`, exact for zeros) before its step.
-    let (nshift, rebase) = if shifts {
-        (
-            inputs,
-            format!(
-                "        for (i = 0; i < {inputs}; i++) x[i] = ({real})in[{at} + i];\n        {prefix}_rebase(&st, x);\n",
-                at = n + 1 + inputs
-            ),
-        )
+    let (nshift, rebase) = shift_rows(prefix, precision, n, inputs, shifts);
+    let rebase = if rebase.is_empty() {
+        rebase
     } else {
-        (0, String::new())
+        format!("        {rebase}\n")
     };
     format!(
         r#"#include <stdio.h>

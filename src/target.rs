@@ -181,18 +181,9 @@ fn driver(
     shifts: bool,
 ) -> String {
     let real = codegen::Backend::real(&C, precision);
-    // With the frame shifts, a sample's row ends with one per reading, applied before its step
-    // (`<prefix>_rebase`, exact for zeros).
-    let (nshift, rebase) = if shifts {
-        (
-            inputs,
-            "for (i = 0; i < N_X; i++) {\n            x[i] = (REAL)in[N_W + N_X + i];\n        }\n        PREFIX_rebase(&st, x);",
-        )
-    } else {
-        (0, "")
-    };
+    let (nshift, rebase) = crate::sil::shift_rows(prefix, precision, n, inputs, shifts);
     include_str!("harness/driver.c")
-        .replace("REBASE", rebase)
+        .replace("REBASE", &rebase)
         .replace("N_SHIFT", &nshift.to_string())
         .replace("PREFIX", prefix)
         .replace("REAL", real)
