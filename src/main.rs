@@ -378,7 +378,7 @@ fn sweep_cmd(
         report.simulated_seconds / report.wall_seconds.max(1e-9)
     );
     out.push_str(&format!(
-        "  max|e| after settling: median {:.3e}, 95th percentile {:.3e}, max {:.3e}; diverged: {diverged}; tracking lost: {}\n",
+        "  max|e| after settling: median {:.3e}, 95th percentile {:.3e}, max {:.3e}; diverged: {diverged}; failing the acceptance: {}\n",
         q(0.5),
         q(0.95),
         q(1.0),

@@ -36,7 +36,7 @@ pub enum Error {
         failures: Vec<String>,
     },
     /// Closed-loop runs missed their scenarios' acceptance.
-    #[error("tracking lost in {} of model `{model}`: {}", plural_scenarios(lost.len()), lost.iter().map(|(s, _)| s.as_str()).collect::<Vec<_>>().join(", "))]
+    #[error("the acceptance fails in {} of model `{model}`: {}", plural_scenarios(lost.len()), lost.iter().map(|(s, _)| s.as_str()).collect::<Vec<_>>().join(", "))]
     TrackingLost {
         /// The model.
         model: String,

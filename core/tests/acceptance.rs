@@ -11,6 +11,8 @@ fn trace(excursion: f64, e0: f64, max_e: f64, after: f64, diverged: Option<f64>)
         metrics: Metrics {
             max_abs_e: max_e,
             max_abs_e_after_settle: after,
+            // The error after settling is still there at the end.
+            max_abs_e_end: after,
             samples: 100,
             samples_after_settle: 50,
             // The peak |w| does not set the scale: a reference far from 0 moves as far.
@@ -122,6 +124,38 @@ fn judgement_table() {
         let j = judge(&expect, 2.5, &trace(w, e0, max_e, after, div), None);
         assert_eq!(j.passed(), passed, "{j}");
         assert!(j.to_string().contains(says), "{j} should say {says}");
+    }
+}
+
+#[test]
+fn an_error_over_the_bound_that_is_gone_at_the_end_is_a_transient_not_a_lost_loop() {
+    // max |e| after settling 0.6 at t = 3.1 s against the bound 0.5: at the end 0.2 is a
+    // transient, 0.5 (the bound itself) still is, 0.55 is not.
+    for (end, transient) in [(0.2, true), (0.5, true), (0.55, false)] {
+        let mut t = trace(2.0, 0.0, 0.6, 0.6, None);
+        t.metrics.t_max_abs_e_after_settle = 3.1;
+        t.metrics.max_abs_e_end = end;
+        let j = judge(&track(Some(0.5)), 2.5, &t, None);
+        assert!(!j.passed(), "{j}");
+        assert_eq!(matches!(j, Judgement::Transient { .. }), transient, "{j}");
+        let says = j.to_string();
+        if transient {
+            assert!(
+                says.contains("misses its bound in a transient")
+                    && says.contains("at 3.100 s")
+                    && says.contains("above the bound 5.000e-1"),
+                "{says}"
+            );
+        } else {
+            assert!(says.starts_with("tracking lost: "), "{says}");
+        }
+    }
+    // A run-away or a diverged run is lost, whatever its end.
+    for (max_e, diverged) in [(250.0, None), (0.6, Some(2.9))] {
+        let mut t = trace(2.0, 0.0, max_e, 0.6, diverged);
+        t.metrics.max_abs_e_end = 0.1;
+        let j = judge(&track(Some(0.5)), 2.5, &t, None);
+        assert!(matches!(j, Judgement::Lost { .. }), "{j}");
     }
 }
 

@@ -148,6 +148,10 @@ fn metrics_on_a_hand_computed_trace() {
         max_abs_e: 1.0,
         rms_e: rms_all,
         max_abs_e_after_settle: 0.25,
+        // First reached at t = 1; the end window is the last fifth of the two samples after
+        // settling, rounded up: t = 1.5 alone.
+        t_max_abs_e_after_settle: 1.0,
+        max_abs_e_end: 0.125,
         rms_e_after_settle: ((0.0625 + 0.015625) / 2.0f64).sqrt(),
         max_abs_u: 1.0,
         rms_u: rms_all,
@@ -188,6 +192,41 @@ fn metrics_on_a_hand_computed_trace() {
         .run(&mut c)
         .expect("run");
     assert_eq!(again, trace);
+}
+
+#[test]
+fn the_end_window_is_the_last_fifth_of_the_samples_after_settling() {
+    // y halves every sample (1 - K Ts = 1/2): 20 samples, settled from t = 5 (k = 10), so the
+    // end window is k = 18, 19 and its max |e| is 2^-18; the largest error after settling is
+    // the first one there, 2^-10 at t = 5.
+    let p = plant(&[0.0], 1.0);
+    let mut c = counting(1.0);
+    let config = SimConfig {
+        duration: 10.0,
+        sample_time: 0.5,
+        step: 0.5,
+        record_every: 1,
+        settle_time: 5.0,
+    };
+    let m = Simulation::new(&p, &ZERO, &config)
+        .initial_state(&[1.0])
+        .run(&mut c)
+        .expect("run")
+        .metrics;
+    assert_eq!(m.max_abs_e_end, 0.5f64.powi(18));
+    assert_eq!(m.max_abs_e_after_settle, 0.5f64.powi(10));
+    assert_eq!(m.t_max_abs_e_after_settle, 5.0);
+    // Settled at the very end (t = 9.5): the one sample there is the window.
+    let late = SimConfig {
+        settle_time: 9.5,
+        ..config
+    };
+    let m = Simulation::new(&p, &ZERO, &late)
+        .initial_state(&[1.0])
+        .run(&mut c)
+        .expect("run")
+        .metrics;
+    assert_eq!(m.max_abs_e_end, 0.5f64.powi(19));
 }
 
 #[test]

@@ -8,7 +8,9 @@
 //! above the reference's own while it moves), or whose e does so while u works at that
 //! frequency, holds a limit cycle ([`limit_cycle`]): it fails
 //! unless the scenario allows one (`allow_limit_cycle: true`), and the verdict says so either
-//! way.
+//! way. A run over its bound after settling but back within it over the last fifth of that
+//! time misses it in a transient ([`Judgement::Transient`]): it fails too, and the verdict
+//! says when the error peaked and that the loop was not lost.
 
 use crate::model::Expect;
 use crate::sim::Trace;
@@ -132,6 +134,22 @@ pub enum Judgement {
         /// The settling time, s.
         after: f64,
     },
+    /// The run meets its bound at the end but not after settling: max |e| after `after`
+    /// seconds is `error` (first at `at` s), above `bound`, and over the last fifth of the
+    /// time after settling |e| is at most `end`, within it. Not a lost loop but a transient
+    /// the bound does not allow (a later move of the reference, a late friction reversal).
+    Transient {
+        /// max |e| after settling.
+        error: f64,
+        /// When it was reached, s.
+        at: f64,
+        /// The bound it missed.
+        bound: f64,
+        /// The settling time, s.
+        after: f64,
+        /// max |e| over the last fifth of the time after settling.
+        end: f64,
+    },
     /// The run lost tracking.
     Lost {
         /// Why, in words.
@@ -201,6 +219,18 @@ impl fmt::Display for Judgement {
                 f,
                 "limit cycle: {cycle} (max|e| after {after:.3} s {error:.3e}); a drive that \
                  hums fails unless the scenario allows it (`expect: {{ allow_limit_cycle: true }}`)"
+            ),
+            Judgement::Transient {
+                error,
+                at,
+                bound,
+                after,
+                end,
+            } => write!(
+                f,
+                "misses its bound in a transient: max|e| after {after:.3} s is {error:.3e} at \
+                 {at:.3} s, above the bound {bound:.3e}, and back within it at the end (max|e| \
+                 {end:.3e} over the last fifth of the run after settling)"
             ),
             Judgement::Lost { reason } => write!(f, "tracking lost: {reason}"),
             Judgement::DivergedAsExpected { reason } => {
@@ -481,6 +511,14 @@ pub fn judge(expect: &Expect, after: f64, trace: &Trace, limit: Option<f64>) -> 
         _ if scale > 0.0 => Some(DEFAULT_RELATIVE_ERROR * scale),
         _ => None,
     };
+    // Over the bound after settling, but within it at the end: a transient, not a lost loop.
+    let transient = bound.filter(|b| {
+        trace.diverged_at.is_none()
+            && !(scale > 0.0 && m.max_abs_e > RUNAWAY_FACTOR * scale)
+            && m.samples_after_settle > 0
+            && m.max_abs_e_after_settle > *b
+            && m.max_abs_e_end <= *b
+    });
     let lost = if let Some(t) = trace.diverged_at {
         Some(format!(
             "the run diverged at t = {t:.4} s (the state became non-finite or |y - w| exceeded 1e6)"
@@ -520,7 +558,16 @@ pub fn judge(expect: &Expect, after: f64, trace: &Trace, limit: Option<f64>) -> 
         (Expect::Diverges(_), None) => Judgement::DidNotDiverge {
             error: m.max_abs_e_after_settle,
         },
-        (Expect::Track { .. }, Some(reason)) => Judgement::Lost { reason },
+        (Expect::Track { .. }, Some(reason)) => match transient {
+            Some(bound) => Judgement::Transient {
+                error: m.max_abs_e_after_settle,
+                at: m.t_max_abs_e_after_settle,
+                bound,
+                after,
+                end: m.max_abs_e_end,
+            },
+            None => Judgement::Lost { reason },
+        },
         (
             Expect::Track {
                 allow_limit_cycle, ..

@@ -106,6 +106,12 @@ pub struct Metrics {
     pub rms_e: f64,
     /// max |e| over samples with t >= settle_time.
     pub max_abs_e_after_settle: f64,
+    /// When max |e| after settling was first reached, s (0 without samples after settling).
+    pub t_max_abs_e_after_settle: f64,
+    /// max |e| over the last fifth of the samples after settling (at least the last sample):
+    /// whether an error over the bound after settling is still there at the end or was a
+    /// transient.
+    pub max_abs_e_end: f64,
     /// sqrt(mean e^2) over samples with t >= settle_time.
     pub rms_e_after_settle: f64,
     /// max |u| over all samples.
@@ -222,6 +228,9 @@ struct Accumulator {
     max_e: f64,
     sum_e2: f64,
     max_e_after: f64,
+    t_max_e_after: f64,
+    end_from: usize,
+    max_e_end: f64,
     sum_e2_after: f64,
     max_u: f64,
     sum_u2: f64,
@@ -235,7 +244,8 @@ struct Accumulator {
 }
 
 impl Accumulator {
-    fn new(settle_time: f64, estimates: usize) -> Self {
+    /// `end_from`: the index of the first sample of the end window ([`end_window`]).
+    fn new(settle_time: f64, end_from: usize, estimates: usize) -> Self {
         Accumulator {
             settle_time,
             samples: 0,
@@ -243,6 +253,9 @@ impl Accumulator {
             max_e: 0.0,
             sum_e2: 0.0,
             max_e_after: 0.0,
+            t_max_e_after: 0.0,
+            end_from,
+            max_e_end: 0.0,
             sum_e2_after: 0.0,
             max_u: 0.0,
             sum_u2: 0.0,
@@ -269,8 +282,14 @@ impl Accumulator {
         self.sum_e2 += e * e;
         if t >= self.settle_time {
             self.samples_after += 1;
+            if e.abs() > self.max_e_after {
+                self.t_max_e_after = t;
+            }
             self.max_e_after = self.max_e_after.max(e.abs());
             self.sum_e2_after += e * e;
+            if self.samples > self.end_from {
+                self.max_e_end = self.max_e_end.max(e.abs());
+            }
         }
         self.max_u = self.max_u.max(u.abs());
         self.sum_u2 += u * u;
@@ -291,6 +310,8 @@ impl Accumulator {
             max_abs_e: self.max_e,
             rms_e: rms(self.sum_e2, self.samples),
             max_abs_e_after_settle: self.max_e_after,
+            t_max_abs_e_after_settle: self.t_max_e_after,
+            max_abs_e_end: self.max_e_end,
             rms_e_after_settle: rms(self.sum_e2_after, self.samples_after),
             max_abs_u: self.max_u,
             rms_u: rms(self.sum_u2, self.samples),
@@ -311,6 +332,21 @@ impl Accumulator {
             },
         }
     }
+}
+
+/// The index of the first sample of the end window of a run of `samples` samples every `ts`:
+/// the last fifth (rounded up, at least one) of those at t = k ts >= `settle_time`.
+fn end_window(samples: usize, ts: f64, settle_time: f64) -> usize {
+    // The first k with k ts >= settle_time, as the loop computes t.
+    let mut settled = ((settle_time / ts).ceil().max(0.0) as usize).min(samples);
+    while settled > 0 && (settled - 1) as f64 * ts >= settle_time {
+        settled -= 1;
+    }
+    while settled < samples && (settled as f64 * ts) < settle_time {
+        settled += 1;
+    }
+    let after = samples - settled;
+    samples - after.div_ceil(5).max(1).min(after)
 }
 
 /// `true` if every entry is finite and |y - w| <= [`DIVERGENCE_BOUND`].
@@ -634,7 +670,11 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             metrics: Metrics::default(),
             diverged_at: None,
         };
-        let mut acc = Accumulator::new(cfg.settle_time, ne);
+        let mut acc = Accumulator::new(
+            cfg.settle_time,
+            end_window(samples, ts, cfg.settle_time),
+            ne,
+        );
 
         let mut x = x0.map_or_else(|| vec![0.0; dim], <[f64]>::to_vec);
         let mut meas = vec![0.0; n];
