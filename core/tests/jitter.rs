@@ -150,7 +150,7 @@ fn a_coarse_encoder_s_loud_jitter_is_a_warning_with_the_factor_that_quiets_it() 
             .expect("forecast")
             .points
             .iter()
-            .filter_map(|(_, j)| j.map(|j| j.rms))
+            .filter_map(|(_, j)| j.as_ref().map(|j| j.rms))
             .fold(0.0, f64::max)
     };
     let des = designed(KNIFE);
@@ -185,4 +185,69 @@ fn a_coarse_encoder_s_loud_jitter_is_a_warning_with_the_factor_that_quiets_it() 
             .iter()
             .all(|w| !w.message.contains("u jitters"))
     );
+}
+
+/// A satellite antenna's azimuth read by a 22-bit dish encoder and a 16-bit servo encoder.
+const ANTENNA: &str = include_str!("../../tests/fixtures/antenna_az.yaml");
+
+#[test]
+fn a_loud_jitter_no_noise_factor_quiets_names_its_reading_and_the_encoder_that_would() {
+    // The antenna's sixth-order estimate jitters u by about 5 % of its 3 N m, nearly all of it
+    // from the dish's counts (the servo's reading is barely trusted: its map to the dish is
+    // off over the box). The hint sizes a finer dish encoder for the same filters: with its
+    // steps f times finer and the noise factor f^2 (the Kalman design, noise against the
+    // counts, unchanged) the forecast is 1 % of the limit.
+    let designed = |text: &str| {
+        let m = load_str(text, "antenna_az.yaml").expect("the model loads");
+        let d = derive(&m).expect("derives");
+        design(&m, &d.normal_form, None).expect("designs")
+    };
+    let top = |des: &gearforge_core::control::Design| {
+        des.jitter()
+            .expect("forecast")
+            .points
+            .iter()
+            .filter_map(|(_, j)| j.as_ref().map(|j| j.rms))
+            .fold(0.0, f64::max)
+    };
+    let des = designed(ANTENNA);
+    assert!(top(&des) > 0.04 * 3.0, "{}", top(&des));
+    let w = des
+        .warnings
+        .iter()
+        .find(|w| w.key == "sensors" && w.message.contains("u jitters by"))
+        .unwrap_or_else(|| panic!("no jitter warning in {:?}", des.warnings));
+    assert!(
+        w.message
+            .contains("no `controller.estimator.noise_factor` larger than the chosen 1")
+            && w.message
+                .contains("from `dish`'s counts and < 0.1 % from `servo`'s counts"),
+        "{w}"
+    );
+    let finer: f64 = w
+        .message
+        .split("`dish` at 2^25 counts per revolution (")
+        .nth(1)
+        .and_then(|t| t.split(" x finer").next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no finer dish encoder in {w}"));
+    assert!(finer > 4.0 && finer < 8.0, "{finer}");
+    let counts = 4_194_304.0 * finer;
+    let fine = designed(
+        &ANTENNA
+            .replace(
+                "counts_per_rev: 4194304",
+                &format!("counts_per_rev: {}", counts.round()),
+            )
+            .replace(
+                "  adaptation: { hold: true }\n",
+                &format!(
+                    "  adaptation: {{ hold: true }}\n  estimator: {{ noise_factor: {} }}\n",
+                    finer * finer
+                ),
+            ),
+    );
+    // The factor is quoted to three digits: within 0.2 % of 1 % of the limit.
+    let rms = top(&fine);
+    assert!((rms / 0.03 - 1.0).abs() < 2e-3, "{rms}");
 }

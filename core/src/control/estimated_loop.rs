@@ -526,7 +526,7 @@ pub(super) fn kfilter(
                             .iter()
                             .enumerate()
                             .map(|(i, p)| rules::point_place(model, p, i))
-                            .zip(js.iter().copied())
+                            .zip(js.iter().cloned())
                             .collect(),
                         hum: worst_hum(&js, limit),
                         avoided: hummed.as_ref().map(|(_, h)| *h),
@@ -629,7 +629,14 @@ pub(super) fn kfilter(
                         })
                 })
                 .flatten();
-            jitter_notes(cx, sensor, &js, (hummed.as_ref(), quieter), limit, notes);
+            jitter_notes(
+                cx,
+                sensor,
+                &js,
+                (hummed.as_ref(), quieter),
+                (limit, k.noise_scale),
+                notes,
+            );
             Ok(k)
         }
     }
@@ -679,6 +686,66 @@ fn jitter_over(cx: &LoopContext, kf: &KFilter, q: f64, omega: f64) -> Vec<Option
         .collect()
 }
 
+/// The hint of a loud-jitter warning where no larger noise factor quiets it: which reading's
+/// counts the jitter `j` (RMS `top`) comes from, and how much finer an encoder would bring it
+/// to `target` with the filters kept (the variance from a reading scales with its step
+/// squared, [`jitter::finer_by`]).
+fn finer_hint(
+    cx: &LoopContext,
+    sensor: &Sensor,
+    j: Option<&jitter::Jitter>,
+    chosen: f64,
+    (top, target): (f64, f64),
+) -> String {
+    let mut readings = vec![(sensor.body.value.as_str(), sensor.resolution())];
+    if let Some((second, _)) = cx.reading.second {
+        readings.push((second.body.as_str(), second.resolution));
+    }
+    let mut hint = format!(
+        "no `controller.estimator.noise_factor` larger than the chosen {} (of {}) brings it \
+         under {} % with the loop stable and quiet",
+        chosen,
+        kfilter::NOISE_SCALES.map(|s| s.to_string()).join(", "),
+        round3(100.0 * jitter::LOUD)
+    );
+    let Some(j) = j.filter(|j| j.shares.len() == readings.len()) else {
+        return hint + "; a finer encoder";
+    };
+    if readings.len() > 1 {
+        let parts: Vec<String> = readings
+            .iter()
+            .zip(&j.shares)
+            .map(|((body, _), share)| match 100.0 * share {
+                p if p < 0.05 => format!("< 0.1 % from `{body}`'s counts"),
+                p => format!("{p:.1} % from `{body}`'s counts"),
+            })
+            .collect();
+        hint += &format!("; it comes {}", parts.join(" and "));
+    }
+    let finer: Vec<String> = readings
+        .iter()
+        .zip(&j.shares)
+        .filter(|((_, step), _)| *step > 0.0)
+        .filter_map(|((body, step), share)| {
+            let f = jitter::finer_by(top, *share, target)?;
+            let bits = (std::f64::consts::TAU / step * f).log2().ceil();
+            Some(format!(
+                "`{body}` at 2^{bits} counts per revolution ({} x finer)",
+                round3(f)
+            ))
+        })
+        .collect();
+    hint + &if finer.is_empty() {
+        "; no one encoder made finer brings it there with these filters".to_owned()
+    } else {
+        format!(
+            "; with these filters {} brings it to {} %",
+            finer.join(", or "),
+            round3(100.0 * jitter::LOUD)
+        )
+    }
+}
+
 /// The filters the design chose first and their hum (the point's index and the mode), where
 /// it chose others to avoid it.
 type FirstHum = (KFilter, (usize, jitter::Mode));
@@ -714,7 +781,7 @@ fn jitter_notes(
     sensor: &Sensor,
     js: &[Option<jitter::Jitter>],
     (hummed, quieter): (Option<&FirstHum>, Option<(f64, f64)>),
-    limit: f64,
+    (limit, noise_scale): (f64, f64),
     notes: &mut Notes,
 ) {
     let Some(points) = cx.at_points.map(|(p, _)| p) else {
@@ -783,7 +850,13 @@ fn jitter_notes(
                          encoder",
                         sig(rms)
                     ),
-                    None => "a finer encoder, or a lower bandwidth".to_owned(),
+                    None => finer_hint(
+                        cx,
+                        sensor,
+                        js[worst].as_ref(),
+                        noise_scale,
+                        (top, jitter::LOUD * limit)
+                    ),
                 }
             ),
         ));

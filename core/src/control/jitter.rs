@@ -52,7 +52,7 @@ impl Forecast {
 }
 
 /// The jitter of u at one point of the parameter box.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Jitter {
     /// The RMS of u from the readings' rounding (N m at the input, or the input's unit).
     pub rms: f64,
@@ -62,6 +62,23 @@ pub struct Jitter {
     /// over [`STEP_SAMPLES`]: the kick a change of count gives the torque at rest, where the
     /// rounding is no longer white.
     pub count_step: f64,
+    /// Each reading's share of u's variance, in the order of the readings (their roundings
+    /// are independent, so the shares add up to 1; all 0 where the RMS is).
+    pub shares: Vec<f64>,
+}
+
+/// The factor by which one reading's step must shrink to bring u's RMS from `rms` to
+/// `target`, that reading carrying `share` of its variance and the filters kept: the variance
+/// from a reading scales with its step squared, so the factor f solves
+/// share / f^2 + (1 - share) = (target / rms)^2. `None` where refining that reading alone
+/// cannot (the others' part alone is above the target), `Some(1)` where the RMS is already
+/// at most the target.
+pub fn finer_by(rms: f64, share: f64, target: f64) -> Option<f64> {
+    if rms <= target {
+        return Some(1.0);
+    }
+    let room = (target / rms).powi(2) - (1.0 - share);
+    (room > 0.0 && share > 0.0).then(|| (share / room).sqrt())
 }
 
 /// The samples over which [`Jitter::count_step`] looks for the largest |u|.
@@ -108,6 +125,16 @@ pub fn forecast(
         return None;
     }
     let rms = variance.sqrt();
+    let shares: Vec<f64> = match readings {
+        [_] => vec![if variance > 0.0 { 1.0 } else { 0.0 }],
+        _ => readings
+            .iter()
+            .map(|(b, var)| {
+                let part = stationary(closed, b * b.transpose() * *var).map_or(0.0, |p| p[(u, u)]);
+                if variance > 0.0 { part / variance } else { 0.0 }
+            })
+            .collect(),
+    };
     let count_step = readings
         .iter()
         .map(|(b, var)| step_peak(closed, b, u) * (12.0 * var).sqrt())
@@ -117,6 +144,7 @@ pub fn forecast(
             rms,
             mode: None,
             count_step,
+            shares,
         });
     }
     let eigen = super::eigenvalues(closed.clone())?;
@@ -153,6 +181,7 @@ pub fn forecast(
         rms,
         mode: best,
         count_step,
+        shares,
     })
 }
 
@@ -233,6 +262,35 @@ mod tests {
             "{} {step}",
             j.count_step
         );
+    }
+
+    #[test]
+    fn two_readings_share_the_variance_as_their_closed_forms_do_and_one_refined_is_sized() {
+        // x' = a x + b1 n1 + b2 n2 (u = x'): each reading's part b_j^2 var_j / (1 - a^2).
+        let (a, b1, b2, v1, v2) = (0.8, 0.5, 0.2, 1.0, 3.0);
+        let j = forecast(
+            &DMatrix::from_element(1, 1, a),
+            &[
+                (DVector::from_element(1, b1), v1),
+                (DVector::from_element(1, b2), v2),
+            ],
+            0,
+            1e-3,
+        )
+        .expect("stable");
+        let (p1, p2) = (b1 * b1 * v1, b2 * b2 * v2);
+        for (share, part) in j.shares.iter().zip([p1, p2]) {
+            assert!((share - part / (p1 + p2)).abs() < 1e-12, "{:?}", j.shares);
+        }
+        // Refining the first reading by f leaves p1 / f^2 + p2: at the f finer_by gives, the
+        // RMS is the target.
+        let target = 0.8 * j.rms;
+        let f = finer_by(j.rms, j.shares[0], target).expect("the first reading can do it");
+        let rms = ((p1 / (f * f) + p2) / (1.0 - a * a)).sqrt();
+        assert!((rms - target).abs() < 1e-12 * target, "{rms} {target}");
+        // The second's part alone is above a tenth of the RMS: refining the first cannot.
+        assert_eq!(finer_by(j.rms, j.shares[0], 0.1 * j.rms), None);
+        assert_eq!(finer_by(j.rms, j.shares[0], 2.0 * j.rms), Some(1.0));
     }
 
     /// A resonator at `f` Hz damped `zeta`, sampled at `ts`, driven by white noise, plus a
