@@ -195,6 +195,69 @@ pub struct Corners {
     /// The corner runs (the scenario as written left out), or why there are none: every
     /// unknown parameter given by the scenario, or more than [`RUN_CORNERS`] corners.
     pub runs: Result<Vec<crate::sweep::SweepRun>, String>,
+    /// Where a corner loses the loop: the first larger switching margin with which neither
+    /// the scenario as written nor any corner does ([`margin_remedy`]).
+    pub remedy: Option<MarginRemedy>,
+}
+
+/// The switching margins (beta / delta_d) `run` tries, in turn, where a scenario loses the
+/// loop at a corner of the box: a knock through a gap can throw s out of its layer for good,
+/// and a larger reaching gain brings it back (the layer's width grows with beta, so the law
+/// inside it is unchanged).
+pub const REMEDY_MARGINS: [f64; 3] = [4.0, 6.0, 8.0];
+
+/// A switching margin with which a scenario loses the loop nowhere in the box.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct MarginRemedy {
+    /// `controller.switching.margin`.
+    pub margin: f64,
+    /// How many corners then meet the scenario's acceptance.
+    pub meet: usize,
+    /// Of how many.
+    pub corners: usize,
+}
+
+/// The first of [`REMEDY_MARGINS`] above the model's margin with which scenario `name`, as
+/// written and at every corner of the box, keeps the loop (a limit cycle or a transient may
+/// remain), where some of `runs` lost it; `None` where none lost it, where the model fixes
+/// beta itself (`controller.switching.gain`), or where no margin tried does.
+fn margin_remedy(
+    project: &Project,
+    d: &reduce::Derivation,
+    name: &str,
+    runs: &[crate::sweep::SweepRun],
+) -> Option<MarginRemedy> {
+    if !runs.iter().any(|r| r.lost) {
+        return None;
+    }
+    let m = project.model();
+    let spec = m.controller.as_ref()?;
+    if spec.switching.gain.is_some() {
+        return None;
+    }
+    let current = spec
+        .switching
+        .margin
+        .as_ref()
+        .map_or(crate::core::control::SWITCHING_MARGIN, |l| l.value);
+    REMEDY_MARGINS
+        .iter()
+        .filter(|margin| **margin > current)
+        .find_map(|margin| {
+            let mut tried = m.clone();
+            tried.controller.as_mut()?.switching.margin = Some(crate::core::model::Located {
+                value: *margin,
+                loc: spec.loc,
+            });
+            let all = crate::sweep::sweep(&tried, d, name, crate::sweep::Sampling::Corners, None)
+                .ok()?
+                .runs;
+            (!all.iter().any(|r| r.lost)).then(|| MarginRemedy {
+                margin: *margin,
+                meet: all.iter().skip(1).filter(|r| r.passed).count(),
+                corners: all.len().saturating_sub(1),
+            })
+        })
 }
 
 impl Corners {
@@ -326,9 +389,17 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     let corners: Vec<Corners> = project
         .scenario_names()
         .into_iter()
-        .map(|name| Corners {
-            runs: corner_runs(project, d, &name),
-            scenario: name,
+        .map(|name| {
+            let runs = corner_runs(project, d, &name);
+            let remedy = runs
+                .as_ref()
+                .ok()
+                .and_then(|r| margin_remedy(project, d, &name, r));
+            Corners {
+                runs,
+                remedy,
+                scenario: name,
+            }
         })
         .collect();
     let verification = crate::verify::verify(project, None)?;
@@ -354,6 +425,7 @@ pub fn run(project: &Project) -> Result<Job, Error> {
                     Ok(r) => json!(r),
                     Err(why) => json!({ "not_run": why }),
                 },
+                "corner_remedy": c.remedy,
             })
         })
         .collect();
@@ -405,6 +477,14 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     );
     for c in &corners {
         text.push_str(&format!("  {:<22} {}\n", c.scenario, c.line()));
+        if let Some(r) = &c.remedy {
+            text.push_str(&format!(
+                "  {:<22} hint: with `controller.switching.margin: {}` (beta = {} x delta_d) \
+                 neither the scenario nor any corner loses the loop; {} of {} corners then meet \
+                 the acceptance\n",
+                "", r.margin, r.margin, r.meet, r.corners
+            ));
+        }
     }
     let lost: Vec<&str> = corners
         .iter()

@@ -35,6 +35,9 @@ pub struct SweepRun {
     pub diverged_at: Option<f64>,
     /// Whether the run meets the scenario's acceptance.
     pub passed: bool,
+    /// Whether it lost the loop: diverged, ran away, saturated, or over its bound to the end
+    /// (not a limit cycle, a transient, or a divergence the scenario expects).
+    pub lost: bool,
     /// The verdict on the run, in words.
     pub verdict: String,
 }
@@ -203,6 +206,7 @@ pub fn sweep(
                     max_abs_u: trace.metrics.max_abs_u,
                     diverged_at: trace.diverged_at,
                     passed: verdict.passed(),
+                    lost: matches!(verdict, scenario::Judgement::Lost { .. }),
                     verdict: verdict.to_string(),
                 },
                 simulated,

@@ -393,6 +393,64 @@ fn a_runaway_through_a_gap_raises_the_off_layer_fault() {
     }
 }
 
+/// The same table's `index_rough` loses the loop at both light corners (the knock as the gap
+/// closes throws s out of its layer): `run` names the switching margin with which no corner
+/// does, and that margin, written into the model, keeps every corner's loop (limit cycles
+/// remain, which the hint does not hide).
+#[test]
+fn run_names_the_switching_margin_that_keeps_a_lost_corner_s_loop() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/index_table.yaml");
+    let project = gearforge::Project::from_path(&path).expect("model");
+    let job = gearforge::job::run(&project).expect("runs");
+    let rough = job
+        .corners
+        .iter()
+        .find(|c| c.scenario == "index_rough")
+        .expect("index_rough's corners");
+    let lost = |runs: &[gearforge::sweep::SweepRun]| runs.iter().filter(|r| r.lost).count();
+    assert_eq!(
+        lost(rough.runs.as_ref().expect("ran")),
+        2,
+        "{}",
+        job.summary
+    );
+    let remedy = rough.remedy.as_ref().expect("a margin that holds");
+    assert_eq!(remedy.margin, 4.0);
+    assert!(
+        job.summary.contains(
+            "hint: with `controller.switching.margin: 4` (beta = 4 x delta_d) neither the \
+             scenario nor any corner loses the loop; 1 of 4 corners then meet the acceptance"
+        ),
+        "{}",
+        job.summary
+    );
+    // No hint where no corner loses the loop: the frictionless index, the expected runaway.
+    assert!(
+        job.corners
+            .iter()
+            .filter(|c| c.scenario != "index_rough")
+            .all(|c| c.remedy.is_none())
+    );
+    // The model with that margin: the scenario and every corner keep their loop.
+    let text = std::fs::read_to_string(&path).expect("read").replace(
+        "  sample_time: 1.0e-4\n",
+        "  sample_time: 1.0e-4\n  switching: { margin: 4 }\n",
+    );
+    let held = gearforge::Project::from_bytes(text.as_bytes(), "index_table.yaml").expect("model");
+    let d = held.derivation().expect("derives");
+    let runs = gearforge::sweep::sweep(
+        held.model(),
+        d,
+        "index_rough",
+        gearforge::sweep::Sampling::Corners,
+        None,
+    )
+    .expect("sweeps")
+    .runs;
+    assert_eq!((runs.len(), lost(&runs)), (5, 0));
+    assert!(runs.iter().all(|r| r.max_abs_e_after_settle < 2.0e-3));
+}
+
 /// The controller's own actuator limit below the torque the reference needs on the nominal
 /// train: `check` refuses the scenario at its reference, with the torque and the time.
 #[test]
