@@ -128,6 +128,37 @@ fn judgement_table() {
 }
 
 #[test]
+fn the_default_bound_of_a_long_run_is_a_share_of_one_revolution() {
+    // A run-up of 190 rad: 1 % of one revolution, 6.283e-2, not 1.9 rad; a 3 rad move keeps
+    // 1 % of its own excursion. The run-away scale stays the excursion.
+    let turn = std::f64::consts::TAU;
+    for (excursion, late, passed) in [
+        (190.0, 0.06, true),
+        (190.0, 0.07, false),
+        (3.0, 0.029, true),
+        (3.0, 0.031, false),
+    ] {
+        let j = judge(
+            &track(None),
+            2.5,
+            &trace(excursion, 0.0, late, late, None),
+            None,
+        );
+        assert_eq!(j.passed(), passed, "{excursion} {late}: {j}");
+        let bound = 0.01 * f64::min(excursion, turn);
+        assert!(j.to_string().contains(&format!("{bound:.3e}")), "{j}");
+    }
+    // 150 rad of error is over the capped bound but not a run-away of a 190 rad run.
+    let j = judge(
+        &track(None),
+        2.5,
+        &trace(190.0, 0.0, 150.0, 150.0, None),
+        None,
+    );
+    assert!(!j.to_string().contains("ran away"), "{j}");
+}
+
+#[test]
 fn an_error_over_the_bound_that_is_gone_at_the_end_is_a_transient_not_a_lost_loop() {
     // max |e| after settling 0.6 at t = 3.1 s against the bound 0.5: at the end 0.2 is a
     // transient, 0.5 (the bound itself) still is, 0.55 is not.

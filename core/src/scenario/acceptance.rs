@@ -2,7 +2,8 @@
 //! (`expect:` in the model). A run tracks when it does not diverge, its error never runs away
 //! (|e| at most [`RUNAWAY_FACTOR`] times the larger of the reference's excursion from its
 //! start, max |w - w(0)|, and the initial error), and after the settling time |e| stays within the bound: `max_error`, by default
-//! [`DEFAULT_RELATIVE_ERROR`] of that same scale, and with that default, u does not sit at the
+//! [`DEFAULT_RELATIVE_ERROR`] of that same scale up to one revolution ([`DEFAULT_SCALE_CAP`]),
+//! and with that default, u does not sit at the
 //! actuator limit for most of that time ([`SATURATED_FRACTION`]). Whatever the bound, a run
 //! whose u keeps oscillating at a frequency the reference does not ask for (at rest, or well
 //! above the reference's own while it moves), or whose e does so while u works at that
@@ -20,6 +21,12 @@ use std::fmt;
 /// excursion max |w - w(0)| and the initial |e| (a move of 1 rad from 1000 turns is held to
 /// the bound of a move of 1 rad from 0).
 pub const DEFAULT_RELATIVE_ERROR: f64 = 0.01;
+
+/// The largest scale of the default bound, rad: one revolution. A drive that runs many turns
+/// is held within a share of a turn, not of the distance it has run (a press cylinder run up
+/// to 20 rad/s over 10 s moves 190 rad, and 1 % of that, 1.9 rad, would pass a third of a
+/// turn of error).
+pub const DEFAULT_SCALE_CAP: f64 = std::f64::consts::TAU;
 
 /// A run whose |e| ever exceeds this many times the reference's scale has run away.
 pub const RUNAWAY_FACTOR: f64 = 100.0;
@@ -508,7 +515,7 @@ pub fn judge(expect: &Expect, after: f64, trace: &Trace, limit: Option<f64>) -> 
         Expect::Track {
             max_error: Some(b), ..
         } => Some(b.value),
-        _ if scale > 0.0 => Some(DEFAULT_RELATIVE_ERROR * scale),
+        _ if scale > 0.0 => Some(DEFAULT_RELATIVE_ERROR * scale.min(DEFAULT_SCALE_CAP)),
         _ => None,
     };
     // Over the bound after settling, but within it at the end: a transient, not a lost loop.
