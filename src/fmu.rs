@@ -4,7 +4,9 @@
 //! `<model>.fmu` holds `modelDescription.xml`, `sources/` (the generated f64 C and the FMI
 //! wrapper `fmu/fmu.c`) and `binaries/<platform>/<model>.so` built from them with the flags of
 //! every verification (`-std=c99 -O2 -ffp-contract=off`). Inputs are the reference w .. w^(n)
-//! and the measurement (the state x, or the sensor reading y with an estimator); outputs u, the
+//! and the measurement (the state x, or the sensor reading y with an estimator), and with the
+//! model's reference filter a set-point, which the parameter `use_setpoint` switches the
+//! reference to (the generated filter then gives w .. w^(n)); outputs u, the
 //! surface s, the estimates and the fault flags (an Integer). One `fmi2DoStep` is one
 //! controller sample: the communication step is the sample time (the default experiment's
 //! step size), and the outputs after a step are that sample's.
@@ -31,7 +33,8 @@ fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> SilError {
     move |source| SilError::Io { what, source }
 }
 
-/// The FMU's input names: `w`, `w_d1` .. `w_dn`, then `x0` .. (or `y`, and `y2` with a second sensor).
+/// The FMU's input names: `w`, `w_d1` .. `w_dn`, then `x0` .. (or `y`, and `y2` with a second
+/// sensor), and last `setpoint` with the model's reference filter.
 pub fn input_names(design: &Design) -> Vec<String> {
     let n = design.order;
     let mut v: Vec<String> = (0..=n)
@@ -50,6 +53,9 @@ pub fn input_names(design: &Design) -> Vec<String> {
         }
     } else {
         v.extend((0..n).map(|k| format!("x{k}")));
+    }
+    if design.reference_filter.is_some() {
+        v.push("setpoint".to_owned());
     }
     v
 }
@@ -86,8 +92,10 @@ pub fn model_description(design: &Design, guid: &str) -> String {
     let mut outputs = Vec::new();
     for (vr, name) in inputs.iter().enumerate() {
         index += 1;
-        let what = if name.starts_with('w') {
-            "the reference or its derivative"
+        let what = if name == "setpoint" {
+            "the set-point, read when use_setpoint is true: the generated reference filter then gives w .. w^(n)"
+        } else if name.starts_with('w') {
+            "the reference or its derivative (unread when use_setpoint is true)"
         } else if name == "y" {
             "the sensor reading"
         } else if name == "y2" {
@@ -100,6 +108,10 @@ pub fn model_description(design: &Design, guid: &str) -> String {
         );
     }
     let n_in = inputs.len();
+    if design.reference_filter.is_some() {
+        index += 1;
+        vars += "    <ScalarVariable name=\"use_setpoint\" valueReference=\"0\" causality=\"parameter\" variability=\"fixed\" description=\"true: the generated reference filter turns the setpoint input into w .. w^(n); false: the w inputs are the reference\">\n      <Boolean start=\"false\"/>\n    </ScalarVariable>\n";
+    }
     let mut output = |name: &str, vr: usize, ty: &str, description: &str| {
         index += 1;
         outputs.push(index);
@@ -162,6 +174,14 @@ pub fn export(
         .replace("N_W", &(design.order + 1).to_string())
         .replace("N_X", &n_x.to_string())
         .replace("N_EST", &design.estimates.len().to_string())
+        .replace(
+            "FILTERED",
+            if design.reference_filter.is_some() {
+                "1"
+            } else {
+                "0"
+            },
+        )
         .replace("\"GUID\"", &format!("\"{guid}\""));
     let build = tempfile::tempdir().map_err(io("cannot make a temporary folder"))?;
     codegen::write_files(build.path(), &files)?;

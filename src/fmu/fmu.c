@@ -1,8 +1,11 @@
 /* FMI 2.0 Co-Simulation wrapper of the generated controller PREFIX (gearforge). One
  * fmi2DoStep runs one controller sample: it takes the inputs set since the last step (the
  * reference w .. w^(N_W-1), then the measurement), and sets the outputs u, s, the N_EST
- * estimates and the fault flags. The FMI types are declared here (the platform's standard
- * ones: fmi2Real is double, fmi2Integer and fmi2Boolean int). */
+ * estimates and the fault flags. With the model's reference filter, a last Real
+ * input, the set-point, and a Boolean parameter `use_setpoint` (value reference 0): when it
+ * is true, each step runs the generated filter on the set-point and the law takes its
+ * w .. w^(N_W-1), the w inputs unread. The FMI types are declared here (the platform's
+ * standard ones: fmi2Real is double, fmi2Integer and fmi2Boolean int). */
 #include <stdlib.h>
 #include <string.h>
 #include "PREFIX.h"
@@ -34,8 +37,10 @@ typedef struct {
 
 #define EXPORT __attribute__((visibility("default")))
 
-/* Value references: 0 .. N_IN-1 the inputs, then u, s, the estimates; integer 0 the faults. */
-#define N_IN (N_W + N_X)
+/* Value references: 0 .. N_IN-1 the inputs, then u, s, the estimates; integer 0 the faults;
+ * boolean 0 `use_setpoint` (with the filter). */
+#define VR_SETPOINT (N_W + N_X)
+#define N_IN (N_W + N_X + FILTERED)
 #define VR_U N_IN
 #define VR_S (N_IN + 1)
 #define VR_EST (N_IN + 2)
@@ -43,6 +48,10 @@ typedef struct {
 
 typedef struct {
     PREFIX_state st;
+#if FILTERED
+    PREFIX_reference_state ref;
+#endif
+    int use_setpoint;
     double real[N_REAL];
     double time;
 } instance;
@@ -61,6 +70,10 @@ static void restart(instance *c)
 {
     memset(c->real, 0, sizeof c->real);
     PREFIX_init(&c->st);
+#if FILTERED
+    PREFIX_reference_init(&c->ref);
+#endif
+    c->use_setpoint = 0;
     outputs(c, 0.0);
     c->time = 0.0;
 }
@@ -124,8 +137,14 @@ EXPORT fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[],
 }
 EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean value[])
 {
-    (void)c; (void)vr; (void)value;
-    return n == 0 ? fmi2OK : fmi2Error;
+    size_t i;
+    for (i = 0; i < n; i++) {
+        if (!FILTERED || vr[i] != 0u) {
+            return fmi2Error;
+        }
+        value[i] = ((instance *)c)->use_setpoint;
+    }
+    return fmi2OK;
 }
 EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String value[])
 {
@@ -150,8 +169,14 @@ EXPORT fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[],
 }
 EXPORT fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean value[])
 {
-    (void)c; (void)vr; (void)value;
-    return n == 0 ? fmi2OK : fmi2Error;
+    size_t i;
+    for (i = 0; i < n; i++) {
+        if (!FILTERED || vr[i] != 0u) {
+            return fmi2Error;
+        }
+        ((instance *)c)->use_setpoint = value[i] != 0;
+    }
+    return fmi2OK;
 }
 EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String value[])
 {
@@ -191,6 +216,11 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     for (i = 0; i < N_W; i++) {
         w[i] = (REAL)inst->real[i];
     }
+#if FILTERED
+    if (inst->use_setpoint) {
+        PREFIX_reference_step(&inst->ref, (REAL)inst->real[VR_SETPOINT], w);
+    }
+#endif
     for (i = 0; i < N_X; i++) {
         x[i] = (REAL)inst->real[N_W + i];
     }
