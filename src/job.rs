@@ -202,8 +202,8 @@ pub struct Corners {
 
 /// The switching margins (beta / delta_d) `run` tries, in turn, where a scenario loses the
 /// loop at a corner of the box: a knock through a gap can throw s out of its layer for good,
-/// and a larger reaching gain brings it back (the layer's width grows with beta, so the law
-/// inside it is unchanged).
+/// and a larger reaching gain brings it back (with the default layer, 2 beta T_s wide, the
+/// law inside it is unchanged).
 pub const REMEDY_MARGINS: [f64; 3] = [4.0, 6.0, 8.0];
 
 /// A switching margin with which a scenario loses the loop nowhere in the box.

@@ -625,6 +625,9 @@ pub struct TargetReplay {
     pub differ: usize,
     /// See `differ`.
     pub fault_mismatches: usize,
+    /// The largest deviation of u, s or an estimate relative to its range
+    /// ([`crate::verify::Deviation::max`]): how far the differing bits reach.
+    pub deviation: f64,
     /// The samples replayed.
     pub samples: usize,
 }
@@ -686,7 +689,8 @@ impl TargetVerification {
                     _ => String::new(),
                 };
                 format!(
-                    "scenario {}: {} {} on {} differs from {} in {} of {} samples ({} fault-flag mismatches){cause}",
+                    "scenario {}: {} {} on {} differs from {} in {} of {} samples, by up to \
+                     {:.3e} of its range ({} fault-flag mismatches){cause}",
                     r.scenario,
                     self.model,
                     r.report.precision.name(),
@@ -694,6 +698,7 @@ impl TargetVerification {
                     r.against,
                     r.differ,
                     r.samples,
+                    r.deviation,
                     r.fault_mismatches
                 )
             })
@@ -755,8 +760,9 @@ impl std::fmt::Display for TargetVerification {
                 format!("bit-identical to {}", r.against)
             } else {
                 format!(
-                    "DIFFERS from {} in {} samples, {} fault-flag mismatches",
-                    r.against, r.differ, r.fault_mismatches
+                    "DIFFERS from {} in {} samples, by up to {:.3e} of its range, {} fault-flag \
+                     mismatches",
+                    r.against, r.differ, r.deviation, r.fault_mismatches
                 )
             };
             writeln!(
@@ -883,6 +889,7 @@ pub fn verify(
                 against,
                 differ: d.bit_mismatches,
                 fault_mismatches: d.fault_mismatches,
+                deviation: d.max(),
                 samples: rec.len(),
                 report,
             });

@@ -350,6 +350,11 @@ fn a_software_f64_difference_is_traced_to_the_arithmetic_it_comes_from() {
                         .any(|f| f.contains("not IEEE 754's") && f.contains("deploy f32")),
                     "{v}"
                 );
+                // The last bits, carried on by the filters and the estimates (measured 2.3e-12
+                // of the range), and the failure says how far.
+                assert!(r.deviation > 0.0 && r.deviation < 1e-9, "{v}");
+                let reach = format!("by up to {:.3e} of its range", r.deviation);
+                assert!(v.failures().iter().any(|f| f.contains(&reach)), "{v}");
             }
         }
     }
