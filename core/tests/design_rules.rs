@@ -594,6 +594,39 @@ controller:
     )
 }
 
+/// A robot wrist through a 50:1 gear stage with backlash, read at the link.
+const WRIST: &str = include_str!("../../tests/fixtures/wrist.yaml");
+
+#[test]
+fn a_refusal_nothing_helps_says_what_was_tried_and_that_the_nominal_train_fails_too() {
+    let e = refused(WRIST);
+    assert!(
+        e.contains("coupling 1's stiffness at 10 % (its backlash)")
+            && e.contains("nothing the design tries passes: no bandwidth of 3.75, 7.5")
+            && e.contains("and no box narrowed to 50, 25, 10 % of its width about nominal, nor the nominal train alone")
+            && !e.contains("narrow the parameter ranges"),
+        "{e}"
+    );
+    // The nominal train alone, its parameters known: refused at this bandwidth too, and
+    // designed at 21 rad/s, which the box's light corner refuses (its sampled loop).
+    let known = WRIST
+        .replace(
+            "J_l: { nominal: 0.02, range: [0.012, 0.035], unit",
+            "J_l: { value: 0.02, unit",
+        )
+        .replace(
+            "K_g: { nominal: 900.0, range: [700.0, 1100.0], unit",
+            "K_g: { value: 900.0, unit",
+        );
+    assert!(refused(&known).contains("coupling 1's stiffness at 10 %"));
+    design(&known.replace("bandwidth: 30", "bandwidth: 21"));
+    assert!(
+        refused(&WRIST.replace("bandwidth: 30", "bandwidth: 21")).contains(
+            "controller.sample_time: the sampled loop is unstable at the corner J_l = 0.012"
+        )
+    );
+}
+
 #[test]
 fn a_refusal_no_bandwidth_or_sample_time_helps_names_the_box_that_passes() {
     // The shaft's stiffness over two decades: the sampled loop is unstable at the soft, light
@@ -608,9 +641,15 @@ fn a_refusal_no_bandwidth_or_sample_time_helps_names_the_box_that_passes() {
         "{e}"
     );
     design(&bldc_axis("[46.25, 170.0]", "[7.25e-3, 9.0e-3]"));
+    // Over four decades a tenth of the box still fails, but the nominal train alone passes:
+    // the hint says to narrow further; at a sample time the nominal train itself fails at,
+    // it lists what was tried instead.
     let e = refused(&bldc_axis("[1.0, 2000.0]", "[5.0e-3, 1.2e-2]"));
     assert!(
-        e.contains("narrow the parameter ranges") && !e.contains("of their width"),
+        e.contains(
+            "narrow the parameter ranges below 10 % of their width about nominal (the nominal \
+             train alone passes)"
+        ),
         "{e}"
     );
 }

@@ -135,24 +135,29 @@ fn the_noise_factor_is_refused_where_it_means_nothing() {
     );
 }
 
+/// The design of the model `text` (named `file` in its messages).
+fn designed(text: &str, file: &str) -> gearforge_core::control::Design {
+    let m = load_str(text, file).expect("the model loads");
+    let d = derive(&m).expect("derives");
+    design(&m, &d.normal_form, None).expect("designs")
+}
+
+/// The largest forecast RMS of u's jitter over the box.
+fn top(des: &gearforge_core::control::Design) -> f64 {
+    des.jitter()
+        .expect("forecast")
+        .points
+        .iter()
+        .filter_map(|(_, j)| j.as_ref().map(|j| j.rms))
+        .fold(0.0, f64::max)
+}
+
 /// A rotary cross-cut knife read by a coarse 13-bit drum encoder.
 const KNIFE: &str = include_str!("../../tests/fixtures/knife.yaml");
 
 #[test]
 fn a_coarse_encoder_s_loud_jitter_is_a_warning_with_the_factor_that_quiets_it() {
-    let designed = |text: &str| {
-        let m = load_str(text, "knife.yaml").expect("the model loads");
-        let d = derive(&m).expect("derives");
-        design(&m, &d.normal_form, None).expect("designs")
-    };
-    let top = |des: &gearforge_core::control::Design| {
-        des.jitter()
-            .expect("forecast")
-            .points
-            .iter()
-            .filter_map(|(_, j)| j.as_ref().map(|j| j.rms))
-            .fold(0.0, f64::max)
-    };
+    let designed = |text: &str| designed(text, "knife.yaml");
     let des = designed(KNIFE);
     let loud = top(&des);
     assert!(loud > 0.01 * 3.0, "{loud}");
@@ -197,19 +202,7 @@ fn a_loud_jitter_no_noise_factor_quiets_names_its_reading_and_the_encoder_that_w
     // off over the box). The hint sizes a finer dish encoder for the same filters: with its
     // steps f times finer and the noise factor f^2 (the Kalman design, noise against the
     // counts, unchanged) the forecast is 1 % of the limit.
-    let designed = |text: &str| {
-        let m = load_str(text, "antenna_az.yaml").expect("the model loads");
-        let d = derive(&m).expect("derives");
-        design(&m, &d.normal_form, None).expect("designs")
-    };
-    let top = |des: &gearforge_core::control::Design| {
-        des.jitter()
-            .expect("forecast")
-            .points
-            .iter()
-            .filter_map(|(_, j)| j.as_ref().map(|j| j.rms))
-            .fold(0.0, f64::max)
-    };
+    let designed = |text: &str| designed(text, "antenna_az.yaml");
     let des = designed(ANTENNA);
     assert!(top(&des) > 0.04 * 3.0, "{}", top(&des));
     let w = des

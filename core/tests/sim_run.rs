@@ -127,6 +127,22 @@ fn counting(k: f64) -> Counting {
     }
 }
 
+/// y = 2^-k at t = k / 2 (1 - K Ts = 1/2, from y = 1), w = 0, e = u = -y, over `duration`,
+/// every `record_every`-th sample recorded, settled from `settle_time`.
+fn halving(duration: f64, record_every: usize, settle_time: f64) -> gearforge_core::sim::Trace {
+    let config = SimConfig {
+        duration,
+        sample_time: 0.5,
+        step: 0.5,
+        record_every,
+        settle_time,
+    };
+    Simulation::new(&plant(&[0.0], 1.0), &ZERO, &config)
+        .initial_state(&[1.0])
+        .run(&mut counting(1.0))
+        .expect("run")
+}
+
 #[test]
 fn metrics_on_a_hand_computed_trace() {
     // 1 - K Ts = 1/2: y = 1, 1/2, 1/4, 1/8 at t = 0, 0.5, 1, 1.5; w = 0, e = -y, u = -y.
@@ -143,6 +159,8 @@ fn metrics_on_a_hand_computed_trace() {
         .initial_state(&[1.0])
         .run(&mut c)
         .expect("run");
+    // The same run as `halving` makes it, with a fresh controller.
+    assert_eq!(halving(2.0, 3, 1.0), trace);
     let rms_all = ((1.0 + 0.25 + 0.0625 + 0.015625) / 4.0f64).sqrt();
     let expected = Metrics {
         max_abs_e: 1.0,
@@ -199,34 +217,12 @@ fn the_end_window_is_the_last_fifth_of_the_samples_after_settling() {
     // y halves every sample (1 - K Ts = 1/2): 20 samples, settled from t = 5 (k = 10), so the
     // end window is k = 18, 19 and its max |e| is 2^-18; the largest error after settling is
     // the first one there, 2^-10 at t = 5.
-    let p = plant(&[0.0], 1.0);
-    let mut c = counting(1.0);
-    let config = SimConfig {
-        duration: 10.0,
-        sample_time: 0.5,
-        step: 0.5,
-        record_every: 1,
-        settle_time: 5.0,
-    };
-    let m = Simulation::new(&p, &ZERO, &config)
-        .initial_state(&[1.0])
-        .run(&mut c)
-        .expect("run")
-        .metrics;
+    let m = halving(10.0, 1, 5.0).metrics;
     assert_eq!(m.max_abs_e_end, 0.5f64.powi(18));
     assert_eq!(m.max_abs_e_after_settle, 0.5f64.powi(10));
     assert_eq!(m.t_max_abs_e_after_settle, 5.0);
     // Settled at the very end (t = 9.5): the one sample there is the window.
-    let late = SimConfig {
-        settle_time: 9.5,
-        ..config
-    };
-    let m = Simulation::new(&p, &ZERO, &late)
-        .initial_state(&[1.0])
-        .run(&mut c)
-        .expect("run")
-        .metrics;
-    assert_eq!(m.max_abs_e_end, 0.5f64.powi(19));
+    assert_eq!(halving(10.0, 1, 9.5).metrics.max_abs_e_end, 0.5f64.powi(19));
 }
 
 #[test]

@@ -323,10 +323,14 @@ pub(super) fn kfilter(
     };
     // The widest of the box narrowed about nominal ([`RANGE_SHARES`] of each unknown's width)
     // over which both loops pass, for some noise factor and pole, and its ranges.
-    let narrower_box = || -> Option<(f64, Vec<String>)> {
+    // Share 0: the nominal train alone (whether narrowing further could help at all).
+    let narrower_box = |shares: &[f64]| -> Option<(f64, Vec<String>)> {
         let l = layer?;
-        RANGE_SHARES.iter().find_map(|share| {
-            let (points, ranges) = super::physical::narrowed_points(model, *share);
+        shares.iter().find_map(|share| {
+            let (mut points, ranges) = super::physical::narrowed_points(model, *share);
+            if *share == 0.0 {
+                points.truncate(1);
+            }
             let coefficients = super::physical::coefficients_over(nf, &points)?;
             let maps = super::zero_filter::reading_maps(nf, &points);
             let second_maps = cx
@@ -415,14 +419,19 @@ pub(super) fn kfilter(
                         ));
                     }
                     if hints.is_empty() {
-                        match narrower_box() {
+                        match narrower_box(&RANGE_SHARES) {
                             Some((share, ranges)) => format!(
                                 "narrow the parameter ranges: at {} % of their width about \
                                  nominal ({}) both loops pass",
                                 round3(100.0 * share),
                                 ranges.join(", ")
                             ),
-                            None => "narrow the parameter ranges".to_owned(),
+                            None if narrower_box(&[0.0]).is_some() => rules::narrow_further(),
+                            None => rules::nothing_passes(
+                                bandwidth,
+                                ts,
+                                matches!(spec.surface.value, Surface::Bandwidth(_)) && n >= 2,
+                            ),
                         }
                     } else {
                         hints.join("; ")

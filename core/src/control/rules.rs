@@ -596,23 +596,32 @@ pub(super) fn sampled_loop_check(
         hints.push(format!("a sample time of {t:.3e} s passes"));
     }
     if hints.is_empty() {
-        // The widest box about nominal over which this loop passes.
-        let narrowed = super::estimated_loop::RANGE_SHARES
-            .iter()
-            .find_map(|share| {
-                let (points, ranges) = super::physical::narrowed_points(model, *share);
+        // The widest box about nominal over which this loop passes; share 0, the nominal
+        // train alone: whether narrowing further could help at all.
+        let narrowed = |shares: &[f64]| {
+            shares.iter().find_map(|share| {
+                let (mut points, ranges) = super::physical::narrowed_points(model, *share);
+                if *share == 0.0 {
+                    points.truncate(1);
+                }
                 let at = super::physical::coefficients_over(nf, &points)?;
                 let r = state_loop_worst(&at, (surface, slope), (est_f, est_g), ts, omega).1;
                 (r < 1.0).then_some((*share, ranges))
-            });
-        hints.push(match narrowed {
+            })
+        };
+        hints.push(match narrowed(&super::estimated_loop::RANGE_SHARES) {
             Some((share, ranges)) => format!(
                 "narrow the parameter ranges: at {} % of their width about nominal ({}) it \
                  passes",
                 round3(100.0 * share),
                 ranges.join(", ")
             ),
-            None => "narrow the parameter ranges".to_owned(),
+            None if narrowed(&[0.0]).is_some() => narrow_further(),
+            None => nothing_passes(
+                bandwidth,
+                ts,
+                matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1,
+            ),
         });
     }
     notes.errors.push(err(
@@ -626,6 +635,51 @@ pub(super) fn sampled_loop_check(
             hints.join("; ")
         ),
     ));
+}
+
+/// The end of a refusal's hint where a box narrowed to a tenth of its width about nominal
+/// still fails but the nominal train alone passes.
+pub(super) fn narrow_further() -> String {
+    format!(
+        "narrow the parameter ranges below {} % of their width about nominal (the nominal \
+         train alone passes)",
+        round3(
+            100.0
+                * super::estimated_loop::RANGE_SHARES
+                    .iter()
+                    .fold(1.0, |a: f64, b| a.min(*b))
+        )
+    )
+}
+
+/// The end of a refusal's hint where nothing the design tries passes, not even the nominal
+/// train alone: what it tried (the
+/// bandwidths of [`BANDWIDTH_HINTS`] whose poles fit the sample time `ts`, when the design
+/// places the poles, the sample times down to `ts` / 256, the box narrowed to
+/// [`super::estimated_loop::RANGE_SHARES`] of its width about nominal), so that the user
+/// does not narrow a box that cannot help.
+pub(super) fn nothing_passes(bandwidth: f64, ts: f64, bandwidths: bool) -> String {
+    let tried: Vec<String> = BANDWIDTH_HINTS
+        .iter()
+        .map(|k| round3(bandwidth * k))
+        .filter(|b| b * ts <= MAX_POLE_SAMPLE_PRODUCT)
+        .map(|b| b.to_string())
+        .collect();
+    let shares: Vec<String> = super::estimated_loop::RANGE_SHARES
+        .iter()
+        .map(|s| round3(100.0 * s).to_string())
+        .collect();
+    format!(
+        "nothing the design tries passes: {}no sample time down to {:.3e} s, and no box \
+         narrowed to {} % of its width about nominal, nor the nominal train alone",
+        if bandwidths && !tried.is_empty() {
+            format!("no bandwidth of {} rad/s, ", tried.join(", "))
+        } else {
+            String::new()
+        },
+        ts / 256.0,
+        shares.join(", ")
+    )
 }
 
 /// The bandwidths, as multiples of the given one, that a refused sampled loop tries for its
