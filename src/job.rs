@@ -217,11 +217,23 @@ pub struct MarginRemedy {
     pub corners: usize,
 }
 
+impl std::fmt::Display for MarginRemedy {
+    /// The hint `run` and `sweep --corners` print.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "hint: with `controller.switching.margin: {}` (beta = {} x delta_d) neither the \
+             scenario nor any corner loses the loop; {} of {} corners then meet the acceptance",
+            self.margin, self.margin, self.meet, self.corners
+        )
+    }
+}
+
 /// The first of [`REMEDY_MARGINS`] above the model's margin with which scenario `name`, as
 /// written and at every corner of the box, keeps the loop (a limit cycle or a transient may
 /// remain), where some of `runs` lost it; `None` where none lost it, where the model fixes
 /// beta itself (`controller.switching.gain`), or where no margin tried does.
-fn margin_remedy(
+pub fn margin_remedy(
     project: &Project,
     d: &reduce::Derivation,
     name: &str,
@@ -478,12 +490,7 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     for c in &corners {
         text.push_str(&format!("  {:<22} {}\n", c.scenario, c.line()));
         if let Some(r) = &c.remedy {
-            text.push_str(&format!(
-                "  {:<22} hint: with `controller.switching.margin: {}` (beta = {} x delta_d) \
-                 neither the scenario nor any corner loses the loop; {} of {} corners then meet \
-                 the acceptance\n",
-                "", r.margin, r.margin, r.meet, r.corners
-            ));
+            text.push_str(&format!("  {:<22} {r}\n", ""));
         }
     }
     let lost: Vec<&str> = corners

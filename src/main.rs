@@ -395,6 +395,12 @@ fn sweep_cmd(
         for r in &report.runs {
             out.push_str(&format!("  run {} ({}): {}\n", r.index, at(r), r.verdict));
         }
+        // Where a corner loses the loop, the switching margin that keeps it, checked.
+        if let Some(r) =
+            gearforge::job::margin_remedy(project, d, scenario, report.runs.get(1..).unwrap_or(&[]))
+        {
+            out.push_str(&format!("  {r}\n"));
+        }
     }
     done(out)
 }

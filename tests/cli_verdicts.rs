@@ -424,6 +424,16 @@ fn run_names_the_switching_margin_that_keeps_a_lost_corner_s_loop() {
         "{}",
         job.summary
     );
+    // `sweep --corners` gives the same hint.
+    let sweep = gearforge(&["sweep", "--scenario", "index_rough", "--corners"], &path);
+    assert!(
+        String::from_utf8_lossy(&sweep.stdout).contains(
+            "  hint: with `controller.switching.margin: 4` (beta = 4 x delta_d) neither the \
+             scenario nor any corner loses the loop; 1 of 4 corners then meet the acceptance"
+        ),
+        "{}",
+        String::from_utf8_lossy(&sweep.stdout)
+    );
     // No hint where no corner loses the loop: the frictionless index, the expected runaway.
     assert!(
         job.corners
