@@ -546,10 +546,7 @@ fn target_summary(target: &Option<Result<crate::target::TargetVerification, Stri
         Some(Ok(tv)) => {
             let mut out = String::new();
             let scenario = tv.replays.first().map_or("", |r| r.scenario.as_str());
-            let identical = tv
-                .replays
-                .iter()
-                .all(|r| r.differ == 0 && r.fault_mismatches == 0);
+            let identical = tv.mismatches().is_empty();
             out.push_str(&format!(
                 "target {} (scenario {scenario}): {}\n",
                 t.name,

@@ -152,6 +152,19 @@ fn top(des: &gearforge_core::control::Design) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The design's loud-jitter warning at `sensors`.
+fn jitter_warning(des: &gearforge_core::control::Design) -> &gearforge_core::model::ModelError {
+    des.warnings
+        .iter()
+        .find(|w| w.key == "sensors" && w.message.contains("u jitters by"))
+        .unwrap_or_else(|| panic!("no jitter warning in {:?}", des.warnings))
+}
+
+/// The number in `text` between the first `before` and the next `until`.
+fn number_between(text: &str, before: &str, until: &str) -> Option<f64> {
+    text.split(before).nth(1)?.split(until).next()?.parse().ok()
+}
+
 /// A rotary cross-cut knife read by a coarse 13-bit drum encoder.
 const KNIFE: &str = include_str!("../../tests/fixtures/knife.yaml");
 
@@ -161,18 +174,9 @@ fn a_coarse_encoder_s_loud_jitter_is_a_warning_with_the_factor_that_quiets_it() 
     let des = designed(KNIFE);
     let loud = top(&des);
     assert!(loud > 0.01 * 3.0, "{loud}");
-    let w = des
-        .warnings
-        .iter()
-        .find(|w| w.key == "sensors" && w.message.contains("u jitters by"))
-        .unwrap_or_else(|| panic!("no jitter warning in {:?}", des.warnings));
+    let w = jitter_warning(&des);
     // The hint's factor, designed: the forecast it quotes, under 1 % of the limit.
-    let factor: f64 = w
-        .message
-        .split("noise_factor: ")
-        .nth(1)
-        .and_then(|t| t.split('`').next())
-        .and_then(|t| t.parse().ok())
+    let factor = number_between(&w.message, "noise_factor: ", "`")
         .unwrap_or_else(|| panic!("no factor in {w}"));
     let quiet = designed(&KNIFE.replace(
         "  actuator_limit: 3.0\n",
@@ -205,11 +209,7 @@ fn a_loud_jitter_no_noise_factor_quiets_names_its_reading_and_the_encoder_that_w
     let designed = |text: &str| designed(text, "antenna_az.yaml");
     let des = designed(ANTENNA);
     assert!(top(&des) > 0.04 * 3.0, "{}", top(&des));
-    let w = des
-        .warnings
-        .iter()
-        .find(|w| w.key == "sensors" && w.message.contains("u jitters by"))
-        .unwrap_or_else(|| panic!("no jitter warning in {:?}", des.warnings));
+    let w = jitter_warning(&des);
     assert!(
         w.message
             .contains("no `controller.estimator.noise_factor` larger than the chosen 1")
@@ -217,13 +217,12 @@ fn a_loud_jitter_no_noise_factor_quiets_names_its_reading_and_the_encoder_that_w
                 .contains("from `dish`'s counts and < 0.1 % from `servo`'s counts"),
         "{w}"
     );
-    let finer: f64 = w
-        .message
-        .split("`dish` at 2^25 counts per revolution (")
-        .nth(1)
-        .and_then(|t| t.split(" x finer").next())
-        .and_then(|t| t.parse().ok())
-        .unwrap_or_else(|| panic!("no finer dish encoder in {w}"));
+    let finer = number_between(
+        &w.message,
+        "`dish` at 2^25 counts per revolution (",
+        " x finer",
+    )
+    .unwrap_or_else(|| panic!("no finer dish encoder in {w}"));
     assert!(finer > 4.0 && finer < 8.0, "{finer}");
     let counts = 4_194_304.0 * finer;
     let fine = designed(

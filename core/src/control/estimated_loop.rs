@@ -19,8 +19,8 @@ use super::rules::{self, Notes};
 use super::second_reading::{self, SecondReading};
 use super::zero_filter::{ReadingStage, ReadingState, ZeroFactor, read, reading_stages};
 use super::{
-    Choice, ESTIMATOR_BANDWIDTHS, Estimate, EstimatorDesign, MAX_POLE_SAMPLE_PRODUCT, Observer,
-    coefficients_from_poles, design_observer, err, error_radius, sig,
+    Choice, ESTIMATOR_BANDWIDTHS, Estimate, EstimatorDesign, Observer, coefficients_from_poles,
+    design_observer, err, error_radius, sig,
 };
 use crate::model::{ControllerSpec, EstimatorKind, Model, Sensor, Surface};
 use crate::reduce::NormalForm;
@@ -299,10 +299,8 @@ pub(super) fn kfilter(
         if !matches!(spec.surface.value, Surface::Bandwidth(_)) || n < 2 {
             return Vec::new();
         }
-        rules::BANDWIDTH_HINTS
-            .iter()
-            .map(|k| round3(bandwidth * k))
-            .filter(|b| *b != bandwidth && b * ts <= MAX_POLE_SAMPLE_PRODUCT)
+        rules::bandwidth_candidates(bandwidth, ts)
+            .filter(|b| *b != bandwidth)
             .filter(|b| {
                 let surface = coefficients_from_poles(&vec![-b; n - 1]);
                 let omega = modes.map_or(*b, |(_, hi)| hi.max(*b));
@@ -327,10 +325,7 @@ pub(super) fn kfilter(
     let narrower_box = |shares: &[f64]| -> Option<(f64, Vec<String>)> {
         let l = layer?;
         shares.iter().find_map(|share| {
-            let (mut points, ranges) = super::physical::narrowed_points(model, *share);
-            if *share == 0.0 {
-                points.truncate(1);
-            }
+            let (points, ranges) = super::physical::narrowed_points(model, *share);
             let coefficients = super::physical::coefficients_over(nf, &points)?;
             let maps = super::zero_filter::reading_maps(nf, &points);
             let second_maps = cx

@@ -125,16 +125,23 @@ pub fn forecast(
         return None;
     }
     let rms = variance.sqrt();
-    let shares: Vec<f64> = match readings {
-        [_] => vec![if variance > 0.0 { 1.0 } else { 0.0 }],
-        _ => readings
-            .iter()
-            .map(|(b, var)| {
-                let part = stationary(closed, b * b.transpose() * *var).map_or(0.0, |p| p[(u, u)]);
-                if variance > 0.0 { part / variance } else { 0.0 }
-            })
-            .collect(),
-    };
+    // Each reading's part of the variance; the last one's is what the others leave.
+    let mut shares: Vec<f64> = readings
+        .iter()
+        .take(readings.len().saturating_sub(1))
+        .map(|(b, var)| {
+            let part = stationary(closed, b * b.transpose() * *var).map_or(0.0, |p| p[(u, u)]);
+            if variance > 0.0 { part / variance } else { 0.0 }
+        })
+        .collect();
+    if !readings.is_empty() {
+        let rest = if variance > 0.0 {
+            (1.0 - shares.iter().sum::<f64>()).max(0.0)
+        } else {
+            0.0
+        };
+        shares.push(rest);
+    }
     let count_step = readings
         .iter()
         .map(|(b, var)| step_peak(closed, b, u) * (12.0 * var).sqrt())

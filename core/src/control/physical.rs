@@ -223,7 +223,12 @@ pub fn narrowed_points(model: &Model, share: f64) -> (Vec<BTreeMap<String, f64>>
             format!("{name} in [{}, {}]", super::sig(a), super::sig(b))
         })
         .collect();
-    (box_points(model, narrow), ranges)
+    let mut points = box_points(model, narrow);
+    if share == 0.0 {
+        // Every corner is the nominal point.
+        points.truncate(1);
+    }
+    (points, ranges)
 }
 
 /// The nominal point, then every corner of the box whose range of each unknown is

@@ -575,10 +575,7 @@ pub(super) fn sampled_loop_check(
     if matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1 {
         // Slower and faster, up to what the sample time allows: a faster loop can dominate
         // the nominal estimates' mismatch that a slower one cannot.
-        let passing: Vec<String> = BANDWIDTH_HINTS
-            .iter()
-            .map(|k| round3(bandwidth * k))
-            .filter(|b| *b * ts <= MAX_POLE_SAMPLE_PRODUCT)
+        let passing: Vec<String> = bandwidth_candidates(bandwidth, ts)
             .filter(|b| worst(&coefficients_from_poles(&vec![-b; n - 1]), slope, ts).1 < 1.0)
             .map(|b| format!("{b}"))
             .collect();
@@ -600,10 +597,7 @@ pub(super) fn sampled_loop_check(
         // train alone: whether narrowing further could help at all.
         let narrowed = |shares: &[f64]| {
             shares.iter().find_map(|share| {
-                let (mut points, ranges) = super::physical::narrowed_points(model, *share);
-                if *share == 0.0 {
-                    points.truncate(1);
-                }
+                let (points, ranges) = super::physical::narrowed_points(model, *share);
                 let at = super::physical::coefficients_over(nf, &points)?;
                 let r = state_loop_worst(&at, (surface, slope), (est_f, est_g), ts, omega).1;
                 (r < 1.0).then_some((*share, ranges))
@@ -659,10 +653,7 @@ pub(super) fn narrow_further() -> String {
 /// [`super::estimated_loop::RANGE_SHARES`] of its width about nominal), so that the user
 /// does not narrow a box that cannot help.
 pub(super) fn nothing_passes(bandwidth: f64, ts: f64, bandwidths: bool) -> String {
-    let tried: Vec<String> = BANDWIDTH_HINTS
-        .iter()
-        .map(|k| round3(bandwidth * k))
-        .filter(|b| b * ts <= MAX_POLE_SAMPLE_PRODUCT)
+    let tried: Vec<String> = bandwidth_candidates(bandwidth, ts)
         .map(|b| b.to_string())
         .collect();
     let shares: Vec<String> = super::estimated_loop::RANGE_SHARES
@@ -680,6 +671,15 @@ pub(super) fn nothing_passes(bandwidth: f64, ts: f64, bandwidths: bool) -> Strin
         ts / 256.0,
         shares.join(", ")
     )
+}
+
+/// The bandwidths a refused loop's hint tries, from `bandwidth` by [`BANDWIDTH_HINTS`]
+/// (rounded to three digits), those whose poles fit the sample time `ts`.
+pub(super) fn bandwidth_candidates(bandwidth: f64, ts: f64) -> impl Iterator<Item = f64> {
+    BANDWIDTH_HINTS
+        .iter()
+        .map(move |k| round3(bandwidth * k))
+        .filter(move |b| b * ts <= MAX_POLE_SAMPLE_PRODUCT)
 }
 
 /// The bandwidths, as multiples of the given one, that a refused sampled loop tries for its
