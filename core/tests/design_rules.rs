@@ -653,3 +653,77 @@ fn a_refusal_no_bandwidth_or_sample_time_helps_names_the_box_that_passes() {
         "{e}"
     );
 }
+
+/// A ball-screw stage read by a 1 um linear scale on its table.
+const BALL_SCREW: &str = include_str!("../../tests/fixtures/ball_screw.yaml");
+
+/// The sample time a refusal's whole-design remedy names (`... at a sample time of X s`).
+fn remedied_sample_time(errors: &str) -> f64 {
+    let tail = errors
+        .split("the design passes every check at a sample time of ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no remedy named:\n{errors}"));
+    tail.split(' ').next().unwrap().parse().unwrap()
+}
+
+#[test]
+fn a_refusal_names_the_change_with_which_the_whole_design_passes() {
+    // At 8 kHz the sampled loop is unstable at the stiff, light corner and passes at T_s / 2
+    // by its own hint, but the K-filters' poles must be as fast as the axial mode: there the
+    // estimator refuses it. The design run again as a whole names T_s / 4, which designs.
+    let ts = 1.25e-4;
+    let e = refused(BALL_SCREW);
+    assert!(
+        e.contains("a sample time of 6.250e-5 s passes")
+            && e.contains("no estimator can be designed from `table`"),
+        "{e}"
+    );
+    let t = remedied_sample_time(&e);
+    assert_eq!(t, ts / 4.0, "{e}");
+    assert!(e.contains("(T_s / 4)"), "{e}");
+    let at = |t: f64| BALL_SCREW.replace("sample_time: 1.25e-4", &format!("sample_time: {t:e}"));
+    let half = refused(&at(ts / 2.0));
+    assert!(
+        half.contains("no estimator can be designed from `table`"),
+        "{half}"
+    );
+    let d = design(&at(t));
+    assert_eq!(d.sample_time, t);
+    assert_scenario_passes(&at(t), "traverse");
+}
+
+#[test]
+fn a_refusal_no_single_change_passes_says_its_hints_hold_for_their_own_check() {
+    // The servo's bellows coupling elastic: its mode at 7.6e3 rad/s needs T_s below 2.7e-5 s
+    // for the filters and a bandwidth of 880 rad/s or more for the sampled loop there, so no
+    // single change passes the whole design, and the refusal says so.
+    let elastic = BALL_SCREW
+        .replace(
+            "    - { name: screw, inertia: J_m, damping: b_m }\n",
+            "    - { name: servo, inertia: J_v, damping: b_m }\n    - { name: screw, inertia: J_s }\n",
+        )
+        .replace(
+            "  couplings:\n",
+            "  couplings:\n    - { kind: shaft, from: servo, to: screw, stiffness: K_c }\n",
+        )
+        .replace(
+            "parameters:\n",
+            "parameters:\n  J_v: { value: 1.2e-4 }\n  J_s: { value: 6.0e-5 }\n  K_c: { value: 2.0e3 }\n",
+        )
+        .replace("  input: screw", "  input: servo");
+    let e = refused(&elastic);
+    assert!(
+        e.contains("(the train's modes reach 7.6448e3 rad/s)")
+            && e.contains(
+                "controller: run again as a whole with a sample time down to T_s / 256 \
+                 (4.883e-7 s) or a bandwidth of"
+            )
+            && e.contains("the design still fails a check")
+            && !e.contains("the design passes every check"),
+        "{e}"
+    );
+    for k in 1..=8 {
+        let t = 1.25e-4 / f64::from(1u32 << k);
+        refused(&elastic.replace("sample_time: 1.25e-4", &format!("sample_time: {t:e}")));
+    }
+}

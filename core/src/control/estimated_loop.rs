@@ -437,6 +437,15 @@ pub(super) fn kfilter(
             format!("disturbance poles that pass: {} rad/s", p.join(", "))
         }
     };
+    // A trial of a remedy skips the hint's searches.
+    let trial = notes.trial;
+    let hint = |skip: Option<f64>| {
+        if trial {
+            "(a trial: no hints)".to_owned()
+        } else {
+            passing(skip)
+        }
+    };
     let unstable = |k: &KFilter, pole: f64| {
         let (place, r) = worst(k).unwrap_or_default();
         format!(
@@ -455,7 +464,7 @@ pub(super) fn kfilter(
                 model,
                 b.loc,
                 "controller.estimator.disturbance_bandwidth",
-                format!("{}; {}", unstable(&k, b.value), passing(Some(b.value))),
+                format!("{}; {}", unstable(&k, b.value), hint(Some(b.value))),
             ));
             Err(None)
         }
@@ -480,7 +489,7 @@ pub(super) fn kfilter(
                         model,
                         loc,
                         key,
-                        format!("{}; {}", unstable(&k, default), passing(None)),
+                        format!("{}; {}", unstable(&k, default), hint(None)),
                     ));
                     Err(None)
                 }

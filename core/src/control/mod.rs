@@ -52,6 +52,7 @@ pub mod kfilter;
 mod physical;
 mod reference;
 pub mod reference_filter;
+mod remedy;
 mod rules;
 pub mod second_reading;
 mod surface;
@@ -338,10 +339,30 @@ pub(super) fn err(model: &Model, loc: Loc, key: &str, msg: impl Into<String>) ->
 }
 
 /// Designs the controller of `model` from its normal form; `projection` overrides the model's.
+///
+/// Where it is refused for its sampling or its loops, the design is run again as a whole
+/// with a shorter sample time or another bandwidth ([`remedy::search`]), and the first change
+/// with which every check passes is added to the errors: each check's own hint holds for its
+/// check alone, and another check may still refuse it.
 pub fn design(
     model: &Model,
     nf: &NormalForm,
     projection: Option<Projection>,
+) -> Result<Design, ModelErrors> {
+    design_once(model, nf, projection, false).map_err(|errors| {
+        remedy::search(model, errors, |trial| {
+            design_once(trial, nf, projection, true).is_ok()
+        })
+    })
+}
+
+/// [`design`] without the search for a remedy; `trial`: a remedy's trial, whose refusals skip
+/// their hints.
+fn design_once(
+    model: &Model,
+    nf: &NormalForm,
+    projection: Option<Projection>,
+    trial: bool,
 ) -> Result<Design, ModelErrors> {
     let (Some(spec), Some(disturbance)) = (&model.controller, &model.disturbance) else {
         return Err(missing_sections(model));
@@ -355,9 +376,8 @@ pub fn design(
     };
 
     let mut notes = Notes {
-        errors: Vec::new(),
-        warnings: Vec::new(),
-        rationale: Vec::new(),
+        trial,
+        ..Notes::default()
     };
     let surface = rules::surface(model, spec, n, surface_key, &mut notes);
     let bandwidth = rules::pole_checks(model, spec, n, &surface, surface_key, &mut notes);
@@ -376,6 +396,7 @@ pub fn design(
         mut errors,
         mut warnings,
         mut rationale,
+        ..
     } = notes;
     if !(ts > 0.0 && ts.is_finite()) {
         errors.push(err(
@@ -463,9 +484,8 @@ pub fn design(
         && sw.function.needs_width()
     {
         let mut sampled = Notes {
-            errors: Vec::new(),
-            warnings: Vec::new(),
-            rationale: Vec::new(),
+            trial,
+            ..Notes::default()
         };
         rules::sampled_loop_check(
             (model, nf),
@@ -525,7 +545,10 @@ pub fn design(
                 },
                 gap: gap.as_ref(),
             };
-            let mut est_notes = Notes::default();
+            let mut est_notes = Notes {
+                trial,
+                ..Notes::default()
+            };
             let e = estimated_loop::estimator(&loop_cx, sensor, delta, &mut est_notes);
             errors.append(&mut est_notes.errors);
             warnings.append(&mut est_notes.warnings);

@@ -18,6 +18,9 @@ pub(super) struct Notes {
     pub(super) errors: Vec<ModelError>,
     pub(super) warnings: Vec<ModelError>,
     pub(super) rationale: Vec<Choice>,
+    /// A trial of a remedy ([`super::design`] run again with one key changed): a refusal
+    /// skips its hints, whose searches cost many loops and whose text no one reads.
+    pub(super) trial: bool,
 }
 
 /// The surface coefficients a1..a(n-1): from the bandwidth, the poles or as given.
@@ -572,7 +575,9 @@ pub(super) fn sampled_loop_check(
     // poles), or shorter sample times (when it also chooses the layer, slope = 1 / (2 Ts)).
     let chosen_layer = spec.switching.width.is_none();
     let mut hints = Vec::new();
-    if matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1 {
+    if notes.trial {
+        hints.push("(a trial: no hints)".to_owned());
+    } else if matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1 {
         // Slower and faster, up to what the sample time allows: a faster loop can dominate
         // the nominal estimates' mismatch that a slower one cannot.
         let passing: Vec<String> = bandwidth_candidates(bandwidth, ts)
@@ -586,10 +591,14 @@ pub(super) fn sampled_loop_check(
             ));
         }
     }
-    if let Some(t) = (1..=8).map(|k| ts / f64::from(1u32 << k)).find(|t| {
-        let slope = if chosen_layer { slope * ts / t } else { slope };
-        worst(surface, slope, *t).1 < 1.0
-    }) {
+    if let Some(t) = (1..=8)
+        .map(|k| ts / f64::from(1u32 << k))
+        .filter(|_| !notes.trial)
+        .find(|t| {
+            let slope = if chosen_layer { slope * ts / t } else { slope };
+            worst(surface, slope, *t).1 < 1.0
+        })
+    {
         hints.push(format!("a sample time of {t:.3e} s passes"));
     }
     if hints.is_empty() {
