@@ -69,6 +69,15 @@ pub(crate) fn rows_a() -> Vec<Row> {
             "unknown symbol `b` in `b`; only declared parameters may appear here (`a`)",
         ),
         row(
+            "pi by its name",
+            edit(NF, "[a]", "[\"2*pi*a\"]"),
+            (5, "\"2*pi"),
+            "normal_form.theta_f[0]",
+            "unknown symbol `pi` in `2*pi*a`; only declared parameters may appear here (`a`); \
+             the expressions have no named constants: declare `pi: { value: 3.141592653589793 }` \
+             under `parameters`",
+        ),
+        row(
             "coupling to a missing body",
             edit(TRAIN, "to: w2", "to: w3"),
             (12, "w3"),

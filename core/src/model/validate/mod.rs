@@ -306,10 +306,23 @@ impl<'a> Ctx<'a> {
         let mut ok = true;
         for s in e.symbols() {
             if !allowed(&s) {
+                // A constant written by its name: the language has none, and its long decimal
+                // as a literal can overflow the exact arithmetic; a known parameter does not.
+                let constant = match s.as_str() {
+                    "pi" => format!(
+                        "; the expressions have no named constants: declare \
+                         `pi: {{ value: {} }}` under `parameters`",
+                        std::f64::consts::PI
+                    ),
+                    _ => String::new(),
+                };
                 self.err(
                     loc,
                     key,
-                    format!("unknown symbol `{s}` in `{}`; {what}", text.trim()),
+                    format!(
+                        "unknown symbol `{s}` in `{}`; {what}{constant}",
+                        text.trim()
+                    ),
                 );
                 ok = false;
             }
