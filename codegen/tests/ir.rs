@@ -172,6 +172,41 @@ fn a_design_with_sensors_carries_the_estimator() {
 }
 
 #[test]
+fn a_scale_within_its_travel_is_generated_in_f32() {
+    // A 1 um linear scale: 2.1 f32 steps of a position at one revolution, so f64 only by
+    // default; its table's travel of 0.3 m, where f32 steps are 2^-25 m, resolves it.
+    let yaml = include_str!("../../tests/fixtures/ball_screw.yaml")
+        .replace("sample_time: 1.25e-4", "sample_time: 3.125e-5");
+    let p = gearforge_core::Project::from_bytes(yaml.as_bytes(), "bs.yaml").expect("load");
+    let d = p.design().expect("design");
+    assert_eq!(gearforge_codegen::precisions(d), &[Precision::F64]);
+    let why = gearforge_codegen::f32_refusal(d).expect("a reason");
+    assert!(why.contains("within one revolution"), "{why}");
+    let step_at = |x: f32| f64::from(f32::from_bits(x.to_bits() + 1) - x);
+    assert!(1e-6 / step_at(std::f32::consts::TAU) < 8.0);
+    assert!(1e-6 / step_at(0.3) >= 8.0);
+    let travel = yaml.replace(
+        "counts_per_rev: 6283185 }",
+        "counts_per_rev: 6283185, travel: 0.3 }",
+    );
+    let p = gearforge_core::Project::from_bytes(travel.as_bytes(), "bs.yaml").expect("load");
+    let d = p.design().expect("design");
+    assert_eq!(
+        gearforge_codegen::precisions(d),
+        &[Precision::F64, Precision::F32]
+    );
+    assert!(ControllerIr::new(d, Precision::F32).is_ok());
+    // A travel beyond a revolution is judged there: f64 only.
+    let long = yaml.replace(
+        "counts_per_rev: 6283185 }",
+        "counts_per_rev: 6283185, travel: 20 }",
+    );
+    let p = gearforge_core::Project::from_bytes(long.as_bytes(), "bs.yaml").expect("load");
+    let why = gearforge_codegen::f32_refusal(p.design().expect("design")).expect("a reason");
+    assert!(why.contains("at the sensor's travel, 20"), "{why}");
+}
+
+#[test]
 fn an_estimate_held_by_its_box_gets_no_update() {
     // three_body_encoder's design holds k_s at nominal (its box is the point 1): the clamp
     // would give that point back whatever the update, so the IR has no adaptation at all. With

@@ -206,6 +206,16 @@ fn sensor_keys_are_checked_with_locations() {
             "sensors[0].kind",
             "encoder",
         ),
+        (
+            "sensors:\n  - { body: wheel2, kind: encoder, counts_per_rev: 1000, travel: 0 }\n",
+            "sensors[0].travel",
+            "must be > 0",
+        ),
+        (
+            "sensors:\n  - { body: wheel2, kind: angle, travel: 1 }\n",
+            "sensors[0].travel",
+            "`travel` is an encoder's",
+        ),
     ];
     let src = include_str!("../../models/two_wheel.yaml");
     for (sensors, key, needle) in table {

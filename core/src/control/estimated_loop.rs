@@ -533,6 +533,7 @@ pub(super) fn kfilter(
         Err(e) => Err(e),
         Ok((k, moved, js, hummed)) => {
             let k = KFilter {
+                travel: sensor.travel(),
                 jitter: cx.at_points.filter(|_| !js.is_empty()).map(|(points, _)| {
                     Box::new(jitter::Forecast {
                         points: points

@@ -34,15 +34,20 @@ use nalgebra::DMatrix;
 pub const MIN_F32_STEPS_PER_COUNT: f64 = 8.0;
 
 /// Why the K-filter `kf` is not generated in f32, or `None` when it is: the reading must be
-/// resolved by f32 within one revolution ([`MIN_F32_STEPS_PER_COUNT`]). Beyond that, the f32
-/// code is judged by `verify` against the sensor's own noise and the scenarios' acceptance.
+/// resolved by f32 within one revolution, or within the sensor's `travel` where it gives one
+/// ([`MIN_F32_STEPS_PER_COUNT`]). Beyond that, the f32 code is judged by `verify` against the
+/// sensor's own noise and the scenarios' acceptance.
 pub fn f32_limit(kf: &KFilter) -> Option<String> {
-    let ulp = f32_step(2.0 * std::f64::consts::PI);
+    let ulp = f32_step(kf.travel);
     if !f32_resolves(kf.resolution, ulp) {
+        let within = if kf.travel == std::f64::consts::TAU {
+            "a position within one revolution".to_owned()
+        } else {
+            format!("a reading at the sensor's travel, {}", kf.travel)
+        };
         let sensor = if kf.resolution > 0.0 {
             format!(
-                "the sensor's step, {:.3e} rad, is {:.2} f32 steps of a position within one \
-                 revolution ({ulp:.3e} rad)",
+                "the sensor's step, {:.3e}, is {:.2} f32 steps of {within} ({ulp:.3e})",
                 kf.resolution,
                 kf.resolution / ulp
             )
@@ -152,6 +157,9 @@ pub struct KFilter {
     pub x_scale: Vec<f64>,
     /// The sensor's quantisation step (rad), 0 for an ideal angle sensor.
     pub resolution: f64,
+    /// The largest |reading| (the sensor's `travel`; one revolution, 2 pi, by default): the
+    /// f32 rule ([`f32_limit`]) resolves the step there.
+    pub travel: f64,
     /// The factor on the measurement noise q^2 / 12 the Kalman poles were designed with (1:
     /// the sensor's own; one of [`NOISE_SCALES`]).
     pub noise_scale: f64,
@@ -412,6 +420,7 @@ pub fn design(
         g_scale: omega.powi(-(n as i32)),
         x_scale: (0..=n).map(sc).collect(),
         resolution,
+        travel: std::f64::consts::TAU,
         noise_scale,
         bandwidth,
         disturbance_pole: d,

@@ -81,6 +81,7 @@ pub(crate) struct RawSensor {
     pub kind: S<String>,
     pub counts_per_rev: Option<S<f64>>,
     pub backlash: Option<S<f64>>,
+    pub travel: Option<S<f64>>,
 }
 
 #[derive(Debug, Deserialize)]

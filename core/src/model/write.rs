@@ -108,7 +108,13 @@ pub fn to_yaml(model: &Model) -> String {
                 .backlash
                 .as_ref()
                 .map(|b| format!(", backlash: {}", f(b.value)))
-                .unwrap_or_default();
+                .into_iter()
+                .chain(
+                    s.travel
+                        .as_ref()
+                        .map(|t| format!(", travel: {}", f(t.value))),
+                )
+                .collect::<String>();
             let _ = writeln!(
                 w,
                 "  - {{ body: {}, kind: {}{counts}{backlash} }}",

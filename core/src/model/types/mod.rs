@@ -404,9 +404,19 @@ pub struct Sensor {
     /// a gearbox's backlash as its data sheet gives it); the estimator then trusts its reading
     /// no closer than that.
     pub backlash: Option<Located<f64>>,
+    /// An encoder's travel: the largest |reading| it gives (a linear scale's stroke, m);
+    /// `None`: one revolution.
+    pub travel: Option<Located<f64>>,
 }
 
 impl Sensor {
+    /// The largest |reading|: the `travel` given, else one revolution (2 pi rad).
+    pub fn travel(&self) -> f64 {
+        self.travel
+            .as_ref()
+            .map_or(std::f64::consts::TAU, |t| t.value)
+    }
+
     /// The quantisation step in rad (2 pi / counts), 0 for an ideal angle sensor.
     pub fn resolution(&self) -> f64 {
         self.counts_per_rev

@@ -826,12 +826,33 @@ impl Ctx<'_> {
                 }
                 (None, _) => None,
             };
+            let travel = match (&r.value.travel, kind) {
+                (Some(t), Some(SensorKind::Encoder)) => {
+                    let t = self.num(t, &format!("{key}.travel"), Rule::Positive);
+                    if t.is_none() {
+                        out = None;
+                    }
+                    t
+                }
+                (Some(t), _) => {
+                    self.err(
+                        loc_of(t),
+                        format!("{key}.travel"),
+                        "an ideal angle sensor has no step for its travel to resolve; \
+                         `travel` is an encoder's",
+                    );
+                    out = None;
+                    None
+                }
+                (None, _) => None,
+            };
             match (kind, out.as_mut()) {
                 (Some(kind), Some(o)) => o.push(Sensor {
                     body: located(&r.value.body),
                     kind,
                     counts_per_rev: counts,
                     backlash,
+                    travel,
                 }),
                 _ => out = None,
             }
