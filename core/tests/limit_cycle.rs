@@ -6,7 +6,9 @@
 
 use gearforge_core::model::{Expect, Loc, Located, load_str};
 use gearforge_core::reduce::derive;
-use gearforge_core::scenario::{self, CYCLE_PURITY, CycleSignal, Judgement, judge, limit_cycle};
+use gearforge_core::scenario::{
+    self, CYCLE_PURITY, CycleSignal, GROWTH_FACTOR, Judgement, growing, judge, limit_cycle,
+};
 use gearforge_core::sim::{Metrics, Trace};
 use std::f64::consts::TAU;
 
@@ -287,5 +289,53 @@ fn a_rattle_in_a_gap_and_a_hunt_in_friction_are_limit_cycles_and_smooth_rests_ar
             "{name}: {}",
             s.judge(&t)
         );
+    }
+}
+
+#[test]
+fn u_growing_at_rest_is_an_unstable_loop_and_a_held_swing_or_a_decay_is_not() {
+    // At rest from 0.8 s (the window 0.8 .. 2 s, fifths of 0.24 s): a 40 Hz oscillation
+    // growing at 3 1/s swings e^(3 * 0.24) = 2.05 times more each fifth, 17.8 times over the
+    // window's first to last fifth; judged against a bound it is well within, it fails.
+    let grow = synthetic(0.8, |t| 1.0e-2 * (3.0 * t).exp() * (TAU * 40.0 * t).sin());
+    let why = growing(0.5, &grow).expect("growing");
+    assert!(
+        why.contains("the loop is unstable") && why.contains("from 0.800 s"),
+        "{why}"
+    );
+    let ratio: f64 = why
+        .split(", ")
+        .last()
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .expect("a ratio");
+    let expected = (3.0_f64 * 4.0 * 0.24).exp();
+    assert!(
+        ratio > GROWTH_FACTOR && (ratio - expected).abs() < 0.1 * expected,
+        "{why}"
+    );
+    match judge(&track(false), 0.5, &grow, None) {
+        Judgement::Lost { reason } => assert_eq!(reason, why),
+        other => panic!("{other}"),
+    }
+    // Growing too slowly (1 1/s: 1.27 times a fifth, 2.6 over the window), decaying, holding
+    // its swing, or stepping once and holding (a load applied): not unstable.
+    for (what, u) in [
+        (
+            "slow",
+            Box::new(|t: f64| 1.0e-2 * t.exp() * (TAU * 40.0 * t).sin()) as Box<dyn Fn(f64) -> f64>,
+        ),
+        (
+            "decaying",
+            Box::new(|t: f64| (-3.0 * t).exp() * (TAU * 40.0 * t).sin()),
+        ),
+        ("held", Box::new(|t: f64| 0.1 * (TAU * 40.0 * t).sin())),
+        (
+            "a step",
+            Box::new(|t: f64| if t < 1.0 { 1.0e-3 } else { 0.5 } * (TAU * 40.0 * t).sin()),
+        ),
+    ] {
+        let trace = synthetic(0.8, u);
+        assert_eq!(growing(0.5, &trace), None, "{what}");
     }
 }

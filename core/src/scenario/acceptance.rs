@@ -276,6 +276,66 @@ fn saturated(after: f64, trace: &Trace, limit: f64) -> Option<String> {
     })
 }
 
+/// u's swing grows by at least this factor from the first to the last fifth of the rest
+/// window, and by [`GROWTH_STEP`] from each fifth to the next, for [`growing`] to call the
+/// loop unstable.
+pub const GROWTH_FACTOR: f64 = 4.0;
+
+/// The least growth of u's swing from one fifth of the rest window to the next in
+/// [`growing`]: a loop unstable grows in each (a knock or a load that steps once and then
+/// holds does not).
+pub const GROWTH_STEP: f64 = 1.1;
+
+/// Why the loop is unstable in `trace`, if u's oscillation grows at rest: over the recorded
+/// samples after `after` where the reference no longer changes (as [`limit_cycle`] finds them,
+/// at least [`CYCLE_MIN_SAMPLES`]), u's swing (max - min) in each fifth is at least
+/// [`GROWTH_STEP`] times the fifth's before, the last is at least [`GROWTH_FACTOR`] times the
+/// first and at least
+/// [`CYCLE_FLOOR`] of the run's max |u|. A loop unstable by a few 1/s grows so within a run
+/// and ends within its bound, where the bound alone would pass it; a settling transient
+/// shrinks, and a limit cycle holds its swing.
+pub fn growing(after: f64, trace: &Trace) -> Option<String> {
+    let n = trace.t.len().min(trace.u.len()).min(trace.w.len());
+    let w_end = *trace.w.get(n.checked_sub(1)?)?;
+    let tol = 1.0e-9 * trace.metrics.max_abs_w.max(1.0);
+    let rest = trace.w[..n]
+        .iter()
+        .rposition(|w| (w - w_end).abs() > tol)
+        .map_or(0, |i| i + 1);
+    let start = rest.max(trace.t[..n].partition_point(|t| *t < after));
+    if n.saturating_sub(start) < CYCLE_MIN_SAMPLES {
+        return None;
+    }
+    let len = (n - start) / 5;
+    let swings: Vec<f64> = (0..5)
+        .map(|k| {
+            let part = &trace.u[start + k * len..start + (k + 1) * len];
+            let (lo, hi) = part
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), u| {
+                    (lo.min(*u), hi.max(*u))
+                });
+            hi - lo
+        })
+        .collect();
+    let (first, last) = (swings[0], swings[4]);
+    let rising = swings.windows(2).all(|p| p[1] >= GROWTH_STEP * p[0]);
+    (rising
+        && last >= GROWTH_FACTOR * first
+        && last >= CYCLE_FLOOR * trace.metrics.max_abs_u
+        && last.is_finite())
+    .then(|| {
+        let shown: Vec<String> = swings.iter().map(|s| format!("{s:.2e}")).collect();
+        format!(
+            "the loop is unstable: with the reference at rest from {:.3} s, u's swing grows in \
+             each fifth of the rest of the run ({}), {:.1} times from the first to the last",
+            trace.t[start],
+            shown.join(", "),
+            last / first.max(f64::MIN_POSITIVE)
+        )
+    })
+}
+
 /// The limit cycle of `trace` after the settling time `after`, if it holds one.
 ///
 /// - *At rest.* Over the recorded samples after `after` where the reference no longer changes
@@ -559,6 +619,7 @@ pub fn judge(expect: &Expect, after: f64, trace: &Trace, limit: Option<f64>) -> 
                     .filter(|_| default_bound)
                     .and_then(|l| saturated(after, trace, l))
             })
+            .or_else(|| growing(after, trace))
     };
     match (expect, lost) {
         (Expect::Diverges(_), Some(reason)) => Judgement::DivergedAsExpected { reason },

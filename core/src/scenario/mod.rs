@@ -27,8 +27,8 @@ mod truth;
 
 pub use acceptance::{
     CYCLE_FLOOR, CYCLE_MIN_SAMPLES, CYCLE_MOTION_FACTOR, CYCLE_PERIODS, CYCLE_PURITY, CycleSignal,
-    DEFAULT_RELATIVE_ERROR, DEFAULT_SCALE_CAP, Judgement, LimitCycle, RUNAWAY_FACTOR,
-    SATURATED_FRACTION, judge, limit_cycle,
+    DEFAULT_RELATIVE_ERROR, DEFAULT_SCALE_CAP, GROWTH_FACTOR, GROWTH_STEP, Judgement, LimitCycle,
+    RUNAWAY_FACTOR, SATURATED_FRACTION, growing, judge, limit_cycle,
 };
 pub use plant::train_params;
 
