@@ -297,6 +297,8 @@ pub(crate) struct RawScenario {
     pub backlash: Vec<S<RawBacklash>>,
     #[serde(default)]
     pub coulomb: Vec<S<RawCoulomb>>,
+    #[serde(default)]
+    pub compliance: Vec<S<RawCompliance>>,
     pub jitter: Option<S<RawNoise>>,
     pub sensor_delay: Option<S<f64>>,
     pub rebase_every: Option<S<f64>>,
@@ -349,6 +351,12 @@ pub(crate) struct RawBacklash {
 }
 
 #[derive(Debug, Deserialize)]
+pub(crate) struct RawCompliance {
+    pub coupling: S<i64>,
+    pub stiffness: S<f64>,
+}
+
+#[derive(Debug, Deserialize)]
 pub(crate) struct RawCoulomb {
     pub body: S<String>,
     pub torque: S<f64>,
@@ -379,6 +387,7 @@ pub(crate) enum Ty {
     Noise,
     Backlash,
     Coulomb,
+    Compliance,
     Expect,
 }
 
@@ -420,6 +429,7 @@ impl Ty {
             Ty::Noise => fields::<RawNoise>(),
             Ty::Backlash => fields::<RawBacklash>(),
             Ty::Coulomb => fields::<RawCoulomb>(),
+            Ty::Compliance => fields::<RawCompliance>(),
             Ty::Expect => fields::<RawExpect>(),
         }
     }
@@ -448,6 +458,7 @@ impl Ty {
             (Ty::Scenario, "noise" | "measurement_noise" | "jitter") => Struct(Ty::Noise),
             (Ty::Scenario, "backlash") => List(Ty::Backlash),
             (Ty::Scenario, "coulomb") => List(Ty::Coulomb),
+            (Ty::Scenario, "compliance") => List(Ty::Compliance),
             (Ty::Scenario, "expect") => Struct(Ty::Expect),
             _ => Shape::Leaf,
         }

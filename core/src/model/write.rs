@@ -468,6 +468,20 @@ fn scenario(w: &mut String, name: &str, s: &Scenario) {
             .collect();
         let _ = writeln!(w, "    backlash: [{}]", v.join(", "));
     }
+    if !s.compliance.is_empty() {
+        let v: Vec<String> = s
+            .compliance
+            .iter()
+            .map(|c| {
+                format!(
+                    "{{ coupling: {}, stiffness: {} }}",
+                    c.coupling.value,
+                    f(c.stiffness)
+                )
+            })
+            .collect();
+        let _ = writeln!(w, "    compliance: [{}]", v.join(", "));
+    }
     if !s.coulomb.is_empty() {
         let v: Vec<String> = s
             .coulomb

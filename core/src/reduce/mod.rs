@@ -168,6 +168,42 @@ pub(crate) fn located(
     ModelErrors::from(ModelError::new(model.file.clone(), loc, key, message))
 }
 
+/// The reduced train of `model` with each rigid mesh of `elastic` (coupling index,
+/// stiffness) an elastic shaft of that stiffness behind its ratio: the train a scenario's
+/// `compliance` simulates, where the design takes those couplings as rigid. `Err` with the
+/// reason where the model has no train or the train does not reduce.
+pub(crate) fn compliant_train(
+    model: &Model,
+    elastic: &[(usize, f64)],
+) -> Result<ReducedTrain, String> {
+    let Plant::Train(t) = &model.plant else {
+        return Err("compliance needs a `train`".to_owned());
+    };
+    let mut t = t.clone();
+    for &(i, k) in elastic {
+        let c = t
+            .couplings
+            .get_mut(i)
+            .ok_or_else(|| format!("no coupling {i}"))?;
+        let crate::model::CouplingKind::RigidMesh { ratio } = &c.kind else {
+            return Err(format!("coupling {i} is not a rigid mesh"));
+        };
+        let stiffness = crate::expr::Expr::parse(&format!("{k:e}"))
+            .map_err(|e| format!("the stiffness {k}: {e}"))?;
+        c.kind = crate::model::CouplingKind::Shaft {
+            ratio: Some(ratio.clone()),
+            stiffness: crate::model::Located {
+                value: stiffness,
+                loc: c.loc,
+            },
+            damping: None,
+        };
+    }
+    lagrange::from_train(model, &t)
+        .map(|(_, train)| train)
+        .map_err(|e| e.to_string())
+}
+
 /// Derives the normal form of a model.
 ///
 /// Errors carry the location of the body, coupling or equation they concern.

@@ -235,6 +235,10 @@ fn initial_state(model: &Model, sc: &Scenario, dim: usize) -> Result<Vec<f64>, M
     Ok(sc.initial_state.clone())
 }
 
+/// The largest |eigenvalue| times the integration step a scenario's `compliance` may give the
+/// simulated train (RK4's amplitude error per step is about (|lambda| h)^6 / 144: 1e-4 at 0.5).
+pub const COMPLIANCE_MODE_STEP: f64 = 0.5;
+
 /// Builds the set-up of scenario `name`: the design (with the scenario's projection and
 /// actuator limit), the plant at the scenario's true parameter values, the reference, the
 /// noise and the timing (`record_every` 1, `settle_time` half the duration).
@@ -262,8 +266,13 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
         design.actuator_limit = Some(l.value);
     }
     let truth = Truth::new(model, sc);
-    let recipe = PlantRecipe::new(sc, d, model.sensors.get(1).map(|s| s.body.value.as_str()))
-        .map_err(|(key, e)| err(model, sc, key, e))?;
+    let recipe = PlantRecipe::new(
+        model,
+        sc,
+        d,
+        model.sensors.get(1).map(|s| s.body.value.as_str()),
+    )
+    .map_err(|(key, e)| err(model, sc, key, e))?;
     let plant = recipe
         .build(&truth)
         .map_err(|(key, e)| err(model, sc, key, e))?;
@@ -327,10 +336,35 @@ pub fn setup(model: &Model, d: &Derivation, name: &str) -> Result<Setup, ModelEr
     let measurement = noise(&sc.measurement_noise, "measurement_noise")?;
     let jitter = noise(&sc.jitter, "jitter")?;
     let duration = sc.duration.value;
+    let step = sc.step.as_ref().map_or(design.sample_time, |s| s.value);
+    // A compliance's mode is the design's to neglect, not the integrator's: RK4 resolves it
+    // where it turns at most half a radian a step.
+    if !sc.compliance.is_empty()
+        && let Some(w) = plant.fastest_mode()
+        && w * step > COMPLIANCE_MODE_STEP
+    {
+        // A power of two divides T_s exactly.
+        let k = (w * design.sample_time / COMPLIANCE_MODE_STEP)
+            .log2()
+            .ceil()
+            .exp2();
+        return Err(err(
+            model,
+            sc,
+            "step",
+            format!(
+                "the train with its compliance has a mode at {w:.4e} rad/s, which the \
+                 integration step {step:e} s does not resolve (|lambda| step {:.3} > \
+                 {COMPLIANCE_MODE_STEP}); give `step: {:e}` (T_s / {k})",
+                w * step,
+                design.sample_time / k
+            ),
+        ));
+    }
     let cfg = SimConfig {
         duration,
         sample_time: design.sample_time,
-        step: sc.step.as_ref().map_or(design.sample_time, |s| s.value),
+        step,
         record_every: 1,
         settle_time: match &sc.expect {
             Expect::Track { after: Some(a), .. } => a.value,

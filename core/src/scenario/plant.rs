@@ -39,17 +39,32 @@ pub(crate) enum PlantRecipe {
         coulomb: Vec<Coulomb>,
         /// The body a second sensor reads (`sensors[1]`).
         second: Option<String>,
+        /// The order the controller measures (the design's; below the train's own where a
+        /// scenario's `compliance` adds modes).
+        measured: usize,
     },
 }
 
 impl PlantRecipe {
     /// The recipe of scenario `sc`'s plant.
     pub(crate) fn new(
+        model: &crate::model::Model,
         sc: &Scenario,
         d: &Derivation,
         second: Option<&str>,
     ) -> Result<PlantRecipe, PlantError> {
         let nf = &d.normal_form;
+        if !sc.compliance.is_empty() && nf.zero_count() > 0 {
+            return Err((
+                "compliance",
+                format!(
+                    "this train's y / u has {} zeros, and the design's state is the reduced \
+                     form's, which a train with more modes does not give; compliance is \
+                     simulated on trains without zeros",
+                    nf.zero_count()
+                ),
+            ));
+        }
         if let Some(body) = second
             && !(sc.plant == PlantKind::Physical && d.train.is_some())
         {
@@ -98,7 +113,18 @@ impl PlantRecipe {
             },
             PlantKind::Physical => match &d.train {
                 Some(train) => PlantRecipe::Physical {
-                    train: train.clone(),
+                    train: if sc.compliance.is_empty() {
+                        train.clone()
+                    } else {
+                        let elastic: Vec<(usize, f64)> = sc
+                            .compliance
+                            .iter()
+                            .map(|c| (c.coupling.value, c.stiffness))
+                            .collect();
+                        crate::reduce::compliant_train(model, &elastic)
+                            .map_err(|e| ("compliance", e))?
+                    },
+                    measured: nf.order,
                     backlash: sc.backlash.clone(),
                     coulomb: sc.coulomb.clone(),
                     second: second.map(str::to_owned),
@@ -137,9 +163,15 @@ impl PlantRecipe {
                 backlash,
                 coulomb,
                 second,
+                measured,
             } => {
                 constant_truth(truth)?;
                 let mut p = physical_train(train, backlash, coulomb, truth)?;
+                if 2 * train.coordinates.len() != *measured {
+                    p = p
+                        .with_measured_order(*measured)
+                        .map_err(|e| ("compliance", e))?;
+                }
                 if let Some(body) = second {
                     let (k, g) = train
                         .body(body)

@@ -24,6 +24,10 @@ pub trait Plant {
     fn second_reading(&self, _x: &[f64]) -> Option<f64> {
         None
     }
+    /// The largest |eigenvalue| of the linear part (rad/s), where the plant knows it.
+    fn fastest_mode(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// A coefficient of the normal form: a constant or a function of time.
@@ -290,6 +294,9 @@ pub struct PhysicalTrain {
     second: Option<(usize, f64)>,
     /// The linear part A (row-major, 2m x 2m).
     linear: Vec<f64>,
+    /// The order the controller measures: 2m, or a design's lower order where the train has
+    /// modes the design neglects ([`PhysicalTrain::with_measured_order`]).
+    measured: usize,
 }
 
 /// The rows n_0 h A^k (k < n) of the reduced form's state (see [`PhysicalTrain::new`]), from
@@ -475,6 +482,7 @@ impl PhysicalTrain {
             nonlinear,
             second: None,
             linear: Vec::new(),
+            measured: n,
         };
         if relative_degree.is_some_and(|r| r < n)
             && let Some(rows) = reduced_rows(&a_mat, &train.params, &train.rows)
@@ -550,6 +558,25 @@ impl PhysicalTrain {
     pub fn with_second_reading(mut self, coordinate: usize, ratio: f64) -> Self {
         self.second = Some((coordinate, ratio));
         self
+    }
+
+    /// The same train measured by a controller of the lower order `n` (a design that takes
+    /// some of its couplings as rigid): the state it reads is y .. y^(n-1), exact where the
+    /// train's relative degree is its order (no zeros), which it must be. `Err` with the reason
+    /// where it is not, or `n` is above the train's order.
+    pub fn with_measured_order(mut self, n: usize) -> Result<Self, String> {
+        let order = 2 * self.params.inertia.len();
+        if n > order || self.reduced || self.relative_degree != Some(order) {
+            return Err(format!(
+                "the train simulated with its compliance has y / u of relative degree {} \
+                 and order {order}: only a train without zeros (no damper, the output at the \
+                 chain's far end) is measured by a design of order {n}",
+                self.relative_degree
+                    .map_or_else(|| "none".to_owned(), |r| r.to_string())
+            ));
+        }
+        self.measured = n;
+        Ok(self)
     }
 
     /// The parameters.
@@ -659,7 +686,7 @@ impl Plant for PhysicalTrain {
 
     fn normal_state(&self, t: f64, z: &[f64], out: &mut [f64]) {
         let dim = self.dim();
-        if z.len() != dim || out.len() != dim {
+        if z.len() != dim || out.len() != self.measured {
             out.fill(f64::NAN);
             return;
         }
@@ -673,7 +700,18 @@ impl Plant for PhysicalTrain {
     }
 
     fn order(&self) -> usize {
-        2 * self.params.inertia.len()
+        self.measured
+    }
+
+    fn fastest_mode(&self) -> Option<f64> {
+        let n = self.dim();
+        (self.linear.len() == n * n).then(|| {
+            nalgebra::DMatrix::from_row_slice(n, n, &self.linear)
+                .complex_eigenvalues()
+                .iter()
+                .map(|l| l.norm())
+                .fold(0.0, f64::max)
+        })
     }
 
     fn second_reading(&self, z: &[f64]) -> Option<f64> {

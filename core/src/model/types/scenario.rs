@@ -33,6 +33,8 @@ pub struct Scenario {
     pub backlash: Vec<Backlash>,
     /// Coulomb friction on bodies of the physical train.
     pub coulomb: Vec<Coulomb>,
+    /// Rigid meshes of the model simulated elastic (the design takes them as rigid).
+    pub compliance: Vec<Compliance>,
     /// Sample-time jitter: each sample interval lasts Ts (1 + j), j uniform in
     /// [-bound, bound] (a fraction of the sample time, < 1); the controller still assumes Ts.
     pub jitter: Option<Noise>,
@@ -219,6 +221,18 @@ pub struct Backlash {
     pub coupling: Located<usize>,
     /// Half-width of the dead zone, >= 0.
     pub width: f64,
+}
+
+/// `compliance: [{ coupling: 0, stiffness: 2.0e3 }]`: a `rigid_mesh` of the model, which the
+/// design takes as rigid, simulated as an elastic shaft behind its ratio, V = 1/2 k
+/// (phi_from / i - phi_to)^2 (k in N m/rad at its `to` side): the mode the design neglects,
+/// in the plant the controller runs on.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Compliance {
+    /// Index of the rigid mesh in `train.couplings`.
+    pub coupling: Located<usize>,
+    /// Its stiffness, > 0.
+    pub stiffness: f64,
 }
 
 /// `coulomb: [{ body: wheel1, torque: 0.01 }]`: Coulomb friction torque on a body.

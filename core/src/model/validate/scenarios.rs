@@ -112,7 +112,10 @@ impl Ctx<'_> {
             ok = false;
         }
         let dim = match plant_kind {
-            Some(PlantKind::Physical) => plant.and_then(Plant::physical_state_dimension),
+            // Each compliance makes a rigid mesh's far side a coordinate of its own.
+            Some(PlantKind::Physical) => plant
+                .and_then(Plant::physical_state_dimension)
+                .map(|d| d + 2 * s.compliance.len()),
             Some(PlantKind::NormalForm) => order,
             None => None,
         };
@@ -245,6 +248,75 @@ impl Ctx<'_> {
                 });
             } else {
                 ok = false;
+            }
+        }
+        let mut compliance = Vec::new();
+        for (i, c) in s.compliance.iter().enumerate() {
+            let ck = format!("{key}.compliance[{i}]");
+            let Some(t) = physical_train else {
+                if plant.is_some() {
+                    self.err(loc_of(c), &ck, format!("compliance {needs}"));
+                }
+                ok = false;
+                continue;
+            };
+            let stiffness = self.num(
+                &c.value.stiffness,
+                &format!("{ck}.stiffness"),
+                Rule::Positive,
+            );
+            let idx = &c.value.coupling;
+            let coupling = usize::try_from(idx.value)
+                .ok()
+                .filter(|i| *i < t.couplings.len());
+            match coupling.map(|i| t.couplings[i].kind.kind()) {
+                None => {
+                    self.err(
+                        loc_of(idx),
+                        format!("{ck}.coupling"),
+                        format!(
+                            "no coupling {}; the index must be in 0..{} (train.couplings)",
+                            idx.value,
+                            t.couplings.len()
+                        ),
+                    );
+                    ok = false;
+                }
+                Some(k) if !k.is_rigid() => {
+                    self.err(
+                        loc_of(idx),
+                        format!("{ck}.coupling"),
+                        format!(
+                            "coupling {} is a {}, elastic in the model already; compliance makes \
+                             a `rigid_mesh` the design takes as rigid elastic in the simulation",
+                            idx.value,
+                            k.keyword()
+                        ),
+                    );
+                    ok = false;
+                }
+                Some(_) => {}
+            }
+            if compliance
+                .iter()
+                .any(|c: &Compliance| Some(c.coupling.value) == coupling)
+            {
+                self.err(
+                    loc_of(idx),
+                    format!("{ck}.coupling"),
+                    format!("coupling {} is given twice", idx.value),
+                );
+                ok = false;
+            }
+            match (coupling, stiffness) {
+                (Some(c), Some(k)) if ok => compliance.push(Compliance {
+                    coupling: Located {
+                        value: c,
+                        loc: loc_of(idx),
+                    },
+                    stiffness: k.value,
+                }),
+                _ => ok = false,
             }
         }
         let mut coulomb = Vec::new();
@@ -402,6 +474,7 @@ impl Ctx<'_> {
             projection,
             backlash,
             coulomb,
+            compliance,
             jitter: jitter?,
             sensor_delay,
             rebase_every,
