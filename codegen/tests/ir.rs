@@ -185,10 +185,7 @@ fn a_scale_within_its_travel_is_generated_in_f32() {
     let step_at = |x: f32| f64::from(f32::from_bits(x.to_bits() + 1) - x);
     assert!(1e-6 / step_at(std::f32::consts::TAU) < 8.0);
     assert!(1e-6 / step_at(0.3) >= 8.0);
-    let travel = yaml.replace(
-        "counts_per_rev: 6283185 }",
-        "counts_per_rev: 6283185, travel: 0.3 }",
-    );
+    let travel = yaml.replace("resolution: 1.0e-6 }", "resolution: 1.0e-6, travel: 0.3 }");
     let p = gearforge_core::Project::from_bytes(travel.as_bytes(), "bs.yaml").expect("load");
     let d = p.design().expect("design");
     assert_eq!(
@@ -197,10 +194,7 @@ fn a_scale_within_its_travel_is_generated_in_f32() {
     );
     assert!(ControllerIr::new(d, Precision::F32).is_ok());
     // A travel beyond a revolution is judged there: f64 only.
-    let long = yaml.replace(
-        "counts_per_rev: 6283185 }",
-        "counts_per_rev: 6283185, travel: 20 }",
-    );
+    let long = yaml.replace("resolution: 1.0e-6 }", "resolution: 1.0e-6, travel: 20 }");
     let p = gearforge_core::Project::from_bytes(long.as_bytes(), "bs.yaml").expect("load");
     let why = gearforge_codegen::f32_refusal(p.design().expect("design")).expect("a reason");
     assert!(why.contains("at the sensor's travel, 20"), "{why}");

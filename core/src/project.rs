@@ -281,10 +281,7 @@ impl Project {
                     .map(|c| c.value.clone()),
                 measured: design.estimator.as_ref().map(|e| {
                     let sensor = &self.model().sensors[0];
-                    let describe = |s: &crate::model::Sensor| match s.counts_per_rev.as_ref() {
-                        Some(c) => format!("an encoder of {} counts per revolution", c.value),
-                        None => "an ideal angle sensor".to_owned(),
-                    };
+                    let describe = crate::model::Sensor::describe;
                     let what = describe(sensor);
                     // Where the loop with the filters narrowed the estimates' box.
                     let narrowed = design

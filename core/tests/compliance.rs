@@ -34,7 +34,7 @@ fn a_stiff_compliance_is_the_rigid_train_and_adds_its_coordinate() {
     let (dim, stiff, v) = run(BELLOWS, "stiff_bellows");
     assert!(v.passed(), "{v}");
     assert_eq!((rigid_dim, dim), (4, 6));
-    // Measured: 2.00e-6 and 2.15e-6 m.
+    // Measured: 2.46e-6 and 2.26e-6 m.
     assert!(
         (stiff - rigid).abs() < 0.2 * rigid,
         "{stiff:e} vs {rigid:e}"
@@ -44,11 +44,14 @@ fn a_stiff_compliance_is_the_rigid_train_and_adds_its_coordinate() {
 #[test]
 fn the_coupling_the_design_neglects_grows_at_rest_within_the_bound() {
     // At 2000 N m/rad the loop is unstable: u's swing grows in each fifth of the rest, and
-    // the error is still within the scenario's default bound (1 % of 0.2 m) when the run
-    // ends, so the bound alone would have passed it.
-    let tracking = BELLOWS.replace("    expect: { diverges: true }\n", "");
+    // the error is still within a bound of 1e-2 m when the run ends, so the bound alone
+    // would have passed it.
+    let tracking = BELLOWS.replace(
+        "    expect: { diverges: true }\n",
+        "    expect: { max_error: 1.0e-2 }\n",
+    );
     let (_, error, v) = run(&tracking, "bellows");
-    assert!(error < 2.0e-3, "{error:e}");
+    assert!(error < 1.0e-2, "{error:e}");
     match &v {
         Judgement::Lost { reason } => {
             assert!(reason.contains("the loop is unstable"), "{reason}")

@@ -298,7 +298,7 @@ fn u_growing_at_rest_is_an_unstable_loop_and_a_held_swing_or_a_decay_is_not() {
     // growing at 3 1/s swings e^(3 * 0.24) = 2.05 times more each fifth, 17.8 times over the
     // window's first to last fifth; judged against a bound it is well within, it fails.
     let grow = synthetic(0.8, |t| 1.0e-2 * (3.0 * t).exp() * (TAU * 40.0 * t).sin());
-    let why = growing(0.5, &grow).expect("growing");
+    let why = growing(0.5, &grow, None).expect("growing");
     assert!(
         why.contains("the loop is unstable") && why.contains("from 0.800 s"),
         "{why}"
@@ -318,6 +318,13 @@ fn u_growing_at_rest_is_an_unstable_loop_and_a_held_swing_or_a_decay_is_not() {
         Judgement::Lost { reason } => assert_eq!(reason, why),
         other => panic!("{other}"),
     }
+    // Clipped at an actuator limit of 1, its swing stops growing at 2 in the last fifths: it
+    // still grows where u reaches the limit, and only then.
+    let clipped = synthetic(0.8, |t| {
+        (1.0e-2 * (3.0 * t).exp() * (TAU * 40.0 * t).sin()).clamp(-1.0, 1.0)
+    });
+    assert!(growing(0.5, &clipped, Some(1.0)).is_some());
+    assert_eq!(growing(0.5, &clipped, None), None);
     // Growing too slowly (1 1/s: 1.27 times a fifth, 2.6 over the window), decaying, holding
     // its swing, or stepping once and holding (a load applied): not unstable.
     for (what, u) in [
@@ -336,6 +343,6 @@ fn u_growing_at_rest_is_an_unstable_loop_and_a_held_swing_or_a_decay_is_not() {
         ),
     ] {
         let trace = synthetic(0.8, u);
-        assert_eq!(growing(0.5, &trace), None, "{what}");
+        assert_eq!(growing(0.5, &trace, None), None, "{what}");
     }
 }

@@ -212,6 +212,21 @@ fn sensor_keys_are_checked_with_locations() {
             "must be > 0",
         ),
         (
+            "sensors:\n  - { body: wheel2, kind: encoder, counts_per_rev: 1000, resolution: 1.0e-3 }\n",
+            "sensors[0].resolution",
+            "not both",
+        ),
+        (
+            "sensors:\n  - { body: wheel2, kind: encoder, resolution: 0 }\n",
+            "sensors[0].resolution",
+            "must be > 0",
+        ),
+        (
+            "sensors:\n  - { body: wheel2, kind: angle, resolution: 1.0e-3 }\n",
+            "sensors[0].resolution",
+            "no counts",
+        ),
+        (
             "sensors:\n  - { body: wheel2, kind: angle, travel: 1 }\n",
             "sensors[0].travel",
             "`travel` is an encoder's",

@@ -739,9 +739,18 @@ fn finer_hint(
     let finer: Vec<String> = readings
         .iter()
         .zip(&j.shares)
-        .filter(|((_, step), _)| *step > 0.0)
-        .filter_map(|((body, step), share)| {
+        .enumerate()
+        .filter(|(_, ((_, step), _))| *step > 0.0)
+        .filter_map(|(i, ((body, step), share))| {
             let f = jitter::finer_by(top, *share, target)?;
+            // A scale given by its count's size is sized so; an encoder by its bits.
+            if i == 0 && sensor.step.is_some() {
+                return Some(format!(
+                    "`{body}` at a step of {:.3e} ({} x finer)",
+                    step / f,
+                    round3(f)
+                ));
+            }
             let bits = (std::f64::consts::TAU / step * f).log2().ceil();
             Some(format!(
                 "`{body}` at 2^{bits} counts per revolution ({} x finer)",

@@ -80,6 +80,7 @@ pub(crate) struct RawSensor {
     pub body: S<String>,
     pub kind: S<String>,
     pub counts_per_rev: Option<S<f64>>,
+    pub resolution: Option<S<f64>>,
     pub backlash: Option<S<f64>>,
     pub travel: Option<S<f64>>,
 }

@@ -103,6 +103,11 @@ pub fn to_yaml(model: &Model) -> String {
                 .counts_per_rev
                 .as_ref()
                 .map(|c| format!(", counts_per_rev: {}", f(c.value)))
+                .or_else(|| {
+                    s.step
+                        .as_ref()
+                        .map(|r| format!(", resolution: {}", f(r.value)))
+                })
                 .unwrap_or_default();
             let backlash = s
                 .backlash

@@ -289,12 +289,12 @@ pub const GROWTH_STEP: f64 = 1.1;
 /// Why the loop is unstable in `trace`, if u's oscillation grows at rest: over the recorded
 /// samples after `after` where the reference no longer changes (as [`limit_cycle`] finds them,
 /// at least [`CYCLE_MIN_SAMPLES`]), u's swing (max - min) in each fifth is at least
-/// [`GROWTH_STEP`] times the fifth's before, the last is at least [`GROWTH_FACTOR`] times the
-/// first and at least
+/// [`GROWTH_STEP`] times the fifth's before (or u reaches the actuator `limit` in it, which
+/// caps its swing), the last is at least [`GROWTH_FACTOR`] times the first and at least
 /// [`CYCLE_FLOOR`] of the run's max |u|. A loop unstable by a few 1/s grows so within a run
 /// and ends within its bound, where the bound alone would pass it; a settling transient
 /// shrinks, and a limit cycle holds its swing.
-pub fn growing(after: f64, trace: &Trace) -> Option<String> {
+pub fn growing(after: f64, trace: &Trace, limit: Option<f64>) -> Option<String> {
     let n = trace.t.len().min(trace.u.len()).min(trace.w.len());
     let w_end = *trace.w.get(n.checked_sub(1)?)?;
     let tol = 1.0e-9 * trace.metrics.max_abs_w.max(1.0);
@@ -307,7 +307,8 @@ pub fn growing(after: f64, trace: &Trace) -> Option<String> {
         return None;
     }
     let len = (n - start) / 5;
-    let swings: Vec<f64> = (0..5)
+    // Each fifth's swing, and whether u reaches the actuator limit in it.
+    let fifths: Vec<(f64, bool)> = (0..5)
         .map(|k| {
             let part = &trace.u[start + k * len..start + (k + 1) * len];
             let (lo, hi) = part
@@ -315,11 +316,16 @@ pub fn growing(after: f64, trace: &Trace) -> Option<String> {
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), u| {
                     (lo.min(*u), hi.max(*u))
                 });
-            hi - lo
+            let pinned = limit.is_some_and(|l| lo <= -l || hi >= l);
+            (hi - lo, pinned)
         })
         .collect();
+    let swings: Vec<f64> = fifths.iter().map(|f| f.0).collect();
     let (first, last) = (swings[0], swings[4]);
-    let rising = swings.windows(2).all(|p| p[1] >= GROWTH_STEP * p[0]);
+    // A fifth at the actuator limit has its swing capped: it counts as growing on.
+    let rising = fifths
+        .windows(2)
+        .all(|p| p[1].1 || p[1].0 >= GROWTH_STEP * p[0].0);
     (rising
         && last >= GROWTH_FACTOR * first
         && last >= CYCLE_FLOOR * trace.metrics.max_abs_u
@@ -619,7 +625,7 @@ pub fn judge(expect: &Expect, after: f64, trace: &Trace, limit: Option<f64>) -> 
                     .filter(|_| default_bound)
                     .and_then(|l| saturated(after, trace, l))
             })
-            .or_else(|| growing(after, trace))
+            .or_else(|| growing(after, trace, limit))
     };
     match (expect, lost) {
         (Expect::Diverges(_), Some(reason)) => Judgement::DivergedAsExpected { reason },

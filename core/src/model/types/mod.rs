@@ -400,6 +400,9 @@ pub struct Sensor {
     pub kind: SensorKind,
     /// Counts per revolution of an encoder (a positive whole number).
     pub counts_per_rev: Option<Located<f64>>,
+    /// An encoder's count in its body's unit (a linear scale's 1e-6 m), given in place of
+    /// `counts_per_rev`.
+    pub step: Option<Located<f64>>,
     /// A second sensor: the lost motion between its body and the output (rad at the output,
     /// a gearbox's backlash as its data sheet gives it); the estimator then trusts its reading
     /// no closer than that.
@@ -417,11 +420,23 @@ impl Sensor {
             .map_or(std::f64::consts::TAU, |t| t.value)
     }
 
-    /// The quantisation step in rad (2 pi / counts), 0 for an ideal angle sensor.
+    /// The quantisation step in the body's unit (2 pi / counts, or the `resolution` given),
+    /// 0 for an ideal angle sensor.
     pub fn resolution(&self) -> f64 {
-        self.counts_per_rev
-            .as_ref()
-            .map_or(0.0, |c| std::f64::consts::TAU / c.value)
+        match (&self.step, &self.counts_per_rev) {
+            (Some(s), _) => s.value,
+            (None, Some(c)) => std::f64::consts::TAU / c.value,
+            (None, None) => 0.0,
+        }
+    }
+
+    /// The encoder as messages name it: its counts per revolution or its step.
+    pub fn describe(&self) -> String {
+        match (&self.step, &self.counts_per_rev) {
+            (Some(s), _) => format!("an encoder of step {:e}", s.value),
+            (None, Some(c)) => format!("an encoder of {} counts per revolution", c.value),
+            (None, None) => "an ideal angle sensor".to_owned(),
+        }
     }
 }
 

@@ -768,7 +768,37 @@ impl Ctx<'_> {
                 }
                 _ => {}
             }
+            let step = match (&r.value.resolution, &r.value.counts_per_rev, kind) {
+                (Some(s), None, Some(SensorKind::Encoder)) => {
+                    let s = self.num(s, &format!("{key}.resolution"), Rule::Positive);
+                    if s.is_none() {
+                        out = None;
+                    }
+                    s
+                }
+                (Some(s), Some(_), _) => {
+                    self.err(
+                        loc_of(s),
+                        format!("{key}.resolution"),
+                        "give `counts_per_rev` (a rotary encoder) or `resolution` (the count's \
+                         size, a linear scale's), not both",
+                    );
+                    out = None;
+                    None
+                }
+                (Some(s), None, Some(SensorKind::Angle)) => {
+                    self.err(
+                        loc_of(s),
+                        format!("{key}.resolution"),
+                        "an ideal angle sensor has no counts; use `kind: encoder`",
+                    );
+                    out = None;
+                    None
+                }
+                (Some(_), None, None) | (None, _, _) => None,
+            };
             let counts = match (&r.value.counts_per_rev, kind) {
+                (None, Some(SensorKind::Encoder)) if r.value.resolution.is_some() => None,
                 (Some(c), Some(SensorKind::Encoder)) => {
                     let c = self.num(c, &format!("{key}.counts_per_rev"), Rule::Positive);
                     if let Some(c) = &c
@@ -790,7 +820,8 @@ impl Ctx<'_> {
                     self.err(
                         loc_of(r),
                         format!("{key}.counts_per_rev"),
-                        "an encoder needs `counts_per_rev`, e.g. `counts_per_rev: 131072` (17 bits)",
+                        "an encoder needs `counts_per_rev`, e.g. `counts_per_rev: 131072` (17 bits), \
+                         or `resolution`, its count's size (a linear scale's 1.0e-6 m)",
                     );
                     out = None;
                     None
@@ -851,6 +882,7 @@ impl Ctx<'_> {
                     body: located(&r.value.body),
                     kind,
                     counts_per_rev: counts,
+                    step,
                     backlash,
                     travel,
                 }),
