@@ -276,6 +276,20 @@ fn saturated(after: f64, trace: &Trace, limit: f64) -> Option<String> {
     })
 }
 
+/// The recorded samples of `trace` (n), the first after the reference's last change (where
+/// it is at rest: |w - w_final| at most 1e-9 of max(1, max |w|) from there on) and the first
+/// at or after the settling time `after`; `None` without samples.
+fn windows(after: f64, trace: &Trace) -> Option<(usize, usize, usize)> {
+    let n = trace.t.len().min(trace.u.len()).min(trace.w.len());
+    let w_end = *trace.w.get(n.checked_sub(1)?)?;
+    let tol = 1.0e-9 * trace.metrics.max_abs_w.max(1.0);
+    let rest = trace.w[..n]
+        .iter()
+        .rposition(|w| (w - w_end).abs() > tol)
+        .map_or(0, |i| i + 1);
+    Some((n, rest, trace.t[..n].partition_point(|t| *t < after)))
+}
+
 /// u's swing grows by at least this factor from the first to the last fifth of the rest
 /// window, and by [`GROWTH_STEP`] from each fifth to the next, for [`growing`] to call the
 /// loop unstable.
@@ -295,14 +309,8 @@ pub const GROWTH_STEP: f64 = 1.1;
 /// and ends within its bound, where the bound alone would pass it; a settling transient
 /// shrinks, and a limit cycle holds its swing.
 pub fn growing(after: f64, trace: &Trace, limit: Option<f64>) -> Option<String> {
-    let n = trace.t.len().min(trace.u.len()).min(trace.w.len());
-    let w_end = *trace.w.get(n.checked_sub(1)?)?;
-    let tol = 1.0e-9 * trace.metrics.max_abs_w.max(1.0);
-    let rest = trace.w[..n]
-        .iter()
-        .rposition(|w| (w - w_end).abs() > tol)
-        .map_or(0, |i| i + 1);
-    let start = rest.max(trace.t[..n].partition_point(|t| *t < after));
+    let (n, rest, settled) = windows(after, trace)?;
+    let start = rest.max(settled);
     if n.saturating_sub(start) < CYCLE_MIN_SAMPLES {
         return None;
     }
@@ -364,14 +372,7 @@ pub fn growing(after: f64, trace: &Trace, limit: Option<f64>) -> Option<String> 
 /// its frequency at least [`CYCLE_FLOOR`] of max |u| (the drive works at it). Windows longer
 /// than 20,000 samples are strided.
 pub fn limit_cycle(after: f64, trace: &Trace) -> Option<LimitCycle> {
-    let n = trace.t.len().min(trace.u.len()).min(trace.w.len());
-    let w_end = *trace.w.get(n.checked_sub(1)?)?;
-    let tol = 1.0e-9 * trace.metrics.max_abs_w.max(1.0);
-    let rest = trace.w[..n]
-        .iter()
-        .rposition(|w| (w - w_end).abs() > tol)
-        .map_or(0, |i| i + 1);
-    let settled = trace.t[..n].partition_point(|t| *t < after);
+    let (n, rest, settled) = windows(after, trace)?;
     let (start, at_rest) = if n.saturating_sub(rest.max(settled)) >= CYCLE_MIN_SAMPLES {
         (rest.max(settled), true)
     } else {

@@ -7,6 +7,26 @@ use crate::sim::MAX_STEPS;
 use std::collections::{BTreeMap, BTreeSet};
 
 impl Ctx<'_> {
+    /// The coupling `idx` names in `t` (`key` the scenario's entry), with the error where
+    /// there is none.
+    fn coupling_index(&mut self, idx: &S<i64>, key: &str, t: &Train) -> Option<usize> {
+        let c = usize::try_from(idx.value)
+            .ok()
+            .filter(|i| *i < t.couplings.len());
+        if c.is_none() {
+            self.err(
+                loc_of(idx),
+                format!("{key}.coupling"),
+                format!(
+                    "no coupling {}; the index must be in 0..{} (train.couplings)",
+                    idx.value,
+                    t.couplings.len()
+                ),
+            );
+        }
+        c
+    }
+
     #[allow(clippy::too_many_arguments)]
     pub(super) fn scenario(
         &mut self,
@@ -202,22 +222,9 @@ impl Ctx<'_> {
             };
             let width = self.num(&b.value.width, &format!("{bk}.width"), Rule::NonNegative);
             let idx = &b.value.coupling;
-            let coupling = usize::try_from(idx.value)
-                .ok()
-                .filter(|i| *i < t.couplings.len());
+            let coupling = self.coupling_index(idx, &bk, t);
             match coupling.map(|i| t.couplings[i].kind.kind()) {
-                None => {
-                    self.err(
-                        loc_of(idx),
-                        format!("{bk}.coupling"),
-                        format!(
-                            "no coupling {}; the index must be in 0..{} (train.couplings)",
-                            idx.value,
-                            t.couplings.len()
-                        ),
-                    );
-                    ok = false;
-                }
+                None => ok = false,
                 Some(k) if k.is_rigid() => {
                     self.err(
                         loc_of(idx),
@@ -266,22 +273,9 @@ impl Ctx<'_> {
                 Rule::Positive,
             );
             let idx = &c.value.coupling;
-            let coupling = usize::try_from(idx.value)
-                .ok()
-                .filter(|i| *i < t.couplings.len());
+            let coupling = self.coupling_index(idx, &ck, t);
             match coupling.map(|i| t.couplings[i].kind.kind()) {
-                None => {
-                    self.err(
-                        loc_of(idx),
-                        format!("{ck}.coupling"),
-                        format!(
-                            "no coupling {}; the index must be in 0..{} (train.couplings)",
-                            idx.value,
-                            t.couplings.len()
-                        ),
-                    );
-                    ok = false;
-                }
+                None => ok = false,
                 Some(k) if !k.is_rigid() => {
                     self.err(
                         loc_of(idx),
