@@ -280,18 +280,23 @@ impl Corners {
             .map_or(0, |r| r.iter().filter(|r| !r.passed).count())
     }
 
-    /// The summary's line: how many corners track, and the worst.
+    /// The summary's line: how many corners track, and the worst: of the runs that miss the
+    /// acceptance where any does (for a scenario that expects to diverge, a run that tracks).
     fn line(&self) -> String {
         let runs = match &self.runs {
             Err(why) => return why.clone(),
             Ok(r) => r,
         };
-        let worst = runs.iter().max_by(|a, b| {
-            // A diverged run is the worst whatever its error before it diverged.
-            (a.diverged_at.is_some(), a.max_abs_e_after_settle)
-                .partial_cmp(&(b.diverged_at.is_some(), b.max_abs_e_after_settle))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
+        let failing = self.lost() > 0;
+        let worst = runs
+            .iter()
+            .filter(|r| !failing || !r.passed)
+            .max_by(|a, b| {
+                // A diverged run is the worst whatever its error before it diverged.
+                (a.diverged_at.is_some(), a.max_abs_e_after_settle)
+                    .partial_cmp(&(b.diverged_at.is_some(), b.max_abs_e_after_settle))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            });
         let mut line = format!(
             "{} of {} corners meet the acceptance",
             runs.len() - self.lost(),
@@ -501,8 +506,8 @@ pub fn run(project: &Project) -> Result<Job, Error> {
     if !lost.is_empty() {
         text.push_str(&format!(
             "warning: the acceptance fails at a corner of the parameter box in {}: {} (tracking \
-             lost, or a limit cycle; the verdicts above are for each scenario's parameters as \
-             written)\n",
+             lost, a limit cycle, or a divergence the scenario expects that does not come; the \
+             verdicts above are for each scenario's parameters as written)\n",
             crate::pipeline::plural_scenarios(lost.len()),
             lost.join(", ")
         ));
@@ -613,5 +618,52 @@ scenarios:
             e,
             "not run: 128 corners, more than `run` takes (64); `gearforge sweep --corners` runs them"
         );
+    }
+}
+
+#[cfg(test)]
+mod corner_lines {
+    use super::Corners;
+    use crate::sweep::SweepRun;
+
+    fn run(index: usize, error: f64, passed: bool, verdict: &str) -> SweepRun {
+        SweepRun {
+            index,
+            parameters: vec![("m".to_owned(), index as f64)],
+            max_abs_e_after_settle: error,
+            max_abs_e: error,
+            max_abs_u: 1.0,
+            diverged_at: None,
+            passed,
+            lost: !passed,
+            verdict: verdict.to_owned(),
+        }
+    }
+
+    #[test]
+    fn the_worst_corner_is_one_that_misses_the_acceptance_where_any_does() {
+        // A scenario that expects to diverge: the corners that lose tracking meet it, with the
+        // larger errors; the one that tracks misses it, and the line names that one.
+        let corners = Corners {
+            scenario: "bellows".to_owned(),
+            runs: Ok(vec![
+                run(1, 1.2e-2, true, "loses tracking, as expected"),
+                run(2, 1.4e-4, false, "expected to lose tracking, but tracked"),
+                run(3, 3.0e-3, true, "loses tracking, as expected"),
+            ]),
+            remedy: None,
+        };
+        let line = corners.line();
+        assert!(
+            line.starts_with("2 of 3 corners meet the acceptance; worst at m = 2")
+                && line.ends_with("expected to lose tracking, but tracked"),
+            "{line}"
+        );
+        // Where every corner meets it, the worst is the largest error.
+        let corners = Corners {
+            runs: Ok(vec![run(1, 1.0e-4, true, "a"), run(2, 2.0e-4, true, "b")]),
+            ..corners
+        };
+        assert!(corners.line().ends_with("b"), "{}", corners.line());
     }
 }
