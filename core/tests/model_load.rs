@@ -1,13 +1,16 @@
-//! Every model in models/ loads without errors and survives a round trip through `to_yaml`.
+//! Every model in models/ and tests/fixtures/ loads without errors and survives a round trip
+//! through `to_yaml`.
 #![allow(clippy::unwrap_used)]
 
 use gearforge_core::model::{Plant, load, load_str, to_yaml};
 use std::path::{Path, PathBuf};
 
+/// The shipped models and the test fixtures (the keys only a fixture uses round-trip too).
 fn model_files() -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files: Vec<PathBuf> = ["../models", "../tests/fixtures"]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(root.join(d)).unwrap())
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "yaml"))
         .collect();
