@@ -670,7 +670,9 @@ fn remedied_sample_time(errors: &str) -> f64 {
 fn a_refusal_names_the_change_with_which_the_whole_design_passes() {
     // At 8 kHz the sampled loop is unstable at the stiff, light corner and passes at T_s / 2
     // by its own hint, but the K-filters' poles must be as fast as the axial mode: there the
-    // estimator refuses it. The design run again as a whole names T_s / 4, which designs.
+    // estimator refuses it. The design run again as a whole names the longest sample time of
+    // T_s / 2^k and the common loop rates that passes, 5e-5 s (20 kHz), which designs; 16
+    // and 12.5 kHz do not.
     let ts = 1.25e-4;
     let e = refused(BALL_SCREW);
     assert!(
@@ -679,14 +681,16 @@ fn a_refusal_names_the_change_with_which_the_whole_design_passes() {
         "{e}"
     );
     let t = remedied_sample_time(&e);
-    assert_eq!(t, ts / 4.0, "{e}");
-    assert!(e.contains("(T_s / 4)"), "{e}");
+    assert_eq!(t, 5.0e-5, "{e}");
+    assert!(e.contains("(20 kHz)"), "{e}");
     let at = |t: f64| BALL_SCREW.replace("sample_time: 1.25e-4", &format!("sample_time: {t:e}"));
-    let half = refused(&at(ts / 2.0));
-    assert!(
-        half.contains("no estimator can be designed from `table`"),
-        "{half}"
-    );
+    for slower in [ts / 2.0, 8.0e-5] {
+        let e = refused(&at(slower));
+        assert!(
+            e.contains("no estimator can be designed from `table`"),
+            "{e}"
+        );
+    }
     let d = design(&at(t));
     assert_eq!(d.sample_time, t);
     assert_scenario_passes(&at(t), "traverse");

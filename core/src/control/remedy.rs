@@ -3,11 +3,12 @@
 //! Each check that refuses a design names what would pass it: the sampled loop the bandwidths
 //! and sample times at which it is stable, the K-filters the sample time their poles need.
 //! Each names what passes its own check, and another check may still refuse it (a ball-screw
-//! stage's sampled loop passes at T_s / 2 where its K-filters need T_s / 4). So where a design
-//! is refused at its sampling or its loops, it is run again as a whole, first with the sample
-//! time halved (down to T_s / 256), then at the other bandwidths of the hints, and the first
-//! change with which every check passes is added to the errors, or, where the refusal has
-//! several errors and nothing passes, that the hints hold for their own check alone.
+//! stage's sampled loop passes at T_s / 2 where its K-filters need T_s <= 6.19e-5 s). So where
+//! a design is refused at its sampling or its loops, it is run again as a whole, first at
+//! shorter sample times (T_s halved down to T_s / 256 and the common drive loop rates between,
+//! the longest first), then at the other bandwidths of the hints, and the first change with
+//! which every check passes is added to the errors, or, where the refusal has several errors
+//! and nothing passes, that the hints hold for their own check alone.
 
 use super::rules::bandwidth_candidates;
 use crate::model::{Model, ModelError, ModelErrors, Surface};
@@ -56,19 +57,18 @@ pub(super) fn search(
     let mut out = errors.errors.clone();
     let note =
         |loc, key: &str, message: String| ModelError::new(model.file.clone(), loc, key, message);
-    let shorter = (1..=SHORTEST).find_map(|k| {
-        let t = ts / f64::from(1u32 << k);
-        passes(&with(&|c| c.sample_time.value = t)).then_some((k, t))
-    });
-    if let Some((k, t)) = shorter {
+    let shorter = sample_times(ts)
+        .into_iter()
+        .find(|t| passes(&with(&|c| c.sample_time.value = *t)));
+    if let Some(t) = shorter {
         out.push(note(
             spec.sample_time.loc,
             "controller.sample_time",
             format!(
                 "run again as a whole, the design passes every check at a sample time of \
-                 {t:e} s (T_s / {}) with the rest as it is{}; the hints above hold for their \
+                 {t:e} s ({} kHz) with the rest as it is{}; the hints above hold for their \
                  own check alone",
-                1u32 << k,
+                sig4(1.0e-3 / t),
                 steps_note(model, t)
             ),
         ));
@@ -129,6 +129,36 @@ pub(super) fn search(
         ));
     }
     ModelErrors::new(out)
+}
+
+/// Drive loop rates (Hz) a remedy tries besides T_s halved: the slowest that passes is the
+/// one named, so that a drive is not asked for 32 kHz where 20 kHz does.
+const LOOP_RATES: [f64; 12] = [
+    2.0e3, 4.0e3, 5.0e3, 8.0e3, 1.0e4, 1.6e4, 2.0e4, 2.5e4, 3.2e4, 4.0e4, 5.0e4, 6.4e4,
+];
+
+/// The sample times a remedy tries, the longest first: T_s / 2 .. T_s / 256 and the
+/// [`LOOP_RATES`] between them.
+fn sample_times(ts: f64) -> Vec<f64> {
+    let shortest = ts / f64::from(1u32 << SHORTEST);
+    let mut t: Vec<f64> = (1..=SHORTEST)
+        .map(|k| ts / f64::from(1u32 << k))
+        .chain(
+            LOOP_RATES
+                .iter()
+                .map(|f| 1.0 / f)
+                .filter(|t| *t < ts && *t >= shortest),
+        )
+        .collect();
+    t.sort_by(|a, b| b.total_cmp(a));
+    t.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs());
+    t
+}
+
+/// Four significant digits, without trailing zeros (20, 32, 8.533).
+fn sig4(x: f64) -> String {
+    let r: f64 = format!("{x:.3e}").parse().unwrap_or(x);
+    format!("{r}")
 }
 
 /// The scenarios whose integration `step` does not divide the sample time `t`, for the
