@@ -314,10 +314,12 @@ pub(super) fn kfilter(
     let shorter_sample_time = || -> Option<f64> {
         let (surface, slope) = layer?;
         let chosen_layer = spec.switching.width.is_none();
-        (1..=8).map(|k| ts / f64::from(1u32 << k)).find(|t| {
-            let l = (surface, if chosen_layer { slope * ts / t } else { slope });
-            both_pass(bandwidth, l, *t, omega)
-        })
+        (1..=rules::SAMPLE_TIME_HALVINGS)
+            .map(|k| ts / f64::from(1u32 << k))
+            .find(|t| {
+                let l = (surface, if chosen_layer { slope * ts / t } else { slope });
+                both_pass(bandwidth, l, *t, omega)
+            })
     };
     // The widest of the box narrowed about nominal ([`RANGE_SHARES`] of each unknown's width)
     // over which both loops pass, for some noise factor and pole, and its ranges.
@@ -441,7 +443,7 @@ pub(super) fn kfilter(
     let trial = notes.trial;
     let hint = |skip: Option<f64>| {
         if trial {
-            "(a trial: no hints)".to_owned()
+            rules::TRIAL_HINT.to_owned()
         } else {
             passing(skip)
         }

@@ -10,7 +10,8 @@
 //! which every check passes is added to the errors, or, where the refusal has several errors
 //! and nothing passes, that the hints hold for their own check alone.
 
-use super::rules::bandwidth_candidates;
+use super::rules::{SAMPLE_TIME_HALVINGS, bandwidth_candidates};
+use super::short;
 use crate::model::{Model, ModelError, ModelErrors, Surface};
 
 /// The keys at which a refusal concerns the sampling or the loops.
@@ -21,9 +22,6 @@ const LOOP_KEYS: [&str; 5] = [
     "controller.estimator.disturbance_bandwidth",
     "controller.estimator.noise_factor",
 ];
-
-/// The shortest sample time tried, as a fraction of the given one (2^-8).
-const SHORTEST: u32 = 8;
 
 /// `errors` of a refused design of `model`, with the remedy that `passes` (the design run
 /// again as a whole on the changed model) accepts, if any.
@@ -68,7 +66,7 @@ pub(super) fn search(
                 "run again as a whole, the design passes every check at a sample time of \
                  {t:e} s ({} kHz) with the rest as it is{}; the hints above hold for their \
                  own check alone",
-                sig4(1.0e-3 / t),
+                short(1.0e-3 / t),
                 steps_note(model, t)
             ),
         ));
@@ -94,9 +92,9 @@ pub(super) fn search(
                          of {} rad/s with the rest as it is (no sample time down to T_s / \
                          {} passes at {} rad/s); the hints above hold for their own check \
                          alone",
-                        show(b),
-                        1u32 << SHORTEST,
-                        show(b0)
+                        short(b),
+                        1u32 << SAMPLE_TIME_HALVINGS,
+                        short(b0)
                     ),
                 ));
                 return ModelErrors::new(out);
@@ -111,8 +109,8 @@ pub(super) fn search(
             format!(
                 "run again as a whole with a sample time down to T_s / {} ({:.3e} s){}, the \
                  design still fails a check: the hints above hold for their own check alone",
-                1u32 << SHORTEST,
-                ts / f64::from(1u32 << SHORTEST),
+                1u32 << SAMPLE_TIME_HALVINGS,
+                ts / f64::from(1u32 << SAMPLE_TIME_HALVINGS),
                 if tried.is_empty() {
                     String::new()
                 } else {
@@ -120,7 +118,7 @@ pub(super) fn search(
                         " or a bandwidth of {} rad/s",
                         tried
                             .iter()
-                            .map(|b| show(*b))
+                            .map(|b| short(*b))
                             .collect::<Vec<_>>()
                             .join(", ")
                     )
@@ -140,8 +138,8 @@ const LOOP_RATES: [f64; 12] = [
 /// The sample times a remedy tries, the longest first: T_s / 2 .. T_s / 256 and the
 /// [`LOOP_RATES`] between them.
 fn sample_times(ts: f64) -> Vec<f64> {
-    let shortest = ts / f64::from(1u32 << SHORTEST);
-    let mut t: Vec<f64> = (1..=SHORTEST)
+    let shortest = ts / f64::from(1u32 << SAMPLE_TIME_HALVINGS);
+    let mut t: Vec<f64> = (1..=SAMPLE_TIME_HALVINGS)
         .map(|k| ts / f64::from(1u32 << k))
         .chain(
             LOOP_RATES
@@ -153,12 +151,6 @@ fn sample_times(ts: f64) -> Vec<f64> {
     t.sort_by(|a, b| b.total_cmp(a));
     t.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs());
     t
-}
-
-/// Four significant digits, without trailing zeros (20, 32, 8.533).
-fn sig4(x: f64) -> String {
-    let r: f64 = format!("{x:.3e}").parse().unwrap_or(x);
-    format!("{r}")
 }
 
 /// The scenarios whose integration `step` does not divide the sample time `t`, for the
@@ -181,14 +173,5 @@ fn steps_note(model: &Model, t: f64) -> String {
             " (the integration `step` of scenario {} must then divide it)",
             off.join(", ")
         )
-    }
-}
-
-/// A bandwidth for a message: plain in 1e-3 .. 1e6 rad/s, else in exponent form.
-fn show(b: f64) -> String {
-    if (1e-3..1e6).contains(&b.abs()) {
-        format!("{b}")
-    } else {
-        format!("{b:e}")
     }
 }

@@ -573,60 +573,63 @@ pub(super) fn sampled_loop_check(
     let place = point_place(model, &points[at], at);
     // What would pass: other bandwidths at this sample time (when the design places the
     // poles), or shorter sample times (when it also chooses the layer, slope = 1 / (2 Ts)).
-    let chosen_layer = spec.switching.width.is_none();
-    let mut hints = Vec::new();
-    if notes.trial {
-        hints.push("(a trial: no hints)".to_owned());
-    } else if matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1 {
-        // Slower and faster, up to what the sample time allows: a faster loop can dominate
-        // the nominal estimates' mismatch that a slower one cannot.
-        let passing: Vec<String> = bandwidth_candidates(bandwidth, ts)
-            .filter(|b| worst(&coefficients_from_poles(&vec![-b; n - 1]), slope, ts).1 < 1.0)
-            .map(|b| format!("{b}"))
-            .collect();
-        if !passing.is_empty() {
-            hints.push(format!(
-                "bandwidths that pass: {} rad/s",
-                passing.join(", ")
-            ));
+    // A remedy's trial skips the searches: its hints are not read.
+    let hints = if notes.trial {
+        vec![TRIAL_HINT.to_owned()]
+    } else {
+        let chosen_layer = spec.switching.width.is_none();
+        let mut hints = Vec::new();
+        if matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1 {
+            // Slower and faster, up to what the sample time allows: a faster loop can dominate
+            // the nominal estimates' mismatch that a slower one cannot.
+            let passing: Vec<String> = bandwidth_candidates(bandwidth, ts)
+                .filter(|b| worst(&coefficients_from_poles(&vec![-b; n - 1]), slope, ts).1 < 1.0)
+                .map(|b| format!("{b}"))
+                .collect();
+            if !passing.is_empty() {
+                hints.push(format!(
+                    "bandwidths that pass: {} rad/s",
+                    passing.join(", ")
+                ));
+            }
         }
-    }
-    if let Some(t) = (1..=8)
-        .map(|k| ts / f64::from(1u32 << k))
-        .filter(|_| !notes.trial)
-        .find(|t| {
-            let slope = if chosen_layer { slope * ts / t } else { slope };
-            worst(surface, slope, *t).1 < 1.0
-        })
-    {
-        hints.push(format!("a sample time of {t:.3e} s passes"));
-    }
-    if hints.is_empty() {
-        // The widest box about nominal over which this loop passes; share 0, the nominal
-        // train alone: whether narrowing further could help at all.
-        let narrowed = |shares: &[f64]| {
-            shares.iter().find_map(|share| {
-                let (points, ranges) = super::physical::narrowed_points(model, *share);
-                let at = super::physical::coefficients_over(nf, &points)?;
-                let r = state_loop_worst(&at, (surface, slope), (est_f, est_g), ts, omega).1;
-                (r < 1.0).then_some((*share, ranges))
+        if let Some(t) = (1..=SAMPLE_TIME_HALVINGS)
+            .map(|k| ts / f64::from(1u32 << k))
+            .find(|t| {
+                let slope = if chosen_layer { slope * ts / t } else { slope };
+                worst(surface, slope, *t).1 < 1.0
             })
-        };
-        hints.push(match narrowed(&super::estimated_loop::RANGE_SHARES) {
-            Some((share, ranges)) => format!(
-                "narrow the parameter ranges: at {} % of their width about nominal ({}) it \
-                 passes",
-                round3(100.0 * share),
-                ranges.join(", ")
-            ),
-            None if narrowed(&[0.0]).is_some() => narrow_further(),
-            None => nothing_passes(
-                bandwidth,
-                ts,
-                matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1,
-            ),
-        });
-    }
+        {
+            hints.push(format!("a sample time of {t:.3e} s passes"));
+        }
+        if hints.is_empty() {
+            // The widest box about nominal over which this loop passes; share 0, the nominal
+            // train alone: whether narrowing further could help at all.
+            let narrowed = |shares: &[f64]| {
+                shares.iter().find_map(|share| {
+                    let (points, ranges) = super::physical::narrowed_points(model, *share);
+                    let at = super::physical::coefficients_over(nf, &points)?;
+                    let r = state_loop_worst(&at, (surface, slope), (est_f, est_g), ts, omega).1;
+                    (r < 1.0).then_some((*share, ranges))
+                })
+            };
+            hints.push(match narrowed(&super::estimated_loop::RANGE_SHARES) {
+                Some((share, ranges)) => format!(
+                    "narrow the parameter ranges: at {} % of their width about nominal ({}) it \
+                     passes",
+                    round3(100.0 * share),
+                    ranges.join(", ")
+                ),
+                None if narrowed(&[0.0]).is_some() => narrow_further(),
+                None => nothing_passes(
+                    bandwidth,
+                    ts,
+                    matches!(spec.surface.value, Surface::Bandwidth(_)) && n > 1,
+                ),
+            });
+        }
+        hints
+    };
     notes.errors.push(err(
         model,
         spec.sample_time.loc,
@@ -677,10 +680,17 @@ pub(super) fn nothing_passes(bandwidth: f64, ts: f64, bandwidths: bool) -> Strin
         } else {
             String::new()
         },
-        ts / 256.0,
+        ts / f64::from(1u32 << SAMPLE_TIME_HALVINGS),
         shares.join(", ")
     )
 }
+
+/// How many times a refused loop's hint halves the sample time (down to T_s / 256), and a
+/// refused design's remedy with it.
+pub(super) const SAMPLE_TIME_HALVINGS: u32 = 8;
+
+/// What a remedy's trial puts where a refusal's hints would be ([`Notes::trial`]).
+pub(super) const TRIAL_HINT: &str = "(a trial: no hints)";
 
 /// The bandwidths a refused loop's hint tries, from `bandwidth` by [`BANDWIDTH_HINTS`]
 /// (rounded to three digits), those whose poles fit the sample time `ts`.
