@@ -29,15 +29,20 @@ pub fn csv(trace: &Trace) -> String {
 /// limit cycle named over the input's panel).
 pub fn svg(project: &Project, scenario: &str, trace: &Trace, verdict: &Judgement) -> String {
     // Each estimate's physical value of one unit (a lumped unknown's nominal value).
-    let scales: Vec<f64> = project
-        .scenario(scenario)
+    let setup = project.scenario(scenario);
+    let scales: Vec<f64> = setup
+        .as_ref()
         .map(|s| s.design.estimates.iter().map(|e| e.scale).collect())
         .unwrap_or_default();
+    let motion = setup
+        .as_ref()
+        .map_or(Default::default(), |s| s.design.output_motion);
     crate::plot::svg(
         trace,
         &format!("{} / {scenario}", project.name()),
         &scales,
         verdict.cycle(),
+        motion,
     )
 }
 

@@ -110,8 +110,15 @@ fn draw(trace: &Trace, title: &str, panels: &[Panel<'_>], svg: &mut String) -> R
 /// `cycle`, the verdict's limit cycle, when there is one), (if any) the estimates, and (with a
 /// sensor) the estimator's error in each derivative.
 /// `scales` is each estimate's physical value of one unit (a lumped unknown's nominal value,
-/// 1 for a coefficient), named in its panel's title.
-pub fn svg(trace: &Trace, title: &str, scales: &[f64], cycle: Option<&LimitCycle>) -> String {
+/// 1 for a coefficient), named in its panel's title; `motion`, how the output moves, gives
+/// the estimator's error its units.
+pub fn svg(
+    trace: &Trace,
+    title: &str,
+    scales: &[f64],
+    cycle: Option<&LimitCycle>,
+    motion: crate::core::model::Motion,
+) -> String {
     let names: Vec<String> = trace
         .estimate_names
         .iter()
@@ -154,9 +161,9 @@ pub fn svg(trace: &Trace, title: &str, scales: &[f64], cycle: Option<&LimitCycle
     // bandwidth's powers).
     let errs: Vec<String> = (0..trace.state_error.len())
         .map(|i| match i {
-            0 => "estimator error in y (rad)".to_owned(),
-            1 => "estimator error in y' (rad/s)".to_owned(),
-            i => format!("estimator error in y^({i}) (rad/s^{i})"),
+            0 => format!("estimator error in y ({})", motion.derivative(0)),
+            1 => format!("estimator error in y' ({})", motion.derivative(1)),
+            i => format!("estimator error in y^({i}) ({})", motion.derivative(i)),
         })
         .collect();
     for (label, c) in errs.iter().zip(&trace.state_error) {

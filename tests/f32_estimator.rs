@@ -73,7 +73,7 @@ fn a_sensor_finer_than_an_f32_position_is_generated_in_f64_only_with_the_reason(
     assert_eq!(codegen::precisions(d), &[Precision::F64]);
     let why = codegen::f32_refusal(d).expect("a reason");
     assert!(
-        why.contains("f32 steps of a position within one revolution"),
+        why.contains("f32 steps of a reading within the default travel, 2 pi"),
         "{why}"
     );
     // The order-6 train with a lightly damped filter pair (damping 5e-4) holds in f32 in the

@@ -225,7 +225,7 @@ fn a_frame_that_cannot_move_is_refused_at_its_key() {
         "two_wheel_encoder.yaml",
     )
     .expect_err("refused");
-    assert!(e.to_string().contains("positive number of rad"), "{e}");
+    assert!(e.to_string().contains("moves by a positive step"), "{e}");
     // A spring to ground: the law depends on the absolute angle, and the generated code has no
     // rebase.
     let out = std::fs::read_to_string(root().join("models/vcm2012_output.yaml")).expect("ships");

@@ -235,6 +235,8 @@ pub struct EstimatorView {
     pub y_prev: bool,
     /// Whether a second sensor's reading, `meas[1]`, corrects the held filter.
     pub second: bool,
+    /// The unit of the reading `meas[0]`.
+    pub unit: &'static str,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -341,6 +343,7 @@ impl View {
                 held: e.held,
                 y_prev: e.y_prev,
                 second: e.second,
+                unit: e.unit,
             }),
         }
     }

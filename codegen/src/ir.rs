@@ -347,6 +347,9 @@ pub struct EstimatorIr {
     /// Whether a second sensor corrects the held filter (`meas[1]`, and `y2_offset` in the
     /// state).
     pub second: bool,
+    /// The unit of the reading `meas[0]`, the output's (`rad`, or `m` for a linear output;
+    /// documentation).
+    pub unit: &'static str,
 }
 
 /// The zero compensation of `controller.zeros: compensate`: w in, the law's reference

@@ -150,7 +150,8 @@ fn a_design_with_sensors_carries_the_estimator() {
     assert_eq!(gearforge_codegen::precisions(d), &[Precision::F64]);
     let why = gearforge_codegen::f32_refusal(d).expect("a reason");
     assert!(
-        why.contains("needs f64") && why.contains("f32 steps of a position"),
+        why.contains("needs f64")
+            && why.contains("f32 steps of a reading within the default travel"),
         "{why}"
     );
     let e = ControllerIr::new(d, Precision::F32)
@@ -181,7 +182,7 @@ fn a_scale_within_its_travel_is_generated_in_f32() {
     let d = p.design().expect("design");
     assert_eq!(gearforge_codegen::precisions(d), &[Precision::F64]);
     let why = gearforge_codegen::f32_refusal(d).expect("a reason");
-    assert!(why.contains("within one revolution"), "{why}");
+    assert!(why.contains("within the default travel, 2 pi"), "{why}");
     let step_at = |x: f32| f64::from(f32::from_bits(x.to_bits() + 1) - x);
     assert!(1e-6 / step_at(std::f32::consts::TAU) < 8.0);
     assert!(1e-6 / step_at(0.3) >= 8.0);
@@ -193,6 +194,24 @@ fn a_scale_within_its_travel_is_generated_in_f32() {
         &[Precision::F64, Precision::F32]
     );
     assert!(ControllerIr::new(d, Precision::F32).is_ok());
+    // The table is `motion: linear`: the generated comments give its reading in m.
+    let provenance = gearforge_codegen::Provenance::new("0", "bs.yaml", travel.as_bytes());
+    let files = gearforge_codegen::generate(
+        d,
+        &gearforge_codegen::backend::C,
+        Precision::F32,
+        &provenance,
+    )
+    .expect("generate");
+    let header = files
+        .iter()
+        .find(|f| f.name.ends_with(".h"))
+        .expect("a header");
+    assert!(
+        header.contents.contains("meas[0] = y (m)"),
+        "{}",
+        header.contents
+    );
     // A travel beyond a revolution is judged there: f64 only.
     let long = yaml.replace("resolution: 1.0e-6 }", "resolution: 1.0e-6, travel: 20 }");
     let p = gearforge_core::Project::from_bytes(long.as_bytes(), "bs.yaml").expect("load");

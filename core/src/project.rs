@@ -281,7 +281,9 @@ impl Project {
                     .map(|c| c.value.clone()),
                 measured: design.estimator.as_ref().map(|e| {
                     let sensor = &self.model().sensors[0];
-                    let describe = crate::model::Sensor::describe;
+                    let model = self.model();
+                    let describe =
+                        |s: &crate::model::Sensor| s.describe(model.motion_of(&s.body.value));
                     let what = describe(sensor);
                     // Where the loop with the filters narrowed the estimates' box.
                     let narrowed = design
@@ -326,6 +328,11 @@ impl Project {
                     };
                     // Whether firmware far from zero can keep the angles it hands over small.
                     let frame = match design.rebase_refusal() {
+                        None if design.output_motion == crate::model::Motion::Linear => format!(
+                            "; the readings' frame may move (`{}_rebase`: far from zero, firmware \
+                             hands over the positions less an origin it moves in whole steps)",
+                            design.model
+                        ),
                         None => format!(
                             "; the readings' frame may move (`{}_rebase`: far from zero, firmware \
                              hands over the angles less an origin it moves by whole turns)",
@@ -345,13 +352,14 @@ impl Project {
                             "`{}` ({what}) and `{}` ({}), the state estimated by the Kalman \
                              filter of the nominal train with both readings (disturbance pole {} \
                              rad/s); observable for every parameter in the box (the state is \
-                             {state}); the second reading trusted to {} rad, what its map leaves \
+                             {state}); the second reading trusted to {} {}, what its map leaves \
                              unknown{narrowed}{frame}",
                             sensor.body.value,
                             s2.body.value,
                             describe(s2),
                             control::round3(k.disturbance_pole),
                             control::round3(off),
+                            model.motion_of(&s2.body.value).position(),
                         );
                     }
                     format!(

@@ -188,10 +188,11 @@ pub(crate) fn frame_hint(design: &Design, rec: &Recording) -> String {
     {
         return String::new();
     }
+    let unit = design.output_motion.position();
     format!(
-        "; the readings reach {far:.3e} rad, where f32 steps are {step:.3e} rad ({:.3} times \
-         the sensor's count): firmware that keeps them within a few turns by moving their frame \
-         (the generated `{}_rebase`; `rebase_every` in a scenario) resolves them",
+        "; the readings reach {far:.3e} {unit}, where f32 steps are {step:.3e} {unit} ({:.3} \
+         times the sensor's count): firmware that keeps them small by moving their frame (the \
+         generated `{}_rebase`; `rebase_every` in a scenario) resolves them",
         step / kf.resolution,
         design.model
     )

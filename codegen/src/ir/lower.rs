@@ -944,6 +944,7 @@ fn lower_kfilter(
         held: held.is_some(),
         y_prev: stages.is_empty(),
         second: second.is_some(),
+        unit: d.output_motion.position(),
     })
 }
 

@@ -263,8 +263,9 @@ pub(super) fn gain(
         names.join(", "),
         format!(
             "Gamma_jj = beta / (phi T_a Phi_j^2), Phi_j the regressor's amplitude when the nominal train \
-             follows sin({} t) rad: each estimate's error then decays with time constant T_a inside the layer{}",
+             follows sin({} t) {}: each estimate's error then decays with time constant T_a inside the layer{}",
             sig(bandwidth),
+            model.output_motion().position(),
             if model.sensors.is_empty() || spec.estimator.kind != EstimatorKind::KFilter {
                 ""
             } else {

@@ -410,9 +410,10 @@ pub(super) fn rattle_warning(
             .map_or(String::new(), |q| format!(" ({:.0} counts)", y / q))
     };
     let counts = counts_of(r.output);
-    let input = r
-        .input
-        .map_or(String::new(), |u| format!(" and u +-{u:.2e} N m"));
+    let input = r.input.map_or(String::new(), |u| {
+        format!(" and u +-{u:.2e} {}", model.input_motion().effort())
+    });
+    let unit = model.output_motion().position();
     let least = gap.shares.iter().copied().fold(1.0, f64::min);
     // Over the box, where it has more than the nominal point.
     let spread = r
@@ -427,7 +428,7 @@ pub(super) fn rattle_warning(
                 format!("{f0} to {f1}")
             };
             format!(
-                "; over the box ({} of its {} points), +-{:.2e} to +-{:.2e} rad{} at {frequency} Hz",
+                "; over the box ({} of its {} points), +-{:.2e} to +-{:.2e} {unit}{} at {frequency} Hz",
                 s.forecast,
                 s.points,
                 s.output.0,
@@ -449,7 +450,7 @@ pub(super) fn rattle_warning(
         format!(
             "at rest the gap holds a limit cycle: at nominal the loop is unstable with the \
              coupling's stiffness below {} % of its value (under the {} % the design checks), \
-             and the describing function forecasts y swinging +-{:.2e} rad{counts}{input} at \
+             and the describing function forecasts y swinging +-{:.2e} {unit}{counts}{input} at \
              about {} Hz (a deflection of {:.3} w){spread}. {why} (docs/method.md 3.6, \"The \
              rattle's forecast\"); \
              a scenario that meets the cycle fails unless it allows it \

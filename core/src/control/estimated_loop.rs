@@ -748,8 +748,9 @@ fn finer_hint(
             // A scale given by its count's size is sized so; an encoder by its bits.
             if i == 0 && sensor.step.is_some() {
                 return Some(format!(
-                    "`{body}` at a step of {:.3e} ({} x finer)",
+                    "`{body}` at a step of {:.3e} {} ({} x finer)",
                     step / f,
+                    cx.model.motion_of(body).position(),
                     round3(f)
                 ));
             }
@@ -788,9 +789,9 @@ fn worst_hum(js: &[Option<jitter::Jitter>], limit: f64) -> Option<(usize, jitter
 }
 
 /// A mode's description for the notes.
-fn show_mode(m: &jitter::Mode) -> String {
+fn show_mode(m: &jitter::Mode, unit: &str) -> String {
     format!(
-        "{} Hz mode (damping {}) carries {} % of the jitter, a tone of +-{} N m",
+        "{} Hz mode (damping {}) carries {} % of the jitter, a tone of +-{} {unit}",
         round3(m.frequency),
         round3(m.damping),
         round3(100.0 * m.share),
@@ -821,6 +822,7 @@ fn jitter_notes(
         return;
     };
     let place = |i: usize| rules::point_place(cx.model, &points[i], i);
+    let un = cx.model.input_motion().effort();
     let nominal = rms.iter().find(|(i, _)| *i == 0).map(|(_, r)| *r);
     let kick = js
         .iter()
@@ -839,7 +841,7 @@ fn jitter_notes(
              disturbance poles at each) without one",
             round3(first.disturbance_pole),
             first.noise_scale,
-            show_mode(m),
+            show_mode(m, un),
             place(*at),
             kfilter::NOISE_SCALES.map(|s| s.to_string()).join(", ")
         );
@@ -848,13 +850,16 @@ fn jitter_notes(
         JITTER,
         match nominal {
             Some(n) if worst != 0 => format!(
-                "RMS {} N m at nominal, up to {} {}",
+                "RMS {} {un} at nominal, up to {} {}",
                 sig(n),
                 sig(top),
                 place(worst)
             ),
-            _ => format!("RMS {} N m {}", sig(top), place(worst)),
-        } + &format!("; a change of one count moves u by up to {} N m", sig(kick)),
+            _ => format!("RMS {} {un} {}", sig(top), place(worst)),
+        } + &format!(
+            "; a change of one count moves u by up to {} {un}",
+            sig(kick)
+        ),
         reason,
     ));
     if limit > 0.0 && top > jitter::LOUD * limit {
@@ -863,7 +868,7 @@ fn jitter_notes(
             sensor.body.loc,
             "sensors",
             format!(
-                "u jitters by {} N m RMS {} from the sensors' counts alone, {} % of the \
+                "u jitters by {} {un} RMS {} from the sensors' counts alone, {} % of the \
                  actuator's limit (peaks of several times that): {}",
                 sig(top),
                 place(worst),
@@ -871,7 +876,7 @@ fn jitter_notes(
                 match quieter {
                     Some((factor, rms)) => format!(
                         "with `controller.estimator.noise_factor: {factor}` (the reading \
-                         trusted less, tracking a little worse) it is {} N m; or a finer \
+                         trusted less, tracking a little worse) it is {} {un}; or a finer \
                          encoder",
                         sig(rms)
                     ),
@@ -901,7 +906,7 @@ fn jitter_notes(
                 "u hums {}: the loop's {} ({} % of the actuator's limit), from the sensors' \
                  counts alone; {}",
                 place(at),
-                show_mode(&m),
+                show_mode(&m, cx.model.input_motion().effort()),
                 round3(100.0 * m.amplitude / limit),
                 if cx.spec.estimator.disturbance_bandwidth.is_some()
                     || cx.spec.estimator.noise_factor.is_some()

@@ -41,7 +41,9 @@ pub fn f32_limit(kf: &KFilter) -> Option<String> {
     let ulp = f32_step(kf.travel);
     if !f32_resolves(kf.resolution, ulp) {
         let within = if kf.travel == std::f64::consts::TAU {
-            "a position within one revolution".to_owned()
+            "a reading within the default travel, 2 pi (one revolution; a linear scale gives \
+             its `travel`)"
+                .to_owned()
         } else {
             format!("a reading at the sensor's travel, {}", kf.travel)
         };

@@ -108,6 +108,9 @@ pub struct Estimate {
 pub struct Design {
     /// Model name (the symbol prefix of generated code).
     pub model: String,
+    /// How the output moves: the units of y, e and w in messages, plots and generated
+    /// comments.
+    pub output_motion: crate::model::Motion,
     /// Order n.
     pub order: usize,
     /// a1..a(n-1).
@@ -332,6 +335,53 @@ fn held_at_start(projection: bool, estimates: &[Estimate]) -> bool {
     estimates
         .iter()
         .all(|e| projection && e.lo == e.initial && e.hi == e.initial)
+}
+
+/// A body whose inertia is one parameter with a unit that says the other motion: a mass (`kg`)
+/// on a body that turns, or a moment of inertia (`kg m^2`) on one declared `motion: linear`.
+/// The equations do not care; the warning is for the units messages give.
+fn motion_warnings(model: &Model) -> Vec<ModelError> {
+    let crate::model::Plant::Train(train) = &model.plant else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for (i, b) in train.bodies.iter().enumerate() {
+        let symbols = b.inertia.value.symbols();
+        let [name] = symbols.iter().collect::<Vec<_>>()[..] else {
+            continue;
+        };
+        if b.inertia.value.to_string() != *name {
+            continue;
+        }
+        let Some(unit) = model.parameters.get(name).and_then(|p| p.unit.as_deref()) else {
+            continue;
+        };
+        let unit: String = unit.split_whitespace().collect::<Vec<_>>().join(" ");
+        let mass = unit == "kg";
+        let moment = matches!(unit.as_str(), "kg m^2" | "kg m2" | "kg*m^2" | "kg m²");
+        let (key, message) = match b.motion {
+            crate::model::Motion::Rotary if mass => (
+                format!("train.bodies[{i}].inertia"),
+                format!(
+                    "`{name}` is in kg, a mass: a body that moves along a line (a table, a \
+                     carriage) takes `motion: linear`, so that messages, plots and the generated \
+                     code's comments give its positions in m and its forces in N (the equations \
+                     are the same either way)"
+                ),
+            ),
+            crate::model::Motion::Linear if moment => (
+                format!("train.bodies[{i}].motion"),
+                format!(
+                    "`{name}` is in kg m^2, a moment of inertia, on a body declared `motion: \
+                     linear`: a body that turns is `motion: rotary` (the default), its angles in \
+                     rad and its torques in N m"
+                ),
+            ),
+            _ => continue,
+        };
+        out.push(err(model, b.inertia.loc, &key, message));
+    }
+    out
 }
 
 pub(super) fn err(model: &Model, loc: Loc, key: &str, msg: impl Into<String>) -> ModelError {
@@ -708,10 +758,11 @@ fn design_once(
             format!("`{}` = {}", s.body, terms.join(" + ")),
             format!(
                 "its angle in the law's state at the nominal parameters (through the train's \
-                 linear part), off by up to {} rad over the box (a sine at the bandwidth), the \
+                 linear part), off by up to {} {} over the box (a sine at the bandwidth), the \
                  declared torques' twist and `backlash`; its reading corrects the estimate with \
                  the gain ({})",
                 short(s.mismatch),
+                model.motion_of(&s.body).position(),
                 gain.join(", ")
             ),
         ));
@@ -722,8 +773,10 @@ fn design_once(
     if !errors.is_empty() {
         return Err(ModelErrors::new(errors));
     }
+    warnings.extend(motion_warnings(model));
     Ok(Design {
         model: model.name.value.clone(),
+        output_motion: model.output_motion(),
         order: n,
         surface,
         beta,

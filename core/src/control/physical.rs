@@ -147,8 +147,12 @@ pub fn disturbance_bound(model: &Model, nf: &NormalForm, d: &Disturbance) -> (f6
                     _ => (1.0, "the input"),
                 };
                 referred += gain * t.torque.value;
+                let unit = match &t.at {
+                    Some(at) => model.motion_of(&at.value).effort(),
+                    None => model.input_motion().effort(),
+                };
                 parts.push(format!(
-                    "{} N m on {name} (gain {})",
+                    "{} {unit} on {name} (gain {})",
                     t.torque.value,
                     sig(gain)
                 ));

@@ -527,7 +527,11 @@ pub(super) fn switching(
     {
         notes.rationale.push(Choice::new(
             "steady |e| under delta_d",
-            format!("{} rad", sig(layer * delta / (beta * a1))),
+            format!(
+                "{} {}",
+                sig(layer * delta / (beta * a1)),
+                model.output_motion().position()
+            ),
             "inside the layer |s| <= phi delta_d / beta, and a steady s leaves e = s / a1: raise the bandwidth or shorten Ts to tighten it",
         ));
     }

@@ -477,6 +477,35 @@ impl Model {
     pub fn order_hint(&self) -> Option<usize> {
         order_hint(&self.plant)
     }
+
+    /// How the body `name` moves ([`Motion::Rotary`] for a body that is not a train's, and
+    /// for every coordinate of `equations:` and a normal form).
+    pub fn motion_of(&self, name: &str) -> Motion {
+        match &self.plant {
+            Plant::Train(t) => t
+                .bodies
+                .iter()
+                .find(|b| b.name.value == name)
+                .map_or(Motion::Rotary, |b| b.motion),
+            _ => Motion::Rotary,
+        }
+    }
+
+    /// How the output moves: the units of y, e and the reference.
+    pub fn output_motion(&self) -> Motion {
+        match &self.plant {
+            Plant::Train(t) => self.motion_of(&t.output.value),
+            _ => Motion::Rotary,
+        }
+    }
+
+    /// How the input moves: the unit of u (N m, or N for a linear motor).
+    pub fn input_motion(&self) -> Motion {
+        match &self.plant {
+            Plant::Train(t) => self.motion_of(&t.input.value),
+            _ => Motion::Rotary,
+        }
+    }
 }
 
 /// Parser options: strict duplicate keys and a small budget (`for_paths`: the permissive

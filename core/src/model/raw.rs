@@ -121,6 +121,7 @@ pub(crate) struct RawBody {
     pub name: S<String>,
     pub inertia: ExprText,
     pub damping: Option<ExprText>,
+    pub motion: Option<S<String>>,
 }
 
 /// Every coupling kind's fields; which ones are required or allowed depends on `kind`.

@@ -150,9 +150,13 @@ fn plant(w: &mut String, p: &Plant) {
                     .as_ref()
                     .map(|d| format!(", damping: {}", e(d)))
                     .unwrap_or_default();
+                let motion = match b.motion {
+                    crate::model::Motion::Rotary => "",
+                    crate::model::Motion::Linear => ", motion: linear",
+                };
                 let _ = writeln!(
                     w,
-                    "    - {{ name: {}, inertia: {}{damping} }}",
+                    "    - {{ name: {}, inertia: {}{damping}{motion} }}",
                     q(&b.name.value),
                     e(&b.inertia)
                 );

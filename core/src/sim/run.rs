@@ -690,7 +690,7 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
         {
             return Err(SimError::invalid(
                 "origin",
-                format!("the frame's step must be a positive number of rad, not {every}"),
+                format!("the frame's step must be positive, not {every}"),
             ));
         }
         // The firmware's frame: one origin per reading, and w relative to the first's.

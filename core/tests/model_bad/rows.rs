@@ -85,6 +85,13 @@ pub(crate) fn rows_a() -> Vec<Row> {
             "no body `w3`; the bodies are `w1`, `w2`",
         ),
         row(
+            "unknown body motion",
+            edit(TRAIN, "inertia: J2 }", "inertia: J2, motion: sliding }"),
+            (10, "sliding"),
+            "train.bodies[1].motion",
+            "unknown motion `sliding`; expected `rotary` (the default: rad, N m) or `linear`",
+        ),
+        row(
             "input is a missing body",
             edit(TRAIN, "input: w1", "input: w9"),
             (13, "w9"),

@@ -207,8 +207,48 @@ pub struct Body {
     pub inertia: LocExpr,
     /// Viscous damping to ground (optional).
     pub damping: Option<LocExpr>,
+    /// How it moves: turning (its coordinate in rad, its torques in N m) or along a line (a
+    /// table, a carriage: m and N). The equations are the same; only messages differ.
+    pub motion: Motion,
     /// Where the body's entry starts.
     pub loc: Loc,
+}
+
+/// How a body moves, for the units messages give its coordinate and its efforts in.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Motion {
+    /// It turns: rad, rad/s, N m.
+    #[default]
+    Rotary,
+    /// It moves along a line: m, m/s, N.
+    Linear,
+}
+
+impl Motion {
+    /// The unit of its coordinate: `rad` or `m`.
+    pub fn position(self) -> &'static str {
+        match self {
+            Motion::Rotary => "rad",
+            Motion::Linear => "m",
+        }
+    }
+
+    /// The unit of an effort on it: `N m` or `N`.
+    pub fn effort(self) -> &'static str {
+        match self {
+            Motion::Rotary => "N m",
+            Motion::Linear => "N",
+        }
+    }
+
+    /// The unit of its coordinate's k-th derivative: `rad`, `rad/s`, `rad/s^2`, ...
+    pub fn derivative(self, k: usize) -> String {
+        match k {
+            0 => self.position().to_owned(),
+            1 => format!("{}/s", self.position()),
+            _ => format!("{}/s^{k}", self.position()),
+        }
+    }
 }
 
 /// A coupling between two bodies.
@@ -431,9 +471,9 @@ impl Sensor {
     }
 
     /// The encoder as messages name it: its counts per revolution or its step.
-    pub fn describe(&self) -> String {
+    pub fn describe(&self, motion: Motion) -> String {
         match (&self.step, &self.counts_per_rev) {
-            (Some(s), _) => format!("an encoder of step {:e}", s.value),
+            (Some(s), _) => format!("an encoder of step {:e} {}", s.value, motion.position()),
             (None, Some(c)) => format!("an encoder of {} counts per revolution", c.value),
             (None, None) => "an ideal angle sensor".to_owned(),
         }
@@ -663,7 +703,10 @@ pub enum Gain {
 
 impl PartialEq for Body {
     fn eq(&self, o: &Self) -> bool {
-        self.name == o.name && self.inertia == o.inertia && self.damping == o.damping
+        self.name == o.name
+            && self.inertia == o.inertia
+            && self.damping == o.damping
+            && self.motion == o.motion
     }
 }
 

@@ -390,7 +390,8 @@ impl Ctx<'_> {
                     loc_of(r),
                     format!("{key}.rebase_every"),
                     format!(
-                        "the firmware's frame moves by a positive number of rad, not {}",
+                        "the firmware's frame moves by a positive step (in the output's unit), \
+                         not {}",
                         show(r.value)
                     ),
                 );
@@ -627,8 +628,9 @@ impl Ctx<'_> {
                     "max_jerk",
                 ],
                 &["distance", "max_velocity"],
-                "`distance` (rad), `max_velocity` (rad/s), optional `max_acceleration` (rad/s^2), \
-                 `max_jerk` (rad/s^3) and `start` (s)",
+                "`distance` (in the output's unit: rad, m for a `motion: linear` output), \
+                 `max_velocity` (per s), optional `max_acceleration` (per s^2), `max_jerk` (per \
+                 s^3) and `start` (s)",
             ),
             ReferenceKeyword::Steps => (
                 &["steps"],

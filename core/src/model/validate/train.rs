@@ -85,11 +85,31 @@ impl Ctx<'_> {
                 }
                 None => None,
             };
+            let motion = match &b.value.motion {
+                None => Motion::Rotary,
+                Some(m) => match m.value.as_str() {
+                    "rotary" => Motion::Rotary,
+                    "linear" => Motion::Linear,
+                    other => {
+                        self.err(
+                            loc_of(m),
+                            format!("{key}.motion"),
+                            format!(
+                                "unknown motion `{other}`; expected `rotary` (the default: rad, \
+                                 N m) or `linear` (a body that moves along a line: m, N)"
+                            ),
+                        );
+                        ok = false;
+                        Motion::Rotary
+                    }
+                },
+            };
             match inertia {
                 Some(inertia) => bodies.push(Body {
                     name: located(&b.value.name),
                     inertia,
                     damping,
+                    motion,
                     loc: loc_of(b),
                 }),
                 None => ok = false,
