@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used)]
 
 use gearforge_core::Project;
-use gearforge_core::control::Design;
+use gearforge_core::control::{Choice, Design};
 use gearforge_core::model::Motion;
 
 const BELLOWS: &str = include_str!("../../tests/fixtures/ball_screw_bellows.yaml");
@@ -22,21 +22,22 @@ fn design(yaml: &str) -> Design {
         .clone()
 }
 
-/// The design's rationale value of `quantity`.
-fn value(d: &Design, quantity: &str) -> String {
+/// The design's rationale line of `quantity`.
+fn choice<'a>(d: &'a Design, quantity: &str) -> &'a Choice {
     d.rationale
         .iter()
         .find(|c| c.quantity == quantity)
-        .map(|c| c.value.clone())
         .unwrap_or_else(|| panic!("no `{quantity}` in the rationale"))
 }
 
+/// Its value.
+fn value(d: &Design, quantity: &str) -> String {
+    choice(d, quantity).value.clone()
+}
+
+/// The key or the rule that gave it.
 fn why(d: &Design, quantity: &str) -> String {
-    d.rationale
-        .iter()
-        .find(|c| c.quantity == quantity)
-        .map(|c| c.rule.clone())
-        .unwrap_or_else(|| panic!("no `{quantity}` in the rationale"))
+    choice(d, quantity).rule.clone()
 }
 
 #[test]
