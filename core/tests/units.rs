@@ -90,7 +90,7 @@ fn a_mass_on_a_body_that_turns_is_warned_at_its_inertia() {
 }
 
 #[test]
-fn a_moment_of_inertia_on_a_linear_body_is_warned_at_its_motion() {
+fn a_moment_of_inertia_on_a_linear_body_is_warned_at_its_inertia() {
     let yaml = BELLOWS.replace(
         "    - { name: servo, inertia: J_m, damping: b_m }",
         "    - { name: servo, inertia: J_m, damping: b_m, motion: linear }",
@@ -101,7 +101,7 @@ fn a_moment_of_inertia_on_a_linear_body_is_warned_at_its_motion() {
     assert!(
         warnings
             .iter()
-            .any(|w| w.contains("train.bodies[0].motion: `J_m` is in kg m^2")),
+            .any(|w| w.contains("train.bodies[0].inertia: `J_m` is in kg m^2")),
         "{warnings:?}"
     );
     // The input's u is then a force: the jitter is in N.

@@ -359,27 +359,28 @@ fn motion_warnings(model: &Model) -> Vec<ModelError> {
         let unit: String = unit.split_whitespace().collect::<Vec<_>>().join(" ");
         let mass = unit == "kg";
         let moment = matches!(unit.as_str(), "kg m^2" | "kg m2" | "kg*m^2" | "kg m²");
-        let (key, message) = match b.motion {
-            crate::model::Motion::Rotary if mass => (
-                format!("train.bodies[{i}].inertia"),
+        let message = match b.motion {
+            crate::model::Motion::Rotary if mass => {
                 format!(
                     "`{name}` is in kg, a mass: a body that moves along a line (a table, a \
                      carriage) takes `motion: linear`, so that messages, plots and the generated \
                      code's comments give its positions in m and its forces in N (the equations \
                      are the same either way)"
-                ),
-            ),
-            crate::model::Motion::Linear if moment => (
-                format!("train.bodies[{i}].motion"),
-                format!(
-                    "`{name}` is in kg m^2, a moment of inertia, on a body declared `motion: \
-                     linear`: a body that turns is `motion: rotary` (the default), its angles in \
-                     rad and its torques in N m"
-                ),
+                )
+            }
+            crate::model::Motion::Linear if moment => format!(
+                "`{name}` is in kg m^2, a moment of inertia, on a body declared `motion: \
+                 linear`: a body that turns is `motion: rotary` (the default), its angles in rad \
+                 and its torques in N m"
             ),
             _ => continue,
         };
-        out.push(err(model, b.inertia.loc, &key, message));
+        out.push(err(
+            model,
+            b.inertia.loc,
+            &format!("train.bodies[{i}].inertia"),
+            message,
+        ));
     }
     out
 }
