@@ -470,7 +470,8 @@ impl Sensor {
         }
     }
 
-    /// The encoder as messages name it: its counts per revolution or its step.
+    /// The encoder as messages name it: its counts per revolution or its step, in the unit of
+    /// `motion`, how the body it reads moves.
     pub fn describe(&self, motion: Motion) -> String {
         match (&self.step, &self.counts_per_rev) {
             (Some(s), _) => format!("an encoder of step {:e} {}", s.value, motion.position()),
