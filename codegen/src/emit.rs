@@ -140,6 +140,9 @@ pub struct View {
     pub real: &'static str,
     /// Whether the precision is f32.
     pub is_f32: bool,
+    /// Whether the output moves along a line (its reading in m; the rebase comments then speak
+    /// of positions, not turns).
+    pub linear: bool,
     /// The order n.
     pub n: usize,
     /// n + 1 (the length of w).
@@ -266,6 +269,7 @@ impl View {
             struct_name: format!("{}Controller", camel(&ir.prefix)),
             real: p.real(),
             is_f32: ir.precision == Precision::F32,
+            linear: ir.estimator.as_ref().is_some_and(|e| e.unit == "m"),
             n: ir.n,
             n_plus_1: ir.n + 1,
             n_minus_1: ir.n - 1,

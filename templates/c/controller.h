@@ -159,11 +159,16 @@ uint32_t {{ v.prefix }}_faults(const {{ v.prefix }}_state *st);
 {%- if v.rebase.is_some() %}
 
 /* Moves the frame of the readings, between two steps: from the next step on, meas[i] is
+{%- if v.linear %}
+ * given less shift[i] and w[0] less shift[0] (the law is the same in any frame: no spring
+ * holds this train to ground). Firmware on a long track calls it to keep the positions it
+ * hands over small, so that {{ v.real }} resolves them: {% if v.is_f32 %}an f32 position of 100 m has steps of 7.6e-6 m{% else %}f64 resolves 1e-9 m up to 8e6 m{% endif %}. Shift by
+ * whole counts of the scale{% else %}
  * given less shift[i] and w[0] less shift[0] (the law is the same in any frame: this train
  * turns freely). Firmware that counts turns calls it to keep the angles it hands over small,
  * so that {{ v.real }} resolves them: {% if v.is_f32 %}an f32 angle of 1e4 rad has steps of 1e-3 rad{% else %}f64 resolves 1e-9 rad up to 1e7 rad{% endif %}. Shift by whole
  * counts of the encoder, a turn or a few at a time{% if v.is_f32 %} (the shift itself is a float: 2 pi is
- * exact to 1.7e-7 rad){% endif %}{% if v.reference_filter.is_some() %}, and move the reference filter's frame with it ({{ v.prefix }}_reference_rebase){% endif %}. */
+ * exact to 1.7e-7 rad){% endif %}{% endif %}{% if v.reference_filter.is_some() %}, and move the reference filter's frame with it ({{ v.prefix }}_reference_rebase){% endif %}. */
 void {{ v.prefix }}_rebase({{ v.prefix }}_state *st, const {{ v.real }} shift[{{ v.inputs }}]);
 {%- endif %}
 {%- if v.reference_filter.is_some() %}

@@ -195,10 +195,15 @@ impl {{ v.struct_name }} {
 {%- if let Some(rb) = v.rebase %}
 
     /// Moves the frame of the readings, between two steps: from the next step on, `meas[i]` is
+{%- if v.linear %}
+    /// given less `shift[i]` and `w[0]` less `shift[0]` (the law is the same in any frame: no
+    /// spring holds this train to ground). Firmware on a long track calls it to keep the
+    /// positions it hands over small, so that {{ v.real }} resolves them. Shift by whole counts of
+    /// the scale{% else %}
     /// given less `shift[i]` and `w[0]` less `shift[0]` (the law is the same in any frame: this
     /// train turns freely). Firmware that counts turns calls it to keep the angles it hands
     /// over small, so that {{ v.real }} resolves them. Shift by whole counts of the encoder, a turn
-    /// or a few at a time{% if v.is_f32 %} (the shift itself is an f32: 2 pi is exact to 1.7e-7 rad){% endif %}{% if v.reference_filter.is_some() %},
+    /// or a few at a time{% if v.is_f32 %} (the shift itself is an f32: 2 pi is exact to 1.7e-7 rad){% endif %}{% endif %}{% if v.reference_filter.is_some() %},
     /// and move the reference filter's frame with it ([`ReferenceFilter::rebase`]){% endif %}.
     pub fn rebase(&mut self, shift: &[{{ v.real }}; {{ v.inputs }}]) {
 {%- for line in rb %}
