@@ -212,6 +212,13 @@ fn a_scale_within_its_travel_is_generated_in_f32() {
         "{}",
         header.contents
     );
+    // Its rebase speaks of positions on a track, not of turns.
+    assert!(
+        header.contents.contains("keep the positions it")
+            && !header.contents.contains("counts turns"),
+        "{}",
+        header.contents
+    );
     // A travel beyond a revolution is judged there: f64 only.
     let long = yaml.replace("resolution: 1.0e-6 }", "resolution: 1.0e-6, travel: 20 }");
     let p = gearforge_core::Project::from_bytes(long.as_bytes(), "bs.yaml").expect("load");
