@@ -140,8 +140,10 @@ pub struct View {
     pub real: &'static str,
     /// Whether the precision is f32.
     pub is_f32: bool,
-    /// Whether the output moves along a line (its reading in m; the rebase comments then speak
-    /// of positions, not turns).
+    /// The unit of the output's reading `meas[0]`: `rad`, or `m` for a linear output.
+    pub unit: &'static str,
+    /// Whether the output moves along a line (the rebase comments then speak of positions, not
+    /// turns).
     pub linear: bool,
     /// The order n.
     pub n: usize,
@@ -238,8 +240,6 @@ pub struct EstimatorView {
     pub y_prev: bool,
     /// Whether a second sensor's reading, `meas[1]`, corrects the held filter.
     pub second: bool,
-    /// The unit of the reading `meas[0]`.
-    pub unit: &'static str,
 }
 
 /// `two_wheel` -> `TwoWheel`.
@@ -269,7 +269,8 @@ impl View {
             struct_name: format!("{}Controller", camel(&ir.prefix)),
             real: p.real(),
             is_f32: ir.precision == Precision::F32,
-            linear: ir.estimator.as_ref().is_some_and(|e| e.unit == "m"),
+            unit: ir.output_motion.position(),
+            linear: ir.output_motion == gearforge_core::model::Motion::Linear,
             n: ir.n,
             n_plus_1: ir.n + 1,
             n_minus_1: ir.n - 1,
@@ -347,7 +348,6 @@ impl View {
                 held: e.held,
                 y_prev: e.y_prev,
                 second: e.second,
-                unit: e.unit,
             }),
         }
     }

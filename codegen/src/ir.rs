@@ -347,9 +347,6 @@ pub struct EstimatorIr {
     /// Whether a second sensor corrects the held filter (`meas[1]`, and `y2_offset` in the
     /// state).
     pub second: bool,
-    /// The unit of the reading `meas[0]`, the output's (`rad`, or `m` for a linear output;
-    /// documentation).
-    pub unit: &'static str,
 }
 
 /// The zero compensation of `controller.zeros: compensate`: w in, the law's reference
@@ -393,6 +390,9 @@ impl OpCount {
 pub struct ControllerIr {
     /// Symbol prefix (the model name).
     pub prefix: String,
+    /// How the output moves: the unit of the reading `meas[0]` and of the rebase's shift
+    /// (documentation).
+    pub output_motion: gearforge_core::model::Motion,
     /// Floating-point type.
     pub precision: Precision,
     /// Order n (x has n entries, w n+1).

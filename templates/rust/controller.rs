@@ -17,7 +17,7 @@
 // Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
 // Call `step` once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }})) and the
 {%- if let Some(e) = v.estimator %}
-// sensor reading meas[0] = y ({{ e.unit }}){% if e.second %} and the second sensor's meas[1] (rad){% endif %}; hold the returned u until the next sample. The state
+// sensor reading meas[0] = y ({{ v.unit }}){% if e.second %} and the second sensor's meas[1] (rad){% endif %}; hold the returned u until the next sample. The state
 {%- if e.reading_stages > 0 %}
 // x = (y~, y~', ..., y~^({{ v.n_minus_1 }})) of the reduced output y~ = y / q(s) (the {% if e.reading_stages == 1 %}zero{% else %}{{ e.reading_stages }} zeros{% endif %} divided
 // out) is estimated inside the step by K-filters of order {{ e.order }} fed with y through the

@@ -483,6 +483,7 @@ impl ControllerIr {
             design_notes,
             reduced: d.relative_degree < d.order,
             prefix: d.model.clone(),
+            output_motion: d.output_motion,
             precision,
             n,
             m,
@@ -944,7 +945,6 @@ fn lower_kfilter(
         held: held.is_some(),
         y_prev: stages.is_empty(),
         second: second.is_some(),
-        unit: d.output_motion.position(),
     })
 }
 

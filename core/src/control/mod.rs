@@ -346,14 +346,9 @@ fn motion_warnings(model: &Model) -> Vec<ModelError> {
     };
     let mut out = Vec::new();
     for (i, b) in train.bodies.iter().enumerate() {
-        let symbols = b.inertia.value.symbols();
-        let [name] = symbols.iter().collect::<Vec<_>>()[..] else {
-            continue;
-        };
-        if b.inertia.value.to_string() != *name {
-            continue;
-        }
-        let Some(unit) = model.parameters.get(name).and_then(|p| p.unit.as_deref()) else {
+        // An inertia that is one parameter prints as its name.
+        let name = b.inertia.value.to_string();
+        let Some(unit) = model.parameters.get(&name).and_then(|p| p.unit.as_deref()) else {
             continue;
         };
         let unit: String = unit.split_whitespace().collect::<Vec<_>>().join(" ");
