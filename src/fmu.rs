@@ -46,7 +46,7 @@ pub fn input_names(design: &Design) -> Vec<String> {
             }
         })
         .collect();
-    if design.estimator.is_some() {
+    if design.estimator.is_some() || design.gap_plan.is_some() {
         v.push("y".to_owned());
         if design.inputs() == 2 {
             v.push("y2".to_owned());

@@ -283,8 +283,18 @@ fn the_theta_g_denominator_is_clamped_away_from_zero() {
                 .iter()
                 .position(|s| s.ends_with("u = num / den;"))
                 .unwrap_or_else(|| panic!("{}: no division\n{c}", l.name()));
-            let clamp = lines[div - 1];
             let real = |v: f64| gearforge::codegen::literal(in_precision(p, v), p, &C);
+            // The gap plan divides by the input's gain, a known nonzero constant.
+            if let Some(plan) = &design.gap_plan {
+                assert!(plan.input_gain != 0.0, "{}", l.name());
+                assert!(
+                    lines.contains(&format!("double den = {};", real(plan.input_gain)).as_str()),
+                    "{}: no constant den\n{c}",
+                    l.name()
+                );
+                continue;
+            }
+            let clamp = lines[div - 1];
             assert!(
                 clamp.starts_with(&format!("den = {}_clamp(den, ", l.name()))
                     && clamp.contains(&real(lo))

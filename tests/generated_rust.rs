@@ -53,6 +53,7 @@ gearforge::controller!(
     precision = f32
 );
 gearforge::controller!(mod two_wheel_encoder_f64 = "models/two_wheel_encoder.yaml");
+gearforge::controller!(mod two_wheel_encoders_f64 = "models/two_wheel_encoders.yaml");
 gearforge::controller!(
     mod two_wheel_equations_f32 = "models/two_wheel_equations.yaml",
     precision = f32
@@ -91,6 +92,7 @@ const MODULES: &[&str] = &[
     "two_wheel_f64",
     "two_wheel_encoder_f32",
     "two_wheel_encoder_f64",
+    "two_wheel_encoders_f64",
     "two_wheel_equations_f32",
     "two_wheel_equations_f64",
     "two_wheel_motor_f32",
@@ -220,6 +222,9 @@ fn replay_generated(module: &str, rec: &Recording) -> Outputs {
         }
         "two_wheel_encoder_f64" => {
             replay_with!(two_wheel_encoder_f64, TwoWheelEncoderController, f64, rec)
+        }
+        "two_wheel_encoders_f64" => {
+            replay_with!(two_wheel_encoders_f64, TwoWheelEncodersController, f64, rec)
         }
         "two_wheel_equations_f32" => {
             replay_with!(

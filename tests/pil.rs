@@ -14,7 +14,7 @@ fn cortex_m4f() -> &'static Target {
 
 /// The models whose K-filter estimator needs f64 (a sensor finer than an f32 position), which
 /// this chip computes in software.
-const F64_ONLY: [&str; 1] = ["vcm2012_output"];
+const F64_ONLY: [&str; 2] = ["two_wheel_encoders", "vcm2012_output"];
 /// The shipped models whose estimator is generated in f32 as well.
 const F32_ESTIMATOR: [&str; 6] = [
     "conveyor4_encoder",

@@ -206,6 +206,9 @@ pub struct View {
     pub reference_rebase: Option<Vec<String>>,
     /// The zero compensation of `controller.zeros: compensate`.
     pub zero_filter: Option<ZeroFilterView>,
+    /// The gap plan in place of the law: the initial values of its state `gap`, literals (the
+    /// estimator's sections are then the plan's).
+    pub gap: Option<Vec<String>>,
 }
 
 /// The zero compensation as the templates see it.
@@ -317,7 +320,9 @@ impl View {
             saturation_samples: ir.saturation_fault_samples,
             layer_fault: ir.layer_fault.map(|(n, w)| (n, p.lit(w))),
             needs_clamp: ir.uses(|f| matches!(f, Func::Clamp(..))),
-            needs_math: ir.uses_tanh() || ir.has_infinite_constant(),
+            needs_math: ir.uses_tanh()
+                || ir.has_infinite_constant()
+                || ir.uses(|f| matches!(f, Func::Abs)),
             uses_tanh: ir.uses_tanh(),
             design_notes: ir.design_notes.clone(),
             reduced: ir.reduced,
@@ -337,6 +342,11 @@ impl View {
                 zeros: z.zeros,
                 update: z.update.iter().map(|a| p.stmt(a)).collect(),
             }),
+            gap: ir
+                .estimator
+                .as_ref()
+                .and_then(|e| e.gap.as_ref())
+                .map(|g| g.iter().map(|v| p.lit(*v)).collect()),
             estimator: ir.estimator.as_ref().map(|e| EstimatorView {
                 order: e.order,
                 start: e.start.iter().map(|a| p.stmt(a)).collect(),

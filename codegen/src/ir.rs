@@ -11,6 +11,7 @@
 use crate::CodegenError;
 use gearforge_core::model::SwitchFunction;
 
+mod gap;
 mod lower;
 
 /// The floating-point type of the generated code.
@@ -104,6 +105,13 @@ pub enum Local {
     E2,
     /// A second sensor: the estimate corrected by it, entry i.
     XsCorr(usize),
+    /// A named local of the gap plan (`gearforge_core::control::gap_plan`): its name is a
+    /// fixed identifier of the lowering.
+    Named(&'static str),
+    /// The gap plan: the value a select chooses where its condition holds, hoisted out of it
+    /// when it is a binary operation (`cond ? (a + b) : c` reads as a precedence question to
+    /// MISRA C checkers), number i.
+    Then(usize),
 }
 
 impl Local {
@@ -144,6 +152,8 @@ impl Local {
             Local::XsAtU(i) => format!("xs_at_u{i}"),
             Local::E2 => "innov2".into(),
             Local::XsCorr(i) => format!("xs_corr{i}"),
+            Local::Named(n) => n.to_owned(),
+            Local::Then(i) => format!("then{i}"),
         }
     }
 }
@@ -197,6 +207,8 @@ pub enum StateVar {
     Xs(usize),
     /// A second sensor: its reading less the first's image at the first sample.
     Y2Offset,
+    /// The gap plan's state, entry i (`gearforge_core::control::gap_plan::GapState`).
+    Gap(usize),
 }
 
 impl StateVar {
@@ -212,6 +224,7 @@ impl StateVar {
             StateVar::YRead => "y_read".into(),
             StateVar::Xs(i) => format!("xs[{i}]"),
             StateVar::Y2Offset => "y2_offset".into(),
+            StateVar::Gap(i) => format!("gap[{i}]"),
         }
     }
 }
@@ -238,6 +251,97 @@ pub enum Func {
     Clamp(f64, f64),
     /// tanh.
     Tanh,
+    /// |x|.
+    Abs,
+}
+
+/// A comparison of a [`Cond`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CmpOp {
+    /// <
+    Lt,
+    /// <=
+    Le,
+    /// >
+    Gt,
+    /// >=
+    Ge,
+    /// ==
+    Eq,
+    /// !=
+    Ne,
+}
+
+impl CmpOp {
+    /// The operator's spelling (the same in C and Rust).
+    pub fn symbol(self) -> &'static str {
+        match self {
+            CmpOp::Lt => "<",
+            CmpOp::Le => "<=",
+            CmpOp::Gt => ">",
+            CmpOp::Ge => ">=",
+            CmpOp::Eq => "==",
+            CmpOp::Ne => "!=",
+        }
+    }
+}
+
+/// A condition of a [`Expr::Select`] (IEEE comparisons: any comparison with NaN but `!=` is
+/// false).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Cond {
+    /// a op b.
+    Cmp(CmpOp, Box<Expr>, Box<Expr>),
+    /// Both (the second evaluated only when the first holds; no expression has side effects).
+    And(Box<Cond>, Box<Cond>),
+    /// Either.
+    Or(Box<Cond>, Box<Cond>),
+    /// Not.
+    Not(Box<Cond>),
+}
+
+impl Cond {
+    /// a op b.
+    pub fn cmp(op: CmpOp, a: Expr, b: Expr) -> Cond {
+        Cond::Cmp(op, Box::new(a), Box::new(b))
+    }
+    /// self && other.
+    pub fn and(self, other: Cond) -> Cond {
+        Cond::And(Box::new(self), Box::new(other))
+    }
+    /// self || other.
+    pub fn or(self, other: Cond) -> Cond {
+        Cond::Or(Box::new(self), Box::new(other))
+    }
+    /// !self.
+    pub fn not(self) -> Cond {
+        Cond::Not(Box::new(self))
+    }
+    fn exprs(&self) -> Vec<&Expr> {
+        match self {
+            Cond::Cmp(_, a, b) => vec![a, b],
+            Cond::And(a, b) | Cond::Or(a, b) => {
+                let mut v = a.exprs();
+                v.extend(b.exprs());
+                v
+            }
+            Cond::Not(a) => a.exprs(),
+        }
+    }
+    fn count(&self, c: &mut OpCount) {
+        match self {
+            Cond::Cmp(_, a, b) => {
+                c.compare += 1;
+                a.count(c);
+                b.count(c);
+            }
+            Cond::And(a, b) | Cond::Or(a, b) => {
+                a.count(c);
+                b.count(c);
+            }
+            Cond::Not(a) => a.count(c),
+        }
+    }
 }
 
 /// An expression tree; evaluation order is the tree's.
@@ -251,6 +355,8 @@ pub enum Expr {
     Neg(Box<Expr>),
     /// A function call.
     Call(Func, Box<Expr>),
+    /// `cond ? a : b` (only the chosen value is evaluated).
+    Select(Box<Cond>, Box<Expr>, Box<Expr>),
 }
 
 impl Expr {
@@ -281,8 +387,15 @@ impl Expr {
                     Func::Sign => c.compare += 2,
                     Func::Clamp(..) => c.compare += 2,
                     Func::Tanh => c.tanh += 1,
+                    Func::Abs => {}
                 }
                 a.count(c);
+            }
+            // Both sides counted: an upper bound of the path taken.
+            Expr::Select(k, a, b) => {
+                k.count(c);
+                a.count(c);
+                b.count(c);
             }
         }
     }
@@ -347,6 +460,10 @@ pub struct EstimatorIr {
     /// Whether a second sensor corrects the held filter (`meas[1]`, and `y2_offset` in the
     /// state).
     pub second: bool,
+    /// The gap plan in place of the K-filters and the law: the initial values of its state
+    /// `gap` (`start`, `update` and `applied` are then the plan's; the step reads the load's
+    /// `meas[0]` and the motor's `meas[1]`).
+    pub gap: Option<Vec<f64>>,
 }
 
 /// The zero compensation of `controller.zeros: compensate`: w in, the law's reference
@@ -516,7 +633,7 @@ impl ControllerIr {
     /// readings (1, or 2 with a second sensor).
     pub fn inputs(&self) -> usize {
         match &self.estimator {
-            Some(e) => 1 + usize::from(e.second),
+            Some(e) => 1 + usize::from(e.second || e.gap.is_some()),
             None => self.n,
         }
     }
@@ -534,6 +651,9 @@ impl ControllerIr {
                 Expr::Bin(_, a, b) => walk(a, f) || walk(b, f),
                 Expr::Neg(a) => walk(a, f),
                 Expr::Call(g, a) => f(g) || walk(a, f),
+                Expr::Select(k, a, b) => {
+                    k.exprs().into_iter().any(|e| walk(e, f)) || walk(a, f) || walk(b, f)
+                }
             }
         }
         self.statements().any(|a| walk(&a.expr, f))
@@ -551,6 +671,7 @@ impl ControllerIr {
                     lo.is_infinite() || hi.is_infinite() || walk(a)
                 }
                 Expr::Call(_, a) => walk(a),
+                Expr::Select(k, a, b) => k.exprs().into_iter().any(walk) || walk(a) || walk(b),
             }
         }
         self.statements().any(|a| walk(&a.expr))

@@ -101,6 +101,9 @@ pub fn precisions(design: &Design) -> &'static [Precision] {
 /// Why `design` is generated in f64 only (`None` when f32 is generated too): an estimator, or
 /// a design constant outside f32's range (a stiff train's theta_g bounds beyond 3.4e38).
 pub fn f32_refusal(design: &Design) -> Option<String> {
+    if design.gap_plan.is_some() {
+        return Some(gearforge_core::control::gap_plan::F32_REFUSAL.to_owned());
+    }
     if let Some(EstimatorDesign::KFilter(kf)) = &design.estimator
         && let Some(why) = gearforge_core::control::kfilter::f32_limit(kf)
     {

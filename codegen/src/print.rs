@@ -7,7 +7,7 @@
 //! another precedence as well (`a + (b * c)`, MISRA C 2012 rule 12.1).
 
 use crate::backend::Backend;
-use crate::ir::{Assign, BinOp, Expr, Func, Operand, Place, Precision};
+use crate::ir::{Assign, BinOp, Cond, Expr, Func, Operand, Place, Precision};
 
 /// A floating-point literal that round-trips, in `backend`'s syntax: `{:?}` of the value in the
 /// target precision, with `f` (C) or `_f32` (Rust) for f32. Infinities map to
@@ -51,6 +51,8 @@ fn prec(e: &Expr) -> u8 {
     match e {
         // A negative constant is printed parenthesised (`operand`): a leaf too.
         Expr::Op(_) | Expr::Call(..) => 4,
+        // Always parenthesised as an operand.
+        Expr::Select(..) => 0,
         Expr::Neg(_) => 3,
         Expr::Bin(BinOp::Mul | BinOp::Div, ..) => 2,
         Expr::Bin(BinOp::Add | BinOp::Sub, ..) => 1,
@@ -118,7 +120,71 @@ impl<'a> Printer<'a> {
             }
             Expr::Neg(a) => format!("-{}", self.wrap(a, prec(a) < 3)),
             Expr::Call(f, a) => self.call(f, a),
+            Expr::Select(c, a, b) => {
+                // The chosen values as operands: parenthesised unless a leaf or a call.
+                let operands = self.backend.select_operands();
+                let side = |x: &Expr| match x {
+                    // A whole value that is a constant needs no parentheses (Rust lints them).
+                    Expr::Op(Operand::Const(c)) if !operands => self.lit(*c),
+                    x => self.wrap(x, operands && prec(x) < 4),
+                };
+                self.backend.select(&self.cond(c, true), &side(a), &side(b))
+            }
         }
+    }
+
+    /// A condition; `top`: the whole condition of a select (C parenthesises each comparison
+    /// and each combination below it, Rust only what precedence needs).
+    fn cond(&self, c: &Cond, top: bool) -> String {
+        let explicit = self.backend.explicit_precedence();
+        let s = match c {
+            Cond::Cmp(op, a, b) => {
+                // Arithmetic binds tighter than comparisons in both languages; a select operand
+                // is parenthesised, and with explicit precedence (C) a binary operation too.
+                let side = |x: &Expr| {
+                    self.wrap(
+                        x,
+                        matches!(x, Expr::Select(..))
+                            || (explicit && matches!(x, Expr::Bin(..) | Expr::Neg(_))),
+                    )
+                };
+                return if explicit && !top {
+                    format!("({} {} {})", side(a), op.symbol(), side(b))
+                } else {
+                    format!("{} {} {}", side(a), op.symbol(), side(b))
+                };
+            }
+            Cond::And(a, b) => {
+                format!("{} && {}", self.cond_side(a, true), self.cond_side(b, true))
+            }
+            Cond::Or(a, b) => format!(
+                "{} || {}",
+                self.cond_side(a, false),
+                self.cond_side(b, false)
+            ),
+            Cond::Not(a) => match **a {
+                Cond::Cmp(..) if !explicit => format!("!({})", self.cond(a, true)),
+                _ => format!("!{}", self.cond_side(a, false)),
+            },
+        };
+        if explicit && !top {
+            format!("({s})")
+        } else {
+            s
+        }
+    }
+
+    /// An operand of `&&` (`in_and`) or `||`: an `||` inside `&&` (or the reverse) is
+    /// parenthesised.
+    fn cond_side(&self, c: &Cond, in_and: bool) -> String {
+        let inner = self.cond(c, false);
+        let needs = !self.backend.explicit_precedence()
+            && match c {
+                Cond::Or(..) => in_and,
+                Cond::And(..) => !in_and,
+                _ => false,
+            };
+        if needs { format!("({inner})") } else { inner }
     }
 
     fn call(&self, f: &Func, a: &Expr) -> String {
@@ -129,6 +195,7 @@ impl<'a> Printer<'a> {
                 b.clamp(self.prefix, &self.expr(a), &self.lit(*lo), &self.lit(*hi))
             }
             Func::Tanh => b.tanh(self.precision, &self.expr(a)),
+            Func::Abs => b.abs(self.precision, &self.wrap(a, prec(a) < 4)),
         }
     }
 
@@ -162,9 +229,9 @@ impl<'a> Printer<'a> {
             }
             Place::State(v) => {
                 let place = self.backend.state(&v.field());
-                // Likewise v = v - t  is printed  v -= t.
+                // Likewise v = v - t  is printed  v -= t (and v = v * t, v *= t).
                 match &a.expr {
-                    Expr::Bin(op @ (BinOp::Sub | BinOp::Add), l, r)
+                    Expr::Bin(op @ (BinOp::Sub | BinOp::Add | BinOp::Mul), l, r)
                         if **l == Expr::Op(Operand::State(v)) =>
                     {
                         self.backend.store(&place, Some(*op), &self.expr(r))

@@ -52,6 +52,12 @@ impl Backend for Listing {
     fn tanh(&self, _precision: Precision, x: &str) -> String {
         format!("tanh {x}")
     }
+    fn abs(&self, _precision: Precision, x: &str) -> String {
+        format!("|{x}|")
+    }
+    fn select(&self, cond: &str, a: &str, b: &str) -> String {
+        format!("{a} if {cond} else {b}")
+    }
     fn declare(&self, real: &str, name: &str, value: &str) -> String {
         format!("{name}: {real} := {value}")
     }

@@ -238,6 +238,8 @@ impl Project {
             Plant::NormalForm(_) => PlantSummary::NormalForm,
         };
         let nf = &d.normal_form;
+        // An encoder as messages name it, in the unit of its body's motion.
+        let describe = |s: &crate::model::Sensor| s.describe(m.motion_of(&s.body.value));
         Ok(CheckReport {
             model: m.name.value.clone(),
             file: self.file.clone(),
@@ -279,11 +281,45 @@ impl Project {
                     .iter()
                     .find(|c| c.quantity == "backlash")
                     .map(|c| c.value.clone()),
-                measured: design.estimator.as_ref().map(|e| {
+                gap_plan: design.gap_plan.as_ref().map(|g| {
+                    let sensors = &self.model().sensors;
+                    let contact = design
+                        .rationale
+                        .iter()
+                        .find(|c| c.quantity == "motor loop in contact")
+                        .map_or_else(String::new, |c| format!(" ({})", c.value));
+                    format!(
+                        "the step runs it in place of the adaptive law: the motor placed on the \
+                         flank the load's torque presses (ratio {}, half gap {} rad at the load), \
+                         its loop at {} rad/s on `{}`'s encoder, stable with the link in contact \
+                         over the box{contact}; at rest the coasting load (`{}`) is caught by \
+                         planned knocks",
+                        control::round3(g.ratio),
+                        control::round3(g.half_gap),
+                        control::round3(g.loop_bandwidth),
+                        sensors.get(1).map_or("", |s| s.body.value.as_str()),
+                        sensors.first().map_or("", |s| s.body.value.as_str()),
+                    )
+                }),
+                measured: design
+                    .gap_plan
+                    .as_ref()
+                    .map(|_| {
+                        let read: Vec<String> = m
+                            .sensors
+                            .iter()
+                            .map(|s| format!("`{}` ({})", s.body.value, describe(s)))
+                            .collect();
+                        format!(
+                            "{}, read by the gap plan's filters (the motor's Kalman filter, the \
+                             free load's); the readings' frame is fixed (the gap plan stores the \
+                             motor's and the load's angles)",
+                            read.join(" and ")
+                        )
+                    })
+                    .or_else(|| design.estimator.as_ref().map(|e| {
                     let sensor = &self.model().sensors[0];
                     let model = self.model();
-                    let describe =
-                        |s: &crate::model::Sensor| s.describe(model.motion_of(&s.body.value));
                     let what = describe(sensor);
                     // Where the loop with the filters narrowed the estimates' box.
                     let narrowed = design
@@ -383,7 +419,7 @@ impl Project {
                             EstimatorDesign::Observer(_) => "nominal observer".to_owned(),
                         }
                     )
-                }),
+                })),
             }),
             scenarios: self.scenario_names(),
         })
@@ -473,6 +509,8 @@ pub struct ControllerSummary {
     /// With a coupling's declared `backlash`: where the design checked the loop (its
     /// `backlash` line; a warning instead where it did not).
     pub backlash: Option<String>,
+    /// With `controller.backlash: plan`: what the step runs in place of the adaptive law.
+    pub gap_plan: Option<String>,
 }
 
 fn plural(n: usize) -> &'static str {
@@ -547,6 +585,9 @@ impl fmt::Display for CheckReport {
                 }
                 if let Some(b) = &c.backlash {
                     writeln!(f, "  backlash: {b}")?;
+                }
+                if let Some(g) = &c.gap_plan {
+                    writeln!(f, "  gap plan: {g}")?;
                 }
                 for w in &c.warnings {
                     writeln!(f, "  warning: {w}")?;

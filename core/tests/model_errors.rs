@@ -71,7 +71,7 @@ fn an_unknown_key_does_not_hide_a_semantic_error() {
             "bad.yaml:7:95: controller.sample_tme: unknown key `sample_tme`; expected one of \
              `bandwidth`, `surface`, `switching`, `adaptation`, `sample_time`, \
              `actuator_limit`, `fault_output`, `saturation_fault_after`, \
-             `layer_fault_after`, `estimator`, `reference_filter`, `zeros`",
+             `layer_fault_after`, `estimator`, `reference_filter`, `zeros`, `backlash`",
         ]
     );
 }

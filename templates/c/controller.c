@@ -56,7 +56,12 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- if v.layer_fault.is_some() %}
     st->off_layer = 0u;
 {%- endif %}
-{%- if let Some(e) = v.estimator %}
+{%- if let Some(g) = v.gap %}
+{%- for value in g %}
+    st->gap[{{ loop.index0 }}] = {{ value }};
+{%- endfor %}
+    st->started = 0u;
+{%- else if let Some(e) = v.estimator %}
 {%- for i in 0..e.order %}
 {%- if e.held %}
     st->xs[{{ i }}] = {{ v.zero }};
@@ -100,17 +105,24 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
 {%- endfor %}
 {%- endif %}
 {%- if let Some(e) = v.estimator %}
-    /* The filters start at rest at the first reading. */
+    /* The filters start {% if v.gap.is_some() %}at the first readings{% else %}at rest at the first reading{% endif %}. */
     if (st->started == 0u) {
 {%- for line in e.start %}
         {{ line }}
 {%- endfor %}
         st->started = 1u;
     }
+{%- if v.gap.is_some() %}
+    /* The motor's filter and the load's take the readings. */
+{%- else %}
     /* The K-filters over the last sample{% if e.reading_stages > 0 %} (fed the reading through 1 / q(s), the compensated zeros){% endif %}, and the state estimate at the current estimates. */
+{%- endif %}
 {%- for line in e.update %}
     {{ line }}
 {%- endfor %}
+{%- endif %}
+{%- if v.gap.is_some() %}
+    /* The phase at rest, the knock or the flank plan, and the motor's loop (s: its error). */
 {%- endif %}
 {%- for line in v.law %}
     {{ line }}
@@ -119,7 +131,7 @@ void {{ v.prefix }}_init({{ v.prefix }}_state *st)
     if (!({{ v.prefix }}_finite(u) && {{ v.prefix }}_finite(s))) {
         st->faults |= {{ v.upper }}_FAULT_NONFINITE_OUTPUT;
 {%- if let Some(e) = v.estimator %}
-        /* The filter of u takes the u applied. */
+        /* The filter{% if v.gap.is_some() %}s take{% else %} of u takes{% endif %} the u applied. */
         u = {% if v.fault_hold %}st->u_last{% else %}{{ v.zero }}{% endif %};
 {%- for line in e.applied %}
         {{ line }}

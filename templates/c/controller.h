@@ -1,8 +1,22 @@
 /* {{ v.provenance }} */
 /*
+{%- if v.gap.is_some() %}
+ * Gap-planning controller for model `{{ v.prefix }}` (`controller.backlash: plan`), {{ v.real }}.
+ * Call {{ v.prefix }}_step once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }})), the load's
+ * reference, and the encoder readings meas[0] = the load's angle y ({{ v.unit }}) and meas[1] = the
+ * motor's angle (rad); hold the returned u until the next sample.
+ * The motor is placed on the flank of the gap the load's torque presses (a quintic crosses the
+ * gap where that torque changes sign) and follows that plan in a collocated loop on a Kalman
+ * filter of the motor's reading; at rest a filter of the free load watches it coast, and a
+ * planned knock of the motor's flank stops it at w (gearforge's docs/method.md 3.7). The
+ * plan's state is `gap` ({{ v.prefix }}_init sets it); the estimates{{ v.estimate_list }} are the adaptive law's,
+ * which this step does not run.
+{%- else %}
  * Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
  * Call {{ v.prefix }}_step once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }}))
-{%- if let Some(e) = v.estimator %}
+{%- endif %}
+{%- if v.gap.is_some() %}
+{%- else if let Some(e) = v.estimator %}
  * and the sensor reading meas[0] = y ({{ v.unit }}){% if e.second %} and the second sensor's meas[1] (rad){% endif %}; hold the returned u until the next sample.
 {%- if e.reading_stages > 0 %}
  * The state x = (y~, y~', ..., y~^({{ v.n_minus_1 }})) of the reduced output y~ = y / q(s) (the
@@ -64,7 +78,7 @@ extern "C" {
 
 /* The order n of the normal form: {% if v.estimator.is_some() %}w has n + 1 entries{% else %}x has n entries, w has n + 1{% endif %}. */
 #define {{ v.upper }}_ORDER {{ v.n }}
-/* The length of the measurement {{ v.prefix }}_step takes: {% if let Some(e) = v.estimator %}{% if e.second %}the two sensor readings{% else %}the one sensor reading y{% endif %}{% else %}the state x{% endif %}. */
+/* The length of the measurement {{ v.prefix }}_step takes: {% if let Some(e) = v.estimator %}{% if e.second || v.gap.is_some() %}the two sensor readings{% else %}the one sensor reading y{% endif %}{% else %}the state x{% endif %}. */
 #define {{ v.upper }}_INPUTS {{ v.inputs }}
 /* The number of adapted estimates. */
 #define {{ v.upper }}_ESTIMATES {{ v.m }}
@@ -72,7 +86,7 @@ extern "C" {
 #define {{ v.upper }}_FAULT_NONFINITE_INPUT 1u
 /* Fault flag: the computed u or s was not finite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, {% if v.estimator.is_some() %}the estimates and s not updated (the filters took the reading and that u){% else %}nothing updated{% endif %}. */
 #define {{ v.upper }}_FAULT_NONFINITE_OUTPUT 2u
-/* Status flag: u was clamped to the actuator limit; the adaptation was frozen. */
+/* Status flag: u was clamped to the actuator limit{% if !v.gap.is_some() %}; the adaptation was frozen{% endif %}. */
 #define {{ v.upper }}_FAULT_SATURATED 4u
 {%- if !v.commit.is_empty() %}
 /* Fault flag: an updated estimate was not finite; u was applied, the estimates were kept. */
@@ -92,7 +106,7 @@ extern "C" {
 typedef struct {{ v.prefix }}_state {
     /* The estimates{{ v.estimate_list }}. */
     {{ v.real }} rho[{{ m_alloc }}];
-    /* The sliding surface of the last good step. */
+    /* {% if v.gap.is_some() %}The motor's position error (rad) of the last good step{% else %}The sliding surface of the last good step{% endif %}. */
     {{ v.real }} s;
     /* The last good u (0 before the first). */
     {{ v.real }} u_last;
@@ -106,7 +120,14 @@ typedef struct {{ v.prefix }}_state {
     /* Consecutive samples with |s| outside the layer (counted up to the limit + 1). */
     uint32_t off_layer;
 {%- endif %}
-{%- if let Some(e) = v.estimator %}
+{%- if let Some(g) = v.gap %}
+    /* The gap plan: the motor's filter (angle, velocity, torque), the flank sigma, the
+       crossing's flanks and its sample count, the load's filter and its covariance, whether a
+       flank is pressed, the phase at rest, its clocks, the knock and its gain. */
+    {{ v.real }} gap[{{ g.len() }}];
+    /* Nonzero once the filters have seen a reading. */
+    uint32_t started;
+{%- else if let Some(e) = v.estimator %}
 {%- if e.held %}
     /* The K-filters at the held estimates, one filter of the estimate, time-scaled: its
        deviation from the reading, its derivatives over omega^i, and the disturbance's part. */
@@ -154,7 +175,7 @@ const {{ v.real }} *{{ v.prefix }}_estimates(const {{ v.prefix }}_state *st);
 /* The fault flags of the last step ({{ v.upper }}_FAULT_*). */
 uint32_t {{ v.prefix }}_faults(const {{ v.prefix }}_state *st);
 
-/* The sliding surface s of the last good step. */
+/* {% if v.gap.is_some() %}The motor's position error of the last good step (the gap plan's s){% else %}The sliding surface s of the last good step{% endif %}. */
 {{ v.real }} {{ v.prefix }}_surface(const {{ v.prefix }}_state *st);
 {%- if v.rebase.is_some() %}
 

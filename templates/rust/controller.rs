@@ -14,9 +14,23 @@
 {%- endmacro -%}
 // {{ v.provenance }}
 //
+{%- if v.gap.is_some() %}
+// Gap-planning controller for model `{{ v.prefix }}` (`controller.backlash: plan`), {{ v.real }}.
+// Call `step` once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }})), the load's
+// reference, and the encoder readings meas[0] = the load's angle y ({{ v.unit }}) and meas[1] = the
+// motor's angle (rad); hold the returned u until the next sample.
+// The motor is placed on the flank of the gap the load's torque presses (a quintic crosses the
+// gap where that torque changes sign) and follows that plan in a collocated loop on a Kalman
+// filter of the motor's reading; at rest a filter of the free load watches it coast, and a
+// planned knock of the motor's flank stops it at w (gearforge's docs/method.md 3.7). The
+// plan's state is `gap`; the estimates{{ v.estimate_list }} are the adaptive law's, which this step does not
+// run.
+{%- else %}
 // Adaptive sliding-mode tracking controller for model `{{ v.prefix }}`: order {{ v.n }}, {{ v.m }} estimate{{ v.plural }}{{ v.estimate_list }}, {{ v.real }}.
 // Call `step` once per sample period of {{ v.sample_time }} s with w = (w, w', ..., w^({{ v.n }})) and the
-{%- if let Some(e) = v.estimator %}
+{%- endif %}
+{%- if v.gap.is_some() %}
+{%- else if let Some(e) = v.estimator %}
 // sensor reading meas[0] = y ({{ v.unit }}){% if e.second %} and the second sensor's meas[1] (rad){% endif %}; hold the returned u until the next sample. The state
 {%- if e.reading_stages > 0 %}
 // x = (y~, y~', ..., y~^({{ v.n_minus_1 }})) of the reduced output y~ = y / q(s) (the {% if e.reading_stages == 1 %}zero{% else %}{{ e.reading_stages }} zeros{% endif %} divided
@@ -69,7 +83,7 @@
 pub const FAULT_NONFINITE_INPUT: u32 = 1;
 /// Fault flag: the computed u or s was not finite; {% if v.fault_hold %}the last good u{% else %}0{% endif %} was returned, {% if v.estimator.is_some() %}the estimates and s not updated (the filters took the reading and that u){% else %}nothing updated{% endif %}.
 pub const FAULT_NONFINITE_OUTPUT: u32 = 2;
-/// Status flag: u was clamped to the actuator limit; the adaptation was frozen.
+/// Status flag: u was clamped to the actuator limit{% if !v.gap.is_some() %}; the adaptation was frozen{% endif %}.
 pub const FAULT_SATURATED: u32 = 4;
 {%- if !v.commit.is_empty() %}
 /// Fault flag: an updated estimate was not finite; u was applied, the estimates were kept.
@@ -86,7 +100,7 @@ pub const FAULT_OFF_LAYER_LONG: u32 = 32;
 {%- endif %}
 /// The order n of the normal form: {% if v.estimator.is_some() %}w has n + 1 entries{% else %}x has n entries, w has n + 1{% endif %}.
 pub const ORDER: usize = {{ v.n }};
-/// The length of the measurement `step` takes: {% if let Some(e) = v.estimator %}{% if e.second %}the two sensor readings{% else %}the one sensor reading y{% endif %}{% else %}the state x = (y, .., y^(n-1)){% endif %}.
+/// The length of the measurement `step` takes: {% if let Some(e) = v.estimator %}{% if e.second || v.gap.is_some() %}the two sensor readings{% else %}the one sensor reading y{% endif %}{% else %}the state x = (y, .., y^(n-1)){% endif %}.
 pub const INPUTS: usize = {{ v.inputs }};
 /// The number of adapted estimates.
 pub const ESTIMATES: usize = {{ v.m }};
@@ -108,7 +122,10 @@ pub struct {{ v.struct_name }} {
 {%- if v.layer_fault.is_some() %}
     off_layer: u32,
 {%- endif %}
-{%- if let Some(e) = v.estimator %}
+{%- if let Some(g) = v.gap %}
+    gap: [{{ v.real }}; {{ g.len() }}],
+    started: bool,
+{%- else if let Some(e) = v.estimator %}
 {%- if e.held %}
     xs: [{{ v.real }}; {{ e.order }}],
 {%- else %}
@@ -150,7 +167,10 @@ impl {{ v.struct_name }} {
 {%- if v.layer_fault.is_some() %}
             off_layer: 0,
 {%- endif %}
-{%- if let Some(e) = v.estimator %}
+{%- if let Some(g) = v.gap %}
+            gap: [{{ g|join(", ") }}],
+            started: false,
+{%- else if let Some(e) = v.estimator %}
 {%- if e.held %}
             xs: [{{ v.zero }}; {{ e.order }}],
 {%- else %}
@@ -188,7 +208,7 @@ impl {{ v.struct_name }} {
         self.faults
     }
 
-    /// The sliding surface s of the last good step.
+    /// {% if v.gap.is_some() %}The motor's position error of the last good step (the gap plan's s){% else %}The sliding surface s of the last good step{% endif %}.
     pub fn surface(&self) -> {{ v.real }} {
         self.s
     }
@@ -233,17 +253,24 @@ impl {{ v.struct_name }} {
 {%- endfor %}
 {%- endif %}
 {%- if let Some(e) = v.estimator %}
-        // The filters start at rest at the first reading.
+        // The filters start {% if v.gap.is_some() %}at the first readings{% else %}at rest at the first reading{% endif %}.
         if !self.started {
 {%- for line in e.start %}
             {{ line }}
 {%- endfor %}
             self.started = true;
         }
+{%- if v.gap.is_some() %}
+        // The motor's filter and the load's take the readings.
+{%- else %}
         // The K-filters over the last sample{% if e.reading_stages > 0 %} (fed the reading through 1 / q(s), the compensated zeros){% endif %}, and the state estimate at the current estimates.
+{%- endif %}
 {%- for line in e.update %}
         {{ line }}
 {%- endfor %}
+{%- endif %}
+{%- if v.gap.is_some() %}
+        // The phase at rest, the knock or the flank plan, and the motor's loop (s: its error).
 {%- endif %}
 {%- for line in v.law %}
         {{ line }}
@@ -252,7 +279,7 @@ impl {{ v.struct_name }} {
         if !(u.is_finite() && s.is_finite()) {
             self.faults |= FAULT_NONFINITE_OUTPUT;
 {%- if let Some(e) = v.estimator %}
-            // The filter of u takes the u applied.
+            // The filter{% if v.gap.is_some() %}s take{% else %} of u takes{% endif %} the u applied.
             u = {% if v.fault_hold %}self.u_last{% else %}{{ v.zero }}{% endif %};
 {%- for line in e.applied %}
             {{ line }}

@@ -95,6 +95,17 @@ impl Backend for C {
         }
     }
 
+    fn abs(&self, precision: Precision, x: &str) -> String {
+        match precision {
+            Precision::F64 => format!("fabs({x})"),
+            Precision::F32 => format!("fabsf({x})"),
+        }
+    }
+
+    fn select(&self, cond: &str, a: &str, b: &str) -> String {
+        format!("({cond}) ? {a} : {b}")
+    }
+
     fn declare(&self, real: &str, name: &str, value: &str) -> String {
         format!("{real} {name} = {value};")
     }

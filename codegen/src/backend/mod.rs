@@ -82,14 +82,28 @@ pub trait Backend: Sync + std::fmt::Debug {
     /// tanh(`x`) in `precision`.
     fn tanh(&self, precision: Precision, x: &str) -> String;
 
+    /// |`x`| in `precision` (the sign bit cleared).
+    fn abs(&self, precision: Precision, x: &str) -> String;
+
+    /// `cond ? a : b`, only the chosen value evaluated; `a` and `b` printed as operands
+    /// (parenthesised unless a leaf or a call) where [`Backend::select_operands`] says so.
+    fn select(&self, cond: &str, a: &str, b: &str) -> String;
+
+    /// Whether the values of a select are printed as operands (C's `c ? (a + b) : d`), not as
+    /// whole expressions (Rust's `if c { a + b } else { d }`, whose blocks need no parentheses).
+    fn select_operands(&self) -> bool {
+        true
+    }
+
     /// The statement declaring local `name` of type `real` with `value`.
     fn declare(&self, real: &str, name: &str, value: &str) -> String;
 
     /// The statement giving the declared local `name` (of type `real`) a new `value`.
     fn reassign(&self, real: &str, name: &str, value: &str) -> String;
 
-    /// The statement storing `value` into `place` (an estimate), or with `op` `Some(Add)` or
-    /// `Some(Sub)` the compound statement adding or subtracting it.
+    /// The statement storing `value` into `place` (an estimate or a state field), or with `op`
+    /// `Some(Add)`, `Some(Sub)` or `Some(Mul)` the compound statement adding, subtracting or
+    /// multiplying by it.
     fn store(&self, place: &str, op: Option<BinOp>, value: &str) -> String {
         match op {
             Some(op) => format!("{place} {}= {value};", self.operator(op)),

@@ -68,6 +68,23 @@ impl Backend for Rust {
         format!("tanh({x})")
     }
 
+    fn abs(&self, _precision: Precision, x: &str) -> String {
+        format!("{x}.abs()")
+    }
+
+    fn select(&self, cond: &str, a: &str, b: &str) -> String {
+        // A chosen value that is itself an `if` chains as `else if`.
+        if b.starts_with("if ") {
+            format!("if {cond} {{ {a} }} else {b}")
+        } else {
+            format!("if {cond} {{ {a} }} else {{ {b} }}")
+        }
+    }
+
+    fn select_operands(&self) -> bool {
+        false
+    }
+
     fn declare(&self, _real: &str, name: &str, value: &str) -> String {
         format!("let {name} = {value};")
     }

@@ -77,7 +77,7 @@ fn round(p: Precision, v: f64) -> f64 {
 
 /// A design constant in `precision`, refused when NaN or infinite, or when `precision` cannot
 /// represent it ([`representable`]).
-fn constant(precision: Precision, what: &str, v: f64) -> Result<f64, CodegenError> {
+pub(super) fn constant(precision: Precision, what: &str, v: f64) -> Result<f64, CodegenError> {
     representable(precision, what, finite(what, v)?)
 }
 
@@ -131,6 +131,24 @@ fn prune(
                 reads(b, out);
             }
             Expr::Neg(a) | Expr::Call(_, a) => reads(a, out),
+            Expr::Select(c, a, b) => {
+                cond_reads(c, out);
+                reads(a, out);
+                reads(b, out);
+            }
+        }
+    }
+    fn cond_reads(c: &super::Cond, out: &mut Vec<Local>) {
+        match c {
+            super::Cond::Cmp(_, a, b) => {
+                reads(a, out);
+                reads(b, out);
+            }
+            super::Cond::And(a, b) | super::Cond::Or(a, b) => {
+                cond_reads(a, out);
+                cond_reads(b, out);
+            }
+            super::Cond::Not(a) => cond_reads(a, out),
         }
     }
     let mut estimator = estimator;
@@ -179,6 +197,14 @@ impl ControllerIr {
                  (`kind: kfilter`, the default)",
                 d.model,
                 e.kind().keyword()
+            )));
+        }
+        if precision == Precision::F32 && d.gap_plan.is_some() {
+            return Err(CodegenError::Unsupported(format!(
+                "model `{}` in f32: {}; generate it with `--precision f64` (on a target without a \
+                 double-precision FPU, f64 runs in software)",
+                d.model,
+                gearforge_core::control::gap_plan::F32_REFUSAL
             )));
         }
         if precision == Precision::F32
@@ -450,13 +476,24 @@ impl ControllerIr {
         }
         let mut estimator = estimator;
         prune(estimator.as_mut(), &mut law, &mut adaptation, &commit);
+        // The gap plan runs in place of the law and its estimator: no adaptation, no frame to
+        // move (the plan stores angles the rebase does not know), no layer.
+        let mut layer_fault = d.layer_fault_samples.map(|n| (n, d.width));
+        if let Some(plan) = &d.gap_plan {
+            let (gap_estimator, gap_law) = super::gap::lower(plan, precision)?;
+            estimator = Some(gap_estimator);
+            law = gap_law;
+            adaptation.clear();
+            commit.clear();
+            layer_fault = None;
+        }
         let reference_filter = match &d.reference_filter {
             Some(rf) => Some(lower_reference_filter(rf, precision)?),
             None => None,
         };
         let frame_free = d.frame_free();
         let rebase = match &estimator {
-            Some(e) if frame_free => Some(lower_rebase(d, e, precision)?),
+            Some(e) if frame_free && e.gap.is_none() => Some(lower_rebase(d, e, precision)?),
             _ => None,
         };
         let reference_rebase = (frame_free && reference_filter.is_some())
@@ -495,7 +532,7 @@ impl ControllerIr {
             saturation_fault_samples: d
                 .saturation_fault_samples
                 .filter(|_| d.actuator_limit.is_some()),
-            layer_fault: d.layer_fault_samples.map(|n| (n, d.width)),
+            layer_fault,
             adaptation,
             commit,
             switching: d.switching,
@@ -945,6 +982,7 @@ fn lower_kfilter(
         held: held.is_some(),
         y_prev: stages.is_empty(),
         second: second.is_some(),
+        gap: None,
     })
 }
 

@@ -47,6 +47,7 @@ mod adaptation;
 pub mod backlash;
 mod estimated_loop;
 mod estimator;
+pub mod gap_plan;
 pub mod jitter;
 pub mod kfilter;
 mod physical;
@@ -172,6 +173,10 @@ pub struct Design {
     /// With declared backlash and the K-filters: the limit cycle the describing function
     /// forecasts at rest ([`backlash::rattle`], also a warning).
     pub rattle: Option<backlash::Rattle>,
+    /// With `controller.backlash: plan`: the gap plan the step runs in place of the adaptive
+    /// law (which is still designed from the load's encoder; where its own checks refuse it,
+    /// they are warnings).
+    pub gap_plan: Option<gap_plan::GapPlan>,
 }
 
 impl Design {
@@ -225,6 +230,7 @@ impl Design {
     /// its generated code does).
     pub fn inputs(&self) -> usize {
         match &self.estimator {
+            _ if self.gap_plan.is_some() => 2,
             Some(_) if self.held_filter().is_some_and(|h| h.second.is_some()) => 2,
             Some(_) => 1,
             None => self.order,
@@ -238,6 +244,13 @@ impl Design {
     /// offset) is stored as an angle, and moving it with the readings leaves every step as it
     /// was.
     pub fn rebase_refusal(&self) -> Option<String> {
+        if self.gap_plan.is_some() {
+            return Some(
+                "it runs the gap plan (`controller.backlash: plan`), whose filters store the \
+                 motor's and the load's angles and the knock's; its frame is fixed"
+                    .to_owned(),
+            );
+        }
         if self.estimator.is_none() {
             return Some(
                 "it has no `sensors`: the firmware gives the whole state every step and moves \
@@ -279,6 +292,20 @@ pub const MAX_POLE_SAMPLE_PRODUCT: f64 = 0.5;
 
 /// The estimator's bandwidth, when not given, as a multiple of the tracking bandwidth.
 pub const ESTIMATOR_BANDWIDTHS: f64 = 3.0;
+
+/// Whether a design error is the adaptive law's own (its estimator, surface, switching,
+/// adaptation, bandwidth, or the loop checks at a declared backlash), which the gap plan does
+/// not need.
+fn adaptive_law_only(e: &ModelError) -> bool {
+    let k = e.key.as_str();
+    k.starts_with("sensors")
+        || k.starts_with("controller.estimator")
+        || k.starts_with("controller.bandwidth")
+        || k.starts_with("controller.surface")
+        || k.starts_with("controller.switching")
+        || k.starts_with("controller.adaptation")
+        || (k.starts_with("train.couplings[") && k.ends_with("].backlash"))
+}
 
 /// A plant-only model (or one missing a section) cannot be designed: one error per missing
 /// section, at the model's name.
@@ -554,8 +581,20 @@ fn design_once(
     let reading_maps = zero_filter::reading_maps(nf, &points);
     // (a factor that cannot be compensated is refused at `controller.zeros`, below)
     let compensated = zero_filter::compensated_zeros(nf, spec).unwrap_or_default();
+    // `controller.backlash: plan`: the plan reads the second encoder (the motor's) itself.
+    let planned = spec
+        .backlash
+        .as_ref()
+        .is_some_and(|b| b.value == crate::model::BacklashLaw::Plan);
+    let mut plan_errors = Vec::new();
+    let gap_plan = if planned {
+        gap_plan::design(model, nf, spec, &points, &mut plan_errors, &mut rationale)
+    } else {
+        None
+    };
     // A second sensor on another body, and what it reads at those points.
     let second = match second_reading::from_model(model, nf, &points, (delta, bandwidth)) {
+        _ if planned => None,
         Ok(s) => s,
         Err((key, message)) => {
             let loc = model.sensors.get(1).map_or(spec.loc, |s| s.body.loc);
@@ -563,7 +602,7 @@ fn design_once(
             None
         }
     };
-    let second_failed = model.sensors.len() > 1 && second.is_none();
+    let second_failed = !planned && model.sensors.len() > 1 && second.is_none();
     let estimator = model
         .sensors
         .first()
@@ -642,7 +681,7 @@ fn design_once(
         // checked there. (The law on the exact state is left out: its derivatives of a train
         // in and out of contact are not a linear loop's, and its rattle is not this one.)
         if let (true, Some((EstimatorDesign::KFilter(kf), _))) = (
-            checked && errors.is_empty() && sw.function.needs_width(),
+            !planned && checked && errors.is_empty() && sw.function.needs_width(),
             &estimator,
         ) {
             let omega = modes.map_or(bandwidth, |(_, hi)| hi.max(bandwidth));
@@ -766,6 +805,18 @@ fn design_once(
     let reference_filter = reference_filter::from_spec(model, spec, n, &mut errors, &mut rationale);
     let zero_filter =
         zero_filter::from_spec(model, nf, spec, (estimator.is_some(), ts), &mut errors);
+    // With the gap plan, the adaptive law is designed beside it but not run: where its own
+    // checks refuse it (its estimator, its loops), the plan stands, and they are warnings.
+    if gap_plan.is_some() && plan_errors.is_empty() && errors.iter().all(adaptive_law_only) {
+        for mut e in errors.drain(..) {
+            e.message = format!(
+                "the adaptive law, which `backlash: plan` designs but does not run, is refused: {}",
+                e.message
+            );
+            warnings.push(e);
+        }
+    }
+    errors.append(&mut plan_errors);
     if !errors.is_empty() {
         return Err(ModelErrors::new(errors));
     }
@@ -807,5 +858,6 @@ fn design_once(
         zero_filter,
         relative_degree: nf.relative_degree(),
         rattle,
+        gap_plan,
     })
 }

@@ -1,6 +1,6 @@
 //! The reference controller: the discrete-time semantics of [`super::Design`].
 
-use super::{Design, EstimatorDesign, kfilter, zero_filter};
+use super::{Design, EstimatorDesign, gap_plan, kfilter, zero_filter};
 use crate::model::FaultOutput;
 use crate::sim::Controller;
 
@@ -52,6 +52,33 @@ pub struct ReferenceController {
     est: EstimatorState,
     // `controller.zeros: compensate`: the law's reference w / q(s).
     wz: Vec<f64>,
+    // `controller.backlash: plan`: the plan's state.
+    gap: Option<gap_plan::GapState>,
+}
+
+/// `u` clamped to the actuator limit `limits.0`, with the saturation flags raised and the count of
+/// consecutive clamped samples kept (the long-saturation fault after `limits.1` of them);
+/// whether it was clamped.
+fn saturate(
+    u: f64,
+    limits: (Option<f64>, Option<u32>),
+    saturated: &mut u32,
+    faults: &mut u32,
+) -> (f64, bool) {
+    let Some(limit) = limits.0.filter(|l| u.abs() > *l) else {
+        *saturated = 0;
+        return (u, false);
+    };
+    *faults |= FAULT_SATURATED;
+    if let Some(n) = limits.1 {
+        if *saturated <= n {
+            *saturated += 1;
+        }
+        if *saturated > n {
+            *faults |= FAULT_SATURATED_LONG;
+        }
+    }
+    (u.clamp(-limit, limit), true)
 }
 
 /// The estimator's state and scratch (empty without an estimator).
@@ -97,6 +124,7 @@ impl ReferenceController {
             phi: vec![0.0; m],
             next: vec![0.0; m],
             wz: vec![0.0; d.order + 1],
+            gap: d.gap_plan.as_ref().map(gap_plan::GapState::new),
             d,
         }
     }
@@ -313,12 +341,16 @@ impl Controller for ReferenceController {
         self.saturated = 0;
         self.off_layer = 0;
         self.est = EstimatorState::new(&self.d);
+        self.gap = self.d.gap_plan.as_ref().map(gap_plan::GapState::new);
     }
 
     /// `x` is the normal-form state, or with an estimator the sensor readings `[y]` (or
     /// `[y, y_2]` with a second sensor).
     fn step(&mut self, w: &[f64], x: &[f64]) -> f64 {
         let n = self.d.order;
+        if self.d.gap_plan.is_some() {
+            return self.gap_step(w, x);
+        }
         if self.d.estimator.is_some() {
             return match x.get(..self.d.inputs()) {
                 Some(&[y]) => self.step_output(w, y, None),
@@ -346,7 +378,12 @@ impl Controller for ReferenceController {
     }
 
     fn state_estimate(&self) -> Option<&[f64]> {
-        self.d.estimator.as_ref().map(|_| &self.est.x[..])
+        // The plan estimates the motor's state, not the law's.
+        self.d
+            .estimator
+            .as_ref()
+            .filter(|_| self.d.gap_plan.is_none())
+            .map(|_| &self.est.x[..])
     }
 
     fn rebase(&mut self, shift: &[f64]) -> Result<(), String> {
@@ -379,6 +416,36 @@ impl EstimatorState {
 }
 
 impl ReferenceController {
+    /// One step of the gap plan ([`gap_plan`]): `meas` the load's and the motor's readings.
+    fn gap_step(&mut self, w: &[f64], meas: &[f64]) -> f64 {
+        // The u of a faulted sample, read before the plan's state is borrowed.
+        let fault_u = self.fault_u();
+        let (Some(plan), Some(st)) = (self.d.gap_plan.as_ref(), self.gap.as_mut()) else {
+            return self.fault_u();
+        };
+        self.faults = 0;
+        let ok = w.len() >= 5 && meas.len() >= 2;
+        if !ok || w[..5].iter().chain(&meas[..2]).any(|v| !v.is_finite()) {
+            self.faults = FAULT_NONFINITE_INPUT;
+            return self.fault_u();
+        }
+        plan.read(st, meas[0], meas[1]);
+        let step = plan.law(st, w);
+        let mut u = step.u;
+        if !(u.is_finite() && step.error.is_finite()) {
+            self.faults |= FAULT_NONFINITE_OUTPUT;
+            // The motor's filter takes the u applied.
+            plan.applied(st, fault_u, step.known);
+            return fault_u;
+        }
+        let limits = (self.d.actuator_limit, self.d.saturation_fault_samples);
+        (u, _) = saturate(u, limits, &mut self.saturated, &mut self.faults);
+        plan.applied(st, u, step.known);
+        self.s = step.error;
+        self.u_last = u;
+        u
+    }
+
     /// The law of [`ReferenceController::law`] tracking w, or with the zeros compensated
     /// w / q(s) (`controller.zeros: compensate`).
     fn tracking_law(&mut self, w: &[f64], x: &[f64], d_hat: Option<f64>) -> f64 {
@@ -434,22 +501,9 @@ impl ReferenceController {
             self.faults |= FAULT_NONFINITE_OUTPUT;
             return self.fault_u();
         }
-        let mut frozen = false;
-        if let Some(limit) = d.actuator_limit.filter(|l| u.abs() > *l) {
-            u = u.clamp(-limit, limit);
-            frozen = true;
-            self.faults |= FAULT_SATURATED;
-            if let Some(n) = d.saturation_fault_samples {
-                if self.saturated <= n {
-                    self.saturated += 1;
-                }
-                if self.saturated > n {
-                    self.faults |= FAULT_SATURATED_LONG;
-                }
-            }
-        } else {
-            self.saturated = 0;
-        }
+        let frozen;
+        let limits = (d.actuator_limit, d.saturation_fault_samples);
+        (u, frozen) = saturate(u, limits, &mut self.saturated, &mut self.faults);
         if let Some(n) = d.layer_fault_samples {
             if s > d.width || s < -d.width {
                 if self.off_layer <= n {

@@ -180,6 +180,7 @@ pub(crate) struct RawController {
     pub estimator: Option<S<RawEstimator>>,
     pub reference_filter: Option<S<RawReferenceFilter>>,
     pub zeros: Option<S<String>>,
+    pub backlash: Option<S<String>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -298,6 +298,9 @@ fn controller(w: &mut String, c: &ControllerSpec) {
     if let Some(z) = &c.zeros {
         let _ = writeln!(w, "  zeros: {}", z.value.keyword());
     }
+    if let Some(b) = &c.backlash {
+        let _ = writeln!(w, "  backlash: {}", b.value.keyword());
+    }
     if c.fault_output != FaultOutput::Zero {
         let _ = writeln!(w, "  fault_output: {}", c.fault_output.keyword());
     }

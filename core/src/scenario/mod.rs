@@ -480,14 +480,13 @@ impl Setup {
             .jitter(self.jitter.as_mut())
             .reference_filter(self.reference_filter.as_ref())
             .origin(self.rebase_every)
-            .sensor(
-                self.design
-                    .estimator
-                    .as_ref()
-                    .map(|e| (e.resolution(), self.sensor_delay)),
-            )
-            .second_sensor(match &self.design.estimator {
-                Some(crate::control::EstimatorDesign::KFilter(k)) => {
+            .sensor(match (&self.design.gap_plan, &self.design.estimator) {
+                (Some(g), _) => Some((g.load_resolution, self.sensor_delay)),
+                (None, e) => e.as_ref().map(|e| (e.resolution(), self.sensor_delay)),
+            })
+            .second_sensor(match (&self.design.gap_plan, &self.design.estimator) {
+                (Some(g), _) => Some(g.motor_resolution),
+                (None, Some(crate::control::EstimatorDesign::KFilter(k))) => {
                     k.second.as_ref().map(|s| s.resolution)
                 }
                 _ => None,

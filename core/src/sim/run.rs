@@ -663,9 +663,10 @@ impl<'a, P: Plant + ?Sized, R: Reference + ?Sized> Simulation<'a, P, R> {
             s: column(),
             u: column(),
             estimates: (0..ne).map(|_| column()).collect(),
+            // Only a controller that estimates the normal-form state has an error of it.
             state_error: match sensor {
-                Some(_) => (0..n).map(|_| column()).collect(),
-                None => Vec::new(),
+                Some(_) if ctrl.state_estimate().is_some() => (0..n).map(|_| column()).collect(),
+                _ => Vec::new(),
             },
             metrics: Metrics::default(),
             diverged_at: None,

@@ -427,6 +427,10 @@ pub struct ControllerSpec {
     /// the zeros. Without it such a train is refused by the design, with the zeros and the
     /// reason.
     pub zeros: Option<Located<ZeroHandling>>,
+    /// `backlash: plan`: on a motor and a load coupled by a backlashed link and read by an
+    /// encoder each, the step plans the gap (the motor placed on the flank the load's torque
+    /// presses, [`crate::control::gap_plan`]) instead of running the adaptive law through it.
+    pub backlash: Option<Located<BacklashLaw>>,
     /// Where `controller:` is.
     pub loc: Loc,
 }
@@ -549,6 +553,21 @@ pub enum ZeroHandling {
     /// of the zeros from the bandwidth.
     Compensate,
 }
+
+/// `controller.backlash:`, how the step meets a declared backlash.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BacklashLaw {
+    /// The adaptive law tracks through the gap (the default).
+    Through,
+    /// The gap plan: the motor is placed on the flank the load's torque presses
+    /// ([`crate::control::gap_plan`]).
+    Plan,
+}
+
+keywords!(BacklashLaw {
+    Through => "through",
+    Plan => "plan",
+});
 
 keywords!(ZeroHandling {
     Neglect => "neglect",

@@ -3,6 +3,7 @@
 use super::{Ctx, Rule, loc_of, located, show, spanned_like};
 use crate::control::hurwitz_problem;
 use crate::model::MAX_RATE;
+use crate::model::keywords::KeywordSet;
 use crate::model::names::is_ident;
 use crate::model::raw::*;
 use crate::model::types::*;
@@ -21,6 +22,25 @@ impl Ctx<'_> {
         let x = self.num(v?, key, rule);
         *ok &= x.is_some();
         x
+    }
+
+    /// An optional keyword kept with its location: `Some(None)` when absent, `None` after an
+    /// error (`any` only fills [`Ctx::choice`]'s default, which a present key never takes).
+    fn opt_choice<T: KeywordSet>(
+        &mut self,
+        v: Option<&S<String>>,
+        key: &str,
+        any: T,
+    ) -> Option<Option<Located<T>>> {
+        let Some(v) = v else {
+            return Some(None);
+        };
+        self.choice(Some(v), key, any).map(|value| {
+            Some(Located {
+                value,
+                loc: loc_of(v),
+            })
+        })
     }
 
     pub(super) fn controller(
@@ -102,17 +122,12 @@ impl Ctx<'_> {
             Rule::Positive,
             &mut limit_ok,
         );
-        let zeros = match &c.zeros {
-            Some(z) => self
-                .choice(Some(z), "controller.zeros", ZeroHandling::Neglect)
-                .map(|value| {
-                    Some(Located {
-                        value,
-                        loc: loc_of(z),
-                    })
-                }),
-            None => Some(None),
-        };
+        let zeros = self.opt_choice(c.zeros.as_ref(), "controller.zeros", ZeroHandling::Neglect);
+        let backlash = self.opt_choice(
+            c.backlash.as_ref(),
+            "controller.backlash",
+            BacklashLaw::Through,
+        );
         let estimator = match &c.estimator {
             Some(e) => {
                 let kind = self.choice(
@@ -201,6 +216,7 @@ impl Ctx<'_> {
             estimator: estimator?,
             reference_filter,
             zeros: zeros?,
+            backlash: backlash?,
             loc: loc_of(raw),
         })
     }

@@ -1,0 +1,219 @@
+//! The gap plan (`controller.backlash: plan`, docs/method.md 3.7): two_wheel with its mesh
+//! backlash, encoders on motor and load, tracked within 20 load counts over the box, where the
+//! adaptive law through the same gap ends at one gap.
+
+use gearforge_core::control::{ReferenceController, design};
+use gearforge_core::model::load_str;
+use gearforge_core::reduce::derive;
+use gearforge_core::scenario::setup;
+use gearforge_core::sim::{Controller, Trace};
+use std::collections::BTreeMap;
+
+const MODEL: &str = include_str!("../../models/two_wheel_encoders.yaml");
+
+/// One count of the 2^17-count load encoder (rad).
+const COUNT: f64 = std::f64::consts::TAU / 131_072.0;
+
+/// The nominal point and the four corners of the box (c, delta).
+const POINTS: [(f64, f64); 5] = [
+    (1.0e6, 0.35),
+    (6.0e5, 0.3),
+    (6.0e5, 0.4),
+    (1.4e6, 0.3),
+    (1.4e6, 0.4),
+];
+
+/// max |e| after `settle` s.
+fn late(t: &Trace, settle: f64) -> f64 {
+    t.t.iter()
+        .zip(&t.e)
+        .filter(|(t, _)| **t >= settle)
+        .map(|(_, e)| e.abs())
+        .fold(0.0, f64::max)
+}
+
+/// max |e| after settling of `scenario` of the model `yaml` at each point of the box.
+fn over_the_box(yaml: &str, scenario: &str) -> Vec<f64> {
+    let m = load_str(yaml, "plan.yaml").expect("the model loads");
+    let d = derive(&m).expect("it derives");
+    let s = setup(&m, &d, scenario).expect("it sets up");
+    POINTS
+        .iter()
+        .map(|&(c, delta)| {
+            let truth = BTreeMap::from([("c".to_owned(), c), ("delta".to_owned(), delta)]);
+            let mut at = s.with_truth(&truth).expect("the truth applies");
+            let t = at.run_reference(1).expect("it runs");
+            assert!(t.diverged_at.is_none(), "{scenario} at {c} {delta}");
+            late(&t, at.cfg.settle_time)
+        })
+        .collect()
+}
+
+/// The located refusal of `yaml`'s design, or "" when it designs.
+fn refusal(yaml: &str) -> String {
+    let m = load_str(yaml, "plan.yaml").expect("the model loads");
+    let d = derive(&m).expect("it derives");
+    design(&m, &d.normal_form, None).map_or_else(|e| e.to_string(), |_| String::new())
+}
+
+#[test]
+fn the_plan_tracks_through_the_backlash_within_twenty_counts_over_the_box() {
+    // Measured: step 6.7 / 7.5 / 2.6 / 3.8 / 2.8 counts, sine 3.9 / 2.0 / 1.7 / 4.3 / 4.4
+    // (nominal, then the corners).
+    for scenario in ["rough_step", "rough_sine"] {
+        for (late, point) in over_the_box(MODEL, scenario).iter().zip(POINTS) {
+            assert!(
+                *late <= 20.0 * COUNT,
+                "{scenario} at {point:?}: {:.1} counts",
+                late / COUNT
+            );
+        }
+    }
+}
+
+#[test]
+fn the_adaptive_law_through_the_same_gap_ends_at_about_one_gap() {
+    // The same train and scenario from the load's encoder alone with the adaptive law: the load
+    // rattles across the gap at rest (40 to 45 counts, the gap is 42).
+    let through = MODEL
+        .replace("  backlash: plan ", "  backlash: through ")
+        .replace(
+            "  - { body: wheel1, kind: encoder, counts_per_rev: 131072 }\n",
+            "",
+        );
+    assert_ne!(through, MODEL);
+    let worst = over_the_box(&through, "rough_step")
+        .into_iter()
+        .fold(0.0, f64::max);
+    assert!(worst > 30.0 * COUNT, "{:.1} counts", worst / COUNT);
+}
+
+#[test]
+fn the_rest_catch_holds_with_less_or_more_friction_than_declared() {
+    // The plan feeds 5 mN m of Coulomb torque forward and cancels the rest with its filter's
+    // drifting torque: with none, and with half as much again, the step still ends within 20
+    // counts at every point.
+    for torque in ["0.0", "0.0075"] {
+        let yaml = MODEL.replace(
+            "    coulomb: [{ body: wheel1, torque: 0.005 }]\n    expect: { max_error: 9.6e-4 }\n  # A 1 rad sine",
+            &format!("    coulomb: [{{ body: wheel1, torque: {torque} }}]\n    expect: {{ max_error: 9.6e-4 }}\n  # A 1 rad sine"),
+        );
+        assert_ne!(yaml, MODEL);
+        for (late, point) in over_the_box(&yaml, "rough_step").iter().zip(POINTS) {
+            assert!(
+                *late <= 20.0 * COUNT,
+                "{torque} N m at {point:?}: {:.1} counts",
+                late / COUNT
+            );
+        }
+    }
+}
+
+#[test]
+fn the_motor_follows_the_flank_plan() {
+    // In the middle of the step's acceleration the load's torque presses the forward flank:
+    // the motor (its encoder, in the load's angle) leads the load by the half gap and the
+    // mesh's deflection, within a few counts.
+    let m = load_str(MODEL, "plan.yaml").unwrap();
+    let d = derive(&m).unwrap();
+    let mut s = setup(&m, &d, "rough_step").unwrap();
+    let plan = s.design.gap_plan.clone().expect("the design plans the gap");
+    s.cfg.duration = 0.2;
+    let mut ctrl = ReferenceController::new(s.design.clone());
+    let t = s.run(&mut ctrl, 1).expect("it runs");
+    // At 0.2 s the reference accelerates (w'' > 0): sigma = 1.
+    let last = t.t.len() - 1;
+    let y = t.y[last];
+    let w = t.w[last];
+    assert!(ctrl.surface().abs() < 1e-3, "{}", ctrl.surface());
+    // The load follows w to within the deflection's uncertainty and a few counts.
+    assert!((w - y).abs() < 5.0 * COUNT, "{} counts", (w - y) / COUNT);
+    assert!(plan.half_gap > 40.0 * COUNT && plan.half_gap < 44.0 * COUNT);
+}
+
+#[test]
+fn the_plan_is_refused_where_it_does_not_apply() {
+    let cases = [
+        // One encoder: the plan reads the motor's.
+        (
+            MODEL.replace(
+                "  - { body: wheel1, kind: encoder, counts_per_rev: 131072 }\n",
+                "",
+            ),
+            "reads two encoders",
+        ),
+        // A load whose reflected inertia (J2 / N^2 = 0.16) is 64 times the motor's: the motor's
+        // filter, which models the motor alone, leaves the loop in contact unstable (a servo into
+        // a 0.9 kg m^2 table through 15:1 held a cycle at the torque limit in simulation).
+        (
+            MODEL.replace(
+                "J2:    { value: 1.2e-2, unit: \"kg m^2\" }",
+                "J2:    { value: 1.0, unit: \"kg m^2\" }",
+            ),
+            "unstable with the link in contact",
+        ),
+        // No declared gap.
+        (
+            MODEL.replace(", backlash: 1.0e-4 }", " }"),
+            "has no `backlash`",
+        ),
+        // The load's inertia uncertain: the plan feeds it forward.
+        (
+            MODEL.replace(
+                "J2:    { value: 1.2e-2, unit: \"kg m^2\" }",
+                "J2:    { nominal: 1.2e-2, range: [1.0e-2, 1.4e-2], unit: \"kg m^2\" }",
+            ),
+            "the load's inertia",
+        ),
+    ];
+    for (yaml, why) in cases {
+        assert_ne!(yaml, MODEL, "{why}");
+        let e = refusal(&yaml);
+        assert!(
+            e.contains("controller.backlash") && e.contains(why),
+            "{why}: {e}"
+        );
+    }
+    assert_eq!(refusal(MODEL), "");
+}
+
+#[test]
+fn the_plan_stands_where_the_adaptive_law_beside_it_is_refused() {
+    // tests/fixtures/pan_axis.yaml: the adaptive law's K-filters lose the loop at the soft mesh
+    // with the gap, which would refuse the model; the plan does not run them, so the design
+    // stands with that refusal as a warning, and the pan ends within 20 load counts at nominal
+    // and at both ends of the stiffness range (measured 11.5 / 12.3 / 13.5).
+    let yaml = include_str!("../../tests/fixtures/pan_axis.yaml");
+    let m = load_str(yaml, "pan_axis.yaml").expect("the model loads");
+    let d = derive(&m).expect("it derives");
+    let des = design(&m, &d.normal_form, None).expect("the plan designs");
+    assert!(des.gap_plan.is_some());
+    assert!(
+        des.warnings
+            .iter()
+            .any(|w| w.key == "sensors" && w.message.contains("designs but does not run")),
+        "{:?}",
+        des.warnings
+    );
+    // The same train with the adaptive law is refused at the same key.
+    let through = yaml.replace("  backlash: plan", "  backlash: through").replace(
+        "  - { body: servo, kind: encoder, counts_per_rev: 131072 }   # 2^17, the servo encoder\n",
+        "",
+    );
+    assert_ne!(through, yaml);
+    assert!(
+        refusal(&through).contains("sensors"),
+        "{}",
+        refusal(&through)
+    );
+    let count = std::f64::consts::TAU / 262_144.0;
+    let s = setup(&m, &d, "pan").expect("it sets up");
+    for k in [3.5e5, 2.0e5, 5.0e5] {
+        let mut at = s
+            .with_truth(&BTreeMap::from([("k".to_owned(), k)]))
+            .expect("the truth applies");
+        let t = at.run_reference(1).expect("it runs");
+        let e = late(&t, at.cfg.settle_time);
+        assert!(e <= 20.0 * count, "k = {k}: {:.1} counts", e / count);
+    }
+}
