@@ -58,7 +58,7 @@ fn refusal(yaml: &str) -> String {
 
 #[test]
 fn the_plan_tracks_through_the_backlash_within_twenty_counts_over_the_box() {
-    // Measured: step 6.7 / 7.5 / 2.6 / 3.8 / 2.8 counts, sine 3.9 / 2.0 / 1.7 / 4.3 / 4.4
+    // Measured: step 6.7 / 7.5 / 2.6 / 3.8 / 2.8 counts, sine 3.1 / 2.1 / 1.5 / 5.5 / 3.3
     // (nominal, then the corners).
     for scenario in ["rough_step", "rough_sine"] {
         for (late, point) in over_the_box(MODEL, scenario).iter().zip(POINTS) {

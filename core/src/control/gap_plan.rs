@@ -55,7 +55,7 @@
 use super::{Choice, err, project, short};
 use crate::model::{ControllerSpec, Disturbance, Model, ModelError, Plant};
 use crate::reduce::NormalForm;
-use nalgebra::{Matrix3, Matrix4, Vector3};
+use nalgebra::{DMatrix, Matrix3, Matrix4, Vector3};
 use std::collections::BTreeMap;
 
 /// The time a change of flank takes (s): the quintic that moves the motor across the gap.
@@ -441,10 +441,14 @@ impl GapPlan {
     }
 }
 
+/// The motor filter's transition, input column and gain.
+type MotorFilter = ([[f64; 3]; 3], [f64; 3], [f64; 3]);
+
 /// The motor's filter: x = (angle, velocity, torque), x' = (v, (t + torque - b v) / J, 0) over a
 /// sample with t held, and its steady-state Kalman gain for an encoder of step `q` (variance
-/// q^2 / 12) and a torque drifting with intensity [`DRIFT_INTENSITY`].
-fn motor_filter(j: f64, b: f64, ts: f64, q: f64) -> ([[f64; 3]; 3], [f64; 3], [f64; 3]) {
+/// q^2 / 12) and a torque drifting with intensity [`DRIFT_INTENSITY`]; `None` where its Riccati
+/// equation does not converge.
+fn motor_filter(j: f64, b: f64, ts: f64, q: f64) -> Option<MotorFilter> {
     let mut m = Matrix4::<f64>::zeros();
     m[(0, 1)] = 1.0;
     m[(1, 1)] = -b / j;
@@ -454,22 +458,14 @@ fn motor_filter(j: f64, b: f64, ts: f64, q: f64) -> ([[f64; 3]; 3], [f64; 3], [f
     let a: Matrix3<f64> = e.fixed_view::<3, 3>(0, 0).into_owned();
     let bcol: Vector3<f64> = e.fixed_view::<3, 1>(0, 3).into_owned();
     let r = (q * q / 12.0).max(1e-30);
-    let mut qn = Matrix3::<f64>::zeros();
+    let phi = DMatrix::from_fn(3, 3, |i, j| a[(i, j)]);
+    let mut qn = DMatrix::<f64>::zeros(3, 3);
     qn[(2, 2)] = DRIFT_INTENSITY * ts;
-    // The a-priori covariance of the steady state, by iterating the Riccati recursion.
-    let mut p = Matrix3::<f64>::identity() * r;
-    let mut gain = Vector3::zeros();
-    for _ in 0..200_000 {
-        let k = p.column(0) / (p[(0, 0)] + r);
-        let post = p - k * p.row(0);
-        let next = a * post * a.transpose() + qn;
-        let done = (next - p).norm() <= 1e-14 * next.norm();
-        p = next;
-        gain = k;
-        if done {
-            break;
-        }
-    }
+    let mut c = DMatrix::<f64>::zeros(1, 3);
+    c[(0, 0)] = 1.0;
+    // The a-priori covariance of the steady state; the filter's gain P C^T / (C P C^T + r).
+    let p = super::kfilter::dare(&phi, &c, &qn, &[r])?;
+    let gain = Vector3::from_fn(|i, _| p[(i, 0)] / (p[(0, 0)] + r));
     let rows = |m: &Matrix3<f64>| {
         [
             [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
@@ -477,11 +473,11 @@ fn motor_filter(j: f64, b: f64, ts: f64, q: f64) -> ([[f64; 3]; 3], [f64; 3], [f
             [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
         ]
     };
-    (
+    Some((
         rows(&a),
         [bcol[0], bcol[1], bcol[2]],
         [gain[0], gain[1], gain[2]],
-    )
+    ))
 }
 
 /// The plan of `model` (`controller.backlash: plan`), or `None` with the reasons in `errors`,
@@ -679,7 +675,12 @@ pub(super) fn design(
             ),
         );
     }
-    let (transition, input_col, gain) = motor_filter(j1, b1, ts, motor_resolution);
+    let Some((transition, input_col, gain)) = motor_filter(j1, b1, ts, motor_resolution) else {
+        return refuse(
+            errors,
+            "cannot design the motor's filter: its Riccati equation did not converge".into(),
+        );
+    };
     let plan = GapPlan {
         motor_inertia: j1,
         motor_damping: b1,
@@ -874,7 +875,7 @@ mod tests {
 
     #[test]
     fn motor_filter_is_the_motor_and_converges() {
-        let (a, b, l) = motor_filter(2.5e-3, 1e-3, 1e-4, 4.79e-5);
+        let (a, b, l) = motor_filter(2.5e-3, 1e-3, 1e-4, 4.79e-5).expect("converges");
         // The angle integrates the velocity; a torque drives the velocity by ts / J.
         assert!((a[0][1] - 1e-4).abs() < 1e-3 * 1e-4);
         assert!((b[1] - 1e-4 / 2.5e-3).abs() < 1e-6);
