@@ -217,3 +217,33 @@ fn the_plan_stands_where_the_adaptive_law_beside_it_is_refused() {
         assert!(e <= 20.0 * count, "k = {k}: {:.1} counts", e / count);
     }
 }
+
+#[test]
+fn a_motor_encoder_coarser_than_the_loads_count_is_warned_of() {
+    // The pan axis's servo encoder at 2^17 steps half a pan count through 4:1; at 2^14 it steps
+    // 4 of them, coarser than the rest catch's distances (its pan then ends 75 counts off at
+    // nominal, 16 and 89 at the ends of the stiffness range: docs/method.md 3.7).
+    let yaml = include_str!("../../tests/fixtures/pan_axis.yaml");
+    let warned = |yaml: &str| {
+        let m = load_str(yaml, "pan_axis.yaml").expect("the model loads");
+        let d = derive(&m).expect("it derives");
+        let des = design(&m, &d.normal_form, None).expect("the plan designs");
+        des.warnings
+            .into_iter()
+            .filter(|w| w.key == "sensors" && w.message.contains("the motor's encoder"))
+            .map(|w| w.to_string())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(warned(yaml), Vec::<String>::new());
+    let coarse = yaml.replace(
+        "counts_per_rev: 131072 }   # 2^17, the servo encoder",
+        "counts_per_rev: 16384 }",
+    );
+    assert_ne!(coarse, yaml);
+    let w = warned(&coarse);
+    assert_eq!(w.len(), 1, "{w:?}");
+    // Located at the servo's sensor, with the count it needs: 2^18 / 4.
+    assert!(w[0].starts_with("pan_axis.yaml:32:"), "{}", w[0]);
+    assert!(w[0].contains("4 of the load encoder's counts"), "{}", w[0]);
+    assert!(w[0].contains("65536 counts per revolution"), "{}", w[0]);
+}

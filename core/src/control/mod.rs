@@ -293,6 +293,36 @@ pub const MAX_POLE_SAMPLE_PRODUCT: f64 = 0.5;
 /// The estimator's bandwidth, when not given, as a multiple of the tracking bandwidth.
 pub const ESTIMATOR_BANDWIDTHS: f64 = 3.0;
 
+/// The gap plan's warning where the motor's encoder is coarser, at the load, than the load's:
+/// the rest catch places the motor to the load's count.
+fn coarse_motor_encoder(model: &Model, plan: &gap_plan::GapPlan) -> Option<ModelError> {
+    let at_load = plan.motor_resolution / plan.ratio;
+    if at_load <= plan.load_resolution {
+        return None;
+    }
+    let sensor = model.sensors.get(1)?;
+    let needed = (std::f64::consts::TAU / (plan.load_resolution * plan.ratio)).ceil();
+    Some(err(
+        model,
+        sensor.body.loc,
+        "sensors",
+        format!(
+            "the motor's encoder (`{}`) steps {} rad at the load through the ratio {}, {} of the \
+             load encoder's counts: the gap plan's rest catch places the motor's flank to within \
+             the load's count ({} counts of band, {} of standoff), and with a coarser motor \
+             reading its knocks can miss their aim (docs/method.md 3.7); a motor encoder of {} \
+             counts per revolution or more resolves it",
+            sensor.body.value,
+            short(at_load),
+            short(plan.ratio),
+            short(at_load / plan.load_resolution),
+            gap_plan::catch::BAND,
+            gap_plan::catch::STANDOFF,
+            needed
+        ),
+    ))
+}
+
 /// Whether a design error is the adaptive law's own (its estimator, surface, switching,
 /// adaptation, bandwidth, or the loop checks at a declared backlash), which the gap plan does
 /// not need.
@@ -821,6 +851,12 @@ fn design_once(
         return Err(ModelErrors::new(errors));
     }
     warnings.extend(motion_warnings(model));
+    if let Some(w) = gap_plan
+        .as_ref()
+        .and_then(|g| coarse_motor_encoder(model, g))
+    {
+        warnings.push(w);
+    }
     Ok(Design {
         model: model.name.value.clone(),
         output_motion: model.output_motion(),
