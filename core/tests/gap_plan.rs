@@ -247,3 +247,29 @@ fn a_motor_encoder_coarser_than_the_loads_count_is_warned_of() {
     assert!(w[0].contains("4 of the load encoder's counts"), "{}", w[0]);
     assert!(w[0].contains("65536 counts per revolution"), "{}", w[0]);
 }
+
+#[test]
+fn the_plan_holds_a_load_heavier_than_its_motor_within_twenty_counts() {
+    // tests/fixtures/antenna_az.yaml: 6:1 into a load reflected at 2.4 times the motor's rotor
+    // (two_wheel's is 0.77). Measured: slew 10.6 / 7.4 / 9.4 counts, track 0.5 / 8.5 / 0.8.
+    let yaml = include_str!("../../tests/fixtures/antenna_az.yaml");
+    let m = load_str(yaml, "antenna_az.yaml").expect("the model loads");
+    let d = derive(&m).expect("it derives");
+    let count = std::f64::consts::TAU / 131_072.0;
+    for scenario in ["slew", "track"] {
+        let s = setup(&m, &d, scenario).expect("it sets up");
+        assert!(s.design.gap_plan.is_some());
+        for k in [6.0e5, 4.0e5, 8.0e5] {
+            let mut at = s
+                .with_truth(&BTreeMap::from([("k".to_owned(), k)]))
+                .expect("the truth applies");
+            let t = at.run_reference(1).expect("it runs");
+            let e = late(&t, at.cfg.settle_time);
+            assert!(
+                e <= 20.0 * count,
+                "{scenario} at k = {k}: {:.1} counts",
+                e / count
+            );
+        }
+    }
+}
