@@ -146,7 +146,8 @@ pub mod catch {
     /// A predicted stop further than this from w (counts) is caught by a knock.
     pub const BAND: f64 = 3.0;
     /// The knock's change of the load's velocity per relative approach velocity (the motor's
-    /// flank at a constant velocity into the free load; 1.31 to 1.44 over two_wheel's box).
+    /// flank at a constant velocity into the free load; 1.31 to 1.44 over two_wheel's box in a
+    /// trial with the exact motor, 1.7 to 3.3 judged in its step: docs/method.md 3.7).
     pub const KNOCK_GAIN: f64 = 1.36;
     /// The bounds of the knock gain a knock measures.
     pub const KNOCK_GAINS: (f64, f64) = (0.5, 4.0);
