@@ -250,10 +250,10 @@ fn a_motor_encoder_coarser_than_the_loads_count_is_warned_of() {
 
 #[test]
 fn the_plan_holds_a_load_heavier_than_its_motor_within_twenty_counts() {
-    // tests/fixtures/antenna_az.yaml: 6:1 into a load reflected at 2.4 times the motor's rotor
+    // tests/fixtures/azimuth_drive.yaml: 6:1 into a load reflected at 2.4 times the motor's rotor
     // (two_wheel's is 0.77). Measured: slew 10.6 / 7.4 / 9.4 counts, track 0.5 / 8.5 / 0.8.
-    let yaml = include_str!("../../tests/fixtures/antenna_az.yaml");
-    let m = load_str(yaml, "antenna_az.yaml").expect("the model loads");
+    let yaml = include_str!("../../tests/fixtures/azimuth_drive.yaml");
+    let m = load_str(yaml, "azimuth_drive.yaml").expect("the model loads");
     let d = derive(&m).expect("it derives");
     let count = std::f64::consts::TAU / 131_072.0;
     for scenario in ["slew", "track"] {
