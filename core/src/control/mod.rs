@@ -301,7 +301,14 @@ fn coarse_motor_encoder(model: &Model, plan: &gap_plan::GapPlan) -> Option<Model
         return None;
     }
     let sensor = model.sensors.get(1)?;
-    let needed = (std::f64::consts::TAU / (plan.load_resolution * plan.ratio)).ceil();
+    // The counts per revolution at which the motor's step at the load is the load's (a whole
+    // number within rounding is taken as it is).
+    let exact = std::f64::consts::TAU / (plan.load_resolution * plan.ratio);
+    let needed = if (exact - exact.round()).abs() <= 1e-9 * exact {
+        exact.round()
+    } else {
+        exact.ceil()
+    };
     Some(err(
         model,
         sensor.body.loc,
