@@ -55,7 +55,7 @@
 use super::{Choice, err, project, short};
 use crate::model::{ControllerSpec, Disturbance, Model, ModelError, Plant};
 use crate::reduce::NormalForm;
-use nalgebra::{DMatrix, Matrix3, Matrix4, Vector3};
+use nalgebra::{DMatrix, Matrix4};
 use std::collections::BTreeMap;
 
 /// The time a change of flank takes (s): the quintic that moves the motor across the gap.
@@ -456,28 +456,18 @@ fn motor_filter(j: f64, b: f64, ts: f64, q: f64) -> Option<MotorFilter> {
     m[(1, 2)] = 1.0 / j;
     m[(1, 3)] = 1.0 / j;
     let e = (m * ts).exp();
-    let a: Matrix3<f64> = e.fixed_view::<3, 3>(0, 0).into_owned();
-    let bcol: Vector3<f64> = e.fixed_view::<3, 1>(0, 3).into_owned();
+    let phi = DMatrix::from_fn(3, 3, |i, j| e[(i, j)]);
     let r = (q * q / 12.0).max(1e-30);
-    let phi = DMatrix::from_fn(3, 3, |i, j| a[(i, j)]);
     let mut qn = DMatrix::<f64>::zeros(3, 3);
     qn[(2, 2)] = DRIFT_INTENSITY * ts;
     let mut c = DMatrix::<f64>::zeros(1, 3);
     c[(0, 0)] = 1.0;
     // The a-priori covariance of the steady state; the filter's gain P C^T / (C P C^T + r).
     let p = super::kfilter::dare(&phi, &c, &qn, &[r])?;
-    let gain = Vector3::from_fn(|i, _| p[(i, 0)] / (p[(0, 0)] + r));
-    let rows = |m: &Matrix3<f64>| {
-        [
-            [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
-            [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
-            [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
-        ]
-    };
     Some((
-        rows(&a),
-        [bcol[0], bcol[1], bcol[2]],
-        [gain[0], gain[1], gain[2]],
+        std::array::from_fn(|i| std::array::from_fn(|j| phi[(i, j)])),
+        std::array::from_fn(|i| e[(i, 3)]),
+        std::array::from_fn(|i| p[(i, 0)] / (p[(0, 0)] + r)),
     ))
 }
 
@@ -864,6 +854,7 @@ fn locked_radius(plan: &GapPlan, levers: (f64, f64), link: (f64, f64)) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Matrix3;
 
     #[test]
     fn quintic_ends_exactly() {
