@@ -238,8 +238,6 @@ impl Project {
             Plant::NormalForm(_) => PlantSummary::NormalForm,
         };
         let nf = &d.normal_form;
-        // An encoder as messages name it, in the unit of its body's motion.
-        let describe = |s: &crate::model::Sensor| s.describe(m.motion_of(&s.body.value));
         Ok(CheckReport {
             model: m.name.value.clone(),
             file: self.file.clone(),
@@ -281,148 +279,168 @@ impl Project {
                     .iter()
                     .find(|c| c.quantity == "backlash")
                     .map(|c| c.value.clone()),
-                gap_plan: design.gap_plan.as_ref().map(|g| {
-                    let sensors = &self.model().sensors;
-                    let contact = design
-                        .rationale
-                        .iter()
-                        .find(|c| c.quantity == "motor loop in contact")
-                        .map_or_else(String::new, |c| format!(" ({})", c.value));
-                    format!(
-                        "the step runs it in place of the adaptive law: the motor placed on the \
-                         flank the load's torque presses (ratio {}, half gap {} rad at the load), \
-                         its loop at {} rad/s on `{}`'s encoder, stable with the link in contact \
-                         over the box{contact}; at rest the coasting load (`{}`) is caught by \
-                         planned knocks",
-                        control::round3(g.ratio),
-                        control::round3(g.half_gap),
-                        control::round3(g.loop_bandwidth),
-                        sensors.get(1).map_or("", |s| s.body.value.as_str()),
-                        sensors.first().map_or("", |s| s.body.value.as_str()),
-                    )
-                }),
-                measured: design
+                gap_plan: design
                     .gap_plan
                     .as_ref()
-                    .map(|_| {
-                        let read: Vec<String> = m
-                            .sensors
-                            .iter()
-                            .map(|s| format!("`{}` ({})", s.body.value, describe(s)))
-                            .collect();
-                        format!(
-                            "{}, read by the gap plan's filters (the motor's Kalman filter, the \
-                             free load's); the readings' frame is fixed (the gap plan stores the \
-                             motor's and the load's angles)",
-                            read.join(" and ")
-                        )
-                    })
-                    .or_else(|| design.estimator.as_ref().map(|e| {
-                    let sensor = &self.model().sensors[0];
-                    let model = self.model();
-                    let what = describe(sensor);
-                    // Where the loop with the filters narrowed the estimates' box.
-                    let narrowed = design
-                        .rationale
-                        .iter()
-                        .find_map(|c| match c.quantity.as_str() {
-                            control::NARROWED_ESTIMATE_BOX => {
-                                Some(format!("; the estimates' box narrowed: {}", c.value))
-                            }
-                            control::HELD_ESTIMATE_BOX => Some(
-                                "; the estimates held at their start \
-                                 (controller.adaptation.hold)"
-                                    .to_owned(),
-                            ),
-                            _ => None,
-                        })
-                        .unwrap_or_default();
-                    // With zeros the state is the reduced output's.
-                    let state = if design.relative_degree < design.order {
-                        match design.zero_filter.as_ref() {
-                            Some(z) if !z.reading.is_empty() => {
-                                let damped = z.reading.iter().any(|st| {
-                                    matches!(st, control::zero_filter::ReadingStage::Pair { c1, .. } if *c1 != 0.0)
-                                });
-                                format!(
-                                    "the reduced output y / q(s) and its derivatives, the reading \
-                                     fed through the nominal 1 / q(s){}",
-                                    if damped {
-                                        format!(
-                                            ", its lightly damped zeros inverted with poles damped to {}",
-                                            control::zero_filter::PAIR_DAMPING
-                                        )
-                                    } else {
-                                        String::new()
-                                    }
-                                )
-                            }
-                            _ => "the reduced output and its derivatives, estimated from y".to_owned(),
-                        }
-                    } else {
-                        "y and its derivatives".to_owned()
-                    };
-                    // Whether firmware far from zero can keep the angles it hands over small.
-                    let frame = match design.rebase_refusal() {
-                        None if design.output_motion == crate::model::Motion::Linear => format!(
-                            "; the readings' frame may move (`{}_rebase`: far from zero, firmware \
-                             hands over the positions less an origin it moves in whole steps)",
-                            design.model
-                        ),
-                        None => format!(
-                            "; the readings' frame may move (`{}_rebase`: far from zero, firmware \
-                             hands over the angles less an origin it moves by whole turns)",
-                            design.model
-                        ),
-                        Some(_) => "; the readings' frame is fixed (the law depends on the \
-                                    output's absolute angle)"
-                            .to_owned(),
-                    };
-                    let second = match (e, self.model().sensors.get(1)) {
-                        (EstimatorDesign::KFilter(k), Some(s2)) if k.second.is_some() => Some(s2),
-                        _ => None,
-                    };
-                    if let (Some(s2), EstimatorDesign::KFilter(k)) = (second, e) {
-                        let off = k.second.as_ref().map_or(0.0, |s| s.mismatch);
-                        return format!(
-                            "`{}` ({what}) and `{}` ({}), the state estimated by the Kalman \
-                             filter of the nominal train with both readings (disturbance pole {} \
-                             rad/s); observable for every parameter in the box (the state is \
-                             {state}); the second reading trusted to {} {}, what its map leaves \
-                             unknown{narrowed}{frame}",
-                            sensor.body.value,
-                            s2.body.value,
-                            describe(s2),
-                            control::round3(k.disturbance_pole),
-                            control::round3(off),
-                            model.motion_of(&s2.body.value).position(),
-                        );
-                    }
-                    format!(
-                        "`{}` alone ({what}), the state estimated by the {}; observable for every \
-                         parameter in the box (the state is {state}){narrowed}{frame}",
-                        sensor.body.value,
-                        match e {
-                            EstimatorDesign::KFilter(k) => format!(
-                                "K-filters (disturbance pole {} rad/s, {} x the bandwidth{})",
-                                control::round3(k.disturbance_pole),
-                                control::round3(k.disturbance_pole / k.bandwidth),
-                                if k.noise_scale == 1.0 {
-                                    String::new()
-                                } else {
-                                    format!(
-                                        "; the sensor's noise raised {} x in their Kalman poles",
-                                        k.noise_scale
-                                    )
-                                }
-                            ),
-                            EstimatorDesign::Observer(_) => "nominal observer".to_owned(),
-                        }
-                    )
-                })),
+                    .map(|g| self.gap_plan_line(design, g)),
+                measured: match design.gap_plan {
+                    Some(_) => Some(self.gap_plan_reading()),
+                    None => design
+                        .estimator
+                        .as_ref()
+                        .map(|e| self.estimator_reading(design, e)),
+                },
             }),
             scenarios: self.scenario_names(),
         })
+    }
+
+    /// An encoder as messages name it, in the unit of its body's motion.
+    fn describe(&self, s: &crate::model::Sensor) -> String {
+        s.describe(self.model().motion_of(&s.body.value))
+    }
+
+    /// The gap plan's line of `check`.
+    fn gap_plan_line(&self, design: &Design, g: &control::gap_plan::GapPlan) -> String {
+        let sensors = &self.model().sensors;
+        let contact = design
+            .rationale
+            .iter()
+            .find(|c| c.quantity == "motor loop in contact")
+            .map_or_else(String::new, |c| format!(" ({})", c.value));
+        format!(
+            "the step runs it in place of the adaptive law: the motor placed on the \
+             flank the load's torque presses (ratio {}, half gap {} rad at the load), \
+             its loop at {} rad/s on `{}`'s encoder, stable with the link in contact \
+             over the box{contact}; at rest the coasting load (`{}`) is caught by \
+             planned knocks",
+            control::round3(g.ratio),
+            control::round3(g.half_gap),
+            control::round3(g.loop_bandwidth),
+            sensors.get(1).map_or("", |s| s.body.value.as_str()),
+            sensors.first().map_or("", |s| s.body.value.as_str()),
+        )
+    }
+
+    /// What the gap plan reads, as `check` states it.
+    fn gap_plan_reading(&self) -> String {
+        let m = self.model();
+        let read: Vec<String> = m
+            .sensors
+            .iter()
+            .map(|s| format!("`{}` ({})", s.body.value, self.describe(s)))
+            .collect();
+        format!(
+            "{}, read by the gap plan's filters (the motor's Kalman filter, the \
+             free load's); the readings' frame is fixed (the gap plan stores the \
+             motor's and the load's angles)",
+            read.join(" and ")
+        )
+    }
+
+    /// What the adaptive law's estimator `e` reads, as `check` states it.
+    fn estimator_reading(&self, design: &Design, e: &EstimatorDesign) -> String {
+        let sensor = &self.model().sensors[0];
+        let model = self.model();
+        let what = self.describe(sensor);
+        // Where the loop with the filters narrowed the estimates' box.
+        let narrowed = design
+            .rationale
+            .iter()
+            .find_map(|c| match c.quantity.as_str() {
+                control::NARROWED_ESTIMATE_BOX => {
+                    Some(format!("; the estimates' box narrowed: {}", c.value))
+                }
+                control::HELD_ESTIMATE_BOX => Some(
+                    "; the estimates held at their start \
+                     (controller.adaptation.hold)"
+                        .to_owned(),
+                ),
+                _ => None,
+            })
+            .unwrap_or_default();
+        // With zeros the state is the reduced output's.
+        let state = if design.relative_degree < design.order {
+            match design.zero_filter.as_ref() {
+                Some(z) if !z.reading.is_empty() => {
+                    let damped = z.reading.iter().any(|st| {
+                        matches!(st, control::zero_filter::ReadingStage::Pair { c1, .. } if *c1 != 0.0)
+                    });
+                    format!(
+                        "the reduced output y / q(s) and its derivatives, the reading \
+                         fed through the nominal 1 / q(s){}",
+                        if damped {
+                            format!(
+                                ", its lightly damped zeros inverted with poles damped to {}",
+                                control::zero_filter::PAIR_DAMPING
+                            )
+                        } else {
+                            String::new()
+                        }
+                    )
+                }
+                _ => "the reduced output and its derivatives, estimated from y".to_owned(),
+            }
+        } else {
+            "y and its derivatives".to_owned()
+        };
+        // Whether firmware far from zero can keep the angles it hands over small.
+        let frame = match design.rebase_refusal() {
+            None if design.output_motion == crate::model::Motion::Linear => format!(
+                "; the readings' frame may move (`{}_rebase`: far from zero, firmware \
+                 hands over the positions less an origin it moves in whole steps)",
+                design.model
+            ),
+            None => format!(
+                "; the readings' frame may move (`{}_rebase`: far from zero, firmware \
+                 hands over the angles less an origin it moves by whole turns)",
+                design.model
+            ),
+            Some(_) => "; the readings' frame is fixed (the law depends on the \
+                        output's absolute angle)"
+                .to_owned(),
+        };
+        let second = match (e, self.model().sensors.get(1)) {
+            (EstimatorDesign::KFilter(k), Some(s2)) if k.second.is_some() => Some(s2),
+            _ => None,
+        };
+        if let (Some(s2), EstimatorDesign::KFilter(k)) = (second, e) {
+            let off = k.second.as_ref().map_or(0.0, |s| s.mismatch);
+            return format!(
+                "`{}` ({what}) and `{}` ({}), the state estimated by the Kalman \
+                 filter of the nominal train with both readings (disturbance pole {} \
+                 rad/s); observable for every parameter in the box (the state is \
+                 {state}); the second reading trusted to {} {}, what its map leaves \
+                 unknown{narrowed}{frame}",
+                sensor.body.value,
+                s2.body.value,
+                self.describe(s2),
+                control::round3(k.disturbance_pole),
+                control::round3(off),
+                model.motion_of(&s2.body.value).position(),
+            );
+        }
+        format!(
+            "`{}` alone ({what}), the state estimated by the {}; observable for every \
+             parameter in the box (the state is {state}){narrowed}{frame}",
+            sensor.body.value,
+            match e {
+                EstimatorDesign::KFilter(k) => format!(
+                    "K-filters (disturbance pole {} rad/s, {} x the bandwidth{})",
+                    control::round3(k.disturbance_pole),
+                    control::round3(k.disturbance_pole / k.bandwidth),
+                    if k.noise_scale == 1.0 {
+                        String::new()
+                    } else {
+                        format!(
+                            "; the sensor's noise raised {} x in their Kalman poles",
+                            k.noise_scale
+                        )
+                    }
+                ),
+                EstimatorDesign::Observer(_) => "nominal observer".to_owned(),
+            }
+        )
     }
 
     fn stage_error(&self, stage: Stage, errors: ModelErrors) -> StageError {
