@@ -5,7 +5,7 @@
 use gearforge_core::control::{ReferenceController, design};
 use gearforge_core::model::load_str;
 use gearforge_core::reduce::derive;
-use gearforge_core::scenario::setup;
+use gearforge_core::scenario::{Setup, setup};
 use gearforge_core::sim::{Controller, Trace};
 use std::collections::BTreeMap;
 
@@ -32,6 +32,16 @@ fn late(t: &Trace, settle: f64) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// max |e| after settling of the set-up `s` run with the unknowns at `truth` (it must not
+/// diverge).
+fn late_at(s: &Setup, truth: &[(&str, f64)]) -> f64 {
+    let truth: BTreeMap<String, f64> = truth.iter().map(|(p, v)| ((*p).to_owned(), *v)).collect();
+    let mut at = s.with_truth(&truth).expect("the truth applies");
+    let t = at.run_reference(1).expect("it runs");
+    assert!(t.diverged_at.is_none(), "diverged at {truth:?}");
+    late(&t, at.cfg.settle_time)
+}
+
 /// max |e| after settling of `scenario` of the model `yaml` at each point of the box.
 fn over_the_box(yaml: &str, scenario: &str) -> Vec<f64> {
     let m = load_str(yaml, "plan.yaml").expect("the model loads");
@@ -39,13 +49,7 @@ fn over_the_box(yaml: &str, scenario: &str) -> Vec<f64> {
     let s = setup(&m, &d, scenario).expect("it sets up");
     POINTS
         .iter()
-        .map(|&(c, delta)| {
-            let truth = BTreeMap::from([("c".to_owned(), c), ("delta".to_owned(), delta)]);
-            let mut at = s.with_truth(&truth).expect("the truth applies");
-            let t = at.run_reference(1).expect("it runs");
-            assert!(t.diverged_at.is_none(), "{scenario} at {c} {delta}");
-            late(&t, at.cfg.settle_time)
-        })
+        .map(|&(c, delta)| late_at(&s, &[("c", c), ("delta", delta)]))
         .collect()
 }
 
@@ -209,11 +213,7 @@ fn the_plan_stands_where_the_adaptive_law_beside_it_is_refused() {
     let count = std::f64::consts::TAU / 262_144.0;
     let s = setup(&m, &d, "pan").expect("it sets up");
     for k in [3.5e5, 2.0e5, 5.0e5] {
-        let mut at = s
-            .with_truth(&BTreeMap::from([("k".to_owned(), k)]))
-            .expect("the truth applies");
-        let t = at.run_reference(1).expect("it runs");
-        let e = late(&t, at.cfg.settle_time);
+        let e = late_at(&s, &[("k", k)]);
         assert!(e <= 20.0 * count, "k = {k}: {:.1} counts", e / count);
     }
 }
@@ -260,11 +260,7 @@ fn the_plan_holds_a_load_heavier_than_its_motor_within_twenty_counts() {
         let s = setup(&m, &d, scenario).expect("it sets up");
         assert!(s.design.gap_plan.is_some());
         for k in [6.0e5, 4.0e5, 8.0e5] {
-            let mut at = s
-                .with_truth(&BTreeMap::from([("k".to_owned(), k)]))
-                .expect("the truth applies");
-            let t = at.run_reference(1).expect("it runs");
-            let e = late(&t, at.cfg.settle_time);
+            let e = late_at(&s, &[("k", k)]);
             assert!(
                 e <= 20.0 * count,
                 "{scenario} at k = {k}: {:.1} counts",
