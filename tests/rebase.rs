@@ -323,3 +323,43 @@ fn verify_names_the_moving_frame_where_the_f32_loop_is_lost_far_from_zero() {
     let moving = verify::verify(&project, Some("after_shift")).expect("verify");
     assert!(moving.passed(), "{:?}", moving.failures());
 }
+
+#[test]
+fn a_gap_plan_moves_no_frame_not_even_its_reference_filters() {
+    // The gap plan's filters store the motor's and the load's angles, so its frame is fixed.
+    // A reference filter beside it must not offer to move the set-point's frame alone: w would
+    // jump against readings that cannot follow.
+    let text = std::fs::read_to_string(root().join("models/two_wheel_encoders.yaml"))
+        .expect("ships")
+        .replacen(
+            "  backlash: plan",
+            "  reference_filter: { bandwidth: 20 }\n  backlash: plan",
+            1,
+        );
+    assert!(text.contains("reference_filter"));
+    let model = load_str(&text, "two_wheel_encoders.yaml").expect("valid");
+    let d = gearforge::core::reduce::derive(&model).expect("derive");
+    let design = gearforge::core::control::design(&model, &d.normal_form, None).expect("design");
+    assert!(design.gap_plan.is_some() && design.reference_filter.is_some());
+    assert!(
+        design
+            .rebase_refusal()
+            .is_some_and(|why| why.contains("gap plan")),
+        "{:?}",
+        design.rebase_refusal()
+    );
+    let provenance = gearforge::codegen::Provenance::new("0", "two_wheel_encoders.yaml", b"");
+    for backend in [
+        &gearforge::codegen::backend::C as &dyn gearforge::codegen::Backend,
+        &gearforge::codegen::backend::Rust,
+    ] {
+        let files = gearforge::codegen::generate(&design, backend, Precision::F64, &provenance)
+            .expect("generated");
+        let all: String = files.iter().map(|f| f.contents.as_str()).collect();
+        assert!(
+            all.contains("reference"),
+            "the reference filter is generated"
+        );
+        assert!(!all.contains("rebase"), "no frame moves");
+    }
+}

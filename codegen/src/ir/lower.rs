@@ -491,9 +491,11 @@ impl ControllerIr {
             Some(rf) => Some(lower_reference_filter(rf, precision)?),
             None => None,
         };
-        let frame_free = d.frame_free();
+        // The gap plan's frame is fixed (its filters store angles the rebase does not move):
+        // neither the readings' frame nor the reference filter's may move with it.
+        let frame_free = d.frame_free() && d.gap_plan.is_none();
         let rebase = match &estimator {
-            Some(e) if frame_free && e.gap.is_none() => Some(lower_rebase(d, e, precision)?),
+            Some(e) if frame_free => Some(lower_rebase(d, e, precision)?),
             _ => None,
         };
         let reference_rebase = (frame_free && reference_filter.is_some())
