@@ -269,3 +269,74 @@ fn the_plan_holds_a_load_heavier_than_its_motor_within_twenty_counts() {
         }
     }
 }
+
+#[test]
+fn the_forecast_jitter_of_u_is_the_simulated_one() {
+    // The motor encoder's rounding through the motor's loop, as `design` forecasts it (white,
+    // step^2 / 12), against the simulated u of the sine's strokes on a pressed flank (away from
+    // the crossings near w = 0), less a cubic fitted over each 20 ms (the plan's smooth
+    // feedforward). Measured: 2.18e-2 N m forecast, 2.22e-2 simulated.
+    let m = load_str(MODEL, "plan.yaml").expect("the model loads");
+    let d = derive(&m).expect("it derives");
+    let des = design(&m, &d.normal_form, None).expect("the plan designs");
+    let plan = des.gap_plan.as_ref().expect("a plan");
+    let forecast = gearforge_core::control::gap_plan::motor_jitter(plan, None)
+        .expect("the loop is stable")
+        .rms;
+    assert!(
+        des.rationale.iter().any(|c| c
+            .quantity
+            .starts_with("u jitter from the counts (gap plan)")),
+        "the design reports it"
+    );
+    let s = setup(&m, &d, "rough_sine").expect("it sets up");
+    let mut at = s.with_truth(&BTreeMap::new()).expect("nominal");
+    let t = at.run_reference(1).expect("it runs");
+    let window = 200;
+    let mut residual = Vec::new();
+    for (a, b) in [(0.3, 1.5), (1.9, 3.1), (3.5, 4.7)] {
+        let idx: Vec<usize> = (0..t.t.len())
+            .filter(|&i| t.t[i] >= a && t.t[i] < b)
+            .collect();
+        for chunk in idx.chunks_exact(window) {
+            let t0 = t.t[chunk[0]];
+            let v = nalgebra::DMatrix::from_fn(window, 4, |r, c| {
+                ((t.t[chunk[r]] - t0) / 0.02).powi(c as i32)
+            });
+            let u = nalgebra::DVector::from_fn(window, |r, _| t.u[chunk[r]]);
+            let fit = v
+                .clone()
+                .svd(true, true)
+                .solve(&u, 1e-12)
+                .expect("a least-squares cubic");
+            residual.extend((u - v * fit).iter().copied());
+        }
+    }
+    assert!(residual.len() > 30_000, "{} samples", residual.len());
+    let mean = residual.iter().sum::<f64>() / residual.len() as f64;
+    let rms =
+        (residual.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / residual.len() as f64).sqrt();
+    assert!(
+        (rms / forecast - 1.0).abs() < 0.1,
+        "forecast {forecast:e} N m, simulated {rms:e}"
+    );
+    // 2.2e-2 N m is 0.44 % of two_wheel's 5 N m: no warning. The azimuth drive's 1.35e-2 N m
+    // is 1.35 % of its 1 N m, warned of at the servo's sensor with the encoder that, its
+    // filter designed again, brings it under 1 %.
+    let loud = |yaml: &str| {
+        let m = load_str(yaml, "plan.yaml").expect("the model loads");
+        let d = derive(&m).expect("it derives");
+        let des = design(&m, &d.normal_form, None).expect("the plan designs");
+        des.warnings
+            .into_iter()
+            .filter(|w| w.key == "sensors" && w.message.contains("u jitters"))
+            .map(|w| w.to_string())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(loud(MODEL), Vec::<String>::new());
+    let w = loud(include_str!("../../tests/fixtures/azimuth_drive.yaml"));
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(w[0].starts_with("plan.yaml:32:"), "{}", w[0]);
+    assert!(w[0].contains("1.35 % of the actuator's limit"), "{}", w[0]);
+    assert!(w[0].contains("2^20 counts per revolution"), "{}", w[0]);
+}

@@ -69,6 +69,8 @@ pub const LOOP_SHARE: f64 = 1.0 / 3.0;
 /// torque on the motor (1e-2 and 1e2 do not: a slow estimate lags the friction, a fast one
 /// puts the encoder's counts into u).
 pub const DRIFT_INTENSITY: f64 = 1.0;
+/// The finest motor encoder (bits per revolution) the jitter's warning looks at for a remedy.
+pub const FINEST_BITS: i32 = 24;
 /// |F ahead| (N m) below which the plan presses no flank.
 pub const REST_TORQUE: f64 = 1e-12;
 /// The motor velocity (rad/s) below which the Coulomb feedforward is 0.
@@ -479,7 +481,7 @@ pub(super) fn design(
     spec: &ControllerSpec,
     points: &[BTreeMap<String, f64>],
     errors: &mut Vec<ModelError>,
-    rationale: &mut Vec<Choice>,
+    (rationale, warnings): (&mut Vec<Choice>, &mut Vec<ModelError>),
 ) -> Option<GapPlan> {
     let key = "controller.backlash";
     let loc = spec.backlash.as_ref().map_or(spec.loc, |b| b.loc);
@@ -788,7 +790,113 @@ pub(super) fn design(
             ),
         ));
     }
+    jitter_notes(
+        model,
+        spec,
+        &plan,
+        (lever_motor, lever_load),
+        &contacts,
+        (rationale, warnings),
+    );
     Some(plan)
+}
+
+/// The plan's u jitter from the motor encoder's counts, free in the gap and pressed on a flank
+/// over the box, as a line of the rationale, and a warning at the motor's sensor where it is
+/// loud against the actuator's limit ([`super::jitter::LOUD`]).
+fn jitter_notes(
+    model: &Model,
+    spec: &ControllerSpec,
+    plan: &GapPlan,
+    levers: (f64, f64),
+    contacts: &[(f64, f64, BTreeMap<String, f64>)],
+    (rationale, warnings): (&mut Vec<Choice>, &mut Vec<ModelError>),
+) {
+    use super::jitter::{self, Jitter};
+    let free = motor_jitter(plan, None);
+    let pressed: Vec<Option<Jitter>> = contacts
+        .iter()
+        .map(|(k, c, _)| motor_jitter(plan, Some((levers, (*k, *c)))))
+        .collect();
+    let rms = |j: &Option<Jitter>| j.as_ref().map_or(f64::NAN, |j| j.rms);
+    let top = pressed
+        .iter()
+        .map(rms)
+        .chain(std::iter::once(rms(&free)))
+        .fold(0.0, f64::max);
+    let kick = pressed
+        .iter()
+        .chain(std::iter::once(&free))
+        .filter_map(|j| j.as_ref().map(|j| j.count_step))
+        .fold(0.0, f64::max);
+    let unit = "N m";
+    let nominal = pressed.first().map_or(f64::NAN, rms);
+    let over = pressed.iter().map(rms).fold(0.0, f64::max);
+    rationale.push(Choice::new(
+        "u jitter from the counts (gap plan)",
+        format!(
+            "RMS {} {unit} with the motor free in the gap, {} {unit} pressed on a flank at \
+             nominal (up to {} over the box); a change of one count moves u by up to {} {unit}",
+            super::physical::sig(rms(&free)),
+            super::physical::sig(nominal),
+            super::physical::sig(over),
+            super::physical::sig(kick)
+        ),
+        "the motor encoder's rounding as white noise of step^2 / 12 through the motor's loop \
+         around rest (its filter, PD and cancellation of the drifting torque), the motor free \
+         or the train locked in contact at each point of the box (docs/method.md 3.7)"
+            .to_owned(),
+    ));
+    let limit = spec.actuator_limit.as_ref().map_or(0.0, |l| l.value);
+    if limit > 0.0 && top > jitter::LOUD * limit {
+        let loc = model.sensors.get(1).map_or(spec.loc, |s| s.body.loc);
+        let bound = jitter::LOUD * limit;
+        // A finer motor encoder: its filter, designed again, trusts it more and its gain
+        // rises, so the jitter falls much less than the step.
+        let bits_now = (std::f64::consts::TAU / plan.motor_resolution).log2();
+        let finer = (bits_now.floor() as i32 + 1..=FINEST_BITS).find_map(|bits| {
+            let q = std::f64::consts::TAU / 2f64.powi(bits);
+            let (transition, input, gain) =
+                motor_filter(plan.motor_inertia, plan.motor_damping, plan.sample_time, q)?;
+            let finer = GapPlan {
+                motor_resolution: q,
+                transition,
+                input,
+                gain,
+                ..plan.clone()
+            };
+            let rms = contacts
+                .iter()
+                .map(|(k, c, _)| motor_jitter(&finer, Some((levers, (*k, *c)))))
+                .chain(std::iter::once(motor_jitter(&finer, None)))
+                .map(|j| j.map_or(f64::INFINITY, |j| j.rms))
+                .fold(0.0, f64::max);
+            (rms <= bound).then_some((bits, rms))
+        });
+        let remedy = match finer {
+            Some((bits, rms)) => format!(
+                "a motor encoder of 2^{bits} counts per revolution brings it to {} {unit} (its \
+                 filter then trusts it more: the jitter falls much less than the step)",
+                super::physical::sig(rms)
+            ),
+            None => format!(
+                "no motor encoder up to 2^{FINEST_BITS} counts per revolution brings it under {} \
+                 % (its filter trusts a finer one more, and its gain rises)",
+                super::physical::round3(100.0 * jitter::LOUD)
+            ),
+        };
+        warnings.push(super::err(
+            model,
+            loc,
+            "sensors",
+            format!(
+                "the gap plan's u jitters by up to {} {unit} RMS from the motor encoder's counts \
+                 alone, {} % of the actuator's limit (peaks of several times that): {remedy}",
+                super::physical::sig(top),
+                super::physical::round3(100.0 * top / limit),
+            ),
+        ));
+    }
 }
 
 /// The spectral radius of the motor's loop around rest (w = 0) on the train locked in contact:
@@ -796,27 +904,59 @@ pub(super) fn design(
 /// line (levers `levers`), held over a sample, read by the motor's encoder, with the plan's
 /// filter and PD.
 fn locked_radius(plan: &GapPlan, levers: (f64, f64), link: (f64, f64)) -> f64 {
+    let (closed, _) = motor_loop(plan, Some((levers, link)));
+    closed
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z.norm())
+        .fold(0.0, f64::max)
+}
+
+/// u's jitter from the motor encoder's counts ([`jitter::forecast`]) in the motor's loop around
+/// rest: the motor free in the gap (`contact` `None`), or the train locked in contact as in
+/// [`locked_radius`]. `None` where the loop is not stable.
+pub fn motor_jitter(
+    plan: &GapPlan,
+    contact: Option<((f64, f64), (f64, f64))>,
+) -> Option<super::jitter::Jitter> {
+    let (closed, noise) = motor_loop(plan, contact);
+    let u = closed.nrows() - 1;
+    let step = plan.motor_resolution;
+    super::jitter::forecast(&closed, &[(noise, step * step / 12.0)], u, plan.sample_time)
+}
+
+/// The sampled loop of the motor's filter and PD around rest (w = 0, no planned torque), as
+/// s' = closed s + noise n with s = (the physical state, the filter's prior, the last u) and n
+/// the motor reading's error: the motor alone (`contact` `None`), or the motor and the load
+/// coupled by the link (levers, then stiffness and damping along the line) and held over a
+/// sample.
+fn motor_loop(
+    plan: &GapPlan,
+    contact: Option<((f64, f64), (f64, f64))>,
+) -> (nalgebra::DMatrix<f64>, nalgebra::DVector<f64>) {
     use nalgebra::{DMatrix, DVector};
-    let (ga, gb) = levers;
-    let (k, c) = link;
     let (j1, j2) = (plan.motor_inertia, plan.load_inertia);
     let (b1, b2) = (plan.motor_damping, plan.load_damping);
-    // x = (th1, w1, th2, w2) and u: delta = ga th1 - gb th2.
-    let mut m = DMatrix::<f64>::zeros(5, 5);
+    // x = (th1, w1) or (th1, w1, th2, w2), then u: delta = ga th1 - gb th2.
+    let p = if contact.is_some() { 4 } else { 2 };
+    let mut m = DMatrix::<f64>::zeros(p + 1, p + 1);
     m[(0, 1)] = 1.0;
-    m[(1, 0)] = -ga * k * ga / j1;
-    m[(1, 1)] = (-b1 - ga * c * ga) / j1;
-    m[(1, 2)] = ga * k * gb / j1;
-    m[(1, 3)] = ga * c * gb / j1;
-    m[(1, 4)] = plan.input_gain / j1;
-    m[(2, 3)] = 1.0;
-    m[(3, 0)] = gb * k * ga / j2;
-    m[(3, 1)] = gb * c * ga / j2;
-    m[(3, 2)] = -gb * k * gb / j2;
-    m[(3, 3)] = (-b2 - gb * c * gb) / j2;
+    m[(1, 1)] = -b1 / j1;
+    m[(1, p)] = plan.input_gain / j1;
+    if let Some(((ga, gb), (k, c))) = contact {
+        m[(1, 0)] = -ga * k * ga / j1;
+        m[(1, 1)] = (-b1 - ga * c * ga) / j1;
+        m[(1, 2)] = ga * k * gb / j1;
+        m[(1, 3)] = ga * c * gb / j1;
+        m[(2, 3)] = 1.0;
+        m[(3, 0)] = gb * k * ga / j2;
+        m[(3, 1)] = gb * c * ga / j2;
+        m[(3, 2)] = -gb * k * gb / j2;
+        m[(3, 3)] = (-b2 - gb * c * gb) / j2;
+    }
     let e = (m * plan.sample_time).exp();
-    let phi = e.view((0, 0), (4, 4)).into_owned();
-    let gamma: DVector<f64> = e.view((0, 4), (4, 1)).column(0).into_owned();
+    let phi = e.view((0, 0), (p, p)).into_owned();
+    let gamma: DVector<f64> = e.view((0, p), (p, 1)).column(0).into_owned();
     let a = DMatrix::from_fn(3, 3, |i, j| plan.transition[i][j]);
     let b = DVector::from_fn(3, |i, _| plan.input[i]);
     let l = DVector::from_fn(3, |i, _| plan.gain[i]);
@@ -827,28 +967,33 @@ fn locked_radius(plan: &GapPlan, levers: (f64, f64), link: (f64, f64)) -> f64 {
         3,
         &[j1 * bw * bw, 2.0 * j1 * bw, 1.0].map(|v| v / plan.input_gain),
     );
-    // The posterior z = M z- + N x.
+    // The posterior z = M z- + N (x + n), the motor's angle read.
     let mut mm = DMatrix::<f64>::identity(3, 3);
     for i in 0..3 {
         mm[(i, 0)] -= l[i];
     }
-    let mut nn = DMatrix::<f64>::zeros(3, 4);
+    let mut nn = DMatrix::<f64>::zeros(3, p);
     for i in 0..3 {
         nn[(i, 0)] = l[i];
     }
     let kz = &gain * &mm; // u from z-
     let kx = &gain * &nn; // u from x
+    let kn = &gain * &l; // u from n
     let closed_z = &a - &b * plan.input_gain * &gain;
-    let mut cl = DMatrix::<f64>::zeros(7, 7);
-    cl.view_mut((0, 0), (4, 4))
+    let dim = p + 4;
+    let mut cl = DMatrix::<f64>::zeros(dim, dim);
+    cl.view_mut((0, 0), (p, p))
         .copy_from(&(&phi - &gamma * &kx));
-    cl.view_mut((0, 4), (4, 3)).copy_from(&(-(&gamma * &kz)));
-    cl.view_mut((4, 0), (3, 4)).copy_from(&(&closed_z * &nn));
-    cl.view_mut((4, 4), (3, 3)).copy_from(&(&closed_z * &mm));
-    cl.complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0, f64::max)
+    cl.view_mut((0, p), (p, 3)).copy_from(&(-(&gamma * &kz)));
+    cl.view_mut((p, 0), (3, p)).copy_from(&(&closed_z * &nn));
+    cl.view_mut((p, p), (3, 3)).copy_from(&(&closed_z * &mm));
+    cl.view_mut((dim - 1, 0), (1, p)).copy_from(&(-&kx));
+    cl.view_mut((dim - 1, p), (1, 3)).copy_from(&(-&kz));
+    let mut noise = DVector::<f64>::zeros(dim);
+    noise.rows_mut(0, p).copy_from(&(-(&gamma * kn[(0, 0)])));
+    noise.rows_mut(p, 3).copy_from(&(&closed_z * &l));
+    noise[dim - 1] = -kn[(0, 0)];
+    (cl, noise)
 }
 
 #[cfg(test)]

@@ -625,7 +625,14 @@ fn design_once(
         .is_some_and(|b| b.value == crate::model::BacklashLaw::Plan);
     let mut plan_errors = Vec::new();
     let gap_plan = if planned {
-        gap_plan::design(model, nf, spec, &points, &mut plan_errors, &mut rationale)
+        gap_plan::design(
+            model,
+            nf,
+            spec,
+            &points,
+            &mut plan_errors,
+            (&mut rationale, &mut warnings),
+        )
     } else {
         None
     };
