@@ -340,3 +340,18 @@ fn the_forecast_jitter_of_u_is_the_simulated_one() {
     assert!(w[0].contains("1.35 % of the actuator's limit"), "{}", w[0]);
     assert!(w[0].contains("2^20 counts per revolution"), "{}", w[0]);
 }
+
+#[test]
+fn a_turntable_written_afresh_meets_twenty_counts_at_nominal() {
+    // tests/fixtures/turntable.yaml, a train not tuned for: at nominal it indexes within 4.1
+    // table counts and tracks its sine within 0.1 (its stiff corner's index, 38.6 counts, is in
+    // the README's "What does not work yet").
+    let yaml = include_str!("../../tests/fixtures/turntable.yaml");
+    let m = load_str(yaml, "turntable.yaml").expect("the model loads");
+    let d = derive(&m).expect("it derives");
+    for scenario in ["index", "wobble"] {
+        let s = setup(&m, &d, scenario).expect("it sets up");
+        let e = late_at(&s, &[]);
+        assert!(e <= 20.0 * COUNT, "{scenario}: {:.1} counts", e / COUNT);
+    }
+}
