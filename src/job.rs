@@ -186,6 +186,100 @@ pub struct Job {
     /// Each scenario at the corners of the box of its free unknown parameters, in scenario
     /// order.
     pub corners: Vec<Corners>,
+    /// With the gap plan, each scenario as written run again with its readings perturbed
+    /// ([`perturbed_runs`]), in scenario order; empty otherwise.
+    pub perturbed: Vec<Perturbed>,
+}
+
+/// How many perturbed replays `run` makes of each scenario of a gap-plan design.
+pub const PERTURBED_SEEDS: u64 = 3;
+
+/// The perturbation of the load's reading in those replays, as a share of its encoder's count
+/// (uniform, added before the rounding).
+pub const PERTURBATION: f64 = 0.01;
+
+/// One scenario as written, run again with its readings perturbed by far less than a count:
+/// the gap plan's crossings and knocks meet the flanks at velocities the counts decide sample
+/// by sample, so one trajectory need not speak for its neighbours (docs/method.md 3.7,
+/// "Equally good trajectories").
+#[derive(Debug)]
+pub struct Perturbed {
+    /// The scenario.
+    pub scenario: String,
+    /// One run per seed, or why there are none.
+    pub runs: Result<Vec<crate::sweep::SweepRun>, String>,
+}
+
+impl Perturbed {
+    /// The runs that miss the scenario's acceptance.
+    pub fn lost(&self) -> usize {
+        self.runs
+            .as_ref()
+            .map_or(0, |r| r.iter().filter(|r| !r.passed).count())
+    }
+
+    /// The summary's line: how many replays meet the acceptance, and the worst.
+    fn line(&self) -> String {
+        let runs = match &self.runs {
+            Err(why) => return why.clone(),
+            Ok(r) => r,
+        };
+        let worst = runs.iter().max_by(|a, b| {
+            (a.diverged_at.is_some(), a.max_abs_e_after_settle)
+                .partial_cmp(&(b.diverged_at.is_some(), b.max_abs_e_after_settle))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        let mut line = format!(
+            "{} of {} meet the acceptance",
+            runs.len() - self.lost(),
+            runs.len()
+        );
+        if let Some(w) = worst {
+            line.push_str(&format!("; worst: {}", w.verdict));
+        }
+        line
+    }
+}
+
+/// Scenario `name` as written, once per seed of [`PERTURBED_SEEDS`], with uniform noise of
+/// [`PERTURBATION`] of a count added to the load's reading before the rounding; or why not (a
+/// scenario that already perturbs its readings).
+pub fn perturbed_runs(
+    project: &Project,
+    d: &reduce::Derivation,
+    name: &str,
+) -> Result<Vec<crate::sweep::SweepRun>, String> {
+    let m = project.model();
+    let design = project.design().map_err(|e| e.to_string())?;
+    let Some(plan) = &design.gap_plan else {
+        return Err("not run: no gap plan".to_owned());
+    };
+    match m.scenarios.get(name) {
+        None => return Err(format!("not run: no scenario `{name}`")),
+        Some(s) if s.measurement_noise.is_some() => {
+            return Err("not run: the scenario perturbs its readings itself".to_owned());
+        }
+        Some(_) => {}
+    }
+    (1..=PERTURBED_SEEDS)
+        .map(|seed| {
+            let mut tried = m.clone();
+            if let Some(s) = tried.scenarios.get_mut(name) {
+                s.measurement_noise = Some(crate::core::model::Noise {
+                    kind: crate::core::model::NoiseKind::Uniform,
+                    bound: PERTURBATION * plan.load_resolution,
+                    seed,
+                });
+            }
+            let sampling = crate::sweep::Sampling::Uniform { runs: 1, seed: 0 };
+            crate::sweep::sweep(&tried, d, name, sampling, None)
+                .map_err(|e| format!("not run: {e}"))?
+                .runs
+                .into_iter()
+                .next()
+                .ok_or_else(|| "not run: no run".to_owned())
+        })
+        .collect()
 }
 
 /// The most corners `run` checks a scenario at (six free unknown parameters); `sweep
@@ -424,6 +518,18 @@ pub fn run(project: &Project) -> Result<Job, Error> {
             }
         })
         .collect();
+    let perturbed: Vec<Perturbed> = if design.gap_plan.is_some() {
+        project
+            .scenario_names()
+            .into_iter()
+            .map(|name| Perturbed {
+                runs: perturbed_runs(project, d, &name),
+                scenario: name,
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let verification = crate::verify::verify(project, None)?;
     file("verify.txt".into(), verification.to_string());
     let target = target_replay(project);
@@ -448,6 +554,10 @@ pub fn run(project: &Project) -> Result<Job, Error> {
                     Err(why) => json!({ "not_run": why }),
                 },
                 "corner_remedy": c.remedy,
+                "perturbed": perturbed.iter().find(|p| &p.scenario == name).map(|p| match &p.runs {
+                    Ok(r) => json!(r),
+                    Err(why) => json!({ "not_run": why }),
+                }),
             })
         })
         .collect();
@@ -517,6 +627,29 @@ pub fn run(project: &Project) -> Result<Job, Error> {
             lost.join(", ")
         ));
     }
+    if !perturbed.is_empty() {
+        text.push_str(&format!(
+            "with the load's reading perturbed by up to {} of a count before its rounding ({} \
+             seeds; the gap plan's knocks and crossings turn on single counts):\n",
+            PERTURBATION, PERTURBED_SEEDS
+        ));
+        for p in &perturbed {
+            text.push_str(&format!("  {:<22} {}\n", p.scenario, p.line()));
+        }
+        let fragile: Vec<&str> = perturbed
+            .iter()
+            .filter(|p| p.lost() > 0)
+            .map(|p| p.scenario.as_str())
+            .collect();
+        if !fragile.is_empty() {
+            text.push_str(&format!(
+                "warning: the acceptance fails with the readings perturbed in {}: {} (the \
+                 verdicts above are one trajectory among equally good ones)\n",
+                crate::pipeline::plural_scenarios(fragile.len()),
+                fragile.join(", ")
+            ));
+        }
+    }
     if verification.passed() {
         let f32 = match codegen::f32_refusal(design) {
             None => "f32 within its bounds".to_owned(),
@@ -539,6 +672,7 @@ pub fn run(project: &Project) -> Result<Job, Error> {
         verification,
         target,
         corners,
+        perturbed,
     })
 }
 

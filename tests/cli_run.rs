@@ -416,3 +416,65 @@ fn run_warns_of_the_corners_where_a_scenario_stops_tracking() {
         job.summary
     );
 }
+
+#[test]
+fn run_replays_a_gap_plan_with_its_readings_perturbed() {
+    // The gap plan's knocks turn on single counts: `run` replays each scenario with the load's
+    // reading perturbed by a hundredth of a count (three seeds). The pan axis's pan, which
+    // tracks as written, misses in two of them, and `run` warns; two_wheel_encoders' step
+    // holds in all three; a design without the plan is not replayed.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("pan");
+    let o = gearforge(&[
+        "run",
+        "tests/fixtures/pan_axis.yaml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}");
+    let summary = std::fs::read_to_string(out.join("summary.txt")).unwrap();
+    assert!(
+        summary.contains("with the load's reading perturbed by up to 0.01 of a count"),
+        "{summary}"
+    );
+    let pan = summary
+        .lines()
+        .find(|l| l.trim_start().starts_with("pan ") && l.contains("meet the acceptance; worst:"))
+        .unwrap_or_else(|| panic!("{summary}"));
+    assert!(!pan.contains("3 of 3"), "{pan}");
+    assert!(
+        summary.contains(
+            "warning: the acceptance fails with the readings perturbed in 1 scenario: pan"
+        ),
+        "{summary}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let runs = json["scenarios"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["scenario"] == "pan")
+        .unwrap()["perturbed"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(runs.len(), 3);
+    assert!(runs.iter().any(|r| r["passed"] == false), "{runs:?}");
+
+    let p = gearforge::Project::from_path(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel_encoders.yaml"),
+    )
+    .unwrap();
+    let d = p.derivation().unwrap();
+    let runs = gearforge::job::perturbed_runs(&p, d, "rough_step").unwrap();
+    assert_eq!(runs.len(), 3);
+    assert!(runs.iter().all(|r| r.passed), "{runs:?}");
+    let plain = gearforge::Project::from_path(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("models/two_wheel_encoder.yaml"),
+    )
+    .unwrap();
+    let d = plain.derivation().unwrap();
+    assert!(gearforge::job::perturbed_runs(&plain, d, "rough_step").is_err());
+}
