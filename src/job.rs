@@ -211,11 +211,9 @@ pub struct Perturbed {
 }
 
 impl Perturbed {
-    /// The runs that miss the scenario's acceptance.
+    /// The replays that miss the scenario's acceptance.
     pub fn lost(&self) -> usize {
-        self.runs
-            .as_ref()
-            .map_or(0, |r| r.iter().filter(|r| !r.passed).count())
+        missed(&self.runs)
     }
 
     /// The summary's line: how many replays meet the acceptance, and the worst.
@@ -224,21 +222,36 @@ impl Perturbed {
             Err(why) => return why.clone(),
             Ok(r) => r,
         };
-        let worst = runs.iter().max_by(|a, b| {
-            (a.diverged_at.is_some(), a.max_abs_e_after_settle)
-                .partial_cmp(&(b.diverged_at.is_some(), b.max_abs_e_after_settle))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
         let mut line = format!(
             "{} of {} meet the acceptance",
             runs.len() - self.lost(),
             runs.len()
         );
-        if let Some(w) = worst {
+        if let Some(w) = worst(runs) {
             line.push_str(&format!("; worst: {}", w.verdict));
         }
         line
     }
+}
+
+/// How many of `runs` miss their scenario's acceptance (none where they were not run).
+fn missed(runs: &Result<Vec<crate::sweep::SweepRun>, String>) -> usize {
+    runs.as_ref()
+        .map_or(0, |r| r.iter().filter(|r| !r.passed).count())
+}
+
+/// The worst of `runs`: of those that miss the acceptance where any does (for a scenario that
+/// expects to diverge, a run that tracks), the largest error after settling, a diverged run
+/// the worst whatever its error before it diverged.
+fn worst(runs: &[crate::sweep::SweepRun]) -> Option<&crate::sweep::SweepRun> {
+    let failing = runs.iter().any(|r| !r.passed);
+    runs.iter()
+        .filter(|r| !failing || !r.passed)
+        .max_by(|a, b| {
+            (a.diverged_at.is_some(), a.max_abs_e_after_settle)
+                .partial_cmp(&(b.diverged_at.is_some(), b.max_abs_e_after_settle))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
 }
 
 /// Scenario `name` as written, once per seed of [`PERTURBED_SEEDS`], with uniform noise of
@@ -374,9 +387,7 @@ pub fn margin_remedy(
 impl Corners {
     /// The corner runs that miss the scenario's acceptance.
     pub fn lost(&self) -> usize {
-        self.runs
-            .as_ref()
-            .map_or(0, |r| r.iter().filter(|r| !r.passed).count())
+        missed(&self.runs)
     }
 
     /// The summary's line: how many corners track, and the worst: of the runs that miss the
@@ -386,22 +397,12 @@ impl Corners {
             Err(why) => return why.clone(),
             Ok(r) => r,
         };
-        let failing = self.lost() > 0;
-        let worst = runs
-            .iter()
-            .filter(|r| !failing || !r.passed)
-            .max_by(|a, b| {
-                // A diverged run is the worst whatever its error before it diverged.
-                (a.diverged_at.is_some(), a.max_abs_e_after_settle)
-                    .partial_cmp(&(b.diverged_at.is_some(), b.max_abs_e_after_settle))
-                    .unwrap_or(std::cmp::Ordering::Equal)
-            });
         let mut line = format!(
             "{} of {} corners meet the acceptance",
             runs.len() - self.lost(),
             runs.len()
         );
-        if let Some(w) = worst {
+        if let Some(w) = worst(runs) {
             line.push_str(&format!(
                 "; worst at {}: {}",
                 w.parameters_text(4),
