@@ -218,20 +218,31 @@ impl Perturbed {
 
     /// The summary's line: how many replays meet the acceptance, and the worst.
     fn line(&self) -> String {
-        let runs = match &self.runs {
-            Err(why) => return why.clone(),
-            Ok(r) => r,
-        };
-        let mut line = format!(
-            "{} of {} meet the acceptance",
-            runs.len() - self.lost(),
-            runs.len()
-        );
-        if let Some(w) = worst(runs) {
-            line.push_str(&format!("; worst: {}", w.verdict));
-        }
-        line
+        runs_line(&self.runs, "", |w| format!("; worst: {}", w.verdict))
     }
+}
+
+/// "k of n `what`meet the acceptance" and `worst` of the worst run ([`worst`]), or why the runs
+/// were not made.
+fn runs_line(
+    runs: &Result<Vec<crate::sweep::SweepRun>, String>,
+    what: &str,
+    worst_text: impl Fn(&crate::sweep::SweepRun) -> String,
+) -> String {
+    let runs = match runs {
+        Err(why) => return why.clone(),
+        Ok(r) => r,
+    };
+    let missing = runs.iter().filter(|r| !r.passed).count();
+    let mut line = format!(
+        "{} of {} {what}meet the acceptance",
+        runs.len() - missing,
+        runs.len()
+    );
+    if let Some(w) = worst(runs) {
+        line.push_str(&worst_text(w));
+    }
+    line
 }
 
 /// How many of `runs` miss their scenario's acceptance (none where they were not run).
@@ -393,23 +404,9 @@ impl Corners {
     /// The summary's line: how many corners track, and the worst: of the runs that miss the
     /// acceptance where any does (for a scenario that expects to diverge, a run that tracks).
     fn line(&self) -> String {
-        let runs = match &self.runs {
-            Err(why) => return why.clone(),
-            Ok(r) => r,
-        };
-        let mut line = format!(
-            "{} of {} corners meet the acceptance",
-            runs.len() - self.lost(),
-            runs.len()
-        );
-        if let Some(w) = worst(runs) {
-            line.push_str(&format!(
-                "; worst at {}: {}",
-                w.parameters_text(4),
-                w.verdict
-            ));
-        }
-        line
+        runs_line(&self.runs, "corners ", |w| {
+            format!("; worst at {}: {}", w.parameters_text(4), w.verdict)
+        })
     }
 }
 
