@@ -912,9 +912,10 @@ fn locked_radius(plan: &GapPlan, levers: (f64, f64), link: (f64, f64)) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// u's jitter from the motor encoder's counts ([`jitter::forecast`]) in the motor's loop around
-/// rest: the motor free in the gap (`contact` `None`), or the train locked in contact as in
-/// [`locked_radius`]. `None` where the loop is not stable.
+/// u's jitter from the motor encoder's counts ([`super::jitter::forecast`]) in the motor's
+/// loop around rest: the motor free in the gap (`contact` `None`), or the train locked in
+/// contact (the levers, then the link's stiffness and damping along the line) as the design's
+/// check in contact takes it. `None` where the loop is not stable.
 pub fn motor_jitter(
     plan: &GapPlan,
     contact: Option<((f64, f64), (f64, f64))>,
