@@ -222,8 +222,8 @@ impl Perturbed {
     }
 }
 
-/// "k of n `what`meet the acceptance" and `worst` of the worst run ([`worst`]), or why the runs
-/// were not made.
+/// "k of n `what`meet the acceptance" followed by `worst_text` of the worst run ([`worst`]),
+/// or why the runs were not made.
 fn runs_line(
     runs: &Result<Vec<crate::sweep::SweepRun>, String>,
     what: &str,
