@@ -813,20 +813,28 @@ fn jitter_notes(
     (rationale, warnings): (&mut Vec<Choice>, &mut Vec<ModelError>),
 ) {
     use super::jitter::{self, Jitter};
-    let free = motor_jitter(plan, None);
-    let pressed: Vec<Option<Jitter>> = contacts
-        .iter()
-        .map(|(k, c, _)| motor_jitter(plan, Some((levers, (*k, *c)))))
-        .collect();
+    // The motor free in the gap, then pressed at each point of the box.
+    let loops = |plan: &GapPlan| -> Vec<Option<Jitter>> {
+        std::iter::once(motor_jitter(plan, None))
+            .chain(
+                contacts
+                    .iter()
+                    .map(|(k, c, _)| motor_jitter(plan, Some((levers, (*k, *c))))),
+            )
+            .collect()
+    };
+    // The loudest RMS of them, infinite where a loop is not stable.
+    let loudest = |js: &[Option<Jitter>]| {
+        js.iter()
+            .map(|j| j.as_ref().map_or(f64::INFINITY, |j| j.rms))
+            .fold(0.0, f64::max)
+    };
+    let all = loops(plan);
+    let (free, pressed) = (&all[0], &all[1..]);
     let rms = |j: &Option<Jitter>| j.as_ref().map_or(f64::NAN, |j| j.rms);
-    let top = pressed
+    let top = loudest(&all);
+    let kick = all
         .iter()
-        .map(rms)
-        .chain(std::iter::once(rms(&free)))
-        .fold(0.0, f64::max);
-    let kick = pressed
-        .iter()
-        .chain(std::iter::once(&free))
         .filter_map(|j| j.as_ref().map(|j| j.count_step))
         .fold(0.0, f64::max);
     let unit = "N m";
@@ -837,7 +845,7 @@ fn jitter_notes(
         format!(
             "RMS {} {unit} with the motor free in the gap, {} {unit} pressed on a flank at \
              nominal (up to {} over the box); a change of one count moves u by up to {} {unit}",
-            super::physical::sig(rms(&free)),
+            super::physical::sig(rms(free)),
             super::physical::sig(nominal),
             super::physical::sig(over),
             super::physical::sig(kick)
@@ -865,12 +873,7 @@ fn jitter_notes(
                 gain,
                 ..plan.clone()
             };
-            let rms = contacts
-                .iter()
-                .map(|(k, c, _)| motor_jitter(&finer, Some((levers, (*k, *c)))))
-                .chain(std::iter::once(motor_jitter(&finer, None)))
-                .map(|j| j.map_or(f64::INFINITY, |j| j.rms))
-                .fold(0.0, f64::max);
+            let rms = loudest(&loops(&finer));
             (rms <= bound).then_some((bits, rms))
         });
         let remedy = match finer {
