@@ -285,7 +285,9 @@ pub fn perturbed_runs(
         }
         Some(_) => {}
     }
+    use rayon::prelude::*;
     (1..=PERTURBED_SEEDS)
+        .into_par_iter()
         .map(|seed| {
             let mut tried = m.clone();
             if let Some(s) = tried.scenarios.get_mut(name) {
