@@ -53,6 +53,18 @@ fn over_the_box(yaml: &str, scenario: &str) -> Vec<f64> {
         .collect()
 }
 
+/// The design's warnings at `sensors` whose message contains `containing`, located in `file`.
+fn sensor_warnings(yaml: &str, file: &str, containing: &str) -> Vec<String> {
+    let m = load_str(yaml, file).expect("the model loads");
+    let d = derive(&m).expect("it derives");
+    let des = design(&m, &d.normal_form, None).expect("the plan designs");
+    des.warnings
+        .into_iter()
+        .filter(|w| w.key == "sensors" && w.message.contains(containing))
+        .map(|w| w.to_string())
+        .collect()
+}
+
 /// The located refusal of `yaml`'s design, or "" when it designs.
 fn refusal(yaml: &str) -> String {
     let m = load_str(yaml, "plan.yaml").expect("the model loads");
@@ -224,16 +236,7 @@ fn a_motor_encoder_coarser_than_the_loads_count_is_warned_of() {
     // 4 of them, coarser than the rest catch's distances (its pan then ends 75 counts off at
     // nominal, 16 and 89 at the ends of the stiffness range: docs/method.md 3.7).
     let yaml = include_str!("../../tests/fixtures/pan_axis.yaml");
-    let warned = |yaml: &str| {
-        let m = load_str(yaml, "pan_axis.yaml").expect("the model loads");
-        let d = derive(&m).expect("it derives");
-        let des = design(&m, &d.normal_form, None).expect("the plan designs");
-        des.warnings
-            .into_iter()
-            .filter(|w| w.key == "sensors" && w.message.contains("the motor's encoder"))
-            .map(|w| w.to_string())
-            .collect::<Vec<_>>()
-    };
+    let warned = |yaml: &str| sensor_warnings(yaml, "pan_axis.yaml", "the motor's encoder");
     assert_eq!(warned(yaml), Vec::<String>::new());
     let coarse = yaml.replace(
         "counts_per_rev: 131072 }   # 2^17, the servo encoder",
@@ -323,16 +326,7 @@ fn the_forecast_jitter_of_u_is_the_simulated_one() {
     // 2.2e-2 N m is 0.44 % of two_wheel's 5 N m: no warning. The azimuth drive's 1.35e-2 N m
     // is 1.35 % of its 1 N m, warned of at the servo's sensor with the encoder that, its
     // filter designed again, brings it under 1 %.
-    let loud = |yaml: &str| {
-        let m = load_str(yaml, "plan.yaml").expect("the model loads");
-        let d = derive(&m).expect("it derives");
-        let des = design(&m, &d.normal_form, None).expect("the plan designs");
-        des.warnings
-            .into_iter()
-            .filter(|w| w.key == "sensors" && w.message.contains("u jitters"))
-            .map(|w| w.to_string())
-            .collect::<Vec<_>>()
-    };
+    let loud = |yaml: &str| sensor_warnings(yaml, "plan.yaml", "u jitters");
     assert_eq!(loud(MODEL), Vec::<String>::new());
     let w = loud(include_str!("../../tests/fixtures/azimuth_drive.yaml"));
     assert_eq!(w.len(), 1, "{w:?}");
